@@ -1,0 +1,153 @@
+"""robosuite models for pharmapick: the suction gripper, the gantry picker and printed medicine boxes.
+
+Suction is a MuJoCo ``adhesion`` actuator on the cup body rather than a run-time weld: adhesion is force
+limited (``gain`` newtons, like a vacuum cup's holding force), so a too-heavy box, a grasp over the rim or a
+grasp on a box edge fails physically, and the force sensor reads what a real vacuum-pressure/force check would.
+A weld always holds whatever it touches, which would make the success check meaningless.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+
+import numpy as np
+from robosuite.models.grippers import register_gripper
+from robosuite.models.grippers.gripper_model import GripperModel
+from robosuite.models.objects import BoxObject
+from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
+from robosuite.robots import register_robot_class
+from robosuite.utils.mjcf_utils import array_to_string
+
+from pharmapick.sim.catalogue import DrugSpec
+
+ASSETS = os.path.join(os.path.dirname(__file__), "assets")
+
+# Distance from the gripper mount (the robot's hand frame) to the contact face of the suction pads, metres.
+SUCTION_TIP_OFFSET = 0.062 + 0.002
+
+
+@register_gripper
+class SuctionGripper(GripperModel):
+    """Vacuum suction cup: one degree of freedom (suction on/off), five pads, a touch sensor at the cup."""
+
+    def __init__(self, idn=0):
+        super().__init__(os.path.join(ASSETS, "suction_gripper.xml"), idn=idn)
+
+    def set_suction_gain(self, gain_n: float) -> None:
+        """Set the holding force of the cup (newtons at full suction)."""
+        act = self.actuator.find("./adhesion")
+        act.set("gain", f"{float(gain_n):.6g}")
+
+    def format_action(self, action):
+        """Identity: robosuite's GRIP controller already rescales into the actuator's ctrlrange [0, 1]."""
+        return action
+
+    @property
+    def speed(self):
+        return 1.0
+
+    @property
+    def dof(self):
+        return 1
+
+    @property
+    def init_qpos(self):
+        return np.zeros(0)
+
+    @property
+    def _important_geoms(self):
+        pads = ["pad_c", "pad_px", "pad_nx", "pad_py", "pad_ny"]
+        return {"left_finger": [], "right_finger": [], "left_fingerpad": [], "right_fingerpad": [], "pads": pads}
+
+    @property
+    def _important_sensors(self):
+        return {"force_ee": "force_ee", "torque_ee": "torque_ee", "touch": "suction_touch"}
+
+
+@register_robot_class("FixedBaseRobot")
+class Gantry(ManipulatorModel):
+    """Cartesian x/y/z + yaw suction picker above the pick table (the kind automated pharmacies use)."""
+
+    arms = ["right"]
+
+    def __init__(self, idn=0):
+        super().__init__(os.path.join(ASSETS, "gantry.xml"), idn=idn)
+
+    @property
+    def default_base(self):
+        return "NullMount"
+
+    @property
+    def default_gripper(self):
+        return {"right": "SuctionGripper"}
+
+    @property
+    def default_controller_config(self):
+        return {"right": "default_gantry"}
+
+    @property
+    def init_qpos(self):
+        # Parked: far corner, high, so the overhead camera does not see it.
+        return np.array([-0.38, 0.38, 0.50, 0.0])
+
+    @property
+    def base_xpos_offset(self):
+        return {"table": lambda table_length: (0.0, 0.0, 0.0), "empty": (0.0, 0.0, 0.0), "bins": (0.0, 0.0, 0.0)}
+
+    @property
+    def top_offset(self):
+        return np.array((0, 0, 0.6))
+
+    @property
+    def _horizontal_radius(self):
+        return 0.1
+
+    @property
+    def arm_type(self):
+        return "single"
+
+
+class DrugBox(BoxObject):
+    """A medicine box: a free box with the drug's mass, plus a printed label panel and stripe on its top face."""
+
+    def __init__(self, name: str, drug: DrugSpec, friction=(1.0, 0.005, 0.0001)):
+        self.drug = drug
+        half = np.asarray(drug.size_m, dtype=float) / 2.0
+        volume = float(np.prod(2 * half))
+        super().__init__(
+            name=name,
+            size=half.tolist(),
+            rgba=[*drug.color, 1.0],
+            density=drug.mass_kg / volume,
+            friction=list(friction),
+            solref=[0.004, 1.0],
+            obj_type="all",
+            duplicate_collision_geoms=True,
+        )
+
+    def _get_object_subtree(self):
+        obj = super()._get_object_subtree()
+        hx, hy, hz = np.asarray(self.drug.size_m) / 2.0
+        # Label panel: inner 70% x 60% of the top face, 0.5 mm proud; a dark stripe along its long side.
+        label = {
+            "name": "label_visual",
+            "type": "box",
+            "pos": array_to_string([0.0, 0.0, hz]),
+            "size": array_to_string([0.70 * hx, 0.60 * hy, 0.00025]),
+            "rgba": array_to_string([*self.drug.label_color, 1.0]),
+            "group": "1",
+            "contype": "0",
+            "conaffinity": "0",
+            "mass": "1e-8",
+        }
+        stripe = dict(label)
+        stripe.update(
+            name="stripe_visual",
+            pos=array_to_string([0.0, 0.75 * hy, hz]),
+            size=array_to_string([0.85 * hx, 0.08 * hy, 0.0003]),
+            rgba=array_to_string([*self.drug.stripe_color, 1.0]),
+        )
+        obj.append(ET.Element("geom", attrib=label))
+        obj.append(ET.Element("geom", attrib=stripe))
+        return obj

@@ -1,0 +1,236 @@
+"""Scene definitions (which drugs, how many boxes, pose ranges, which one is requested) and box placement.
+
+A scene is composed from small config pieces (Isaac Lab style): the drug subset, the layout and the pose ranges.
+Placement is sampled with the task's own seeded ``numpy.random.Generator`` so a seed fixes the scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from pharmapick.sim.catalogue import Catalogue
+
+LAYOUTS = ("scatter", "clutter")
+TARGET_MODES = ("random", "first")
+
+
+@dataclass
+class SceneConfig:
+    """What is on the pick table and which drug is requested."""
+
+    name: str = "multi_drug"
+    n_boxes: int = 4
+    """Number of medicine boxes on the table."""
+    drugs: list[str] | None = None
+    """Drug names to draw from (None: the whole catalogue)."""
+    distinct: bool = True
+    """Every box a different drug (False allows repeats)."""
+    identical: bool = False
+    """All boxes the same drug (identical_pair): any of them counts as the requested one."""
+    layout: str = "scatter"
+    """'scatter': separated boxes; 'clutter': packed, touching, some stacked."""
+    x_range: tuple[float, float] = (-0.12, 0.12)
+    """Box centre x range relative to the table centre, metres."""
+    y_range: tuple[float, float] = (-0.12, 0.12)
+    """Box centre y range relative to the table centre, metres."""
+    yaw_range: tuple[float, float] = (-np.pi, np.pi)
+    """Box yaw range, radians."""
+    min_gap: float = 0.01
+    """Minimum clearance between boxes in the scatter layout, metres."""
+    stack_fraction: float = 0.25
+    """Clutter layout: fraction of boxes placed on top of another box."""
+    target: str = "random"
+    """Which box is requested: 'random' or 'first' (slot 0)."""
+
+    def validate(self, catalogue: Catalogue) -> None:
+        """Raise ValueError for an impossible scene, naming the valid choices."""
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"scene {self.name!r}: unknown layout {self.layout!r}; valid: {', '.join(LAYOUTS)}")
+        if self.target not in TARGET_MODES:
+            raise ValueError(f"scene {self.name!r}: unknown target {self.target!r}; valid: {TARGET_MODES}")
+        if self.n_boxes < 1:
+            raise ValueError(f"scene {self.name!r}: n_boxes must be >= 1, got {self.n_boxes}")
+        pool = catalogue.indices(self.drugs)
+        if self.distinct and not self.identical and self.n_boxes > len(pool):
+            raise ValueError(
+                f"scene {self.name!r}: {self.n_boxes} distinct drugs requested but only {len(pool)} available"
+            )
+        for lo, hi in (self.x_range, self.y_range, self.yaw_range):
+            if lo > hi:
+                raise ValueError(f"scene {self.name!r}: a range has low > high ({lo} > {hi})")
+
+
+SCENES: dict[str, SceneConfig] = {
+    "single_drug": SceneConfig(name="single_drug", n_boxes=1),
+    "multi_drug": SceneConfig(name="multi_drug", n_boxes=4),
+    "identical_pair": SceneConfig(name="identical_pair", n_boxes=2, identical=True, distinct=False),
+    "clutter": SceneConfig(
+        name="clutter", n_boxes=9, layout="clutter", distinct=False, x_range=(-0.13, 0.13), y_range=(-0.13, 0.13)
+    ),
+}
+
+
+def make_scene(name_or_cfg: str | SceneConfig | dict, **overrides) -> SceneConfig:
+    """A SceneConfig from a preset name, a dict or a SceneConfig, with field overrides."""
+    if isinstance(name_or_cfg, SceneConfig):
+        cfg = name_or_cfg
+    elif isinstance(name_or_cfg, str):
+        if name_or_cfg not in SCENES:
+            raise ValueError(f"unknown scene {name_or_cfg!r}; valid scenes: {', '.join(SCENES)}")
+        cfg = SCENES[name_or_cfg]
+    else:
+        d = dict(name_or_cfg)
+        base = d.pop("preset", None) or d.get("name", "multi_drug")
+        cfg = make_scene(base) if base in SCENES else SceneConfig()
+        overrides = {**d, **overrides}
+    valid = {f.name for f in fields(SceneConfig)}
+    bad = sorted(set(overrides) - valid)
+    if bad:
+        raise ValueError(f"unknown scene option(s) {bad}; valid options: {', '.join(sorted(valid))}")
+    for k in ("x_range", "y_range", "yaw_range"):
+        if k in overrides and overrides[k] is not None:
+            overrides[k] = tuple(float(v) for v in overrides[k])
+    if "drugs" in overrides and overrides["drugs"] is not None:
+        overrides["drugs"] = [str(d) for d in overrides["drugs"]]
+    return replace(cfg, **overrides)
+
+
+@dataclass
+class Placement:
+    """Sampled scene: per slot the drug index, the box centre (x, y, z) and the yaw, plus the requested slot."""
+
+    drugs: list[int]
+    positions: np.ndarray
+    yaws: np.ndarray
+    target_slot: int
+    stacked: list[bool] = field(default_factory=list)
+
+
+def _corners(cx: float, cy: float, hx: float, hy: float, yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+
+
+def rects_overlap(a: np.ndarray, b: np.ndarray, gap: float = 0.0) -> bool:
+    """Separating-axis test for two convex 2D polygons given by corners, with a clearance `gap`."""
+    for poly in (a, b):
+        for i in range(len(poly)):
+            edge = poly[(i + 1) % len(poly)] - poly[i]
+            axis = np.array([-edge[1], edge[0]])
+            axis /= np.linalg.norm(axis) + 1e-12
+            pa, pb = a @ axis, b @ axis
+            if pa.max() + gap <= pb.min() or pb.max() + gap <= pa.min():
+                return False
+    return True
+
+
+def sample_placement(
+    cfg: SceneConfig, catalogue: Catalogue, rng: np.random.Generator, table_z: float, max_tries: int = 200
+) -> Placement:
+    """Sample drugs and box poses for one episode."""
+    pool = catalogue.indices(cfg.drugs)
+    if cfg.identical:
+        drugs = [int(rng.choice(pool))] * cfg.n_boxes
+    elif cfg.distinct:
+        drugs = [int(d) for d in rng.choice(pool, size=cfg.n_boxes, replace=False)]
+    else:
+        drugs = [int(d) for d in rng.choice(pool, size=cfg.n_boxes, replace=True)]
+    sizes = np.array([catalogue[d].size_m for d in drugs])
+    if cfg.layout == "clutter":
+        pos, yaws, stacked = _clutter(cfg, sizes, rng, table_z)
+    else:
+        pos, yaws = _scatter(cfg, sizes, rng, table_z, max_tries)
+        stacked = [False] * cfg.n_boxes
+    target = 0 if cfg.target == "first" else int(rng.integers(cfg.n_boxes))
+    if cfg.layout == "clutter" and cfg.target == "random":
+        # A requested box buried under another cannot be picked first; request a visible one.
+        free = [i for i in range(cfg.n_boxes) if not _covered(i, pos, sizes, yaws, stacked)]
+        target = int(rng.choice(free)) if free else target
+    return Placement(drugs=drugs, positions=pos, yaws=yaws, target_slot=target, stacked=stacked)
+
+
+def _scatter(cfg, sizes, rng, table_z, max_tries):
+    n = len(sizes)
+    pos = np.zeros((n, 3))
+    yaws = np.zeros(n)
+    placed: list[np.ndarray] = []
+    order = np.argsort(-sizes[:, 0] * sizes[:, 1])  # big boxes first: fewer rejections
+    for i in order:
+        hx, hy, hz = sizes[i] / 2
+        for _ in range(max_tries):
+            x, y = rng.uniform(*cfg.x_range), rng.uniform(*cfg.y_range)
+            yaw = rng.uniform(*cfg.yaw_range)
+            poly = _corners(x, y, hx, hy, yaw)
+            if not any(rects_overlap(poly, p, cfg.min_gap) for p in placed):
+                break
+        else:
+            raise ValueError(
+                f"scene {cfg.name!r}: could not place {n} boxes without overlap in x_range={cfg.x_range}, "
+                f"y_range={cfg.y_range}; widen the ranges or use fewer boxes"
+            )
+        placed.append(poly)
+        pos[i] = (x, y, table_z + hz)
+        yaws[i] = yaw
+    return pos, yaws
+
+
+def _clutter(cfg, sizes, rng, table_z):
+    """Pack boxes in touching rows, then put some on top of others (always a smaller one on a bigger one)."""
+    n = len(sizes)
+    n_stack = int(round(cfg.stack_fraction * n)) if n > 2 else 0
+    n_floor = n - n_stack
+    pos = np.zeros((n, 3))
+    yaws = np.zeros(n)
+    base_yaw = rng.uniform(*cfg.yaw_range) if cfg.yaw_range[1] - cfg.yaw_range[0] > 0 else 0.0
+    base_yaw = float(np.clip(base_yaw, -0.4, 0.4))
+    floor = sorted(range(n), key=lambda i: -sizes[i, 0] * sizes[i, 1])[:n_floor]
+    stack = [i for i in range(n) if i not in floor]
+    ncols = int(np.ceil(np.sqrt(n_floor)))
+    # Lay out rows along y with boxes touching along y (small jitter, no gap).
+    row_y = cfg.y_range[0] + 0.02
+    col = 0
+    row_depth = 0.0
+    cursor_x = cfg.x_range[0] + 0.02
+    c, s = np.cos(base_yaw), np.sin(base_yaw)
+    for i in floor:
+        hx, hy, hz = sizes[i] / 2
+        if col == ncols:
+            col, cursor_x = 0, cfg.x_range[0] + 0.02
+            row_y += row_depth
+            row_depth = 0.0
+        local = np.array([cursor_x + hx, row_y + hy])
+        cursor_x += 2 * hx + 0.001
+        row_depth = max(row_depth, 2 * hy + 0.001)
+        col += 1
+        xy = np.array([c * local[0] - s * local[1], s * local[0] + c * local[1]])
+        pos[i] = (xy[0], xy[1], table_z + hz)
+        yaws[i] = base_yaw + rng.normal(0, 0.02)
+    stacked = [False] * n
+    for i in stack:
+        hx, hy, hz = sizes[i] / 2
+        below = [j for j in floor if sizes[j, 0] >= sizes[i, 0] and sizes[j, 1] >= sizes[i, 1] * 0.8]
+        j = int(rng.choice(below)) if below else int(floor[0])
+        offset = rng.uniform(-0.3, 0.3, size=2) * sizes[j, :2] / 2
+        pos[i] = (pos[j, 0] + offset[0], pos[j, 1] + offset[1], pos[j, 2] + sizes[j, 2] / 2 + hz + 0.0005)
+        yaws[i] = yaws[j] + rng.uniform(-0.5, 0.5)
+        stacked[i] = True
+    # Centre the pack on the requested range.
+    centre = np.array([np.mean(cfg.x_range), np.mean(cfg.y_range)])
+    shift = centre - pos[floor, :2].mean(axis=0)
+    pos[:, :2] += shift
+    return pos, yaws, stacked
+
+
+def _covered(i, pos, sizes, yaws, stacked) -> bool:
+    top_i = pos[i, 2] + sizes[i, 2] / 2
+    pi = _corners(pos[i, 0], pos[i, 1], sizes[i, 0] / 2, sizes[i, 1] / 2, yaws[i])
+    for j in range(len(pos)):
+        if j == i or pos[j, 2] <= top_i:
+            continue
+        pj = _corners(pos[j, 0], pos[j, 1], sizes[j, 0] / 2, sizes[j, 1] / 2, yaws[j])
+        if rects_overlap(pi, pj):
+            return True
+    return False

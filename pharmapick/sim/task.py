@@ -1,0 +1,280 @@
+"""``PharmacyPick``: the robosuite suction-pick task (boxed drugs on a table, a suction robot, an overhead camera).
+
+The model is compiled once (``hard_reset=False``, ~2 ms resets instead of ~200 ms): each reset re-dresses the
+fixed box slots as the sampled drugs by writing their size, mass, inertia and colours into the compiled model,
+places them, parks the robot out of the camera's view and lets the stack settle. One grasp attempt is one episode
+(the paper's T = 1): see :meth:`PharmacyPick.execute_grasp`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import mujoco
+import numpy as np
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import TableArena
+from robosuite.models.tasks import ManipulationTask
+from robosuite.utils.mjcf_utils import new_element
+
+import pharmapick.sim.models  # noqa: F401  (registers the gripper and the gantry with robosuite)
+from pharmapick.sim.camera import OverheadCamera
+from pharmapick.sim.catalogue import Catalogue, DrugSpec
+from pharmapick.sim.models import DrugBox
+from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement
+
+ROBOTS = {"gantry": "Gantry", "panda": "Panda"}
+
+
+@dataclass
+class GraspCriteria:
+    """When a grasp attempt counts as a success (all three must hold)."""
+
+    min_lift: float = 0.05
+    """The requested box must rise at least this much (m)."""
+    max_tilt_deg: float = 20.0
+    """... and hang within this tilt from its resting attitude (degrees)."""
+    min_force: float = 1.0
+    """... and the cup's normal (seal) force after the lift must be at least this (N). MuJoCo's adhesion acts
+    through the contacts, so the wrist load cell reads the pads' contact normal force, ~(suction_gain - weight)
+    while a box is held flat and ~0 once it drops or hangs on a single edge contact."""
+    lift_height: float = 0.12
+    """How far the executor lifts after suction (m); must exceed min_lift."""
+    suction_gain: float = 10.0
+    """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
+
+    def validate(self) -> None:
+        """Raise ValueError on an impossible combination."""
+        if self.lift_height < self.min_lift + 0.02:
+            raise ValueError(f"lift_height {self.lift_height} m must exceed min_lift {self.min_lift} m by 2 cm")
+        if not 0.0 < self.max_tilt_deg < 90.0:
+            raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg}")
+        if self.suction_gain <= 0 or self.min_force < 0:
+            raise ValueError("suction_gain must be > 0 and min_force >= 0")
+
+
+class PharmacyPick(ManipulationEnv):
+    """Boxed medicines on a pick table under an overhead RGB-D camera, picked by a suction robot."""
+
+    def __init__(
+        self,
+        robots="Gantry",
+        scene: str | SceneConfig | dict = "multi_drug",
+        catalogue: Catalogue | None = None,
+        criteria: GraspCriteria | None = None,
+        camera_width: int = 256,
+        camera_height: int = 256,
+        camera_height_above_table: float = 0.70,
+        camera_fovy: float = 35.0,
+        render_segmentation: bool = True,
+        table_full_size=(0.8, 0.8, 0.05),
+        table_offset=(0.0, 0.0, 0.8),
+        seed: int | None = None,
+        gripper_types="SuctionGripper",
+        controller_configs=None,
+        control_freq: int = 20,
+        **kwargs,
+    ):
+        self.catalogue = catalogue if catalogue is not None else Catalogue()
+        self.scene = make_scene(scene)
+        self.scene.validate(self.catalogue)
+        self.criteria = criteria or GraspCriteria()
+        self.criteria.validate()
+        self.table_full_size = table_full_size
+        self.table_offset = np.array(table_offset, dtype=float)
+        self.table_z = float(self.table_offset[2])
+        self.cam_w, self.cam_h = int(camera_width), int(camera_height)
+        if not (16 <= self.cam_w <= 2048 and 16 <= self.cam_h <= 2048):
+            raise ValueError(f"camera size {self.cam_w}x{self.cam_h} outside 16..2048 px")
+        self.cam_above = float(camera_height_above_table)
+        self.cam_fovy = float(camera_fovy)
+        self.render_segmentation = render_segmentation
+        self.scene_rng = np.random.default_rng(seed)
+        self.slot_drugs: list[int] = [0] * self.scene.n_boxes
+        self.target_slot = 0
+        self.camera: OverheadCamera | None = None
+        kwargs.setdefault("has_renderer", False)
+        kwargs.setdefault("has_offscreen_renderer", False)
+        kwargs.setdefault("use_camera_obs", False)
+        kwargs.setdefault("hard_reset", False)
+        kwargs.setdefault("ignore_done", True)
+        kwargs.setdefault("horizon", 10_000)
+        kwargs.setdefault("initialization_noise", None)
+        super().__init__(
+            robots=robots,
+            gripper_types=gripper_types,
+            controller_configs=controller_configs,
+            control_freq=control_freq,
+            **kwargs,
+        )
+
+    # ----------------------------------------------------------------------------------------- model
+    def _load_model(self):
+        super()._load_model()
+        robot_model = self.robots[0].robot_model
+        if type(robot_model).__name__ == "Gantry":
+            robot_model.set_base_xpos([0.0, 0.0, self.table_z])
+        else:
+            robot_model.set_base_xpos(robot_model.base_xpos_offset["table"](self.table_full_size[0]))
+        for gripper in robot_model.grippers.values():
+            if hasattr(gripper, "set_suction_gain"):
+                gripper.set_suction_gain(self.criteria.suction_gain)
+        arena = TableArena(table_full_size=self.table_full_size, table_offset=self.table_offset)
+        arena.set_origin([0, 0, 0])
+        arena.worldbody.append(
+            new_element(
+                "camera",
+                name="overhead",
+                pos=f"{self.table_offset[0]} {self.table_offset[1]} {self.table_z + self.cam_above}",
+                quat="1 0 0 0",
+                fovy=f"{self.cam_fovy}",
+            )
+        )
+        # Slots are compiled at the catalogue's envelope size: MuJoCo's per-body collision bounding volumes
+        # (bvh_aabb) are computed at compile time, so they must cover every drug a slot is later dressed as.
+        big = np.max([d.size_mm for d in self.catalogue.drugs], axis=0)
+        envelope = replace(self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0)
+        self.boxes = [DrugBox(f"box{i}", envelope) for i in range(self.scene.n_boxes)]
+        self.model = ManipulationTask(
+            mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.boxes
+        )
+
+    def _setup_references(self):
+        super()._setup_references()
+        m = self.sim.model._model
+        self._mj_model = m
+        self.box_body = np.array([self.sim.model.body_name2id(b.root_body) for b in self.boxes])
+        self.box_qpos = [self.sim.model.get_joint_qpos_addr(b.joints[0])[0] for b in self.boxes]
+        self.box_qvel = [self.sim.model.get_joint_qvel_addr(b.joints[0])[0] for b in self.boxes]
+
+        def gid(name):
+            return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+        self.box_geoms = [
+            {
+                "col": gid(f"{b.naming_prefix}g0"),
+                "vis": gid(f"{b.naming_prefix}g0_vis"),
+                "label": gid(f"{b.naming_prefix}label_visual"),
+                "stripe": gid(f"{b.naming_prefix}stripe_visual"),
+            }
+            for b in self.boxes
+        ]
+        # geom id -> slot + 1 (0 = not a box) for instance segmentation.
+        self.geom_slot = np.zeros(m.ngeom + 1, dtype=np.int64)
+        for i, b in enumerate(self.box_body):
+            self.geom_slot[:-1][m.geom_bodyid == b] = i + 1
+        self.table_geoms = set(np.flatnonzero(m.geom_bodyid == self.sim.model.body_name2id("table")))
+
+    # ----------------------------------------------------------------------------------------- reset
+    def seed(self, seed: int | None) -> None:
+        """Reseed the scene generator (placements, drugs, target)."""
+        self.scene_rng = np.random.default_rng(seed)
+
+    def dress_slot(self, slot: int, drug: DrugSpec) -> None:
+        """Write `drug`'s size, mass, inertia and colours into box slot `slot` of the compiled model."""
+        m = self._mj_model
+        hx, hy, hz = (np.asarray(drug.size_m) / 2.0).tolist()
+        g = self.box_geoms[slot]
+        for k in ("col", "vis"):
+            m.geom_size[g[k]] = (hx, hy, hz)
+            m.geom_rbound[g[k]] = float(np.sqrt(hx * hx + hy * hy + hz * hz))
+            m.geom_aabb[g[k]] = (0.0, 0.0, 0.0, hx, hy, hz)
+        m.geom_rgba[g["vis"]] = (*drug.color, 1.0)
+        m.geom_pos[g["label"]] = (0.0, 0.0, hz)
+        m.geom_size[g["label"]] = (0.70 * hx, 0.60 * hy, 0.00025)
+        m.geom_rgba[g["label"]] = (*drug.label_color, 1.0)
+        m.geom_pos[g["stripe"]] = (0.0, 0.75 * hy, hz)
+        m.geom_size[g["stripe"]] = (0.85 * hx, 0.08 * hy, 0.0003)
+        m.geom_rgba[g["stripe"]] = (*drug.stripe_color, 1.0)
+        b = self.box_body[slot]
+        mass = drug.mass_kg
+        lx, ly, lz = 2 * hx, 2 * hy, 2 * hz
+        m.body_mass[b] = mass
+        m.body_inertia[b] = (mass / 12 * (ly**2 + lz**2), mass / 12 * (lx**2 + lz**2), mass / 12 * (lx**2 + ly**2))
+
+    def _reset_internal(self):
+        super()._reset_internal()
+        m, d = self._mj_model, self.sim.data._data
+        placement = sample_placement(self.scene, self.catalogue, self.scene_rng, self.table_z)
+        changed = placement.drugs != self.slot_drugs or not getattr(self, "_dressed", False)
+        if changed:
+            for i, drug in enumerate(placement.drugs):
+                self.dress_slot(i, self.catalogue[drug])
+            mujoco.mj_setConst(m, d)
+            self._dressed = True
+        self.slot_drugs = list(placement.drugs)
+        self.target_slot = placement.target_slot
+        for i in range(self.scene.n_boxes):
+            a = self.box_qpos[i]
+            yaw = placement.yaws[i]
+            d.qpos[a : a + 3] = placement.positions[i] + self.table_offset * np.array([1.0, 1.0, 0.0])
+            d.qpos[a + 3 : a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+            d.qvel[self.box_qvel[i] : self.box_qvel[i] + 6] = 0.0
+        self.park_robot()
+        mujoco.mj_forward(m, d)
+        settle = 150 if self.scene.layout == "clutter" else 10
+        mujoco.mj_step(m, d, nstep=settle)
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        self.rest_pos = d.xpos[self.box_body].copy()
+        self.rest_up = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
+        self._warnings0 = self._warning_count()
+
+    def park_robot(self) -> None:
+        """Put the robot in its parked pose (out of the overhead camera's view), suction off."""
+        from pharmapick.sim.executor import executor_for
+
+        executor_for(self).park()
+
+    def _warning_count(self) -> int:
+        d = self.sim.data._data
+        return int(sum(d.warning[i].number for i in range(len(d.warning))))
+
+    # ----------------------------------------------------------------------------------------- sensing
+    def capture(self) -> dict:
+        """Take the overhead picture: rgb, depth (m), segmentation (slot + 1, 0 = background), K, T_world_cam."""
+        if self.camera is None:
+            self.camera = OverheadCamera(self._mj_model, "overhead", self.cam_w, self.cam_h)
+        rgb, depth, geom_ids = self.camera.render(self.sim.data._data, self.render_segmentation)
+        seg = self.geom_slot[geom_ids] if geom_ids is not None else np.zeros(depth.shape, np.int64)
+        return {
+            "rgb": rgb,
+            "depth": depth,
+            "segmentation": seg,
+            "intrinsics": self.camera.intrinsics,
+            "extrinsics": self.camera.extrinsics(self.sim.data._data),
+        }
+
+    def box_state(self) -> dict:
+        """Ground truth per slot: drug index, world pose (x, y, z, qw, qx, qy, qz) and full size (m)."""
+        d = self.sim.data._data
+        pose = np.concatenate([d.xpos[self.box_body], d.xquat[self.box_body]], axis=1)
+        size = np.array([self.catalogue[k].size_m for k in self.slot_drugs])
+        return {"drug": np.array(self.slot_drugs), "pose": pose, "size": size, "target_slot": self.target_slot}
+
+    @property
+    def target_drug(self) -> int:
+        """Catalogue index of the requested drug."""
+        return self.slot_drugs[self.target_slot]
+
+    # ----------------------------------------------------------------------------------------- acting
+    def execute_grasp(self, pose) -> dict:
+        """Run one grasp attempt at world pose (x, y, z, yaw); returns the outcome (see GraspOutcome)."""
+        from pharmapick.sim.executor import executor_for
+
+        return asdict(executor_for(self).execute(np.asarray(pose, dtype=float)))
+
+    def reward(self, action=None):
+        """Sparse task reward for robosuite's low-level `step`: 1 while the requested box is held up."""
+        d = self.sim.data._data
+        rise = d.xpos[self.box_body[self.target_slot], 2] - self.rest_pos[self.target_slot, 2]
+        return float(rise > self.criteria.min_lift)
+
+    def _check_success(self):
+        return self.reward() > 0
+
+    def close(self):
+        if self.camera is not None:
+            self.camera.close()
+            self.camera = None
+        super().close()
