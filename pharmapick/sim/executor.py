@@ -64,9 +64,11 @@ class GantryExecutor:
     """Drives the gantry's x/y/z/yaw position servos and the suction actuator directly."""
 
     descend_speed = 0.25  # m/s
-    lift_speed = 0.5  # m/s
-    lift_accel = 4.0  # m/s^2
-    chunk = 8  # physics steps between control updates
+    lift_speed = 0.8  # m/s
+    lift_accel = 8.0  # m/s^2
+    approach_clearance = 0.012  # the descent starts this far above the requested height (m)
+    hold_chunks = 4
+    chunk = 10  # physics steps between control updates
     press_depth = 0.006  # how far below the requested contact height the servo target goes (m)
     contact_force = 0.5  # touch reading that counts as contact during the descent (N)
 
@@ -175,16 +177,16 @@ class GantryExecutor:
         m, d = self.m, self.d
         dt = m.opt.timestep * self.chunk
         q = self.joint_targets(pose)
-        tops = env_box_tops(self.env)
-        travel_z = max(tops.max(), pose[2]) + 0.03 - self.base_pos[2] + self.tip
-        start = np.array([q[0], q[1], travel_z, q[3]])
-        self._set_q(start)
+        # Approach: the carriage arrives above the pose with the cup just clear of the target height and of
+        # every box under the cup's footprint, then descends.
+        clear = max(pose[2] + self.approach_clearance, self._tops_under(pose[:2]) + 0.006)
+        z_start = clear - self.base_pos[2] + self.tip
+        self._set_q(np.array([q[0], q[1], z_start, q[3]]))
         d.ctrl[self.suction] = 0.0
         mujoco.mj_forward(m, d)
-        z_cmd, z_goal = travel_z, q[2] - self.press_depth
+        z_cmd, z_goal = z_start, q[2] - self.press_depth
         contact = False
-        # Descend until contact or the goal (plus a short timeout for the servo to arrive).
-        for _ in range(int((travel_z - z_goal) / (self.descend_speed * dt)) + 15):
+        for _ in range(int((z_start - z_goal) / (self.descend_speed * dt)) + 6):
             z_cmd = max(z_goal, z_cmd - self.descend_speed * dt)
             d.ctrl[self.act[2]] = z_cmd
             self._step(self.chunk)
@@ -194,7 +196,7 @@ class GantryExecutor:
         contact = contact or self._pads_touching()
         d.ctrl[self.act[2]] = d.qpos[self.joint_qpos[2]] - 0.002  # keep a light press while the vacuum builds
         d.ctrl[self.suction] = 1.0
-        self._step(3 * self.chunk)
+        self._step(self.chunk)
         z0 = d.qpos[self.joint_qpos[2]]
         z_top = z0 + self.env.criteria.lift_height
         z_cmd, v = z0, 0.0
@@ -204,10 +206,19 @@ class GantryExecutor:
             d.ctrl[self.act[2]] = z_cmd
             self._step(self.chunk)
         forces = []
-        for _ in range(8):  # hold ~0.13 s and read the load cell over the last part
+        for _ in range(self.hold_chunks):  # hold, reading the load cell
             self._step(self.chunk)
             forces.append(self.load())
-        return contact, float(np.mean(forces[-4:]))
+        return contact, float(np.mean(forces[len(forces) // 2 :]))
+
+    def _tops_under(self, xy: np.ndarray) -> float:
+        """Highest box top within the cup's reach of `xy` (the table if none)."""
+        env = self.env
+        tops = env_box_tops(env)
+        pos = self.d.xpos[env.box_body][:, :2]
+        radius = np.linalg.norm(env.box_sizes()[:, :2], axis=1) / 2 + 0.02
+        near = np.linalg.norm(pos - xy, axis=1) < radius
+        return float(tops[near].max()) if near.any() else env.table_z
 
     def _pads_touching(self) -> bool:
         d = self.d

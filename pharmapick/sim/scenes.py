@@ -116,6 +116,11 @@ def _corners(cx: float, cy: float, hx: float, hy: float, yaw: float) -> np.ndarr
 
 def rects_overlap(a: np.ndarray, b: np.ndarray, gap: float = 0.0) -> bool:
     """Separating-axis test for two convex 2D polygons given by corners, with a clearance `gap`."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    ra = np.sqrt(((a - ca) ** 2).sum(axis=1).max())
+    rb = np.sqrt(((b - cb) ** 2).sum(axis=1).max())
+    if np.hypot(*(ca - cb)) > ra + rb + gap:  # bounding circles apart: cheap early exit
+        return False
     for poly in (a, b):
         for i in range(len(poly)):
             edge = poly[(i + 1) % len(poly)] - poly[i]

@@ -38,15 +38,17 @@ class GraspCriteria:
     """... and the cup's normal (seal) force after the lift must be at least this (N). MuJoCo's adhesion acts
     through the contacts, so the wrist load cell reads the pads' contact normal force, ~(suction_gain - weight)
     while a box is held flat and ~0 once it drops or hangs on a single edge contact."""
-    lift_height: float = 0.12
+    lift_height: float = 0.10
     """How far the executor lifts after suction (m); must exceed min_lift."""
     suction_gain: float = 10.0
     """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
 
     def validate(self) -> None:
         """Raise ValueError on an impossible combination."""
-        if self.lift_height < self.min_lift + 0.02:
-            raise ValueError(f"lift_height {self.lift_height} m must exceed min_lift {self.min_lift} m by 2 cm")
+        if self.lift_height < self.min_lift + 0.02 or self.lift_height < 0.10:
+            raise ValueError(
+                f"lift_height {self.lift_height} m must be >= 0.10 m and exceed min_lift {self.min_lift} m by 2 cm"
+            )
         if not 0.0 < self.max_tilt_deg < 90.0:
             raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg}")
         if self.suction_gain <= 0 or self.min_force < 0:
@@ -67,6 +69,8 @@ class PharmacyPick(ManipulationEnv):
         camera_height_above_table: float = 0.70,
         camera_fovy: float = 35.0,
         render_segmentation: bool = True,
+        physics_timestep: float | None = 0.004,
+        table_rgba=(0.30, 0.32, 0.35, 1.0),
         table_full_size=(0.8, 0.8, 0.05),
         table_offset=(0.0, 0.0, 0.8),
         seed: int | None = None,
@@ -89,6 +93,8 @@ class PharmacyPick(ManipulationEnv):
         self.cam_above = float(camera_height_above_table)
         self.cam_fovy = float(camera_fovy)
         self.render_segmentation = render_segmentation
+        self.physics_timestep = physics_timestep
+        self.table_rgba = tuple(table_rgba)
         self.scene_rng = np.random.default_rng(seed)
         self.slot_drugs: list[int] = [0] * self.scene.n_boxes
         self.target_slot = 0
@@ -142,7 +148,31 @@ class PharmacyPick(ManipulationEnv):
     def _setup_references(self):
         super()._setup_references()
         m = self.sim.model._model
+        if getattr(self, "_mj_model", None) is m:
+            return  # robosuite calls this on every reset; the compiled model has not changed
         self._mj_model = m
+        if self.physics_timestep is not None:
+            # robosuite reads its timestep macro once; keep its step loop consistent with the model.
+            m.opt.timestep = self.physics_timestep
+            self.model_timestep = self.physics_timestep
+        # Only the table top shows in the overhead view: plain table material (textures are expensive in
+        # software rendering) and floor, walls and legs moved out of the camera's geom group.
+        for g in range(m.ngeom):
+            name = m.geom(g).name
+            if m.geom_group[g] == 1 and (name == "floor" or name.startswith(("wall_", "table_leg"))):
+                m.geom_group[g] = 2
+            if name == "table_visual":
+                m.geom_matid[g] = -1
+                m.geom_rgba[g] = self.table_rgba
+        # Soft, even lighting: the default headlight plus the arena light saturate light-coloured packs.
+        m.vis.headlight.ambient[:] = 0.35
+        m.vis.headlight.diffuse[:] = 0.35
+        m.vis.headlight.specular[:] = 0.0
+        m.light_diffuse[:] = 0.45
+        m.light_specular[:] = 0.05
+        # Implicit-in-velocity integration of the servo and contact damping: with explicit Euler the suction
+        # cup and a light box chatter (adhesion pulls, contact pushes) and held boxes rock and tilt.
+        m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         self.box_body = np.array([self.sim.model.body_name2id(b.root_body) for b in self.boxes])
         self.box_qpos = [self.sim.model.get_joint_qpos_addr(b.joints[0])[0] for b in self.boxes]
         self.box_qvel = [self.sim.model.get_joint_qvel_addr(b.joints[0])[0] for b in self.boxes]
@@ -166,7 +196,7 @@ class PharmacyPick(ManipulationEnv):
         self.table_geoms = set(np.flatnonzero(m.geom_bodyid == self.sim.model.body_name2id("table")))
 
     # ----------------------------------------------------------------------------------------- reset
-    def seed(self, seed: int | None) -> None:
+    def reseed(self, seed: int | None) -> None:
         """Reseed the scene generator (placements, drugs, target)."""
         self.scene_rng = np.random.default_rng(seed)
 
@@ -203,6 +233,7 @@ class PharmacyPick(ManipulationEnv):
             mujoco.mj_setConst(m, d)
             self._dressed = True
         self.slot_drugs = list(placement.drugs)
+        self._slot_sizes = np.array([self.catalogue[k].size_m for k in self.slot_drugs])
         self.target_slot = placement.target_slot
         for i in range(self.scene.n_boxes):
             a = self.box_qpos[i]
@@ -245,11 +276,15 @@ class PharmacyPick(ManipulationEnv):
             "extrinsics": self.camera.extrinsics(self.sim.data._data),
         }
 
+    def box_sizes(self) -> np.ndarray:
+        """Full size (m) of the box in each slot, [N, 3]."""
+        return self._slot_sizes
+
     def box_state(self) -> dict:
         """Ground truth per slot: drug index, world pose (x, y, z, qw, qx, qy, qz) and full size (m)."""
         d = self.sim.data._data
         pose = np.concatenate([d.xpos[self.box_body], d.xquat[self.box_body]], axis=1)
-        size = np.array([self.catalogue[k].size_m for k in self.slot_drugs])
+        size = self._slot_sizes.copy()
         return {"drug": np.array(self.slot_drugs), "pose": pose, "size": size, "target_slot": self.target_slot}
 
     @property

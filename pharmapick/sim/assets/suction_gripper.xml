@@ -16,15 +16,15 @@
                 <geom name="bellows_visual" type="cylinder" size="0.015 0.002" pos="0 0 0" contype="0"
                       conaffinity="0" group="1" rgba="0.1 0.1 0.1 1"/>
                 <geom name="pad_c" type="box" size="0.004 0.004 0.002" pos="0 0 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" rgba="0.1 0.1 0.1 1"/>
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
                 <geom name="pad_px" type="box" size="0.004 0.004 0.002" pos="0.011 0 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" rgba="0.1 0.1 0.1 1"/>
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
                 <geom name="pad_nx" type="box" size="0.004 0.004 0.002" pos="-0.011 0 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" rgba="0.1 0.1 0.1 1"/>
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
                 <geom name="pad_py" type="box" size="0.004 0.004 0.002" pos="0 0.011 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" rgba="0.1 0.1 0.1 1"/>
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
                 <geom name="pad_ny" type="box" size="0.004 0.004 0.002" pos="0 -0.011 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" rgba="0.1 0.1 0.1 1"/>
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
                 <site name="touch_site" type="box" size="0.018 0.018 0.008" pos="0 0 0.002" rgba="0 1 0 0"
                       group="5"/>
             </body>

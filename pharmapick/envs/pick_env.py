@@ -1,0 +1,225 @@
+"""The TorchRL environment over PharmacyPick: one grasp attempt per episode (the paper's T = 1).
+
+Observation (unbatched): ``rgb`` uint8 [H, W, 3] (top-left origin), ``depth`` float32 [H, W, 1] (metres),
+``segmentation`` int64 [H, W, 1] (slot + 1, 0 = table), ``intrinsics`` [3, 3], ``extrinsics`` [4, 4]
+(T_world_cam, OpenCV camera frame), ``table_height`` [1], ``target_slot`` / ``target_drug`` [1], and the ground
+truth ``box_drug`` [N], ``box_pose`` [N, 7] (x, y, z, qw, qx, qy, qz), ``box_size`` [N, 3] used by the oracle
+detector and the grasp metrics. The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
+writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
+force, tilt, contact). The episode then terminates; the terminal observation repeats the pre-grasp picture
+(nothing reads it when T = 1) unless ``render_terminal=True``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import robosuite
+import torch
+from tensordict import TensorDict
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+import pharmapick.sim.task  # noqa: F401  (registers PharmacyPick with robosuite)
+from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.executor import REASON_CODE, REASONS
+from pharmapick.sim.scenes import SceneConfig, make_scene
+from pharmapick.sim.task import ROBOTS, GraspCriteria
+
+ENV_OPTIONS = (
+    "camera_width",
+    "camera_height",
+    "camera_height_above_table",
+    "camera_fovy",
+    "render_segmentation",
+    "physics_timestep",
+    "table_rgba",
+    "control_freq",
+)
+
+
+class PharmacyPickEnv(EnvBase):
+    """TorchRL EnvBase around the robosuite PharmacyPick task."""
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        scene: str | SceneConfig | dict = "multi_drug",
+        robot: str = "gantry",
+        seed: int | None = None,
+        catalogue: Catalogue | None = None,
+        criteria: GraspCriteria | None = None,
+        render_terminal: bool = False,
+        device: str = "cpu",
+        **env_kwargs,
+    ):
+        super().__init__(device=device, batch_size=torch.Size([]))
+        if robot not in ROBOTS:
+            raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(ROBOTS)}")
+        bad = sorted(set(env_kwargs) - set(ENV_OPTIONS))
+        if bad:
+            raise ValueError(f"unknown env option(s) {bad}; valid options: {', '.join(ENV_OPTIONS)}")
+        self.robot = robot
+        self.render_terminal = render_terminal
+        kwargs = dict(env_kwargs)
+        if robot == "panda":
+            kwargs.setdefault("physics_timestep", None)  # robosuite's OSC is tuned for its 2 ms default
+        self.task = robosuite.make(
+            "PharmacyPick",
+            robots=ROBOTS[robot],
+            scene=scene,
+            catalogue=catalogue,
+            criteria=criteria,
+            seed=seed,
+            **kwargs,
+        )
+        self.catalogue = self.task.catalogue
+        self._make_specs()
+        self._last_obs: TensorDict | None = None
+        if seed is not None:
+            self.set_seed(seed)
+
+    # ------------------------------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        t = self.task
+        h, w, n = t.cam_h, t.cam_w, t.scene.n_boxes
+        nd = len(self.catalogue)
+        f32 = torch.float32
+        self.observation_spec = Composite(
+            rgb=Bounded(0, 255, (h, w, 3), dtype=torch.uint8),
+            depth=Unbounded((h, w, 1), dtype=f32),
+            segmentation=Bounded(0, n, (h, w, 1), dtype=torch.int64),
+            intrinsics=Unbounded((3, 3), dtype=f32),
+            extrinsics=Unbounded((4, 4), dtype=f32),
+            table_height=Unbounded((1,), dtype=f32),
+            target_slot=Bounded(0, n - 1, (1,), dtype=torch.int64),
+            target_drug=Bounded(0, nd - 1, (1,), dtype=torch.int64),
+            box_drug=Bounded(-1, nd - 1, (n,), dtype=torch.int64),
+            box_pose=Unbounded((n, 7), dtype=f32),
+            box_size=Unbounded((n, 3), dtype=f32),
+            outcome=Composite(
+                success=Binary(1, shape=(1,), dtype=torch.bool),
+                mispick=Binary(1, shape=(1,), dtype=torch.bool),
+                contact=Binary(1, shape=(1,), dtype=torch.bool),
+                reason=Bounded(-1, len(REASONS) - 1, (1,), dtype=torch.int64),
+                lifted_slot=Bounded(-1, n - 1, (1,), dtype=torch.int64),
+                lift_height=Unbounded((1,), dtype=f32),
+                force=Unbounded((1,), dtype=f32),
+                tilt_deg=Unbounded((1,), dtype=f32),
+            ),
+        )
+        lo, hi = self.workspace_bounds()
+        self.action_spec = Bounded(torch.tensor(lo, dtype=f32), torch.tensor(hi, dtype=f32), (4,), dtype=f32)
+        self.reward_spec = Unbounded((1,), dtype=f32)
+        self.done_spec = Composite(
+            done=Binary(1, shape=(1,), dtype=torch.bool),
+            terminated=Binary(1, shape=(1,), dtype=torch.bool),
+            truncated=Binary(1, shape=(1,), dtype=torch.bool),
+        )
+
+    def workspace_bounds(self) -> tuple[list[float], list[float]]:
+        """(low, high) of a grasp pose (x, y, z, yaw) over the table; outside is a failed attempt."""
+        t = self.task
+        hx, hy = t.table_full_size[0] / 2 - 0.02, t.table_full_size[1] / 2 - 0.02
+        ox, oy = t.table_offset[:2]
+        return [ox - hx, oy - hy, t.table_z, -np.pi], [ox + hx, oy + hy, t.table_z + 0.30, np.pi]
+
+    # ------------------------------------------------------------------------------------------ rollout
+    def _observation(self) -> TensorDict:
+        t = self.task
+        cap = t.capture()
+        st = t.box_state()
+        f32 = torch.float32
+        td = TensorDict(
+            rgb=torch.from_numpy(cap["rgb"]),
+            depth=torch.from_numpy(cap["depth"]).unsqueeze(-1),
+            segmentation=torch.from_numpy(cap["segmentation"]).unsqueeze(-1),
+            intrinsics=torch.as_tensor(cap["intrinsics"], dtype=f32),
+            extrinsics=torch.as_tensor(cap["extrinsics"], dtype=f32),
+            table_height=torch.tensor([t.table_z], dtype=f32),
+            target_slot=torch.tensor([t.target_slot]),
+            target_drug=torch.tensor([t.target_drug]),
+            box_drug=torch.as_tensor(st["drug"], dtype=torch.int64),
+            box_pose=torch.as_tensor(st["pose"], dtype=f32),
+            box_size=torch.as_tensor(st["size"], dtype=f32),
+            batch_size=[],
+        )
+        return td
+
+    @staticmethod
+    def _outcome_td(out: dict | None) -> TensorDict:
+        out = out or {}
+        f32 = torch.float32
+        return TensorDict(
+            success=torch.tensor([bool(out.get("success", False))]),
+            mispick=torch.tensor([bool(out.get("mispick", False))]),
+            contact=torch.tensor([bool(out.get("contact", False))]),
+            reason=torch.tensor([REASON_CODE[out["reason"]] if "reason" in out else -1]),
+            lifted_slot=torch.tensor([int(out.get("lifted_slot", -1))]),
+            lift_height=torch.tensor([float(out.get("lift_height", 0.0))], dtype=f32),
+            force=torch.tensor([float(out.get("force", 0.0))], dtype=f32),
+            tilt_deg=torch.tensor([float(out.get("tilt_deg", 0.0))], dtype=f32),
+            batch_size=[],
+        )
+
+    def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:
+        self.task.reset()
+        obs = self._observation()
+        self._last_obs = obs.clone()
+        obs["outcome"] = self._outcome_td(None)
+        false = torch.zeros(1, dtype=torch.bool)
+        obs.update({"done": false.clone(), "terminated": false.clone(), "truncated": false.clone()})
+        return obs
+
+    def _step(self, tensordict: TensorDict) -> TensorDict:
+        pose = tensordict["action"].detach().cpu().double().numpy().reshape(-1)
+        out = self.task.execute_grasp(pose)
+        nxt = self._observation() if self.render_terminal else self._last_obs.clone()
+        nxt["outcome"] = self._outcome_td(out)
+        nxt["reward"] = torch.tensor([1.0 if out["success"] else -1.0], dtype=torch.float32)
+        true = torch.ones(1, dtype=torch.bool)
+        nxt.update({"done": true.clone(), "terminated": true.clone(), "truncated": ~true})
+        self.last_outcome = out
+        return nxt
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.task.reseed(seed)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        try:
+            self.task.close()
+        finally:
+            super().close(raise_if_closed=raise_if_closed)
+
+
+def make_env(
+    scene: str | SceneConfig | dict = "multi_drug",
+    robot: str = "gantry",
+    seed: int | None = None,
+    **overrides,
+) -> PharmacyPickEnv:
+    """Build the TorchRL environment; overrides may name scene fields, grasp criteria or env options."""
+    scene_fields = {f.name for f in fields(SceneConfig)}
+    crit_fields = {f.name for f in fields(GraspCriteria)}
+    scene_over = {k: overrides.pop(k) for k in list(overrides) if k in scene_fields}
+    crit_over = {k: overrides.pop(k) for k in list(overrides) if k in crit_fields}
+    catalogue = overrides.pop("catalogue", None)
+    if catalogue is not None and not isinstance(catalogue, Catalogue):
+        catalogue = Catalogue.from_config(catalogue)
+    render_terminal = overrides.pop("render_terminal", False)
+    bad = sorted(set(overrides) - set(ENV_OPTIONS))
+    if bad:
+        valid = sorted(scene_fields | crit_fields | set(ENV_OPTIONS) | {"catalogue", "render_terminal"})
+        raise ValueError(f"unknown env option(s) {bad}; valid options: {', '.join(valid)}")
+    scene_cfg = make_scene(scene, **scene_over)
+    return PharmacyPickEnv(
+        scene=scene_cfg,
+        robot=robot,
+        seed=seed,
+        catalogue=catalogue,
+        criteria=GraspCriteria(**crit_over),
+        render_terminal=render_terminal,
+        **overrides,
+    )
