@@ -1,0 +1,5 @@
+"""Loss modules extending TorchRL objectives."""
+
+from pharmapick.objectives.self_ddpg import SelfDDPGLoss
+
+__all__ = ["SelfDDPGLoss"]

@@ -33,6 +33,7 @@ def _gl_context(width: int, height: int):
         from mujoco.egl import GLContext
     return GLContext(width, height)
 
+
 # MuJoCo's camera looks along its -z with y up; OpenCV's looks along +z with y down.
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 

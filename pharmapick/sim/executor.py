@@ -60,27 +60,18 @@ class _Unstable(Exception):
     pass
 
 
-class GantryExecutor:
-    """Drives the gantry's x/y/z/yaw position servos and the suction actuator directly."""
+class SuctionExecutor:
+    """Shared sensing and bookkeeping of one suction attempt; subclasses implement the robot's motion."""
 
-    descend_speed = 0.25  # m/s
-    lift_speed = 0.8  # m/s
-    lift_accel = 8.0  # m/s^2
-    approach_clearance = 0.012  # the descent starts this far above the requested height (m)
-    hold_chunks = 4
-    chunk = 10  # physics steps between control updates
-    press_depth = 0.006  # how far below the requested contact height the servo target goes (m)
     contact_force = 0.5  # touch reading that counts as contact during the descent (N)
+    press_depth = 0.006  # how far below the requested contact height the cup is pushed (m)
 
     def __init__(self, env):
         self.env = env
         m = env._mj_model
         self.m, self.d = m, env.sim.data._data
         robot = env.robots[0]
-        self.joint_qpos = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in robot.robot_joints]
-        self.joint_dof = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in robot.robot_joints]
         names = [m.actuator(i).name for i in range(m.nu)]
-        self.act = [names.index(f"{robot.robot_model.naming_prefix}act_{a}") for a in ("x", "y", "z", "yaw")]
         gripper = robot.gripper["right"]
         self.suction = names.index(gripper.actuators[0])
         touch = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, gripper.sensors[2])
@@ -90,19 +81,100 @@ class GantryExecutor:
         # The wrist load cell carries the gripper's own weight: tare it off so it reads the held load.
         cup_root = m.body(gripper.root_body).id
         self.tare = float(m.body_subtreemass[cup_root] * np.linalg.norm(m.opt.gravity))
-        self.pad_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, p) for p in gripper.important_geoms["pads"]}
+        self.pad_geoms = {
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, p) for p in gripper.important_geoms["pads"]
+        }
         if -1 in self.pad_geoms:
             raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
-        base = robot.robot_model.naming_prefix + "base"
-        self.base_pos = env.sim.data.get_body_xpos(base).copy() if base in env.sim.model.body_names else np.zeros(3)
+
+    def park(self) -> None:
+        """Put the robot where the overhead camera does not see it, suction off."""
+        raise NotImplementedError
+
+    def in_workspace(self, pose: np.ndarray) -> bool:
+        """True when the robot can reach the pose above the table."""
+        raise NotImplementedError
+
+    def _attempt(self, pose: np.ndarray) -> tuple[bool, float]:
+        """Approach, descend, suction on, lift, hold; returns (cup touched something, force after the lift)."""
+        raise NotImplementedError
+
+    def execute(self, pose: np.ndarray) -> GraspOutcome:
+        """One grasp attempt at world pose (x, y, z, yaw)."""
+        env = self.env
+        if pose.shape != (4,) or not np.isfinite(pose).all():
+            return GraspOutcome(False, "invalid_action", pose=np.asarray(pose).tolist())
+        if not self.in_workspace(pose):
+            return GraspOutcome(False, "out_of_workspace", pose=pose.tolist())
+        t0 = self.d.time
+        try:
+            contact, force = self._attempt(pose)
+        except _Unstable:
+            mujoco.mj_resetData(self.m, self.d)
+            mujoco.mj_forward(self.m, self.d)
+            env._warnings0 = env._warning_count()
+            return GraspOutcome(False, "unstable_physics", pose=pose.tolist())
+        out = judge(env, contact, force)
+        out.pose = pose.tolist()
+        out.sim_time = float(self.d.time - t0)
+        return out
+
+    def _check(self) -> None:
+        d = self.d
+        if not np.isfinite(d.qacc).all() or self.env._warning_count() > self.env._warnings0:
+            raise _Unstable
+        if np.abs(d.qvel).max() > 500.0:
+            raise _Unstable
+
+    def _touch(self) -> float:
+        return float(self.d.sensordata[self.touch_adr])
+
+    def load(self) -> float:
+        """Normal force along the cup axis read by the wrist load cell, minus the gripper's weight (N)."""
+        fz = float(self.d.sensordata[self.force_adr + 2])
+        return abs(fz) - self.tare
+
+    def _pads_touching(self) -> bool:
+        d = self.d
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if (c.geom1 in self.pad_geoms or c.geom2 in self.pad_geoms) and c.dist < 0.001:
+                return True
+        return False
+
+    def release(self, steps: int = 100) -> None:
+        """Switch the suction off and let physics run (a held box drops)."""
+        self.d.ctrl[self.suction] = 0.0
+        mujoco.mj_step(self.m, self.d, nstep=steps)
+
+
+class GantryExecutor(SuctionExecutor):
+    """Drives the gantry's x/y/z/yaw position servos and the suction actuator directly."""
+
+    descend_speed = 0.25  # m/s
+    lift_speed = 0.8  # m/s
+    lift_accel = 8.0  # m/s^2
+    approach_clearance = 0.012  # the descent starts this far above the requested height (m)
+    hold_chunks = 4
+    chunk = 10  # physics steps between control updates
+
+    def __init__(self, env):
+        super().__init__(env)
+        m = self.m
+        robot = env.robots[0]
+        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in robot.robot_joints]
+        self.joint_qpos = [m.jnt_qposadr[j] for j in jids]
+        self.joint_dof = [m.jnt_dofadr[j] for j in jids]
+        self.joint_range = m.jnt_range[jids]
+        names = [m.actuator(i).name for i in range(m.nu)]
+        self.act = [names.index(f"{robot.robot_model.naming_prefix}act_{a}") for a in ("x", "y", "z", "yaw")]
+        self.base_pos = m.body(robot.robot_model.naming_prefix + "base").pos.copy()
         self.base_pos = np.array([0.0, 0.0, env.table_z]) if not np.any(self.base_pos) else self.base_pos
-        # Hand-to-pad-face distance measured on the compiled model (pads face down).
         self.tip = self._measure_tip()
-        lo = m.jnt_range[[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in robot.robot_joints]]
-        self.joint_range = lo
         self.park_q = np.asarray(robot.robot_model.init_qpos, dtype=float)
 
     def _measure_tip(self) -> float:
+        """Hand-to-pad-face distance, measured on the compiled model (pads face down)."""
         m = self.m
         d = mujoco.MjData(m)  # scratch data: the live state stays untouched
         mujoco.mj_forward(m, d)
@@ -110,7 +182,6 @@ class GantryExecutor:
         pad_bottom = min(d.geom_xpos[g][2] - m.geom_size[g][2] for g in self.pad_geoms)
         return float(d.xpos[hand][2] - pad_bottom)
 
-    # ------------------------------------------------------------------------------------------- motion
     def _set_q(self, q: np.ndarray) -> None:
         for k in range(4):
             self.d.qpos[self.joint_qpos[k]] = q[k]
@@ -118,24 +189,13 @@ class GantryExecutor:
             self.d.ctrl[self.act[k]] = q[k]
 
     def park(self) -> None:
-        """Parked pose, suction off."""
+        """Parked pose (far corner, high), suction off."""
         self._set_q(self.park_q)
         self.d.ctrl[self.suction] = 0.0
 
     def _step(self, n: int) -> None:
         mujoco.mj_step(self.m, self.d, nstep=n)
-        if not np.isfinite(self.d.qacc).all() or self.env._warning_count() > self.env._warnings0:
-            raise _Unstable
-        if np.abs(self.d.qvel).max() > 500.0:
-            raise _Unstable
-
-    def _touch(self) -> float:
-        return float(self.d.sensordata[self.touch_adr])
-
-    def load(self) -> float:
-        """Normal force the held load exerts on the cup, read by the wrist load cell minus the tare (N)."""
-        fz = float(self.d.sensordata[self.force_adr + 2])  # along the cup axis (site z)
-        return abs(fz) - self.tare
+        self._check()
 
     def joint_targets(self, pose: np.ndarray) -> np.ndarray:
         """Joint values (x, y, z, yaw) that put the pad face at `pose`."""
@@ -152,26 +212,6 @@ class GantryExecutor:
         inside_table = abs(x - env.table_offset[0]) <= hx - 0.02 and abs(y - env.table_offset[1]) <= hy - 0.02
         in_range = all(self.joint_range[k, 0] <= q[k] <= self.joint_range[k, 1] for k in range(3))
         return bool(inside_table and in_range and env.table_z - 0.005 <= z <= env.table_z + 0.30)
-
-    def execute(self, pose: np.ndarray) -> GraspOutcome:
-        """One grasp attempt at world pose (x, y, z, yaw)."""
-        env = self.env
-        if pose.shape != (4,) or not np.isfinite(pose).all():
-            return GraspOutcome(False, "invalid_action", pose=pose.tolist())
-        if not self.in_workspace(pose):
-            return GraspOutcome(False, "out_of_workspace", pose=pose.tolist())
-        t0 = self.d.time
-        try:
-            contact, force = self._attempt(pose)
-        except _Unstable:
-            mujoco.mj_resetData(self.m, self.d)
-            mujoco.mj_forward(self.m, self.d)
-            env._warnings0 = env._warning_count()
-            return GraspOutcome(False, "unstable_physics", pose=pose.tolist())
-        out = judge(env, contact, force)
-        out.pose = pose.tolist()
-        out.sim_time = float(self.d.time - t0)
-        return out
 
     def _attempt(self, pose: np.ndarray) -> tuple[bool, float]:
         m, d = self.m, self.d
@@ -201,7 +241,11 @@ class GantryExecutor:
         z_top = z0 + self.env.criteria.lift_height
         z_cmd, v = z0, 0.0
         while z_cmd < z_top:  # trapezoidal velocity profile: a jerk-free lift does not tear the box off
-            v = min(self.lift_speed, v + self.lift_accel * dt, np.sqrt(2 * self.lift_accel * (z_top - z_cmd)) + 1e-3)
+            v = min(
+                self.lift_speed,
+                v + self.lift_accel * dt,
+                np.sqrt(2 * self.lift_accel * (z_top - z_cmd)) + 1e-3,
+            )
             z_cmd = min(z_top, z_cmd + v * dt)
             d.ctrl[self.act[2]] = z_cmd
             self._step(self.chunk)
@@ -219,19 +263,6 @@ class GantryExecutor:
         radius = np.linalg.norm(env.box_sizes()[:, :2], axis=1) / 2 + 0.02
         near = np.linalg.norm(pos - xy, axis=1) < radius
         return float(tops[near].max()) if near.any() else env.table_z
-
-    def _pads_touching(self) -> bool:
-        d = self.d
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if (c.geom1 in self.pad_geoms or c.geom2 in self.pad_geoms) and c.dist < 0.001:
-                return True
-        return False
-
-    def release(self, steps: int = 100) -> None:
-        """Switch the suction off and let physics run (the held box drops)."""
-        self.d.ctrl[self.suction] = 0.0
-        self._step(steps)
 
 
 def env_box_tops(env) -> np.ndarray:
@@ -256,8 +287,11 @@ def judge(env, contact: bool, force: float) -> GraspOutcome:
     crit = env.criteria
     lifted = np.flatnonzero(rise >= crit.min_lift)
     target_drug = env.slot_drugs[env.target_slot]
-    ok_slots = [i for i in range(len(env.slot_drugs)) if env.slot_drugs[i] == target_drug] if env.scene.identical \
+    ok_slots = (
+        [i for i in range(len(env.slot_drugs)) if env.slot_drugs[i] == target_drug]
+        if env.scene.identical
         else [env.target_slot]
+    )
     wrong = [i for i in lifted if i not in ok_slots]
     right = [i for i in lifted if i in ok_slots]
     if wrong:

@@ -58,7 +58,13 @@ class SuctionGripper(GripperModel):
     @property
     def _important_geoms(self):
         pads = ["pad_c", "pad_px", "pad_nx", "pad_py", "pad_ny"]
-        return {"left_finger": [], "right_finger": [], "left_fingerpad": [], "right_fingerpad": [], "pads": pads}
+        return {
+            "left_finger": [],
+            "right_finger": [],
+            "left_fingerpad": [],
+            "right_fingerpad": [],
+            "pads": pads,
+        }
 
     @property
     def _important_sensors(self):
@@ -93,7 +99,11 @@ class Gantry(ManipulatorModel):
 
     @property
     def base_xpos_offset(self):
-        return {"table": lambda table_length: (0.0, 0.0, 0.0), "empty": (0.0, 0.0, 0.0), "bins": (0.0, 0.0, 0.0)}
+        return {
+            "table": lambda table_length: (0.0, 0.0, 0.0),
+            "empty": (0.0, 0.0, 0.0),
+            "bins": (0.0, 0.0, 0.0),
+        }
 
     @property
     def top_offset(self):

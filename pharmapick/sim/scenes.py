@@ -47,7 +47,9 @@ class SceneConfig:
     def validate(self, catalogue: Catalogue) -> None:
         """Raise ValueError for an impossible scene, naming the valid choices."""
         if self.layout not in LAYOUTS:
-            raise ValueError(f"scene {self.name!r}: unknown layout {self.layout!r}; valid: {', '.join(LAYOUTS)}")
+            raise ValueError(
+                f"scene {self.name!r}: unknown layout {self.layout!r}; valid: {', '.join(LAYOUTS)}"
+            )
         if self.target not in TARGET_MODES:
             raise ValueError(f"scene {self.name!r}: unknown target {self.target!r}; valid: {TARGET_MODES}")
         if self.n_boxes < 1:
@@ -67,7 +69,12 @@ SCENES: dict[str, SceneConfig] = {
     "multi_drug": SceneConfig(name="multi_drug", n_boxes=4),
     "identical_pair": SceneConfig(name="identical_pair", n_boxes=2, identical=True, distinct=False),
     "clutter": SceneConfig(
-        name="clutter", n_boxes=9, layout="clutter", distinct=False, x_range=(-0.13, 0.13), y_range=(-0.13, 0.13)
+        name="clutter",
+        n_boxes=9,
+        layout="clutter",
+        distinct=False,
+        x_range=(-0.13, 0.13),
+        y_range=(-0.13, 0.13),
     ),
 }
 

@@ -55,6 +55,10 @@ class GraspCriteria:
             raise ValueError("suction_gain must be > 0 and min_force >= 0")
 
 
+def _robot_name(robots) -> str:
+    return robots if isinstance(robots, str) else list(robots)[0]
+
+
 class PharmacyPick(ManipulationEnv):
     """Boxed medicines on a pick table under an overhead RGB-D camera, picked by a suction robot."""
 
@@ -106,6 +110,10 @@ class PharmacyPick(ManipulationEnv):
         kwargs.setdefault("ignore_done", True)
         kwargs.setdefault("horizon", 10_000)
         kwargs.setdefault("initialization_noise", None)
+        if controller_configs is None and _robot_name(robots) == "Panda":
+            from pharmapick.sim.panda import panda_controller_config
+
+            controller_configs = panda_controller_config()
         super().__init__(
             robots=robots,
             gripper_types=gripper_types,
@@ -139,7 +147,9 @@ class PharmacyPick(ManipulationEnv):
         # Slots are compiled at the catalogue's envelope size: MuJoCo's per-body collision bounding volumes
         # (bvh_aabb) are computed at compile time, so they must cover every drug a slot is later dressed as.
         big = np.max([d.size_mm for d in self.catalogue.drugs], axis=0)
-        envelope = replace(self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0)
+        envelope = replace(
+            self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0
+        )
         self.boxes = [DrugBox(f"box{i}", envelope) for i in range(self.scene.n_boxes)]
         self.model = ManipulationTask(
             mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.boxes
@@ -220,7 +230,11 @@ class PharmacyPick(ManipulationEnv):
         mass = drug.mass_kg
         lx, ly, lz = 2 * hx, 2 * hy, 2 * hz
         m.body_mass[b] = mass
-        m.body_inertia[b] = (mass / 12 * (ly**2 + lz**2), mass / 12 * (lx**2 + lz**2), mass / 12 * (lx**2 + ly**2))
+        m.body_inertia[b] = (
+            mass / 12 * (ly**2 + lz**2),
+            mass / 12 * (lx**2 + lz**2),
+            mass / 12 * (lx**2 + ly**2),
+        )
 
     def _reset_internal(self):
         super()._reset_internal()
@@ -285,7 +299,12 @@ class PharmacyPick(ManipulationEnv):
         d = self.sim.data._data
         pose = np.concatenate([d.xpos[self.box_body], d.xquat[self.box_body]], axis=1)
         size = self._slot_sizes.copy()
-        return {"drug": np.array(self.slot_drugs), "pose": pose, "size": size, "target_slot": self.target_slot}
+        return {
+            "drug": np.array(self.slot_drugs),
+            "pose": pose,
+            "size": size,
+            "target_slot": self.target_slot,
+        }
 
     @property
     def target_drug(self) -> int:

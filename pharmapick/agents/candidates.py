@@ -1,0 +1,93 @@
+"""Inference-time candidate selection: score each candidate crop by Q(c, mu(c)) and act on the best one.
+
+The env may provide ``candidates`` [*B, K, C, S, S] and ``candidate_mask`` [*B, K] (the detector's candidate
+grasp regions). :class:`CandidateSelector` writes the best valid crop to ``observation`` (plus
+``candidate_index`` [*B] and ``candidate_value`` [*B]); put it before the policy in a
+``TensorDictSequential``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from pharmapick.agents.factory import Agent
+from pharmapick.agents.networks import GraspActor, GraspCritic
+
+__all__ = ["q_value", "CandidateSelector", "make_candidate_selector"]
+
+Scorer = Callable[[torch.Tensor], torch.Tensor]
+
+
+def q_value(agent: Agent, td: TensorDictBase) -> torch.Tensor:
+    """Q(s, a) [*B] of the agent's trained (first) critic on td's observation and action."""
+    loss = agent.loss
+    keys = [agent.cfg.network.observation_key, "action"]
+    sub = td.select(*keys).copy()
+    if agent.algo in ("td3", "sac"):
+        # The trained ensemble lives in the loss as stacked parameters; index the first critic.
+        with loss.qvalue_network_params[0].to_module(loss.qvalue_network):
+            out = loss.qvalue_network(sub)
+    else:
+        out = agent.critic(sub)
+    return out.get("state_action_value").squeeze(-1)
+
+
+def _shared_scorer(actor: GraspActor, critic: GraspCritic) -> Scorer:
+    """Encode each crop once and reuse the features for mu and Q (shared-encoder agents)."""
+
+    def score(obs: torch.Tensor) -> torch.Tensor:
+        features = actor.encoder(obs)
+        return critic.from_features(features, actor.from_features(features)).squeeze(-1)
+
+    return score
+
+
+def _generic_scorer(agent: Agent, actor: TensorDictModule) -> Scorer:
+    key = agent.cfg.network.observation_key
+
+    def score(obs: torch.Tensor) -> torch.Tensor:
+        td = TensorDict({key: obs}, batch_size=obs.shape[:-3])
+        return q_value(agent, actor(td))
+
+    return score
+
+
+class CandidateSelector(TensorDictModuleBase):
+    """Pick argmax_k Q(c_k, mu(c_k)) over valid candidates and write it as the observation."""
+
+    def __init__(self, score: Scorer, *, observation_key: str = "observation") -> None:
+        super().__init__()
+        self.score = score
+        self.observation_key = observation_key
+        self.in_keys = ["candidates", "candidate_mask"]
+        self.out_keys = [observation_key, "candidate_index", "candidate_value"]
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Score [*B, K] candidates; rows with no valid candidate get index 0 and value -inf."""
+        cand = tensordict.get("candidates")
+        mask = tensordict.get("candidate_mask").to(torch.bool)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            q = self.score(cand)
+        q = q.masked_fill(~mask, float("-inf"))
+        value, index = q.max(dim=-1)
+        gather_idx = index.reshape(*index.shape, 1, 1, 1, 1).expand(*index.shape, 1, *cand.shape[-3:])
+        tensordict.set(self.observation_key, cand.gather(-4, gather_idx).squeeze(-4))
+        tensordict.set("candidate_index", index)
+        tensordict.set("candidate_value", value)
+        return tensordict
+
+
+def make_candidate_selector(agent: Agent) -> CandidateSelector:
+    """A selector using the agent's actor and trained critic (one encoder pass when it is shared)."""
+    actor_mod, critic_mod = agent.actor.module, agent.critic.module
+    if agent.shared_encoder and isinstance(actor_mod, GraspActor) and isinstance(critic_mod, GraspCritic):
+        score = _shared_scorer(actor_mod, critic_mod)
+    else:
+        score = _generic_scorer(agent, agent.actor)
+    return CandidateSelector(score, observation_key=agent.cfg.network.observation_key)

@@ -1,0 +1,244 @@
+"""The paper's grasp-strategy networks: a 1x1-conv crop encoder, a tanh actor head and a two-stream critic.
+
+Paper, "Network design of the self-learning DDPG capture strategy" and "Optimization of the action value
+function": the candidate crop goes through 1x1 convolutions with ReLU and 2x2 max pooling, then a fully
+connected "transition" layer; the actor ends in tanh over (nx, ny, nz, nw, nh, ntheta); the critic passes the
+encoder features and the action through 256-unit layers each, merges them into a 128-unit layer and one
+output. The encoder is shared between actor and critic by default (the paper shares the convolutional
+parameters).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded, Composite
+from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
+
+__all__ = [
+    "NetworkConfig",
+    "CropEncoder",
+    "PointwiseConv",
+    "MaxPool2x2",
+    "ActorHead",
+    "GraspActor",
+    "GraspCritic",
+    "observation_shape",
+    "make_encoder",
+    "make_actor",
+    "make_critic",
+    "make_sac_actor",
+]
+
+
+@dataclass
+class NetworkConfig:
+    """Network architecture, shared by all algorithms so comparisons are fair."""
+
+    conv_channels: tuple[int, ...] = (8, 16, 32)
+    """Output widths of the 1x1 conv layers; each conv is followed by ReLU and a 2x2 max pool."""
+    input_pool: int = 1
+    """Max-pool kernel applied to the raw crop before the first conv (1 = none); cheapens large crops."""
+    feature_dim: int = 256
+    """Width of the fully connected transition layer (the encoder's output features)."""
+    actor_hidden: tuple[int, ...] = (128,)
+    """Hidden widths of the actor head between the transition layer and the tanh output."""
+    actor_layer_norm: bool = True
+    """LayerNorm after each actor-head hidden layer; lets one parameter-noise sigma suit every layer."""
+    critic_feature_dim: int = 256
+    """Width of the critic's image-feature stream (paper: 256)."""
+    critic_action_dim: int = 256
+    """Width of the critic's action stream (paper: 256)."""
+    critic_merge_dim: int = 128
+    """Width of the layer that merges both critic streams (paper: 128)."""
+    shared_encoder: bool = True
+    """Actor and critic use one encoder instance (paper's choice); False gives each its own encoder."""
+    observation_key: str = "observation"
+    """TensorDict key of the crop [*B, C, S, S]."""
+
+
+def observation_shape(observation_spec: Composite, key: str = "observation") -> tuple[int, int, int]:
+    """Return (C, H, W) of the crop from the env's observation spec."""
+    shape = tuple(observation_spec[key].shape[-3:])
+    if len(shape) != 3:
+        raise ValueError(f"observation spec '{key}' must end in (C, H, W), got shape {tuple(shape)}")
+    return shape  # type: ignore[return-value]
+
+
+def _xavier_init(module: nn.Module) -> None:
+    """Xavier-uniform weights and zero biases for every conv and linear layer (paper: Xavier)."""
+    for m in module.modules():
+        if isinstance(m, (nn.Conv2d, nn.Linear)):
+            nn.init.xavier_uniform_(m.weight)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+
+
+class PointwiseConv(nn.Conv2d):
+    """A 1x1 convolution computed as a channel matmul (~20x faster than Conv2d's CPU path for 1x1 kernels)."""
+
+    def __init__(self, in_channels: int, out_channels: int) -> None:
+        super().__init__(in_channels, out_channels, kernel_size=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply the 1x1 conv to [N, C, H, W]."""
+        out = torch.einsum("oc,nchw->nohw", self.weight[:, :, 0, 0], x)
+        return out + self.bias[:, None, None]
+
+
+class MaxPool2x2(nn.Module):
+    """2x2 max pooling, stride 2 (floor), as an elementwise max of four strided views (faster on CPU)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Halve H and W of [N, C, H, W]."""
+        h, w = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
+        x = x[..., :h, :w]
+        top = torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2])
+        return torch.maximum(top, torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+
+
+class CropEncoder(nn.Module):
+    """1x1 conv + ReLU + 2x2 max-pool blocks, then a fully connected ReLU transition layer."""
+
+    def __init__(self, in_shape: tuple[int, int, int], cfg: NetworkConfig) -> None:
+        super().__init__()
+        c, h, w = in_shape
+        layers: list[nn.Module] = []
+        if cfg.input_pool > 1:
+            layers.append(nn.MaxPool2d(cfg.input_pool))
+            h, w = h // cfg.input_pool, w // cfg.input_pool
+        for width in cfg.conv_channels:
+            if h < 2 or w < 2:
+                raise ValueError(f"crop {in_shape} too small for {len(cfg.conv_channels)} pooling stages")
+            layers += [PointwiseConv(c, width), nn.ReLU(inplace=True), MaxPool2x2()]
+            c, h, w = width, h // 2, w // 2
+        self.conv = nn.Sequential(*layers)
+        # The FC layer sees the pooled map's positions, which is how 1x1 convs can still localise the box.
+        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(c * h * w, cfg.feature_dim), nn.ReLU())
+        self.in_shape = tuple(in_shape)
+        self.out_dim = cfg.feature_dim
+        _xavier_init(self)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Map crops [*B, C, S, S] to features [*B, feature_dim]."""
+        batch = obs.shape[:-3]
+        x = obs.reshape(-1, *obs.shape[-3:])
+        return self.fc(self.conv(x)).reshape(*batch, self.out_dim)
+
+
+class ActorHead(nn.Module):
+    """Hidden layers (Linear, optional LayerNorm, ReLU) and a final linear layer of ``out_dim`` outputs."""
+
+    def __init__(self, in_dim: int, out_dim: int, hidden: tuple[int, ...], layer_norm: bool) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        for width in hidden:
+            layers.append(nn.Linear(in_dim, width))
+            if layer_norm:
+                layers.append(nn.LayerNorm(width))
+            layers.append(nn.ReLU())
+            in_dim = width
+        layers.append(nn.Linear(in_dim, out_dim))
+        self.net = nn.Sequential(*layers)
+        _xavier_init(self)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """Map features to raw (pre-squash) outputs."""
+        return self.net(features)
+
+
+class GraspActor(nn.Module):
+    """mu(s): encoder then head; ``squash`` applies the paper's tanh output to [-1, 1]."""
+
+    def __init__(self, encoder: CropEncoder, head: ActorHead, squash: bool = True) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.head = head
+        self.squash = squash
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Return the action (or raw head outputs if ``squash`` is False)."""
+        return self.from_features(self.encoder(obs))
+
+    def from_features(self, features: torch.Tensor) -> torch.Tensor:
+        """Head only, on precomputed encoder features (lets candidate scoring encode once)."""
+        out = self.head(features)
+        return torch.tanh(out) if self.squash else out
+
+
+class GraspCritic(nn.Module):
+    """Q(s, a): features -> 256 and action -> 256, concatenated -> 128 -> 1 (paper's Q network)."""
+
+    def __init__(self, encoder: CropEncoder, action_dim: int, cfg: NetworkConfig) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.feature_stream = nn.Sequential(nn.Linear(encoder.out_dim, cfg.critic_feature_dim), nn.ReLU())
+        self.action_stream = nn.Sequential(nn.Linear(action_dim, cfg.critic_action_dim), nn.ReLU())
+        self.merge = nn.Sequential(
+            nn.Linear(cfg.critic_feature_dim + cfg.critic_action_dim, cfg.critic_merge_dim),
+            nn.ReLU(),
+            nn.Linear(cfg.critic_merge_dim, 1),
+        )
+        # Only initialise the critic's own layers: a shared encoder was initialised once already.
+        for part in (self.feature_stream, self.action_stream, self.merge):
+            _xavier_init(part)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Return Q(s, a) with shape [*B, 1]."""
+        return self.from_features(self.encoder(obs), action)
+
+    def from_features(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q from precomputed encoder features."""
+        feats = self.feature_stream(features)
+        return self.merge(torch.cat([feats, self.action_stream(action)], dim=-1))
+
+
+def make_encoder(cfg: NetworkConfig, observation_spec: Composite) -> CropEncoder:
+    """Build a crop encoder sized from the observation spec."""
+    return CropEncoder(observation_shape(observation_spec, cfg.observation_key), cfg)
+
+
+def _action_dim(action_spec: Bounded) -> int:
+    return int(action_spec.shape[-1])
+
+
+def make_actor(
+    cfg: NetworkConfig, observation_spec: Composite, action_spec: Bounded, encoder: CropEncoder | None = None
+) -> TensorDictModule:
+    """Deterministic actor ``observation -> action`` (DDPG, TD3, self_ddpg)."""
+    encoder = encoder if encoder is not None else make_encoder(cfg, observation_spec)
+    head = ActorHead(encoder.out_dim, _action_dim(action_spec), cfg.actor_hidden, cfg.actor_layer_norm)
+    return TensorDictModule(GraspActor(encoder, head), in_keys=[cfg.observation_key], out_keys=["action"])
+
+
+def make_critic(
+    cfg: NetworkConfig, observation_spec: Composite, action_spec: Bounded, encoder: CropEncoder | None = None
+) -> ValueOperator:
+    """Q network ``(observation, action) -> state_action_value``."""
+    encoder = encoder if encoder is not None else make_encoder(cfg, observation_spec)
+    return ValueOperator(
+        GraspCritic(encoder, _action_dim(action_spec), cfg),
+        in_keys=[cfg.observation_key, "action"],
+        out_keys=["state_action_value"],
+    )
+
+
+def make_sac_actor(
+    cfg: NetworkConfig, observation_spec: Composite, action_spec: Bounded, encoder: CropEncoder | None = None
+) -> ProbabilisticActor:
+    """TanhNormal stochastic actor over the same encoder/head design (SAC)."""
+    encoder = encoder if encoder is not None else make_encoder(cfg, observation_spec)
+    head = ActorHead(encoder.out_dim, 2 * _action_dim(action_spec), cfg.actor_hidden, cfg.actor_layer_norm)
+    net = nn.Sequential(GraspActor(encoder, head, squash=False), NormalParamExtractor())
+    module = TensorDictModule(net, in_keys=[cfg.observation_key], out_keys=["loc", "scale"])
+    return ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=False,
+    )

@@ -1,0 +1,1 @@
+"""Reading what happened: replay of episode logs, evaluation, comparison reports and plots."""

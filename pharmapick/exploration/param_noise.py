@@ -1,0 +1,198 @@
+"""Adaptive parameter-space noise (the paper's Eq. 10-12, in the standard form of Plappert et al. 2017).
+
+The paper's equations are missing from our text copy; we use the published standard form:
+
+* Eq. 10, perturbation:  theta~ = theta + N(0, sigma^2 I), on every actor parameter except LayerNorm's
+  (LayerNorm is what lets a single sigma suit every layer, so its gain/bias stay clean).
+* Eq. 11, distance on a replay batch s:  d = sqrt(mean((mu_theta(s) - mu_theta~(s))^2)).
+* Eq. 12, adaptation:  sigma <- alpha * sigma if d < delta else sigma / alpha, clipped to [sigma_min,
+  sigma_max], with delta = ``target_std`` (the paper: "the threshold is set as the standard deviation").
+
+Used like :class:`torchrl.modules.AdditiveGaussianModule`, after the clean actor in a
+``TensorDictSequential``: the actor writes the clean action, and under ``ExplorationType.RANDOM`` this module
+overwrites it with the perturbed actor's action. Under any other exploration type (DETERMINISTIC, MODE, MEAN,
+or none set) it is the identity, so evaluation uses the clean actor.
+
+Multi-process collectors: the perturbed actor is a registered submodule whose weights are ordinary parameters
+(``requires_grad=False``) and ``sigma`` is a buffer, so ``TensorDict.from_module(policy)`` -- what TorchRL's
+weight sync sends on ``collector.update_policy_weights_()`` -- carries the clean weights, the perturbed
+weights and sigma. Workers also resample locally at episode starts from their synced clean weights and synced
+sigma. Each copy owns its own generator: call :meth:`seed` per worker if workers must not draw identical
+noise.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torch import nn
+from torchrl.envs.utils import ExplorationType, exploration_type
+
+__all__ = ["AdaptiveParameterNoise", "unperturbed_parameter_names"]
+
+# Normalisation layers keep their affine parameters clean (Plappert et al.: LayerNorm is not perturbed).
+_NORM_TYPES = (nn.LayerNorm, nn.GroupNorm, nn.modules.batchnorm._NormBase)
+
+
+def unperturbed_parameter_names(module: nn.Module) -> set[str]:
+    """Names of parameters belonging to normalisation layers, which are never perturbed."""
+    names: set[str] = set()
+    for mod_name, mod in module.named_modules():
+        if isinstance(mod, _NORM_TYPES):
+            prefix = f"{mod_name}." if mod_name else ""
+            names.update(prefix + p for p, _ in mod.named_parameters(recurse=False))
+    return names
+
+
+class AdaptiveParameterNoise(TensorDictModuleBase):
+    """Parameter-space exploration with a sigma adapted to a target action-space distance."""
+
+    def __init__(
+        self,
+        actor: TensorDictModule,
+        *,
+        sigma_init: float = 0.1,
+        target_std: float = 0.2,
+        alpha: float = 1.01,
+        sigma_min: float = 1e-3,
+        sigma_max: float = 1.0,
+        resample_on_episode_start: bool = True,
+        resample_every: int | None = None,
+        adapt_every: int = 1,
+        action_key: NestedKey = "action",
+        is_init_key: NestedKey = "is_init",
+        seed: int | None = None,
+    ) -> None:
+        if alpha <= 1.0:
+            raise ValueError(f"alpha must be > 1 so sigma can grow and shrink, got {alpha}")
+        if not 0.0 < sigma_min <= sigma_init <= sigma_max:
+            raise ValueError(
+                f"need 0 < sigma_min <= sigma_init <= sigma_max, got {sigma_min}, {sigma_init}, {sigma_max}"
+            )
+        if adapt_every < 1 or (resample_every is not None and resample_every < 1):
+            raise ValueError("adapt_every and resample_every must be >= 1")
+        super().__init__()
+        self.in_keys = list(actor.in_keys)
+        self.out_keys = [action_key]
+        self.action_key = action_key
+        self.is_init_key = is_init_key
+        self.target_std = float(target_std)
+        self.alpha = float(alpha)
+        self.sigma_min = float(sigma_min)
+        self.sigma_max = float(sigma_max)
+        self.resample_on_episode_start = resample_on_episode_start
+        self.resample_every = resample_every
+        self.adapt_every = adapt_every
+        # The clean actor is referenced, not registered: its weights belong to the policy and the loss, and
+        # registering it would duplicate them in this module's state_dict.
+        self.__dict__["_clean_actor"] = actor
+        self.perturbed_actor = copy.deepcopy(actor).requires_grad_(False)
+        self._frozen = unperturbed_parameter_names(actor)
+        self.register_buffer("_sigma", torch.tensor(float(sigma_init), dtype=torch.float64))
+        self.register_buffer("last_distance", torch.tensor(float("nan"), dtype=torch.float64))
+        self._generator = torch.Generator(device="cpu")
+        self.seed(int(torch.randint(0, 2**62, (1,)).item()) if seed is None else seed)
+        self._steps = 0  # forward calls under RANDOM exploration
+        self._updates = 0  # calls of step()
+        self._has_sample = False
+
+    @property
+    def actor(self) -> TensorDictModule:
+        """The clean actor mu_theta."""
+        return self._clean_actor
+
+    @property
+    def sigma(self) -> float:
+        """Current parameter-noise standard deviation."""
+        return float(self._sigma)
+
+    def seed(self, seed: int) -> None:
+        """Seed this module's perturbation generator."""
+        self._generator.manual_seed(int(seed))
+
+    @torch.no_grad()
+    def _perturb_into(self, target: nn.Module, sigma: float) -> None:
+        """Write theta + N(0, sigma^2) into ``target``'s parameters (normalisation layers copied clean)."""
+        clean = dict(self.actor.named_parameters())
+        for name, param in target.named_parameters():
+            src = clean[name]
+            if name in self._frozen:
+                param.copy_(src)
+            else:
+                noise = torch.randn(src.shape, generator=self._generator, dtype=src.dtype)
+                param.copy_(src + sigma * noise.to(src.device))
+        clean_buffers = dict(self.actor.named_buffers())
+        for name, buf in target.named_buffers():
+            buf.copy_(clean_buffers[name])
+
+    def resample(self) -> None:
+        """Draw a fresh perturbation of the current clean actor with the current sigma."""
+        self._perturb_into(self.perturbed_actor, self.sigma)
+        self._has_sample = True
+
+    def _episode_started(self, tensordict: TensorDictBase) -> bool:
+        is_init = tensordict.get(self.is_init_key, None)
+        return is_init is not None and bool(is_init.any())
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Under RANDOM exploration, replace the action with the perturbed actor's action."""
+        if exploration_type() is not ExplorationType.RANDOM:
+            return tensordict
+        due = not self._has_sample
+        due |= self.resample_on_episode_start and self._episode_started(tensordict)
+        due |= self.resample_every is not None and self._steps % self.resample_every == 0
+        if due:
+            self.resample()
+        self._steps += 1
+        with torch.no_grad():
+            out = self.perturbed_actor(tensordict.select(*self.actor.in_keys).copy())
+        tensordict.set(self.action_key, out.get(self.action_key).clamp(-1.0, 1.0))
+        return tensordict
+
+    def adapt(self, distance: float) -> float:
+        """Eq. 12: grow sigma by alpha if ``distance`` < target_std, else shrink it; clip; return it."""
+        sigma = self.sigma * self.alpha if distance < self.target_std else self.sigma / self.alpha
+        sigma = min(max(sigma, self.sigma_min), self.sigma_max)
+        self._sigma.fill_(sigma)
+        return sigma
+
+    @torch.no_grad()
+    def distance(self, batch: TensorDictBase) -> float:
+        """Eq. 11: RMS action distance between mu_theta and a fresh mu_theta~ (current sigma) on ``batch``."""
+        # A fresh perturbation of the *current* clean weights (as OpenAI baselines does): the acting copy may
+        # be stale, and measuring on it would not reflect what sigma does now.
+        probe = copy.deepcopy(self.perturbed_actor)
+        self._perturb_into(probe, self.sigma)
+        obs = batch.select(*self.actor.in_keys)
+        clean = self.actor(obs.copy()).get(self.action_key)
+        noisy = probe(obs.copy()).get(self.action_key)
+        d = float((clean - noisy).pow(2).mean().sqrt())
+        self.last_distance.fill_(d)
+        return d
+
+    def step(self, batch: TensorDictBase) -> dict[str, float]:
+        """Trainer hook, call once per gradient update: every ``adapt_every`` calls, measure d and adapt."""
+        self._updates += 1
+        if self._updates % self.adapt_every == 0:
+            self.adapt(self.distance(batch))
+        return {"sigma": self.sigma, "param_noise_distance": float(self.last_distance)}
+
+    def get_extra_state(self) -> dict:
+        """Generator state and counters, so a resumed run draws the same perturbations."""
+        return {
+            "rng_state": self._generator.get_state(),
+            "steps": self._steps,
+            "updates": self._updates,
+            "has_sample": self._has_sample,
+        }
+
+    def set_extra_state(self, state: dict) -> None:
+        """Restore what :meth:`get_extra_state` saved."""
+        self._generator.set_state(state["rng_state"])
+        self._steps = int(state["steps"])
+        self._updates = int(state["updates"])
+        self._has_sample = bool(state["has_sample"])

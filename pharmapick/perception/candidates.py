@@ -1,0 +1,184 @@
+"""Candidate grasp regions along the detected drug's boundary (paper: "Candidate capture area generation").
+
+Pipeline for one detection box (cx, cy, w, h, theta):
+
+1. Boundary: inside the detection (grown by ``margin_frac`` and 2 px) the target mask is the set of pixels
+   higher than ``min_height_m`` above the table; its outer contour (``cv2.findContours``) is the boundary.
+   The table depth is ``table_depth`` when given (a scalar or an [H, W] map, e.g. from
+   :func:`~pharmapick.perception.camera.table_depth_map`), else the plane fitted by
+   :func:`~pharmapick.perception.depth.estimate_table_depth`.
+2. Walk: the contour is oriented clockwise on screen (interior on the walker's right) and starts at its
+   top-left pixel (smallest ``v``, then smallest ``u``: OpenCV's raster-scan start). It is simplified with
+   ``cv2.approxPolyDP`` (0.75 px, which removes the pixel staircase) and resampled every 1 px of arc length.
+3. Candidates: one every ``spacing_px`` of arc length. Each candidate's angle is the inward normal of the line
+   ``cv2.fitLine`` fits to the ``spacing_px`` boundary samples centred on it.
+4. Size (our Eq. 2; the paper's equation is missing from the text): square boxes of side
+   ``s = max(size_factor * max(w, h), min_size_px)``. The box's ``w`` axis is the inward normal ``n``; the
+   boundary point ``p`` sits ``background_frac * s`` inside the box's outer edge, so the centre is
+   ``c = p + n * s * (1/2 - background_frac)``. With the defaults (0.75, 1/8) every candidate reaches
+   ``0.66 max(w, h)`` into the drug, past its centre from any side, and keeps a thin background strip so the
+   boundary is visible. (The paper anchors the box's top-left corner on the boundary; anchoring the middle of
+   the outer edge keeps the box symmetric about the normal, so crops are rotation-equivariant.)
+5. Crops: ``cv2.warpAffine`` of the 4-channel image (RGB in [0, 1], height above the table in metres) into
+   ``crop_size`` x ``crop_size``; crop ``+x`` is the inward normal, so the boundary is on the crop's left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from pharmapick.perception.depth import as_depth_2d, estimate_table_depth, height_above_table, valid_depth
+
+__all__ = ["Candidates", "extract_candidates", "walk_boundary"]
+
+
+@dataclass
+class Candidates:
+    """Candidate regions of one detection; ``reason`` says why there are none (empty when K > 0)."""
+
+    crops: np.ndarray  # float32 [K, 4, S, S]: RGB in [0, 1], height above table (m)
+    boxes: np.ndarray  # float32 [K, 5]: cx, cy, w, h, theta (pixels, radians)
+    points: np.ndarray  # float32 [K, 2]: boundary points (u, v) the candidates come from
+    reason: str = ""
+    boundary: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))  # dense walk [M, 2]
+
+    def __len__(self) -> int:
+        return int(self.boxes.shape[0])
+
+    @classmethod
+    def empty(cls, crop_size: int, reason: str) -> Candidates:
+        """Zero candidates with a reason."""
+        return cls(
+            crops=np.zeros((0, 4, crop_size, crop_size), np.float32),
+            boxes=np.zeros((0, 5), np.float32),
+            points=np.zeros((0, 2), np.float32),
+            reason=reason,
+        )
+
+
+def walk_boundary(mask: np.ndarray) -> np.ndarray | None:
+    """Clockwise boundary [M, 2] of a uint8 mask's largest blob from its top-left pixel, 1 px arc steps."""
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return None
+    c = max(contours, key=cv2.contourArea)
+    if len(c) < 4 or cv2.contourArea(c) < 4:
+        return None
+    c = c[:, 0, :]
+    if cv2.contourArea(c, oriented=True) < 0:  # OpenCV outer contours run counter-clockwise on screen
+        c = c[::-1]
+    start = c[np.lexsort((c[:, 0], c[:, 1]))[0]].astype(np.float64)
+    poly = cv2.approxPolyDP(c.reshape(-1, 1, 2), 0.75, True)[:, 0, :].astype(np.float64)
+    closed = np.vstack([poly, poly[:1]])
+    seg_len = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg_len)])
+    perimeter = arc[-1]
+    n = max(int(round(perimeter)), 4)
+    s = np.arange(n) * (perimeter / n)
+    dense = np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], axis=1)
+    first = int(np.argmin(np.sum((dense - start) ** 2, axis=1)))
+    return np.roll(dense, -first, axis=0)
+
+
+def _candidate_frames(dense: np.ndarray, spacing: int) -> tuple[np.ndarray, np.ndarray]:
+    """Boundary points [K, 2] every ``spacing`` samples and their inward unit normals [K, 2]."""
+    m = len(dense)
+    k = max(int(np.floor((m - spacing / 2) / spacing)) + 1, 1)
+    centres = np.arange(k) * spacing
+    window = np.arange(spacing) - spacing // 2
+    normals = np.empty((k, 2))
+    for i, j in enumerate(centres):
+        pts = dense[(j + window) % m].astype(np.float32)
+        vx, vy = cv2.fitLine(pts, cv2.DIST_L2, 0, 0.01, 0.01)[:2, 0]
+        walk = dense[(j + 1) % m] - dense[(j - 1) % m]
+        if vx * walk[0] + vy * walk[1] < 0:
+            vx, vy = -vx, -vy
+        normals[i] = (-vy, vx)  # right-hand side of a clockwise walk in y-down coordinates = interior
+    return dense[centres], normals
+
+
+def extract_candidates(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    box: np.ndarray,
+    *,
+    spacing_px: int = 10,
+    crop_size: int = 64,
+    table_depth: np.ndarray | float | None = None,
+    size_factor: float = 0.75,
+    min_size_px: float = 16.0,
+    background_frac: float = 0.125,
+    margin_frac: float = 0.15,
+    min_height_m: float = 0.004,
+    max_candidates: int | None = None,
+) -> Candidates:
+    """Candidate regions along the boundary of the drug inside ``box`` = (cx, cy, w, h, theta)."""
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[-1] != 3:
+        raise ValueError(f"rgb must be [H, W, 3] uint8, got shape {rgb.shape}")
+    d = as_depth_2d(depth)
+    if d.shape != rgb.shape[:2]:
+        raise ValueError(f"depth shape {d.shape} does not match rgb {rgb.shape[:2]}")
+    H, W = d.shape
+    ok = valid_depth(d)
+    if d.size == 0 or not ok.any():
+        return Candidates.empty(crop_size, "no valid depth (empty, NaN or zero)")
+    cx, cy, bw, bh, theta = (float(x) for x in np.asarray(box, dtype=np.float64).reshape(5))
+    if not np.all(np.isfinite([cx, cy, bw, bh, theta])) or min(bw, bh) < 2:
+        return Candidates.empty(crop_size, "degenerate detection box")
+    if table_depth is None:
+        table_depth = estimate_table_depth(d)
+        if table_depth is None:
+            return Candidates.empty(crop_size, "table plane could not be estimated")
+    table = np.broadcast_to(np.asarray(table_depth, np.float32), d.shape)
+
+    side = max(size_factor * max(bw, bh), min_size_px)
+    grow = (1 + margin_frac, 4.0)
+    poly = cv2.boxPoints(((cx, cy), (bw * grow[0] + grow[1], bh * grow[0] + grow[1]), np.rad2deg(theta)))
+    reach = 1.1 * side + 2
+    x0, y0 = (int(max(np.floor(poly[:, i].min() - reach), 0)) for i in (0, 1))
+    x1, y1 = int(min(np.ceil(poly[:, 0].max() + reach), W)), int(min(np.ceil(poly[:, 1].max() + reach), H))
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return Candidates.empty(crop_size, "detection box outside the image")
+
+    height = height_above_table(d[y0:y1, x0:x1], table[y0:y1, x0:x1])
+    inside = np.zeros(height.shape, np.uint8)
+    cv2.fillPoly(inside, [np.round((poly - (x0, y0)) * 16).astype(np.int32)], 1, cv2.LINE_8, shift=4)
+    mask = ((height > min_height_m) & ok[y0:y1, x0:x1] & inside.astype(bool)).astype(np.uint8)
+    dense = walk_boundary(mask)
+    if dense is None or len(dense) < 2 * spacing_px:
+        return Candidates.empty(crop_size, "no target boundary inside the detection")
+
+    points, normals = _candidate_frames(dense, spacing_px)
+    if max_candidates is not None and len(points) > max_candidates:
+        keep = np.round(np.linspace(0, len(points) - 1, max_candidates)).astype(int)  # keep all sides
+        points, normals = points[keep], normals[keep]
+    centres = points + normals * side * (0.5 - background_frac)
+    angles = np.arctan2(normals[:, 1], normals[:, 0])
+
+    image4 = np.empty(height.shape + (4,), np.float32)
+    image4[..., :3] = rgb[y0:y1, x0:x1] * np.float32(1 / 255)
+    image4[..., 3] = height
+    k = len(points)
+    crops = np.empty((k, crop_size, crop_size, 4), np.float32)
+    sc = side / crop_size
+    half = crop_size / 2 - 0.5
+    for i in range(k):
+        c, s_ = np.cos(angles[i]) * sc, np.sin(angles[i]) * sc
+        tx = centres[i, 0] - x0 - (c - s_) * half
+        ty = centres[i, 1] - y0 - (s_ + c) * half
+        M = np.array([[c, -s_, tx], [s_, c, ty]])
+        crops[i] = cv2.warpAffine(
+            image4, M, (crop_size, crop_size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0
+        )
+    dense += (x0, y0)
+    boxes = np.column_stack([centres + (x0, y0), np.full(k, side), np.full(k, side), angles])
+    return Candidates(
+        crops=np.ascontiguousarray(crops.transpose(0, 3, 1, 2)),
+        boxes=boxes.astype(np.float32),
+        points=(points + (x0, y0)).astype(np.float32),
+        boundary=dense.astype(np.float32),
+    )

@@ -1,0 +1,303 @@
+"""TorchRL transforms: :class:`CandidateRegions` (observations) and :class:`GraspActionMapping` (actions).
+
+Both are thin wrappers over the pure functions in :mod:`~pharmapick.perception.candidates` and
+:mod:`~pharmapick.perception.action_mapping`; they loop over the env's batch dims one frame at a time.
+
+Keys written by :class:`CandidateRegions` (shapes per frame; ``Kmax``, ``Dmax`` config, ``S`` crop size):
+``candidates [Kmax, 4, S, S]`` float32, ``candidate_boxes [Kmax, 5]``, ``candidate_mask [Kmax]`` bool,
+``observation [4, S, S]`` (the chosen crop), ``candidate_index [1]`` int64, ``candidate_box [5]``,
+``target_box [5]`` (the chosen detection), ``image [4, H, W]`` (RGB in [0, 1] + height above table, metres),
+``detections [Dmax, 8]`` (cx, cy, w, h, theta, drug, confidence, slot; zero padded),
+``detection_mask [Dmax]``,
+``perception_ok [1]`` bool and ``perception_reason [1]`` int64 (a :class:`PerceptionStatus`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from enum import IntEnum
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
+from torchrl.envs.transforms import Transform
+
+from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp
+from pharmapick.perception.candidates import extract_candidates
+from pharmapick.perception.depth import height_above_table, valid_depth
+from pharmapick.perception.detectors import DETECTION_DIM, Detection, Frame
+
+__all__ = ["CandidateRegions", "GraspActionMapping", "PerceptionStatus"]
+
+_IN_KEYS = ["rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug"]
+_OPTIONAL_KEYS = ["segmentation", "box_drug", "target_slot"]
+_OUT_KEYS = (
+    "candidates",
+    "candidate_boxes",
+    "candidate_mask",
+    "observation",
+    "candidate_index",
+    "candidate_box",
+    "target_box",
+    "detections",
+    "detection_mask",
+    "perception_ok",
+    "perception_reason",
+)
+Detector = Callable[[Frame], list[Detection]]
+
+
+class PerceptionStatus(IntEnum):
+    """Why perception produced (or did not produce) candidates; written as ``perception_reason``."""
+
+    OK = 0
+    NO_DEPTH = 1  # empty, NaN or zero depth
+    NO_DETECTIONS = 2  # no drug box found at all
+    TARGET_NOT_DETECTED = 3  # boxes found, none believed to hold the requested drug
+    NO_CANDIDATES = 4  # target found but no boundary / candidates inside its detection
+
+
+def _np(x: torch.Tensor) -> np.ndarray:
+    return x.detach().cpu().numpy()
+
+
+def _choose_target(dets: list[Detection], drug: int, slot: int | None) -> Detection | None:
+    """The detection of the requested drug: the requested slot if seen, else the most confident match."""
+    match = [d for d in dets if d.drug == drug]
+    if slot is not None:
+        in_slot = [d for d in match if d.slot == slot]
+        match = in_slot or match
+    return max(match, key=lambda d: d.confidence) if match else None
+
+
+class CandidateRegions(Transform):
+    """Detect the requested drug, cut candidate regions along its boundary and pick one as ``observation``."""
+
+    def __init__(
+        self,
+        detector: Detector,
+        *,
+        spacing_px: int = 10,
+        crop_size: int = 64,
+        max_candidates: int = 32,
+        max_detections: int = 16,
+        selection: str = "random",
+        seed: int = 0,
+        with_image: bool = True,
+        candidate_kwargs: dict | None = None,
+    ):
+        if selection not in ("random", "first"):
+            raise ValueError(f"selection must be 'random' or 'first', got {selection!r}")
+        out = list(_OUT_KEYS) + (["image"] if with_image else [])
+        super().__init__(in_keys=list(_IN_KEYS), out_keys=out)
+        self.detector = detector
+        self.spacing_px, self.crop_size = spacing_px, crop_size
+        self.max_candidates, self.max_detections = max_candidates, max_detections
+        self.selection, self.with_image = selection, with_image
+        self.candidate_kwargs = dict(candidate_kwargs or {})
+        self.rng = np.random.default_rng(seed)
+        self._table_cache: tuple[bytes, np.ndarray] | None = None
+
+    def reseed(self, seed: int) -> None:
+        """Reseed the candidate-selection generator (give each worker its own, e.g. from a SeedSequence)."""
+        self.rng = np.random.default_rng(seed)
+
+    def _table(self, frame: Frame) -> np.ndarray | None:
+        """Table depth map from geometry, cached while K, T and the table height stay the same."""
+        if frame.K is None or frame.T_world_cam is None or frame.table_height is None:
+            return frame.table_depth()
+        key = b"".join(np.ascontiguousarray(x).tobytes() for x in (frame.K, frame.T_world_cam))
+        key += np.float64(frame.table_height or 0).tobytes() + bytes(str(frame.depth.shape), "ascii")
+        if self._table_cache is None or self._table_cache[0] != key:
+            self._table_cache = (key, frame.table_depth())
+        return self._table_cache[1]
+
+    def _frame(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """All output arrays for one unbatched observation."""
+        S, Km, Dm = self.crop_size, self.max_candidates, self.max_detections
+        frame = Frame.from_mapping(obs)
+        H, W = frame.depth.shape
+        out = {
+            "candidates": np.zeros((Km, 4, S, S), np.float32),
+            "candidate_boxes": np.zeros((Km, 5), np.float32),
+            "candidate_mask": np.zeros(Km, bool),
+            "observation": np.zeros((4, S, S), np.float32),
+            "candidate_index": np.zeros(1, np.int64),
+            "candidate_box": np.zeros(5, np.float32),
+            "target_box": np.zeros(5, np.float32),
+            "detections": np.zeros((Dm, DETECTION_DIM), np.float32),
+            "detection_mask": np.zeros(Dm, bool),
+            "perception_ok": np.zeros(1, bool),
+            "perception_reason": np.array([PerceptionStatus.NO_DEPTH], np.int64),
+        }
+        table = self._table(frame) if valid_depth(frame.depth).any() else None
+        if self.with_image:
+            img = np.zeros((4, H, W), np.float32)
+            img[:3] = np.moveaxis(frame.rgb, -1, 0) * np.float32(1 / 255)
+            if table is not None:
+                img[3] = height_above_table(frame.depth, table)
+            out["image"] = img
+        if table is None:
+            return out
+        dets = self.detector(frame)[:Dm]
+        for i, d in enumerate(dets):
+            out["detections"][i] = d.to_array()
+        out["detection_mask"][: len(dets)] = True
+        slot = int(np.ravel(obs["target_slot"])[0]) if "target_slot" in obs else None
+        target = _choose_target(dets, int(np.ravel(obs["target_drug"])[0]), slot)
+        if target is None:
+            reason = PerceptionStatus.TARGET_NOT_DETECTED if dets else PerceptionStatus.NO_DETECTIONS
+            out["perception_reason"][0] = reason
+            return out
+        out["target_box"][:] = target.box
+        cands = extract_candidates(
+            frame.rgb,
+            frame.depth,
+            target.box,
+            spacing_px=self.spacing_px,
+            crop_size=S,
+            table_depth=table,
+            max_candidates=Km,
+            **self.candidate_kwargs,
+        )
+        k = len(cands)
+        if k == 0:
+            out["perception_reason"][0] = PerceptionStatus.NO_CANDIDATES
+            return out
+        out["candidates"][:k] = cands.crops
+        out["candidate_boxes"][:k] = cands.boxes
+        out["candidate_mask"][:k] = True
+        idx = int(self.rng.integers(k)) if self.selection == "random" else 0
+        out["observation"][:] = cands.crops[idx]
+        out["candidate_index"][0] = idx
+        out["candidate_box"][:] = cands.boxes[idx]
+        out["perception_ok"][0] = True
+        out["perception_reason"][0] = PerceptionStatus.OK
+        return out
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        batch = next_tensordict.batch_size
+        keys = [k for k in _IN_KEYS + _OPTIONAL_KEYS if k in next_tensordict.keys()]
+        flat = next_tensordict.select(*keys).reshape(-1)
+        results = [self._frame({k: _np(flat[i][k]) for k in keys}) for i in range(flat.shape[0])]
+        device = next_tensordict.device
+        for key in results[0]:
+            stacked = torch.from_numpy(np.stack([r[key] for r in results]))
+            next_tensordict.set(key, stacked.reshape(*batch, *stacked.shape[1:]).to(device))
+        return next_tensordict
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Apply to a tensordict outside an env (e.g. recorded observations)."""
+        return self._call(tensordict)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b, dev = observation_spec.shape, observation_spec.device
+        S, Km, Dm = self.crop_size, self.max_candidates, self.max_detections
+        H, W = observation_spec["rgb"].shape[-3:-1]
+
+        def f32(*shape: int) -> TensorSpec:
+            return Unbounded(shape=(*b, *shape), dtype=torch.float32, device=dev)
+
+        def flag(*shape: int) -> TensorSpec:
+            return Categorical(2, shape=(*b, *shape), dtype=torch.bool, device=dev)
+
+        observation_spec["candidates"] = f32(Km, 4, S, S)
+        observation_spec["candidate_boxes"] = f32(Km, 5)
+        observation_spec["candidate_mask"] = flag(Km)
+        observation_spec["observation"] = f32(4, S, S)
+        observation_spec["candidate_index"] = Categorical(Km, shape=(*b, 1), dtype=torch.int64, device=dev)
+        observation_spec["candidate_box"] = f32(5)
+        observation_spec["target_box"] = f32(5)
+        observation_spec["detections"] = f32(Dm, DETECTION_DIM)
+        observation_spec["detection_mask"] = flag(Dm)
+        observation_spec["perception_ok"] = flag(1)
+        observation_spec["perception_reason"] = Categorical(
+            len(PerceptionStatus), shape=(*b, 1), dtype=torch.int64, device=dev
+        )
+        if self.with_image:
+            observation_spec["image"] = f32(4, H, W)
+        return observation_spec
+
+
+class GraspActionMapping(Transform):
+    """Inverse transform: policy ``action [6]`` in [-1, 1] -> env ``action [4]`` = world (x, y, z, yaw).
+
+    Reads ``candidate_box``, ``depth``, ``intrinsics`` and ``extrinsics`` from the same tensordict, writes the
+    world pose to ``grasp_pose [4]`` and the image grasp rectangle to ``grasp_rect [5]`` (both copied into the
+    step's ``next`` data). Where the mapping is undefined (no valid depth at the pixel) the pose falls back to
+    the centre of the env's action box; world poses are clipped to the env's action bounds when it has them.
+    """
+
+    def __init__(self, cfg: ActionMappingConfig | None = None, *, action_key: str = "action"):
+        super().__init__(in_keys=[], out_keys=[], in_keys_inv=[action_key], out_keys_inv=[action_key])
+        self.cfg = cfg or ActionMappingConfig()
+        self.action_key = action_key
+        self._env_low: np.ndarray | None = None
+        self._env_high: np.ndarray | None = None
+        self._bounds_read = False
+
+    def _map_frame(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        pose = action_to_grasp(
+            obs["action"], obs["candidate_box"], obs["depth"], obs["intrinsics"], obs["extrinsics"], self.cfg
+        )
+        world, rect = pose.world, pose.rect
+        if not pose.valid:
+            mid = 0.0 if self._env_low is None else (self._env_low + self._env_high) / 2
+            world = np.where(np.isfinite(world), world, mid)
+        if self._env_low is not None:
+            world = np.clip(world, self._env_low, self._env_high)
+        return world.astype(np.float32), np.nan_to_num(rect).astype(np.float32)
+
+    def _read_env_bounds(self) -> None:
+        if self._bounds_read or self.parent is None:
+            return
+        self._bounds_read = True
+        spec = self.parent.full_action_spec[self.action_key]
+        if isinstance(spec, Bounded):
+            self._env_low = _np(spec.space.low).reshape(-1, 4)[0].astype(np.float64)
+            self._env_high = _np(spec.space.high).reshape(-1, 4)[0].astype(np.float64)
+
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        self._read_env_bounds()
+        keys = [self.action_key, "candidate_box", "depth", "intrinsics", "extrinsics"]
+        batch = tensordict.batch_size
+        flat = tensordict.select(*keys).reshape(-1)
+        mapped = []
+        for i in range(flat.shape[0]):
+            obs = {k: _np(flat[i][k]) for k in keys}
+            obs["action"] = obs.pop(self.action_key)
+            mapped.append(self._map_frame(obs))
+        dtype, dev = tensordict.get(self.action_key).dtype, tensordict.device
+        world = torch.from_numpy(np.stack([m[0] for m in mapped])).reshape(*batch, 4)
+        rect = torch.from_numpy(np.stack([m[1] for m in mapped])).reshape(*batch, 5)
+        tensordict.set(self.action_key, world.to(device=dev, dtype=dtype))
+        tensordict.set("grasp_pose", world.to(dev))
+        tensordict.set("grasp_rect", rect.to(dev))
+        return tensordict
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        for key in ("grasp_pose", "grasp_rect"):
+            next_tensordict.set(key, tensordict.get(key))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        b, dev = tensordict_reset.batch_size, tensordict_reset.device
+        tensordict_reset.set("grasp_pose", torch.zeros(*b, 4, device=dev))
+        tensordict_reset.set("grasp_rect", torch.zeros(*b, 5, device=dev))
+        return tensordict_reset
+
+    def transform_action_spec(self, action_spec: Composite) -> Composite:
+        base = action_spec[self.action_key]
+        shape = (*base.shape[:-1], 6)
+        action_spec[self.action_key] = Bounded(-1.0, 1.0, shape=shape, dtype=torch.float32, device=base.device)
+        return action_spec
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b, dev = observation_spec.shape, observation_spec.device
+        observation_spec["grasp_pose"] = Unbounded(shape=(*b, 4), dtype=torch.float32, device=dev)
+        observation_spec["grasp_rect"] = Unbounded(shape=(*b, 5), dtype=torch.float32, device=dev)
+        return observation_spec

@@ -1,0 +1,148 @@
+"""Agent registry: errors, one real update per algorithm, delayed td3 updates, optimisers, checkpoints."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded, Composite, Unbounded
+
+from pharmapick.agents import ALGOS, AgentConfig, NetworkConfig, make_agent, update
+
+pytestmark = pytest.mark.filterwarnings("ignore:No target network updater")
+
+S = 16
+OBS = Composite(observation=Unbounded(shape=(4, S, S)))
+ACT = Bounded(-1.0, 1.0, shape=(6,))
+
+
+def _cfg(noise: str | None = None) -> AgentConfig:
+    cfg = AgentConfig(network=NetworkConfig(conv_channels=(4, 8)))
+    cfg.noise.kind = noise
+    cfg.noise.seed = 0
+    return cfg
+
+
+def _batch_from_specs(b: int = 16, seed: int = 0) -> TensorDict:
+    """A replay batch shaped by the env contract: one-step episodes, reward in {+1, -1}."""
+    torch.manual_seed(seed)
+    obs, nxt = OBS.rand((b,)), OBS.rand((b,))
+    done = torch.ones(b, 1, dtype=torch.bool)
+    reward = torch.where(torch.rand(b, 1) > 0.5, 1.0, -1.0)
+    td = TensorDict({**obs, "action": ACT.rand((b,))}, [b])
+    td["next"] = TensorDict({**nxt, "reward": reward, "done": done, "terminated": done.clone()}, [b])
+    return td
+
+
+def _params(agent):
+    return {k: v.detach().clone() for k, v in agent.loss.state_dict().items() if torch.is_tensor(v)}
+
+
+def test_unknown_algo_lists_valid_names():
+    with pytest.raises(ValueError, match=r"valid algos: \['ddpg', 'sac', 'self_ddpg', 'td3'\]"):
+        make_agent("ppo", None, OBS, ACT)
+
+
+@pytest.mark.parametrize(("algo", "noise"), [("sac", "adaptive_param"), ("sac", "ou"), ("sac", "gaussian")])
+def test_impossible_pairs_raise(algo, noise):
+    with pytest.raises(ValueError, match=f"noise '{noise}' is not valid with algo '{algo}'"):
+        make_agent(algo, _cfg(noise), OBS, ACT)
+
+
+def test_unknown_noise_raises():
+    with pytest.raises(ValueError, match="valid noises"):
+        make_agent("ddpg", _cfg("pink"), OBS, ACT)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_one_real_update_per_algorithm(algo):
+    agent = make_agent(algo, _cfg(), OBS, ACT)
+    before = _params(agent)
+    metrics = update(agent, _batch_from_specs())
+    expected = {"train/loss_actor", "train/loss_value", "train/q_mean", "train/target_mean", "train/td_error"}
+    assert expected <= set(metrics) and all(isinstance(v, float) for v in metrics.values())
+    assert math.isfinite(metrics["train/loss_value"]) and math.isfinite(metrics["train/q_mean"])
+    after = _params(agent)
+    assert any(not torch.equal(before[k], after[k]) for k in before), "no parameter moved"
+    if algo == "self_ddpg":
+        assert {"train/sigma", "train/param_noise_distance"} <= set(metrics)
+    if algo == "sac":
+        assert {"train/alpha", "train/entropy", "train/loss_alpha"} <= set(metrics)
+
+
+@pytest.mark.parametrize("noise", ["none", "gaussian", "ou", "adaptive_param"])
+def test_ddpg_takes_every_noise(noise):
+    agent = make_agent("ddpg", _cfg(noise), OBS, ACT)
+    assert (agent.noise is None) == (noise == "none")
+    metrics = update(agent, _batch_from_specs())
+    assert ("train/sigma" in metrics) == (noise != "none")
+
+
+def test_td3_delays_policy_updates():
+    agent = make_agent("td3", _cfg(), OBS, ACT)
+    flags = []
+    for i in range(4):
+        actor_before = [p.detach().clone() for p in agent.loss.actor_network_params.values(True, True)]
+        flags.append(update(agent, _batch_from_specs(seed=i))["train/actor_updated"])
+        moved = any(
+            not torch.equal(a, b)
+            for a, b in zip(actor_before, agent.loss.actor_network_params.values(True, True), strict=True)
+        )
+        assert moved == bool(flags[-1])
+    assert flags == [1.0, 0.0, 1.0, 0.0]
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_optimisers_partition_parameters_with_paper_adam_defaults(algo):
+    agent = make_agent(algo, _cfg(), OBS, ACT)
+    seen: set[int] = set()
+    for name, opt in agent.optimizers.items():
+        group = opt.param_groups[0]
+        assert (group["betas"], group["eps"]) == ((0.9, 0.999), 1e-8)
+        if name != "alpha":
+            assert group["lr"] == 1e-3
+        ids = {id(p) for g in opt.param_groups for p in g["params"]}
+        assert not ids & seen, "a parameter is stepped by two optimisers"
+        seen |= ids
+    trainable = {id(p) for p in agent.loss.parameters() if p.requires_grad}
+    assert trainable == seen
+    if agent.shared_encoder:
+        enc = {id(p) for p in agent.actor.module.encoder.parameters()}
+        critic_ids = {id(p) for g in agent.optimizers["critic"].param_groups for p in g["params"]}
+        assert enc <= critic_ids
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_state_dict_round_trip(algo):
+    a = make_agent(algo, _cfg(), OBS, ACT)
+    for i in range(3):
+        update(a, _batch_from_specs(seed=i))
+    if a.noise is not None and hasattr(a.noise, "adapt"):
+        a.noise.adapt(0.0)
+    state = a.state_dict()
+    torch.manual_seed(123)  # a fresh agent with different weights
+    b = make_agent(algo, _cfg(), OBS, ACT)
+    b.load_state_dict(state)
+    pa, pb = _params(a), _params(b)
+    assert pa.keys() == pb.keys() and all(torch.equal(pa[k], pb[k]) for k in pa)
+    assert b.num_updates == a.num_updates == 3
+    for key in a.optimizers:
+        sa, sb = a.optimizers[key].state_dict()["state"], b.optimizers[key].state_dict()["state"]
+        assert sa.keys() == sb.keys() and all(torch.equal(sa[k]["exp_avg"], sb[k]["exp_avg"]) for k in sa)
+    if a.noise is not None:
+        assert float(b.noise.sigma) == float(a.noise.sigma)
+    # Resuming gives the identical next update.
+    batch = _batch_from_specs(seed=9)
+    torch.manual_seed(5)
+    ma = update(a, batch.clone())
+    torch.manual_seed(5)
+    mb = update(b, batch.clone())
+    assert ma == pytest.approx(mb, nan_ok=True)
+
+
+def test_loading_another_algorithms_checkpoint_raises():
+    state = make_agent("ddpg", _cfg(), OBS, ACT).state_dict()
+    with pytest.raises(ValueError, match="checkpoint is for algo 'ddpg'"):
+        make_agent("self_ddpg", _cfg(), OBS, ACT).load_state_dict(state)

@@ -1,0 +1,134 @@
+"""``python -m pharmapick.replay``: numbers agree with what was recorded; plots, frames and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from pharmapick.analysis.plots import plot_learning_curve
+from pharmapick.analysis.replay import main
+from pharmapick.analysis.summary import rolling_success
+from pharmapick.recording import EpisodeRecorder, read_log
+from pharmapick.recording.synthetic import synthetic_episode
+
+N = 40
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict]]:
+    """A run directory with one log of N synthetic episodes; returns it and the outcomes written."""
+    directory = tmp_path_factory.mktemp("run")
+    rng = np.random.default_rng(3)
+    outcomes = []
+    with EpisodeRecorder(directory / "episodes.mcap", metadata={"seed": 11}, max_episodes_per_chunk=4) as rec:
+        for i in range(N):
+            ep = synthetic_episode(i, rng, size=64, n_candidates=8)
+            rec.record_episode(**ep)
+            outcomes.append(ep["outcome"] | {"phase": ep["phase"]})
+    return directory, outcomes
+
+
+def _replay_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:
+    assert main([*argv, "--json"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1  # one JSON object on one line
+    return json.loads(out)
+
+
+def test_json_numbers_agree_with_what_was_written(run_dir, capsys) -> None:
+    directory, outcomes = run_dir
+    summary = _replay_json(capsys, str(directory / "episodes.mcap"))
+    assert summary["episodes"] == N
+    assert summary["success_rate"] == pytest.approx(np.mean([o["success"] for o in outcomes]))
+    assert summary["mispicks"] == sum(o["mispick"] for o in outcomes)
+    for drug in {o["drug"] for o in outcomes}:
+        mine = [o for o in outcomes if o["drug"] == drug]
+        assert summary["by_drug"][drug]["episodes"] == len(mine)
+        assert summary["by_drug"][drug]["success_rate"] == pytest.approx(
+            np.mean([o["success"] for o in mine])
+        )
+    assert sum(row["episodes"] for row in summary["by_scene"].values()) == N
+    assert summary["phases"] == {"eval": 4, "train": 36}
+    failures = [o["reason"] for o in outcomes if not o["success"]]
+    assert summary["reasons"] == {r: failures.count(r) for r in set(failures)}
+    assert summary["force"]["mean"] == pytest.approx(np.mean([o["force"] for o in outcomes]))
+    assert summary["lift_height"]["max"] == pytest.approx(0.05)
+    assert summary["seed"] == 11 and summary["truncated_files"] == []
+    # a run directory gives the same numbers as its file
+    assert _replay_json(capsys, str(directory))["success_rate"] == summary["success_rate"]
+
+
+def test_replay_of_a_truncated_copy_returns_every_complete_episode(run_dir, tmp_path, capsys) -> None:
+    directory, _ = run_dir
+    data = (directory / "episodes.mcap").read_bytes()
+    cut = tmp_path / "episodes.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    summary = _replay_json(capsys, str(cut))
+    complete = len(read_log(cut).episodes)
+    assert summary["episodes"] == complete and 16 <= complete < N
+    assert summary["truncated_files"] == [str(cut)]
+
+
+def test_plot_and_frames_write_png(run_dir, tmp_path, capsys) -> None:
+    directory, _ = run_dir
+    plot, frames = tmp_path / "curve.png", tmp_path / "frames"
+    args = [str(directory), "--plot", str(plot), "--frames", str(frames), "--max-frames", "5"]
+    assert main(args) == 0
+    assert "learning curve" in capsys.readouterr().out
+    image = cv2.imread(str(plot))
+    assert image is not None and image.shape[0] > 100 and image.std() > 10
+    pngs = sorted(frames.glob("*.png"))
+    assert (
+        len(pngs) == 5
+        and pngs[0].name == "0000_ep000000_train.png"
+        and pngs[-1].name.endswith("ep000039_eval.png")
+    )
+    frame = cv2.imread(str(pngs[0]))
+    assert frame.shape == (512, 512, 3)
+    # the detection outlines are drawn in green (BGR ~ (51, 229, 25)) on the grey synthetic image
+    green = (frame[..., 1] > 200) & (frame[..., 0] < 90) & (frame[..., 2] < 90)
+    assert green.sum() > 100
+
+
+def test_opencv_learning_curve_without_matplotlib(run_dir, tmp_path) -> None:
+    directory, _ = run_dir
+    path = plot_learning_curve(read_log(directory).episodes, tmp_path / "cv.png", window=10, backend="opencv")
+    assert path.stat().st_size > 1000 and cv2.imread(str(path)) is not None
+
+
+def test_rolling_success_numbers() -> None:
+    np.testing.assert_allclose(rolling_success([1, 0, 1, 1], window=2), [1.0, 0.5, 0.5, 1.0])
+    assert rolling_success([], window=5).size == 0
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [(b"not an mcap file at all", "is not an MCAP file (bad magic)"), (b"\x89MCAP0\r\n\x01", "truncated")],
+)
+def test_bad_files_are_one_line_errors_with_status_2(tmp_path, capsys, content: bytes, message: str) -> None:
+    path = tmp_path / "episodes.mcap"
+    path.write_bytes(content)
+    assert main([str(path), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and message in captured.err and captured.err.count("\n") == 1
+    assert main([str(tmp_path / "missing.mcap")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_module_entry_point(run_dir, tmp_path) -> None:
+    directory, _ = run_dir
+    ok = subprocess.run(
+        [sys.executable, "-m", "pharmapick.replay", str(directory), "--json"], capture_output=True
+    )
+    assert ok.returncode == 0 and json.loads(ok.stdout)["episodes"] == N
+    (tmp_path / "bad.mcap").write_text("hello")
+    bad = subprocess.run(
+        [sys.executable, "-m", "pharmapick.replay", str(tmp_path / "bad.mcap")], capture_output=True
+    )
+    assert bad.returncode == 2 and b"Traceback" not in bad.stderr and bad.stderr.count(b"\n") == 1
