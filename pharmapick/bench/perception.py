@@ -85,9 +85,7 @@ def run(args: argparse.Namespace, actor: Callable | None = None, critic: Callabl
         boxes = random_scene(rng, catalogue, args.boxes)
         frames.append(Frame.from_mapping(render_scene(boxes, catalogue, camera, target_slot=i % len(boxes))))
     targets = [int(f.box_drug[i % len(f.box_drug)]) for i, f in enumerate(frames)]
-    tables = [
-        f.table_depth() for f in frames
-    ]  # camera geometry is fixed: computed once, as the transform caches
+    tables = [f.table_depth() for f in frames]  # camera geometry is fixed: computed once, as the transform caches
     detector = OracleDetector(seed=args.seed) if args.detector == "oracle" else DepthDetector(catalogue)
 
     def one(i: int) -> int:

@@ -65,6 +65,9 @@ class SuctionExecutor:
 
     contact_force = 0.5  # touch reading that counts as contact during the descent (N)
     press_depth = 0.006  # how far below the requested contact height the cup is pushed (m)
+    leak_level = 0.1  # vacuum left when the lip does not seal (fraction of full suction)
+    seal_gap = 0.002  # a pad seals when it is this close to a face ...
+    seal_normal = 0.9  # ... whose normal is within ~25 degrees of the cup axis
 
     def __init__(self, env):
         self.env = env
@@ -84,6 +87,7 @@ class SuctionExecutor:
         self.pad_geoms = {
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, p) for p in gripper.important_geoms["pads"]
         }
+        self.cup_body = m.body(gripper.naming_prefix + "cup").id
         if -1 in self.pad_geoms:
             raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
 
@@ -142,6 +146,38 @@ class SuctionExecutor:
                 return True
         return False
 
+    def seal(self) -> tuple[int, int]:
+        """(number of pads sealed on one box face, that box's body id or -1)."""
+        d, m = self.d, self.m
+        per_body: dict[int, set] = {}
+        axis = d.xmat[self.cup_body].reshape(3, 3)[:, 2]
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 in self.pad_geoms:
+                pad, other = c.geom1, c.geom2
+            elif c.geom2 in self.pad_geoms:
+                pad, other = c.geom2, c.geom1
+            else:
+                continue
+            if c.dist < self.seal_gap and abs(float(np.dot(c.frame[:3], axis))) > self.seal_normal:
+                per_body.setdefault(int(m.geom_bodyid[other]), set()).add(pad)
+        if not per_body:
+            return 0, -1
+        body = max(per_body, key=lambda b: len(per_body[b]))
+        return len(per_body[body]), body
+
+    def _vacuum(self, on: bool) -> None:
+        """Suction command with the seal model: full vacuum only while every pad seals on one face.
+
+        A real cup whose lip hangs over a rim or an edge leaks and holds almost nothing; MuJoCo's adhesion
+        would pull with full force through any single contact, so the executor scales it by the seal.
+        """
+        if not on:
+            self.d.ctrl[self.suction] = 0.0
+            return
+        n, _ = self.seal()
+        self.d.ctrl[self.suction] = 1.0 if n == len(self.pad_geoms) else self.leak_level
+
     def release(self, steps: int = 100) -> None:
         """Switch the suction off and let physics run (a held box drops)."""
         self.d.ctrl[self.suction] = 0.0
@@ -152,8 +188,8 @@ class GantryExecutor(SuctionExecutor):
     """Drives the gantry's x/y/z/yaw position servos and the suction actuator directly."""
 
     descend_speed = 0.25  # m/s
-    lift_speed = 0.8  # m/s
-    lift_accel = 8.0  # m/s^2
+    lift_speed = 0.6  # m/s
+    lift_accel = 6.0  # m/s^2
     approach_clearance = 0.012  # the descent starts this far above the requested height (m)
     hold_chunks = 4
     chunk = 10  # physics steps between control updates
@@ -235,7 +271,7 @@ class GantryExecutor(SuctionExecutor):
                 break
         contact = contact or self._pads_touching()
         d.ctrl[self.act[2]] = d.qpos[self.joint_qpos[2]] - 0.002  # keep a light press while the vacuum builds
-        d.ctrl[self.suction] = 1.0
+        self._vacuum(True)
         self._step(self.chunk)
         z0 = d.qpos[self.joint_qpos[2]]
         z_top = z0 + self.env.criteria.lift_height
@@ -248,9 +284,11 @@ class GantryExecutor(SuctionExecutor):
             )
             z_cmd = min(z_top, z_cmd + v * dt)
             d.ctrl[self.act[2]] = z_cmd
+            self._vacuum(True)
             self._step(self.chunk)
         forces = []
         for _ in range(self.hold_chunks):  # hold, reading the load cell
+            self._vacuum(True)
             self._step(self.chunk)
             forces.append(self.load())
         return contact, float(np.mean(forces[len(forces) // 2 :]))

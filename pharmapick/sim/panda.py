@@ -82,6 +82,9 @@ class PandaExecutor(SuctionExecutor):
 
     def _send(self, target: np.ndarray, rotvec: np.ndarray, suction: float) -> None:
         goal = self.base_rot.T @ (target - self.base_pos)
+        if suction > 0:  # the gripper action maps [-1, 1] onto the vacuum level; apply the seal model
+            n, _ = self.seal()
+            suction = 1.0 if n == len(self.pad_geoms) else 2 * self.leak_level - 1
         self.env.step(np.concatenate([goal, rotvec, [suction]]))
         self._check()
 

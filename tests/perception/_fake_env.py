@@ -49,9 +49,7 @@ class FakePharmacyEnv(EnvBase):
         boxes: list = []
         while len(boxes) < N_SLOTS:
             boxes = random_scene(self.rng, self.catalogue, N_SLOTS)
-        self._obs = render_scene(
-            boxes, self.catalogue, CAMERA, target_slot=int(self.rng.integers(len(boxes)))
-        )
+        self._obs = render_scene(boxes, self.catalogue, CAMERA, target_slot=int(self.rng.integers(len(boxes))))
         if self.corrupt_depth:
             self._obs["depth"][:] = np.nan
         return TensorDict({k: torch.as_tensor(v) for k, v in self._obs.items()}, batch_size=[])

@@ -85,9 +85,7 @@ def test_depth_offset_moves_along_optical_axis(scene):
     a[:, 2] = (-1.0, 0.0, 1.0)
     world = action_to_grasp(a, cands.boxes[0], depth, K, T, ActionMappingConfig(depth_range_m=0.01)).world
     centre_depth = depth[int(round(cands.boxes[0, 1])), int(round(cands.boxes[0, 0])), 0]
-    np.testing.assert_allclose(
-        world[:, 2], CAM.cam_z - centre_depth - np.array([-0.01, 0.0, 0.01]), atol=1e-6
-    )
+    np.testing.assert_allclose(world[:, 2], CAM.cam_z - centre_depth - np.array([-0.01, 0.0, 0.01]), atol=1e-6)
 
 
 def test_footprint_and_yaw():

@@ -17,9 +17,7 @@ def test_rect_iou_hand_computed():
     a = np.array([0.0, 0.0, 10.0, 10.0, 0.0])
     assert rect_iou(a, a) == pytest.approx(1.0)
     assert rect_iou(a, [5.0, 0.0, 10.0, 10.0, 0.0]) == pytest.approx(50 / 150)  # half overlap
-    assert rect_iou(a, [0.0, 0.0, 10.0, 10.0, np.pi / 4]) == pytest.approx(
-        1 / np.sqrt(2), abs=1e-5
-    )  # octagon
+    assert rect_iou(a, [0.0, 0.0, 10.0, 10.0, np.pi / 4]) == pytest.approx(1 / np.sqrt(2), abs=1e-5)  # octagon
     assert rect_iou(a, [30.0, 0.0, 10.0, 10.0, 0.0]) == 0.0
     assert rect_iou(a, [0.0, 0.0, 20.0, 5.0, 0.0]) == pytest.approx(50 / 150)  # cross: 10x5 over 100+100-50
 

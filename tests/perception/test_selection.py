@@ -51,10 +51,7 @@ def test_batched_and_all_invalid():
 def test_apply_selection_rewrites_observation():
     k = 5
     td = TensorDict(
-        candidates=torch.arange(2 * k, dtype=torch.float32)
-        .reshape(2, k, 1, 1, 1)
-        .expand(2, k, 4, 3, 3)
-        .clone(),
+        candidates=torch.arange(2 * k, dtype=torch.float32).reshape(2, k, 1, 1, 1).expand(2, k, 4, 3, 3).clone(),
         candidate_boxes=torch.arange(2 * k * 5, dtype=torch.float32).reshape(2, k, 5),
         batch_size=[2],
     )

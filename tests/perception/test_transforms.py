@@ -30,9 +30,7 @@ def synthetic_td(seed: int, batch: int = 2) -> TensorDict:
     catalogue = default_catalogue()
     rng = np.random.default_rng(seed)
     frames = [render_scene(random_scene(rng, catalogue, 4), catalogue, CAMERA) for _ in range(batch)]
-    return TensorDict(
-        {k: torch.as_tensor(np.stack([f[k] for f in frames])) for k in frames[0]}, batch_size=[batch]
-    )
+    return TensorDict({k: torch.as_tensor(np.stack([f[k] for f in frames])) for k in frames[0]}, batch_size=[batch])
 
 
 @pytest.mark.parametrize("detector", ["oracle", "depth"])
@@ -66,9 +64,7 @@ def test_rollout_writes_keys_and_world_pose():
             td["extrinsics"][i].numpy(),
         ).world
         low, high = env.base_env.action_spec.space.low.numpy(), env.base_env.action_spec.space.high.numpy()
-        np.testing.assert_allclose(
-            td["next", "grasp_pose"][i].numpy(), np.clip(expected, low, high), atol=1e-5
-        )
+        np.testing.assert_allclose(td["next", "grasp_pose"][i].numpy(), np.clip(expected, low, high), atol=1e-5)
 
 
 def test_oracle_label_action_grasps_the_target():

@@ -1,7 +1,8 @@
 <mujoco model="suction_gripper">
-    <!-- A vacuum suction cup. The adhesion actuator pulls the cup and whatever its pads touch together with
-         up to `gain` newtons (set per instance in python); five pads spread the contact so a box does not tip
-         around a single point; margin/gap 5 mm keeps the contact alive as the cup starts to lift. -->
+    <!-- A 20 mm vacuum suction cup. The adhesion actuator pulls the cup and whatever its pads touch together
+         with up to `gain` newtons (set per instance in python); five pads spread the contact so a box does not
+         tip around a single point and tell whether the cup lip seals on one flat face (see executor.py);
+         margin/gap 5 mm keeps the contact alive as the cup starts to lift. -->
     <actuator>
         <adhesion name="suction" body="cup" ctrlrange="0 1" gain="10"/>
     </actuator>
@@ -13,18 +14,18 @@
                   group="1" rgba="0.3 0.3 0.32 1"/>
             <body name="cup" pos="0 0 0.062">
                 <inertial pos="0 0 0" mass="0.02" diaginertia="2e-6 2e-6 2e-6"/>
-                <geom name="bellows_visual" type="cylinder" size="0.015 0.002" pos="0 0 0" contype="0"
+                <geom name="bellows_visual" type="cylinder" size="0.010 0.002" pos="0 0 0" contype="0"
                       conaffinity="0" group="1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_c" type="box" size="0.004 0.004 0.002" pos="0 0 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_px" type="box" size="0.004 0.004 0.002" pos="0.011 0 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_nx" type="box" size="0.004 0.004 0.002" pos="-0.011 0 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_py" type="box" size="0.004 0.004 0.002" pos="0 0.011 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_ny" type="box" size="0.004 0.004 0.002" pos="0 -0.011 0" group="0" margin="0.005"
-                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.02 1" rgba="0.1 0.1 0.1 1"/>
+                <geom name="pad_c" type="box" size="0.003 0.003 0.002" pos="0 0 0" group="0" margin="0.005"
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
+                <geom name="pad_px" type="box" size="0.003 0.003 0.002" pos="0.007 0 0" group="0" margin="0.005"
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
+                <geom name="pad_nx" type="box" size="0.003 0.003 0.002" pos="-0.007 0 0" group="0" margin="0.005"
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
+                <geom name="pad_py" type="box" size="0.003 0.003 0.002" pos="0 0.007 0" group="0" margin="0.005"
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
+                <geom name="pad_ny" type="box" size="0.003 0.003 0.002" pos="0 -0.007 0" group="0" margin="0.005"
+                      gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
                 <site name="touch_site" type="box" size="0.018 0.018 0.008" pos="0 0 0.002" rgba="0 1 0 0"
                       group="5"/>
             </body>
