@@ -105,9 +105,7 @@ def check_algo_noise(algo: str, noise: str | None) -> str:
     return noise
 
 
-def make_noise(
-    kind: str, cfg: AgentConfig, actor: TensorDictModule, action_spec: Bounded
-) -> nn.Module | None:
+def make_noise(kind: str, cfg: AgentConfig, actor: TensorDictModule, action_spec: Bounded) -> nn.Module | None:
     """Noise registry: ``none|gaussian|ou|adaptive_param`` -> a module placed after the actor."""
     n = cfg.noise
     if kind == "none":
@@ -227,9 +225,7 @@ _BUILDERS: dict[str, Callable[..., dict[str, Any]]] = {
 ALGOS: tuple[str, ...] = tuple(_BUILDERS)
 
 
-def make_agent(
-    algo_name: str, cfg: AgentConfig | None, observation_spec: Composite, action_spec: Bounded
-) -> Agent:
+def make_agent(algo_name: str, cfg: AgentConfig | None, observation_spec: Composite, action_spec: Bounded) -> Agent:
     """Build an :class:`Agent` for ``algo_name`` (one of :data:`ALGOS`) from the env's specs."""
     if algo_name not in _BUILDERS:
         raise ValueError(f"unknown algo '{algo_name}'; valid algos: {sorted(_BUILDERS)}")

@@ -24,9 +24,7 @@ _BLUE, _ORANGE, _GREY, _BLACK = (180, 119, 31), (14, 127, 255), (220, 220, 220),
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
-def _curves(
-    episodes: Sequence[EpisodeRecord], window: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _curves(episodes: Sequence[EpisodeRecord], window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(train steps, rolling train success, eval steps, eval success per evaluation step)."""
     train = [ep for ep in episodes if ep.phase != "eval"]
     x = np.array([ep.step for ep in train], dtype=np.float64)
@@ -49,9 +47,7 @@ def _nice_ticks(hi: float, count: int = 5) -> list[float]:
     return [i * step for i in range(int(hi // step) + 1)]
 
 
-def _plot_opencv(
-    x: np.ndarray, y: np.ndarray, ex: np.ndarray, ey: np.ndarray, title: str, path: Path
-) -> None:
+def _plot_opencv(x: np.ndarray, y: np.ndarray, ex: np.ndarray, ey: np.ndarray, title: str, path: Path) -> None:
     w, h, left, right, top, bottom = 960, 540, 80, 30, 50, 60
     img = np.full((h, w, 3), 255, np.uint8)
     x_hi = float(max(x.max() if x.size else 0, ex.max() if ex.size else 0, 1))
@@ -86,9 +82,7 @@ def _plot_opencv(
         raise OSError(f"could not write {path}")
 
 
-def _plot_matplotlib(
-    x: np.ndarray, y: np.ndarray, ex: np.ndarray, ey: np.ndarray, title: str, path: Path
-) -> None:
+def _plot_matplotlib(x: np.ndarray, y: np.ndarray, ex: np.ndarray, ey: np.ndarray, title: str, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -134,17 +128,11 @@ def draw_frame(ep: EpisodeRecord, *, min_size: int = 512) -> np.ndarray:
     if rgb is None:
         raise ValueError(f"episode {ep.episode} has no RGB image")
     scale = max(1, min_size // max(rgb.shape[:2]))
-    img = cv2.resize(
-        cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST
-    )
+    img = cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
     ann = ep.annotations
     if ann is not None:
         for pts in ann.points:
-            xy = (
-                (np.array([[p.x, p.y] for p in pts.points], dtype=np.float64) * scale)
-                .round()
-                .astype(np.int32)
-            )
+            xy = (np.array([[p.x, p.y] for p in pts.points], dtype=np.float64) * scale).round().astype(np.int32)
             color, thick = _bgr(pts.outline_color), max(1, round(pts.thickness))
             if pts.type in (2, 3):  # LINE_LOOP, LINE_STRIP
                 cv2.polylines(img, [xy], pts.type == 2, color, thick, cv2.LINE_AA)
@@ -156,9 +144,7 @@ def draw_frame(ep: EpisodeRecord, *, min_size: int = 512) -> np.ndarray:
                     cv2.circle(img, (int(u), int(v)), thick + 1, color, -1)
         for c in ann.circles:
             centre = (round(c.position.x * scale), round(c.position.y * scale))
-            cv2.circle(
-                img, centre, max(2, round(c.diameter * scale / 2)), _bgr(c.fill_color), -1, cv2.LINE_AA
-            )
+            cv2.circle(img, centre, max(2, round(c.diameter * scale / 2)), _bgr(c.fill_color), -1, cv2.LINE_AA)
         for t in ann.texts:
             org = (round(t.position.x * scale), round(t.position.y * scale))
             cv2.putText(img, t.text, org, _FONT, 0.45, _bgr(t.text_color), 1, cv2.LINE_AA)

@@ -31,19 +31,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--max-frames", type=int, default=20, metavar="N", help="frames to draw, evenly spaced (default 20)"
     )
-    parser.add_argument(
-        "--window", type=int, default=50, help="rolling success window in episodes (default 50)"
-    )
+    parser.add_argument("--window", type=int, default=50, help="rolling success window in episodes (default 50)")
     return parser
 
 
 def _selected(path: Path, count: int, max_frames: int) -> Iterator[EpisodeRecord]:
     """Evenly spaced episodes (first and last included), streamed with their images."""
-    wanted = (
-        set(np.linspace(0, count - 1, min(max_frames, count)).round().astype(int).tolist())
-        if count
-        else set()
-    )
+    wanted = set(np.linspace(0, count - 1, min(max_frames, count)).round().astype(int).tolist()) if count else set()
     for i, ep in enumerate(read_episodes(path, images=True)):
         if i in wanted:
             yield ep

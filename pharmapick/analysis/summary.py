@@ -37,9 +37,7 @@ def _stats(values: Iterable[Any]) -> dict[str, float | int | None]:
     }
 
 
-def _grouped(
-    episodes: Sequence[EpisodeRecord], key: Callable[[EpisodeRecord], Any]
-) -> dict[str, dict[str, Any]]:
+def _grouped(episodes: Sequence[EpisodeRecord], key: Callable[[EpisodeRecord], Any]) -> dict[str, dict[str, Any]]:
     groups: dict[str, list[EpisodeRecord]] = {}
     for ep in episodes:
         groups.setdefault(str(key(ep)), []).append(ep)
@@ -128,9 +126,7 @@ def format_summary(summary: dict[str, Any]) -> str:
                 f"min {s['min']:.3g}  median {s['median']:.3g}  max {s['max']:.3g}"
             )
     if summary["reasons"]:
-        lines.append(
-            "failure reasons: " + ", ".join(f"{k or '?'} {v}" for k, v in summary["reasons"].items())
-        )
+        lines.append("failure reasons: " + ", ".join(f"{k or '?'} {v}" for k, v in summary["reasons"].items()))
     curve = summary["rolling_success"]
     if curve["success_rate"]:
         marks = np.linspace(0, len(curve["step"]) - 1, min(6, len(curve["step"]))).round().astype(int)

@@ -97,8 +97,7 @@ def _json_bytes(payload: Mapping[str, Any]) -> bytes:
 def _metadata_strings(metadata: Mapping[str, Any]) -> dict[str, str]:
     """MCAP metadata values must be strings: strings stay as they are, everything else becomes JSON."""
     return {
-        str(k): v if isinstance(v, str) else json.dumps(_json_value(v), sort_keys=True)
-        for k, v in metadata.items()
+        str(k): v if isinstance(v, str) else json.dumps(_json_value(v), sort_keys=True) for k, v in metadata.items()
     }
 
 
@@ -166,9 +165,7 @@ class EpisodeRecorder:
         self._queue: queue.Queue[tuple[Any, ...] | None] | None = None
         if background:
             self._queue = queue.Queue(maxsize=queue_size)
-            self._thread = threading.Thread(
-                target=self._drain, name=f"EpisodeRecorder({self.path.name})", daemon=True
-            )
+            self._thread = threading.Thread(target=self._drain, name=f"EpisodeRecorder({self.path.name})", daemon=True)
             self._thread.start()
 
     def _register_channels(self) -> dict[str, int]:
@@ -285,9 +282,7 @@ class EpisodeRecorder:
         while (item := self._queue.get()) is not None:
             fn, args = item
             try:
-                if (
-                    self._error is None
-                ):  # after a failure, drop the rest: the file ends at its last good chunk
+                if self._error is None:  # after a failure, drop the rest: the file ends at its last good chunk
                     fn(*args)
             except BaseException as exc:  # noqa: BLE001 (re-raised on the caller's thread)
                 self._error = exc

@@ -109,9 +109,7 @@ class OverheadCamera:
         """Pinhole K (3x3) in pixels; MuJoCo's fovy is vertical and pixels are square."""
         fovy = np.deg2rad(self.model.cam_fovy[self.cam_id])
         f = 0.5 * self.height / np.tan(fovy / 2)
-        return np.array(
-            [[f, 0.0, (self.width - 1) / 2.0], [0.0, f, (self.height - 1) / 2.0], [0.0, 0.0, 1.0]]
-        )
+        return np.array([[f, 0.0, (self.width - 1) / 2.0], [0.0, f, (self.height - 1) / 2.0], [0.0, 0.0, 1.0]])
 
     def extrinsics(self, data: mujoco.MjData) -> np.ndarray:
         """T_world_cam (4x4) for the OpenCV camera frame."""

@@ -43,9 +43,7 @@ class DrugSpec:
             raise ValueError(f"drug {self.name!r}: size_mm must have 3 entries (length, width, height)")
         for s in self.size_mm:
             if not (MIN_SIDE_MM <= float(s) <= MAX_SIDE_MM):
-                raise ValueError(
-                    f"drug {self.name!r}: box side {s} mm outside [{MIN_SIDE_MM}, {MAX_SIDE_MM}] mm"
-                )
+                raise ValueError(f"drug {self.name!r}: box side {s} mm outside [{MIN_SIDE_MM}, {MAX_SIDE_MM}] mm")
         if not (0.0 < float(self.mass_g) <= MAX_MASS_G):
             raise ValueError(f"drug {self.name!r}: mass {self.mass_g} g outside (0, {MAX_MASS_G}] g")
         density = self.mass_kg / (self.size_m[0] * self.size_m[1] * self.size_m[2])

@@ -84,10 +84,9 @@ class SuctionExecutor:
         # The wrist load cell carries the gripper's own weight: tare it off so it reads the held load.
         cup_root = m.body(gripper.root_body).id
         self.tare = float(m.body_subtreemass[cup_root] * np.linalg.norm(m.opt.gravity))
-        self.pad_geoms = {
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, p) for p in gripper.important_geoms["pads"]
-        }
+        self.pad_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, p) for p in gripper.important_geoms["pads"]}
         self.cup_body = m.body(gripper.naming_prefix + "cup").id
+        self.touched_body = -1  # first body the cup sealed on during the current attempt
         if -1 in self.pad_geoms:
             raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
 
@@ -111,6 +110,7 @@ class SuctionExecutor:
         if not self.in_workspace(pose):
             return GraspOutcome(False, "out_of_workspace", pose=pose.tolist())
         t0 = self.d.time
+        self.touched_body = -1
         try:
             contact, force = self._attempt(pose)
         except _Unstable:
@@ -175,7 +175,9 @@ class SuctionExecutor:
         if not on:
             self.d.ctrl[self.suction] = 0.0
             return
-        n, _ = self.seal()
+        n, body = self.seal()
+        if body >= 0 and self.touched_body < 0:
+            self.touched_body = body
         self.d.ctrl[self.suction] = 1.0 if n == len(self.pad_geoms) else self.leak_level
 
     def release(self, steps: int = 100) -> None:
@@ -346,7 +348,8 @@ def judge(env, contact: bool, force: float) -> GraspOutcome:
     i = int(np.argmax(rise))
     if not contact:
         return GraspOutcome(False, "no_contact", False, -1, float(rise[i]), 0.0, force, contact)
-    touched_box = bool(np.any(np.abs(rise) > 0.003)) or _cup_touches_box(env)
+    touched = executor_for(env).touched_body
+    touched_box = bool(np.any(np.abs(rise) > 0.003)) or touched in set(env.box_body.tolist()) or _cup_touches_box(env)
     reason = "not_lifted" if touched_box else "missed_box"
     return GraspOutcome(False, reason, False, -1, float(max(rise[i], 0.0)), 0.0, force, contact)
 

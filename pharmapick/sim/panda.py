@@ -39,7 +39,9 @@ class PandaExecutor(SuctionExecutor):
         robot = env.robots[0]
         self.robot = robot
         m = self.m
-        self.joint_qpos = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in robot.robot_joints]
+        self.joint_qpos = [
+            m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in robot.robot_joints
+        ]
         self.joint_dof = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in robot.robot_joints]
         base = robot.robot_model.naming_prefix + "base"
         self.base_pos = env.sim.data.get_body_xpos(base).copy()
@@ -83,7 +85,9 @@ class PandaExecutor(SuctionExecutor):
     def _send(self, target: np.ndarray, rotvec: np.ndarray, suction: float) -> None:
         goal = self.base_rot.T @ (target - self.base_pos)
         if suction > 0:  # the gripper action maps [-1, 1] onto the vacuum level; apply the seal model
-            n, _ = self.seal()
+            n, body = self.seal()
+            if body >= 0 and self.touched_body < 0:
+                self.touched_body = body
             suction = 1.0 if n == len(self.pad_geoms) else 2 * self.leak_level - 1
         self.env.step(np.concatenate([goal, rotvec, [suction]]))
         self._check()

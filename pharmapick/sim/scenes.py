@@ -47,9 +47,7 @@ class SceneConfig:
     def validate(self, catalogue: Catalogue) -> None:
         """Raise ValueError for an impossible scene, naming the valid choices."""
         if self.layout not in LAYOUTS:
-            raise ValueError(
-                f"scene {self.name!r}: unknown layout {self.layout!r}; valid: {', '.join(LAYOUTS)}"
-            )
+            raise ValueError(f"scene {self.name!r}: unknown layout {self.layout!r}; valid: {', '.join(LAYOUTS)}")
         if self.target not in TARGET_MODES:
             raise ValueError(f"scene {self.name!r}: unknown target {self.target!r}; valid: {TARGET_MODES}")
         if self.n_boxes < 1:

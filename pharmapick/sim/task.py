@@ -147,9 +147,7 @@ class PharmacyPick(ManipulationEnv):
         # Slots are compiled at the catalogue's envelope size: MuJoCo's per-body collision bounding volumes
         # (bvh_aabb) are computed at compile time, so they must cover every drug a slot is later dressed as.
         big = np.max([d.size_mm for d in self.catalogue.drugs], axis=0)
-        envelope = replace(
-            self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0
-        )
+        envelope = replace(self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0)
         self.boxes = [DrugBox(f"box{i}", envelope) for i in range(self.scene.n_boxes)]
         self.model = ManipulationTask(
             mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.boxes

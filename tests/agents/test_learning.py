@@ -46,9 +46,7 @@ def test_self_ddpg_learns_bandit():
     # lets the adaptation reach d ~ delta within the short run instead of ~250 updates of /1.01.
     cfg.noise.param_sigma_init = 0.05
     cfg.noise.seed = SEED
-    agent = make_agent(
-        "self_ddpg", cfg, Composite(observation=Unbounded(shape=(4, S, S))), Bounded(-1, 1, (6,))
-    )
+    agent = make_agent("self_ddpg", cfg, Composite(observation=Unbounded(shape=(4, S, S))), Bounded(-1, 1, (6,)))
     rb = ReplayBuffer(storage=LazyTensorStorage(ITERS * N_ENV), batch_size=64)
     eval_obs, eval_centre = _scenes(256, torch.Generator().manual_seed(1234))
 

@@ -28,9 +28,7 @@ def _obs_spec(c: int = 4, s: int = 16) -> Composite:
 def test_fast_layers_match_torch_reference():
     x = torch.randn(3, 5, 9, 9)
     conv = PointwiseConv(5, 7)
-    torch.testing.assert_close(
-        conv(x), torch.nn.functional.conv2d(x, conv.weight, conv.bias), atol=1e-5, rtol=1e-5
-    )
+    torch.testing.assert_close(conv(x), torch.nn.functional.conv2d(x, conv.weight, conv.bias), atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(MaxPool2x2()(x), torch.nn.functional.max_pool2d(x, 2))
 
 
@@ -57,9 +55,7 @@ def test_xavier_init_and_zero_bias():
 
 def test_encoder_shared_by_default_and_separable():
     for shared in (True, False):
-        agent = make_agent(
-            "ddpg", AgentConfig(network=NetworkConfig(shared_encoder=shared)), _obs_spec(), ACT
-        )
+        agent = make_agent("ddpg", AgentConfig(network=NetworkConfig(shared_encoder=shared)), _obs_spec(), ACT)
         same = agent.actor.module.encoder is agent.critic.module.encoder
         assert same is shared and agent.shared_encoder is shared
 

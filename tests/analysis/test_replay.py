@@ -50,9 +50,7 @@ def test_json_numbers_agree_with_what_was_written(run_dir, capsys) -> None:
     for drug in {o["drug"] for o in outcomes}:
         mine = [o for o in outcomes if o["drug"] == drug]
         assert summary["by_drug"][drug]["episodes"] == len(mine)
-        assert summary["by_drug"][drug]["success_rate"] == pytest.approx(
-            np.mean([o["success"] for o in mine])
-        )
+        assert summary["by_drug"][drug]["success_rate"] == pytest.approx(np.mean([o["success"] for o in mine]))
     assert sum(row["episodes"] for row in summary["by_scene"].values()) == N
     assert summary["phases"] == {"eval": 4, "train": 36}
     failures = [o["reason"] for o in outcomes if not o["success"]]
@@ -84,11 +82,7 @@ def test_plot_and_frames_write_png(run_dir, tmp_path, capsys) -> None:
     image = cv2.imread(str(plot))
     assert image is not None and image.shape[0] > 100 and image.std() > 10
     pngs = sorted(frames.glob("*.png"))
-    assert (
-        len(pngs) == 5
-        and pngs[0].name == "0000_ep000000_train.png"
-        and pngs[-1].name.endswith("ep000039_eval.png")
-    )
+    assert len(pngs) == 5 and pngs[0].name == "0000_ep000000_train.png" and pngs[-1].name.endswith("ep000039_eval.png")
     frame = cv2.imread(str(pngs[0]))
     assert frame.shape == (512, 512, 3)
     # the detection outlines are drawn in green (BGR ~ (51, 229, 25)) on the grey synthetic image
@@ -123,12 +117,8 @@ def test_bad_files_are_one_line_errors_with_status_2(tmp_path, capsys, content: 
 
 def test_module_entry_point(run_dir, tmp_path) -> None:
     directory, _ = run_dir
-    ok = subprocess.run(
-        [sys.executable, "-m", "pharmapick.replay", str(directory), "--json"], capture_output=True
-    )
+    ok = subprocess.run([sys.executable, "-m", "pharmapick.replay", str(directory), "--json"], capture_output=True)
     assert ok.returncode == 0 and json.loads(ok.stdout)["episodes"] == N
     (tmp_path / "bad.mcap").write_text("hello")
-    bad = subprocess.run(
-        [sys.executable, "-m", "pharmapick.replay", str(tmp_path / "bad.mcap")], capture_output=True
-    )
+    bad = subprocess.run([sys.executable, "-m", "pharmapick.replay", str(tmp_path / "bad.mcap")], capture_output=True)
     assert bad.returncode == 2 and b"Traceback" not in bad.stderr and bad.stderr.count(b"\n") == 1

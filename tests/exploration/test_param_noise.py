@@ -23,9 +23,7 @@ def _actor(layer_norm: bool = True):
 
 
 def _obs(b: int = 32, is_init: bool | None = None) -> TensorDict:
-    td = TensorDict(
-        observation=torch.rand(b, 4, S, S, generator=torch.Generator().manual_seed(3)), batch_size=[b]
-    )
+    td = TensorDict(observation=torch.rand(b, 4, S, S, generator=torch.Generator().manual_seed(3)), batch_size=[b])
     if is_init is not None:
         td["is_init"] = torch.full((b, 1), is_init)
     return td
@@ -52,9 +50,7 @@ def test_adaptation_reproduces_hand_computed_sequence():
 def test_layernorm_parameters_are_never_perturbed():
     actor = _actor(layer_norm=True)
     frozen = unperturbed_parameter_names(actor)
-    assert frozen and all(
-        "net.1." in n for n in frozen
-    )  # the head's LayerNorm (Linear, LayerNorm, ReLU, ...)
+    assert frozen and all("net.1." in n for n in frozen)  # the head's LayerNorm (Linear, LayerNorm, ReLU, ...)
     noise = AdaptiveParameterNoise(actor, sigma_init=0.5, sigma_max=1.0, seed=0)
     for _ in range(3):
         noise.resample()
@@ -127,9 +123,7 @@ def test_resampling_on_episode_start_and_every_n_steps():
 def test_step_adapts_every_k_updates():
     noise = AdaptiveParameterNoise(_actor(), sigma_init=0.1, adapt_every=2, seed=0)
     m1 = noise.step(_obs())
-    assert (
-        m1["sigma"] == 0.1 and m1["param_noise_distance"] != m1["param_noise_distance"]
-    )  # NaN: not yet measured
+    assert m1["sigma"] == 0.1 and m1["param_noise_distance"] != m1["param_noise_distance"]  # NaN: not yet measured
     m2 = noise.step(_obs())
     assert m2["sigma"] != 0.1 and m2["param_noise_distance"] > 0
 

@@ -45,9 +45,7 @@ def _batch(b: int = 8, terminated: bool = True) -> TensorDict:
 def _grads(module: torch.nn.Module, part: str) -> dict[str, float]:
     """Sum |grad| per parameter whose name contains ``part`` (0 for None)."""
     return {
-        n: (0.0 if p.grad is None else float(p.grad.abs().sum()))
-        for n, p in module.named_parameters()
-        if part in n
+        n: (0.0 if p.grad is None else float(p.grad.abs().sum())) for n, p in module.named_parameters() if part in n
     }
 
 
@@ -68,9 +66,7 @@ def test_actor_loss_reaches_actor_head_only():
     actor, critic = _nets()
     _backward(SelfDDPGLoss(actor, critic), "loss_actor")
     assert all(v > 0 for v in _grads(actor, "head").values())
-    assert all(v == 0 for v in _grads(actor, "encoder").values()), (
-        "rule: actor loss must not train the encoder"
-    )
+    assert all(v == 0 for v in _grads(actor, "encoder").values()), "rule: actor loss must not train the encoder"
     for part in ("feature_stream", "action_stream", "merge"):
         assert all(v == 0 for v in _grads(critic, part).values()), part
 
@@ -88,11 +84,7 @@ def test_value_loss_reaches_critic_and_encoder_not_actor_head():
 def test_plain_ddpg_actor_loss_reaches_shared_encoder(loss_cls):
     """Contrast: TorchRL's DDPGLoss (separate_losses=False) lets the actor loss into a shared encoder."""
     actor, critic = _nets()
-    loss = (
-        DDPGLoss(actor, critic)
-        if loss_cls == "ddpg"
-        else SelfDDPGLoss(actor, critic, actor_encoder_grad=True)
-    )
+    loss = DDPGLoss(actor, critic) if loss_cls == "ddpg" else SelfDDPGLoss(actor, critic, actor_encoder_grad=True)
     _backward(loss, "loss_actor")
     assert sum(_grads(actor, "encoder").values()) > 0
     assert all(v == 0 for v in _grads(critic, "merge").values())

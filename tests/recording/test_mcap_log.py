@@ -81,10 +81,7 @@ def test_round_trip_of_images_grasp_outcome_metrics_and_metadata(tmp_path: Path)
     assert log.topics == TOPIC_SCHEMAS and not log.truncated
     assert [ep.episode for ep in log.episodes] == list(range(6))
     for ep, src in zip(log.episodes, written, strict=True):
-        assert (
-            ep.outcome["success"] == src["outcome"]["success"]
-            and ep.outcome["drug"] == src["outcome"]["drug"]
-        )
+        assert ep.outcome["success"] == src["outcome"]["success"] and ep.outcome["drug"] == src["outcome"]["drug"]
         assert ep.grasp["candidate_index"] == src["chosen"] and ep.phase == src["phase"]
         np.testing.assert_array_equal(ep.depth, src["depth"])
         assert np.abs(ep.rgb().astype(int) - src["rgb"]).mean() < 4  # JPEG quality 90
