@@ -32,7 +32,7 @@ ENV_OPTIONS = (
     "camera_height",
     "camera_height_above_table",
     "camera_fovy",
-    "render_segmentation",
+    "segmentation",
     "physics_timestep",
     "table_rgba",
     "control_freq",
@@ -64,8 +64,6 @@ class PharmacyPickEnv(EnvBase):
         self.robot = robot
         self.render_terminal = render_terminal
         kwargs = dict(env_kwargs)
-        if robot == "panda":
-            kwargs.setdefault("physics_timestep", None)  # robosuite's OSC is tuned for its 2 ms default
         self.task = robosuite.make(
             "PharmacyPick",
             robots=ROBOTS[robot],
@@ -165,7 +163,7 @@ class PharmacyPickEnv(EnvBase):
         )
 
     def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:
-        self.task.reset()
+        self.task.fast_reset()
         obs = self._observation()
         self._last_obs = obs.clone()
         obs["outcome"] = self._outcome_td(None)

@@ -13,13 +13,24 @@ several times cheaper (see ENVIRONMENT.md). Conventions:
 
 from __future__ import annotations
 
+import atexit
 import os
+import weakref
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+
+
+def _close_ref(ref):
+    def _close():
+        cam = ref()
+        if cam is not None:
+            cam.close()
+
+    return _close
 
 
 def _gl_context(width: int, height: int):
@@ -47,6 +58,8 @@ class OverheadCamera:
         self.cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if self.cam_id < 0:
             raise ValueError(f"camera {camera!r} not in the model")
+        # No multisampling: 4x MSAA quadruples the fill cost in software rendering for a barely visible gain.
+        model.vis.quality.offsamples = 0
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         self._gl = _gl_context(self.width, self.height)
@@ -66,6 +79,8 @@ class OverheadCamera:
         self._rgb = np.zeros((self.height, self.width, 3), dtype=np.uint8)
         self._depth = np.zeros((self.height, self.width), dtype=np.float32)
         self._closed = False
+        # Free the GL context before the EGL display goes away at interpreter exit (else noisy tracebacks).
+        atexit.register(_close_ref(weakref.ref(self)))
 
     def _update(self, data: mujoco.MjData, segment: bool) -> None:
         mujoco.mjv_updateScene(
@@ -130,3 +145,66 @@ class OverheadCamera:
                 self._gl.free()
             except Exception:
                 pass
+
+
+_RAYS: dict = {}
+
+
+def _pixel_rays(K: np.ndarray, H: int, W: int) -> np.ndarray:
+    """Camera-frame ray (z = 1) through every pixel centre, cached per intrinsics."""
+    key = (H, W, *np.round(K.ravel(), 9))
+    if key not in _RAYS:
+        vv, uu = np.mgrid[0:H, 0:W]
+        pix = np.stack([uu, vv, np.ones_like(uu)], axis=-1).astype(float)
+        _RAYS.clear()
+        _RAYS[key] = (pix @ np.linalg.inv(K).T).astype(np.float32)
+    return _RAYS[key]
+
+
+def geometric_segmentation(
+    depth: np.ndarray,
+    K: np.ndarray,
+    T_world_cam: np.ndarray,
+    box_pos: np.ndarray,
+    box_rot: np.ndarray,
+    box_half: np.ndarray,
+    table_z: float,
+    tol: float = 0.002,
+    lateral_tol: float = 0.0003,
+) -> np.ndarray:
+    """Instance segmentation from the depth image and the boxes' true poses (slot + 1, 0 = background).
+
+    Each pixel is back-projected to the surface it sees; a point above the table belongs to the box whose
+    volume contains it (tight sideways, so a table point beside a box is not the box; loose along the box's
+    height for depth quantisation). All boxes are tested at once on the few pixels above the table, so this
+    costs a fraction of a second render pass; it matches the rendered segmentation except on boundary pixels
+    (mean IoU 0.99 per box on multi_drug and clutter).
+    """
+    H, W = depth.shape
+    seg = np.zeros((H, W), dtype=np.int64)
+    if len(box_pos) == 0:
+        return seg
+    rays = _pixel_rays(K, H, W).reshape(-1, 3)
+    # World height of the surface a pixel sees is depth * (world-z component of its ray) + camera height.
+    up = rays @ T_world_cam[2, :3].astype(np.float32)
+    flat = depth.reshape(-1)
+    above = np.flatnonzero(flat * up > np.float32(table_z + 0.001 - T_world_cam[2, 3]))
+    if above.size == 0:
+        return seg
+    pts = rays[above] * flat[above, None]  # camera frame, float32
+    # Box frames straight from the camera frame: local_b = (p - c_b) @ R_b with c_b, R_b in camera coordinates.
+    R_cw = T_world_cam[:3, :3].T
+    c_cam = ((box_pos - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]).astype(np.float32)  # [B, 3]
+    R_cam = np.einsum("ij,bjk->bik", R_cw, box_rot).astype(np.float32)  # [B, 3, 3]: box axes in camera frame
+    B = len(box_pos)
+    local = (pts @ R_cam.transpose(1, 0, 2).reshape(3, 3 * B)).reshape(-1, B, 3) - np.einsum(
+        "bj,bjk->bk", c_cam, R_cam
+    )  # [N, B, 3] in one matmul
+    out = np.abs(local) - box_half.astype(np.float32)[None]
+    ox, oy, oz = out[..., 0], out[..., 1], out[..., 2]
+    inside = (ox <= lateral_tol) & (oy <= lateral_tol) & (oz <= tol)
+    excess = np.where(inside, np.maximum(np.maximum(ox, oy), oz), np.inf)  # max over a size-3 axis is slow
+    best = excess.argmin(axis=1)
+    hit = np.isfinite(excess[np.arange(len(best)), best])
+    seg.ravel()[above[hit]] = best[hit] + 1
+    return seg

@@ -86,6 +86,8 @@ class SuctionExecutor:
         self.tare = float(m.body_subtreemass[cup_root] * np.linalg.norm(m.opt.gravity))
         self.pad_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, p) for p in gripper.important_geoms["pads"]}
         self.cup_body = m.body(gripper.naming_prefix + "cup").id
+        self._is_pad = np.zeros(m.ngeom, dtype=bool)
+        self._is_pad[list(self.pad_geoms)] = True
         self.touched_body = -1  # first body the cup sealed on during the current attempt
         if -1 in self.pad_geoms:
             raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
@@ -149,22 +151,27 @@ class SuctionExecutor:
     def seal(self) -> tuple[int, int]:
         """(number of pads sealed on one box face, that box's body id or -1)."""
         d, m = self.d, self.m
-        per_body: dict[int, set] = {}
-        axis = d.xmat[self.cup_body].reshape(3, 3)[:, 2]
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.geom1 in self.pad_geoms:
-                pad, other = c.geom1, c.geom2
-            elif c.geom2 in self.pad_geoms:
-                pad, other = c.geom2, c.geom1
-            else:
-                continue
-            if c.dist < self.seal_gap and abs(float(np.dot(c.frame[:3], axis))) > self.seal_normal:
-                per_body.setdefault(int(m.geom_bodyid[other]), set()).add(pad)
-        if not per_body:
+        if d.ncon == 0:
             return 0, -1
-        body = max(per_body, key=lambda b: len(per_body[b]))
-        return len(per_body[body]), body
+        con = d.contact
+        g1, g2 = con.geom1, con.geom2
+        pad1, pad2 = self._is_pad[g1], self._is_pad[g2]
+        sel = (pad1 | pad2) & (np.asarray(con.dist) < self.seal_gap)
+        if not sel.any():
+            return 0, -1
+        axis = d.xmat[self.cup_body].reshape(3, 3)[:, 2]
+        normal_ok = np.abs(con.frame[:, :3] @ axis) > self.seal_normal
+        sel &= normal_ok
+        if not sel.any():
+            return 0, -1
+        pads = np.where(pad1, g1, g2)[sel]
+        bodies = m.geom_bodyid[np.where(pad1, g2, g1)[sel]]
+        best, count = -1, 0
+        for b in np.unique(bodies):
+            n = len(np.unique(pads[bodies == b]))
+            if n > count:
+                best, count = int(b), n
+        return count, best
 
     def _vacuum(self, on: bool) -> None:
         """Suction command with the seal model: full vacuum only while every pad seals on one face.
@@ -190,10 +197,10 @@ class GantryExecutor(SuctionExecutor):
     """Drives the gantry's x/y/z/yaw position servos and the suction actuator directly."""
 
     descend_speed = 0.25  # m/s
-    lift_speed = 0.6  # m/s
-    lift_accel = 6.0  # m/s^2
+    lift_speed = 0.8  # m/s
+    lift_accel = 8.0  # m/s^2
     approach_clearance = 0.012  # the descent starts this far above the requested height (m)
-    hold_chunks = 4
+    hold_chunks = 3
     chunk = 10  # physics steps between control updates
 
     def __init__(self, env):
@@ -217,7 +224,7 @@ class GantryExecutor(SuctionExecutor):
         d = mujoco.MjData(m)  # scratch data: the live state stays untouched
         mujoco.mj_forward(m, d)
         hand = m.body(self.env.robots[0].robot_model.naming_prefix + "right_hand").id
-        pad_bottom = min(d.geom_xpos[g][2] - m.geom_size[g][2] for g in self.pad_geoms)
+        pad_bottom = min(d.geom_xpos[g][2] - _half_height(m, g) for g in self.pad_geoms)
         return float(d.xpos[hand][2] - pad_bottom)
 
     def _set_q(self, q: np.ndarray) -> None:
@@ -278,21 +285,20 @@ class GantryExecutor(SuctionExecutor):
         z0 = d.qpos[self.joint_qpos[2]]
         z_top = z0 + self.env.criteria.lift_height
         z_cmd, v = z0, 0.0
+        k = 0
         while z_cmd < z_top:  # trapezoidal velocity profile: a jerk-free lift does not tear the box off
-            v = min(
-                self.lift_speed,
-                v + self.lift_accel * dt,
-                np.sqrt(2 * self.lift_accel * (z_top - z_cmd)) + 1e-3,
-            )
+            v = min(self.lift_speed, v + self.lift_accel * dt, np.sqrt(2 * self.lift_accel * (z_top - z_cmd)) + 1e-3)
             z_cmd = min(z_top, z_cmd + v * dt)
             d.ctrl[self.act[2]] = z_cmd
-            self._vacuum(True)
+            if k % 2 == 0:  # re-check the seal every other chunk: a box that tips unseals and drops
+                self._vacuum(True)
             self._step(self.chunk)
+            k += 1
         forces = []
         for _ in range(self.hold_chunks):  # hold, reading the load cell
-            self._vacuum(True)
             self._step(self.chunk)
             forces.append(self.load())
+        self._vacuum(True)
         return contact, float(np.mean(forces[len(forces) // 2 :]))
 
     def _tops_under(self, xy: np.ndarray) -> float:
@@ -303,6 +309,10 @@ class GantryExecutor(SuctionExecutor):
         radius = np.linalg.norm(env.box_sizes()[:, :2], axis=1) / 2 + 0.02
         near = np.linalg.norm(pos - xy, axis=1) < radius
         return float(tops[near].max()) if near.any() else env.table_z
+
+
+def _half_height(m, g: int) -> float:
+    return float(m.geom_size[g][0] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE else m.geom_size[g][2])
 
 
 def env_box_tops(env) -> np.ndarray:

@@ -6,6 +6,7 @@ Placement is sampled with the task's own seeded ``numpy.random.Generator`` so a 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
@@ -113,26 +114,29 @@ class Placement:
     stacked: list[bool] = field(default_factory=list)
 
 
-def _corners(cx: float, cy: float, hx: float, hy: float, yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+def _corners(cx: float, cy: float, hx: float, hy: float, yaw: float) -> list[tuple[float, float]]:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return [(cx + c * lx - s * ly, cy + s * lx + c * ly) for lx, ly in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))]
 
 
-def rects_overlap(a: np.ndarray, b: np.ndarray, gap: float = 0.0) -> bool:
-    """Separating-axis test for two convex 2D polygons given by corners, with a clearance `gap`."""
-    ca, cb = a.mean(axis=0), b.mean(axis=0)
-    ra = np.sqrt(((a - ca) ** 2).sum(axis=1).max())
-    rb = np.sqrt(((b - cb) ** 2).sum(axis=1).max())
-    if np.hypot(*(ca - cb)) > ra + rb + gap:  # bounding circles apart: cheap early exit
+def rects_overlap(a, b, gap: float = 0.0) -> bool:
+    """Separating-axis test for two rectangles given by their 4 corners in order, with a clearance `gap`."""
+    a = [(float(x), float(y)) for x, y in a]  # plain floats: much faster than numpy on 4x2 arrays
+    b = [(float(x), float(y)) for x, y in b]
+    ax, ay = (a[0][0] + a[2][0]) / 2, (a[0][1] + a[2][1]) / 2
+    bx, by = (b[0][0] + b[2][0]) / 2, (b[0][1] + b[2][1]) / 2
+    ra = 0.5 * math.hypot(a[0][0] - a[2][0], a[0][1] - a[2][1])
+    rb = 0.5 * math.hypot(b[0][0] - b[2][0], b[0][1] - b[2][1])
+    if (ax - bx) ** 2 + (ay - by) ** 2 > (ra + rb + gap) ** 2:  # bounding circles apart: cheap early exit
         return False
     for poly in (a, b):
-        for i in range(len(poly)):
-            edge = poly[(i + 1) % len(poly)] - poly[i]
-            axis = np.array([-edge[1], edge[0]])
-            axis /= np.linalg.norm(axis) + 1e-12
-            pa, pb = a @ axis, b @ axis
-            if pa.max() + gap <= pb.min() or pb.max() + gap <= pa.min():
+        for i in range(4):
+            ex, ey = poly[(i + 1) % 4][0] - poly[i][0], poly[(i + 1) % 4][1] - poly[i][1]
+            n = math.hypot(ex, ey) + 1e-12
+            nx, ny = -ey / n, ex / n
+            pa = [x * nx + y * ny for x, y in a]
+            pb = [x * nx + y * ny for x, y in b]
+            if max(pa) + gap <= min(pb) or max(pb) + gap <= min(pa):
                 return False
     return True
 

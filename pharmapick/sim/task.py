@@ -8,6 +8,8 @@ places them, parks the robot out of the camera's view and lets the stack settle.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 from dataclasses import asdict, dataclass, replace
 
 import mujoco
@@ -18,12 +20,15 @@ from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import new_element
 
 import pharmapick.sim.models  # noqa: F401  (registers the gripper and the gantry with robosuite)
-from pharmapick.sim.camera import OverheadCamera
+from pharmapick.sim.camera import OverheadCamera, geometric_segmentation
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.models import DrugBox
 from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement
 
 ROBOTS = {"gantry": "Gantry", "panda": "Panda"}
+# Instance segmentation: a second render pass with segment colours ("render"), or from depth + true box poses
+# ("geometric", ~10x cheaper, equal except on boundary pixels), or none.
+SEGMENTATION_MODES = ("geometric", "render", "none")
 
 
 @dataclass
@@ -55,6 +60,17 @@ class GraspCriteria:
             raise ValueError("suction_gain must be > 0 and min_force >= 0")
 
 
+@contextlib.contextmanager
+def _quiet_robosuite():
+    log = logging.getLogger("robosuite_logs")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def _robot_name(robots) -> str:
     return robots if isinstance(robots, str) else list(robots)[0]
 
@@ -72,7 +88,7 @@ class PharmacyPick(ManipulationEnv):
         camera_height: int = 256,
         camera_height_above_table: float = 0.70,
         camera_fovy: float = 35.0,
-        render_segmentation: bool = True,
+        segmentation: str = "geometric",
         physics_timestep: float | None = 0.004,
         table_rgba=(0.30, 0.32, 0.35, 1.0),
         table_full_size=(0.8, 0.8, 0.05),
@@ -96,7 +112,11 @@ class PharmacyPick(ManipulationEnv):
             raise ValueError(f"camera size {self.cam_w}x{self.cam_h} outside 16..2048 px")
         self.cam_above = float(camera_height_above_table)
         self.cam_fovy = float(camera_fovy)
-        self.render_segmentation = render_segmentation
+        if segmentation not in SEGMENTATION_MODES:
+            raise ValueError(f"unknown segmentation {segmentation!r}; valid: {', '.join(SEGMENTATION_MODES)}")
+        self.segmentation_mode = segmentation
+        # 4 ms (robosuite's default is 2 ms): the gantry servos, the suction contacts (implicitfast) and the
+        # Panda's OSC (then at 250 Hz) are stable, and the oracle success rate stays at 100% for both robots.
         self.physics_timestep = physics_timestep
         self.table_rgba = tuple(table_rgba)
         self.scene_rng = np.random.default_rng(seed)
@@ -236,6 +256,10 @@ class PharmacyPick(ManipulationEnv):
 
     def _reset_internal(self):
         super()._reset_internal()
+        self._place_scene()
+
+    def _place_scene(self) -> None:
+        """Sample the episode's drugs and poses, dress the slots, park the robot and let the boxes settle."""
         m, d = self._mj_model, self.sim.data._data
         placement = sample_placement(self.scene, self.catalogue, self.scene_rng, self.table_z)
         changed = placement.drugs != self.slot_drugs or not getattr(self, "_dressed", False)
@@ -263,6 +287,25 @@ class PharmacyPick(ManipulationEnv):
         self.rest_up = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
         self._warnings0 = self._warning_count()
 
+    def reset(self):
+        """robosuite reset; its controller loader warns about absent body parts on every reset: silence it."""
+        with _quiet_robosuite():
+            return super().reset()
+
+    def fast_reset(self) -> None:
+        """A new episode without robosuite's robot/controller/observable bookkeeping (~10x cheaper).
+
+        Valid for the gantry, which is driven by writing actuator targets and never runs robosuite's
+        controllers; other robots (the Panda's OSC keeps internal state) take the full ``reset``. robosuite's
+        observation dict is not refreshed here: read the scene through ``capture`` and ``box_state``.
+        """
+        if type(self.robots[0].robot_model).__name__ != "Gantry" or not getattr(self, "_dressed", False):
+            self.reset()
+            return
+        m, d = self._mj_model, self.sim.data._data
+        mujoco.mj_resetData(m, d)
+        self._place_scene()
+
     def park_robot(self) -> None:
         """Put the robot in its parked pose (out of the overhead camera's view), suction off."""
         from pharmapick.sim.executor import executor_for
@@ -270,23 +313,24 @@ class PharmacyPick(ManipulationEnv):
         executor_for(self).park()
 
     def _warning_count(self) -> int:
-        d = self.sim.data._data
-        return int(sum(d.warning[i].number for i in range(len(d.warning))))
+        return int(np.asarray(self.sim.data._data.warning.number).sum())
 
     # ----------------------------------------------------------------------------------------- sensing
     def capture(self) -> dict:
-        """Take the overhead picture: rgb, depth (m), segmentation (slot + 1, 0 = background), K, T_world_cam."""
+        """The overhead picture: rgb, depth (m), segmentation (slot + 1, 0 = background), K, T_world_cam."""
         if self.camera is None:
             self.camera = OverheadCamera(self._mj_model, "overhead", self.cam_w, self.cam_h)
-        rgb, depth, geom_ids = self.camera.render(self.sim.data._data, self.render_segmentation)
-        seg = self.geom_slot[geom_ids] if geom_ids is not None else np.zeros(depth.shape, np.int64)
-        return {
-            "rgb": rgb,
-            "depth": depth,
-            "segmentation": seg,
-            "intrinsics": self.camera.intrinsics,
-            "extrinsics": self.camera.extrinsics(self.sim.data._data),
-        }
+        d = self.sim.data._data
+        rgb, depth, geom_ids = self.camera.render(d, self.segmentation_mode == "render")
+        K, T = self.camera.intrinsics, self.camera.extrinsics(d)
+        if self.segmentation_mode == "render":
+            seg = self.geom_slot[geom_ids]
+        elif self.segmentation_mode == "geometric":
+            rot = d.xmat[self.box_body].reshape(-1, 3, 3)
+            seg = geometric_segmentation(depth, K, T, d.xpos[self.box_body], rot, self._slot_sizes / 2, self.table_z)
+        else:
+            seg = np.zeros(depth.shape, np.int64)
+        return {"rgb": rgb, "depth": depth, "segmentation": seg, "intrinsics": K, "extrinsics": T}
 
     def box_sizes(self) -> np.ndarray:
         """Full size (m) of the box in each slot, [N, 3]."""

@@ -16,15 +16,15 @@
                 <inertial pos="0 0 0" mass="0.02" diaginertia="2e-6 2e-6 2e-6"/>
                 <geom name="bellows_visual" type="cylinder" size="0.010 0.002" pos="0 0 0" contype="0"
                       conaffinity="0" group="1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_c" type="box" size="0.003 0.003 0.002" pos="0 0 0" group="0" margin="0.005"
+                <geom name="pad_c" type="sphere" size="0.003" pos="0 0 -0.001" group="0" margin="0.005"
                       gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_px" type="box" size="0.003 0.003 0.002" pos="0.007 0 0" group="0" margin="0.005"
+                <geom name="pad_px" type="sphere" size="0.003" pos="0.007 0 -0.001" group="0" margin="0.005"
                       gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_nx" type="box" size="0.003 0.003 0.002" pos="-0.007 0 0" group="0" margin="0.005"
+                <geom name="pad_nx" type="sphere" size="0.003" pos="-0.007 0 -0.001" group="0" margin="0.005"
                       gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_py" type="box" size="0.003 0.003 0.002" pos="0 0.007 0" group="0" margin="0.005"
+                <geom name="pad_py" type="sphere" size="0.003" pos="0 0.007 -0.001" group="0" margin="0.005"
                       gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
-                <geom name="pad_ny" type="box" size="0.003 0.003 0.002" pos="0 -0.007 0" group="0" margin="0.005"
+                <geom name="pad_ny" type="sphere" size="0.003" pos="0 -0.007 -0.001" group="0" margin="0.005"
                       gap="0.005" friction="1.5 0.02 0.001" priority="1" solref="0.005 1" rgba="0.1 0.1 0.1 1"/>
                 <site name="touch_site" type="box" size="0.018 0.018 0.008" pos="0 0 0.002" rgba="0 1 0 0"
                       group="5"/>

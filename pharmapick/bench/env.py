@@ -1,0 +1,133 @@
+"""Simulation benchmark: grasp attempts per second (reset + render + one full scripted attempt, one process).
+
+The oracle attempts grasp the centre of the requested drug's top face, so the run also reports the oracle
+success rate. ``render_fps`` and ``physics_steps_per_s`` are measured inside the same run on the same compiled
+model: every ``mujoco.mj_step`` and every RGB-D render the loop performs is timed, which gives the time raw
+physics and raw rendering alone would need (``limit_attempts_per_s``) and how close the whole attempt comes to
+it (``ratio``); the rest is Python overhead (placement, segmentation, control loop, outcome checks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import mujoco
+import numpy as np
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the env benchmark's options."""
+    parser.add_argument("--robot", choices=["gantry", "panda"], default="gantry")
+    parser.add_argument("--scene", default="multi_drug")
+    parser.add_argument("--attempts", type=int, default=300, help="timed attempts (panda: use ~30)")
+    parser.add_argument("--warmup", type=int, default=10)
+    parser.add_argument("--width", type=int, default=256)
+    parser.add_argument("--height", type=int, default=256)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--segmentation",
+        choices=["geometric", "render", "none"],
+        default="geometric",
+        help="instance segmentation in every observation (the env default is geometric)",
+    )
+
+
+class _Timed:
+    """Wraps a callable and accumulates its wall time and a count (steps or frames)."""
+
+    def __init__(self, fn, count=lambda *a, **k: 1):
+        self.fn, self.count_of = fn, count
+        self.seconds, self.count = 0.0, 0
+
+    def __call__(self, *args, **kwargs):
+        t = time.perf_counter()
+        out = self.fn(*args, **kwargs)
+        self.seconds += time.perf_counter() - t
+        self.count += self.count_of(*args, **kwargs)
+        return out
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run the benchmark and return its figures."""
+    import robosuite
+
+    import pharmapick.sim.task  # noqa: F401
+    from pharmapick.sim.camera import OverheadCamera
+    from pharmapick.sim.oracle import top_face_grasp
+    from pharmapick.sim.task import ROBOTS
+
+    env = robosuite.make(
+        "PharmacyPick",
+        robots=ROBOTS[args.robot],
+        scene=args.scene,
+        seed=args.seed,
+        camera_width=args.width,
+        camera_height=args.height,
+        segmentation=args.segmentation,
+    )
+    try:
+        reset = env.fast_reset
+        for _ in range(args.warmup):
+            reset()
+            env.capture()
+            env.execute_grasp(top_face_grasp(env)[0])
+        raw = (mujoco.mj_step, mujoco.mj_forward, mujoco.mj_step1, mujoco.mj_step2)
+        step = _Timed(raw[0], count=lambda m, d, nstep=1: nstep)
+        forward = _Timed(raw[1])  # forward dynamics is physics too (placement, teleports)
+        step1 = _Timed(raw[2], count=lambda *a: 0)  # robosuite's env.step (Panda) splits each step in two
+        step2 = _Timed(raw[3])
+        render = _Timed(OverheadCamera.render)
+        mujoco.mj_step, mujoco.mj_forward, mujoco.mj_step1, mujoco.mj_step2 = step, forward, step1, step2
+        OverheadCamera.render = lambda self, *a, **k: render(self, *a, **k)
+        reasons: dict[str, int] = {}
+        successes = 0
+        t0 = time.perf_counter()
+        try:
+            for _ in range(args.attempts):
+                reset()
+                env.capture()
+                out = env.execute_grasp(top_face_grasp(env)[0])
+                successes += bool(out["success"])
+                reasons[out["reason"]] = reasons.get(out["reason"], 0) + 1
+        finally:
+            mujoco.mj_step, mujoco.mj_forward, mujoco.mj_step1, mujoco.mj_step2 = raw
+            OverheadCamera.render = render.fn
+        wall = time.perf_counter() - t0
+        n = args.attempts
+        physics_s = step.seconds + forward.seconds + step1.seconds + step2.seconds
+        per_attempt_physics = physics_s / n
+        per_attempt_render = render.seconds / n
+        limit = 1.0 / (per_attempt_physics + per_attempt_render)
+        attempts_per_s = n / wall
+        return {
+            "robot": args.robot,
+            "scene": args.scene,
+            "image": [args.height, args.width],
+            "segmentation": args.segmentation,
+            "attempts": n,
+            "attempts_per_s": round(attempts_per_s, 2),
+            "render_fps": round(render.count / render.seconds, 1),
+            "physics_steps_per_s": round((step.count + step2.count) / (step.seconds + step1.seconds + step2.seconds)),
+            "physics_steps_per_attempt": round((step.count + step2.count) / n, 1),
+            "limit_attempts_per_s": round(limit, 2),
+            "ratio": round(attempts_per_s / limit, 3),
+            "ms_per_attempt": {
+                "total": round(1000 * wall / n, 3),
+                "physics": round(1000 * per_attempt_physics, 3),
+                "render": round(1000 * per_attempt_render, 3),
+                "overhead": round(1000 * (wall / n - per_attempt_physics - per_attempt_render), 3),
+            },
+            "oracle_success_rate": round(successes / n, 4),
+            "reasons": reasons,
+            "timestep": float(env._mj_model.opt.timestep),
+            "threads": 1,
+            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cpus",
+            "date": time.strftime("%Y-%m-%d"),
+        }
+    finally:
+        env.close()
