@@ -15,7 +15,6 @@ import platform
 import time
 
 import mujoco
-import numpy as np
 
 __all__ = ["add_arguments", "run"]
 
