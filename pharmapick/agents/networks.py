@@ -40,8 +40,9 @@ class NetworkConfig:
 
     conv_channels: tuple[int, ...] = (8, 16, 32)
     """Output widths of the 1x1 conv layers; each conv is followed by ReLU and a 2x2 max pool."""
-    input_pool: int = 1
-    """Max-pool kernel applied to the raw crop before the first conv (1 = none); cheapens large crops."""
+    input_pool: int = 2
+    """Max-pool kernel applied to the raw crop before the first conv (1 = none): a 64 px crop is encoded at 32 px,
+    which halves the update cost; the paper's architecture (1x1 convs + 2x2 max pools) is otherwise unchanged."""
     feature_dim: int = 256
     """Width of the fully connected transition layer (the encoder's output features)."""
     actor_hidden: tuple[int, ...] = (128,)
@@ -108,8 +109,12 @@ class CropEncoder(nn.Module):
         c, h, w = in_shape
         layers: list[nn.Module] = []
         if cfg.input_pool > 1:
-            layers.append(nn.MaxPool2d(cfg.input_pool))
-            h, w = h // cfg.input_pool, w // cfg.input_pool
+            k = cfg.input_pool
+            if k & (k - 1) == 0:  # powers of two: repeated strided-view 2x2 pools (CPU max_pool2d is ~10x slower)
+                layers += [MaxPool2x2() for _ in range(k.bit_length() - 1)]
+            else:
+                layers.append(nn.MaxPool2d(k))
+            h, w = h // k, w // k
         for width in cfg.conv_channels:
             if h < 2 or w < 2:
                 raise ValueError(f"crop {in_shape} too small for {len(cfg.conv_channels)} pooling stages")

@@ -1,27 +1,22 @@
-"""Perception benchmark: detect + boundary candidates + batched critic scoring per 256x256 image, one thread.
+"""Perception benchmark: detect + boundary candidates + batched actor/critic scoring per 256x256 image, one thread.
 
 ``run(args)`` returns ``images_per_s``, ``p50_ms``, ``p95_ms``, ``candidates_per_image`` and ``threads``.
-Scenes are synthetic top-down renders (:mod:`pharmapick.perception.synthetic`) with ``--boxes`` drug boxes,
-rendered before timing. Actor and critic are passed in by the caller; without them :func:`_default_nets`
-builds a small stand-in (to be replaced by the agents' default architecture).
+Frames are real PharmacyPick renders (RGB-D + segmentation for the oracle), captured before timing; the
+networks are the default self_ddpg actor and critic (:mod:`pharmapick.agents`), scoring every candidate in one
+batched forward pass that encodes each crop once, exactly as inference-time candidate selection does.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable
 
 import cv2
 import numpy as np
 import torch
-from torch import nn
 
-from pharmapick.perception.camera import TopDownCamera
 from pharmapick.perception.candidates import extract_candidates
-from pharmapick.perception.detectors import DepthDetector, Frame, OracleDetector
-from pharmapick.perception.selection import score_candidates
-from pharmapick.perception.synthetic import default_catalogue, random_scene, render_scene
+from pharmapick.perception.detectors import Frame
 
 __all__ = ["add_arguments", "run"]
 
@@ -30,63 +25,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the perception benchmark's options."""
     parser.add_argument("--images", type=int, default=300, help="timed images")
     parser.add_argument("--warmup", type=int, default=20, help="untimed images first")
-    parser.add_argument("--scenes", type=int, default=50, help="distinct scenes cycled through")
-    parser.add_argument("--boxes", type=int, default=4, help="drug boxes per scene")
+    parser.add_argument("--scenes", type=int, default=50, help="distinct sim scenes cycled through")
+    parser.add_argument("--scene", default="multi_drug")
     parser.add_argument("--detector", choices=["oracle", "depth"], default="oracle")
     parser.add_argument("--crop-size", type=int, default=64)
     parser.add_argument("--spacing-px", type=int, default=10)
     parser.add_argument("--max-candidates", type=int, default=32)
-    parser.add_argument("--camera-height", type=float, default=0.5, help="metres above the table")
     parser.add_argument("--seed", type=int, default=0)
 
 
-class _Encoder(nn.Module):
-    """Stand-in conv encoder: 4 x S x S -> 64 features."""
+def _sim_frames(args) -> tuple[list[Frame], list[np.ndarray], list[int], object]:
+    from pharmapick.envs import make_env
 
-    def __init__(self, crop_size: int):
-        super().__init__()
-        self.conv = nn.Sequential(
-            nn.Conv2d(4, 16, 4, stride=4), nn.ReLU(), nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU()
-        )
-        n = 32 * ((crop_size // 4 + 1) // 2) ** 2
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(n, 64), nn.ReLU())
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.fc(self.conv(x))
-
-
-class _Critic(nn.Module):
-    def __init__(self, crop_size: int):
-        super().__init__()
-        self.enc = _Encoder(crop_size)
-        self.head = nn.Sequential(nn.Linear(64 + 6, 64), nn.ReLU(), nn.Linear(64, 1))
-
-    def forward(self, crops: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return self.head(torch.cat([self.enc(crops), actions], dim=-1))
+    env = make_env(args.scene, "gantry", seed=args.seed)
+    frames, tables, targets = [], [], []
+    try:
+        for _ in range(args.scenes):
+            td = env.reset()
+            obs = {k: v.numpy() for k, v in td.items() if k != "outcome"}
+            frame = Frame.from_mapping(obs)
+            frames.append(frame)
+            targets.append(int(td["target_drug"]))
+            tables.append(frame.table_depth())  # fixed camera geometry: the transform caches this too
+        return frames, tables, targets, env.catalogue
+    finally:
+        env.close()
 
 
-def _default_nets(crop_size: int) -> tuple[Callable, Callable]:
-    """FALLBACK stand-in actor/critic until the agents' default networks exist (not the paper's nets)."""
-    actor = nn.Sequential(_Encoder(crop_size), nn.Linear(64, 6), nn.Tanh()).eval()
-    return actor, _Critic(crop_size).eval()
+def _default_scorer(crop_size: int):
+    from torchrl.data import Bounded, Composite, Unbounded
+
+    from pharmapick.agents import AgentConfig, make_agent
+    from pharmapick.agents.candidates import make_candidate_selector
+
+    obs_spec = Composite(observation=Unbounded((4, crop_size, crop_size)))
+    act_spec = Bounded(-1.0, 1.0, (6,))
+    agent = make_agent("self_ddpg", AgentConfig(), obs_spec, act_spec)
+    return make_candidate_selector(agent).score
 
 
-def run(args: argparse.Namespace, actor: Callable | None = None, critic: Callable | None = None) -> dict:
+def run(args: argparse.Namespace) -> dict:
     """Time detect + candidates + batched scoring per image; returns the figures as a dict."""
+    from pharmapick.envs.stack import DetectorConfig, make_detector
+
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    if actor is None or critic is None:
-        actor, critic = _default_nets(args.crop_size)
-    catalogue = default_catalogue()
-    camera = TopDownCamera(cam_z=args.camera_height)
-    rng = np.random.default_rng(args.seed)
-    frames = []
-    for i in range(args.scenes):
-        boxes = random_scene(rng, catalogue, args.boxes)
-        frames.append(Frame.from_mapping(render_scene(boxes, catalogue, camera, target_slot=i % len(boxes))))
-    targets = [int(f.box_drug[i % len(f.box_drug)]) for i, f in enumerate(frames)]
-    tables = [f.table_depth() for f in frames]  # camera geometry is fixed: computed once, as the transform caches
-    detector = OracleDetector(seed=args.seed) if args.detector == "oracle" else DepthDetector(catalogue)
+    frames, tables, targets, catalogue = _sim_frames(args)
+    detector = make_detector(DetectorConfig(name=args.detector), catalogue, seed=args.seed)
+    score = _default_scorer(args.crop_size)
 
     def one(i: int) -> int:
         j = i % len(frames)
@@ -105,8 +91,9 @@ def run(args: argparse.Namespace, actor: Callable | None = None, critic: Callabl
             max_candidates=args.max_candidates,
         )
         if len(c):
-            crops = torch.from_numpy(c.crops)
-            score_candidates(actor, critic, crops, torch.ones(len(c), dtype=torch.bool))
+            with torch.no_grad():
+                q = score(torch.from_numpy(c.crops))  # [K]: Q(c_k, mu(c_k)), one batched pass
+            int(q.argmax())
         return len(c)
 
     for i in range(args.warmup):

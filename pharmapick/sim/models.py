@@ -139,12 +139,12 @@ class DrugBox(BoxObject):
     def _get_object_subtree(self):
         obj = super()._get_object_subtree()
         hx, hy, hz = np.asarray(self.drug.size_m) / 2.0
-        # Label panel: inner 70% x 60% of the top face, 0.5 mm proud; a dark stripe along its long side.
+        # Label panel: inner 80% x 70% of the top face, 0.5 mm proud; a dark stripe along its long side.
         label = {
             "name": "label_visual",
             "type": "box",
             "pos": array_to_string([0.0, 0.0, hz]),
-            "size": array_to_string([0.70 * hx, 0.60 * hy, 0.00025]),
+            "size": array_to_string([0.80 * hx, 0.70 * hy, 0.00025]),
             "rgba": array_to_string([*self.drug.label_color, 1.0]),
             "group": "1",
             "contype": "0",
@@ -154,8 +154,8 @@ class DrugBox(BoxObject):
         stripe = dict(label)
         stripe.update(
             name="stripe_visual",
-            pos=array_to_string([0.0, 0.75 * hy, hz]),
-            size=array_to_string([0.85 * hx, 0.08 * hy, 0.0003]),
+            pos=array_to_string([0.0, 0.84 * hy, hz]),
+            size=array_to_string([0.85 * hx, 0.07 * hy, 0.0003]),
             rgba=array_to_string([*self.drug.stripe_color, 1.0]),
         )
         obj.append(ET.Element("geom", attrib=label))

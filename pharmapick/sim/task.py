@@ -239,10 +239,10 @@ class PharmacyPick(ManipulationEnv):
             m.geom_aabb[g[k]] = (0.0, 0.0, 0.0, hx, hy, hz)
         m.geom_rgba[g["vis"]] = (*drug.color, 1.0)
         m.geom_pos[g["label"]] = (0.0, 0.0, hz)
-        m.geom_size[g["label"]] = (0.70 * hx, 0.60 * hy, 0.00025)
+        m.geom_size[g["label"]] = (0.80 * hx, 0.70 * hy, 0.00025)
         m.geom_rgba[g["label"]] = (*drug.label_color, 1.0)
-        m.geom_pos[g["stripe"]] = (0.0, 0.75 * hy, hz)
-        m.geom_size[g["stripe"]] = (0.85 * hx, 0.08 * hy, 0.0003)
+        m.geom_pos[g["stripe"]] = (0.0, 0.84 * hy, hz)
+        m.geom_size[g["stripe"]] = (0.85 * hx, 0.07 * hy, 0.0003)
         m.geom_rgba[g["stripe"]] = (*drug.stripe_color, 1.0)
         b = self.box_body[slot]
         mass = drug.mass_kg
