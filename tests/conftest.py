@@ -7,4 +7,6 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 import torch  # noqa: E402
 
+import pharmapick  # noqa: E402,F401  (before robosuite: filters its benign notices)
+
 torch.set_num_threads(1)

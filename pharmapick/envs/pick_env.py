@@ -4,7 +4,8 @@ Observation (unbatched): ``rgb`` uint8 [H, W, 3] (top-left origin), ``depth`` fl
 ``segmentation`` int64 [H, W, 1] (slot + 1, 0 = table), ``intrinsics`` [3, 3], ``extrinsics`` [4, 4]
 (T_world_cam, OpenCV camera frame), ``table_height`` [1], ``target_slot`` / ``target_drug`` [1], and the ground
 truth ``box_drug`` [N], ``box_pose`` [N, 7] (x, y, z, qw, qx, qy, qz), ``box_size`` [N, 3] used by the oracle
-detector and the grasp metrics. The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
+detector and the grasp metrics, and ``episode`` [1] (the episode index that, with the seed, fixes the scene).
+The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
 writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
 force, tilt, contact). The episode then terminates; the terminal observation repeats the pre-grasp picture
 (nothing reads it when T = 1) unless ``render_terminal=True``.
@@ -97,6 +98,7 @@ class PharmacyPickEnv(EnvBase):
             box_drug=Bounded(-1, nd - 1, (n,), dtype=torch.int64),
             box_pose=Unbounded((n, 7), dtype=f32),
             box_size=Unbounded((n, 3), dtype=f32),
+            episode=Unbounded((1,), dtype=torch.int64),
             outcome=Composite(
                 success=Binary(1, shape=(1,), dtype=torch.bool),
                 mispick=Binary(1, shape=(1,), dtype=torch.bool),
@@ -142,6 +144,7 @@ class PharmacyPickEnv(EnvBase):
             box_drug=torch.as_tensor(st["drug"], dtype=torch.int64),
             box_pose=torch.as_tensor(st["pose"], dtype=f32),
             box_size=torch.as_tensor(st["size"], dtype=f32),
+            episode=torch.tensor([t.current_episode]),
             batch_size=[],
         )
         return td
@@ -173,7 +176,12 @@ class PharmacyPickEnv(EnvBase):
 
     def _step(self, tensordict: TensorDict) -> TensorDict:
         pose = tensordict["action"].detach().cpu().double().numpy().reshape(-1)
-        out = self.task.execute_grasp(pose)
+        perceived = tensordict.get("perception_ok", None)
+        if perceived is not None and not bool(perceived.all()):
+            # Perception found no candidate for the requested drug: nothing sensible to grasp, a failed episode.
+            out = {"success": False, "reason": "perception_failed", "mispick": False, "pose": pose.tolist()}
+        else:
+            out = self.task.execute_grasp(pose)
         nxt = self._observation() if self.render_terminal else self._last_obs.clone()
         nxt["outcome"] = self._outcome_td(out)
         nxt["reward"] = torch.tensor([1.0 if out["success"] else -1.0], dtype=torch.float32)

@@ -86,9 +86,16 @@ def make_perception_env(
     seed: int | None = None,
     perception: PerceptionConfig | None = None,
     base_env: PharmacyPickEnv | None = None,
+    with_candidates: bool = True,
+    with_image: bool = False,
     **env_overrides,
 ) -> TransformedEnv:
-    """The simulation with the candidate-region and action-mapping transforms stacked on it."""
+    """The simulation with the candidate-region and action-mapping transforms stacked on it.
+
+    ``with_candidates`` keeps every candidate crop in the observation (needed to score them all, i.e. for
+    critic-argmax selection at evaluation); ``with_image`` adds the whole-image observation [4, H, W] for
+    methods that do not use candidates.
+    """
     cfg = perception or PerceptionConfig()
     base = base_env if base_env is not None else make_env(scene, robot, seed=seed, **env_overrides)
     ss = np.random.SeedSequence(seed)
@@ -101,6 +108,8 @@ def make_perception_env(
         max_candidates=cfg.max_candidates,
         selection=cfg.selection,
         seed=sel_seed,
+        with_candidates=with_candidates,
+        with_image=with_image,
     )
     mapping = GraspActionMapping(ActionMappingConfig(depth_range_m=cfg.depth_range_m))
     return TransformedEnv(base, Compose(regions, mapping))

@@ -31,7 +31,7 @@ from pharmapick.perception.detectors import DETECTION_DIM, Detection, Frame
 __all__ = ["CandidateRegions", "GraspActionMapping", "PerceptionStatus"]
 
 _IN_KEYS = ["rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug"]
-_OPTIONAL_KEYS = ["segmentation", "box_drug", "target_slot"]
+_OPTIONAL_KEYS = ["segmentation", "box_drug", "target_slot", "episode"]
 _OUT_KEYS = (
     "candidates",
     "candidate_boxes",
@@ -85,23 +85,36 @@ class CandidateRegions(Transform):
         selection: str = "random",
         seed: int = 0,
         with_image: bool = True,
+        with_candidates: bool = True,
         candidate_kwargs: dict | None = None,
     ):
         if selection not in ("random", "first"):
             raise ValueError(f"selection must be 'random' or 'first', got {selection!r}")
-        out = list(_OUT_KEYS) + (["image"] if with_image else [])
+        out = [k for k in _OUT_KEYS if with_candidates or k != "candidates"] + (["image"] if with_image else [])
         super().__init__(in_keys=list(_IN_KEYS), out_keys=out)
         self.detector = detector
         self.spacing_px, self.crop_size = spacing_px, crop_size
         self.max_candidates, self.max_detections = max_candidates, max_detections
         self.selection, self.with_image = selection, with_image
+        # Training with a random candidate never reads the other crops: leaving them out saves ~2 MB a step.
+        self.with_candidates = with_candidates
         self.candidate_kwargs = dict(candidate_kwargs or {})
+        self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self._table_cache: tuple[bytes, np.ndarray] | None = None
 
     def reseed(self, seed: int) -> None:
         """Reseed the candidate-selection generator (give each worker its own, e.g. from a SeedSequence)."""
+        self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
+
+    def _seed_episode(self, episode: int) -> None:
+        """Per-episode generators for the candidate choice and the detector's error model, derived from
+        (seed, episode index): an episode's perception depends only on its index, so a resumed run sees
+        exactly what an uninterrupted one would have seen."""
+        self.rng = np.random.default_rng([self.seed, episode, 0])
+        if hasattr(self.detector, "rng"):
+            self.detector.rng = np.random.default_rng([self.seed, episode, 1])
 
     def _table(self, frame: Frame) -> np.ndarray | None:
         """Table depth map from geometry, cached while K, T and the table height stay the same."""
@@ -113,13 +126,15 @@ class CandidateRegions(Transform):
             self._table_cache = (key, frame.table_depth())
         return self._table_cache[1]
 
-    def _frame(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """All output arrays for one unbatched observation."""
+    def _frame(self, obs: dict[str, np.ndarray], skip: bool = False) -> dict[str, np.ndarray]:
+        """All output arrays for one unbatched observation (zeros and NO_DEPTH status when `skip`)."""
         S, Km, Dm = self.crop_size, self.max_candidates, self.max_detections
+        if "episode" in obs and not skip:
+            self._seed_episode(int(np.ravel(obs["episode"])[0]))
         frame = Frame.from_mapping(obs)
         H, W = frame.depth.shape
         out = {
-            "candidates": np.zeros((Km, 4, S, S), np.float32),
+            "candidates": np.zeros((Km if self.with_candidates else 0, 4, S, S), np.float32),
             "candidate_boxes": np.zeros((Km, 5), np.float32),
             "candidate_mask": np.zeros(Km, bool),
             "observation": np.zeros((4, S, S), np.float32),
@@ -131,7 +146,7 @@ class CandidateRegions(Transform):
             "perception_ok": np.zeros(1, bool),
             "perception_reason": np.array([PerceptionStatus.NO_DEPTH], np.int64),
         }
-        table = self._table(frame) if valid_depth(frame.depth).any() else None
+        table = self._table(frame) if not skip and valid_depth(frame.depth).any() else None
         if self.with_image:
             img = np.zeros((4, H, W), np.float32)
             img[:3] = np.moveaxis(frame.rgb, -1, 0) * np.float32(1 / 255)
@@ -165,7 +180,8 @@ class CandidateRegions(Transform):
         if k == 0:
             out["perception_reason"][0] = PerceptionStatus.NO_CANDIDATES
             return out
-        out["candidates"][:k] = cands.crops
+        if self.with_candidates:
+            out["candidates"][:k] = cands.crops
         out["candidate_boxes"][:k] = cands.boxes
         out["candidate_mask"][:k] = True
         idx = int(self.rng.integers(k)) if self.selection == "random" else 0
@@ -180,9 +196,14 @@ class CandidateRegions(Transform):
         batch = next_tensordict.batch_size
         keys = [k for k in _IN_KEYS + _OPTIONAL_KEYS if k in next_tensordict.keys()]
         flat = next_tensordict.select(*keys).reshape(-1)
-        results = [self._frame({k: _np(flat[i][k]) for k in keys}) for i in range(flat.shape[0])]
+        done = next_tensordict.get("done", None)
+        done = done.reshape(-1).tolist() if done is not None else [False] * flat.shape[0]
+        # A terminal observation is never acted on (nor bootstrapped from): skip its perception work.
+        results = [self._frame({k: _np(flat[i][k]) for k in keys}, skip=done[i]) for i in range(flat.shape[0])]
         device = next_tensordict.device
         for key in results[0]:
+            if key == "candidates" and not self.with_candidates:
+                continue
             stacked = torch.from_numpy(np.stack([r[key] for r in results]))
             next_tensordict.set(key, stacked.reshape(*batch, *stacked.shape[1:]).to(device))
         return next_tensordict
@@ -205,7 +226,8 @@ class CandidateRegions(Transform):
         def flag(*shape: int) -> TensorSpec:
             return Categorical(2, shape=(*b, *shape), dtype=torch.bool, device=dev)
 
-        observation_spec["candidates"] = f32(Km, 4, S, S)
+        if self.with_candidates:
+            observation_spec["candidates"] = f32(Km, 4, S, S)
         observation_spec["candidate_boxes"] = f32(Km, 5)
         observation_spec["candidate_mask"] = flag(Km)
         observation_spec["observation"] = f32(4, S, S)

@@ -119,7 +119,7 @@ class PharmacyPick(ManipulationEnv):
         # Panda's OSC (then at 250 Hz) are stable, and the oracle success rate stays at 100% for both robots.
         self.physics_timestep = physics_timestep
         self.table_rgba = tuple(table_rgba)
-        self.scene_rng = np.random.default_rng(seed)
+        self.reseed(seed)
         self.slot_drugs: list[int] = [0] * self.scene.n_boxes
         self.target_slot = 0
         self.camera: OverheadCamera | None = None
@@ -225,8 +225,13 @@ class PharmacyPick(ManipulationEnv):
 
     # ----------------------------------------------------------------------------------------- reset
     def reseed(self, seed: int | None) -> None:
-        """Reseed the scene generator (placements, drugs, target)."""
-        self.scene_rng = np.random.default_rng(seed)
+        """Reseed the scene generator and restart the episode count.
+
+        Episode e's scene (drugs, poses, target) is drawn from ``default_rng([seed, e])``: it depends only on
+        the seed and the episode index, so setting ``episode_index`` reproduces any episode (exact resume).
+        """
+        self.base_seed = int(np.random.SeedSequence(seed).entropy % (2**63)) if seed is None else int(seed)
+        self.episode_index = 0
 
     def dress_slot(self, slot: int, drug: DrugSpec) -> None:
         """Write `drug`'s size, mass, inertia and colours into box slot `slot` of the compiled model."""
@@ -261,7 +266,10 @@ class PharmacyPick(ManipulationEnv):
     def _place_scene(self) -> None:
         """Sample the episode's drugs and poses, dress the slots, park the robot and let the boxes settle."""
         m, d = self._mj_model, self.sim.data._data
-        placement = sample_placement(self.scene, self.catalogue, self.scene_rng, self.table_z)
+        self.current_episode = self.episode_index
+        rng = np.random.default_rng([self.base_seed, self.episode_index])
+        self.episode_index += 1
+        placement = sample_placement(self.scene, self.catalogue, rng, self.table_z)
         changed = placement.drugs != self.slot_drugs or not getattr(self, "_dressed", False)
         if changed:
             for i, drug in enumerate(placement.drugs):

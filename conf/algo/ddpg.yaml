@@ -1,0 +1,2 @@
+# ddpg: see AlgoConfig in pharmapick/training/config.py for every field.
+name: ddpg

@@ -1,0 +1,2 @@
+# td3: see AlgoConfig in pharmapick/training/config.py for every field.
+name: td3

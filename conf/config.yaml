@@ -1,0 +1,26 @@
+# pharmapick training configuration. Compose with groups, e.g.
+#   python train.py algo=self_ddpg env=multi_drug robot=gantry noise=default detector=oracle logger=csv
+# The typed schema (every field documented) is pharmapick/training/config.py.
+defaults:
+  - train_schema
+  - algo: self_ddpg
+  - env: multi_drug
+  - robot: gantry
+  - noise: default
+  - detector: oracle
+  - logger: csv
+  - experiment: null
+  - _self_
+
+seed: 0
+
+hydra:
+  run:
+    dir: outputs/train/${now:%Y-%m-%d}/${now:%H-%M-%S}_${algo.name}_${env.scene.name}_s${seed}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}_${algo.name}_${env.scene.name}_s${seed}
+  job:
+    chdir: false
+  help:
+    app_name: pharmapick

@@ -1,0 +1,2 @@
+backend: wandb
+wandb_mode: offline

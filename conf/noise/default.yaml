@@ -1,0 +1,1 @@
+kind: null  # the algorithm's default: ddpg/td3 gaussian, self_ddpg adaptive_param, sac none

@@ -1,0 +1,3 @@
+kind: gaussian
+sigma: 0.2
+sigma_end: 0.2

@@ -1,0 +1,3 @@
+kind: ou
+sigma: 0.2
+ou_theta: 0.15

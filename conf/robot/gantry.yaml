@@ -1,0 +1,1 @@
+name: gantry  # Cartesian x/y/z + yaw suction picker (fast default)

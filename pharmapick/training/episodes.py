@@ -1,0 +1,102 @@
+"""From collected tensordicts to per-episode records: MCAP logging and training statistics."""
+
+from __future__ import annotations
+
+import numpy as np
+from tensordict import TensorDictBase
+
+from pharmapick.sim.executor import REASONS
+
+
+def reason_name(code: int) -> str:
+    """Outcome reason string for an outcome code."""
+    return REASONS[code] if 0 <= code < len(REASONS) else "none"
+
+
+def batch_stats(batch: TensorDictBase) -> dict[str, float]:
+    """train/... statistics of the attempts in a collected batch."""
+    flat = batch.reshape(-1)
+    out = flat["next", "outcome"]
+    n = flat.shape[0]
+    reasons = out["reason"].reshape(-1).tolist()
+    stats = {
+        "train/success_rate": float(out["success"].float().mean()),
+        "train/mispick_rate": float(out["mispick"].float().mean()),
+        "train/reward_mean": float(flat["next", "reward"].mean()),
+        "train/perception_ok": float(flat["perception_ok"].float().mean()),
+        "train/lift_height": float(out["lift_height"].mean()),
+    }
+    for name in ("no_contact", "missed_box", "not_lifted", "tilted", "wrong_drug", "perception_failed"):
+        stats[f"train/reason_{name}"] = sum(REASONS[r] == name for r in reasons if r >= 0) / n
+    return stats
+
+
+def record_steps(
+    recorder,
+    steps: TensorDictBase,
+    *,
+    phase: str,
+    first_episode: int,
+    step: int,
+    catalogue,
+    scene: str,
+    q_values: np.ndarray | None = None,
+) -> int:
+    """Write each attempt of `steps` (flat [N]) to the MCAP recorder; returns how many were written."""
+    if recorder is None:
+        return 0
+    names = [d.name for d in catalogue.drugs]
+    written = 0
+    for i in range(steps.shape[0]):
+        ep = first_episode + i
+        if not recorder.wants(ep, phase):
+            continue
+        td = steps[i]
+        nxt = td["next"]
+        dets = td["detections"].numpy()[td["detection_mask"].numpy()]
+        detections = [
+            {
+                "cx": d[0],
+                "cy": d[1],
+                "w": d[2],
+                "h": d[3],
+                "theta": d[4],
+                "drug": names[int(d[5])] if 0 <= int(d[5]) < len(names) else "unknown",
+                "confidence": d[6],
+            }
+            for d in dets
+        ]
+        boxes = td["candidate_boxes"].numpy()[td["candidate_mask"].numpy()]
+        out = nxt["outcome"]
+        drug = int(td["target_drug"])
+        grasp = {
+            "action": td["action"].tolist(),
+            "pose": nxt["grasp_pose"].tolist(),
+            "rect": nxt["grasp_rect"].tolist(),
+            "candidate_index": int(td["candidate_index"].reshape(-1)[0]),
+            "q_value": None if q_values is None else float(q_values[i]),
+        }
+        outcome = {
+            "reward": float(nxt["reward"]),
+            "success": bool(out["success"]),
+            "mispick": bool(out["mispick"]),
+            "force": float(out["force"]),
+            "lift_height": float(out["lift_height"]),
+            "tilt_deg": float(out["tilt_deg"]),
+            "reason": "perception_failed" if not bool(td["perception_ok"]) else reason_name(int(out["reason"])),
+            "drug": names[drug] if 0 <= drug < len(names) else "unknown",
+            "scene": scene,
+        }
+        written += recorder.record_episode(
+            episode=ep,
+            step=step,
+            phase=phase,
+            rgb=td["rgb"].numpy(),
+            depth=td["depth"].numpy()[..., 0],
+            detections=detections,
+            candidates=boxes,
+            chosen=grasp["candidate_index"],
+            grasp=grasp,
+            outcome=outcome,
+        )
+    return written

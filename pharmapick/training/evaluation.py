@@ -1,0 +1,125 @@
+"""Deterministic evaluation on fixed evaluation seeds: success rate (95% Wilson interval), mis-picks and the
+paper's grasp-detection accuracy (Cornell rectangle metric and suction-point accuracy) on sim ground truth.
+
+The predicted grasp rectangle for the Cornell metric follows the paper's suction setting: it is centred on
+the grasp pixel the policy chose, with the detected drug's width, length and orientation ("w, h and theta are
+obtained from the characteristics of the medicine box"); the ground truth is the requested drug's true top
+face projected into the image. Suction-point accuracy checks the world grasp point against the inner 50% of
+the true top face.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from pharmapick.perception.metrics import cornell_success, suction_point_success, world_top_face_rect
+from pharmapick.sim.executor import REASONS
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def image_top_face_rect(td: TensorDictBase) -> np.ndarray:
+    """The requested drug's true top face as an image rectangle (cx, cy, w, h, theta) in pixels."""
+    slot = int(td["target_slot"].reshape(-1)[0])
+    pose = td["box_pose"][slot].double().numpy()
+    size = td["box_size"][slot].double().numpy()
+    x, y, L, W, yaw = world_top_face_rect(pose, size)
+    z = pose[2] + size[2] / 2
+    c, s = np.cos(yaw), np.sin(yaw)
+    corners = np.array([[x + c * a - s * b, y + s * a + c * b, z] for a in (-L / 2, L / 2) for b in (-W / 2, W / 2)])
+    K, T = td["intrinsics"].double().numpy(), td["extrinsics"].double().numpy()
+    Tcw = np.linalg.inv(T)
+    pc = corners @ Tcw[:3, :3].T + Tcw[:3, 3]
+    uv = (pc[:, :2] / pc[:, 2:3]) * np.array([K[0, 0], K[1, 1]]) + K[:2, 2]
+    (cx, cy), (w, h), ang = cv2.minAreaRect(uv.astype(np.float32))
+    return np.array([cx, cy, w, h, np.deg2rad(ang)])
+
+
+def grasp_metrics(step: TensorDictBase) -> dict[str, bool]:
+    """Cornell and suction-point correctness of one executed step (unbatched tensordict from a rollout)."""
+    if not bool(step["perception_ok"].reshape(-1)[0]):
+        return {"cornell": False, "suction_point": False}
+    nxt = step["next"]
+    rect = nxt["grasp_rect"].double().numpy()
+    target = step["target_box"].double().numpy()
+    pred = np.array([rect[0], rect[1], target[2], target[3], target[4]])
+    truth = image_top_face_rect(step)
+    slot = int(step["target_slot"].reshape(-1)[0])
+    face = world_top_face_rect(step["box_pose"][slot].double().numpy(), step["box_size"][slot].double().numpy())
+    point = nxt["grasp_pose"][:2].double().numpy()
+    return {"cornell": cornell_success(pred, truth), "suction_point": bool(suction_point_success(point, face))}
+
+
+@dataclass
+class EvalResult:
+    """Aggregated evaluation figures (keys become eval/... metrics)."""
+
+    episodes: int
+    successes: int
+    mispicks: int
+    cornell: int
+    suction_point: int
+    seconds: float
+    reasons: dict[str, int] = field(default_factory=dict)
+    steps: list = field(default_factory=list, repr=False)
+
+    def metrics(self) -> dict[str, float]:
+        """Flat metrics dict for the logger."""
+        n = max(self.episodes, 1)
+        lo, hi = wilson_interval(self.successes, self.episodes)
+        out = {
+            "eval/success_rate": self.successes / n,
+            "eval/success_ci95_low": lo,
+            "eval/success_ci95_high": hi,
+            "eval/mispicks": float(self.mispicks),
+            "eval/mispick_rate": self.mispicks / n,
+            "eval/cornell_accuracy": self.cornell / n,
+            "eval/suction_point_accuracy": self.suction_point / n,
+            "eval/episodes": float(self.episodes),
+            "time/eval_attempts_per_s": self.episodes / max(self.seconds, 1e-9),
+        }
+        for r, c in self.reasons.items():
+            out[f"eval/reason_{r}"] = c / n
+        return out
+
+
+def evaluate(policy, env, episodes: int, first_seed: int, keep_steps: bool = False) -> EvalResult:
+    """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i."""
+    successes = mispicks = cornell = suction = 0
+    reasons: dict[str, int] = {}
+    steps = []
+    t0 = time.perf_counter()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for i in range(episodes):
+            env.set_seed(first_seed + i)
+            td = env.rollout(1, policy, break_when_any_done=True)[0]
+            out = td["next", "outcome"]
+            successes += bool(out["success"])
+            mispicks += bool(out["mispick"])
+            reason = REASONS[int(out["reason"])] if int(out["reason"]) >= 0 else "none"
+            if not bool(td["perception_ok"]):
+                reason = "perception_failed"
+            reasons[reason] = reasons.get(reason, 0) + 1
+            g = grasp_metrics(td)
+            cornell += g["cornell"]
+            suction += g["suction_point"]
+            if keep_steps:
+                steps.append(td)
+    return EvalResult(episodes, successes, mispicks, cornell, suction, time.perf_counter() - t0, reasons, steps)

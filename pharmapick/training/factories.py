@@ -1,0 +1,168 @@
+"""Named factories the training script is assembled from (TorchRL sota-implementations style)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict
+from functools import partial
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import Composite, LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import RandomSampler
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs.utils import ExplorationType
+
+from pharmapick.agents import Agent, AgentConfig, make_agent, make_candidate_selector
+from pharmapick.envs.pick_env import make_env
+from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
+from pharmapick.training.config import TrainConfig
+
+# What the learner needs from a transition; everything else (images, candidates) stays out of the buffer.
+REPLAY_KEYS = ["observation", "action", ("next", "reward"), ("next", "done"), ("next", "terminated")]
+
+
+def seeds(seed: int, n: int) -> list[int]:
+    """n independent child seeds of `seed` (numpy SeedSequence, never seed + i)."""
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def perception_config(cfg: TrainConfig) -> PerceptionConfig:
+    """The library perception config from the composed training config."""
+    p = cfg.perception
+    det = (
+        DetectorConfig(**OmegaConf.to_container(OmegaConf.structured(cfg.detector)))
+        if not isinstance(cfg.detector, DetectorConfig)
+        else cfg.detector
+    )
+    return PerceptionConfig(
+        detector=det,
+        spacing_px=p.spacing_px,
+        crop_size=p.crop_size,
+        max_candidates=p.max_candidates,
+        selection=p.selection,
+        depth_range_m=p.depth_range_m,
+    )
+
+
+def make_pick_env(
+    cfg: TrainConfig, seed: int, selection: str | None = None, evaluation: bool = False
+) -> TransformedEnv:
+    """Simulation + perception transforms for one training worker, or for evaluation (all candidates kept)."""
+    e = cfg.env
+    base = make_env(
+        asdict(e.scene),
+        cfg.robot.name,
+        seed=seed,
+        catalogue=e.catalogue,
+        camera_width=e.camera_width,
+        camera_height=e.camera_height,
+        segmentation=e.segmentation,
+        **asdict(e.criteria),
+    )
+    pcfg = perception_config(cfg)
+    if selection is not None:
+        pcfg.selection = selection
+    return make_perception_env(seed=seed, perception=pcfg, base_env=base, with_candidates=evaluation)
+
+
+def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0) -> EnvBase:
+    torch.set_num_threads(1)
+    env = make_pick_env(cfg, seed)
+    env.base_env.task.episode_index = start_episode  # a resumed run continues the episode sequence
+    return env
+
+
+def agent_config(cfg: TrainConfig) -> AgentConfig:
+    """AgentConfig from the algo and noise groups."""
+    a = cfg.algo
+    fields = {k: getattr(a, k) for k in AgentConfig.__dataclass_fields__ if k not in ("noise",) and hasattr(a, k)}
+    agent_cfg = AgentConfig(**fields)
+    agent_cfg.noise = cfg.noise
+    if agent_cfg.noise.seed is None:
+        agent_cfg.noise.seed = seeds(cfg.seed, 3)[2]
+    return agent_cfg
+
+
+def make_training_agent(cfg: TrainConfig, env: EnvBase) -> Agent:
+    """The configured algorithm on the env's specs."""
+    obs_key = cfg.algo.network.observation_key
+    obs_spec = Composite({obs_key: env.observation_spec[obs_key]})
+    return make_agent(cfg.algo.name, agent_config(cfg), obs_spec, env.action_spec)
+
+
+def make_eval_policy(agent: Agent) -> TensorDictModuleBase:
+    """Inference policy: score every candidate by Q(c, mu(c)), act in the best one, clean actor (no noise)."""
+    return TensorDictSequential(make_candidate_selector(agent), _ChosenCandidateBox(), agent.actor)
+
+
+class _ChosenCandidateBox(TensorDictModuleBase):
+    """After critic-argmax selection, point ``candidate_box`` (read by the action mapping) at the chosen crop."""
+
+    in_keys = ["candidate_boxes", "candidate_index"]
+    out_keys = ["candidate_box"]
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        idx = td.get("candidate_index").long().reshape(*td.batch_size, 1, 1).expand(*td.batch_size, 1, 5)
+        td.set("candidate_box", td.get("candidate_boxes").gather(-2, idx).squeeze(-2))
+        td.set("candidate_index", td.get("candidate_index").long().reshape(*td.batch_size, 1))
+        return td
+
+
+def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0):
+    """TorchRL Collector (one in-process env) or MultiSyncCollector (``collector.workers`` processes)."""
+    t = cfg.trainer
+    remaining = max(t.total_steps - resume_attempts, 0)
+    warmup = max(t.warmup_steps - resume_attempts, 0)
+    kwargs = dict(
+        frames_per_batch=t.frames_per_batch,
+        total_frames=remaining,
+        init_random_frames=warmup or None,
+        exploration_type=ExplorationType.RANDOM,
+        auto_register_policy_transforms=True,  # InitTracker: parameter noise resamples at episode starts
+    )
+    n = cfg.collector.workers
+    if n < 1:
+        raise ValueError(f"collector.workers must be >= 1, got {n}")
+    if n == 1:
+        return Collector(partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts), policy, **kwargs)
+    fns = [partial(_env_factory, cfg, s, resume_attempts // n) for s in seeds(cfg.seed, n)]
+    return MultiSyncCollector(fns, policy, **kwargs)
+
+
+def make_replay_buffer(cfg: TrainConfig, run_dir: str, seed: int) -> TensorDictReplayBuffer:
+    """Uniform replay over the last ``buffer.capacity`` transitions."""
+    b = cfg.buffer
+    if b.memmap:
+        storage = LazyMemmapStorage(b.capacity, scratch_dir=os.path.join(run_dir, "replay_buffer"))
+    else:
+        storage = LazyTensorStorage(b.capacity)
+    generator = torch.Generator().manual_seed(seed)
+    return TensorDictReplayBuffer(
+        storage=storage, sampler=RandomSampler(), batch_size=cfg.trainer.batch_size, generator=generator
+    )
+
+
+def replay_view(batch: TensorDictBase) -> TensorDictBase:
+    """The keys the losses read (flattened over workers and time), without the terminal observation.
+
+    Every episode terminates after one attempt (T = 1), so the losses multiply the next-state value by
+    (1 - done) = 0: storing the terminal crop would double the buffer for nothing (see ``with_terminal_obs``).
+    """
+    flat = batch.reshape(-1).select(*REPLAY_KEYS).clone()
+    if not bool(flat["next", "done"].all()):
+        raise RuntimeError("replay_view assumes one-step episodes; store ('next', 'observation') for T > 1")
+    # Crops are RGB in [0, 1] and heights of a few cm: float16 keeps ~3 significant digits at half the memory.
+    flat["observation"] = flat["observation"].to(torch.float16)
+    return flat
+
+
+def with_terminal_obs(sample: TensorDictBase) -> TensorDictBase:
+    """Back to float32, and ``("next", "observation")`` for the value estimator (masked by done = True)."""
+    sample["observation"] = sample["observation"].to(torch.float32)
+    sample["next", "observation"] = sample["observation"]
+    return sample

@@ -1,0 +1,156 @@
+"""pharmapick training: ``python train.py algo=self_ddpg env=multi_drug`` (Hydra; ``--help`` lists the groups).
+
+The loop is the paper's Table 1 (self-learning DDPG with detection constraints), T = 1 attempt per episode:
+
+    for each batch of grasp attempts:
+        s  <- candidate region crops of the requested drug          (perception transforms on the sim)
+        a  <- mu~(s): actor with (adaptive parameter-space) noise   (Eq. 10-12)
+        r  <- +1 / -1 from the force-checked lift                   (the simulated suction pick)
+        store (s, a, r, s') in the experience pool
+        sample the pool: critic on the TD target (Eq. 7-8), actor by the deterministic policy gradient,
+        soft target updates (Eq. 9), sigma adapted to the action-space distance
+    evaluate deterministically (critic-argmax candidate), checkpoint
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import hydra
+import numpy as np
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from pharmapick.agents import q_value, update
+from pharmapick.training.cli import validate_or_exit
+from pharmapick.training.config import TrainConfig, register_configs
+from pharmapick.training.episodes import batch_stats, record_steps
+from pharmapick.training.evaluation import evaluate
+from pharmapick.training.factories import (
+    make_collector,
+    make_eval_policy,
+    make_pick_env,
+    make_replay_buffer,
+    make_training_agent,
+    replay_view,
+    seeds,
+    with_terminal_obs,
+)
+from pharmapick.training.provenance import write_provenance
+from pharmapick.training.session import Counters, find_resume, make_logger, make_recorder, restore, save
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(dcfg: DictConfig) -> float:
+    cfg: TrainConfig = OmegaConf.to_object(dcfg)
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    info = write_provenance(run_dir, dcfg, list(HydraConfig.get().overrides.task))
+    torch.manual_seed(cfg.seed)
+    np.random.seed(seeds(cfg.seed, 4)[3] % 2**32)
+    torch.set_num_threads(cfg.trainer.threads)
+    t = cfg.trainer
+
+    # sim -> perception -> policy -> action mapping -> sim
+    eval_env = make_pick_env(cfg, seed=t.eval_seed, selection="first", evaluation=True)
+    agent = make_training_agent(cfg, eval_env)
+    eval_policy = make_eval_policy(agent)
+    buffer = make_replay_buffer(cfg, str(run_dir), seed=seeds(cfg.seed, 2)[1])
+    logger = make_logger(cfg, run_dir)
+    counters, logger_step = Counters(), 0
+    resume_from = find_resume(cfg, run_dir)
+    if resume_from is not None:
+        counters, logger_step = restore(resume_from, agent, buffer, cfg)
+        print(f"[pharmapick] resumed from {resume_from} at {counters.attempts} attempts")
+    metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
+    recorder = make_recorder(cfg, run_dir, metadata)
+    collector = make_collector(cfg, agent.policy, resume_attempts=counters.attempts)
+    catalogue = eval_env.base_env.catalogue
+
+    bar = tqdm(total=t.total_steps, initial=counters.attempts, disable=not t.progress, unit="attempt")
+    t_start, attempts_at_start = time.perf_counter(), counters.attempts
+    try:
+        for batch in collector:
+            flat = batch.reshape(-1)
+            first_episode, counters.attempts = counters.attempts, counters.attempts + flat.shape[0]
+            counters.batches += 1
+            buffer.extend(replay_view(flat))
+            metrics = batch_stats(flat)
+            if counters.attempts >= t.warmup_steps and len(buffer) >= t.batch_size:
+                for _ in range(t.updates_per_batch):
+                    metrics.update(update(agent, with_terminal_obs(buffer.sample())))
+                    counters.updates += 1
+            collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
+            q = q_value(agent, flat).detach().numpy() if recorder is not None else None
+            record_steps(
+                recorder,
+                flat,
+                phase="train",
+                first_episode=first_episode,
+                step=counters.attempts,
+                catalogue=catalogue,
+                scene=cfg.env.scene.name,
+                q_values=q,
+            )
+            elapsed = time.perf_counter() - t_start
+            metrics["time/attempts_per_s"] = (counters.attempts - attempts_at_start) / max(elapsed, 1e-9)
+            metrics["train/updates"] = float(counters.updates)
+            for k, v in metrics.items():
+                logger.log_scalar(k, v, step=counters.attempts)
+            logger_step = counters.attempts
+            bar.update(flat.shape[0])
+            bar.set_postfix(
+                success=f"{metrics['train/success_rate']:.2f}",
+                sigma=f"{metrics.get('train/sigma', 0):.3f}",
+                aps=f"{metrics['time/attempts_per_s']:.1f}",
+            )
+            done = counters.attempts >= t.total_steps
+            if (t.eval_every and counters.attempts - counters.last_eval >= t.eval_every) or done:
+                result = evaluate(eval_policy, eval_env, t.eval_episodes, t.eval_seed, keep_steps=recorder is not None)
+                counters.last_eval = counters.attempts
+                ev = result.metrics()
+                for k, v in ev.items():
+                    logger.log_scalar(k, v, step=counters.attempts)
+                if recorder is not None:
+                    recorder.record_metrics(counters.attempts, {**metrics, **ev})
+                    for i, step in enumerate(result.steps):
+                        record_steps(
+                            recorder,
+                            step.unsqueeze(0),
+                            phase="eval",
+                            first_episode=i,
+                            step=counters.attempts,
+                            catalogue=catalogue,
+                            scene=cfg.env.scene.name,
+                        )
+                names = ["last"]
+                if ev["eval/success_rate"] > counters.best_success:
+                    counters.best_success = ev["eval/success_rate"]
+                    names.append("best")
+                tqdm.write(
+                    f"[eval @ {counters.attempts}] success {ev['eval/success_rate']:.3f} "
+                    f"[{ev['eval/success_ci95_low']:.3f}, {ev['eval/success_ci95_high']:.3f}] "
+                    f"mispicks {int(ev['eval/mispicks'])} cornell {ev['eval/cornell_accuracy']:.3f}"
+                )
+                save(run_dir, counters, agent, buffer, cfg, logger_step, names)
+                counters.last_checkpoint = counters.attempts
+            elif t.checkpoint_every and counters.attempts - counters.last_checkpoint >= t.checkpoint_every:
+                save(run_dir, counters, agent, buffer, cfg, logger_step, ["last"])
+                counters.last_checkpoint = counters.attempts
+    finally:
+        bar.close()
+        collector.shutdown()
+        eval_env.close()
+        if recorder is not None:
+            recorder.close()
+    return float(counters.best_success)
+
+
+if __name__ == "__main__":
+    validate_or_exit(sys.argv[1:], Path(__file__).parent / "conf")
+    main()
