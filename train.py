@@ -137,11 +137,11 @@ def main(dcfg: DictConfig) -> float:
                     f"[{ev['eval/success_ci95_low']:.3f}, {ev['eval/success_ci95_high']:.3f}] "
                     f"mispicks {int(ev['eval/mispicks'])} cornell {ev['eval/cornell_accuracy']:.3f}"
                 )
+                counters.last_checkpoint = counters.attempts
                 save(run_dir, counters, agent, buffer, cfg, logger_step, names)
-                counters.last_checkpoint = counters.attempts
             elif t.checkpoint_every and counters.attempts - counters.last_checkpoint >= t.checkpoint_every:
-                save(run_dir, counters, agent, buffer, cfg, logger_step, ["last"])
                 counters.last_checkpoint = counters.attempts
+                save(run_dir, counters, agent, buffer, cfg, logger_step, ["last"])
     finally:
         bar.close()
         collector.shutdown()

@@ -1,0 +1,7 @@
+import pytest
+from train_helpers import TINY
+
+
+@pytest.fixture
+def tiny():
+    return list(TINY)

@@ -1,0 +1,61 @@
+"""Checkpoints and resume: 2N steps == N steps + resume for N more; bad checkpoints are clear errors."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from train_helpers import run_train
+
+
+def _rows(run_dir: Path, name: str) -> list[list[str]]:
+    rows = []
+    for path in sorted(run_dir.glob(f"logs/**/scalars/{name}.csv")):
+        with open(path) as f:
+            rows += list(csv.reader(f))
+    return rows
+
+
+def _flat_state(path: Path) -> dict:
+    state = torch.load(path / "state.pt", weights_only=False)
+    return {k: v for k, v in state["agent"]["loss"].items() if torch.is_tensor(v)}, state["counters"]
+
+
+def test_resume_is_equivalent_to_an_uninterrupted_run(tmp_path, tiny):
+    full, part = tmp_path / "full", tmp_path / "part"
+    run_train([f"hydra.run.dir={full}", *tiny])  # 32 attempts straight
+    half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
+    run_train([f"hydra.run.dir={part}", *half])  # 16 attempts, then stop
+    run_train([f"hydra.run.dir={part}", *tiny])  # same run directory: resumes from checkpoints/last
+    params_a, counters_a = _flat_state(full / "checkpoints" / "last")
+    params_b, counters_b = _flat_state(part / "checkpoints" / "last")
+    assert counters_a == counters_b and counters_a["attempts"] == 32
+    assert params_a.keys() == params_b.keys()
+    for k in params_a:
+        assert torch.equal(params_a[k], params_b[k]), k
+    for metric in ("train/success_rate", "train/loss_value", "eval/success_rate", "train/sigma"):
+        assert _rows(full, metric) == _rows(part, metric), metric
+    assert (part / "episodes.mcap").is_file() and (part / "episodes-0001.mcap").is_file()
+
+
+def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path, tiny):
+    proc = run_train([f"hydra.run.dir={tmp_path / 'a'}", f"resume={tmp_path / 'nowhere'}", *tiny], check=False)
+    assert proc.returncode != 0 and "does not exist" in proc.stderr
+    run = tmp_path / "b"
+    half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
+    run_train([f"hydra.run.dir={run}", *half])
+    state = run / "checkpoints" / "last" / "state.pt"
+    state.write_bytes(state.read_bytes()[:1000])  # truncated file
+    proc = run_train([f"hydra.run.dir={run}", *tiny], check=False)
+    assert proc.returncode != 0 and "corrupt or truncated" in proc.stderr
+
+
+def test_resume_into_a_different_config_is_refused(tmp_path, tiny):
+    run = tmp_path / "c"
+    half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
+    run_train([f"hydra.run.dir={run}", *half])
+    meta = json.loads((run / "checkpoints" / "last" / "meta.json").read_text())
+    assert meta["run"]["algo"] == "self_ddpg"
+    proc = run_train([f"hydra.run.dir={tmp_path / 'd'}", f"resume={run}", "algo=ddpg", *tiny], check=False)
+    assert proc.returncode != 0 and "trained with algo='self_ddpg'" in proc.stderr

@@ -1,0 +1,65 @@
+"""Entry-point smoke tests: a tiny real run per algorithm, multirun, MCAP contents, bad overrides."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from pharmapick.recording import TOPIC_SCHEMAS, read_log
+
+from train_helpers import run_train
+
+
+def _scalar(run_dir: Path, name: str) -> list[tuple[int, float]]:
+    path = next(run_dir.glob(f"logs/**/scalars/{name}.csv"))
+    with open(path) as f:
+        return [(int(r[0]), float(r[1])) for r in csv.reader(f)]
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac", "self_ddpg"])
+def test_tiny_run_per_algorithm(tmp_path, tiny, algo):
+    run_dir = tmp_path / algo
+    run_train([f"algo={algo}", f"hydra.run.dir={run_dir}", *tiny])
+    for name in ("config.yaml", "overrides.yaml", "provenance.json", "command.txt", "episodes.mcap"):
+        assert (run_dir / name).is_file(), name
+    prov = json.loads((run_dir / "provenance.json").read_text())
+    assert prov["git_sha"] and "torch" in prov["versions"] and f"algo={algo}" in prov["command"]
+    ck = run_dir / "checkpoints"
+    assert (ck / "last" / "state.pt").is_file() and (ck / "best" / "state.pt").is_file()
+    assert sorted(p.name for p in ck.glob("step_*")) == ["step_000016", "step_000032"]
+    assert not list(ck.glob(".tmp*"))  # no half-written checkpoint left behind
+    meta = json.loads((ck / "last" / "meta.json").read_text())
+    assert meta["step"] == 32 and meta["run"]["algo"] == algo
+    # x-axis = grasp attempts
+    assert [s for s, _ in _scalar(run_dir, "train/success_rate")] == [8, 16, 24, 32]
+    assert [s for s, _ in _scalar(run_dir, "eval/success_rate")] == [16, 32]
+    assert _scalar(run_dir, "train/loss_value")  # real updates happened
+    # MCAP: Foxglove schemas and one /outcome per logged attempt (32 training + 2 x 2 evaluation)
+    log = read_log(run_dir / "episodes.mcap")
+    assert {t: s for t, s in log.topics.items()} == TOPIC_SCHEMAS
+    assert log.message_counts["/outcome"] == 36
+    assert sum(1 for e in log.episodes if e.phase == "train") == 32
+
+
+def test_multirun_two_seeds(tmp_path, tiny):
+    sweep = tmp_path / "sweep"
+    run_train(["-m", "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
+    for s in (0, 1):
+        assert (sweep / f"s{s}" / "checkpoints" / "last" / "state.pt").is_file()
+
+
+def test_bad_override_is_a_one_line_error(tmp_path):
+    proc = run_train(["algo=ppo", f"hydra.run.dir={tmp_path}"], check=False)
+    assert proc.returncode == 2
+    err = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert err == ["error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, td3"]
+    proc = run_train(["trainer.total_steps=many"], check=False)
+    assert proc.returncode == 2 and "could not be converted to Integer" in proc.stderr
+
+
+def test_help_lists_groups():
+    out = run_train(["--help"]).stdout
+    for group in ("algo: ddpg, sac, self_ddpg, td3", "env: clutter, identical_pair, multi_drug, single_drug",
+                  "robot: gantry, panda", "noise:", "detector: depth, oracle", "logger: csv"):
+        assert group in out
