@@ -197,8 +197,8 @@ class GantryExecutor(SuctionExecutor):
     """Drives the gantry's x/y/z/yaw position servos and the suction actuator directly."""
 
     descend_speed = 0.25  # m/s
-    lift_speed = 0.8  # m/s
-    lift_accel = 8.0  # m/s^2
+    lift_speed = 0.5  # m/s (a gentle lift: a fast one shakes off-centre boxes loose)
+    lift_accel = 4.0  # m/s^2
     approach_clearance = 0.012  # the descent starts this far above the requested height (m)
     hold_chunks = 3
     chunk = 10  # physics steps between control updates

@@ -104,7 +104,7 @@ class TrainerConfig:
     """Attempts collected per collector iteration."""
     warmup_steps: int = 160
     """Initial attempts with uniformly random actions before the policy acts."""
-    updates_per_batch: int = 2
+    updates_per_batch: int = 4
     """Gradient updates after each collected batch (update-to-data ratio = this / frames_per_batch)."""
     batch_size: int = 64
     """Replay samples per gradient update."""

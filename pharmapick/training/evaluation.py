@@ -20,6 +20,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.metrics import cornell_success, suction_point_success, world_top_face_rect
 from pharmapick.sim.executor import REASONS
 
@@ -49,7 +50,7 @@ def image_top_face_rect(td: TensorDictBase) -> np.ndarray:
     pc = corners @ Tcw[:3, :3].T + Tcw[:3, 3]
     uv = (pc[:, :2] / pc[:, 2:3]) * np.array([K[0, 0], K[1, 1]]) + K[:2, 2]
     (cx, cy), (w, h), ang = cv2.minAreaRect(uv.astype(np.float32))
-    return np.array([cx, cy, w, h, np.deg2rad(ang)])
+    return np.array(canonical_box(cx, cy, w, h, np.deg2rad(ang)))  # w >= h, as detections are
 
 
 def grasp_metrics(step: TensorDictBase) -> dict[str, bool]:

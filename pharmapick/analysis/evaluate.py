@@ -1,0 +1,124 @@
+"""Evaluate a checkpoint: ``python -m pharmapick.evaluate checkpoint=PATH env=SCENE episodes=N [key=value ...]``.
+
+The checkpoint's own training config is the base (same algorithm and networks); the remaining arguments are
+the same overrides train.py takes (groups such as ``env=clutter`` or ``detector=depth``, dotted keys such as
+``env.scene.x_range=[-0.16,0.16]``), which is how drugs and poses unseen in training are evaluated
+(``env=multi_drug_heldout``: a held-out catalogue on wider pose ranges). Prints one JSON line with
+``success_rate``, ``ci95``, ``mispicks``, ``cornell_accuracy``, ``suction_point_accuracy``, ``attempts_per_s``
+and writes the episodes to ``<out>/episodes.mcap`` (default: ``<checkpoint>/../../eval/<time>``).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import yaml
+from omegaconf import OmegaConf
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+GROUPS = ("algo", "env", "robot", "noise", "detector", "logger")
+
+
+def _split_args(argv: list[str]) -> tuple[dict, list[str]]:
+    own, rest = {}, []
+    for a in argv:
+        key = a.split("=", 1)[0]
+        if key in ("checkpoint", "episodes", "out", "seed") and "=" in a:
+            own[key] = a.split("=", 1)[1]
+        else:
+            rest.append(a)
+    return own, rest
+
+
+def build_config(meta: dict, overrides: list[str]):
+    """The checkpoint's TrainConfig with group and dotted-key overrides applied (validated by the schema)."""
+    from pharmapick.training.config import TrainConfig
+
+    cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), meta["config"])
+    for o in overrides:
+        if "=" not in o:
+            raise ValueError(f"override {o!r} is not key=value")
+        key, value = o.split("=", 1)
+        if key in GROUPS:
+            path = CONF / key / f"{value}.yaml"
+            if not path.is_file():
+                valid = ", ".join(sorted(p.stem for p in (CONF / key).glob("*.yaml")))
+                raise ValueError(f"{key}={value}: unknown option; valid: {valid}")
+            node = OmegaConf.create(yaml.safe_load(path.read_text()) or {})
+            if key == "env":  # a scene file replaces the scene and catalogue (no stale fields from training)
+                from pharmapick.sim.scenes import SceneConfig
+
+                cfg.env.scene = OmegaConf.structured(SceneConfig)
+                cfg.env.catalogue = None
+            cfg[key] = OmegaConf.merge(cfg[key], node)
+        else:
+            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([o]))
+    return OmegaConf.to_object(cfg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; bad input is a one-line error and exit status 2."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    own, overrides = _split_args(argv)
+    if "checkpoint" not in own:
+        print("error: checkpoint=PATH is required (a checkpoint directory or a run directory)", file=sys.stderr)
+        return 2
+    import torch
+
+    from pharmapick.recording import EpisodeRecorder
+    from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
+    from pharmapick.training.episodes import record_steps
+    from pharmapick.training.evaluation import evaluate
+    from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
+
+    try:
+        state, meta, ckpt_dir = load_checkpoint(own["checkpoint"])
+        cfg = build_config(meta, overrides)
+        episodes = int(own.get("episodes", cfg.trainer.eval_episodes))
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+    except (CheckpointError, ValueError) as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+    torch.set_num_threads(1)
+    first_seed = int(own.get("seed", cfg.trainer.eval_seed))
+    env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
+    agent = make_training_agent(cfg, env)
+    agent.load_state_dict(state["agent"])
+    policy = make_eval_policy(agent)
+    out_dir = Path(own["out"]) if "out" in own else ckpt_dir.parent.parent / "eval" / time.strftime("%Y%m%d-%H%M%S")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        result = evaluate(policy, env, episodes, first_seed, keep_steps=True)
+        meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}
+        with EpisodeRecorder(out_dir / "episodes.mcap", metadata=meta_rec, mode="all") as rec:
+            for i, step in enumerate(result.steps):
+                record_steps(rec, step.unsqueeze(0), phase="eval", first_episode=i, step=int(meta.get("step", 0)),
+                             catalogue=env.base_env.catalogue, scene=cfg.env.scene.name)
+    finally:
+        env.close()
+    m = result.metrics()
+    report = {
+        "checkpoint": str(ckpt_dir),
+        "algo": cfg.algo.name,
+        "scene": cfg.env.scene.name,
+        "episodes": result.episodes,
+        "success_rate": m["eval/success_rate"],
+        "ci95": [m["eval/success_ci95_low"], m["eval/success_ci95_high"]],
+        "mispicks": result.mispicks,
+        "cornell_accuracy": m["eval/cornell_accuracy"],
+        "suction_point_accuracy": m["eval/suction_point_accuracy"],
+        "attempts_per_s": m["time/eval_attempts_per_s"],
+        "reasons": result.reasons,
+        "mcap": str(out_dir / "episodes.mcap"),
+    }
+    (out_dir / "result.json").write_text(json.dumps(report, indent=2))
+    print(json.dumps(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
