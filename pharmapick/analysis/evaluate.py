@@ -96,8 +96,15 @@ def main(argv: list[str] | None = None) -> int:
         meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}
         with EpisodeRecorder(out_dir / "episodes.mcap", metadata=meta_rec, mode="all") as rec:
             for i, step in enumerate(result.steps):
-                record_steps(rec, step.unsqueeze(0), phase="eval", first_episode=i, step=int(meta.get("step", 0)),
-                             catalogue=env.base_env.catalogue, scene=cfg.env.scene.name)
+                record_steps(
+                    rec,
+                    step.unsqueeze(0),
+                    phase="eval",
+                    first_episode=i,
+                    step=int(meta.get("step", 0)),
+                    catalogue=env.base_env.catalogue,
+                    scene=cfg.env.scene.name,
+                )
     finally:
         env.close()
     m = result.metrics()

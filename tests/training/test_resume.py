@@ -4,7 +4,6 @@ import csv
 import json
 from pathlib import Path
 
-import pytest
 import torch
 from train_helpers import run_train
 

@@ -5,10 +5,9 @@ import json
 from pathlib import Path
 
 import pytest
+from train_helpers import run_train
 
 from pharmapick.recording import TOPIC_SCHEMAS, read_log
-
-from train_helpers import run_train
 
 
 def _scalar(run_dir: Path, name: str) -> list[tuple[int, float]]:
@@ -60,6 +59,12 @@ def test_bad_override_is_a_one_line_error(tmp_path):
 
 def test_help_lists_groups():
     out = run_train(["--help"]).stdout
-    for group in ("algo: ddpg, sac, self_ddpg, td3", "env: clutter, identical_pair, multi_drug, single_drug",
-                  "robot: gantry, panda", "noise:", "detector: depth, oracle", "logger: csv"):
+    for group in (
+        "algo: ddpg, sac, self_ddpg, td3",
+        "env: clutter, identical_pair, multi_drug, single_drug",
+        "robot: gantry, panda",
+        "noise:",
+        "detector: depth, oracle",
+        "logger: csv",
+    ):
         assert group in out

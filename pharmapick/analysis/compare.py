@@ -1,0 +1,196 @@
+"""Compare algorithms across a sweep: ``python -m pharmapick.compare MULTIRUN_DIR [--out DIR]``.
+
+Reads every run directory under MULTIRUN_DIR (its ``config.yaml`` and ``logs/**/scalars/eval/*.csv``) and writes
+``report.md`` with: success rate vs grasp attempts per algorithm (mean over seeds, 95% bootstrap interval; the
+paper's Fig. 14/15), a final table per algorithm and scene (mean, IQM and 95% bootstrap interval of the final
+evaluation success; detection accuracy: Cornell rectangle metric and suction-point accuracy; mis-picks), and the
+attempts each run needed to reach 95% evaluation success (first evaluation whose Wilson lower bound is >= 0.95).
+Statistics: ``scipy.stats.bootstrap`` (percentile, 2000 resamples) and ``scipy.stats.trim_mean`` for the IQM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy import stats
+
+METRICS = ("success_rate", "success_ci95_low", "cornell_accuracy", "suction_point_accuracy", "mispicks")
+
+
+def _read_scalar(run: Path, name: str) -> dict[int, float]:
+    out: dict[int, float] = {}
+    for path in sorted(run.glob(f"logs/**/scalars/eval/{name}.csv")):
+        with open(path) as f:
+            for row in csv.reader(f):
+                if len(row) == 2:
+                    out[int(row[0])] = float(row[1])
+    return out
+
+
+def load_runs(root: Path) -> list[dict]:
+    """Every finished or partial run below `root` with its algo, scene, seed and evaluation curves."""
+    runs = []
+    for cfg_path in sorted(root.glob("**/config.yaml")):
+        run = cfg_path.parent
+        if not list(run.glob("logs/**/scalars/eval/success_rate.csv")):
+            continue
+        cfg = yaml.safe_load(cfg_path.read_text())
+        curves = {m: _read_scalar(run, m) for m in METRICS}
+        runs.append(
+            {
+                "dir": run,
+                "algo": cfg["algo"]["name"],
+                "scene": cfg["env"]["scene"]["name"],
+                "seed": cfg["seed"],
+                "curves": curves,
+                "total_steps": cfg["trainer"]["total_steps"],
+            }
+        )
+    return runs
+
+
+def bootstrap_ci(values: np.ndarray, statistic=np.mean) -> tuple[float, float]:
+    """95% percentile-bootstrap interval of `statistic` over seeds (degenerate for fewer than 2 values)."""
+    values = np.asarray(values, dtype=float)
+    if len(values) < 2 or np.all(values == values[0]):
+        return float(values.mean()), float(values.mean())
+    res = stats.bootstrap(
+        (values,),
+        statistic,
+        confidence_level=0.95,
+        n_resamples=2000,
+        method="percentile",
+        random_state=np.random.default_rng(0),
+    )
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def iqm(values: np.ndarray) -> float:
+    """Interquartile mean (25% trimmed from each end)."""
+    return float(stats.trim_mean(np.asarray(values, float), 0.25))
+
+
+def attempts_to_target(curve_low: dict[int, float], target: float = 0.95) -> int | None:
+    """First evaluation step whose Wilson lower bound reaches `target` (None: never)."""
+    for step in sorted(curve_low):
+        if curve_low[step] >= target:
+            return step
+    return None
+
+
+def summarise(runs: list[dict]) -> dict:
+    """Per (algo, scene): curves with bootstrap intervals and the final table row."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for r in runs:
+        groups[(r["algo"], r["scene"])].append(r)
+    out = {}
+    for (algo, scene), rs in sorted(groups.items()):
+        steps = sorted(set.intersection(*(set(r["curves"]["success_rate"]) for r in rs)))
+        curve = []
+        for s in steps:
+            v = np.array([r["curves"]["success_rate"][s] for r in rs])
+            lo, hi = bootstrap_ci(v)
+            curve.append({"attempts": s, "mean": float(v.mean()), "low": lo, "high": hi})
+        final = {}
+        for m in METRICS:
+            v = np.array([r["curves"][m][max(r["curves"][m])] for r in rs if r["curves"][m]])
+            if len(v):
+                lo, hi = bootstrap_ci(v)
+                final[m] = {"mean": float(v.mean()), "iqm": iqm(v), "low": lo, "high": hi}
+        reach = [attempts_to_target(r["curves"]["success_ci95_low"]) for r in rs]
+        out[f"{algo}/{scene}"] = {
+            "algo": algo,
+            "scene": scene,
+            "seeds": sorted(r["seed"] for r in rs),
+            "curve": curve,
+            "final": final,
+            "attempts_to_95": reach,
+        }
+    return out
+
+
+def plot(summary: dict, path: Path) -> Path:
+    """Success rate vs attempts with 95% bootstrap bands (one line per algorithm and scene)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
+    for key, s in summary.items():
+        x = [c["attempts"] for c in s["curve"]]
+        ax.plot(x, [c["mean"] for c in s["curve"]], label=f"{key} (n={len(s['seeds'])})")
+        ax.fill_between(x, [c["low"] for c in s["curve"]], [c["high"] for c in s["curve"]], alpha=0.2)
+    ax.axhline(0.95, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("grasp attempts")
+    ax.set_ylabel("evaluation success rate")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def report_markdown(summary: dict, plot_name: str, root: Path) -> str:
+    """The comparison report (markdown)."""
+    lines = [
+        f"# Algorithm comparison: `{root}`",
+        "",
+        f"![success vs attempts]({plot_name})",
+        "",
+        "Final evaluation (last evaluation of each run; mean over seeds, IQM, 95% bootstrap interval):",
+        "",
+        "| algo | scene | seeds | success mean | success IQM | success 95% CI | Cornell acc. | suction-point acc. "
+        "| mis-picks | attempts to 95% (Wilson low) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary.values():
+        f = s["final"]
+
+        def cell(m, key="mean"):
+            return f"{f[m][key]:.3f}" if m in f else "-"
+
+        ci = f"[{f['success_rate']['low']:.3f}, {f['success_rate']['high']:.3f}]" if "success_rate" in f else "-"
+        reach = ", ".join("never" if r is None else str(r) for r in s["attempts_to_95"])
+        lines.append(
+            f"| {s['algo']} | {s['scene']} | {len(s['seeds'])} | {cell('success_rate')} | "
+            f"{cell('success_rate', 'iqm')} | {ci} | {cell('cornell_accuracy')} | "
+            f"{cell('suction_point_accuracy')} | {cell('mispicks')} | {reach} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; a directory without runs is a one-line error."""
+    p = argparse.ArgumentParser(prog="python -m pharmapick.compare", description=__doc__.splitlines()[0])
+    p.add_argument("multirun_dir", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: MULTIRUN_DIR/compare)")
+    args = p.parse_args(argv)
+    if not args.multirun_dir.is_dir():
+        print(f"error: {args.multirun_dir} is not a directory", file=sys.stderr)
+        return 2
+    runs = load_runs(args.multirun_dir)
+    if not runs:
+        print(f"error: no run with evaluation logs under {args.multirun_dir}", file=sys.stderr)
+        return 2
+    out = args.out or args.multirun_dir / "compare"
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarise(runs)
+    plot(summary, out / "success_vs_attempts.png")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "report.md").write_text(report_markdown(summary, "success_vs_attempts.png", args.multirun_dir))
+    print(json.dumps({"runs": len(runs), "groups": list(summary), "report": str(out / "report.md")}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

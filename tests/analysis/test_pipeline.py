@@ -1,0 +1,110 @@
+"""Sweep -> replay -> evaluate -> compare on tiny real runs (joblib launcher, two jobs)."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tests" / "training"))
+from train_helpers import TINY, run_train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    run_train(
+        [
+            "-m",
+            "hydra/launcher=joblib",
+            "hydra.launcher.n_jobs=2",
+            "seed=0,1",
+            f"hydra.sweep.dir={root}",
+            "hydra.sweep.subdir=s${seed}",
+            *TINY,
+        ]
+    )
+    return root
+
+
+def _module(*args):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, cwd=ROOT, timeout=600)
+
+
+def test_joblib_sweep_ran_two_jobs(sweep):
+    for s in (0, 1):
+        assert (sweep / f"s{s}" / "checkpoints" / "last" / "state.pt").is_file()
+
+
+def test_replay_agrees_with_the_training_log(sweep):
+    run = sweep / "s0"
+    proc = _module("pharmapick.replay", str(run), "--json", "--plot", str(run / "curve.png"))
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["episodes"] == 36  # 32 training attempts + 2 evaluations x 2 episodes
+    assert summary["phases"] == {"eval": 4, "train": 32}
+
+    def logged(name, per_row):
+        path = next(run.glob(f"logs/**/scalars/{name}.csv"))
+        return sum(float(line.split(",")[1]) * per_row for line in path.read_text().split())
+
+    successes = logged("train/success_rate", 8) + logged("eval/success_rate", 2)  # batches of 8, evals of 2
+    assert round(summary["success_rate"] * 36) == round(successes)
+    assert (run / "curve.png").stat().st_size > 0
+    assert {"success_rate", "mispicks", "by_drug"} <= set(summary)
+
+
+def test_replay_reads_a_truncated_copy(sweep, tmp_path):
+    src = sweep / "s0" / "episodes.mcap"
+    cut = tmp_path / "cut.mcap"
+    data = src.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    proc = _module("pharmapick.replay", str(cut), "--json")
+    assert proc.returncode == 0, proc.stderr
+    n = json.loads(proc.stdout.strip().splitlines()[-1])["episodes"]
+    assert 0 < n < 36
+
+
+def test_evaluate_prints_the_json_keys(sweep, tmp_path):
+    proc = _module(
+        "pharmapick.evaluate", f"checkpoint={sweep / 's1'}", "episodes=3", f"out={tmp_path}", "perception.crop_size=32"
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("success_rate", "ci95", "mispicks", "cornell_accuracy", "suction_point_accuracy", "attempts_per_s"):
+        assert key in out
+    assert out["episodes"] == 3 and len(out["ci95"]) == 2 and out["ci95"][0] <= out["success_rate"] <= out["ci95"][1]
+    assert (tmp_path / "episodes.mcap").stat().st_size > 0
+
+
+def test_evaluate_held_out_scene_and_bad_input(sweep, tmp_path):
+    proc = _module(
+        "pharmapick.evaluate", f"checkpoint={sweep / 's0'}", "episodes=2", "env=multi_drug_heldout", f"out={tmp_path}"
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["scene"] == "multi_drug_heldout"
+    proc = _module("pharmapick.evaluate", f"checkpoint={tmp_path / 'missing'}")
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines()[-1].startswith("error:")
+
+
+def test_compare_writes_report_and_plot(sweep, tmp_path):
+    shutil.copytree(sweep, tmp_path / "runs")
+    proc = _module("pharmapick.compare", str(tmp_path / "runs"), "--out", str(tmp_path / "report"))
+    assert proc.returncode == 0, proc.stderr
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "| self_ddpg | multi_drug | 2 |" in report
+    assert (tmp_path / "report" / "success_vs_attempts.png").stat().st_size > 1000
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert summary["self_ddpg/multi_drug"]["seeds"] == [0, 1]
+
+
+@pytest.mark.slow
+def test_submitit_local_launcher(tmp_path):
+    root = tmp_path / "submitit"
+    run_train(
+        ["-m", "hydra/launcher=submitit_local", "seed=0", f"hydra.sweep.dir={root}", "hydra.sweep.subdir=s0", *TINY]
+    )
+    assert (root / "s0" / "checkpoints" / "last" / "state.pt").is_file()
