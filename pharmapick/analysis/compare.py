@@ -156,7 +156,7 @@ def report_markdown(summary: dict, plot_name: str, root: Path) -> str:
     for s in summary.values():
         f = s["final"]
 
-        def cell(m, key="mean"):
+        def cell(m, key="mean", f=f):
             return f"{f[m][key]:.3f}" if m in f else "-"
 
         ci = f"[{f['success_rate']['low']:.3f}, {f['success_rate']['high']:.3f}]" if "success_rate" in f else "-"
