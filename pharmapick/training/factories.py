@@ -130,6 +130,9 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0):
         raise ValueError(f"collector.workers must be >= 1, got {n}")
     if n == 1:
         return Collector(partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts), policy, **kwargs)
+    # Workers receive the policy's parameters through shared memory; the default file-descriptor strategy
+    # fails for them here ("unable to resize file ... (22)"), the file_system strategy works.
+    torch.multiprocessing.set_sharing_strategy("file_system")
     fns = [partial(_env_factory, cfg, s, resume_attempts // n) for s in seeds(cfg.seed, n)]
     return MultiSyncCollector(fns, policy, **kwargs)
 

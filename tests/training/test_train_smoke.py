@@ -68,3 +68,13 @@ def test_help_lists_groups():
         "logger: csv",
     ):
         assert group in out
+
+
+@pytest.mark.slow
+def test_two_worker_collector(tmp_path, tiny):
+    """collector.workers=2: MultiSyncCollector processes; the (perturbed) actor weights reach them."""
+    run_dir = tmp_path / "mw"
+    run_train(["collector.workers=2", f"hydra.run.dir={run_dir}", *tiny])
+    meta = json.loads((run_dir / "checkpoints" / "last" / "meta.json").read_text())
+    assert meta["step"] == 32
+    assert [s for s, _ in _scalar(run_dir, "train/success_rate")] == [8, 16, 24, 32]
