@@ -31,7 +31,7 @@ class PandaExecutor(SuctionExecutor):
 
     travel_speed = 1.0  # m/s, Cartesian goal interpolation
     descend_speed = 0.2
-    lift_speed = 0.4
+    lift_speed = 0.25  # gentle, as the gantry: a fast OSC lift shakes off-centre boxes loose
     clearance = 0.04  # pre-grasp height above the requested pose (m)
 
     def __init__(self, env):

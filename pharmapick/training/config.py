@@ -98,7 +98,7 @@ class PerceptionSettings:
 class TrainerConfig:
     """The outer loop (the paper's algorithm box)."""
 
-    total_steps: int = 1200
+    total_steps: int = 2000
     """Grasp attempts to train for (one attempt = one episode = one env step). Paper protocol: 20000."""
     frames_per_batch: int = 16
     """Attempts collected per collector iteration."""
@@ -108,13 +108,13 @@ class TrainerConfig:
     """Gradient updates after each collected batch (update-to-data ratio = this / frames_per_batch)."""
     batch_size: int = 64
     """Replay samples per gradient update."""
-    eval_every: int = 400
+    eval_every: int = 500
     """Evaluate every this many attempts (and at the end); 0 disables periodic evaluation."""
     eval_episodes: int = 50
     """Evaluation attempts, each on its own fixed evaluation seed."""
     eval_seed: int = 1_000_000
     """First evaluation seed; evaluation scenes never overlap training ones."""
-    checkpoint_every: int = 400
+    checkpoint_every: int = 500
     """Save checkpoints/step_XXXXXX every this many attempts (and at the end)."""
     threads: int = 1
     """torch intra-op threads in the learner process."""

@@ -59,15 +59,12 @@ def test_bad_override_is_a_one_line_error(tmp_path):
 
 def test_help_lists_groups():
     out = run_train(["--help"]).stdout
-    for group in (
-        "algo: ddpg, sac, self_ddpg, td3",
-        "env: clutter, identical_pair, multi_drug, single_drug",
-        "robot: gantry, panda",
-        "noise:",
-        "detector: depth, oracle",
-        "logger: csv",
-    ):
-        assert group in out
+    groups = {line.split(":")[0]: line.split(":", 1)[1].strip() for line in out.splitlines() if ": " in line}
+    assert groups["algo"] == "ddpg, sac, self_ddpg, td3"
+    for option in ("clutter", "identical_pair", "multi_drug", "single_drug"):
+        assert option in groups["env"].split(", ")
+    assert groups["robot"] == "gantry, panda"
+    assert "adaptive_param" in groups["noise"] and groups["detector"] == "depth, oracle" and "csv" in groups["logger"]
 
 
 @pytest.mark.slow
