@@ -74,6 +74,7 @@ def main(dcfg: DictConfig) -> float:
 
     bar = tqdm(total=t.total_steps, initial=counters.attempts, disable=not t.progress, unit="attempt")
     t_start, attempts_at_start = time.perf_counter(), counters.attempts
+    t_recording = 0.0  # wall time spent logging episodes to MCAP (reported as a fraction of the run)
     try:
         for batch in collector:
             flat = batch.reshape(-1)
@@ -86,6 +87,7 @@ def main(dcfg: DictConfig) -> float:
                     metrics.update(update(agent, with_terminal_obs(buffer.sample())))
                     counters.updates += 1
             collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
+            t_rec0 = time.perf_counter()
             q = q_value(agent, flat).detach().numpy() if recorder is not None else None
             record_steps(
                 recorder,
@@ -97,7 +99,9 @@ def main(dcfg: DictConfig) -> float:
                 scene=cfg.env.scene.name,
                 q_values=q,
             )
+            t_recording += time.perf_counter() - t_rec0
             elapsed = time.perf_counter() - t_start
+            metrics["time/recording_fraction"] = t_recording / max(elapsed, 1e-9)
             metrics["time/attempts_per_s"] = (counters.attempts - attempts_at_start) / max(elapsed, 1e-9)
             metrics["train/updates"] = float(counters.updates)
             for k, v in metrics.items():
