@@ -6,7 +6,6 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import torch
 from torchrl.record.loggers import get_logger
 
 from pharmapick.recording import EpisodeRecorder, next_free_path
@@ -110,5 +109,4 @@ def restore(path: Path, agent, buffer, cfg: TrainConfig) -> tuple[Counters, int]
     if state.get("replay_generator") is not None and getattr(buffer, "_rng", None) is not None:
         buffer._rng.set_state(state["replay_generator"])
     ckpt.set_rng_state(state["rng"])
-    torch.set_rng_state(state["rng"]["torch"])
     return Counters(**state["counters"]), int(state["logger_step"])
