@@ -53,6 +53,8 @@ class PerceptionConfig:
     """Training-time choice of the candidate the policy acts in: 'random' or 'first'."""
     depth_range_m: float = 0.01
     """nz maps to a depth offset of +- this around the measured depth (m)."""
+    depth_offset_m: float = 0.0
+    """Centre of that range relative to the measured depth (m, + = deeper); = depth_range_m: never above it."""
 
 
 # A flat top face under the scene's lights renders ~1.15x brighter than its configured colour (measured on
@@ -111,5 +113,7 @@ def make_perception_env(
         with_candidates=with_candidates,
         with_image=with_image,
     )
-    mapping = GraspActionMapping(ActionMappingConfig(depth_range_m=cfg.depth_range_m))
+    mapping = GraspActionMapping(
+        ActionMappingConfig(depth_range_m=cfg.depth_range_m, depth_offset_m=cfg.depth_offset_m)
+    )
     return TransformedEnv(base, Compose(regions, mapping))

@@ -6,8 +6,9 @@ The action is interpreted inside the chosen candidate box (cx, cy, w, h, theta) 
 * Eq. 5-6 (our form of the paper's missing equations, generalising its ``u' = 128 u + 128`` to a rotated box):
   ``du = nx * w / 2``, ``dv = ny * h / 2`` and ``(u, v) = (cx, cy) + R(theta) (du, dv)``, so ``|nx| = 1`` or
   ``|ny| = 1`` lands exactly on the candidate's border and the grasp never leaves the candidate.
-* Depth: ``z_cam = d(u, v) + nz * depth_range_m`` where ``d`` is the measured z-depth at the nearest pixel; a
-  positive ``nz`` pushes the cup further along the optical axis (into the box for a top-down camera).
+* Depth: ``z_cam = d(u, v) + depth_offset_m + nz * depth_range_m`` where ``d`` is the measured z-depth at the
+  nearest pixel; a positive ``nz`` pushes the cup further along the optical axis (into the box for a top-down
+  camera). ``depth_offset_m = depth_range_m`` makes the range one-sided (never above the measured surface).
 * Footprint (the suction rectangle, used by the Cornell metric and to orient the cup):
   ``w_g = footprint_scale * w * (1 + nw * size_range)``, ``h_g`` likewise with ``nh``, and its angle
   ``theta_g = theta + ntheta * angle_range`` (default +-90 deg, so every orientation is reachable; the two
@@ -50,6 +51,7 @@ class ActionMappingConfig:
     """Ranges of the action mapping; see the module docstring for the equations."""
 
     depth_range_m: float = 0.01  # nz = +-1 moves the contact point +-1 cm along the optical axis
+    depth_offset_m: float = 0.0  # centre of the nz range relative to the measured depth (m, + = deeper)
     footprint_scale: float = 0.5  # nominal suction footprint as a fraction of the candidate's w, h
     size_range: float = 0.5  # nw, nh = +-1 scale the footprint by (1 +- size_range)
     angle_range: float = np.pi / 2  # ntheta = +-1 rotates the footprint by +-angle_range from the box angle
@@ -113,7 +115,7 @@ def action_to_grasp(
     a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
     b = np.asarray(box, dtype=np.float64)
     uv = action_to_pixel(a, b)
-    z = sample_depth(depth, uv) + a[..., 2] * cfg.depth_range_m
+    z = sample_depth(depth, uv) + cfg.depth_offset_m + a[..., 2] * cfg.depth_range_m
     xyz = pixel_to_world(uv[..., 0], uv[..., 1], z, K, T_world_cam)
     w, h, theta = _footprint(a, b, cfg)
     long_axis = np.where(w >= h, theta, theta + np.pi / 2)
@@ -140,7 +142,7 @@ def grasp_to_action(
     b = np.asarray(box, dtype=np.float64)
     uv, z_cam = world_to_pixel(p[..., :3], K, T_world_cam)
     nxy = pixel_to_action(uv, b)
-    nz = (z_cam - sample_depth(depth, uv)) / cfg.depth_range_m
+    nz = (z_cam - sample_depth(depth, uv) - cfg.depth_offset_m) / cfg.depth_range_m
     if footprint is None:
         nw = nh = np.zeros_like(nz)
     else:

@@ -46,6 +46,7 @@ def perception_config(cfg: TrainConfig) -> PerceptionConfig:
         max_candidates=p.max_candidates,
         selection=p.selection,
         depth_range_m=p.depth_range_m,
+        depth_offset_m=p.depth_offset_m,
     )
 
 

@@ -117,3 +117,20 @@ def test_invalid_depth_marks_pose_invalid():
     depth = np.full((64, 64), np.nan, np.float32)
     g = action_to_grasp(np.zeros(6), np.array([32.0, 32.0, 10.0, 10.0, 0.0]), depth, CAM.K, CAM.T_world_cam)
     assert not g.valid
+
+
+def test_depth_offset_makes_the_range_one_sided():
+    """depth_offset_m = depth_range_m: nz in [-1, 1] aims between the measured surface and 2 cm below it."""
+    from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp, grasp_to_action
+    from pharmapick.perception.camera import TopDownCamera
+
+    cam = TopDownCamera(width=64, height=64, fovy_deg=60.0, cam_z=0.9)
+    depth = np.full((64, 64), 0.9, np.float32)
+    box = np.array([32.0, 32.0, 20.0, 10.0, 0.0])
+    cfg = ActionMappingConfig(depth_range_m=0.01, depth_offset_m=0.01)
+    for nz, below in ((-1.0, 0.0), (0.0, 0.01), (1.0, 0.02)):
+        a = np.array([0.0, 0.0, nz, 0.0, 0.0, 0.0])
+        g = action_to_grasp(a, box, depth, cam.K, cam.T_world_cam, cfg)
+        assert abs((0.0 - below) - g.world[2]) < 1e-6  # table plane at z = 0, camera looks down
+        back = grasp_to_action(g.world, box, depth, cam.K, cam.T_world_cam, cfg)
+        assert abs(back[2] - nz) < 1e-6
