@@ -92,9 +92,10 @@ class PerceptionSettings:
     """Training-time candidate choice: random | first (evaluation always takes argmax Q)."""
     depth_range_m: float = 0.01
     """nz maps to +- this depth offset around the measured depth (m)."""
-    depth_offset_m: float = 0.0
-    """Centre of the nz range relative to the measured depth (m, + = deeper); set it to depth_range_m for a
-    one-sided range that never aims above the measured surface."""
+    depth_offset_m: float = 0.01
+    """Centre of the nz range relative to the measured depth (m, + = deeper). Equal to depth_range_m: a one-sided
+    range that never aims above the measured surface (0.0 = the symmetric +-1 cm range, where negative nz
+    stops the cup above the pack: the no_contact failures of docs/results.md)."""
 
 
 @dataclass
