@@ -20,6 +20,7 @@ from torchrl.envs.utils import ExplorationType
 from pharmapick.agents import Agent, AgentConfig, make_agent, make_candidate_selector
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
+from pharmapick.perception.selection import apply_selection
 from pharmapick.training.config import TrainConfig
 
 # What the learner needs from a transition; everything else (images, candidates) stays out of the buffer.
@@ -102,16 +103,14 @@ def make_eval_policy(agent: Agent) -> TensorDictModuleBase:
 
 
 class _ChosenCandidateBox(TensorDictModuleBase):
-    """After critic-argmax selection, point ``candidate_box`` (read by the action mapping) at the chosen crop."""
+    """After critic-argmax selection, make the chosen crop the acted-on candidate (``candidate_box`` is what the
+    action mapping reads), via perception's own :func:`~pharmapick.perception.selection.apply_selection`."""
 
-    in_keys = ["candidate_boxes", "candidate_index"]
-    out_keys = ["candidate_box"]
+    in_keys = ["candidates", "candidate_boxes", "candidate_index"]
+    out_keys = ["observation", "candidate_box", "candidate_index"]
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
-        idx = td.get("candidate_index").long().reshape(*td.batch_size, 1, 1).expand(*td.batch_size, 1, 5)
-        td.set("candidate_box", td.get("candidate_boxes").gather(-2, idx).squeeze(-2))
-        td.set("candidate_index", td.get("candidate_index").long().reshape(*td.batch_size, 1))
-        return td
+        return apply_selection(td, td.get("candidate_index"))
 
 
 def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0):
