@@ -20,6 +20,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.metrics import cornell_success, suction_point_success, world_top_face_rect
 from pharmapick.sim.executor import REASONS
@@ -45,10 +46,7 @@ def image_top_face_rect(td: TensorDictBase) -> np.ndarray:
     z = pose[2] + size[2] / 2
     c, s = np.cos(yaw), np.sin(yaw)
     corners = np.array([[x + c * a - s * b, y + s * a + c * b, z] for a in (-L / 2, L / 2) for b in (-W / 2, W / 2)])
-    K, T = td["intrinsics"].double().numpy(), td["extrinsics"].double().numpy()
-    Tcw = np.linalg.inv(T)
-    pc = corners @ Tcw[:3, :3].T + Tcw[:3, 3]
-    uv = (pc[:, :2] / pc[:, 2:3]) * np.array([K[0, 0], K[1, 1]]) + K[:2, 2]
+    uv, _ = world_to_pixel(corners, td["intrinsics"].double().numpy(), td["extrinsics"].double().numpy())
     (cx, cy), (w, h), ang = cv2.minAreaRect(uv.astype(np.float32))
     return np.array(canonical_box(cx, cy, w, h, np.deg2rad(ang)))  # w >= h, as detections are
 
