@@ -1,3 +1,4 @@
+# @package algo.noise
 # Plappert et al. 2017 / the paper's Eq. 10-12.
 kind: adaptive_param
 param_sigma_init: 0.05

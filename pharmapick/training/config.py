@@ -1,7 +1,8 @@
 """Typed training configuration: the schema Hydra composes ``conf/`` onto (stored in Hydra's ConfigStore).
 
 Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg), ``env`` (the scene),
-``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param), ``detector``
+``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param; package ``algo.noise``),
+``detector``
 (oracle | depth), ``logger`` (csv | tensorboard | wandb) and ``experiment`` (e.g. paper). Every field is
 documented where it is declared; the agent, scene, grasp-criteria and perception fields reuse the library
 dataclasses, so a config value means exactly what the code does with it.
@@ -13,43 +14,19 @@ from dataclasses import dataclass, field
 
 from hydra.core.config_store import ConfigStore
 
-from pharmapick.agents.config import NoiseConfig, OptimConfig
-from pharmapick.agents.networks import NetworkConfig
+from pharmapick.agents.config import AgentConfig
 from pharmapick.envs.stack import DetectorConfig
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.task import GraspCriteria
 
 
 @dataclass
-class AlgoConfig:
-    """The learning algorithm (group ``algo``): TorchRL loss + the shared networks."""
+class AlgoConfig(AgentConfig):
+    """The learning algorithm (group ``algo``): TorchRL loss + the shared networks; every AgentConfig field
+    (network, optim, gamma, tau, td3/sac settings) plus its name. The ``noise`` group fills ``algo.noise``."""
 
     name: str = "self_ddpg"
     """ddpg | td3 | sac | self_ddpg."""
-    network: NetworkConfig = field(default_factory=NetworkConfig)
-    """Architecture shared by every algorithm (fair comparisons, as in the paper)."""
-    optim: OptimConfig = field(default_factory=OptimConfig)
-    """Adam settings (paper: lr 1e-3, betas (0.9, 0.999), eps 1e-8)."""
-    gamma: float = 0.99
-    """Discount; irrelevant for one-step episodes but used when T > 1."""
-    tau: float = 0.005
-    """Soft target-update rate (Eq. 9)."""
-    loss_function: str = "l2"
-    """TD loss: l1 | l2 | smooth_l1."""
-    policy_delay: int = 2
-    """td3: actor/target updates every this many critic updates."""
-    target_policy_noise: float = 0.2
-    """td3: target-policy smoothing noise std."""
-    target_noise_clip: float = 0.5
-    """td3: target-policy smoothing noise clip."""
-    num_qvalue_nets: int = 2
-    """td3/sac: critics in the ensemble."""
-    alpha_init: float = 1.0
-    """sac: initial entropy temperature."""
-    fixed_alpha: bool = False
-    """sac: keep the temperature fixed."""
-    actor_encoder_grad: bool = False
-    """self_ddpg: let the actor loss train the shared encoder too (default: the TD loss alone does)."""
 
 
 @dataclass
@@ -183,7 +160,6 @@ class TrainConfig:
     seed: int = 0
     """One seed drives everything (env, perception, networks, noise, replay sampling)."""
     algo: AlgoConfig = field(default_factory=AlgoConfig)
-    noise: NoiseConfig = field(default_factory=NoiseConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     detector: DetectorConfig = field(default_factory=DetectorConfig)

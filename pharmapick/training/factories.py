@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import asdict
 from functools import partial
@@ -80,11 +81,8 @@ def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0) -> EnvBase
 
 
 def agent_config(cfg: TrainConfig) -> AgentConfig:
-    """AgentConfig from the algo and noise groups."""
-    a = cfg.algo
-    fields = {k: getattr(a, k) for k in AgentConfig.__dataclass_fields__ if k not in ("noise",) and hasattr(a, k)}
-    agent_cfg = AgentConfig(**fields)
-    agent_cfg.noise = cfg.noise
+    """The algo group is an AgentConfig (with the noise group in it); seed the noise from the run seed."""
+    agent_cfg = copy.deepcopy(cfg.algo)
     if agent_cfg.noise.seed is None:
         agent_cfg.noise.seed = seeds(cfg.seed, 3)[2]
     return agent_cfg
