@@ -1,3 +1,4 @@
+# @package perception.detector
 # Instance segmentation + an error model standing in for the paper's YOLOv3 boxes.
 name: oracle
 centre_px: 1.5

@@ -53,9 +53,9 @@ def build_config(meta: dict, overrides: list[str]):
 
                 cfg.env.scene = OmegaConf.structured(SceneConfig)
                 cfg.env.catalogue = None
-            target = cfg.algo if key == "noise" else cfg  # the noise group lives at algo.noise
-            name = "noise" if key == "noise" else key
-            target[name] = OmegaConf.merge(target[name], node)
+            # the noise and detector groups live at algo.noise and perception.detector
+            target = {"noise": cfg.algo, "detector": cfg.perception}.get(key, cfg)
+            target[key] = OmegaConf.merge(target[key], node)
         else:
             cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([o]))
     return OmegaConf.to_object(cfg)

@@ -53,8 +53,10 @@ class PerceptionConfig:
     """Training-time choice of the candidate the policy acts in: 'random' or 'first'."""
     depth_range_m: float = 0.01
     """nz maps to a depth offset of +- this around the measured depth (m)."""
-    depth_offset_m: float = 0.0
-    """Centre of that range relative to the measured depth (m, + = deeper); = depth_range_m: never above it."""
+    depth_offset_m: float = 0.01
+    """Centre of the nz range relative to the measured depth (m, + = deeper). Equal to depth_range_m: a one-sided
+    range that never aims above the measured surface (0.0 = the symmetric +-1 cm range, where negative nz
+    stops the cup above the pack: the no_contact failures of docs/results.md)."""
 
 
 # A flat top face under the scene's lights renders ~1.15x brighter than its configured colour (measured on

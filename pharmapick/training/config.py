@@ -2,10 +2,10 @@
 
 Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg), ``env`` (the scene),
 ``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param; package ``algo.noise``),
-``detector``
-(oracle | depth), ``logger`` (csv | tensorboard | wandb) and ``experiment`` (e.g. paper). Every field is
-documented where it is declared; the agent, scene, grasp-criteria and perception fields reuse the library
-dataclasses, so a config value means exactly what the code does with it.
+``detector`` (oracle | depth; package ``perception.detector``), ``logger`` (csv | tensorboard | wandb) and
+``experiment`` (e.g. paper). Every field is documented where it is declared; the agent, scene,
+grasp-criteria and perception fields reuse the library dataclasses, so a config value means exactly what the
+code does with it.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from hydra.core.config_store import ConfigStore
 
 from pharmapick.agents.config import AgentConfig
-from pharmapick.envs.stack import DetectorConfig
+from pharmapick.envs.stack import PerceptionConfig
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.task import GraspCriteria
 
@@ -53,26 +53,6 @@ class RobotConfig:
 
     name: str = "gantry"
     """gantry (Cartesian x/y/z/yaw suction picker, fast) | panda (robosuite Panda + OSC, the paper's arm)."""
-
-
-@dataclass
-class PerceptionSettings:
-    """Candidate regions and action mapping; the detector itself is the ``detector`` group."""
-
-    spacing_px: int = 10
-    """A candidate every this many boundary pixels (paper: 10)."""
-    crop_size: int = 64
-    """Candidate crop side fed to the networks (pixels)."""
-    max_candidates: int = 32
-    """Candidates per image, padded/truncated."""
-    selection: str = "random"
-    """Training-time candidate choice: random | first (evaluation always takes argmax Q)."""
-    depth_range_m: float = 0.01
-    """nz maps to +- this depth offset around the measured depth (m)."""
-    depth_offset_m: float = 0.01
-    """Centre of the nz range relative to the measured depth (m, + = deeper). Equal to depth_range_m: a one-sided
-    range that never aims above the measured surface (0.0 = the symmetric +-1 cm range, where negative nz
-    stops the cup above the pack: the no_contact failures of docs/results.md)."""
 
 
 @dataclass
@@ -162,8 +142,8 @@ class TrainConfig:
     algo: AlgoConfig = field(default_factory=AlgoConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
-    detector: DetectorConfig = field(default_factory=DetectorConfig)
-    perception: PerceptionSettings = field(default_factory=PerceptionSettings)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    """Candidate regions and action mapping; the ``detector`` group fills ``perception.detector``."""
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     buffer: BufferConfig = field(default_factory=BufferConfig)

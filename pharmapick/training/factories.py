@@ -9,7 +9,6 @@ from functools import partial
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.collectors import Collector, MultiSyncCollector
@@ -20,7 +19,7 @@ from torchrl.envs.utils import ExplorationType
 
 from pharmapick.agents import Agent, AgentConfig, make_agent, make_candidate_selector
 from pharmapick.envs.pick_env import make_env
-from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
+from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
 from pharmapick.training.config import TrainConfig
 
@@ -31,25 +30,6 @@ REPLAY_KEYS = ["observation", "action", ("next", "reward"), ("next", "done"), ("
 def seeds(seed: int, n: int) -> list[int]:
     """n independent child seeds of `seed` (numpy SeedSequence, never seed + i)."""
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
-
-
-def perception_config(cfg: TrainConfig) -> PerceptionConfig:
-    """The library perception config from the composed training config."""
-    p = cfg.perception
-    det = (
-        DetectorConfig(**OmegaConf.to_container(OmegaConf.structured(cfg.detector)))
-        if not isinstance(cfg.detector, DetectorConfig)
-        else cfg.detector
-    )
-    return PerceptionConfig(
-        detector=det,
-        spacing_px=p.spacing_px,
-        crop_size=p.crop_size,
-        max_candidates=p.max_candidates,
-        selection=p.selection,
-        depth_range_m=p.depth_range_m,
-        depth_offset_m=p.depth_offset_m,
-    )
 
 
 def make_pick_env(
@@ -67,7 +47,7 @@ def make_pick_env(
         segmentation=e.segmentation,
         **asdict(e.criteria),
     )
-    pcfg = perception_config(cfg)
+    pcfg = copy.deepcopy(cfg.perception)
     if selection is not None:
         pcfg.selection = selection
     return make_perception_env(seed=seed, perception=pcfg, base_env=base, with_candidates=evaluation)
