@@ -28,7 +28,7 @@ from tqdm import tqdm
 from pharmapick.agents import q_value, update
 from pharmapick.training.cli import validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
-from pharmapick.training.episodes import batch_stats, record_steps
+from pharmapick.training.episodes import batch_stats, record_eval, record_steps
 from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import (
     make_collector,
@@ -122,16 +122,7 @@ def main(dcfg: DictConfig) -> float:
                     logger.log_scalar(k, v, step=counters.attempts)
                 if recorder is not None:
                     recorder.record_metrics(counters.attempts, {**metrics, **ev})
-                    for i, step in enumerate(result.steps):
-                        record_steps(
-                            recorder,
-                            step.unsqueeze(0),
-                            phase="eval",
-                            first_episode=i,
-                            step=counters.attempts,
-                            catalogue=catalogue,
-                            scene=cfg.env.scene.name,
-                        )
+                    record_eval(recorder, result, step=counters.attempts, catalogue=catalogue, scene=cfg.env.scene.name)
                 names = ["last"]
                 if ev["eval/success_rate"] > counters.best_success:
                     counters.best_success = ev["eval/success_rate"]

@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from pharmapick.recording import EpisodeRecorder
     from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
-    from pharmapick.training.episodes import record_steps
+    from pharmapick.training.episodes import record_eval
     from pharmapick.training.evaluation import evaluate
     from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
 
@@ -97,16 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         result = evaluate(policy, env, episodes, first_seed, keep_steps=True)
         meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}
         with EpisodeRecorder(out_dir / "episodes.mcap", metadata=meta_rec, mode="all") as rec:
-            for i, step in enumerate(result.steps):
-                record_steps(
-                    rec,
-                    step.unsqueeze(0),
-                    phase="eval",
-                    first_episode=i,
-                    step=int(meta.get("step", 0)),
-                    catalogue=env.base_env.catalogue,
-                    scene=cfg.env.scene.name,
-                )
+            record_eval(
+                rec, result, step=int(meta.get("step", 0)), catalogue=env.base_env.catalogue, scene=cfg.env.scene.name
+            )
     finally:
         env.close()
     m = result.metrics()

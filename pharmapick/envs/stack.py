@@ -17,6 +17,7 @@ from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.action_mapping import ActionMappingConfig
 from pharmapick.perception.detectors import DepthDetector, DrugDescriptor, OracleDetector, OracleErrorModel
 from pharmapick.perception.transforms import CandidateRegions, GraspActionMapping
+from pharmapick.seeding import child_seeds
 from pharmapick.sim.catalogue import Catalogue
 
 DETECTORS = ("oracle", "depth")
@@ -102,8 +103,7 @@ def make_perception_env(
     """
     cfg = perception or PerceptionConfig()
     base = base_env if base_env is not None else make_env(scene, robot, seed=seed, **env_overrides)
-    ss = np.random.SeedSequence(seed)
-    det_seed, sel_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
+    det_seed, sel_seed = child_seeds(seed, 2)
     detector = make_detector(cfg.detector, base.catalogue, seed=det_seed)
     regions = CandidateRegions(
         detector,

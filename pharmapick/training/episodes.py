@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 from tensordict import TensorDictBase
 
 from pharmapick.sim.executor import REASONS
@@ -100,3 +101,12 @@ def record_steps(
             outcome=outcome,
         )
     return written
+
+
+def record_eval(recorder, result, *, step: int, catalogue, scene: str) -> int:
+    """Write an evaluation's kept steps (``evaluate(..., keep_steps=True)``), episode i = evaluation scene i."""
+    if recorder is None or not result.steps:
+        return 0
+    return record_steps(
+        recorder, torch.stack(result.steps), phase="eval", first_episode=0, step=step, catalogue=catalogue, scene=scene
+    )

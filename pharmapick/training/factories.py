@@ -7,7 +7,6 @@ import os
 from dataclasses import asdict
 from functools import partial
 
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
@@ -21,6 +20,7 @@ from pharmapick.agents import Agent, AgentConfig, make_agent, make_candidate_sel
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
+from pharmapick.seeding import child_seeds
 from pharmapick.training.config import TrainConfig
 
 # What the learner needs from a transition; everything else (images, candidates) stays out of the buffer.
@@ -28,8 +28,8 @@ REPLAY_KEYS = ["observation", "action", ("next", "reward"), ("next", "done"), ("
 
 
 def seeds(seed: int, n: int) -> list[int]:
-    """n independent child seeds of `seed` (numpy SeedSequence, never seed + i)."""
-    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
+    """n independent child seeds of the run seed (see :func:`pharmapick.seeding.child_seeds`)."""
+    return child_seeds(seed, n)
 
 
 def make_pick_env(
