@@ -25,7 +25,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from pharmapick.agents import q_value, update
+from pharmapick.agents import mean_metrics, q_value, update
 from pharmapick.training.cli import validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
 from pharmapick.training.episodes import batch_stats, record_eval, record_steps
@@ -83,9 +83,9 @@ def main(dcfg: DictConfig) -> float:
             buffer.extend(replay_view(flat))
             metrics = batch_stats(flat)
             if counters.attempts >= t.warmup_steps and len(buffer) >= t.batch_size:
-                for _ in range(t.updates_per_batch):
-                    metrics.update(update(agent, with_terminal_obs(buffer.sample())))
-                    counters.updates += 1
+                steps = [update(agent, with_terminal_obs(buffer.sample())) for _ in range(t.updates_per_batch)]
+                metrics.update(mean_metrics(steps))  # one float per metric per batch, averaged over its updates
+                counters.updates += len(steps)
             collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
             t_rec0 = time.perf_counter()
             q = q_value(agent, flat).detach().numpy() if recorder is not None else None
@@ -137,6 +137,9 @@ def main(dcfg: DictConfig) -> float:
             elif t.checkpoint_every and counters.attempts - counters.last_checkpoint >= t.checkpoint_every:
                 counters.last_checkpoint = counters.attempts
                 save(run_dir, counters, agent, buffer, cfg, logger_step, ["last"])
+        # Throughput of the whole loop, evaluations and checkpoints included (start-up excluded).
+        elapsed = time.perf_counter() - t_start
+        logger.log_scalar("time/run_attempts_per_s", (counters.attempts - attempts_at_start) / elapsed, logger_step)
     finally:
         bar.close()
         collector.shutdown()

@@ -4,7 +4,7 @@ from pharmapick.agents.candidates import CandidateSelector, make_candidate_selec
 from pharmapick.agents.config import AgentConfig, NoiseConfig, OptimConfig
 from pharmapick.agents.factory import ALGOS, NOISES, Agent, check_algo_noise, make_agent, make_noise
 from pharmapick.agents.networks import NetworkConfig
-from pharmapick.agents.update import update
+from pharmapick.agents.update import mean_metrics, update
 
 __all__ = [
     "ALGOS",
@@ -19,6 +19,7 @@ __all__ = [
     "make_agent",
     "make_candidate_selector",
     "make_noise",
+    "mean_metrics",
     "q_value",
     "update",
 ]

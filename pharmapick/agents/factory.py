@@ -25,12 +25,12 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequ
 from torch import nn
 from torchrl.data import Bounded, Composite
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
-from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.objectives import DDPGLoss, LossModule, SACLoss, TD3Loss, ValueEstimators
 
 from pharmapick.agents.config import AgentConfig
 from pharmapick.agents.networks import make_actor, make_critic, make_encoder, make_sac_actor
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise
-from pharmapick.objectives.self_ddpg import SelfDDPGLoss
+from pharmapick.objectives import FusedSoftUpdate, SelfDDPGLoss, use_terminal_td0
 
 __all__ = ["ALGOS", "NOISES", "Agent", "make_agent", "make_noise", "check_algo_noise"]
 
@@ -56,7 +56,7 @@ class Agent:
     """Exploration policy for collectors: the actor followed by the noise module (or the sac actor)."""
     noise: nn.Module | None
     loss: LossModule
-    target_updater: SoftUpdate
+    target_updater: FusedSoftUpdate
     optimizers: dict[str, torch.optim.Optimizer]
     shared_encoder: bool
     """Whether actor and critic really share one encoder instance."""
@@ -135,7 +135,8 @@ def make_noise(kind: str, cfg: AgentConfig, actor: TensorDictModule, action_spec
 
 def _adam(params: list[nn.Parameter], lr: float, cfg: AgentConfig) -> torch.optim.Adam:
     o = cfg.optim
-    return torch.optim.Adam(params, lr=lr, betas=tuple(o.betas), eps=o.eps, weight_decay=o.weight_decay)
+    # fused=True: one kernel for all parameters (~4x faster than the per-parameter loop for these small nets).
+    return torch.optim.Adam(params, lr=lr, betas=tuple(o.betas), eps=o.eps, weight_decay=o.weight_decay, fused=True)
 
 
 def _split_params(actor_params: Any, critic_params: Any) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
@@ -185,6 +186,7 @@ def _build_td3(algo: str, cfg: AgentConfig, obs_spec: Composite, act_spec: Bound
         policy_noise=cfg.target_policy_noise,
         noise_clip=cfg.target_noise_clip,
         loss_function=cfg.loss_function,
+        deactivate_vmap=True,  # a loop over the 2 critics: vmap of these convs is ~5x slower on CPU
     )
     actor_p, critic_p = _split_params(loss.actor_network_params, loss.qvalue_network_params)
     optims = {
@@ -205,6 +207,7 @@ def _build_sac(algo: str, cfg: AgentConfig, obs_spec: Composite, act_spec: Bound
         alpha_init=cfg.alpha_init,
         fixed_alpha=cfg.fixed_alpha,
         action_spec=act_spec,
+        deactivate_vmap=True,  # a loop over the 2 critics: vmap of these convs is ~5x slower on CPU
     )
     actor_p, critic_p = _split_params(loss.actor_network_params, loss.qvalue_network_params)
     optims = {
@@ -236,7 +239,9 @@ def make_agent(algo_name: str, cfg: AgentConfig | None, observation_spec: Compos
     parts = _BUILDERS[algo_name](algo_name, cfg, observation_spec, action_spec)
     loss: LossModule = parts["loss"]
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
-    target_updater = SoftUpdate(loss, tau=cfg.tau)
+    if isinstance(loss, DDPGLoss):
+        use_terminal_td0(loss, cfg.gamma)  # y = r without target-network passes when the batch is all terminal
+    target_updater = FusedSoftUpdate(loss, tau=cfg.tau)
     actor = parts["actor"]
     noise = make_noise(noise_kind, cfg, actor, action_spec)
     policy = actor if noise is None else TensorDictSequential(actor, noise)

@@ -10,9 +10,12 @@ parameters).
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded, Composite
@@ -23,6 +26,7 @@ __all__ = [
     "CropEncoder",
     "PointwiseConv",
     "MaxPool2x2",
+    "PoolReLU",
     "ActorHead",
     "GraspActor",
     "GraspCritic",
@@ -40,9 +44,10 @@ class NetworkConfig:
 
     conv_channels: tuple[int, ...] = (8, 16, 32)
     """Output widths of the 1x1 conv layers; each conv is followed by ReLU and a 2x2 max pool."""
-    input_pool: int = 2
-    """Max-pool kernel applied to the raw crop before the first conv (1 = none): a 64 px crop is encoded at 32 px,
-    which halves the update cost; the paper's architecture (1x1 convs + 2x2 max pools) is otherwise unchanged."""
+    input_pool: int = 1
+    """Max-pool kernel applied to the crop before the first conv (1 = none). Perception already max-pools each crop
+    when it cuts it (``perception.crop_pool``, default 2: a 64 px crop reaches the networks and the replay buffer at
+    32 px), which is the same computation done once per attempt instead of in every update."""
     feature_dim: int = 256
     """Width of the fully connected transition layer (the encoder's output features)."""
     actor_hidden: tuple[int, ...] = (128,)
@@ -79,30 +84,52 @@ def _xavier_init(module: nn.Module) -> None:
 
 
 class PointwiseConv(nn.Conv2d):
-    """A 1x1 convolution computed as a channel matmul (~20x faster than Conv2d's CPU path for 1x1 kernels)."""
+    """A 1x1 convolution; channels-last input makes it a channel matmul on contiguous pixels (oneDNN's fast path)."""
 
     def __init__(self, in_channels: int, out_channels: int) -> None:
         super().__init__(in_channels, out_channels, kernel_size=1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Apply the 1x1 conv to [N, C, H, W]."""
-        out = torch.einsum("oc,nchw->nohw", self.weight[:, :, 0, 0], x)
-        return out + self.bias[:, None, None]
+        """Apply the 1x1 conv to [N, C, H, W] (any memory format; channels-last is the fast one)."""
+        return F.conv2d(x, self.weight, self.bias)
+
+
+def _max_pool_2x2_views(x: torch.Tensor) -> torch.Tensor:
+    """2x2 max pool (stride 2, floor) as an elementwise max of four strided views: the fastest forward on CPU,
+    but its backward (``where``/``masked_fill`` per view) is slow, so it is used only where no gradient is needed."""
+    h, w = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
+    x = x[..., :h, :w]
+    top = torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2])
+    return torch.maximum(top, torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
 
 
 class MaxPool2x2(nn.Module):
-    """2x2 max pooling, stride 2 (floor), as an elementwise max of four strided views (faster on CPU)."""
+    """2x2 max pooling, stride 2 (floor): strided views without autograd, ``F.max_pool2d`` (index backward) with."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Halve H and W of [N, C, H, W]."""
-        h, w = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
-        x = x[..., :h, :w]
-        top = torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2])
-        return torch.maximum(top, torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+        if x.requires_grad and torch.is_grad_enabled():
+            return F.max_pool2d(x, 2)
+        return _max_pool_2x2_views(x)
+
+
+class PoolReLU(MaxPool2x2):
+    """2x2 max pool then ReLU: equal to the paper's ReLU-then-pool (ReLU is monotone, so it commutes with max,
+    gradients included) at a quarter of the ReLU work."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Halve H and W of [N, C, H, W] and clamp at zero."""
+        return F.relu(super().forward(x))
 
 
 class CropEncoder(nn.Module):
-    """1x1 conv + ReLU + 2x2 max-pool blocks, then a fully connected ReLU transition layer."""
+    """1x1 conv + ReLU + 2x2 max-pool blocks, then a fully connected ReLU transition layer.
+
+    Runs channels-last (1x1 convs become contiguous channel matmuls). Inside :meth:`reuse_features`, a forward on
+    the same observation tensor with the same parameter tensors returns the first call's features instead of
+    recomputing them: DDPG's value loss, actor loss and the actor loss's critic all encode one batch with one
+    shared encoder, and only the first pass needs doing (see :func:`pharmapick.agents.update`).
+    """
 
     def __init__(self, in_shape: tuple[int, int, int], cfg: NetworkConfig) -> None:
         super().__init__()
@@ -110,28 +137,61 @@ class CropEncoder(nn.Module):
         layers: list[nn.Module] = []
         if cfg.input_pool > 1:
             k = cfg.input_pool
-            if k & (k - 1) == 0:  # powers of two: repeated strided-view 2x2 pools (CPU max_pool2d is ~10x slower)
-                layers += [MaxPool2x2() for _ in range(k.bit_length() - 1)]
-            else:
-                layers.append(nn.MaxPool2d(k))
+            if k & (k - 1):
+                raise ValueError(f"network.input_pool must be a power of two, got {k}")
+            layers += [MaxPool2x2() for _ in range(k.bit_length() - 1)]
             h, w = h // k, w // k
         for width in cfg.conv_channels:
             if h < 2 or w < 2:
                 raise ValueError(f"crop {in_shape} too small for {len(cfg.conv_channels)} pooling stages")
-            layers += [PointwiseConv(c, width), nn.ReLU(inplace=True), MaxPool2x2()]
+            layers += [PointwiseConv(c, width), PoolReLU()]
             c, h, w = width, h // 2, w // 2
         self.conv = nn.Sequential(*layers)
         # The FC layer sees the pooled map's positions, which is how 1x1 convs can still localise the box.
         self.fc = nn.Sequential(nn.Flatten(), nn.Linear(c * h * w, cfg.feature_dim), nn.ReLU())
         self.in_shape = tuple(in_shape)
         self.out_dim = cfg.feature_dim
+        self._reuse = False
+        self._cache: tuple[tuple, torch.Tensor] | None = None
         _xavier_init(self)
+
+    @contextlib.contextmanager
+    def reuse_features(self) -> Iterator[None]:
+        """Within this block, encode each (observation, parameters) pair once. Only for code that does not step
+        an optimiser or modify an observation in place inside the block (e.g. one loss forward)."""
+        self._reuse, self._cache = True, None
+        try:
+            yield
+        finally:
+            self._reuse, self._cache = False, None
+
+    def _weights(self) -> list[torch.Tensor]:
+        # Attribute access, not .parameters(): TorchRL's functional calls (``to_module``) swap detached or target
+        # tensors in as plain attributes.
+        return [
+            getattr(m, n) for m in self.modules() if isinstance(m, (nn.Conv2d, nn.Linear)) for n in ("weight", "bias")
+        ]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Map crops [*B, C, S, S] to features [*B, feature_dim]."""
         batch = obs.shape[:-3]
-        x = obs.reshape(-1, *obs.shape[-3:])
-        return self.fc(self.conv(x)).reshape(*batch, self.out_dim)
+        if not self._reuse:
+            return self._encode(obs).reshape(*batch, self.out_dim)
+        weights = self._weights()
+        key = (obs.data_ptr(), tuple(obs.shape), tuple(obs.stride()), tuple(p.data_ptr() for p in weights))
+        need_grad = torch.is_grad_enabled() and any(p.requires_grad for p in weights)
+        if self._cache is not None and self._cache[0] == key and (self._cache[1].requires_grad or not need_grad):
+            feats = self._cache[1] if need_grad else self._cache[1].detach()
+        else:
+            feats = self._encode(obs)
+            self._cache = (key, feats)
+        return feats.reshape(*batch, self.out_dim)
+
+    def _encode(self, obs: torch.Tensor) -> torch.Tensor:
+        # Channels-last strides by permute + contiguous (``contiguous(memory_format=...)`` is not allowed under
+        # vmap, which td3/sac critic ensembles run in).
+        x = obs.reshape(-1, *obs.shape[-3:]).permute(0, 2, 3, 1).contiguous().permute(0, 3, 1, 2)
+        return self.fc(self.conv(x))
 
 
 class ActorHead(nn.Module):

@@ -47,7 +47,10 @@ class PerceptionConfig:
     spacing_px: int = 10
     """A candidate every this many boundary pixels (the paper's 10)."""
     crop_size: int = 64
-    """Side of each candidate crop fed to the networks (pixels)."""
+    """Side of each candidate crop as cut from the image (pixels)."""
+    crop_pool: int = 2
+    """Max-pool kernel applied to each crop when it is cut: the networks, the replay buffer and checkpoints see
+    crop_size // crop_pool pixels (32 by default; the paper's encoder max-pools its input the same way)."""
     max_candidates: int = 32
     """Candidates per image are padded/truncated to this many."""
     selection: str = "random"
@@ -109,6 +112,7 @@ def make_perception_env(
         detector,
         spacing_px=cfg.spacing_px,
         crop_size=cfg.crop_size,
+        crop_pool=cfg.crop_pool,
         max_candidates=cfg.max_candidates,
         selection=cfg.selection,
         seed=sel_seed,

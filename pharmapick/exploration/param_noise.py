@@ -91,6 +91,9 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
         # registering it would duplicate them in this module's state_dict.
         self.__dict__["_clean_actor"] = actor
         self.perturbed_actor = copy.deepcopy(actor).requires_grad_(False)
+        # A second, unregistered copy for measuring d (Eq. 11): not in the state_dict nor in the weights synced
+        # to workers, and overwritten on every measurement.
+        self.__dict__["_probe"] = copy.deepcopy(self.perturbed_actor)
         self._frozen = unperturbed_parameter_names(actor)
         self.register_buffer("_sigma", torch.tensor(float(sigma_init), dtype=torch.float64))
         self.register_buffer("last_distance", torch.tensor(float("nan"), dtype=torch.float64))
@@ -165,7 +168,7 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
         """Eq. 11: RMS action distance between mu_theta and a fresh mu_theta~ (current sigma) on ``batch``."""
         # A fresh perturbation of the *current* clean weights (as OpenAI baselines does): the acting copy may
         # be stale, and measuring on it would not reflect what sigma does now.
-        probe = copy.deepcopy(self.perturbed_actor)
+        probe = self._probe
         self._perturb_into(probe, self.sigma)
         obs = batch.select(*self.actor.in_keys)
         clean = self.actor(obs.copy()).get(self.action_key)

@@ -20,7 +20,9 @@ Pipeline for one detection box (cx, cy, w, h, theta):
    boundary is visible. (The paper anchors the box's top-left corner on the boundary; anchoring the middle of
    the outer edge keeps the box symmetric about the normal, so crops are rotation-equivariant.)
 5. Crops: ``cv2.warpAffine`` of the 4-channel image (RGB in [0, 1], height above the table in metres) into
-   ``crop_size`` x ``crop_size``; crop ``+x`` is the inward normal, so the boundary is on the crop's left.
+   ``crop_size`` x ``crop_size``; crop ``+x`` is the inward normal, so the boundary is on the crop's left. With
+   ``pool = k > 1`` each crop is then max-pooled k x k (the networks' parameter-free input pooling, done once
+   here), so the crops are ``crop_size // k`` pixels.
 """
 
 from __future__ import annotations
@@ -114,8 +116,11 @@ def extract_candidates(
     margin_frac: float = 0.15,
     min_height_m: float = 0.004,
     max_candidates: int | None = None,
+    pool: int = 1,
 ) -> Candidates:
     """Candidate regions along the boundary of the drug inside ``box`` = (cx, cy, w, h, theta)."""
+    if pool < 1 or crop_size % pool:
+        raise ValueError(f"pool must be a positive divisor of crop_size={crop_size}, got {pool}")
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[-1] != 3:
         raise ValueError(f"rgb must be [H, W, 3] uint8, got shape {rgb.shape}")
@@ -124,15 +129,16 @@ def extract_candidates(
         raise ValueError(f"depth shape {d.shape} does not match rgb {rgb.shape[:2]}")
     H, W = d.shape
     ok = valid_depth(d)
+    out_size = crop_size // pool
     if d.size == 0 or not ok.any():
-        return Candidates.empty(crop_size, "no valid depth (empty, NaN or zero)")
+        return Candidates.empty(out_size, "no valid depth (empty, NaN or zero)")
     cx, cy, bw, bh, theta = (float(x) for x in np.asarray(box, dtype=np.float64).reshape(5))
     if not np.all(np.isfinite([cx, cy, bw, bh, theta])) or min(bw, bh) < 2:
-        return Candidates.empty(crop_size, "degenerate detection box")
+        return Candidates.empty(out_size, "degenerate detection box")
     if table_depth is None:
         table_depth = estimate_table_depth(d)
         if table_depth is None:
-            return Candidates.empty(crop_size, "table plane could not be estimated")
+            return Candidates.empty(out_size, "table plane could not be estimated")
     table = np.broadcast_to(np.asarray(table_depth, np.float32), d.shape)
 
     side = max(size_factor * max(bw, bh), min_size_px)
@@ -142,7 +148,7 @@ def extract_candidates(
     x0, y0 = (int(max(np.floor(poly[:, i].min() - reach), 0)) for i in (0, 1))
     x1, y1 = int(min(np.ceil(poly[:, 0].max() + reach), W)), int(min(np.ceil(poly[:, 1].max() + reach), H))
     if x1 - x0 < 3 or y1 - y0 < 3:
-        return Candidates.empty(crop_size, "detection box outside the image")
+        return Candidates.empty(out_size, "detection box outside the image")
 
     height = height_above_table(d[y0:y1, x0:x1], table[y0:y1, x0:x1])
     inside = np.zeros(height.shape, np.uint8)
@@ -150,7 +156,7 @@ def extract_candidates(
     mask = ((height > min_height_m) & ok[y0:y1, x0:x1] & inside.astype(bool)).astype(np.uint8)
     dense = walk_boundary(mask)
     if dense is None or len(dense) < 2 * spacing_px:
-        return Candidates.empty(crop_size, "no target boundary inside the detection")
+        return Candidates.empty(out_size, "no target boundary inside the detection")
 
     points, normals = _candidate_frames(dense, spacing_px)
     if max_candidates is not None and len(points) > max_candidates:
@@ -174,6 +180,8 @@ def extract_candidates(
         crops[i] = cv2.warpAffine(
             image4, M, (crop_size, crop_size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0
         )
+    if pool > 1:  # k x k max pool: [K, S, S, 4] -> [K, S/k, S/k, 4]
+        crops = crops.reshape(k, out_size, pool, out_size, pool, 4).max(axis=(2, 4))
     dense += (x0, y0)
     boxes = np.column_stack([centres + (x0, y0), np.full(k, side), np.full(k, side), angles])
     return Candidates(

@@ -3,7 +3,8 @@
 Both are thin wrappers over the pure functions in :mod:`~pharmapick.perception.candidates` and
 :mod:`~pharmapick.perception.action_mapping`; they loop over the env's batch dims one frame at a time.
 
-Keys written by :class:`CandidateRegions` (shapes per frame; ``Kmax``, ``Dmax`` config, ``S`` crop size):
+Keys written by :class:`CandidateRegions` (shapes per frame; ``Kmax``, ``Dmax`` config, ``S`` = crop size //
+crop pool, the resolution the networks see):
 ``candidates [Kmax, 4, S, S]`` float32, ``candidate_boxes [Kmax, 5]``, ``candidate_mask [Kmax]`` bool,
 ``observation [4, S, S]`` (the chosen crop), ``candidate_index [1]`` int64, ``candidate_box [5]``,
 ``target_box [5]`` (the chosen detection), ``image [4, H, W]`` (RGB in [0, 1] + height above table, metres),
@@ -80,6 +81,7 @@ class CandidateRegions(Transform):
         *,
         spacing_px: int = 10,
         crop_size: int = 64,
+        crop_pool: int = 1,
         max_candidates: int = 32,
         max_detections: int = 16,
         selection: str = "random",
@@ -93,7 +95,9 @@ class CandidateRegions(Transform):
         out = [k for k in _OUT_KEYS if with_candidates or k != "candidates"] + (["image"] if with_image else [])
         super().__init__(in_keys=list(_IN_KEYS), out_keys=out)
         self.detector = detector
-        self.spacing_px, self.crop_size = spacing_px, crop_size
+        if crop_pool < 1 or crop_size % crop_pool:
+            raise ValueError(f"crop_pool must be a positive divisor of crop_size={crop_size}, got {crop_pool}")
+        self.spacing_px, self.crop_size, self.crop_pool = spacing_px, crop_size, crop_pool
         self.max_candidates, self.max_detections = max_candidates, max_detections
         self.selection, self.with_image = selection, with_image
         # Training with a random candidate never reads the other crops: leaving them out saves ~2 MB a step.
@@ -128,7 +132,7 @@ class CandidateRegions(Transform):
 
     def _frame(self, obs: dict[str, np.ndarray], skip: bool = False) -> dict[str, np.ndarray]:
         """All output arrays for one unbatched observation (zeros and NO_DEPTH status when `skip`)."""
-        S, Km, Dm = self.crop_size, self.max_candidates, self.max_detections
+        S, Km, Dm = self.crop_size // self.crop_pool, self.max_candidates, self.max_detections
         if "episode" in obs and not skip:
             self._seed_episode(int(np.ravel(obs["episode"])[0]))
         frame = Frame.from_mapping(obs)
@@ -171,7 +175,8 @@ class CandidateRegions(Transform):
             frame.depth,
             target.box,
             spacing_px=self.spacing_px,
-            crop_size=S,
+            crop_size=self.crop_size,
+            pool=self.crop_pool,
             table_depth=table,
             max_candidates=Km,
             **self.candidate_kwargs,
@@ -217,7 +222,7 @@ class CandidateRegions(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         b, dev = observation_spec.shape, observation_spec.device
-        S, Km, Dm = self.crop_size, self.max_candidates, self.max_detections
+        S, Km, Dm = self.crop_size // self.crop_pool, self.max_candidates, self.max_detections
         H, W = observation_spec["rgb"].shape[-3:-1]
 
         def f32(*shape: int) -> TensorSpec:

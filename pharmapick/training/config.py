@@ -96,7 +96,7 @@ class BufferConfig:
     """Replay buffer (TorchRL ``TensorDictReplayBuffer``)."""
 
     capacity: int = 20_000
-    """Transitions kept (a 4x64x64 crop is stored as float16: 32 kB, so 20000 take 655 MB)."""
+    """Transitions kept (a 4x32x32 crop is stored as float16: 8 kB, so 20000 take 164 MB)."""
     memmap: bool = False
     """Store on disk (LazyMemmapStorage under the run directory) instead of RAM."""
     save_with_checkpoint: bool = True

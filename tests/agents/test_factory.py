@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 
-from pharmapick.agents import ALGOS, AgentConfig, NetworkConfig, make_agent, update
+from pharmapick.agents import ALGOS, AgentConfig, NetworkConfig, make_agent, mean_metrics, update
 
 pytestmark = pytest.mark.filterwarnings("ignore:No target network updater")
 
@@ -62,7 +62,7 @@ def test_one_real_update_per_algorithm(algo):
     before = _params(agent)
     metrics = update(agent, _batch_from_specs())
     expected = {"train/loss_actor", "train/loss_value", "train/q_mean", "train/target_mean", "train/td_error"}
-    assert expected <= set(metrics) and all(isinstance(v, float) for v in metrics.values())
+    assert expected <= set(metrics) and all(isinstance(v, torch.Tensor) and v.ndim == 0 for v in metrics.values())
     assert math.isfinite(metrics["train/loss_value"]) and math.isfinite(metrics["train/q_mean"])
     after = _params(agent)
     assert any(not torch.equal(before[k], after[k]) for k in before), "no parameter moved"
@@ -139,7 +139,7 @@ def test_state_dict_round_trip(algo):
     ma = update(a, batch.clone())
     torch.manual_seed(5)
     mb = update(b, batch.clone())
-    assert ma == pytest.approx(mb, nan_ok=True)
+    assert mean_metrics([ma]) == pytest.approx(mean_metrics([mb]), nan_ok=True)
 
 
 def test_loading_another_algorithms_checkpoint_raises():

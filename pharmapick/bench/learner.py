@@ -1,0 +1,171 @@
+"""Learner benchmark: ms per update, and end-to-end training vs collection alone, in one run.
+
+``run(args)`` returns:
+
+* ``update_ms``: median wall time of one ``pharmapick.agents.update`` call (batch ``--batch-size``, 1 torch thread)
+  on batches sampled from real collected transitions; ``forward_ms`` (the loss forward, with the feature reuse
+  the update uses) and ``backward_ms`` (backward of the summed losses) are measured on the same batches without
+  stepping, so ``update_ms - forward_ms - backward_ms`` is the optimiser, target update and noise adaptation;
+* ``collect_attempts_per_s``: env + perception + exploration policy alone (TorchRL collector with
+  ``--workers`` workers, the policy acting from the first attempt, no updates);
+* ``train_attempts_per_s``: ``python train.py`` with the default config (plus ``--workers`` and ``--attempts``) in a
+  subprocess, attempts over the wall time of its training loop *including* its evaluations and checkpoints
+  (``time/run_attempts_per_s``, logged once at the end; start-up is excluded), and ``ratio`` = train / collect.
+
+The collection and the end-to-end run use the same config, so the ratio is what the learner, evaluation and
+bookkeeping cost on top of collection. Figures and the machine go in the README.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from pharmapick.agents import ALGOS
+
+__all__ = ["add_arguments", "run"]
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the learner benchmark's options."""
+    parser.add_argument("--algo", choices=ALGOS, default="self_ddpg")
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--updates", type=int, default=60, help="timed updates (after 10 untimed)")
+    parser.add_argument("--workers", type=int, default=2, help="collector workers for collection and training")
+    parser.add_argument("--collect-attempts", type=int, default=480, help="timed collection attempts")
+    parser.add_argument("--attempts", type=int, default=2000, help="end-to-end training attempts (0: skip)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("overrides", nargs="*", help="extra train.py overrides, e.g. env=clutter")
+
+
+def _config(args: argparse.Namespace, extra: list[str]):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from pharmapick.training.config import register_configs
+
+    register_configs()
+    overrides = [f"algo={args.algo}", f"seed={args.seed}", f"collector.workers={args.workers}", *extra]
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return OmegaConf.to_object(compose(config_name="config", overrides=overrides))
+
+
+def _median_ms(times: list[float]) -> float:
+    return round(1000 * statistics.median(times), 3)
+
+
+def _collect(cfg, agent, attempts: int) -> tuple[float, list]:
+    """Attempts/s of the collector alone (policy acting from the start) and the collected batches."""
+    from pharmapick.training.factories import make_collector
+
+    cfg = copy.deepcopy(cfg)
+    fpb = cfg.trainer.frames_per_batch
+    cfg.trainer.warmup_steps = 0
+    cfg.trainer.total_steps = attempts + 2 * fpb
+    collector = make_collector(cfg, agent.policy)
+    batches, t0, n = [], None, 0
+    try:
+        for i, batch in enumerate(collector):
+            batches.append(batch.reshape(-1))
+            if i == 1:  # the first batches include worker start-up
+                t0, n = time.perf_counter(), 0
+            elif t0 is not None:
+                n += batch.numel()
+            collector.update_policy_weights_()
+    finally:
+        collector.shutdown()
+    return n / (time.perf_counter() - t0), batches
+
+
+def _time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
+    from pharmapick.agents import update
+    from pharmapick.agents.update import reused_encodings
+    from pharmapick.training.factories import make_replay_buffer, replay_view, with_terminal_obs
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = copy.deepcopy(cfg)
+        cfg.trainer.batch_size = args.batch_size
+        buffer = make_replay_buffer(cfg, tmp, seed=args.seed)
+        for b in batches:
+            buffer.extend(replay_view(b))
+        samples = [with_terminal_obs(buffer.sample()) for _ in range(10 + args.updates)]
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        upd, fwd, bwd = [], [], []
+        for i, s in enumerate(samples):
+            t = time.perf_counter()
+            update(agent, s.clone())
+            if i >= 10:
+                upd.append(time.perf_counter() - t)
+        params = [p for p in agent.loss.parameters() if p.requires_grad]
+        for s in samples[10:]:
+            t = time.perf_counter()
+            with reused_encodings(agent):
+                out = agent.loss(s.clone())
+            t1 = time.perf_counter()
+            losses = [v for k, v in out.items() if k.startswith("loss_")]
+            torch.autograd.grad(sum(losses), params, allow_unused=True)
+            fwd.append(t1 - t)
+            bwd.append(time.perf_counter() - t1)
+    finally:
+        torch.set_num_threads(threads)
+    return {"update_ms": _median_ms(upd), "forward_ms": _median_ms(fwd), "backward_ms": _median_ms(bwd)}
+
+
+def _train(args: argparse.Namespace, extra: list[str]) -> float:
+    """``python train.py`` end to end; attempts/s over its training loop including evaluations."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [
+            sys.executable,
+            str(ROOT / "train.py"),
+            f"algo={args.algo}",
+            f"seed={args.seed}",
+            f"collector.workers={args.workers}",
+            f"trainer.total_steps={args.attempts}",
+            "trainer.progress=false",
+            f"hydra.run.dir={tmp}",
+            *extra,
+        ]
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=os.environ.copy())
+        if proc.returncode != 0:
+            raise RuntimeError(f"train.py failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
+        rows = list(csv.reader(open(next(Path(tmp).rglob("run_attempts_per_s.csv")))))
+        return float(rows[-1][-1])
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run the benchmark and return its figures."""
+    from pharmapick.training.factories import make_pick_env, make_training_agent
+
+    torch.manual_seed(args.seed)
+    cfg = _config(args, args.overrides)
+    env = make_pick_env(cfg, seed=cfg.trainer.eval_seed, selection="first", evaluation=True)
+    try:
+        agent = make_training_agent(cfg, env)
+    finally:
+        env.close()
+    collect_aps, batches = _collect(cfg, agent, args.collect_attempts)
+    out = {"algo": args.algo, "batch_size": args.batch_size, "threads": 1, **_time_updates(cfg, agent, batches, args)}
+    out["collect_attempts_per_s"] = round(collect_aps, 2)
+    out["workers"] = args.workers
+    if args.attempts > 0:
+        train_aps = _train(args, args.overrides)
+        out["train_attempts_per_s"] = round(train_aps, 2)
+        out["ratio"] = round(train_aps / collect_aps, 3)
+        out["train_attempts"] = args.attempts
+    out["machine"] = f"{platform.machine()} {os.cpu_count()} cores"
+    return out

@@ -1,0 +1,195 @@
+"""The fast update path computes what the plain path computes: same features, losses, targets and gradients.
+
+Each speed-up of the learner (channels-last 1x1 convs with pool-then-ReLU, the encoder reused across DDPG's
+three passes, the terminal TD(0) shortcut, the fused soft update, crops pooled when cut) is checked here
+against a plain reference on a fixed batch, to 1e-5.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDict
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.objectives import SoftUpdate, ValueEstimators
+
+from pharmapick.agents import AgentConfig, NetworkConfig, make_agent
+from pharmapick.agents.networks import CropEncoder, PointwiseConv
+from pharmapick.objectives import FusedSoftUpdate, TerminalTD0Estimator
+from pharmapick.perception.candidates import extract_candidates
+
+S = 32
+OBS = Composite(observation=Unbounded(shape=(4, S, S)))
+ACT = Bounded(-1.0, 1.0, shape=(6,))
+TOL = {"atol": 1e-5, "rtol": 1e-5}
+
+
+def _batch(b: int = 16, terminated: bool | None = True, seed: int = 1) -> TensorDict:
+    g = torch.Generator().manual_seed(seed)
+    if terminated is None:  # mixed: every other transition bootstraps
+        flags = (torch.arange(b) % 2 == 0).reshape(b, 1)
+    else:
+        flags = torch.full((b, 1), terminated, dtype=torch.bool)
+    return TensorDict(
+        {
+            "observation": torch.rand(b, 4, S, S, generator=g),
+            "action": torch.rand(b, 6, generator=g) * 2 - 1,
+            ("next", "observation"): torch.rand(b, 4, S, S, generator=g),
+            ("next", "reward"): torch.where(torch.rand(b, 1, generator=g) > 0.5, 1.0, -1.0),
+            ("next", "done"): flags.clone(),
+            ("next", "terminated"): flags.clone(),
+        },
+        [b],
+    )
+
+
+def _reference_encode(enc: CropEncoder, obs: torch.Tensor) -> torch.Tensor:
+    """The paper's block order in plain NCHW torch: 1x1 conv, ReLU, 2x2 max pool; then FC + ReLU."""
+    x = obs
+    for m in enc.conv:
+        if isinstance(m, PointwiseConv):
+            x = F.max_pool2d(F.relu(F.conv2d(x, m.weight, m.bias)), 2)
+    return enc.fc(x)
+
+
+@pytest.mark.parametrize("grad", [True, False])
+def test_encoder_matches_plain_reference(grad):
+    torch.manual_seed(0)
+    enc = CropEncoder((4, S, S), NetworkConfig())
+    obs = torch.rand(64, 4, S, S) - 0.3  # negative inputs exercise the ReLU/pool ties
+    with torch.set_grad_enabled(grad):
+        fast, ref = enc(obs), _reference_encode(enc, obs)
+    torch.testing.assert_close(fast, ref, **TOL)
+    if grad:
+        g_fast = torch.autograd.grad(fast.pow(2).sum(), list(enc.parameters()))
+        g_ref = torch.autograd.grad(ref.pow(2).sum(), list(enc.parameters()))
+        for a, b in zip(g_fast, g_ref, strict=True):
+            torch.testing.assert_close(a, b, **TOL)
+
+
+def _losses_and_grads(agent, batch, reuse: bool):
+    encoders = {id(m.encoder): m.encoder for m in (agent.actor.module, agent.critic.module)}.values()
+    with contextlib.ExitStack() as stack:
+        for encoder in encoders if reuse else []:
+            stack.enter_context(encoder.reuse_features())
+        out = agent.loss(batch.clone())
+    params = [p for p in agent.loss.parameters() if p.requires_grad]
+    grads = torch.autograd.grad(out["loss_actor"] + out["loss_value"], params, allow_unused=True)
+    return out, grads
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "self_ddpg"])
+@pytest.mark.parametrize("shared", [True, False])
+def test_feature_reuse_gives_same_losses_and_gradients(algo, shared):
+    torch.manual_seed(0)
+    cfg = AgentConfig(network=NetworkConfig(shared_encoder=shared))
+    agent = make_agent(algo, cfg, OBS, ACT)
+    batch = _batch()
+    fast, g_fast = _losses_and_grads(agent, batch, reuse=True)
+    ref, g_ref = _losses_and_grads(agent, batch, reuse=False)
+    for key in ("loss_actor", "loss_value", "pred_value", "target_value"):
+        torch.testing.assert_close(fast[key], ref[key], **TOL)
+    assert sum(g is not None for g in g_ref) > 0
+    for a, b in zip(g_fast, g_ref, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            torch.testing.assert_close(a, b, **TOL)
+
+
+def test_feature_reuse_encodes_once_and_only_inside_the_block():
+    torch.manual_seed(0)
+    agent = make_agent("self_ddpg", AgentConfig(), OBS, ACT)
+    enc = agent.critic.module.encoder
+    calls = []
+    original = enc._encode
+    enc._encode = lambda obs: calls.append(1) or original(obs)
+    batch = _batch()
+    with enc.reuse_features():
+        agent.loss(batch)
+    assert len(calls) == 1  # value loss, actor loss and its critic: one encoding
+    agent.loss(batch)
+    assert len(calls) == 4  # outside the block: value loss + actor loss's actor and critic (targets skipped)
+
+
+@pytest.mark.parametrize("terminated", [True, None, False])
+def test_terminal_td0_matches_td0_and_skips_targets_only_when_all_terminal(terminated):
+    torch.manual_seed(0)
+    cfg = AgentConfig(gamma=0.9)
+    fast = make_agent("ddpg", cfg, OBS, ACT)
+    assert isinstance(fast.loss.value_estimator, TerminalTD0Estimator)
+    ref = copy.deepcopy(fast)
+    ref.loss.make_value_estimator(ValueEstimators.TD0, gamma=0.9)  # TorchRL's plain TD(0): always bootstraps
+    with torch.no_grad():  # targets that differ from the online networks
+        for p in fast.loss.target_value_network_params.values(True, True):
+            p.add_(0.05)
+        for p in ref.loss.target_value_network_params.values(True, True):
+            p.add_(0.05)
+    calls = []
+    target_pass = fast.loss.value_estimator.value_network  # target actor + target critic on s'
+    handle = target_pass.register_forward_hook(lambda *a: calls.append(1))
+    batch = _batch(terminated=terminated)
+    y_fast = fast.loss(batch.clone())["target_value"]
+    y_ref = ref.loss(batch.clone())["target_value"]
+    handle.remove()
+    torch.testing.assert_close(y_fast, y_ref, **TOL)
+    if terminated:
+        torch.testing.assert_close(y_fast, batch["next", "reward"].squeeze(-1))
+    else:
+        assert not torch.allclose(y_fast, batch["next", "reward"].squeeze(-1))
+    assert (len(calls) == 0) == bool(terminated)
+
+
+def test_fused_soft_update_matches_torchrl_soft_update():
+    agents = []
+    for _ in range(2):  # two identical agents (a deepcopy would not keep the shared encoder's target shared)
+        torch.manual_seed(0)
+        agents.append(make_agent("self_ddpg", AgentConfig(), OBS, ACT))
+    a, b = agents
+    assert isinstance(a.target_updater, FusedSoftUpdate)
+    fused, plain = FusedSoftUpdate(a.loss, tau=0.1), SoftUpdate(b.loss, tau=0.1)  # both start at target = source
+    pa, pb = dict(a.loss.named_parameters()), dict(b.loss.named_parameters())
+    for _ in range(3):
+        with torch.no_grad():  # move the sources so the targets lag behind them
+            for name, p in pa.items():
+                noise = torch.randn_like(p)
+                p.add_(noise)
+                pb[name].add_(noise)
+        fused.step()
+        plain.step()
+    for name in ("target_actor_network_params", "target_value_network_params"):
+        ta, tb, src = getattr(a.loss, name), getattr(b.loss, name), getattr(a.loss, name.removeprefix("target_"))
+        for key in ta.keys(True, True):
+            torch.testing.assert_close(ta.get(key), tb.get(key), rtol=0, atol=1e-6)
+        assert any(not torch.allclose(ta.get(k), src.get(k)) for k in ta.keys(True, True))
+
+
+def test_crops_pooled_when_cut_equal_the_networks_input_pool():
+    """perception.crop_pool=2 cuts what network.input_pool=2 would have pooled in every update."""
+    rng = np.random.default_rng(0)
+    rgb = np.full((96, 96, 3), 40, np.uint8)
+    depth = np.full((96, 96), 1.0, np.float32)
+    depth[30:66, 20:76] = 0.97  # a 3 cm box
+    rgb[30:66, 20:76] = rng.integers(0, 255, (36, 56, 3))
+    box = np.array([47.5, 47.5, 56, 36, 0.0])
+    full = extract_candidates(rgb, depth, box, crop_size=64, table_depth=1.0)
+    pooled = extract_candidates(rgb, depth, box, crop_size=64, table_depth=1.0, pool=2)
+    assert len(full) > 4 and pooled.crops.shape == (len(full), 4, 32, 32)
+    np.testing.assert_allclose(pooled.boxes, full.boxes)
+    torch.manual_seed(0)
+    enc64 = CropEncoder((4, 64, 64), NetworkConfig(input_pool=2))
+    enc32 = CropEncoder((4, 32, 32), NetworkConfig(input_pool=1))
+    with torch.no_grad():
+        convs64 = [m for m in enc64.modules() if isinstance(m, (PointwiseConv, torch.nn.Linear))]
+        convs32 = [m for m in enc32.modules() if isinstance(m, (PointwiseConv, torch.nn.Linear))]
+        for m64, m32 in zip(convs64, convs32, strict=True):
+            m32.weight.copy_(m64.weight)
+            m32.bias.copy_(m64.bias)
+    with torch.no_grad():
+        pooled_in = F.max_pool2d(torch.from_numpy(full.crops), 2)
+        torch.testing.assert_close(pooled_in, torch.from_numpy(pooled.crops))
+        torch.testing.assert_close(enc32(torch.from_numpy(pooled.crops)), enc64(torch.from_numpy(full.crops)), **TOL)
