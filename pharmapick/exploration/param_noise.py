@@ -117,20 +117,37 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
         """Seed this module's perturbation generator."""
         self._generator.manual_seed(int(seed))
 
+    def _plan(self, target: nn.Module) -> tuple[list, list, int]:
+        """(clean, target) tensor pairs to perturb and to copy, and the perturbed element count, for ``target``.
+
+        Built once per target module: parameters are loaded and synced in place (``load_state_dict``, TorchRL's
+        weight updates), so the pairs stay valid, and acting (one perturbation per grasp attempt) skips the
+        module-tree walks."""
+        plan = self.__dict__.setdefault("_plans", {}).get(id(target))
+        if plan is None or plan[3] is not target:
+            clean = dict(self.actor.named_parameters())
+            noisy, copied = [], []
+            for name, param in target.named_parameters():
+                (copied if name in self._frozen else noisy).append((clean[name], param))
+            clean_buffers = dict(self.actor.named_buffers())
+            copied += [(clean_buffers[name], buf) for name, buf in target.named_buffers()]
+            plan = (noisy, copied, sum(src.numel() for src, _ in noisy), target)
+            self.__dict__["_plans"][id(target)] = plan
+        return plan[:3]
+
     @torch.no_grad()
     def _perturb_into(self, target: nn.Module, sigma: float) -> None:
         """Write theta + N(0, sigma^2) into ``target``'s parameters (normalisation layers copied clean)."""
-        clean = dict(self.actor.named_parameters())
-        for name, param in target.named_parameters():
-            src = clean[name]
-            if name in self._frozen:
-                param.copy_(src)
-            else:
-                noise = torch.randn(src.shape, generator=self._generator, dtype=src.dtype)
-                param.copy_(src + sigma * noise.to(src.device))
-        clean_buffers = dict(self.actor.named_buffers())
-        for name, buf in target.named_buffers():
-            buf.copy_(clean_buffers[name])
+        noisy, copied, total = self._plan(target)
+        # One draw for every perturbed parameter (in named_parameters order), then split: fewer RNG calls.
+        flat = torch.randn(total, generator=self._generator, dtype=torch.float32)
+        offset = 0
+        for src, param in noisy:
+            noise = flat[offset : offset + src.numel()].view(src.shape).to(device=src.device, dtype=src.dtype)
+            offset += src.numel()
+            torch.add(src, noise, alpha=sigma, out=param)
+        for src, dst in copied:
+            dst.copy_(src)
 
     def resample(self) -> None:
         """Draw a fresh perturbation of the current clean actor with the current sigma."""

@@ -27,6 +27,7 @@ Pipeline for one detection box (cx, cy, w, h, theta):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import cv2
@@ -100,6 +101,17 @@ def _candidate_frames(dense: np.ndarray, spacing: int) -> tuple[np.ndarray, np.n
             vx, vy = -vx, -vy
         normals[i] = (-vy, vx)  # right-hand side of a clockwise walk in y-down coordinates = interior
     return dense[centres], normals
+
+
+def _max_pool(crops: np.ndarray, k: int) -> np.ndarray:
+    """k x k max pool of [K, S, S, C] crops: elementwise maxima of strided row, then column slices (a multi-axis
+    ``ndarray.max`` is ~10x slower on these shapes)."""
+    n, size, _, c = crops.shape
+    out = size // k
+    r = crops.reshape(n, out, k, size * c)
+    rows = functools.reduce(np.maximum, (r[:, :, i] for i in range(k)))  # [n, out, S * C]
+    q = rows.reshape(n, out, out, k, c)
+    return functools.reduce(np.maximum, (q[:, :, :, i] for i in range(k)))
 
 
 def extract_candidates(
@@ -180,8 +192,8 @@ def extract_candidates(
         crops[i] = cv2.warpAffine(
             image4, M, (crop_size, crop_size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0
         )
-    if pool > 1:  # k x k max pool: [K, S, S, 4] -> [K, S/k, S/k, 4]
-        crops = crops.reshape(k, out_size, pool, out_size, pool, 4).max(axis=(2, 4))
+    if pool > 1:
+        crops = _max_pool(crops, pool)
     dense += (x0, y0)
     boxes = np.column_stack([centres + (x0, y0), np.full(k, side), np.full(k, side), angles])
     return Candidates(

@@ -204,7 +204,8 @@ class CandidateRegions(Transform):
         done = next_tensordict.get("done", None)
         done = done.reshape(-1).tolist() if done is not None else [False] * flat.shape[0]
         # A terminal observation is never acted on (nor bootstrapped from): skip its perception work.
-        results = [self._frame({k: _np(flat[i][k]) for k in keys}, skip=done[i]) for i in range(flat.shape[0])]
+        arrays = {k: _np(flat.get(k)) for k in keys}  # one conversion per key, not per key and frame
+        results = [self._frame({k: v[i] for k, v in arrays.items()}, skip=done[i]) for i in range(flat.shape[0])]
         device = next_tensordict.device
         for key in results[0]:
             if key == "candidates" and not self.with_candidates:
@@ -293,9 +294,10 @@ class GraspActionMapping(Transform):
         keys = [self.action_key, "candidate_box", "depth", "intrinsics", "extrinsics"]
         batch = tensordict.batch_size
         flat = tensordict.select(*keys).reshape(-1)
+        arrays = {k: _np(flat.get(k)) for k in keys}
         mapped = []
         for i in range(flat.shape[0]):
-            obs = {k: _np(flat[i][k]) for k in keys}
+            obs = {k: v[i] for k, v in arrays.items()}
             obs["action"] = obs.pop(self.action_key)
             mapped.append(self._map_frame(obs))
         dtype, dev = tensordict.get(self.action_key).dtype, tensordict.device
