@@ -51,6 +51,9 @@ class PerceptionConfig:
     crop_pool: int = 2
     """Max-pool kernel applied to each crop when it is cut: the networks, the replay buffer and checkpoints see
     crop_size // crop_pool pixels (32 by default; the paper's encoder max-pools its input the same way)."""
+    box_channels: bool = True
+    """Append the four box-context channels to every crop (where the crop sits on the detected box, in action
+    units; see perception/candidates.py). False gives the paper's plain RGB-D crop."""
     max_candidates: int = 32
     """Candidates per image are padded/truncated to this many."""
     selection: str = "random"
@@ -113,6 +116,7 @@ def make_perception_env(
         spacing_px=cfg.spacing_px,
         crop_size=cfg.crop_size,
         crop_pool=cfg.crop_pool,
+        box_channels=cfg.box_channels,
         max_candidates=cfg.max_candidates,
         selection=cfg.selection,
         seed=sel_seed,

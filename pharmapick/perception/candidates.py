@@ -23,6 +23,11 @@ Pipeline for one detection box (cx, cy, w, h, theta):
    ``crop_size`` x ``crop_size``; crop ``+x`` is the inward normal, so the boundary is on the crop's left. With
    ``pool = k > 1`` each crop is then max-pooled k x k (the networks' parameter-free input pooling, done once
    here), so the crops are ``crop_size // k`` pixels.
+6. Box context (``box_channels=True``): four constant channels tell each crop where it sits on the detected
+   box, in the action's own units: ``(dx, dy)``, the detection centre in the candidate's frame divided by the
+   candidate's half side (the ``(nx, ny)`` that would put the cup on the detected centre), and ``(ex, ey)``, the
+   detection's half extents along the candidate's axes in the same units. A crop of a large pack shows only part
+   of it, so without them the networks cannot tell which part (CoordConv-style coordinates, relative to the box).
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ __all__ = ["Candidates", "extract_candidates", "walk_boundary"]
 class Candidates:
     """Candidate regions of one detection; ``reason`` says why there are none (empty when K > 0)."""
 
-    crops: np.ndarray  # float32 [K, 4, S, S]: RGB in [0, 1], height above table (m)
+    crops: np.ndarray  # float32 [K, C, S, S]: RGB in [0, 1], height above table (m)[, box context (dx, dy, ex, ey)]
     boxes: np.ndarray  # float32 [K, 5]: cx, cy, w, h, theta (pixels, radians)
     points: np.ndarray  # float32 [K, 2]: boundary points (u, v) the candidates come from
     reason: str = ""
@@ -52,10 +57,10 @@ class Candidates:
         return int(self.boxes.shape[0])
 
     @classmethod
-    def empty(cls, crop_size: int, reason: str) -> Candidates:
+    def empty(cls, crop_size: int, reason: str, channels: int = 4) -> Candidates:
         """Zero candidates with a reason."""
         return cls(
-            crops=np.zeros((0, 4, crop_size, crop_size), np.float32),
+            crops=np.zeros((0, channels, crop_size, crop_size), np.float32),
             boxes=np.zeros((0, 5), np.float32),
             points=np.zeros((0, 2), np.float32),
             reason=reason,
@@ -103,6 +108,27 @@ def _candidate_frames(dense: np.ndarray, spacing: int) -> tuple[np.ndarray, np.n
     return dense[centres], normals
 
 
+BOX_CHANNELS = ("box_dx", "box_dy", "box_ex", "box_ey")
+
+
+def crop_channels(box_channels: bool) -> int:
+    """Channels of a candidate crop: RGB + height, plus the four box-context channels if enabled."""
+    return 4 + (len(BOX_CHANNELS) if box_channels else 0)
+
+
+def box_context(detection: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """(dx, dy, ex, ey) [K, 4] of ``detection`` (cx, cy, w, h, theta) seen from each candidate box [K, 5]: its
+    centre and half extents in the candidate's frame, divided by the candidate's half sides (action units)."""
+    cx, cy, w, h, theta = (float(v) for v in detection)
+    c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+    du, dv = cx - boxes[:, 0], cy - boxes[:, 1]
+    hx, hy = boxes[:, 2] / 2, boxes[:, 3] / 2
+    rel = theta - boxes[:, 4]
+    ex = (np.abs(np.cos(rel)) * w / 2 + np.abs(np.sin(rel)) * h / 2) / hx
+    ey = (np.abs(np.sin(rel)) * w / 2 + np.abs(np.cos(rel)) * h / 2) / hy
+    return np.stack([(c * du + s * dv) / hx, (-s * du + c * dv) / hy, ex, ey], axis=1).astype(np.float32)
+
+
 def _max_pool(crops: np.ndarray, k: int) -> np.ndarray:
     """k x k max pool of [K, S, S, C] crops: elementwise maxima of strided row, then column slices (a multi-axis
     ``ndarray.max`` is ~10x slower on these shapes)."""
@@ -129,6 +155,7 @@ def extract_candidates(
     min_height_m: float = 0.004,
     max_candidates: int | None = None,
     pool: int = 1,
+    box_channels: bool = False,
 ) -> Candidates:
     """Candidate regions along the boundary of the drug inside ``box`` = (cx, cy, w, h, theta)."""
     if pool < 1 or crop_size % pool:
@@ -142,15 +169,16 @@ def extract_candidates(
     H, W = d.shape
     ok = valid_depth(d)
     out_size = crop_size // pool
+    channels = crop_channels(box_channels)
     if d.size == 0 or not ok.any():
-        return Candidates.empty(out_size, "no valid depth (empty, NaN or zero)")
+        return Candidates.empty(out_size, "no valid depth (empty, NaN or zero)", channels)
     cx, cy, bw, bh, theta = (float(x) for x in np.asarray(box, dtype=np.float64).reshape(5))
     if not np.all(np.isfinite([cx, cy, bw, bh, theta])) or min(bw, bh) < 2:
-        return Candidates.empty(out_size, "degenerate detection box")
+        return Candidates.empty(out_size, "degenerate detection box", channels)
     if table_depth is None:
         table_depth = estimate_table_depth(d)
         if table_depth is None:
-            return Candidates.empty(out_size, "table plane could not be estimated")
+            return Candidates.empty(out_size, "table plane could not be estimated", channels)
     table = np.broadcast_to(np.asarray(table_depth, np.float32), d.shape)
 
     side = max(size_factor * max(bw, bh), min_size_px)
@@ -160,7 +188,7 @@ def extract_candidates(
     x0, y0 = (int(max(np.floor(poly[:, i].min() - reach), 0)) for i in (0, 1))
     x1, y1 = int(min(np.ceil(poly[:, 0].max() + reach), W)), int(min(np.ceil(poly[:, 1].max() + reach), H))
     if x1 - x0 < 3 or y1 - y0 < 3:
-        return Candidates.empty(out_size, "detection box outside the image")
+        return Candidates.empty(out_size, "detection box outside the image", channels)
 
     height = height_above_table(d[y0:y1, x0:x1], table[y0:y1, x0:x1])
     inside = np.zeros(height.shape, np.uint8)
@@ -168,7 +196,7 @@ def extract_candidates(
     mask = ((height > min_height_m) & ok[y0:y1, x0:x1] & inside.astype(bool)).astype(np.uint8)
     dense = walk_boundary(mask)
     if dense is None or len(dense) < 2 * spacing_px:
-        return Candidates.empty(out_size, "no target boundary inside the detection")
+        return Candidates.empty(out_size, "no target boundary inside the detection", channels)
 
     points, normals = _candidate_frames(dense, spacing_px)
     if max_candidates is not None and len(points) > max_candidates:
@@ -194,8 +222,11 @@ def extract_candidates(
         )
     if pool > 1:
         crops = _max_pool(crops, pool)
-    dense += (x0, y0)
     boxes = np.column_stack([centres + (x0, y0), np.full(k, side), np.full(k, side), angles])
+    if box_channels:
+        context = box_context(np.array([cx, cy, bw, bh, theta]), boxes)  # [K, 4]
+        crops = np.concatenate([crops, np.broadcast_to(context[:, None, None, :], (*crops.shape[:3], 4))], axis=-1)
+    dense += (x0, y0)
     return Candidates(
         crops=np.ascontiguousarray(crops.transpose(0, 3, 1, 2)),
         boxes=boxes.astype(np.float32),

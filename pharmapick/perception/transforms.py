@@ -5,8 +5,9 @@ Both are thin wrappers over the pure functions in :mod:`~pharmapick.perception.c
 
 Keys written by :class:`CandidateRegions` (shapes per frame; ``Kmax``, ``Dmax`` config, ``S`` = crop size //
 crop pool, the resolution the networks see):
-``candidates [Kmax, 4, S, S]`` float32, ``candidate_boxes [Kmax, 5]``, ``candidate_mask [Kmax]`` bool,
-``observation [4, S, S]`` (the chosen crop), ``candidate_index [1]`` int64, ``candidate_box [5]``,
+``candidates [Kmax, C, S, S]`` float32 (C = 4, or 8 with the box-context channels), ``candidate_boxes [Kmax, 5]``,
+``candidate_mask [Kmax]`` bool,
+``observation [C, S, S]`` (the chosen crop), ``candidate_index [1]`` int64, ``candidate_box [5]``,
 ``target_box [5]`` (the chosen detection), ``image [4, H, W]`` (RGB in [0, 1] + height above table, metres),
 ``detections [Dmax, 8]`` (cx, cy, w, h, theta, drug, confidence, slot; zero padded),
 ``detection_mask [Dmax]``,
@@ -25,7 +26,7 @@ from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs.transforms import Transform
 
 from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp
-from pharmapick.perception.candidates import extract_candidates
+from pharmapick.perception.candidates import crop_channels, extract_candidates
 from pharmapick.perception.depth import height_above_table, valid_depth
 from pharmapick.perception.detectors import DETECTION_DIM, Detection, Frame
 
@@ -82,6 +83,7 @@ class CandidateRegions(Transform):
         spacing_px: int = 10,
         crop_size: int = 64,
         crop_pool: int = 1,
+        box_channels: bool = False,
         max_candidates: int = 32,
         max_detections: int = 16,
         selection: str = "random",
@@ -98,6 +100,8 @@ class CandidateRegions(Transform):
         if crop_pool < 1 or crop_size % crop_pool:
             raise ValueError(f"crop_pool must be a positive divisor of crop_size={crop_size}, got {crop_pool}")
         self.spacing_px, self.crop_size, self.crop_pool = spacing_px, crop_size, crop_pool
+        self.box_channels = box_channels
+        self.channels = crop_channels(box_channels)
         self.max_candidates, self.max_detections = max_candidates, max_detections
         self.selection, self.with_image = selection, with_image
         # Training with a random candidate never reads the other crops: leaving them out saves ~2 MB a step.
@@ -138,10 +142,10 @@ class CandidateRegions(Transform):
         frame = Frame.from_mapping(obs)
         H, W = frame.depth.shape
         out = {
-            "candidates": np.zeros((Km if self.with_candidates else 0, 4, S, S), np.float32),
+            "candidates": np.zeros((Km if self.with_candidates else 0, self.channels, S, S), np.float32),
             "candidate_boxes": np.zeros((Km, 5), np.float32),
             "candidate_mask": np.zeros(Km, bool),
-            "observation": np.zeros((4, S, S), np.float32),
+            "observation": np.zeros((self.channels, S, S), np.float32),
             "candidate_index": np.zeros(1, np.int64),
             "candidate_box": np.zeros(5, np.float32),
             "target_box": np.zeros(5, np.float32),
@@ -177,6 +181,7 @@ class CandidateRegions(Transform):
             spacing_px=self.spacing_px,
             crop_size=self.crop_size,
             pool=self.crop_pool,
+            box_channels=self.box_channels,
             table_depth=table,
             max_candidates=Km,
             **self.candidate_kwargs,
@@ -233,10 +238,10 @@ class CandidateRegions(Transform):
             return Categorical(2, shape=(*b, *shape), dtype=torch.bool, device=dev)
 
         if self.with_candidates:
-            observation_spec["candidates"] = f32(Km, 4, S, S)
+            observation_spec["candidates"] = f32(Km, self.channels, S, S)
         observation_spec["candidate_boxes"] = f32(Km, 5)
         observation_spec["candidate_mask"] = flag(Km)
-        observation_spec["observation"] = f32(4, S, S)
+        observation_spec["observation"] = f32(self.channels, S, S)
         observation_spec["candidate_index"] = Categorical(Km, shape=(*b, 1), dtype=torch.int64, device=dev)
         observation_spec["candidate_box"] = f32(5)
         observation_spec["target_box"] = f32(5)

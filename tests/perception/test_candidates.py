@@ -125,3 +125,34 @@ def test_bad_input_gives_zero_candidates_and_a_reason(depth_value, rect, reason)
 def test_empty_image():
     c = extract_candidates(np.zeros((0, 0, 3), np.uint8), np.zeros((0, 0, 1), np.float32), RECT)
     assert len(c) == 0 and "depth" in c.reason
+
+
+def test_box_context_is_the_action_that_reaches_the_detected_centre():
+    """(dx, dy) fed to the networks are exactly the (nx, ny) that land on the detection's centre; (ex, ey) its half
+    extents along the candidate's axes, in the same units."""
+    from pharmapick.perception.action_mapping import action_to_pixel
+    from pharmapick.perception.candidates import box_context
+
+    detection = np.array([100.0, 60.0, 80.0, 40.0, 0.3])
+    boxes = np.array([[100.0, 60.0, 40.0, 40.0, 0.3], [90.0, 70.0, 50.0, 50.0, -1.1], [130.0, 40.0, 20.0, 20.0, 2.0]])
+    ctx = box_context(detection, boxes)
+    np.testing.assert_allclose(ctx[0], [0.0, 0.0, 2.0, 1.0], atol=1e-6)  # same frame: half extents 40/20, 20/20
+    for box, (dx, dy, _, _) in zip(boxes, ctx, strict=True):
+        np.testing.assert_allclose(action_to_pixel(np.array([dx, dy]), box), detection[:2], atol=1e-4)
+    # Rotated by 90 degrees relative to the detection: the extents swap.
+    rotated = box_context(detection, np.array([[100.0, 60.0, 40.0, 40.0, 0.3 + np.pi / 2]]))
+    np.testing.assert_allclose(rotated[0, 2:], [1.0, 2.0], atol=1e-6)
+
+
+def test_box_channels_are_constant_planes_after_the_image_channels():
+    rgb = np.full((96, 96, 3), 40, np.uint8)
+    depth = np.full((96, 96), 1.0, np.float32)
+    depth[30:66, 20:76] = 0.97
+    box = np.array([47.5, 47.5, 56, 36, 0.0])
+    plain = extract_candidates(rgb, depth, box, crop_size=32, table_depth=1.0)
+    ctx = extract_candidates(rgb, depth, box, crop_size=32, table_depth=1.0, box_channels=True)
+    assert ctx.crops.shape == (len(plain), 8, 32, 32)
+    np.testing.assert_array_equal(ctx.crops[:, :4], plain.crops)
+    planes = ctx.crops[:, 4:]
+    np.testing.assert_array_equal(planes, np.broadcast_to(planes[:, :, :1, :1], planes.shape))
+    assert np.abs(planes[:, 0, 0, 0]).max() < 1.0  # every candidate reaches the centre of this box

@@ -43,7 +43,7 @@ def test_stacked_env_specs(detector):
     try:
         check_env_specs(env)
         td = env.reset()
-        assert td["observation"].shape == (4, 32, 32)  # 64 px cut, 2x2 max-pooled (perception.crop_pool)
+        assert td["observation"].shape == (8, 32, 32)  # 64 px cut, 2x2 max-pooled, RGB-D + 4 box-context channels
         assert td["candidate_mask"].any() and bool(td["perception_ok"])
         assert env.action_spec.shape == (6,)
     finally:
