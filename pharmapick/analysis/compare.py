@@ -46,7 +46,7 @@ def load_runs(root: Path) -> list[dict]:
         runs.append(
             {
                 "dir": run,
-                "algo": cfg["algo"]["name"],
+                "algo": "_".join(filter(None, (cfg["algo"]["name"], cfg["algo"].get("variant")))),
                 "scene": cfg["env"]["scene"]["name"],
                 "seed": cfg["seed"],
                 "curves": curves,

@@ -10,9 +10,11 @@ index, so the same boxes and perception noise):
 
 Per drug it reports the policy's and the bound's success, the policy grasp's offset from the true top-face centre
 along / across the pack's long axis (median |mm|), the spread of the actor's ``nx``, ``ny`` (std and max |n|), how
-often the critic chose the bound's candidate (``best_candidate_rate``) and the mean action-space distance
-between the policy's ``(nx, ny)`` and the bound's in that candidate. Prints one JSON object; ``table=true`` also
-prints a table. The remaining arguments are train.py overrides, as for ``evaluate``.
+often the critic chose the bound's candidate (``best_candidate_rate``), how often the chosen candidate can reach
+the true centre at all (``chosen_reachable_rate``), and the mean action-space distance between the actor's
+``(nx, ny)`` and the oracle's in the chosen candidate (``mean_action_gap``: learner error given the candidate).
+Prints one JSON object; ``table=true`` also prints a table. The remaining arguments are train.py overrides, as for
+``evaluate``.
 """
 
 from __future__ import annotations
@@ -50,17 +52,26 @@ class OracleCandidatePolicy(TensorDictModuleBase):
         super().__init__()
         self.mapping = mapping
 
-    def best(self, td: TensorDictBase) -> tuple[int, np.ndarray]:
-        """The best candidate's index and the (unclipped) action that reaches the oracle grasp from it."""
+    def actions(self, td: TensorDictBase) -> np.ndarray:
+        """The (unclipped) action [K, 6] that reaches the oracle grasp from each candidate."""
         pose, _ = top_face_pose(td)
         boxes = td["candidate_boxes"].double().numpy()
+        K, T = td["intrinsics"].double().numpy(), td["extrinsics"].double().numpy()
+        with np.errstate(divide="ignore", invalid="ignore"):  # padded (masked) candidates have zero size
+            return grasp_to_action(
+                np.broadcast_to(pose, (len(boxes), 4)), boxes, td["depth"].numpy(), K, T, self.mapping
+            )
+
+    def action_in(self, td: TensorDictBase, k: int) -> np.ndarray:
+        """The (unclipped) action that reaches the oracle grasp from candidate ``k``."""
+        return np.nan_to_num(self.actions(td)[k])
+
+    def best(self, td: TensorDictBase) -> tuple[int, np.ndarray]:
+        """The best candidate's index and the (unclipped) action that reaches the oracle grasp from it."""
         mask = td["candidate_mask"].numpy()
         if not mask.any():
             return 0, np.zeros(6)
-        K, T = td["intrinsics"].double().numpy(), td["extrinsics"].double().numpy()
-        actions = grasp_to_action(
-            np.broadcast_to(pose, (len(boxes), 4)), boxes, td["depth"].numpy(), K, T, self.mapping
-        )
+        actions = self.actions(td)
         reach = np.where(mask, np.abs(actions[:, :2]).max(axis=1), np.inf)
         k = int(np.argmin(reach))
         return k, np.nan_to_num(actions[k])
@@ -90,6 +101,8 @@ def diagnose(policy, bound: OracleCandidatePolicy, env, bound_env, episodes: int
             tb = _rollout(bound_env, bound, first_seed + i)
             drug = names[int(td["target_drug"].reshape(-1)[0])]
             best_k, best_action = bound.best(td)
+            chosen_k = int(td["candidate_index"].reshape(-1)[0])
+            here = bound.action_in(td, chosen_k)  # what the actor should have output in the chosen candidate
             pose, axis = top_face_pose(td)
             d = td["next", "grasp_pose"][:2].double().numpy() - pose[:2]
             a = td["action"].double().numpy()
@@ -102,9 +115,10 @@ def diagnose(policy, bound: OracleCandidatePolicy, env, bound_env, episodes: int
                     "across_mm": abs(float(d @ np.array([-axis[1], axis[0]]))) * 1e3,
                     "nx": float(a[0]),
                     "ny": float(a[1]),
-                    "best_candidate": int(td["candidate_index"].reshape(-1)[0]) == best_k,
+                    "best_candidate": chosen_k == best_k,
+                    "chosen_reachable": bool(np.abs(here[:2]).max() <= 1),
                     "bound_reachable": bool(np.abs(best_action[:2]).max() <= 1),
-                    "action_gap": float(np.abs(a[:2] - np.clip(best_action[:2], -1, 1)).max()),
+                    "action_gap": float(np.abs(a[:2] - np.clip(here[:2], -1, 1)).max()),
                 }
             )
     return {drug: _summary(r) for drug, r in sorted(rows.items())} | {"all": _summary(sum(rows.values(), []))}
@@ -123,6 +137,7 @@ def _summary(rows: list[dict]) -> dict:
         "ny_std": round(float(col["ny"].std()), 3),
         "max_abs_nxy": round(float(np.abs(np.concatenate([col["nx"], col["ny"]])).max()), 3),
         "best_candidate_rate": round(float(col["best_candidate"].mean()), 3),
+        "chosen_reachable_rate": round(float(col["chosen_reachable"].mean()), 3),
         "bound_reachable_rate": round(float(col["bound_reachable"].mean()), 3),
         "mean_action_gap": round(float(col["action_gap"].mean()), 3),
     }

@@ -27,6 +27,9 @@ class AlgoConfig(AgentConfig):
 
     name: str = "self_ddpg"
     """ddpg | td3 | sac | self_ddpg."""
+    variant: str = ""
+    """Label of a named setting of the algorithm (``algo=self_ddpg_paper`` sets ``paper``: the paper's plain
+    RGB-D crops); ``compare`` reports runs per name + variant."""
 
 
 @dataclass

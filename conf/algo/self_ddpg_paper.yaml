@@ -1,0 +1,9 @@
+# @package _global_
+# self_ddpg exactly as the paper poses it: the candidate crop is the plain RGB-D image (no box-context channels,
+# which the tuned default adds for every algorithm; see perception.box_channels in envs/stack.py). Compared
+# against the tuned self_ddpg in docs/results.md.
+algo:
+  name: self_ddpg
+  variant: paper
+perception:
+  box_channels: false
