@@ -1,8 +1,8 @@
 """One-line errors for bad command-line overrides, checked before Hydra starts a run.
 
 Hydra's own messages for an unknown group option or a wrongly typed value span several lines and a stack of
-context; users get ``error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3`` instead. Multirun
-value lists (``algo=ddpg,td3``) are checked value by value.
+context; users get ``error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3``
+instead. Multirun value lists (``algo=ddpg,td3``) are checked value by value.
 """
 
 from __future__ import annotations
