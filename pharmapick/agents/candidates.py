@@ -18,7 +18,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick.agents.factory import Agent
 from pharmapick.agents.networks import GraspActor, GraspCritic
 
-__all__ = ["q_value", "CandidateSelector", "make_candidate_selector"]
+__all__ = ["q_value", "CandidateSelector", "CriticRefinement", "make_candidate_selector"]
 
 Scorer = Callable[[torch.Tensor], torch.Tensor]
 
@@ -91,3 +91,39 @@ def make_candidate_selector(agent: Agent) -> CandidateSelector:
     else:
         score = _generic_scorer(agent, agent.actor)
     return CandidateSelector(score, observation_key=agent.cfg.network.observation_key)
+
+
+class CriticRefinement(TensorDictModuleBase):
+    """After the actor: score mu(s) and ``samples`` actions drawn around it with the critic, act on the best.
+
+    One round of QT-Opt's cross-entropy search, centred on the actor: the critic has seen these neighbourhoods in
+    training (exploration perturbs mu), so it can correct small actor errors inside the chosen candidate.
+    Deterministic: the samples come from a generator reseeded on every call, so evaluation is reproducible.
+    """
+
+    def __init__(self, agent: Agent, samples: int, sigma: float, seed: int = 0) -> None:
+        super().__init__()
+        if samples < 1 or sigma <= 0:
+            raise ValueError(f"refinement needs samples >= 1 and sigma > 0, got {samples}, {sigma}")
+        self.agent, self.samples, self.sigma, self.seed = agent, samples, sigma, seed
+        key = agent.cfg.network.observation_key
+        self.in_keys = [key, "action"]
+        self.out_keys = ["action", "action_value"]
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Replace ``action`` [*B, A] by the best-scoring of mu(s) and its samples."""
+        key = self.agent.cfg.network.observation_key
+        mu, obs = tensordict.get("action"), tensordict.get(key)
+        batch = mu.shape[:-1]
+        g = torch.Generator().manual_seed(self.seed)
+        noise = torch.randn(self.samples, *mu.shape, generator=g) * self.sigma
+        cand = torch.cat([mu.unsqueeze(0), (mu.unsqueeze(0) + noise).clamp(-1.0, 1.0)])  # [N + 1, *B, A]
+        n = cand.shape[0]
+        td = TensorDict({key: obs.unsqueeze(0).expand(n, *obs.shape), "action": cand}, batch_size=[n, *batch])
+        q = q_value(self.agent, td)  # [N + 1, *B]
+        value, best = q.max(dim=0)
+        index = best.reshape(1, *batch, 1).expand(1, *mu.shape)
+        tensordict.set("action", cand.gather(0, index).squeeze(0))
+        tensordict.set("action_value", value)
+        return tensordict

@@ -91,6 +91,11 @@ class AgentConfig:
     """sac: initial entropy temperature."""
     fixed_alpha: bool = False
     """sac: keep the temperature fixed at alpha_init."""
+    refine_samples: int = 0
+    """Inference only: score mu(s) and this many actions around it, N(mu(s), refine_sigma^2) clipped to [-1, 1],
+    with the critic and act on the best (QT-Opt's CEM, one round); 0 acts on mu(s)."""
+    refine_sigma: float = 0.1
+    """Inference only: std of the refinement samples (action units)."""
     actor_encoder_grad: bool = False
     """self_ddpg: let the actor loss reach the shared encoder too (default: TD loss only, see
     SelfDDPGLoss)."""

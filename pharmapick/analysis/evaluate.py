@@ -115,6 +115,10 @@ def main(argv: list[str] | None = None) -> int:
         "suction_point_accuracy": m["eval/suction_point_accuracy"],
         "attempts_per_s": m["time/eval_attempts_per_s"],
         "reasons": result.reasons,
+        "per_drug": {
+            name: {**row, "success_rate": round(row["successes"] / row["episodes"], 4)}
+            for name, row in result.per_drug.items()
+        },
         "mcap": str(out_dir / "episodes.mcap"),
     }
     (out_dir / "result.json").write_text(json.dumps(report, indent=2))

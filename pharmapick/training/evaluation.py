@@ -78,6 +78,8 @@ class EvalResult:
     seconds: float
     reasons: dict[str, int] = field(default_factory=dict)
     steps: list = field(default_factory=list, repr=False)
+    per_drug: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Requested drug -> {"episodes", "successes", "mispicks"}."""
 
     def metrics(self) -> dict[str, float]:
         """Flat metrics dict for the logger."""
@@ -99,10 +101,15 @@ class EvalResult:
         return out
 
 
+_DRUG_KEYS = ("episodes", "successes", "mispicks")
+
+
 def evaluate(policy, env, episodes: int, first_seed: int, keep_steps: bool = False) -> EvalResult:
     """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i."""
     successes = mispicks = cornell = suction = 0
     reasons: dict[str, int] = {}
+    per_drug: dict[str, dict[str, int]] = {}
+    names = [d.name for d in env.base_env.catalogue.drugs]
     steps = []
     t0 = time.perf_counter()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -116,9 +123,15 @@ def evaluate(policy, env, episodes: int, first_seed: int, keep_steps: bool = Fal
             if not bool(td["perception_ok"]):
                 reason = "perception_failed"
             reasons[reason] = reasons.get(reason, 0) + 1
+            row = per_drug.setdefault(names[int(td["target_drug"].reshape(-1)[0])], dict.fromkeys(_DRUG_KEYS, 0))
+            row["episodes"] += 1
+            row["successes"] += bool(out["success"])
+            row["mispicks"] += bool(out["mispick"])
             g = grasp_metrics(td)
             cornell += g["cornell"]
             suction += g["suction_point"]
             if keep_steps:
                 steps.append(td)
-    return EvalResult(episodes, successes, mispicks, cornell, suction, time.perf_counter() - t0, reasons, steps)
+    seconds = time.perf_counter() - t0
+    per_drug = dict(sorted(per_drug.items()))
+    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, steps, per_drug)
