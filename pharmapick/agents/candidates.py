@@ -18,7 +18,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick.agents.factory import Agent
 from pharmapick.agents.networks import GraspActor, GraspCritic
 
-__all__ = ["q_value", "CandidateSelector", "CriticRefinement", "make_candidate_selector"]
+__all__ = ["q_value", "CandidateSelector", "CriticRefinement", "TargetNetworkPolicy", "make_candidate_selector"]
 
 Scorer = Callable[[torch.Tensor], torch.Tensor]
 
@@ -127,3 +127,25 @@ class CriticRefinement(TensorDictModuleBase):
         tensordict.set("action", cand.gather(0, index).squeeze(0))
         tensordict.set("action_value", value)
         return tensordict
+
+
+class TargetNetworkPolicy(TensorDictModuleBase):
+    """Run an inference policy with the DDPG loss's target (Polyak-averaged) weights in the actor and critic.
+
+    The weights are swapped in for each call (``to_module``) and restored after it, so the same policy object
+    follows training: a periodic evaluation always acts with the current averages.
+    """
+
+    def __init__(self, policy: TensorDictModuleBase, agent: Agent) -> None:
+        super().__init__()
+        self.policy = policy
+        self.__dict__["agent"] = agent  # referenced, not registered: its weights belong to the loss
+        self.in_keys, self.out_keys = list(policy.in_keys), list(policy.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The wrapped policy's output, computed with the target weights."""
+        loss, agent = self.agent.loss, self.agent
+        # Nested ``with`` (not an ExitStack: a TensorDict's __exit__ result cannot be tested for truth).
+        with loss.target_actor_network_params.to_module(agent.actor):
+            with loss.target_value_network_params.to_module(agent.critic):
+                return self.policy(tensordict)

@@ -91,6 +91,10 @@ class AgentConfig:
     """sac: initial entropy temperature."""
     fixed_alpha: bool = False
     """sac: keep the temperature fixed at alpha_init."""
+    eval_networks: str | None = None
+    """Inference networks: ``online`` (the trained actor and critic) or ``target`` (their Polyak averages, Eq. 9,
+    which with one-step episodes never enter the loss and act as a weight EMA); None: the algorithm's default
+    (ddpg, self_ddpg: target; td3, sac: online, SAC has no target actor)."""
     refine_samples: int = 0
     """Inference only: score mu(s) and this many actions around it, N(mu(s), refine_sigma^2) clipped to [-1, 1],
     with the critic and act on the best (QT-Opt's CEM, one round); 0 acts on mu(s)."""

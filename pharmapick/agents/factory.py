@@ -32,12 +32,14 @@ from pharmapick.agents.networks import make_actor, make_critic, make_encoder, ma
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise
 from pharmapick.objectives import FusedSoftUpdate, SelfDDPGLoss, use_terminal_td0
 
-__all__ = ["ALGOS", "NOISES", "Agent", "make_agent", "make_noise", "check_algo_noise"]
+__all__ = ["ALGOS", "NOISES", "Agent", "make_agent", "make_noise", "check_algo_noise", "check_eval_networks"]
 
 NOISES: tuple[str, ...] = ("none", "gaussian", "ou", "adaptive_param")
 _DEFAULT_NOISE = {"ddpg": "gaussian", "td3": "gaussian", "sac": "none", "self_ddpg": "adaptive_param"}
 # SAC explores through its own stochastic policy; adding action or parameter noise on top of a sampled
 # TanhNormal action breaks the entropy bookkeeping its loss relies on.
+# Inference networks: the DDPG family acts with its Polyak-averaged target networks (see AgentConfig.eval_networks).
+_DEFAULT_EVAL_NETWORKS = {"ddpg": "target", "self_ddpg": "target", "td3": "online", "sac": "online"}
 _ALLOWED_NOISE = {"ddpg": set(NOISES), "td3": set(NOISES), "self_ddpg": set(NOISES), "sac": {"none"}}
 
 
@@ -60,6 +62,8 @@ class Agent:
     optimizers: dict[str, torch.optim.Optimizer]
     shared_encoder: bool
     """Whether actor and critic really share one encoder instance."""
+    eval_networks: str = "online"
+    """Networks the inference policy acts with: online or target (resolved ``AgentConfig.eval_networks``)."""
     num_updates: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
     """Book-keeping carried in checkpoints (e.g. td3's last actor loss)."""
@@ -103,6 +107,16 @@ def check_algo_noise(algo: str, noise: str | None) -> str:
             f"valid noises for {algo}: {sorted(_ALLOWED_NOISE[algo])}"
         )
     return noise
+
+
+def check_eval_networks(algo: str, choice: str | None) -> str:
+    """Resolve ``eval_networks`` for ``algo`` (None -> its default); ``target`` is for the DDPG family only."""
+    choice = _DEFAULT_EVAL_NETWORKS[algo] if choice is None else choice
+    if choice not in ("online", "target"):
+        raise ValueError(f"eval_networks={choice!r}: valid: online, target")
+    if choice == "target" and _DEFAULT_EVAL_NETWORKS[algo] != "target":
+        raise ValueError(f"eval_networks=target is not available for {algo}; valid for {algo}: online")
+    return choice
 
 
 def make_noise(kind: str, cfg: AgentConfig, actor: TensorDictModule, action_spec: Bounded) -> nn.Module | None:
@@ -234,6 +248,7 @@ def make_agent(algo_name: str, cfg: AgentConfig | None, observation_spec: Compos
         raise ValueError(f"unknown algo '{algo_name}'; valid algos: {sorted(_BUILDERS)}")
     cfg = cfg if cfg is not None else AgentConfig()
     noise_kind = check_algo_noise(algo_name, cfg.noise.kind)
+    eval_networks = check_eval_networks(algo_name, cfg.eval_networks)
     if isinstance(action_spec, Composite):
         action_spec = action_spec["action"]
     parts = _BUILDERS[algo_name](algo_name, cfg, observation_spec, action_spec)
@@ -256,5 +271,6 @@ def make_agent(algo_name: str, cfg: AgentConfig | None, observation_spec: Compos
         target_updater=target_updater,
         optimizers=parts["optimizers"],
         shared_encoder=parts["shared"],
+        eval_networks=eval_networks,
         extra={"noise": noise_kind},
     )

@@ -17,7 +17,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType
 
 from pharmapick.agents import Agent, AgentConfig, make_agent, make_candidate_selector
-from pharmapick.agents.candidates import CriticRefinement
+from pharmapick.agents.candidates import CriticRefinement, TargetNetworkPolicy
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
@@ -78,11 +78,13 @@ def make_training_agent(cfg: TrainConfig, env: EnvBase) -> Agent:
 
 def make_eval_policy(agent: Agent) -> TensorDictModuleBase:
     """Inference policy: score every candidate by Q(c, mu(c)), act in the best one, clean actor (no noise), then
-    optionally refine the action with the critic (``algo.refine_samples``)."""
+    optionally refine the action with the critic (``algo.refine_samples``); with the target (Polyak-averaged)
+    networks where ``algo.eval_networks`` resolves to ``target``."""
     parts = [make_candidate_selector(agent), _ChosenCandidateBox(), agent.actor]
     if agent.cfg.refine_samples > 0:
         parts.append(CriticRefinement(agent, agent.cfg.refine_samples, agent.cfg.refine_sigma))
-    return TensorDictSequential(*parts)
+    policy = TensorDictSequential(*parts)
+    return TargetNetworkPolicy(policy, agent) if agent.eval_networks == "target" else policy
 
 
 class _ChosenCandidateBox(TensorDictModuleBase):

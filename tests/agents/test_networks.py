@@ -99,3 +99,51 @@ def test_agent_selector_matches_q_of_actor(algo):
     assert q.shape == (2, 5)
     torch.testing.assert_close(q, reference)
     assert td["candidate_index"].tolist() == q.argmax(-1).tolist()
+
+
+def test_critic_refinement_never_lowers_q_and_is_deterministic():
+    from pharmapick.agents.candidates import CriticRefinement
+
+    torch.manual_seed(0)
+    agent = make_agent("self_ddpg", AgentConfig(network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
+    td = TensorDict(observation=torch.rand(5, 4, 16, 16), batch_size=[5])
+    agent.actor(td)
+    mu = td["action"].clone()
+    refine = CriticRefinement(agent, samples=16, sigma=0.2)
+    a = refine(td.clone())
+    b = refine(td.clone())
+    torch.testing.assert_close(a["action"], b["action"])
+    q_mu = q_value(agent, TensorDict(observation=td["observation"], action=mu, batch_size=[5]))
+    q_ref = q_value(agent, a.select("observation", "action"))
+    assert (q_ref >= q_mu - 1e-6).all() and a["action"].abs().max() <= 1
+    torch.testing.assert_close(a["action_value"], q_ref)
+    assert not torch.equal(a["action"], mu)  # 16 samples with sigma 0.2 find a better action for some row
+
+
+def test_target_network_policy_acts_with_the_averages_and_restores_the_online_weights():
+    import copy
+
+    from tensordict import TensorDict as TD
+
+    from pharmapick.agents.candidates import TargetNetworkPolicy
+    from pharmapick.agents.factory import check_eval_networks
+
+    torch.manual_seed(0)
+    agent = make_agent("self_ddpg", AgentConfig(network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
+    assert agent.eval_networks == "target" and check_eval_networks("td3", None) == "online"
+    with pytest.raises(ValueError, match="not available for sac"):
+        check_eval_networks("sac", "target")
+    with torch.no_grad():  # online weights move away from the targets
+        for p in agent.loss.actor_network_params.values(True, True):
+            p.add_(0.05 * torch.randn_like(p))
+    online = TD.from_module(agent.actor).clone()
+    manual = copy.deepcopy(agent.actor)
+    with torch.no_grad():
+        TD.from_module(manual).update_(agent.loss.target_actor_network_params.detach())
+    td = TD(observation=torch.rand(3, 4, 16, 16), batch_size=[3])
+    out = TargetNetworkPolicy(agent.actor, agent)(td.clone())
+    torch.testing.assert_close(out["action"], manual(td.clone())["action"])
+    assert not torch.allclose(out["action"], agent.actor(td.clone())["action"])
+    restored = TD.from_module(agent.actor)
+    for key in online.keys(True, True):
+        torch.testing.assert_close(restored.get(key), online.get(key), rtol=0, atol=0)

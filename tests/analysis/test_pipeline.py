@@ -77,7 +77,22 @@ def test_evaluate_prints_the_json_keys(sweep, tmp_path):
     for key in ("success_rate", "ci95", "mispicks", "cornell_accuracy", "suction_point_accuracy", "attempts_per_s"):
         assert key in out
     assert out["episodes"] == 3 and len(out["ci95"]) == 2 and out["ci95"][0] <= out["success_rate"] <= out["ci95"][1]
+    assert sum(row["episodes"] for row in out["per_drug"].values()) == 3
+    assert sum(row["successes"] for row in out["per_drug"].values()) == round(3 * out["success_rate"])
     assert (tmp_path / "episodes.mcap").stat().st_size > 0
+
+
+def test_diagnose_tells_policy_from_action_space_bound(sweep):
+    proc = _module(
+        "pharmapick.analysis.diagnose", f"checkpoint={sweep / 's1'}", "episodes=3", "perception.crop_size=32"
+    )
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])["per_drug"]
+    assert report["all"]["episodes"] == 3 and sum(r["episodes"] for k, r in report.items() if k != "all") == 3
+    # The oracle grasp mapped into the candidates is what scripted grasps achieve (1.00 in bench env).
+    assert report["all"]["bound_success"] >= 2 / 3 and report["all"]["bound_reachable_rate"] == 1.0
+    for key in ("median_along_mm", "nx_std", "best_candidate_rate", "mean_action_gap"):
+        assert report["all"][key] >= 0
 
 
 def test_evaluate_held_out_scene_and_bad_input(sweep, tmp_path):
