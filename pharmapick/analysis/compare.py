@@ -5,7 +5,12 @@ Reads every run directory under MULTIRUN_DIR (its ``config.yaml`` and ``logs/**/
 paper's Fig. 14/15), a final table per algorithm and scene (mean, IQM and 95% bootstrap interval of the final
 evaluation success; detection accuracy: Cornell rectangle metric and suction-point accuracy; mis-picks), and the
 attempts each run needed to reach 95% evaluation success (first evaluation whose Wilson lower bound is >= 0.95).
-Statistics: ``scipy.stats.bootstrap`` (percentile, 2000 resamples) and ``scipy.stats.trim_mean`` for the IQM.
+Where a run directory also holds ``eval_fresh/result.json`` (``python -m pharmapick.evaluate checkpoint=RUN
+out=RUN/eval_fresh seed=...``: the final checkpoint on scenes never used in training), the report adds a table of
+those fresh evaluations (mean, IQM and bootstrap interval over seeds, pooled Wilson interval, mis-picks, failure
+reasons) and a per-drug table. Statistics: ``scipy.stats.bootstrap`` (percentile, 2000 resamples) and
+``scipy.stats.trim_mean`` for the IQM (it trims ``floor(0.25 n)`` runs from each end, so with fewer than 4 seeds it
+trims nothing and equals the mean).
 """
 
 from __future__ import annotations
@@ -51,9 +56,50 @@ def load_runs(root: Path) -> list[dict]:
                 "seed": cfg["seed"],
                 "curves": curves,
                 "total_steps": cfg["trainer"]["total_steps"],
+                "fresh": _read_fresh(run),
             }
         )
     return runs
+
+
+def _read_fresh(run: Path) -> dict | None:
+    path = run / "eval_fresh" / "result.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _fresh_summary(rs: list[dict]) -> dict | None:
+    """Fresh final evaluations of a group's runs: per-seed rates, pooled counts, per drug and per reason."""
+    fresh = [r["fresh"] for r in rs if r["fresh"] is not None]
+    if not fresh:
+        return None
+    from pharmapick.training.evaluation import wilson_interval
+
+    rates = np.array([f["success_rate"] for f in fresh])
+    n = sum(f["episodes"] for f in fresh)
+    k = round(sum(f["success_rate"] * f["episodes"] for f in fresh))
+    lo, hi = bootstrap_ci(rates)
+    drugs: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    reasons: dict[str, int] = defaultdict(int)
+    for f in fresh:
+        for name, row in f.get("per_drug", {}).items():
+            drugs[name][0] += row["successes"]
+            drugs[name][1] += row["episodes"]
+        for reason, count in f.get("reasons", {}).items():
+            reasons[reason] += count
+    return {
+        "runs": len(fresh),
+        "episodes_per_run": sorted({f["episodes"] for f in fresh}),
+        "per_seed": rates.tolist(),
+        "mean": float(rates.mean()),
+        "iqm": iqm(rates),
+        "low": lo,
+        "high": hi,
+        "pooled_wilson": list(wilson_interval(k, n)),
+        "min_seed_wilson_low": float(min(f["ci95"][0] for f in fresh)),
+        "mispicks": int(sum(f["mispicks"] for f in fresh)),
+        "reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
+        "per_drug": {name: ks / ns for name, (ks, ns) in sorted(drugs.items())},
+    }
 
 
 def bootstrap_ci(values: np.ndarray, statistic=np.mean) -> tuple[float, float]:
@@ -112,6 +158,7 @@ def summarise(runs: list[dict]) -> dict:
             "curve": curve,
             "final": final,
             "attempts_to_95": reach,
+            "fresh": _fresh_summary(rs),
         }
     return out
 
@@ -166,7 +213,38 @@ def report_markdown(summary: dict, plot_name: str, root: Path) -> str:
             f"{cell('success_rate', 'iqm')} | {ci} | {cell('cornell_accuracy')} | "
             f"{cell('suction_point_accuracy')} | {cell('mispicks')} | {reach} |"
         )
+    lines += _fresh_markdown(summary)
     return "\n".join(lines) + "\n"
+
+
+def _fresh_markdown(summary: dict) -> list[str]:
+    rows = [(key, s["fresh"]) for key, s in summary.items() if s.get("fresh")]
+    if not rows:
+        return []
+    lines = [
+        "",
+        "Fresh evaluation of the final checkpoints (scenes never used in training; mean, IQM and 95% bootstrap "
+        "interval over seeds; Wilson interval of all episodes pooled; lowest per-seed Wilson lower bound):",
+        "",
+        "| algo / scene | seeds x episodes | success mean | IQM | 95% CI | pooled Wilson | min seed Wilson low "
+        "| mis-picks | failures |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, f in rows:
+        fails = ", ".join(f"{r} {c}" for r, c in f["reasons"].items() if r != "success") or "none"
+        lines.append(
+            f"| {key} | {f['runs']} x {'/'.join(map(str, f['episodes_per_run']))} | {f['mean']:.3f} | {f['iqm']:.3f} "
+            f"| [{f['low']:.3f}, {f['high']:.3f}] | [{f['pooled_wilson'][0]:.3f}, {f['pooled_wilson'][1]:.3f}] "
+            f"| {f['min_seed_wilson_low']:.3f} | {f['mispicks']} | {fails} |"
+        )
+    drugs = sorted({d for _, f in rows for d in f["per_drug"]})
+    lines += ["", "Per-drug success (fresh evaluations, pooled over seeds):", ""]
+    lines.append("| algo / scene | " + " | ".join(drugs) + " |")
+    lines.append("|---|" + "---|" * len(drugs))
+    for key, f in rows:
+        cells = [f"{f['per_drug'][d]:.2f}" if d in f["per_drug"] else "-" for d in drugs]
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
