@@ -38,3 +38,27 @@ def test_perception_bench_reports_its_keys(capsys):
 def test_bench_cli_rejects_unknown_benchmark():
     proc = subprocess.run([sys.executable, "-m", "pharmapick.bench", "gpu"], capture_output=True, text=True)
     assert proc.returncode != 0 and "invalid choice" in proc.stderr
+
+
+def test_learner_bench_reports_update_and_throughput_keys(capsys):
+    tiny = [
+        "trainer.frames_per_batch=8",
+        "trainer.warmup_steps=8",
+        "trainer.eval_every=0",
+        "trainer.eval_episodes=2",
+        "trainer.checkpoint_every=0",
+        "perception.crop_size=32",
+        "buffer.capacity=256",
+        "recording.mode=off",
+    ]
+    threads = torch.get_num_threads()
+    try:
+        args = ["learner", "--json", "--workers", "1", "--collect-attempts", "16", "--updates", "3"]
+        assert main([*args, "--attempts", "24", *tiny]) == 0
+    finally:
+        torch.set_num_threads(threads)
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["algo"] == "self_ddpg" and out["threads"] == 1 and out["batch_size"] == 64
+    assert out["update_ms"] >= out["forward_ms"] > 0 and out["backward_ms"] > 0
+    assert out["collect_attempts_per_s"] > 0 and out["train_attempts_per_s"] > 0
+    assert abs(out["ratio"] - out["train_attempts_per_s"] / out["collect_attempts_per_s"]) < 0.01
