@@ -60,7 +60,7 @@ def test_bad_override_is_a_one_line_error(tmp_path):
 def test_help_lists_groups():
     out = run_train(["--help"]).stdout
     groups = {line.split(":")[0]: line.split(":", 1)[1].strip() for line in out.splitlines() if ": " in line}
-    assert groups["algo"] == "ddpg, sac, self_ddpg, td3"
+    assert groups["algo"] == "ddpg, sac, self_ddpg, self_ddpg_paper, td3"
     for option in ("clutter", "identical_pair", "multi_drug", "single_drug"):
         assert option in groups["env"].split(", ")
     assert groups["robot"] == "gantry, panda"
