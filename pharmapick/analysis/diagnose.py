@@ -145,36 +145,25 @@ def _summary(rows: list[dict]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; bad input is a one-line error and exit status 2."""
-    from pharmapick.analysis.evaluate import _split_args, build_config
-    from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
-    from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
+    from pharmapick.analysis.evaluate import checkpoint_job, trained_agent
+    from pharmapick.training.factories import make_eval_policy, make_pick_env
 
     argv = list(sys.argv[1:] if argv is None else argv)
     table = "table=true" in argv
-    argv = [a for a in argv if not a.startswith("table=")]
-    own, overrides = _split_args(argv)
-    if "checkpoint" not in own:
-        print("error: checkpoint=PATH is required (a checkpoint directory or a run directory)", file=sys.stderr)
-        return 2
     try:
-        state, meta, ckpt_dir = load_checkpoint(own["checkpoint"])
-        cfg = build_config(meta, overrides)
-        episodes = int(own.get("episodes", 200))
-        if episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {episodes}")
-    except (CheckpointError, ValueError) as err:
+        job = checkpoint_job([a for a in argv if not a.startswith("table=")], default_episodes=200)
+    except ValueError as err:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     torch.set_num_threads(1)
-    first_seed = int(own.get("seed", cfg.trainer.eval_seed))
+    cfg, episodes, first_seed = job.cfg, job.episodes, job.first_seed
     env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
     bound_env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
     try:
-        agent = make_training_agent(cfg, env)
-        agent.load_state_dict(state["agent"])
         p = cfg.perception
         mapping = ActionMappingConfig(depth_range_m=p.depth_range_m, depth_offset_m=p.depth_offset_m)
-        report = diagnose(make_eval_policy(agent), OracleCandidatePolicy(mapping), env, bound_env, episodes, first_seed)
+        policy = make_eval_policy(trained_agent(job, env))
+        report = diagnose(policy, OracleCandidatePolicy(mapping), env, bound_env, episodes, first_seed)
     finally:
         env.close()
         bound_env.close()
@@ -183,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'drug':22s} " + " ".join(f"{k[:12]:>12s}" for k in keys), file=sys.stderr)
         for drug, row in report.items():
             print(f"{drug:22s} " + " ".join(f"{row[k]:>12}" for k in keys), file=sys.stderr)
-    print(json.dumps({"checkpoint": str(ckpt_dir), "episodes": episodes, "per_drug": report}))
+    print(json.dumps({"checkpoint": str(job.ckpt_dir), "episodes": episodes, "per_drug": report}))
     return 0
 
 

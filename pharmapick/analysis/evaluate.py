@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -61,36 +62,72 @@ def build_config(meta: dict, overrides: list[str]):
     return OmegaConf.to_object(cfg)
 
 
+@dataclass
+class CheckpointJob:
+    """What a checkpoint command line resolves to (``evaluate``, ``diagnose``)."""
+
+    own: dict
+    """This command's own arguments (checkpoint, episodes, out, seed)."""
+    overrides: list[str]
+    """The train.py overrides applied on top of the checkpoint's config."""
+    state: dict
+    meta: dict
+    ckpt_dir: Path
+    cfg: object
+    """The resolved TrainConfig."""
+    episodes: int
+    first_seed: int
+
+
+def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> CheckpointJob:
+    """Parse ``checkpoint=PATH [episodes=N] [seed=S] [out=DIR] [overrides]`` and load the checkpoint and its
+    config; bad input raises ValueError with a one-line message. ``default_episodes`` None: the config's own."""
+    from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
+
+    own, overrides = _split_args(argv)
+    if "checkpoint" not in own:
+        raise ValueError("checkpoint=PATH is required (a checkpoint directory or a run directory)")
+    try:
+        state, meta, ckpt_dir = load_checkpoint(own["checkpoint"])
+        cfg = build_config(meta, overrides)
+        episodes = int(own.get("episodes", cfg.trainer.eval_episodes if default_episodes is None else default_episodes))
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+    except CheckpointError as err:
+        raise ValueError(str(err)) from err
+    first_seed = int(own.get("seed", cfg.trainer.eval_seed))
+    return CheckpointJob(own, overrides, state, meta, ckpt_dir, cfg, episodes, first_seed)
+
+
+def trained_agent(job: CheckpointJob, env):
+    """The checkpoint's agent, built on ``env``'s specs with the job's config."""
+    from pharmapick.training.factories import make_training_agent
+
+    agent = make_training_agent(job.cfg, env)
+    agent.load_state_dict(job.state["agent"])
+    return agent
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; bad input is a one-line error and exit status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    own, overrides = _split_args(argv)
-    if "checkpoint" not in own:
-        print("error: checkpoint=PATH is required (a checkpoint directory or a run directory)", file=sys.stderr)
+    try:
+        job = checkpoint_job(argv)
+    except ValueError as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     import torch
 
     from pharmapick.recording import EpisodeRecorder
-    from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
     from pharmapick.training.episodes import record_eval
     from pharmapick.training.evaluation import evaluate
-    from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
+    from pharmapick.training.factories import make_eval_policy, make_pick_env
 
-    try:
-        state, meta, ckpt_dir = load_checkpoint(own["checkpoint"])
-        cfg = build_config(meta, overrides)
-        episodes = int(own.get("episodes", cfg.trainer.eval_episodes))
-        if episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {episodes}")
-    except (CheckpointError, ValueError) as err:
-        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2
+    own, overrides, meta, ckpt_dir, cfg = job.own, job.overrides, job.meta, job.ckpt_dir, job.cfg
+    episodes, first_seed = job.episodes, job.first_seed
     torch.set_num_threads(1)
-    first_seed = int(own.get("seed", cfg.trainer.eval_seed))
     env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
-    agent = make_training_agent(cfg, env)
-    agent.load_state_dict(state["agent"])
-    policy = make_eval_policy(agent)
+    policy = make_eval_policy(trained_agent(job, env))
     out_dir = Path(own["out"]) if "out" in own else ckpt_dir.parent.parent / "eval" / time.strftime("%Y%m%d-%H%M%S")
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
