@@ -143,7 +143,8 @@ def _train(args: argparse.Namespace, extra: list[str]) -> float:
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=os.environ.copy())
         if proc.returncode != 0:
             raise RuntimeError(f"train.py failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
-        rows = list(csv.reader(open(next(Path(tmp).rglob("run_attempts_per_s.csv")))))
+        text = next(Path(tmp).rglob("run_attempts_per_s.csv")).read_text()
+        rows = list(csv.reader(text.splitlines()))
         return float(rows[-1][-1])
 
 
