@@ -15,7 +15,6 @@ The loop is the paper's Table 1 (self-learning DDPG with detection constraints),
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import hydra
@@ -25,21 +24,22 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from pharmapick.agents import mean_metrics, q_value, update
+from pharmapick.agents import mean_metrics
 from pharmapick.training.cli import validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
 from pharmapick.training.episodes import batch_stats, record_eval, record_steps
 from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import (
+    learner_batch,
     make_collector,
     make_eval_policy,
     make_pick_env,
     make_replay_buffer,
     make_training_agent,
-    replay_view,
+    replay_record,
     seeds,
-    with_terminal_obs,
 )
+from pharmapick.training.monitor import RunMonitor
 from pharmapick.training.provenance import write_provenance
 from pharmapick.training.session import Counters, find_resume, make_logger, make_recorder, restore, save
 
@@ -72,51 +72,42 @@ def main(dcfg: DictConfig) -> float:
     collector = make_collector(cfg, agent.policy, resume_attempts=counters.attempts)
     catalogue = eval_env.base_env.catalogue
 
-    bar = tqdm(total=t.total_steps, initial=counters.attempts, disable=not t.progress, unit="attempt")
-    t_start, attempts_at_start = time.perf_counter(), counters.attempts
-    t_recording = 0.0  # wall time spent logging episodes to MCAP (reported as a fraction of the run)
+    monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar
     try:
         for batch in collector:
             flat = batch.reshape(-1)
-            first_episode, counters.attempts = counters.attempts, counters.attempts + flat.shape[0]
-            counters.batches += 1
-            buffer.extend(replay_view(flat))
+            first_episode = monitor.collected(flat.shape[0])
+            buffer.extend(replay_record(flat))  # store (s, a, r, s') in the experience pool
             metrics = batch_stats(flat)
-            if counters.attempts >= t.warmup_steps and len(buffer) >= t.batch_size:
-                steps = [update(agent, with_terminal_obs(buffer.sample())) for _ in range(t.updates_per_batch)]
+            if monitor.learning(len(buffer)):
+                steps = []
+                for _ in range(t.updates_per_batch):
+                    sample = learner_batch(buffer.sample())
+                    step = agent.adapt_noise(sample)  # Eq. 11-12: sigma *= alpha or /= alpha, from d(mu, mu~)
+                    step.update(agent.update(sample))  # Eq. 7-9: critic on the TD target, actor, soft targets
+                    steps.append(step)
                 metrics.update(mean_metrics(steps))  # one float per metric per batch, averaged over its updates
                 counters.updates += len(steps)
             collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
-            t_rec0 = time.perf_counter()
-            q = q_value(agent, flat).detach().numpy() if recorder is not None else None
-            record_steps(
-                recorder,
-                flat,
-                phase="train",
-                first_episode=first_episode,
-                step=counters.attempts,
-                catalogue=catalogue,
-                scene=cfg.env.scene.name,
-                q_values=q,
-            )
-            t_recording += time.perf_counter() - t_rec0
-            elapsed = time.perf_counter() - t_start
-            metrics["time/recording_fraction"] = t_recording / max(elapsed, 1e-9)
-            metrics["time/attempts_per_s"] = (counters.attempts - attempts_at_start) / max(elapsed, 1e-9)
-            metrics["train/updates"] = float(counters.updates)
+            with monitor.recording():
+                q = agent.q_value(flat).detach().numpy() if recorder is not None else None
+                record_steps(
+                    recorder,
+                    flat,
+                    phase="train",
+                    first_episode=first_episode,
+                    step=counters.attempts,
+                    catalogue=catalogue,
+                    scene=cfg.env.scene.name,
+                    q_values=q,
+                )
+            metrics.update(monitor.throughput())
             for k, v in metrics.items():
                 logger.log_scalar(k, v, step=counters.attempts)
             logger_step = counters.attempts
-            bar.update(flat.shape[0])
-            bar.set_postfix(
-                success=f"{metrics['train/success_rate']:.2f}",
-                sigma=f"{metrics.get('train/sigma', 0):.3f}",
-                aps=f"{metrics['time/attempts_per_s']:.1f}",
-            )
-            done = counters.attempts >= t.total_steps
-            if (t.eval_every and counters.attempts - counters.last_eval >= t.eval_every) or done:
+            monitor.progress(metrics)
+            if monitor.evaluation_due():
                 result = evaluate(eval_policy, eval_env, t.eval_episodes, t.eval_seed, keep_steps=recorder is not None)
-                counters.last_eval = counters.attempts
                 ev = result.metrics()
                 for k, v in ev.items():
                     logger.log_scalar(k, v, step=counters.attempts)
@@ -132,16 +123,13 @@ def main(dcfg: DictConfig) -> float:
                     f"[{ev['eval/success_ci95_low']:.3f}, {ev['eval/success_ci95_high']:.3f}] "
                     f"mispicks {int(ev['eval/mispicks'])} cornell {ev['eval/cornell_accuracy']:.3f}"
                 )
-                counters.last_checkpoint = counters.attempts
                 save(run_dir, counters, agent, buffer, cfg, logger_step, names)
-            elif t.checkpoint_every and counters.attempts - counters.last_checkpoint >= t.checkpoint_every:
-                counters.last_checkpoint = counters.attempts
+            elif monitor.checkpoint_due():
                 save(run_dir, counters, agent, buffer, cfg, logger_step, ["last"])
         # Throughput of the whole loop, evaluations and checkpoints included (start-up excluded).
-        elapsed = time.perf_counter() - t_start
-        logger.log_scalar("time/run_attempts_per_s", (counters.attempts - attempts_at_start) / elapsed, logger_step)
+        logger.log_scalar("time/run_attempts_per_s", monitor.attempts_per_s(), logger_step)
     finally:
-        bar.close()
+        monitor.close()
         collector.shutdown()
         eval_env.close()
         if recorder is not None:

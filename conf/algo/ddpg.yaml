@@ -1,2 +1,4 @@
-# ddpg: see AlgoConfig in pharmapick/training/config.py for every field.
-name: ddpg
+# ddpg: the fields are ddpg's config dataclass in pharmapick/agents/algos/ddpg.py.
+defaults:
+  - /schema/algo/ddpg@_here_
+  - _self_

@@ -1,2 +1,4 @@
-# sac: see AlgoConfig in pharmapick/training/config.py for every field.
-name: sac
+# sac: the fields are sac's config dataclass in pharmapick/agents/algos/sac.py.
+defaults:
+  - /schema/algo/sac@_here_
+  - _self_

@@ -1,2 +1,4 @@
-# td3: see AlgoConfig in pharmapick/training/config.py for every field.
-name: td3
+# td3: the fields are td3's config dataclass in pharmapick/agents/algos/td3.py.
+defaults:
+  - /schema/algo/td3@_here_
+  - _self_

@@ -1,4 +1,3 @@
 # @package algo.noise
+# Additive Gaussian action noise; sigma, sigma_end: NoiseConfig's (pharmapick/exploration/noise.py).
 kind: gaussian
-sigma: 0.2
-sigma_end: 0.2

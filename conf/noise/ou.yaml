@@ -1,4 +1,3 @@
 # @package algo.noise
+# Ornstein-Uhlenbeck action noise; sigma, ou_theta: NoiseConfig's (pharmapick/exploration/noise.py).
 kind: ou
-sigma: 0.2
-ou_theta: 0.15

@@ -1,25 +1,30 @@
-"""Agents: the paper's networks, the algorithm registry (ddpg, td3, sac, self_ddpg) and the update step."""
+"""Agents: the paper's networks, one module per algorithm (:mod:`pharmapick.agents.algos`: ddpg, self_ddpg, td3,
+sac) behind one interface (:class:`~pharmapick.agents.base.Agent`), and inference-time candidate selection."""
 
-from pharmapick.agents.candidates import CandidateSelector, make_candidate_selector, q_value
-from pharmapick.agents.config import AgentConfig, NoiseConfig, OptimConfig
-from pharmapick.agents.factory import ALGOS, NOISES, Agent, check_algo_noise, make_agent, make_noise
+from pharmapick.agents.algos import ALGORITHMS, algo_config, algorithm, make_agent
+from pharmapick.agents.base import Agent, mean_metrics, register_algorithm
+from pharmapick.agents.candidates import CandidateSelector, make_candidate_selector
+from pharmapick.agents.config import AlgoConfig, OptimConfig
 from pharmapick.agents.networks import NetworkConfig
-from pharmapick.agents.update import mean_metrics, update
+from pharmapick.exploration.noise import NOISES, NoiseConfig
+
+ALGOS: tuple[str, ...] = tuple(sorted(ALGORITHMS))
+"""Registered algorithm names."""
 
 __all__ = [
+    "ALGORITHMS",
     "ALGOS",
     "NOISES",
     "Agent",
-    "AgentConfig",
+    "AlgoConfig",
     "CandidateSelector",
     "NetworkConfig",
     "NoiseConfig",
     "OptimConfig",
-    "check_algo_noise",
+    "algo_config",
+    "algorithm",
     "make_agent",
     "make_candidate_selector",
-    "make_noise",
     "mean_metrics",
-    "q_value",
-    "update",
+    "register_algorithm",
 ]

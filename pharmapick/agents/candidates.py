@@ -15,26 +15,12 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from pharmapick.agents.factory import Agent
+from pharmapick.agents.base import Agent
 from pharmapick.agents.networks import GraspActor, GraspCritic
 
-__all__ = ["q_value", "CandidateSelector", "CriticRefinement", "TargetNetworkPolicy", "make_candidate_selector"]
+__all__ = ["CandidateSelector", "CriticRefinement", "TargetNetworkPolicy", "make_candidate_selector"]
 
 Scorer = Callable[[torch.Tensor], torch.Tensor]
-
-
-def q_value(agent: Agent, td: TensorDictBase) -> torch.Tensor:
-    """Q(s, a) [*B] of the agent's trained (first) critic on td's observation and action."""
-    loss = agent.loss
-    keys = [agent.cfg.network.observation_key, "action"]
-    sub = td.select(*keys).copy()
-    if agent.algo in ("td3", "sac"):
-        # The trained ensemble lives in the loss as stacked parameters; index the first critic.
-        with loss.qvalue_network_params[0].to_module(loss.qvalue_network):
-            out = loss.qvalue_network(sub)
-    else:
-        out = agent.critic(sub)
-    return out.get("state_action_value").squeeze(-1)
 
 
 def _shared_scorer(actor: GraspActor, critic: GraspCritic) -> Scorer:
@@ -52,7 +38,7 @@ def _generic_scorer(agent: Agent, actor: TensorDictModule) -> Scorer:
 
     def score(obs: torch.Tensor) -> torch.Tensor:
         td = TensorDict({key: obs}, batch_size=obs.shape[:-3])
-        return q_value(agent, actor(td))
+        return agent.q_value(actor(td))
 
     return score
 
@@ -121,7 +107,7 @@ class CriticRefinement(TensorDictModuleBase):
         cand = torch.cat([mu.unsqueeze(0), (mu.unsqueeze(0) + noise).clamp(-1.0, 1.0)])  # [N + 1, *B, A]
         n = cand.shape[0]
         td = TensorDict({key: obs.unsqueeze(0).expand(n, *obs.shape), "action": cand}, batch_size=[n, *batch])
-        q = q_value(self.agent, td)  # [N + 1, *B]
+        q = self.agent.q_value(td)  # [N + 1, *B]
         value, best = q.max(dim=0)
         index = best.reshape(1, *batch, 1).expand(1, *mu.shape)
         tensordict.set("action", cand.gather(0, index).squeeze(0))
@@ -130,10 +116,11 @@ class CriticRefinement(TensorDictModuleBase):
 
 
 class TargetNetworkPolicy(TensorDictModuleBase):
-    """Run an inference policy with the DDPG loss's target (Polyak-averaged) weights in the actor and critic.
+    """Run an inference policy with the agent's target (Polyak-averaged) weights in the actor and critic.
 
-    The weights are swapped in for each call (``to_module``) and restored after it, so the same policy object
-    follows training: a periodic evaluation always acts with the current averages.
+    The weights are swapped in for each call (:meth:`~pharmapick.agents.base.Agent.target_networks`) and restored
+    after it, so the same policy object follows training: a periodic evaluation always acts with the current
+    averages.
     """
 
     def __init__(self, policy: TensorDictModuleBase, agent: Agent) -> None:
@@ -144,8 +131,5 @@ class TargetNetworkPolicy(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """The wrapped policy's output, computed with the target weights."""
-        loss, agent = self.agent.loss, self.agent
-        # Nested ``with`` (not an ExitStack: a TensorDict's __exit__ result cannot be tested for truth).
-        with loss.target_actor_network_params.to_module(agent.actor):
-            with loss.target_value_network_params.to_module(agent.critic):
-                return self.policy(tensordict)
+        with self.agent.target_networks():
+            return self.policy(tensordict)

@@ -216,17 +216,21 @@ class ActorHead(nn.Module):
 
 
 class GraspActor(nn.Module):
-    """mu(s): encoder then head; ``squash`` applies the paper's tanh output to [-1, 1]."""
+    """mu(s): encoder then head; ``squash`` applies the paper's tanh output to [-1, 1]; ``detach_features`` makes
+    the encoder's features constants for the head, so no actor loss reaches the encoder (SAC-AE/DrQ's rule for an
+    encoder shared with the critic)."""
 
-    def __init__(self, encoder: CropEncoder, head: ActorHead, squash: bool = True) -> None:
+    def __init__(self, encoder: CropEncoder, head: ActorHead, squash: bool = True, detach_features: bool = False):
         super().__init__()
         self.encoder = encoder
         self.head = head
         self.squash = squash
+        self.detach_features = detach_features
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Return the action (or raw head outputs if ``squash`` is False)."""
-        return self.from_features(self.encoder(obs))
+        features = self.encoder(obs)
+        return self.from_features(features.detach() if self.detach_features else features)
 
     def from_features(self, features: torch.Tensor) -> torch.Tensor:
         """Head only, on precomputed encoder features (lets candidate scoring encode once)."""
@@ -271,12 +275,17 @@ def _action_dim(action_spec: Bounded) -> int:
 
 
 def make_actor(
-    cfg: NetworkConfig, observation_spec: Composite, action_spec: Bounded, encoder: CropEncoder | None = None
+    cfg: NetworkConfig,
+    observation_spec: Composite,
+    action_spec: Bounded,
+    encoder: CropEncoder | None = None,
+    detach_features: bool = False,
 ) -> TensorDictModule:
-    """Deterministic actor ``observation -> action`` (DDPG, TD3, self_ddpg)."""
+    """Deterministic actor ``observation -> action`` (DDPG, TD3, self_ddpg); see :class:`GraspActor`."""
     encoder = encoder if encoder is not None else make_encoder(cfg, observation_spec)
     head = ActorHead(encoder.out_dim, _action_dim(action_spec), cfg.actor_hidden, cfg.actor_layer_norm)
-    return TensorDictModule(GraspActor(encoder, head), in_keys=[cfg.observation_key], out_keys=["action"])
+    actor = GraspActor(encoder, head, detach_features=detach_features)
+    return TensorDictModule(actor, in_keys=[cfg.observation_key], out_keys=["action"])
 
 
 def make_critic(

@@ -34,15 +34,31 @@ def _split_args(argv: list[str]) -> tuple[dict, list[str]]:
     return own, rest
 
 
+def _legacy_algo(saved: dict, node) -> dict:
+    """A checkpoint's algo config restricted to the fields of its algorithm's dataclass: configs written before
+    each algorithm had its own dataclass list every algorithm's fields (and sac's ``optim.lr_alpha``)."""
+    saved, optim = dict(saved), dict(saved.get("optim", {}))
+    if "lr_alpha" in optim:
+        saved.setdefault("lr_alpha", optim.pop("lr_alpha"))
+        saved["optim"] = optim
+    return {k: v for k, v in saved.items() if k in node}
+
+
 def build_config(meta: dict, overrides: list[str]):
     """The checkpoint's TrainConfig with group and dotted-key overrides applied (validated by the schema)."""
+    from pharmapick.agents import algorithm
     from pharmapick.training.config import TrainConfig
 
-    cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), meta["config"])
+    saved = dict(meta["config"])
+    algo_node = OmegaConf.structured(algorithm(saved["algo"]["name"]).config_class)
+    cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), {k: v for k, v in saved.items() if k != "algo"})
+    cfg.algo = OmegaConf.merge(algo_node, _legacy_algo(saved["algo"], algo_node))
     for o in overrides:
         if "=" not in o:
             raise ValueError(f"override {o!r} is not key=value")
         key, value = o.split("=", 1)
+        if key == "algo":
+            raise ValueError(f"algo={value}: the algorithm is the checkpoint's ({cfg.algo.name}); override its keys")
         if key in GROUPS:
             path = CONF / key / f"{value}.yaml"
             if not path.is_file():

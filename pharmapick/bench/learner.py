@@ -2,10 +2,11 @@
 
 ``run(args)`` returns:
 
-* ``update_ms``: median wall time of one ``pharmapick.agents.update`` call (batch ``--batch-size``, 1 torch thread)
-  on batches sampled from real collected transitions; ``forward_ms`` (the loss forward, with the feature reuse
-  the update uses) and ``backward_ms`` (backward of the summed losses) are measured on the same batches without
-  stepping, so ``update_ms - forward_ms - backward_ms`` is the optimiser, target update and noise adaptation;
+* ``update_ms``: median wall time of one learner step of train.py (``agent.adapt_noise`` + ``agent.update``;
+  batch ``--batch-size``, 1 torch thread) on batches sampled from real collected transitions; ``forward_ms`` (the
+  loss forward, with the feature reuse the update uses) and ``backward_ms`` (backward of the summed losses) are
+  measured on the same batches without stepping, so ``update_ms - forward_ms - backward_ms`` is the optimiser,
+  target update and noise adaptation;
 * ``collect_attempts_per_s``: env + perception + exploration policy alone (TorchRL collector with
   ``--workers`` workers, the policy acting from the first attempt, no updates);
 * ``train_attempts_per_s``: ``python train.py`` with the default config (plus ``--workers`` and ``--attempts``) in a
@@ -91,30 +92,30 @@ def _collect(cfg, agent, attempts: int) -> tuple[float, list]:
 
 
 def _time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
-    from pharmapick.agents import update
-    from pharmapick.agents.update import reused_encodings
-    from pharmapick.training.factories import make_replay_buffer, replay_view, with_terminal_obs
+    from pharmapick.training.factories import learner_batch, make_replay_buffer, replay_record
 
     with tempfile.TemporaryDirectory() as tmp:
         cfg = copy.deepcopy(cfg)
         cfg.trainer.batch_size = args.batch_size
         buffer = make_replay_buffer(cfg, tmp, seed=args.seed)
         for b in batches:
-            buffer.extend(replay_view(b))
-        samples = [with_terminal_obs(buffer.sample()) for _ in range(10 + args.updates)]
+            buffer.extend(replay_record(b))
+        samples = [learner_batch(buffer.sample()) for _ in range(10 + args.updates)]
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         upd, fwd, bwd = [], [], []
         for i, s in enumerate(samples):
             t = time.perf_counter()
-            update(agent, s.clone())
+            s = s.clone()
+            agent.adapt_noise(s)  # one learner step of train.py: the noise step and the update
+            agent.update(s)
             if i >= 10:
                 upd.append(time.perf_counter() - t)
         params = [p for p in agent.loss.parameters() if p.requires_grad]
         for s in samples[10:]:
             t = time.perf_counter()
-            with reused_encodings(agent):
+            with agent.reused_encodings():
                 out = agent.loss(s.clone())
             t1 = time.perf_counter()
             losses = [v for k, v in out.items() if k.startswith("loss_")]

@@ -55,12 +55,12 @@ def _sim_frames(args) -> tuple[list[Frame], list[np.ndarray], list[int], object]
 def _default_scorer(crop_size: int):
     from torchrl.data import Bounded, Composite, Unbounded
 
-    from pharmapick.agents import AgentConfig, make_agent
+    from pharmapick.agents import make_agent
     from pharmapick.agents.candidates import make_candidate_selector
 
     obs_spec = Composite(observation=Unbounded((4, crop_size, crop_size)))
     act_spec = Bounded(-1.0, 1.0, (6,))
-    agent = make_agent("self_ddpg", AgentConfig(), obs_spec, act_spec)
+    agent = make_agent("self_ddpg", obs_spec, act_spec)
     return make_candidate_selector(agent).score
 
 

@@ -1,6 +1,5 @@
-"""Loss modules extending TorchRL objectives."""
+"""Value-estimation pieces extending TorchRL objectives (the terminal TD(0) shortcut, the fused soft update)."""
 
-from pharmapick.objectives.self_ddpg import SelfDDPGLoss
 from pharmapick.objectives.value import FusedSoftUpdate, TerminalTD0Estimator, use_terminal_td0
 
-__all__ = ["FusedSoftUpdate", "SelfDDPGLoss", "TerminalTD0Estimator", "use_terminal_td0"]
+__all__ = ["FusedSoftUpdate", "TerminalTD0Estimator", "use_terminal_td0"]

@@ -1,6 +1,8 @@
 """Typed training configuration: the schema Hydra composes ``conf/`` onto (stored in Hydra's ConfigStore).
 
-Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg), ``env`` (the scene),
+Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg | self_ddpg_paper; each
+algorithm's own config dataclass is stored as the ConfigStore node ``schema/algo/<name>``, see
+:mod:`pharmapick.agents.algos`), ``env`` (the scene),
 ``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param; package ``algo.noise``),
 ``detector`` (oracle | depth; package ``perception.detector``), ``logger`` (csv | tensorboard | wandb) and
 ``experiment`` (e.g. paper). Every field is documented where it is declared; the agent, scene,
@@ -14,22 +16,10 @@ from dataclasses import dataclass, field
 
 from hydra.core.config_store import ConfigStore
 
-from pharmapick.agents.config import AgentConfig
+from pharmapick.agents import ALGORITHMS, AlgoConfig
 from pharmapick.envs.stack import PerceptionConfig
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.task import GraspCriteria
-
-
-@dataclass
-class AlgoConfig(AgentConfig):
-    """The learning algorithm (group ``algo``): TorchRL loss + the shared networks; every AgentConfig field
-    (network, optim, gamma, tau, td3/sac settings) plus its name. The ``noise`` group fills ``algo.noise``."""
-
-    name: str = "self_ddpg"
-    """ddpg | td3 | sac | self_ddpg."""
-    variant: str = ""
-    """Label of a named setting of the algorithm (``algo=self_ddpg_paper`` sets ``paper``: the paper's plain
-    RGB-D crops); ``compare`` reports runs per name + variant."""
 
 
 @dataclass
@@ -143,6 +133,7 @@ class TrainConfig:
     seed: int = 0
     """One seed drives everything (env, perception, networks, noise, replay sampling)."""
     algo: AlgoConfig = field(default_factory=AlgoConfig)
+    """The algorithm (group ``algo``): typed by the chosen algorithm's config dataclass (``schema/algo/<name>``)."""
     env: EnvConfig = field(default_factory=EnvConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
@@ -162,3 +153,5 @@ def register_configs() -> None:
     """Store the schema in Hydra's ConfigStore (conf/config.yaml lists it first in its defaults)."""
     cs = ConfigStore.instance()
     cs.store(name="train_schema", node=TrainConfig)
+    for name, cls in ALGORITHMS.items():
+        cs.store(group="schema/algo", name=name, node=cls.config_class)

@@ -16,7 +16,7 @@ from torchrl.data.replay_buffers import RandomSampler
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType
 
-from pharmapick.agents import Agent, AgentConfig, make_agent, make_candidate_selector
+from pharmapick.agents import Agent, AlgoConfig, make_agent, make_candidate_selector
 from pharmapick.agents.candidates import CriticRefinement, TargetNetworkPolicy
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
@@ -61,8 +61,8 @@ def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0) -> EnvBase
     return env
 
 
-def agent_config(cfg: TrainConfig) -> AgentConfig:
-    """The algo group is an AgentConfig (with the noise group in it); seed the noise from the run seed."""
+def agent_config(cfg: TrainConfig) -> AlgoConfig:
+    """The algo group (the algorithm's config, with the noise group in it); the noise seeded from the run seed."""
     agent_cfg = copy.deepcopy(cfg.algo)
     if agent_cfg.noise.seed is None:
         agent_cfg.noise.seed = seeds(cfg.seed, 3)[2]
@@ -73,7 +73,7 @@ def make_training_agent(cfg: TrainConfig, env: EnvBase) -> Agent:
     """The configured algorithm on the env's specs."""
     obs_key = cfg.algo.network.observation_key
     obs_spec = Composite({obs_key: env.observation_spec[obs_key]})
-    return make_agent(cfg.algo.name, agent_config(cfg), obs_spec, env.action_spec)
+    return make_agent(agent_config(cfg), obs_spec, env.action_spec)
 
 
 def make_eval_policy(agent: Agent) -> TensorDictModuleBase:
@@ -135,22 +135,23 @@ def make_replay_buffer(cfg: TrainConfig, run_dir: str, seed: int) -> TensorDictR
     )
 
 
-def replay_view(batch: TensorDictBase) -> TensorDictBase:
-    """The keys the losses read (flattened over workers and time), without the terminal observation.
+def replay_record(batch: TensorDictBase) -> TensorDictBase:
+    """A copy of the keys the losses read (flattened over workers and time), without the terminal observation.
 
     Every episode terminates after one attempt (T = 1), so the losses multiply the next-state value by
-    (1 - done) = 0: storing the terminal crop would double the buffer for nothing (see ``with_terminal_obs``).
+    (1 - done) = 0: storing the terminal crop would double the buffer for nothing (see :func:`learner_batch`).
     """
     flat = batch.reshape(-1).select(*REPLAY_KEYS).clone()
     if not bool(flat["next", "done"].all()):
-        raise RuntimeError("replay_view assumes one-step episodes; store ('next', 'observation') for T > 1")
+        raise RuntimeError("replay_record assumes one-step episodes; store ('next', 'observation') for T > 1")
     # Crops are RGB in [0, 1] and heights of a few cm: float16 keeps ~3 significant digits at half the memory.
     flat["observation"] = flat["observation"].to(torch.float16)
     return flat
 
 
-def with_terminal_obs(sample: TensorDictBase) -> TensorDictBase:
-    """Back to float32, and ``("next", "observation")`` for the value estimator (masked by done = True)."""
+def learner_batch(sample: TensorDictBase) -> TensorDictBase:
+    """A replay sample as the losses read it: float32 crops, and ``("next", "observation")`` filled with the
+    current crop (a placeholder of the right shape: the value estimator masks it by done = True)."""
     sample["observation"] = sample["observation"].to(torch.float32)
     sample["next", "observation"] = sample["observation"]
     return sample

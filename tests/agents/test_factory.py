@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 
-from pharmapick.agents import ALGOS, AgentConfig, NetworkConfig, make_agent, mean_metrics, update
+from pharmapick.agents import ALGOS, AlgoConfig, NetworkConfig, algo_config, make_agent, mean_metrics
 
 pytestmark = pytest.mark.filterwarnings("ignore:No target network updater")
 
@@ -18,8 +18,8 @@ OBS = Composite(observation=Unbounded(shape=(4, S, S)))
 ACT = Bounded(-1.0, 1.0, shape=(6,))
 
 
-def _cfg(noise: str | None = None) -> AgentConfig:
-    cfg = AgentConfig(network=NetworkConfig(conv_channels=(4, 8)))
+def _cfg(algo: str, noise: str | None = None) -> AlgoConfig:
+    cfg = algo_config(algo, network=NetworkConfig(conv_channels=(4, 8)))
     cfg.noise.kind = noise
     cfg.noise.seed = 0
     return cfg
@@ -36,31 +36,43 @@ def _batch_from_specs(b: int = 16, seed: int = 0) -> TensorDict:
     return td
 
 
+def _learner_step(agent, batch: TensorDict) -> dict:
+    """What train.py does per update: the noise step (Eq. 11-12), then the gradient step."""
+    return {**agent.adapt_noise(batch), **agent.update(batch)}
+
+
 def _params(agent):
     return {k: v.detach().clone() for k, v in agent.loss.state_dict().items() if torch.is_tensor(v)}
 
 
 def test_unknown_algo_lists_valid_names():
-    with pytest.raises(ValueError, match=r"valid algos: \['ddpg', 'sac', 'self_ddpg', 'td3'\]"):
-        make_agent("ppo", None, OBS, ACT)
+    with pytest.raises(ValueError, match=r"unknown algo 'ppo'; valid algos: ddpg, sac, self_ddpg, td3$"):
+        make_agent("ppo", OBS, ACT)
+
+
+def test_a_config_of_another_algorithm_is_refused():
+    from pharmapick.agents import algorithm
+
+    with pytest.raises(TypeError, match="td3 needs a TD3Config, got DDPGConfig"):
+        algorithm("td3")(_cfg("ddpg"), OBS, ACT)
 
 
 @pytest.mark.parametrize(("algo", "noise"), [("sac", "adaptive_param"), ("sac", "ou"), ("sac", "gaussian")])
 def test_impossible_pairs_raise(algo, noise):
     with pytest.raises(ValueError, match=f"noise '{noise}' is not valid with algo '{algo}'"):
-        make_agent(algo, _cfg(noise), OBS, ACT)
+        make_agent(_cfg(algo, noise), OBS, ACT)
 
 
 def test_unknown_noise_raises():
     with pytest.raises(ValueError, match="valid noises"):
-        make_agent("ddpg", _cfg("pink"), OBS, ACT)
+        make_agent(_cfg("ddpg", "pink"), OBS, ACT)
 
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_one_real_update_per_algorithm(algo):
-    agent = make_agent(algo, _cfg(), OBS, ACT)
+    agent = make_agent(_cfg(algo), OBS, ACT)
     before = _params(agent)
-    metrics = update(agent, _batch_from_specs())
+    metrics = _learner_step(agent, _batch_from_specs())
     expected = {"train/loss_actor", "train/loss_value", "train/q_mean", "train/target_mean", "train/td_error"}
     assert expected <= set(metrics) and all(isinstance(v, torch.Tensor) and v.ndim == 0 for v in metrics.values())
     assert math.isfinite(metrics["train/loss_value"]) and math.isfinite(metrics["train/q_mean"])
@@ -74,18 +86,18 @@ def test_one_real_update_per_algorithm(algo):
 
 @pytest.mark.parametrize("noise", ["none", "gaussian", "ou", "adaptive_param"])
 def test_ddpg_takes_every_noise(noise):
-    agent = make_agent("ddpg", _cfg(noise), OBS, ACT)
+    agent = make_agent(_cfg("ddpg", noise), OBS, ACT)
     assert (agent.noise is None) == (noise == "none")
-    metrics = update(agent, _batch_from_specs())
+    metrics = _learner_step(agent, _batch_from_specs())
     assert ("train/sigma" in metrics) == (noise != "none")
 
 
 def test_td3_delays_policy_updates():
-    agent = make_agent("td3", _cfg(), OBS, ACT)
+    agent = make_agent(_cfg("td3"), OBS, ACT)
     flags = []
     for i in range(4):
         actor_before = [p.detach().clone() for p in agent.loss.actor_network_params.values(True, True)]
-        flags.append(update(agent, _batch_from_specs(seed=i))["train/actor_updated"])
+        flags.append(agent.update(_batch_from_specs(seed=i))["train/actor_updated"])
         moved = any(
             not torch.equal(a, b)
             for a, b in zip(actor_before, agent.loss.actor_network_params.values(True, True), strict=True)
@@ -96,7 +108,7 @@ def test_td3_delays_policy_updates():
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_optimisers_partition_parameters_with_paper_adam_defaults(algo):
-    agent = make_agent(algo, _cfg(), OBS, ACT)
+    agent = make_agent(_cfg(algo), OBS, ACT)
     seen: set[int] = set()
     for name, opt in agent.optimizers.items():
         group = opt.param_groups[0]
@@ -116,14 +128,14 @@ def test_optimisers_partition_parameters_with_paper_adam_defaults(algo):
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_state_dict_round_trip(algo):
-    a = make_agent(algo, _cfg(), OBS, ACT)
+    a = make_agent(_cfg(algo), OBS, ACT)
     for i in range(3):
-        update(a, _batch_from_specs(seed=i))
+        a.update(_batch_from_specs(seed=i))
     if a.noise is not None and hasattr(a.noise, "adapt"):
         a.noise.adapt(0.0)
     state = a.state_dict()
     torch.manual_seed(123)  # a fresh agent with different weights
-    b = make_agent(algo, _cfg(), OBS, ACT)
+    b = make_agent(_cfg(algo), OBS, ACT)
     b.load_state_dict(state)
     pa, pb = _params(a), _params(b)
     assert pa.keys() == pb.keys() and all(torch.equal(pa[k], pb[k]) for k in pa)
@@ -136,13 +148,13 @@ def test_state_dict_round_trip(algo):
     # Resuming gives the identical next update.
     batch = _batch_from_specs(seed=9)
     torch.manual_seed(5)
-    ma = update(a, batch.clone())
+    ma = a.update(batch.clone())
     torch.manual_seed(5)
-    mb = update(b, batch.clone())
+    mb = b.update(batch.clone())
     assert mean_metrics([ma]) == pytest.approx(mean_metrics([mb]), nan_ok=True)
 
 
 def test_loading_another_algorithms_checkpoint_raises():
-    state = make_agent("ddpg", _cfg(), OBS, ACT).state_dict()
+    state = make_agent(_cfg("ddpg"), OBS, ACT).state_dict()
     with pytest.raises(ValueError, match="checkpoint is for algo 'ddpg'"):
-        make_agent("self_ddpg", _cfg(), OBS, ACT).load_state_dict(state)
+        make_agent(_cfg("self_ddpg"), OBS, ACT).load_state_dict(state)

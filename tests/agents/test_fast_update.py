@@ -18,7 +18,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
-from pharmapick.agents import AgentConfig, NetworkConfig, make_agent
+from pharmapick.agents import NetworkConfig, algo_config, make_agent
 from pharmapick.agents.networks import CropEncoder, PointwiseConv
 from pharmapick.objectives import FusedSoftUpdate, TerminalTD0Estimator
 from pharmapick.perception.candidates import extract_candidates
@@ -87,8 +87,7 @@ def _losses_and_grads(agent, batch, reuse: bool):
 @pytest.mark.parametrize("shared", [True, False])
 def test_feature_reuse_gives_same_losses_and_gradients(algo, shared):
     torch.manual_seed(0)
-    cfg = AgentConfig(network=NetworkConfig(shared_encoder=shared))
-    agent = make_agent(algo, cfg, OBS, ACT)
+    agent = make_agent(algo_config(algo, network=NetworkConfig(shared_encoder=shared)), OBS, ACT)
     batch = _batch()
     fast, g_fast = _losses_and_grads(agent, batch, reuse=True)
     ref, g_ref = _losses_and_grads(agent, batch, reuse=False)
@@ -103,7 +102,7 @@ def test_feature_reuse_gives_same_losses_and_gradients(algo, shared):
 
 def test_feature_reuse_encodes_once_and_only_inside_the_block():
     torch.manual_seed(0)
-    agent = make_agent("self_ddpg", AgentConfig(), OBS, ACT)
+    agent = make_agent("self_ddpg", OBS, ACT)
     enc = agent.critic.module.encoder
     calls = []
     original = enc._encode
@@ -119,8 +118,7 @@ def test_feature_reuse_encodes_once_and_only_inside_the_block():
 @pytest.mark.parametrize("terminated", [True, None, False])
 def test_terminal_td0_matches_td0_and_skips_targets_only_when_all_terminal(terminated):
     torch.manual_seed(0)
-    cfg = AgentConfig(gamma=0.9)
-    fast = make_agent("ddpg", cfg, OBS, ACT)
+    fast = make_agent(algo_config("ddpg", gamma=0.9), OBS, ACT)
     assert isinstance(fast.loss.value_estimator, TerminalTD0Estimator)
     ref = copy.deepcopy(fast)
     ref.loss.make_value_estimator(ValueEstimators.TD0, gamma=0.9)  # TorchRL's plain TD(0): always bootstraps
@@ -148,7 +146,7 @@ def test_fused_soft_update_matches_torchrl_soft_update():
     agents = []
     for _ in range(2):  # two identical agents (a deepcopy would not keep the shared encoder's target shared)
         torch.manual_seed(0)
-        agents.append(make_agent("self_ddpg", AgentConfig(), OBS, ACT))
+        agents.append(make_agent("self_ddpg", OBS, ACT))
     a, b = agents
     assert isinstance(a.target_updater, FusedSoftUpdate)
     fused, plain = FusedSoftUpdate(a.loss, tau=0.1), SoftUpdate(b.loss, tau=0.1)  # both start at target = source

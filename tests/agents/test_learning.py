@@ -14,7 +14,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, LazyTensorStorage, ReplayBuffer, Unbounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from pharmapick.agents import AgentConfig, NetworkConfig, make_agent, update
+from pharmapick.agents import NetworkConfig, algo_config, make_agent
 
 S, RADIUS, SEED, ITERS, N_ENV, THRESHOLD = 32, 0.3, 0, 250, 16, 0.5
 
@@ -41,12 +41,12 @@ def _reward(action: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
 def test_self_ddpg_learns_bandit():
     torch.manual_seed(SEED)
     g = torch.Generator().manual_seed(SEED)
-    cfg = AgentConfig(network=NetworkConfig(conv_channels=(8, 16)))
+    cfg = algo_config("self_ddpg", network=NetworkConfig(conv_channels=(8, 16)))
     # sigma_init 0.1 perturbs Xavier weights of width-256 layers by ~2x their scale (d ~ 1); starting lower
     # lets the adaptation reach d ~ delta within the short run instead of ~250 updates of /1.01.
     cfg.noise.param_sigma_init = 0.05
     cfg.noise.seed = SEED
-    agent = make_agent("self_ddpg", cfg, Composite(observation=Unbounded(shape=(4, S, S))), Bounded(-1, 1, (6,)))
+    agent = make_agent(cfg, Composite(observation=Unbounded(shape=(4, S, S))), Bounded(-1, 1, (6,)))
     rb = ReplayBuffer(storage=LazyTensorStorage(ITERS * N_ENV), batch_size=64)
     eval_obs, eval_centre = _scenes(256, torch.Generator().manual_seed(1234))
 
@@ -71,7 +71,8 @@ def test_self_ddpg_learns_bandit():
         )
         rb.extend(td.exclude("is_init"))
         if len(rb) >= 64:
-            metrics = update(agent, rb.sample())
+            sample = rb.sample()
+            metrics = {**agent.adapt_noise(sample), **agent.update(sample)}
     final = success()
     print(f"success {initial:.2f} -> {final:.2f}")
     assert initial < 0.2

@@ -7,7 +7,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 
-from pharmapick.agents import AgentConfig, CandidateSelector, make_agent, make_candidate_selector, q_value
+from pharmapick.agents import CandidateSelector, algo_config, algorithm, make_agent, make_candidate_selector
 from pharmapick.agents.networks import (
     MaxPool2x2,
     NetworkConfig,
@@ -55,7 +55,7 @@ def test_xavier_init_and_zero_bias():
 
 def test_encoder_shared_by_default_and_separable():
     for shared in (True, False):
-        agent = make_agent("ddpg", AgentConfig(network=NetworkConfig(shared_encoder=shared)), _obs_spec(), ACT)
+        agent = make_agent(algo_config("ddpg", network=NetworkConfig(shared_encoder=shared)), _obs_spec(), ACT)
         same = agent.actor.module.encoder is agent.critic.module.encoder
         assert same is shared and agent.shared_encoder is shared
 
@@ -88,14 +88,14 @@ def test_candidate_selector_picks_best_valid_candidate():
 @pytest.mark.parametrize("algo", ["self_ddpg", "td3"])
 def test_agent_selector_matches_q_of_actor(algo):
     """The shared fast path and the generic path both score by Q(c, mu(c))."""
-    agent = make_agent(algo, AgentConfig(network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
+    agent = make_agent(algo_config(algo, network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
     sel = make_candidate_selector(agent)
     cand = torch.rand(2, 5, 4, 16, 16)
     td = sel(TensorDict(candidates=cand, candidate_mask=torch.ones(2, 5, dtype=torch.bool), batch_size=[2]))
     with torch.no_grad():
         q = sel.score(cand)
         flat = agent.actor(TensorDict(observation=cand, batch_size=[2, 5]))
-        reference = q_value(agent, flat)
+        reference = agent.q_value(flat)
     assert q.shape == (2, 5)
     torch.testing.assert_close(q, reference)
     assert td["candidate_index"].tolist() == q.argmax(-1).tolist()
@@ -105,7 +105,7 @@ def test_critic_refinement_never_lowers_q_and_is_deterministic():
     from pharmapick.agents.candidates import CriticRefinement
 
     torch.manual_seed(0)
-    agent = make_agent("self_ddpg", AgentConfig(network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
+    agent = make_agent(algo_config("self_ddpg", network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
     td = TensorDict(observation=torch.rand(5, 4, 16, 16), batch_size=[5])
     agent.actor(td)
     mu = td["action"].clone()
@@ -113,8 +113,8 @@ def test_critic_refinement_never_lowers_q_and_is_deterministic():
     a = refine(td.clone())
     b = refine(td.clone())
     torch.testing.assert_close(a["action"], b["action"])
-    q_mu = q_value(agent, TensorDict(observation=td["observation"], action=mu, batch_size=[5]))
-    q_ref = q_value(agent, a.select("observation", "action"))
+    q_mu = agent.q_value(TensorDict(observation=td["observation"], action=mu, batch_size=[5]))
+    q_ref = agent.q_value(a.select("observation", "action"))
     assert (q_ref >= q_mu - 1e-6).all() and a["action"].abs().max() <= 1
     torch.testing.assert_close(a["action_value"], q_ref)
     assert not torch.equal(a["action"], mu)  # 16 samples with sigma 0.2 find a better action for some row
@@ -126,13 +126,12 @@ def test_target_network_policy_acts_with_the_averages_and_restores_the_online_we
     from tensordict import TensorDict as TD
 
     from pharmapick.agents.candidates import TargetNetworkPolicy
-    from pharmapick.agents.factory import check_eval_networks
 
     torch.manual_seed(0)
-    agent = make_agent("self_ddpg", AgentConfig(network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
-    assert agent.eval_networks == "target" and check_eval_networks("td3", None) == "online"
+    agent = make_agent(algo_config("self_ddpg", network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
+    assert agent.eval_networks == "target" and algorithm("td3").resolve_eval_networks(None) == "online"
     with pytest.raises(ValueError, match="not available for sac"):
-        check_eval_networks("sac", "target")
+        algorithm("sac").resolve_eval_networks("target")
     with torch.no_grad():  # online weights move away from the targets
         for p in agent.loss.actor_network_params.values(True, True):
             p.add_(0.05 * torch.randn_like(p))

@@ -1,5 +1,5 @@
-"""SelfDDPGLoss: gradient isolation, the shared-encoder rule, targets and soft updates (model: TorchRL's
-test_ddpg)."""
+"""self_ddpg: the shared-encoder rule (the TD loss alone trains the shared encoder), targets and soft updates
+(model: TorchRL's test_ddpg)."""
 
 from __future__ import annotations
 
@@ -7,23 +7,21 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
-from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
+from torchrl.objectives import DDPGLoss, SoftUpdate
 
-from pharmapick.agents.networks import NetworkConfig, make_actor, make_critic, make_encoder
-from pharmapick.objectives.self_ddpg import SelfDDPGLoss
+from pharmapick.agents import NetworkConfig, algo_config, make_agent
 
 pytestmark = pytest.mark.filterwarnings("ignore:No target network updater")
 
 S = 16
 OBS = Composite(observation=Unbounded(shape=(4, S, S)))
 ACT = Bounded(-1.0, 1.0, shape=(6,))
-CFG = NetworkConfig(conv_channels=(4, 8))
 
 
-def _nets(shared: bool = True):
+def _agent(algo: str = "self_ddpg", shared: bool = True, gamma: float = 0.99, **fields):
     torch.manual_seed(0)
-    enc = make_encoder(CFG, OBS) if shared else None
-    return make_actor(CFG, OBS, ACT, enc), make_critic(CFG, OBS, ACT, enc)
+    net = NetworkConfig(conv_channels=(4, 8), shared_encoder=shared)
+    return make_agent(algo_config(algo, network=net, gamma=gamma, **fields), OBS, ACT)
 
 
 def _batch(b: int = 8, terminated: bool = True) -> TensorDict:
@@ -49,81 +47,70 @@ def _grads(module: torch.nn.Module, part: str) -> dict[str, float]:
     }
 
 
-def _backward(loss_module, which: str) -> None:
-    out = loss_module(_batch())
+def _backward(agent, which: str) -> None:
+    out = agent.loss(_batch())
     out[which].backward()
 
 
-def test_shared_keys_are_the_encoder():
-    actor, critic = _nets()
-    loss = SelfDDPGLoss(actor, critic)
-    assert loss.shared_keys and all("encoder" in ".".join(k) for k in loss.shared_keys)
-    n_enc = sum(1 for n, _ in actor.named_parameters() if "encoder" in n)
-    assert len(loss.shared_keys) == n_enc
+def test_only_the_self_ddpg_actor_detaches_a_shared_encoder():
+    assert _agent().actor.module.detach_features
+    assert not _agent(actor_encoder_grad=True).actor.module.detach_features
+    assert not _agent(shared=False).actor.module.detach_features, "an unshared actor encoder trains on the actor loss"
+    assert not _agent("ddpg").actor.module.detach_features
+    assert isinstance(_agent().loss, DDPGLoss) and _agent().shared_encoder
 
 
 def test_actor_loss_reaches_actor_head_only():
-    actor, critic = _nets()
-    _backward(SelfDDPGLoss(actor, critic), "loss_actor")
-    assert all(v > 0 for v in _grads(actor, "head").values())
-    assert all(v == 0 for v in _grads(actor, "encoder").values()), "rule: actor loss must not train the encoder"
+    agent = _agent()
+    _backward(agent, "loss_actor")
+    assert all(v > 0 for v in _grads(agent.actor, "head").values())
+    assert all(v == 0 for v in _grads(agent.actor, "encoder").values()), "rule: actor loss must not train the encoder"
     for part in ("feature_stream", "action_stream", "merge"):
-        assert all(v == 0 for v in _grads(critic, part).values()), part
+        assert all(v == 0 for v in _grads(agent.critic, part).values()), part
 
 
 def test_value_loss_reaches_critic_and_encoder_not_actor_head():
-    actor, critic = _nets()
-    _backward(SelfDDPGLoss(actor, critic), "loss_value")
-    assert all(v == 0 for v in _grads(actor, "head").values())
-    assert sum(_grads(critic, "encoder").values()) > 0, "rule: the TD loss trains the shared encoder"
+    agent = _agent()
+    _backward(agent, "loss_value")
+    assert all(v == 0 for v in _grads(agent.actor, "head").values())
+    assert sum(_grads(agent.critic, "encoder").values()) > 0, "rule: the TD loss trains the shared encoder"
     for part in ("feature_stream", "merge"):
-        assert all(v > 0 for v in _grads(critic, part).values()), part
+        assert all(v > 0 for v in _grads(agent.critic, part).values()), part
 
 
-@pytest.mark.parametrize("loss_cls", ["ddpg", "self_ddpg_actor_grad"])
-def test_plain_ddpg_actor_loss_reaches_shared_encoder(loss_cls):
-    """Contrast: TorchRL's DDPGLoss (separate_losses=False) lets the actor loss into a shared encoder."""
-    actor, critic = _nets()
-    loss = DDPGLoss(actor, critic) if loss_cls == "ddpg" else SelfDDPGLoss(actor, critic, actor_encoder_grad=True)
-    _backward(loss, "loss_actor")
-    assert sum(_grads(actor, "encoder").values()) > 0
-    assert all(v == 0 for v in _grads(critic, "merge").values())
+@pytest.mark.parametrize("variant", ["ddpg", "self_ddpg_actor_grad"])
+def test_plain_ddpg_actor_loss_reaches_shared_encoder(variant):
+    """Contrast: plain DDPG (and self_ddpg with actor_encoder_grad) lets the actor loss into a shared encoder."""
+    agent = _agent("ddpg") if variant == "ddpg" else _agent(actor_encoder_grad=True)
+    _backward(agent, "loss_actor")
+    assert sum(_grads(agent.actor, "encoder").values()) > 0
+    assert all(v == 0 for v in _grads(agent.critic, "merge").values())
 
 
-def test_self_ddpg_actor_loss_value_matches_ddpg():
-    """Detaching the encoder changes gradients only, not the loss value."""
-    actor, critic = _nets()
-    a = SelfDDPGLoss(actor, critic)(_batch())
-    b = DDPGLoss(actor, critic)(_batch())
+def test_unshared_actor_encoder_trains_on_the_actor_loss():
+    agent = _agent(shared=False)
+    _backward(agent, "loss_actor")
+    assert sum(_grads(agent.actor, "encoder").values()) > 0
+    assert all(v == 0 for v in _grads(agent.critic, "encoder").values())
+
+
+def test_self_ddpg_losses_equal_ddpg_losses():
+    """Detaching the encoder changes gradients only, not the loss values."""
+    a, b = _agent().loss(_batch()), _agent("ddpg").loss(_batch())
     torch.testing.assert_close(a["loss_actor"], b["loss_actor"])
     torch.testing.assert_close(a["loss_value"], b["loss_value"])
 
 
-def test_separate_losses_is_rejected():
-    actor, critic = _nets()
-    with pytest.raises(ValueError, match="separate_losses"):
-        SelfDDPGLoss(actor, critic, separate_losses=True)
-
-
-def test_separate_encoders_have_no_shared_keys():
-    actor, critic = _nets(shared=False)
-    assert SelfDDPGLoss(actor, critic).shared_keys == []
-
-
 def test_target_is_reward_for_one_step_episodes():
-    actor, critic = _nets()
-    loss = SelfDDPGLoss(actor, critic, delay_actor=True)
     batch = _batch(terminated=True)
-    out = loss(batch)
+    out = _agent().loss(batch)
     torch.testing.assert_close(out["target_value"], batch["next", "reward"].squeeze(-1))
 
 
 def test_target_bootstraps_with_target_networks_when_not_terminated():
     """T > 1: y = r + gamma * Q'(s', mu'(s')) with the target actor and critic."""
-    actor, critic = _nets()
-    loss = SelfDDPGLoss(actor, critic, delay_actor=True)
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=0.9)
-    updater = SoftUpdate(loss, tau=0.5)
+    agent = _agent(gamma=0.9)
+    loss, actor, critic = agent.loss, agent.actor, agent.critic
     with torch.no_grad():  # make targets differ from the online nets
         for p in loss.actor_network_params.values(True, True):
             p.add_(0.01)
@@ -137,12 +124,10 @@ def test_target_bootstraps_with_target_networks_when_not_terminated():
             q_next = critic(nxt)["state_action_value"].squeeze(-1)
     expected = batch["next", "reward"].squeeze(-1) + 0.9 * q_next
     torch.testing.assert_close(out["target_value"], expected)
-    del updater
 
 
 def test_soft_update_moves_targets_by_tau_exactly():
-    actor, critic = _nets()
-    loss = SelfDDPGLoss(actor, critic, delay_actor=True)
+    loss = _agent().loss
     tau = 0.1
     updater = SoftUpdate(loss, tau=tau)
     with torch.no_grad():

@@ -1,0 +1,96 @@
+"""The exploration-noise registry: ``NoiseConfig`` (Hydra group ``noise``, package ``algo.noise``), ``make_noise``
+and the per-update noise step (``step_noise``: Eq. 11-12 for adaptive parameter noise, sigma for the others)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
+
+from pharmapick.exploration.param_noise import AdaptiveParameterNoise
+
+__all__ = ["NOISES", "NoiseConfig", "make_noise", "step_noise"]
+
+NOISES: tuple[str, ...] = ("none", "gaussian", "ou", "adaptive_param")
+
+
+@dataclass
+class NoiseConfig:
+    """Exploration noise; ``kind`` selects one of ``none|gaussian|ou|adaptive_param``."""
+
+    kind: str | None = None
+    """Noise kind; None picks the algorithm's default (ddpg/td3: gaussian, self_ddpg: adaptive_param, sac:
+    none)."""
+    sigma: float = 0.2
+    """gaussian: initial action-noise std; ou: OU sigma."""
+    sigma_end: float = 0.2
+    """gaussian: final std after annealing (equal to sigma = constant)."""
+    annealing_steps: int = 10_000
+    """gaussian/ou: steps over which the noise scale anneals."""
+    ou_theta: float = 0.15
+    """ou: mean-reversion rate. With one-step episodes OU restarts every step (is_init), acting like white
+    noise."""
+    param_sigma_init: float = 0.1
+    """adaptive_param: initial parameter std (Plappert et al.: 0.1)."""
+    param_target_std: float = 0.2
+    """adaptive_param: delta, the desired action-space distance (paper/issue: 0.2)."""
+    param_alpha: float = 1.01
+    """adaptive_param: adaptation factor (paper/issue: 1.01)."""
+    param_sigma_min: float = 1e-3
+    """adaptive_param: lower clip of sigma."""
+    param_sigma_max: float = 1.0
+    """adaptive_param: upper clip of sigma."""
+    param_resample_every: int | None = None
+    """adaptive_param: also resample every N policy calls (None: only at episode starts via is_init)."""
+    param_adapt_every: int = 1
+    """adaptive_param: adapt sigma every K gradient updates."""
+    seed: int | None = None
+    """adaptive_param: perturbation generator seed (None: drawn from torch's global RNG)."""
+
+
+def make_noise(kind: str, cfg: NoiseConfig, actor: TensorDictModule, action_spec: Bounded) -> nn.Module | None:
+    """``none|gaussian|ou|adaptive_param`` -> the module placed after the actor in the exploration policy."""
+    if kind == "none":
+        return None
+    if kind == "gaussian":
+        return AdditiveGaussianModule(
+            spec=action_spec, sigma_init=cfg.sigma, sigma_end=cfg.sigma_end, annealing_num_steps=cfg.annealing_steps
+        )
+    if kind == "ou":
+        return OrnsteinUhlenbeckProcessModule(
+            spec=action_spec, theta=cfg.ou_theta, sigma=cfg.sigma, annealing_num_steps=cfg.annealing_steps
+        )
+    if kind == "adaptive_param":
+        return AdaptiveParameterNoise(
+            actor,
+            sigma_init=cfg.param_sigma_init,
+            target_std=cfg.param_target_std,
+            alpha=cfg.param_alpha,
+            sigma_min=cfg.param_sigma_min,
+            sigma_max=cfg.param_sigma_max,
+            resample_every=cfg.param_resample_every,
+            adapt_every=cfg.param_adapt_every,
+            seed=cfg.seed,
+        )
+    raise ValueError(f"unknown noise '{kind}'; valid noises: {', '.join(NOISES)}")
+
+
+def step_noise(noise: nn.Module | None, cfg: NoiseConfig, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+    """One noise step per gradient update: adaptive_param adapts sigma on ``batch`` (Eq. 11-12); every kind
+    reports its current scale as ``train/sigma`` (adaptive_param also ``train/param_noise_distance``)."""
+    if isinstance(noise, AdaptiveParameterNoise):
+        m = noise.step(batch)
+        return {
+            "train/sigma": torch.tensor(m["sigma"]),
+            "train/param_noise_distance": torch.tensor(m["param_noise_distance"]),
+        }
+    if isinstance(noise, AdditiveGaussianModule):
+        return {"train/sigma": noise.sigma.detach().clone()}
+    if isinstance(noise, OrnsteinUhlenbeckProcessModule):
+        return {"train/sigma": noise.eps.detach() * cfg.sigma}
+    return {}
