@@ -1,6 +1,7 @@
 """A/B timing of one learner update across checkouts (the figures of docs/results.md section 4).
 
-Works against any version of pharmapick that has ``pharmapick.agents.make_agent`` and ``update``:
+Works against any version of pharmapick: the algorithm classes (``agent.adapt_noise`` + ``agent.update``, one
+learner step of train.py) or the older ``make_agent(name, AgentConfig())`` + ``update(agent, batch)``:
 
     git worktree add /tmp/old 6c63035
     PYTHONPATH=/tmp/old python docs/bench/update_ab.py self_ddpg 4 64   # old code, its 4x64x64 crops
@@ -19,13 +20,25 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 
 import pharmapick
-from pharmapick.agents import AgentConfig, make_agent, update
+import pharmapick.agents as agents
 
 torch.set_num_threads(1)
 algo, C, S = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-cfg = AgentConfig()
-cfg.noise.seed = 0
-agent = make_agent(algo, cfg, Composite(observation=Unbounded(shape=(C, S, S))), Bounded(-1, 1, (6,)))
+specs = Composite(observation=Unbounded(shape=(C, S, S))), Bounded(-1, 1, (6,))
+if hasattr(agents, "algo_config"):  # one class per algorithm
+    cfg = agents.algo_config(algo)
+    cfg.noise.seed = 0
+    agent = agents.make_agent(cfg, *specs)
+
+    def update(agent, b):
+        agent.adapt_noise(b)
+        agent.update(b)
+
+else:  # one function per algorithm
+    cfg = agents.AgentConfig()
+    cfg.noise.seed = 0
+    agent = agents.make_agent(algo, cfg, *specs)
+    update = agents.update
 B = 64
 g = torch.Generator().manual_seed(0)
 

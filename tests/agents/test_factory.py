@@ -158,3 +158,60 @@ def test_loading_another_algorithms_checkpoint_raises():
     state = make_agent(_cfg("ddpg"), OBS, ACT).state_dict()
     with pytest.raises(ValueError, match="checkpoint is for algo 'ddpg'"):
         make_agent(_cfg("self_ddpg"), OBS, ACT).load_state_dict(state)
+
+
+def test_an_algorithm_is_one_registered_class():
+    """Adding an algorithm: a config dataclass + an Agent subclass under register_algorithm (no other file)."""
+    from dataclasses import dataclass
+
+    from hydra.core.config_store import ConfigStore
+
+    from pharmapick.agents import ALGORITHMS, register_algorithm
+    from pharmapick.agents.algos.ddpg import DDPG, DDPGConfig
+    from pharmapick.training.config import register_configs
+
+    @dataclass
+    class SlowDDPGConfig(DDPGConfig):
+        name: str = "slow_ddpg"
+        lr_scale: float = 0.5
+
+    class SlowDDPG(DDPG):
+        name = "slow_ddpg"
+        config_class = SlowDDPGConfig
+        default_noise = "ou"
+
+        def build(self, observation_spec, action_spec):
+            super().build(observation_spec, action_spec)
+            for opt in self.optimizers.values():
+                for group in opt.param_groups:
+                    group["lr"] *= self.cfg.lr_scale
+
+    try:
+        register_algorithm(SlowDDPG)
+        cfg = SlowDDPGConfig(network=NetworkConfig(conv_channels=(4, 8)))
+        agent = make_agent(cfg, OBS, ACT)
+        assert type(agent) is SlowDDPG and agent.extra["noise"] == "ou"
+        assert agent.optimizers["actor"].param_groups[0]["lr"] == pytest.approx(5e-4)
+        assert set(_learner_step(agent, _batch_from_specs())) >= {"train/loss_value", "train/sigma"}
+        register_configs()
+        assert "slow_ddpg.yaml" in ConfigStore.instance().list("schema/algo")
+    finally:
+        ALGORITHMS.pop("slow_ddpg", None)
+
+
+def test_a_config_whose_name_disagrees_is_not_registered():
+    from dataclasses import dataclass
+
+    from pharmapick.agents import register_algorithm
+    from pharmapick.agents.algos.ddpg import DDPG, DDPGConfig
+
+    @dataclass
+    class OtherConfig(DDPGConfig):
+        name: str = "other"
+
+    class Mislabelled(DDPG):
+        name = "mislabelled"
+        config_class = OtherConfig
+
+    with pytest.raises(TypeError, match="config_class\\(\\).name must be 'mislabelled'"):
+        register_algorithm(Mislabelled)

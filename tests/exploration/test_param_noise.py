@@ -158,3 +158,24 @@ def test_invalid_arguments_raise():
         AdaptiveParameterNoise(_actor(), alpha=1.0)
     with pytest.raises(ValueError, match="sigma_min"):
         AdaptiveParameterNoise(_actor(), sigma_init=2.0, sigma_max=1.0)
+
+
+def test_the_module_defaults_are_the_configs():
+    """NoiseConfig is the one place the defaults are chosen; the module's keyword defaults must agree with it."""
+    import inspect
+
+    from pharmapick.exploration import NoiseConfig
+
+    params = inspect.signature(AdaptiveParameterNoise).parameters
+    cfg = NoiseConfig()
+    pairs = {
+        "sigma_init": cfg.param_sigma_init,
+        "target_std": cfg.param_target_std,
+        "alpha": cfg.param_alpha,
+        "sigma_min": cfg.param_sigma_min,
+        "sigma_max": cfg.param_sigma_max,
+        "resample_every": cfg.param_resample_every,
+        "adapt_every": cfg.param_adapt_every,
+        "seed": cfg.seed,
+    }
+    assert {k: params[k].default for k in pairs} == pairs

@@ -57,6 +57,19 @@ def test_bad_override_is_a_one_line_error(tmp_path):
     assert proc.returncode == 2 and "could not be converted to Integer" in proc.stderr
 
 
+def test_algorithm_fields_are_typed_per_algorithm():
+    """Each algorithm's config dataclass is its algo node: td3's fields exist for td3 only."""
+    from pharmapick.training.cli import check_overrides
+
+    conf = Path(__file__).resolve().parents[2] / "conf"
+    assert check_overrides(["algo=td3", "algo.policy_delay=3"], conf) is None
+    assert check_overrides(["algo=sac", "algo.lr_alpha=0.001"], conf) is None
+    msg = check_overrides(["algo=ddpg", "algo.policy_delay=3"], conf)
+    assert "Key 'policy_delay' not in 'DDPGConfig'" in msg and "\n" not in msg
+    msg = check_overrides(["algo=self_ddpg", "algo.actor_encoder_grad=maybe"], conf)
+    assert "actor_encoder_grad" in msg
+
+
 def test_help_lists_groups():
     out = run_train(["--help"]).stdout
     groups = {line.split(":")[0]: line.split(":", 1)[1].strip() for line in out.splitlines() if ": " in line}
