@@ -8,9 +8,9 @@ attempts each run needed to reach 95% evaluation success (first evaluation whose
 Where a run directory also holds ``eval_fresh/result.json`` (``python -m pharmapick.evaluate checkpoint=RUN
 out=RUN/eval_fresh seed=...``: the final checkpoint on scenes never used in training), the report adds a table of
 those fresh evaluations (mean, IQM and bootstrap interval over seeds, pooled Wilson interval, mis-picks, failure
-reasons) and a per-drug table. Statistics: ``scipy.stats.bootstrap`` (percentile, 2000 resamples) and
-``scipy.stats.trim_mean`` for the IQM (it trims ``floor(0.25 n)`` runs from each end, so with fewer than 4 seeds it
-trims nothing and equals the mean).
+reasons) and a per-drug table. Statistics: ``scipy.stats.bootstrap`` (percentile, 2000 resamples, seeded) for the
+intervals over seeds, ``scipy.stats.binomtest`` (Wilson) for success counts, and the IQM as the mean of the middle
+50% of the runs' empirical distribution, boundary runs weighted by the fraction of them inside (:func:`iqm`).
 """
 
 from __future__ import annotations
@@ -113,14 +113,23 @@ def bootstrap_ci(values: np.ndarray, statistic=np.mean) -> tuple[float, float]:
         confidence_level=0.95,
         n_resamples=2000,
         method="percentile",
-        random_state=np.random.default_rng(0),
+        rng=np.random.default_rng(0),
     )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
 def iqm(values: np.ndarray) -> float:
-    """Interquartile mean (25% trimmed from each end)."""
-    return float(stats.trim_mean(np.asarray(values, float), 0.25))
+    """Interquartile mean: the mean of the middle 50% of the empirical distribution, the runs at the quartiles
+    weighted by the fraction of their 1/n mass inside (n = 3: (a/4 + b + c/4) / 1.5; n = 4k: ``trim_mean(x, 0.25)``).
+
+    ``scipy.stats.trim_mean`` trims whole runs only, so below 4 runs it trims nothing and returns the mean.
+    """
+    x = np.sort(np.asarray(values, dtype=float))
+    if x.size == 0:
+        raise ValueError("iqm of an empty sample")
+    edges = np.arange(x.size + 1) / x.size  # run i holds the quantile range [edges[i], edges[i + 1]]
+    weights = np.clip(np.minimum(edges[1:], 0.75) - np.maximum(edges[:-1], 0.25), 0.0, None)
+    return float(np.average(x, weights=weights))
 
 
 def attempts_to_target(curve_low: dict[int, float], target: float = 0.95) -> int | None:

@@ -10,7 +10,6 @@ the true top face.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -27,17 +26,13 @@ from pharmapick.sim.executor import REASONS
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion."""
+    """Wilson score interval of a binomial proportion (``z`` = 1.96: 95%); (0, 1) when there were no trials."""
     if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    # Exact ends at 0 and n successes (the formula gives them up to rounding, e.g. 5.6e-17 for 0 of 3).
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return low, high
+        return 0.0, 1.0  # binomtest needs n >= 1; no trials say nothing about the rate
+    from scipy.stats import binomtest, norm  # here: scipy.stats takes ~0.7 s to import, training needs it rarely
+
+    ci = binomtest(successes, n).proportion_ci(confidence_level=1 - 2 * norm.sf(z), method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def image_top_face_rect(td: TensorDictBase) -> np.ndarray:
