@@ -174,12 +174,12 @@ def summarise(runs: list[dict]) -> dict:
 
 def plot(summary: dict, path: Path) -> Path:
     """Success rate vs attempts with 95% bootstrap bands (one line per algorithm and scene)."""
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
+    fig = Figure(figsize=(7, 4.2), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     for key, s in summary.items():
         x = [c["attempts"] for c in s["curve"]]
         ax.plot(x, [c["mean"] for c in s["curve"]], label=f"{key} (n={len(s['seeds'])})")
@@ -192,7 +192,6 @@ def plot(summary: dict, path: Path) -> Path:
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 

@@ -1,26 +1,25 @@
 """Learning-curve PNGs and annotated frames from an episode log.
 
-The learning curve uses matplotlib when it is installed and falls back to OpenCV drawing otherwise (the
-project's pinned environment has OpenCV but not matplotlib). Frames are always drawn with OpenCV, from the
-``foxglove.ImageAnnotations`` message stored with each episode, with the colours a Foxglove viewer shows.
+The learning curve is drawn with matplotlib (its Agg canvas, no pyplot state). Frames are drawn with OpenCV on the
+recorded image, from the ``foxglove.ImageAnnotations`` message stored with each episode, with the colours a Foxglove
+viewer shows.
 """
 
 from __future__ import annotations
 
-import importlib.util
-import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import cv2
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from pharmapick.analysis.summary import rolling_success
 from pharmapick.recording.reader import EpisodeRecord
 
-_BLUE, _ORANGE, _GREY, _BLACK = (180, 119, 31), (14, 127, 255), (220, 220, 220), (30, 30, 30)
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
@@ -38,83 +37,28 @@ def _curves(episodes: Sequence[EpisodeRecord], window: int) -> tuple[np.ndarray,
     return x, y, ex, ey
 
 
-def _nice_ticks(hi: float, count: int = 5) -> list[float]:
-    if hi <= 0:
-        return [0.0]
-    raw = hi / count
-    mag = 10 ** math.floor(math.log10(raw))
-    step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw)
-    return [i * step for i in range(int(hi // step) + 1)]
-
-
-def _plot_opencv(x: np.ndarray, y: np.ndarray, ex: np.ndarray, ey: np.ndarray, title: str, path: Path) -> None:
-    w, h, left, right, top, bottom = 960, 540, 80, 30, 50, 60
-    img = np.full((h, w, 3), 255, np.uint8)
-    x_hi = float(max(x.max() if x.size else 0, ex.max() if ex.size else 0, 1))
-
-    def px(xv: np.ndarray, yv: np.ndarray) -> np.ndarray:
-        u = left + (xv / x_hi) * (w - left - right)
-        v = h - bottom - yv * (h - top - bottom)
-        return np.stack([u, v], axis=-1).round().astype(np.int32)
-
-    for yt in np.linspace(0, 1, 6):
-        (u0, v), (u1, _) = px(np.array([0.0, x_hi]), np.array([yt, yt]))
-        cv2.line(img, (u0, v), (u1, v), _GREY, 1)
-        cv2.putText(img, f"{yt:.1f}", (left - 45, v + 5), _FONT, 0.5, _BLACK, 1, cv2.LINE_AA)
-    for xt in _nice_ticks(x_hi):
-        u, v = px(np.array([xt]), np.array([0.0]))[0]
-        cv2.line(img, (u, v), (u, v + 5), _BLACK, 1)
-        label = f"{xt:g}"
-        cv2.putText(img, label, (u - 4 * len(label), v + 22), _FONT, 0.5, _BLACK, 1, cv2.LINE_AA)
-    cv2.rectangle(img, (left, top), (w - right, h - bottom), _BLACK, 1)
-    if x.size:
-        cv2.polylines(img, [px(x, y)], False, _BLUE, 2, cv2.LINE_AA)
-    for u, v in px(ex, ey) if ex.size else []:
-        cv2.circle(img, (int(u), int(v)), 5, _ORANGE, -1, cv2.LINE_AA)
-    cv2.putText(img, title, (left + 90, 32), _FONT, 0.7, _BLACK, 1, cv2.LINE_AA)
-    cv2.putText(img, "grasp attempts", (w // 2 - 60, h - 15), _FONT, 0.55, _BLACK, 1, cv2.LINE_AA)
-    cv2.putText(img, "success", (8, top - 12), _FONT, 0.55, _BLACK, 1, cv2.LINE_AA)
-    for i, (name, color) in enumerate((("train (rolling)", _BLUE), ("eval", _ORANGE))):
-        v = top + 22 + 22 * i
-        cv2.line(img, (w - right - 170, v - 5), (w - right - 140, v - 5), color, 3)
-        cv2.putText(img, name, (w - right - 132, v), _FONT, 0.5, _BLACK, 1, cv2.LINE_AA)
-    if not cv2.imwrite(str(path), img):
-        raise OSError(f"could not write {path}")
-
-
-def _plot_matplotlib(x: np.ndarray, y: np.ndarray, ex: np.ndarray, ey: np.ndarray, title: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(9.6, 5.4), dpi=100)
-    ax.plot(x, y, label="train (rolling)")
-    if ex.size:
-        ax.plot(ex, ey, "o", label="eval")
-    ax.set(xlabel="grasp attempts", ylabel="success", ylim=(0, 1.02), title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
 def plot_learning_curve(
     episodes: Sequence[EpisodeRecord],
     path: str | os.PathLike[str],
     *,
     window: int = 50,
-    backend: Literal["auto", "matplotlib", "opencv"] = "auto",
 ) -> Path:
     """Write rolling training success (and evaluation success) vs grasp attempts as a PNG."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     x, y, ex, ey = _curves(episodes, window)
+    fig = Figure(figsize=(9.6, 5.4), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.plot(x, y, label="train (rolling)")
+    if ex.size:
+        ax.plot(ex, ey, "o", label="eval")
     title = f"success rate ({len(episodes)} episodes, rolling window {window})"
-    if backend == "auto":
-        backend = "matplotlib" if importlib.util.find_spec("matplotlib") else "opencv"
-    (_plot_matplotlib if backend == "matplotlib" else _plot_opencv)(x, y, ex, ey, title, path)
+    ax.set(xlabel="grasp attempts", ylabel="success", ylim=(0, 1.02), title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
     return path
 
 

@@ -1,4 +1,6 @@
-"""compare's fresh-evaluation table: per-seed rates, pooled Wilson interval, per-drug and per-reason counts."""
+"""compare: the fresh-evaluation table (per-seed rates, pooled Wilson, per-drug and per-reason counts), the plot."""
+
+import numpy as np
 
 from pharmapick.analysis.compare import _fresh_summary
 from pharmapick.training.evaluation import wilson_interval
@@ -30,3 +32,16 @@ def test_fresh_summary_pools_seeds_and_drugs():
     assert f["per_drug"] == {"a": 199 / 200, "b": 189 / 200}
     assert f["reasons"] == {"success": 388, "not_lifted": 10, "tilted": 2} and f["mispicks"] == 1
     assert _fresh_summary([{"fresh": None}]) is None
+
+
+def test_plot_writes_the_success_curve_png(tmp_path):
+    import cv2
+
+    from pharmapick.analysis.compare import plot
+
+    curve = [{"attempts": s, "mean": m, "low": m - 0.05, "high": min(1.0, m + 0.05)} for s, m in ((0, 0.2), (500, 0.9))]
+    path = plot({"ddpg/multi_drug": {"curve": curve, "seeds": [0, 1, 2]}}, tmp_path / "success_vs_attempts.png")
+    image = cv2.imread(str(path))
+    assert image.shape == (504, 840, 3)  # 7 x 4.2 in at 120 dpi
+    blue = np.all(np.abs(image.astype(int) - (180, 119, 31)) < 30, axis=-1).sum()  # the mean line (#1f77b4)
+    assert blue > 300

@@ -90,10 +90,15 @@ def test_plot_and_frames_write_png(run_dir, tmp_path, capsys) -> None:
     assert green.sum() > 100
 
 
-def test_opencv_learning_curve_without_matplotlib(run_dir, tmp_path) -> None:
+def test_learning_curve_png_size_and_colours(run_dir, tmp_path) -> None:
     directory, _ = run_dir
-    path = plot_learning_curve(read_log(directory).episodes, tmp_path / "cv.png", window=10, backend="opencv")
-    assert path.stat().st_size > 1000 and cv2.imread(str(path)) is not None
+    path = plot_learning_curve(read_log(directory).episodes, tmp_path / "sub" / "curve.png", window=10)
+    image = cv2.imread(str(path))
+    assert path == tmp_path / "sub" / "curve.png" and image.shape == (540, 960, 3)  # 9.6 x 5.4 in at 100 dpi
+    # the training line in matplotlib's first colour (#1f77b4), the 4 evaluation points (and the legend's) in its second
+    blue = np.all(np.abs(image.astype(int) - (180, 119, 31)) < 30, axis=-1).sum()
+    orange = np.all(np.abs(image.astype(int) - (14, 127, 255)) < 30, axis=-1).sum()
+    assert blue > 500 and 4 * 20 < orange < 4 * 200
 
 
 def test_rolling_success_numbers() -> None:
