@@ -1,4 +1,7 @@
-"""``python -m pharmapick.evaluate``: see :mod:`pharmapick.analysis.evaluate`."""
+"""``python -m pharmapick.evaluate``: see :mod:`pharmapick.analysis.evaluate` (console script: ``pharmapick-evaluate``).
+
+A shim kept only so the README's short ``-m`` path works; the command itself lives in the analysis package.
+"""
 
 import sys
 

@@ -19,7 +19,8 @@ from pathlib import Path
 import yaml
 from omegaconf import OmegaConf
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
+from pharmapick.resources import config_dir
+
 GROUPS = ("algo", "env", "robot", "noise", "detector", "logger")
 
 
@@ -44,9 +45,9 @@ def build_config(meta: dict, overrides: list[str]):
             raise ValueError(f"override {o!r} is not key=value")
         key, value = o.split("=", 1)
         if key in GROUPS:
-            path = CONF / key / f"{value}.yaml"
+            path = config_dir() / key / f"{value}.yaml"
             if not path.is_file():
-                valid = ", ".join(sorted(p.stem for p in (CONF / key).glob("*.yaml")))
+                valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.yaml")))
                 raise ValueError(f"{key}={value}: unknown option; valid: {valid}")
             node = OmegaConf.create(yaml.safe_load(path.read_text()) or {})
             if key == "env":  # a scene file replaces the scene and catalogue (no stale fields from training)

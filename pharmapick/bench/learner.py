@@ -33,10 +33,12 @@ from pathlib import Path
 import torch
 
 from pharmapick.agents import ALGOS
+from pharmapick.resources import config_dir, repository_root
 
 __all__ = ["add_arguments", "run"]
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = repository_root()
+"""The checkout whose train.py the end-to-end run starts (None for an installed package: no train.py there)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +61,7 @@ def _config(args: argparse.Namespace, extra: list[str]):
 
     register_configs()
     overrides = [f"algo={args.algo}", f"seed={args.seed}", f"collector.workers={args.workers}", *extra]
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
         return OmegaConf.to_object(compose(config_name="config", overrides=overrides))
 
 
@@ -152,6 +154,8 @@ def run(args: argparse.Namespace) -> dict:
     """Run the benchmark and return its figures."""
     from pharmapick.training.factories import make_pick_env, make_training_agent
 
+    if args.attempts > 0 and ROOT is None:
+        raise SystemExit("error: the end-to-end run starts train.py from a repository checkout; --attempts 0 skips it")
     torch.manual_seed(args.seed)
     cfg = _config(args, args.overrides)
     env = make_pick_env(cfg, seed=cfg.trainer.eval_seed, selection="first", evaluation=True)

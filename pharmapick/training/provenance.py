@@ -12,11 +12,14 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from pharmapick.recording import package_versions
+from pharmapick.resources import repository_root
 
 
 def git_sha(repo: Path | None = None) -> str:
-    """HEAD's SHA (with '-dirty' when the work tree has changes), or 'unknown' outside git."""
-    cwd = repo or Path(__file__).resolve().parents[2]
+    """HEAD's SHA (with '-dirty' when the work tree has changes), or 'unknown' outside git or when installed."""
+    cwd = repo or repository_root()
+    if cwd is None:  # an installed package: its folder's git (if any) is not the package's
+        return "unknown"
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, check=True)
         dirty = subprocess.run(["git", "status", "--porcelain"], cwd=cwd, capture_output=True, text=True)
