@@ -22,6 +22,6 @@ def config_dir() -> Path:
 
 
 def repository_root() -> Path | None:
-    """The checkout this package runs from (the folder holding ``train.py``), or None for an installed package."""
+    """The checkout this package runs from (``pyproject.toml`` and ``conf/`` beside it), or None when installed."""
     root = _PACKAGE.parent
-    return root if (root / "train.py").is_file() and (root / "conf" / "config.yaml").is_file() else None
+    return root if (root / "pyproject.toml").is_file() and (root / "conf" / "config.yaml").is_file() else None

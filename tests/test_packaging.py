@@ -114,6 +114,20 @@ def test_config_dir_of_the_checkout_is_the_top_level_conf() -> None:
     assert config_dir() == ROOT / "conf" and repository_root() == ROOT
 
 
+def test_config_dir_prefers_the_installed_copy_and_names_both_places_when_missing(tmp_path, monkeypatch) -> None:
+    import pharmapick.resources as resources
+
+    monkeypatch.setattr(resources, "_PACKAGE", tmp_path / "pharmapick")
+    with pytest.raises(FileNotFoundError, match="configs are missing.*pharmapick/conf/config.yaml or .*/conf/config"):
+        resources.config_dir()
+    (tmp_path / "conf").mkdir()
+    (tmp_path / "conf" / "config.yaml").write_text("seed: 0\n")
+    assert resources.config_dir() == tmp_path / "conf" and resources.repository_root() is None  # no pyproject.toml
+    (tmp_path / "pharmapick" / "conf").mkdir(parents=True)
+    (tmp_path / "pharmapick" / "conf" / "config.yaml").write_text("seed: 0\n")
+    assert resources.config_dir() == tmp_path / "pharmapick" / "conf"
+
+
 @pytest.mark.parametrize("command", ["compare", "replay", "evaluate"])
 def test_short_module_paths_still_run(command: str) -> None:
     proc = subprocess.run([sys.executable, "-m", f"pharmapick.{command}", "--help"], capture_output=True, text=True)

@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> dict:
     """Run the benchmark and return its figures."""
     from pharmapick.training.factories import make_pick_env, make_training_agent
 
-    if args.attempts > 0 and ROOT is None:
+    if args.attempts > 0 and (ROOT is None or not (ROOT / "train.py").is_file()):
         raise SystemExit("error: the end-to-end run starts train.py from a repository checkout; --attempts 0 skips it")
     torch.manual_seed(args.seed)
     cfg = _config(args, args.overrides)
