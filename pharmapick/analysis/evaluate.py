@@ -19,7 +19,8 @@ from pathlib import Path
 import yaml
 from omegaconf import OmegaConf
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
+from pharmapick.resources import config_dir
+
 GROUPS = ("algo", "env", "robot", "noise", "detector", "logger")
 
 
@@ -60,9 +61,9 @@ def build_config(meta: dict, overrides: list[str]):
         if key == "algo":
             raise ValueError(f"algo={value}: the algorithm is the checkpoint's ({cfg.algo.name}); override its keys")
         if key in GROUPS:
-            path = CONF / key / f"{value}.yaml"
+            path = config_dir() / key / f"{value}.yaml"
             if not path.is_file():
-                valid = ", ".join(sorted(p.stem for p in (CONF / key).glob("*.yaml")))
+                valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.yaml")))
                 raise ValueError(f"{key}={value}: unknown option; valid: {valid}")
             node = OmegaConf.create(yaml.safe_load(path.read_text()) or {})
             if key == "env":  # a scene file replaces the scene and catalogue (no stale fields from training)
