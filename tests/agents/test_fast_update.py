@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from batches import replay_batch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.objectives import SoftUpdate, ValueEstimators
@@ -29,23 +30,8 @@ ACT = Bounded(-1.0, 1.0, shape=(6,))
 TOL = {"atol": 1e-5, "rtol": 1e-5}
 
 
-def _batch(b: int = 16, terminated: bool | None = True, seed: int = 1) -> TensorDict:
-    g = torch.Generator().manual_seed(seed)
-    if terminated is None:  # mixed: every other transition bootstraps
-        flags = (torch.arange(b) % 2 == 0).reshape(b, 1)
-    else:
-        flags = torch.full((b, 1), terminated, dtype=torch.bool)
-    return TensorDict(
-        {
-            "observation": torch.rand(b, 4, S, S, generator=g),
-            "action": torch.rand(b, 6, generator=g) * 2 - 1,
-            ("next", "observation"): torch.rand(b, 4, S, S, generator=g),
-            ("next", "reward"): torch.where(torch.rand(b, 1, generator=g) > 0.5, 1.0, -1.0),
-            ("next", "done"): flags.clone(),
-            ("next", "terminated"): flags.clone(),
-        },
-        [b],
-    )
+def _batch(terminated: bool | None = True) -> TensorDict:
+    return replay_batch(16, S, terminated)
 
 
 def _reference_encode(enc: CropEncoder, obs: torch.Tensor) -> torch.Tensor:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from batches import replay_batch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.objectives import DDPGLoss, SoftUpdate
@@ -24,20 +25,8 @@ def _agent(algo: str = "self_ddpg", shared: bool = True, gamma: float = 0.99, **
     return make_agent(algo_config(algo, network=net, gamma=gamma, **fields), OBS, ACT)
 
 
-def _batch(b: int = 8, terminated: bool = True) -> TensorDict:
-    g = torch.Generator().manual_seed(1)
-    flags = torch.full((b, 1), terminated, dtype=torch.bool)
-    return TensorDict(
-        {
-            "observation": torch.rand(b, 4, S, S, generator=g),
-            "action": torch.rand(b, 6, generator=g) * 2 - 1,
-            ("next", "observation"): torch.rand(b, 4, S, S, generator=g),
-            ("next", "reward"): torch.where(torch.rand(b, 1, generator=g) > 0.5, 1.0, -1.0),
-            ("next", "done"): flags.clone(),
-            ("next", "terminated"): flags.clone(),
-        },
-        [b],
-    )
+def _batch(terminated: bool = True) -> TensorDict:
+    return replay_batch(8, S, terminated)
 
 
 def _grads(module: torch.nn.Module, part: str) -> dict[str, float]:
