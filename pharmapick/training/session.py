@@ -6,6 +6,7 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from tensordict import TensorDict
 from torchrl.record.loggers import get_logger
 
 from pharmapick.recording import EpisodeRecorder, next_free_path
@@ -49,20 +50,25 @@ def make_recorder(cfg: TrainConfig, run_dir: Path, metadata: dict):
     return EpisodeRecorder(path, metadata=metadata, mode=mode, every=rc.every if mode == "every_n" else 1)
 
 
-def buffer_state(buffer) -> dict:
-    """The filled part of the replay storage (in storage order) and the writer's cursor: the preallocated
-    capacity is never written, so a checkpoint costs what the buffer holds."""
+def buffer_state(buffer) -> dict | None:
+    """``buffer.state_dict()`` (writer cursor, sampler, generator, ...) with the storage cut to its filled rows,
+    in storage order: the preallocated capacity is never written. None for an empty buffer."""
     n = len(buffer)
-    return {"data": buffer.storage[:n].clone() if n else None, "writer": buffer._writer.state_dict()}
+    if not n:
+        return None
+    state = buffer.state_dict()
+    state["_storage"] = {"rows": buffer.storage[:n].to_dict(), "len": n}
+    return state
 
 
 def load_buffer_state(buffer, state: dict) -> None:
-    """Inverse of :func:`buffer_state` on a freshly built buffer of the same capacity."""
-    if state["data"] is None:
-        return
-    data = state["data"]
-    buffer.extend(data)  # fills slots 0..n-1 in storage order
-    buffer._writer.load_state_dict(state["writer"])
+    """Inverse of :func:`buffer_state` on a freshly built, empty buffer of the same capacity."""
+    if len(buffer):
+        raise ValueError(f"load_buffer_state needs an empty buffer, this one holds {len(buffer)} transitions")
+    rows = state["_storage"]
+    buffer.extend(TensorDict(rows["rows"], batch_size=[rows["len"]]))  # slots 0..n-1, in storage order
+    # The storage now holds the rows: hand its own state back, the rest of the buffer's state comes from the save.
+    buffer.load_state_dict({**state, "_storage": buffer.storage.state_dict()})
 
 
 def run_identity(cfg: TrainConfig) -> dict:
@@ -75,26 +81,24 @@ def find_resume(cfg: TrainConfig, run_dir: Path) -> Path | None:
     if cfg.resume:
         return ckpt.resolve(cfg.resume)
     last = run_dir / "checkpoints" / "last"
-    return last if (last / ckpt.STATE_FILE).is_file() else None
+    return ckpt.resolve(run_dir) if last.exists() or last.is_symlink() else None
 
 
 def save(run_dir: Path, counters: Counters, agent, buffer, cfg: TrainConfig, logger_step: int, names) -> Path:
-    """Write a complete checkpoint (see :mod:`pharmapick.training.checkpoint`)."""
-    state = {
-        "agent": agent.state_dict(),
-        "counters": asdict(counters),
-        "rng": ckpt.rng_state(),
-        "replay_generator": buffer._rng.get_state() if getattr(buffer, "_rng", None) is not None else None,
-        "logger_step": logger_step,
-        "buffer_len": len(buffer),
-    }
+    """Write a checkpoint (see :mod:`pharmapick.training.checkpoint`); every save becomes ``last``, and
+    ``"best" in names`` marks a new best eval success rate (``counters.best_success``)."""
+    progress = {"counters": asdict(counters), "logger_step": logger_step, "buffer_len": len(buffer)}
     meta = {"run": run_identity(cfg), "config": json.loads(json.dumps(asdict(cfg), default=str))}
-    root = run_dir / "checkpoints"
-    if cfg.buffer.save_with_checkpoint:
-        state["buffer"] = buffer_state(buffer)
-    out = ckpt.save_checkpoint(root, counters.attempts, state, meta, None, names)
-    ckpt.prune(root, cfg.checkpoint.keep)
-    return out
+    return ckpt.save_checkpoint(
+        run_dir / "checkpoints",
+        counters.attempts,
+        agent.state_dict(),
+        progress,
+        meta,
+        replay=buffer_state(buffer) if cfg.buffer.save_with_checkpoint else None,
+        keep=cfg.checkpoint.keep,
+        best_score=counters.best_success if "best" in names else None,
+    )
 
 
 def restore(path: Path, agent, buffer, cfg: TrainConfig) -> tuple[Counters, int]:
@@ -102,11 +106,10 @@ def restore(path: Path, agent, buffer, cfg: TrainConfig) -> tuple[Counters, int]
     state, meta, directory = ckpt.load_checkpoint(path)
     ckpt.check_compatible(meta, **run_identity(cfg))
     agent.load_state_dict(state["agent"])
-    if state.get("buffer") is not None:
-        load_buffer_state(buffer, state["buffer"])
+    replay = ckpt.load_replay(directory)
+    if replay is not None:
+        load_buffer_state(buffer, replay)
     elif state.get("buffer_len", 0):
         print(f"[pharmapick] checkpoint {directory} has no replay buffer: resuming with an empty one")
-    if state.get("replay_generator") is not None and getattr(buffer, "_rng", None) is not None:
-        buffer._rng.set_state(state["replay_generator"])
-    ckpt.set_rng_state(state["rng"])
+    ckpt.restore_rng(directory)  # last: nothing after it may draw from the global generators
     return Counters(**state["counters"]), int(state["logger_step"])

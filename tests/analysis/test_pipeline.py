@@ -36,7 +36,7 @@ def _module(*args):
 
 def test_joblib_sweep_ran_two_jobs(sweep):
     for s in (0, 1):
-        assert (sweep / f"s{s}" / "checkpoints" / "last" / "state.pt").is_file()
+        assert (sweep / f"s{s}" / "checkpoints" / "last").is_file()
 
 
 def test_replay_agrees_with_the_training_log(sweep):
@@ -122,4 +122,4 @@ def test_submitit_local_launcher(tmp_path):
     run_train(
         ["-m", "hydra/launcher=submitit_local", "seed=0", f"hydra.sweep.dir={root}", "hydra.sweep.subdir=s0", *TINY]
     )
-    assert (root / "s0" / "checkpoints" / "last" / "state.pt").is_file()
+    assert (root / "s0" / "checkpoints" / "last").is_file()

@@ -1,11 +1,12 @@
 """Checkpoints and resume: 2N steps == N steps + resume for N more; bad checkpoints are clear errors."""
 
 import csv
-import json
 from pathlib import Path
 
 import torch
 from train_helpers import run_train
+
+from pharmapick.training.checkpoint import load_checkpoint
 
 
 def _rows(run_dir: Path, name: str) -> list[list[str]]:
@@ -17,7 +18,7 @@ def _rows(run_dir: Path, name: str) -> list[list[str]]:
 
 
 def _flat_state(path: Path) -> dict:
-    state = torch.load(path / "state.pt", weights_only=False)
+    state, _, _ = load_checkpoint(path)
     return {k: v for k, v in state["agent"]["loss"].items() if torch.is_tensor(v)}, state["counters"]
 
 
@@ -44,8 +45,8 @@ def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path, tiny):
     run = tmp_path / "b"
     half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
     run_train([f"hydra.run.dir={run}", *half])
-    state = run / "checkpoints" / "last" / "state.pt"
-    state.write_bytes(state.read_bytes()[:1000])  # truncated file
+    last = run / "checkpoints" / "last"  # a symlink to the step-000000000016.torchrl archive
+    last.write_bytes(last.read_bytes()[:1000])  # truncated file
     proc = run_train([f"hydra.run.dir={run}", *tiny], check=False)
     assert proc.returncode != 0 and "corrupt or truncated" in proc.stderr
 
@@ -54,7 +55,7 @@ def test_resume_into_a_different_config_is_refused(tmp_path, tiny):
     run = tmp_path / "c"
     half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
     run_train([f"hydra.run.dir={run}", *half])
-    meta = json.loads((run / "checkpoints" / "last" / "meta.json").read_text())
+    _, meta, _ = load_checkpoint(run / "checkpoints" / "last")
     assert meta["run"]["algo"] == "self_ddpg"
     proc = run_train([f"hydra.run.dir={tmp_path / 'd'}", f"resume={run}", "algo=ddpg", *tiny], check=False)
     assert proc.returncode != 0 and "trained with algo='self_ddpg'" in proc.stderr

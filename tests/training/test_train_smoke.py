@@ -8,6 +8,7 @@ import pytest
 from train_helpers import run_train
 
 from pharmapick.recording import TOPIC_SCHEMAS, read_log
+from pharmapick.training.checkpoint import load_checkpoint
 
 
 def _scalar(run_dir: Path, name: str) -> list[tuple[int, float]]:
@@ -25,10 +26,11 @@ def test_tiny_run_per_algorithm(tmp_path, tiny, algo):
     prov = json.loads((run_dir / "provenance.json").read_text())
     assert prov["git_sha"] and "torch" in prov["versions"] and f"algo={algo}" in prov["command"]
     ck = run_dir / "checkpoints"
-    assert (ck / "last" / "state.pt").is_file() and (ck / "best" / "state.pt").is_file()
-    assert sorted(p.name for p in ck.glob("step_*")) == ["step_000016", "step_000032"]
-    assert not list(ck.glob(".tmp*"))  # no half-written checkpoint left behind
-    meta = json.loads((ck / "last" / "meta.json").read_text())
+    steps = ["step-000000000016.torchrl", "step-000000000032.torchrl"]
+    # one replay buffer (last's), no temporary or half-written entry left behind (hidden names included)
+    assert sorted(p.name for p in ck.iterdir()) == ["best", "last", "replay-000000000032.torchrl", *steps]
+    assert ck.joinpath("last").readlink().name == steps[1] and ck.joinpath("best").readlink().name in steps
+    _, meta, _ = load_checkpoint(ck / "last")
     assert meta["step"] == 32 and meta["run"]["algo"] == algo
     # x-axis = grasp attempts
     assert [s for s, _ in _scalar(run_dir, "train/success_rate")] == [8, 16, 24, 32]
@@ -45,7 +47,7 @@ def test_multirun_two_seeds(tmp_path, tiny):
     sweep = tmp_path / "sweep"
     run_train(["-m", "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
     for s in (0, 1):
-        assert (sweep / f"s{s}" / "checkpoints" / "last" / "state.pt").is_file()
+        assert load_checkpoint(sweep / f"s{s}")[1]["step"] == 32
 
 
 def test_bad_override_is_a_one_line_error(tmp_path):
@@ -72,6 +74,5 @@ def test_two_worker_collector(tmp_path, tiny):
     """collector.workers=2: MultiSyncCollector processes; the (perturbed) actor weights reach them."""
     run_dir = tmp_path / "mw"
     run_train(["collector.workers=2", f"hydra.run.dir={run_dir}", *tiny])
-    meta = json.loads((run_dir / "checkpoints" / "last" / "meta.json").read_text())
-    assert meta["step"] == 32
+    assert load_checkpoint(run_dir)[1]["step"] == 32
     assert [s for s, _ in _scalar(run_dir, "train/success_rate")] == [8, 16, 24, 32]
