@@ -146,7 +146,13 @@ def prune(root: Path, keep: int) -> None:
     """Keep the newest ``keep`` step checkpoints up to ``last``, the best one, and only ``last``'s replay.
 
     Checkpoints newer than ``last`` belong to an abandoned future (a run resumed from an older checkpoint into
-    the same directory, or a save interrupted before its commit) and are removed."""
+    the same directory, or a save interrupted before its commit) and are removed, as are hidden entries: the
+    staging files, temporary links and tombstones a killed save leaves (a finished save leaves none)."""
+    for path in root.glob(".*"):
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
     now = _step_of(root / "last")
     steps = _steps(root, keep)
     if now is not None:

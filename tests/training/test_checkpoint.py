@@ -177,8 +177,15 @@ def test_a_failed_save_leaves_last_and_its_replay(tmp_path, monkeypatch):
     assert ckpt.resolve(root / "last").name == "step-000000000008.torchrl"
     assert len(ckpt.load_replay(ckpt.resolve(root / "last"))["_storage"]["rows"]["action"]) == 8
     assert not [p.name for p in root.iterdir() if p.name.startswith(".")]  # no staging leftovers
-    _save(root, 24, buffer)  # the next save clears the orphaned replay-16
-    assert sorted(p.name for p in root.glob("replay-*")) == ["replay-000000000024.torchrl"]
+    (root / ".step-000000000016.torchrl.stage-0123").mkdir()  # what a killed save leaves
+    (root / ".last.tmp-0123").symlink_to("step-000000000016.torchrl")
+    _save(root, 24, buffer)  # the next save clears the orphaned replay-16 and the leftovers
+    assert sorted(p.name for p in root.iterdir()) == [
+        "last",
+        "replay-000000000024.torchrl",
+        "step-000000000008.torchrl",
+        "step-000000000024.torchrl",
+    ]
 
 
 def test_resuming_an_older_checkpoint_drops_the_abandoned_future(tmp_path):
