@@ -69,7 +69,7 @@ class TrainerConfig:
     eval_seed: int = 1_000_000
     """First evaluation seed; evaluation scenes never overlap training ones."""
     checkpoint_every: int = 500
-    """Save checkpoints/step_XXXXXX every this many attempts (and at the end)."""
+    """Save checkpoints/step-XXXXXXXXXXXX.torchrl every this many attempts (and at the end)."""
     threads: int = 1
     """torch intra-op threads in the learner process."""
     progress: bool = True
@@ -93,7 +93,7 @@ class BufferConfig:
     memmap: bool = False
     """Store on disk (LazyMemmapStorage under the run directory) instead of RAM."""
     save_with_checkpoint: bool = True
-    """Write the buffer into each checkpoint (needed for an exact resume)."""
+    """Write the replay buffer with each save (only the one of ``last`` is kept; needed for an exact resume)."""
 
 
 @dataclass
@@ -123,7 +123,7 @@ class CheckpointConfig:
     """Checkpoint retention."""
 
     keep: int = 3
-    """Keep this many step_XXXXXX checkpoints (plus last and best)."""
+    """Keep this many step checkpoints (plus the best; ``last`` is the newest)."""
 
 
 @dataclass
@@ -145,7 +145,7 @@ class TrainConfig:
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     resume: str | None = None
-    """A checkpoint directory (or a run directory: its checkpoints/last) to resume from; a run directory that
+    """A checkpoint (or a run directory: its checkpoints/last) to resume from; a run directory that
     already holds checkpoints/last is resumed automatically."""
 
 
