@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> dict:
     import pharmapick.sim.task  # noqa: F401
     from pharmapick.sim.camera import OverheadCamera
     from pharmapick.sim.oracle import top_face_grasp
-    from pharmapick.sim.task import ROBOTS
+    from pharmapick.sim.robots import ROBOTS
 
     env = robosuite.make(
         "PharmacyPick",

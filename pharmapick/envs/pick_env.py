@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-import numpy as np
 import robosuite
 import torch
 from tensordict import TensorDict
@@ -24,9 +23,9 @@ from torchrl.envs import EnvBase
 
 import pharmapick.sim.task  # noqa: F401  (registers PharmacyPick with robosuite)
 from pharmapick.sim.catalogue import Catalogue
-from pharmapick.sim.executor import REASON_CODE, REASONS
+from pharmapick.sim.outcomes import REASON_CODE, REASONS, GraspCriteria
+from pharmapick.sim.robots import make_robot
 from pharmapick.sim.scenes import SceneConfig, make_scene
-from pharmapick.sim.task import ROBOTS, GraspCriteria
 
 ENV_OPTIONS = (
     "camera_width",
@@ -57,8 +56,7 @@ class PharmacyPickEnv(EnvBase):
         **env_kwargs,
     ):
         super().__init__(device=device, batch_size=torch.Size([]))
-        if robot not in ROBOTS:
-            raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(ROBOTS)}")
+        spec = make_robot(robot)
         bad = sorted(set(env_kwargs) - set(ENV_OPTIONS))
         if bad:
             raise ValueError(f"unknown env option(s) {bad}; valid options: {', '.join(ENV_OPTIONS)}")
@@ -67,7 +65,7 @@ class PharmacyPickEnv(EnvBase):
         kwargs = dict(env_kwargs)
         self.task = robosuite.make(
             "PharmacyPick",
-            robots=ROBOTS[robot],
+            robots=spec,
             scene=scene,
             catalogue=catalogue,
             criteria=criteria,
@@ -121,10 +119,7 @@ class PharmacyPickEnv(EnvBase):
 
     def workspace_bounds(self) -> tuple[list[float], list[float]]:
         """(low, high) of a grasp pose (x, y, z, yaw) over the table; outside is a failed attempt."""
-        t = self.task
-        hx, hy = t.table_full_size[0] / 2 - 0.02, t.table_full_size[1] / 2 - 0.02
-        ox, oy = t.table_offset[:2]
-        return [ox - hx, oy - hy, t.table_z, -np.pi], [ox + hx, oy + hy, t.table_z + 0.30, np.pi]
+        return self.task.workspace_bounds()
 
     # ------------------------------------------------------------------------------------------ rollout
     def _observation(self) -> TensorDict:

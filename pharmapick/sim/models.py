@@ -1,4 +1,4 @@
-"""robosuite models for pharmapick: the suction gripper, the gantry picker and printed medicine boxes.
+"""robosuite models for pharmapick: the suction gripper and printed medicine boxes (the gantry: sim/robots/gantry.py).
 
 Suction is a MuJoCo ``adhesion`` actuator on the cup body rather than a run-time weld: adhesion is force
 limited (``gain`` newtons, like a vacuum cup's holding force), so a too-heavy box, a grasp over the rim or a
@@ -15,8 +15,6 @@ import numpy as np
 from robosuite.models.grippers import register_gripper
 from robosuite.models.grippers.gripper_model import GripperModel
 from robosuite.models.objects import BoxObject
-from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
-from robosuite.robots import register_robot_class
 from robosuite.utils.mjcf_utils import array_to_string
 
 from pharmapick.sim.catalogue import DrugSpec
@@ -69,53 +67,6 @@ class SuctionGripper(GripperModel):
     @property
     def _important_sensors(self):
         return {"force_ee": "force_ee", "torque_ee": "torque_ee", "touch": "suction_touch"}
-
-
-@register_robot_class("FixedBaseRobot")
-class Gantry(ManipulatorModel):
-    """Cartesian x/y/z + yaw suction picker above the pick table (the kind automated pharmacies use)."""
-
-    arms = ["right"]
-
-    def __init__(self, idn=0):
-        super().__init__(os.path.join(ASSETS, "gantry.xml"), idn=idn)
-
-    @property
-    def default_base(self):
-        return "NullMount"
-
-    @property
-    def default_gripper(self):
-        return {"right": "SuctionGripper"}
-
-    @property
-    def default_controller_config(self):
-        return {"right": "default_gantry"}
-
-    @property
-    def init_qpos(self):
-        # Parked: far corner, high, so the overhead camera does not see it.
-        return np.array([-0.38, 0.38, 0.50, 0.0])
-
-    @property
-    def base_xpos_offset(self):
-        return {
-            "table": lambda table_length: (0.0, 0.0, 0.0),
-            "empty": (0.0, 0.0, 0.0),
-            "bins": (0.0, 0.0, 0.0),
-        }
-
-    @property
-    def top_offset(self):
-        return np.array((0, 0, 0.6))
-
-    @property
-    def _horizontal_radius(self):
-        return 0.1
-
-    @property
-    def arm_type(self):
-        return "single"
 
 
 class DrugBox(BoxObject):

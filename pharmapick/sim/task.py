@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 
 import mujoco
 import numpy as np
@@ -19,45 +19,17 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import new_element
 
-import pharmapick.sim.models  # noqa: F401  (registers the gripper and the gantry with robosuite)
 from pharmapick.sim.camera import OverheadCamera, geometric_segmentation
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
-from pharmapick.sim.models import DrugBox
+from pharmapick.sim.executor import GraspExecutor
+from pharmapick.sim.models import DrugBox  # also registers the suction gripper with robosuite
+from pharmapick.sim.outcomes import GraspCriteria
+from pharmapick.sim.robots import RobotSpec, make_robot  # registers the gantry with robosuite
 from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement
 
-ROBOTS = {"gantry": "Gantry", "panda": "Panda"}
 # Instance segmentation: a second render pass with segment colours ("render"), or from depth + true box poses
 # ("geometric", ~10x cheaper, equal except on boundary pixels), or none.
 SEGMENTATION_MODES = ("geometric", "render", "none")
-
-
-@dataclass
-class GraspCriteria:
-    """When a grasp attempt counts as a success (all three must hold)."""
-
-    min_lift: float = 0.05
-    """The requested box must rise at least this much (m)."""
-    max_tilt_deg: float = 20.0
-    """... and hang within this tilt from its resting attitude (degrees)."""
-    min_force: float = 1.0
-    """... and the cup's normal (seal) force after the lift must be at least this (N). MuJoCo's adhesion acts
-    through the contacts, so the wrist load cell reads the pads' contact normal force, ~(suction_gain - weight)
-    while a box is held flat and ~0 once it drops or hangs on a single edge contact."""
-    lift_height: float = 0.10
-    """How far the executor lifts after suction (m); must exceed min_lift."""
-    suction_gain: float = 10.0
-    """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
-
-    def validate(self) -> None:
-        """Raise ValueError on an impossible combination."""
-        if self.lift_height < self.min_lift + 0.02 or self.lift_height < 0.10:
-            raise ValueError(
-                f"lift_height {self.lift_height} m must be >= 0.10 m and exceed min_lift {self.min_lift} m by 2 cm"
-            )
-        if not 0.0 < self.max_tilt_deg < 90.0:
-            raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg}")
-        if self.suction_gain <= 0 or self.min_force < 0:
-            raise ValueError("suction_gain must be > 0 and min_force >= 0")
 
 
 @contextlib.contextmanager
@@ -71,8 +43,9 @@ def _quiet_robosuite():
         log.setLevel(level)
 
 
-def _robot_name(robots) -> str:
-    return robots if isinstance(robots, str) else list(robots)[0]
+def _robot_spec(robots) -> RobotSpec:
+    """The registry entry for robosuite's ``robots`` argument (one robot: a spec, its name or model name)."""
+    return make_robot(robots if isinstance(robots, str | RobotSpec) else list(robots)[0])
 
 
 class PharmacyPick(ManipulationEnv):
@@ -80,7 +53,7 @@ class PharmacyPick(ManipulationEnv):
 
     def __init__(
         self,
-        robots="Gantry",
+        robots: str | RobotSpec = "Gantry",
         scene: str | SceneConfig | dict = "multi_drug",
         catalogue: Catalogue | None = None,
         criteria: GraspCriteria | None = None,
@@ -99,6 +72,8 @@ class PharmacyPick(ManipulationEnv):
         control_freq: int = 20,
         **kwargs,
     ):
+        self.robot_spec = _robot_spec(robots)
+        self._executor: GraspExecutor | None = None
         self.catalogue = catalogue if catalogue is not None else Catalogue()
         self.scene = make_scene(scene)
         self.scene.validate(self.catalogue)
@@ -130,12 +105,10 @@ class PharmacyPick(ManipulationEnv):
         kwargs.setdefault("ignore_done", True)
         kwargs.setdefault("horizon", 10_000)
         kwargs.setdefault("initialization_noise", None)
-        if controller_configs is None and _robot_name(robots) == "Panda":
-            from pharmapick.sim.panda import panda_controller_config
-
-            controller_configs = panda_controller_config()
+        if controller_configs is None and self.robot_spec.controller is not None:
+            controller_configs = self.robot_spec.controller()
         super().__init__(
-            robots=robots,
+            robots=self.robot_spec.model,
             gripper_types=gripper_types,
             controller_configs=controller_configs,
             control_freq=control_freq,
@@ -146,10 +119,7 @@ class PharmacyPick(ManipulationEnv):
     def _load_model(self):
         super()._load_model()
         robot_model = self.robots[0].robot_model
-        if type(robot_model).__name__ == "Gantry":
-            robot_model.set_base_xpos([0.0, 0.0, self.table_z])
-        else:
-            robot_model.set_base_xpos(robot_model.base_xpos_offset["table"](self.table_full_size[0]))
+        robot_model.set_base_xpos(self.robot_spec.base_xpos(robot_model, self.table_z, self.table_full_size[0]))
         for gripper in robot_model.grippers.values():
             if hasattr(gripper, "set_suction_gain"):
                 gripper.set_suction_gain(self.criteria.suction_gain)
@@ -265,7 +235,7 @@ class PharmacyPick(ManipulationEnv):
 
     def _place_scene(self) -> None:
         """Sample the episode's drugs and poses, dress the slots, park the robot and let the boxes settle."""
-        m, d = self._mj_model, self.sim.data._data
+        m, d = self._mj_model, self.mj_data
         self.current_episode = self.episode_index
         rng = np.random.default_rng([self.base_seed, self.episode_index])
         self.episode_index += 1
@@ -293,7 +263,7 @@ class PharmacyPick(ManipulationEnv):
         mujoco.mj_forward(m, d)
         self.rest_pos = d.xpos[self.box_body].copy()
         self.rest_up = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
-        self._warnings0 = self._warning_count()
+        self._warnings0 = self._warning_total()
 
     def reset(self):
         """robosuite reset; its controller loader warns about absent body parts on every reset: silence it."""
@@ -303,32 +273,59 @@ class PharmacyPick(ManipulationEnv):
     def fast_reset(self) -> None:
         """A new episode without robosuite's robot/controller/observable bookkeeping (~10x cheaper).
 
-        Valid for the gantry, which is driven by writing actuator targets and never runs robosuite's
-        controllers; other robots (the Panda's OSC keeps internal state) take the full ``reset``. robosuite's
+        Valid for robots whose spec allows it (the gantry: driven by writing actuator targets, it never runs
+        robosuite's controllers); others (the Panda's OSC keeps internal state) take the full ``reset``. robosuite's
         observation dict is not refreshed here: read the scene through ``capture`` and ``box_state``.
         """
-        if type(self.robots[0].robot_model).__name__ != "Gantry" or not getattr(self, "_dressed", False):
+        if not self.robot_spec.fast_reset or not getattr(self, "_dressed", False):
             self.reset()
             return
-        m, d = self._mj_model, self.sim.data._data
+        m, d = self._mj_model, self.mj_data
         mujoco.mj_resetData(m, d)
         self._place_scene()
 
     def park_robot(self) -> None:
         """Put the robot in its parked pose (out of the overhead camera's view), suction off."""
-        from pharmapick.sim.executor import executor_for
+        self.executor.park()
 
-        executor_for(self).park()
+    @property
+    def executor(self) -> GraspExecutor:
+        """The grasp executor of this task's robot (rebuilt when robosuite rebuilds the sim on a hard reset)."""
+        if self._executor is None or self._executor.d is not self.mj_data:
+            self._executor = self.robot_spec.make_executor(self)
+        return self._executor
 
-    def _warning_count(self) -> int:
-        return int(np.asarray(self.sim.data._data.warning.number).sum())
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The compiled MuJoCo model."""
+        return self._mj_model
+
+    @property
+    def mj_data(self) -> mujoco.MjData:
+        """The live MuJoCo data (robosuite's wrapper holds the raw struct)."""
+        return self.sim.data._data
+
+    def physics_warnings(self) -> int:
+        """MuJoCo warnings raised since the episode started (or since :meth:`recover_physics`); > 0 means the
+        integration went wrong and the running attempt cannot be trusted."""
+        return self._warning_total() - self._warnings0
+
+    def recover_physics(self) -> None:
+        """Reset MuJoCo's state after a blow-up and restart the warning count (the next reset re-places the scene)."""
+        m, d = self._mj_model, self.mj_data
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_forward(m, d)
+        self._warnings0 = self._warning_total()
+
+    def _warning_total(self) -> int:
+        return int(np.asarray(self.mj_data.warning.number).sum())
 
     # ----------------------------------------------------------------------------------------- sensing
     def capture(self) -> dict:
         """The overhead picture: rgb, depth (m), segmentation (slot + 1, 0 = background), K, T_world_cam."""
         if self.camera is None:
             self.camera = OverheadCamera(self._mj_model, "overhead", self.cam_w, self.cam_h)
-        d = self.sim.data._data
+        d = self.mj_data
         rgb, depth, geom_ids = self.camera.render(d, self.segmentation_mode == "render")
         K, T = self.camera.intrinsics, self.camera.extrinsics(d)
         if self.segmentation_mode == "render":
@@ -340,13 +337,28 @@ class PharmacyPick(ManipulationEnv):
             seg = np.zeros(depth.shape, np.int64)
         return {"rgb": rgb, "depth": depth, "segmentation": seg, "intrinsics": K, "extrinsics": T}
 
+    def box_tops(self) -> np.ndarray:
+        """World z of each box's highest point, [N]."""
+        d, m = self.mj_data, self._mj_model
+        tops = []
+        for i, b in enumerate(self.box_body):
+            g = self.box_geoms[i]["col"]
+            R = d.xmat[b].reshape(3, 3)
+            half = m.geom_size[g]
+            tops.append(d.xpos[b][2] + np.abs(R[2]) @ half)
+        return np.array(tops)
+
+    def workspace_bounds(self) -> tuple[list[float], list[float]]:
+        """(low, high) of a grasp pose (x, y, z, yaw) over the table; outside is a failed attempt."""
+        return self.robot_spec.workspace.bounds(self)
+
     def box_sizes(self) -> np.ndarray:
         """Full size (m) of the box in each slot, [N, 3]."""
         return self._slot_sizes
 
     def box_state(self) -> dict:
         """Ground truth per slot: drug index, world pose (x, y, z, qw, qx, qy, qz) and full size (m)."""
-        d = self.sim.data._data
+        d = self.mj_data
         pose = np.concatenate([d.xpos[self.box_body], d.xquat[self.box_body]], axis=1)
         size = self._slot_sizes.copy()
         return {
@@ -364,13 +376,11 @@ class PharmacyPick(ManipulationEnv):
     # ----------------------------------------------------------------------------------------- acting
     def execute_grasp(self, pose) -> dict:
         """Run one grasp attempt at world pose (x, y, z, yaw); returns the outcome (see GraspOutcome)."""
-        from pharmapick.sim.executor import executor_for
-
-        return asdict(executor_for(self).execute(np.asarray(pose, dtype=float)))
+        return asdict(self.executor.execute(np.asarray(pose, dtype=float)))
 
     def reward(self, action=None):
         """Sparse task reward for robosuite's low-level `step`: 1 while the requested box is held up."""
-        d = self.sim.data._data
+        d = self.mj_data
         rise = d.xpos[self.box_body[self.target_slot], 2] - self.rest_pos[self.target_slot, 2]
         return float(rise > self.criteria.min_lift)
 

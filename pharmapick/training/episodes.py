@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
-from pharmapick.sim.executor import REASONS
+from pharmapick.sim.outcomes import REASONS
 
 
 def reason_name(code: int) -> str:

@@ -23,7 +23,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.metrics import cornell_success, suction_point_success, world_top_face_rect
-from pharmapick.sim.executor import REASONS
+from pharmapick.sim.outcomes import REASONS
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

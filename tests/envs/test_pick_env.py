@@ -5,8 +5,8 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from pharmapick.envs import make_env
-from pharmapick.sim.executor import REASON_CODE
 from pharmapick.sim.oracle import top_face_grasp
+from pharmapick.sim.outcomes import REASON_CODE
 
 SCENES = ["single_drug", "multi_drug", "identical_pair", "clutter"]
 

@@ -7,7 +7,7 @@ import robosuite
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.executor import executor_for
 from pharmapick.sim.oracle import top_face_grasp as top_centre_pose
-from pharmapick.sim.task import GraspCriteria
+from pharmapick.sim.outcomes import GraspCriteria
 
 
 @pytest.mark.parametrize("name", Catalogue().names)

@@ -2,7 +2,8 @@
 
 Every motion goes through ``env.step`` with an absolute OSC_POSE goal in the robot base frame, interpolated
 here at a bounded Cartesian speed so the operational-space controller never sees a step input. This is slow by
-design (robosuite runs the controller in Python at every 2 ms substep); the gantry is the fast default.
+design (robosuite runs the controller in Python at every 2 ms substep); the gantry is the fast default. The
+controller keeps internal state, so every episode takes robosuite's full reset.
 """
 
 from __future__ import annotations
@@ -10,9 +11,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 from robosuite.controllers import load_composite_controller_config
+from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
 from scipy.spatial.transform import Rotation
 
-from pharmapick.sim.executor import SuctionExecutor, _Unstable
+from pharmapick.sim.executor import GraspExecutor
+from pharmapick.sim.robots.spec import RobotSpec
 
 # Joint 1 turned by +90 degrees from robosuite's home pose: the arm waits beside the table, out of the view.
 PARK_QPOS = np.array([np.pi / 2, np.pi / 16.0, 0.0, -np.pi / 2.0 - np.pi / 3.0, 0.0, np.pi - 0.2, np.pi / 4])
@@ -26,16 +29,18 @@ def panda_controller_config() -> dict:
     return cfg
 
 
-class PandaExecutor(SuctionExecutor):
+class PandaExecutor(GraspExecutor):
     """Approach, descend, suction and lift with the Panda through OSC (env.step)."""
 
     travel_speed = 1.0  # m/s, Cartesian goal interpolation
     descend_speed = 0.2
     lift_speed = 0.25  # gentle, as the gantry: a fast OSC lift shakes off-centre boxes loose
     clearance = 0.04  # pre-grasp height above the requested pose (m)
+    reach = 0.85  # comfortable reach from the shoulder (m)
+    shoulder_height = 0.333  # shoulder joint above the base (m)
 
-    def __init__(self, env):
-        super().__init__(env)
+    def __init__(self, env, workspace):
+        super().__init__(env, workspace)
         robot = env.robots[0]
         self.robot = robot
         m = self.m
@@ -55,21 +60,18 @@ class PandaExecutor(SuctionExecutor):
         for k, a in enumerate(self.joint_qpos):
             d.qpos[a] = PARK_QPOS[k]
             d.qvel[self.joint_dof[k]] = 0.0
-        d.ctrl[self.suction] = 0.0
+        self.cup.command(0.0)
         mujoco.mj_forward(self.m, d)
         controller = self.robot.composite_controller.part_controllers["right"]
         controller.update(force=True)
         controller.reset_goal()
 
     def in_workspace(self, pose: np.ndarray) -> bool:
-        """Over the table and within the arm's comfortable reach (0.85 m from the shoulder)."""
-        env = self.env
-        hx, hy = env.table_full_size[0] / 2 - 0.02, env.table_full_size[1] / 2 - 0.02
+        """Over the table (see :class:`~pharmapick.sim.workspace.Workspace`) and within the arm's reach."""
         x, y, z = pose[:3]
-        shoulder = self.base_pos + np.array([0.0, 0.0, 0.333])
+        shoulder = self.base_pos + np.array([0.0, 0.0, self.shoulder_height])
         reach = np.linalg.norm(np.array([x, y, z + 0.1]) - shoulder)
-        over_table = abs(x - env.table_offset[0]) <= hx and abs(y - env.table_offset[1]) <= hy
-        return bool(over_table and reach < 0.85 and env.table_z - 0.005 <= z <= env.table_z + 0.30)
+        return bool(self.workspace.contains(self.env, pose) and reach < self.reach)
 
     # ------------------------------------------------------------------------------------------- motion
     def _eef(self) -> np.ndarray:
@@ -84,13 +86,10 @@ class PandaExecutor(SuctionExecutor):
 
     def _send(self, target: np.ndarray, rotvec: np.ndarray, suction: float) -> None:
         goal = self.base_rot.T @ (target - self.base_pos)
-        if suction > 0:  # the gripper action maps [-1, 1] onto the vacuum level; apply the seal model
-            n, body = self.seal()
-            if body >= 0 and self.touched_body < 0:
-                self.touched_body = body
-            suction = 1.0 if n == len(self.pad_geoms) else 2 * self.leak_level - 1
+        if suction > 0:  # the gripper action maps [-1, 1] onto the vacuum level [0, 1]
+            suction = 2 * self.cup.vacuum_level() - 1
         self.env.step(np.concatenate([goal, rotvec, [suction]]))
-        self._check()
+        self.check_stable()
 
     def _move(self, target: np.ndarray, rotvec: np.ndarray, speed: float, suction: float, stop_on_contact=False):
         start = self._eef()
@@ -98,12 +97,13 @@ class PandaExecutor(SuctionExecutor):
         n = max(1, int(np.ceil(dist / (speed * self.dt))))
         for k in range(1, n + 1):
             self._send(start + (target - start) * k / n, rotvec, suction)
-            if stop_on_contact and self._touch() > self.contact_force:
+            if stop_on_contact and self.cup.touch() > self.cup.contact_force:
                 return True
         return False
 
     def _attempt(self, pose: np.ndarray) -> tuple[bool, float]:
         x, y, z, yaw = pose
+        cup = self.cup
         rot = self._goal_rotvec(yaw)
         pre = np.array([x, y, z + self.clearance])
         self._move(pre, rot, self.travel_speed, -1.0)
@@ -118,8 +118,8 @@ class PandaExecutor(SuctionExecutor):
             if contact or self._eef()[2] < bottom[2] + 0.002:
                 break
             self._send(bottom, rot, -1.0)
-            contact = self._touch() > self.contact_force
-        contact = contact or self._pads_touching()
+            contact = cup.touch() > cup.contact_force
+        contact = contact or cup.pads_touching()
         here = self._eef()
         for _ in range(2):
             self._send(here - np.array([0, 0, 0.002]), rot, 1.0)
@@ -128,8 +128,19 @@ class PandaExecutor(SuctionExecutor):
         forces = []
         for _ in range(5):
             self._send(lift, rot, 1.0)
-            forces.append(self.load())
+            forces.append(cup.load())
         return contact, float(np.mean(forces[len(forces) // 2 :]))
 
 
-__all__ = ["PandaExecutor", "panda_controller_config", "PARK_QPOS", "_Unstable"]
+def _base_beside_table(robot_model: ManipulatorModel, table_z: float, table_length: float) -> tuple[float, ...]:
+    """robosuite's own placement of the arm at the table's edge."""
+    return robot_model.base_xpos_offset["table"](table_length)
+
+
+PANDA = RobotSpec(
+    name="panda",
+    model="Panda",
+    executor=PandaExecutor,
+    base_xpos=_base_beside_table,
+    controller=panda_controller_config,
+)

@@ -1,0 +1,120 @@
+"""What a grasp attempt did: the outcome vocabulary (:data:`REASONS`), :class:`GraspCriteria`, :class:`GraspOutcome`
+and :func:`judge`.
+
+Success needs the requested drug lifted >= ``criteria.min_lift``, hanging within ``max_tilt_deg`` and the cup's
+normal-force sensor above ``min_force`` (force alone misleads: a box hanging by one edge can read a large
+force). Lifting any other drug is a mis-pick (a dispensing error).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from pharmapick.sim.suction import SuctionCup
+    from pharmapick.sim.task import PharmacyPick
+
+REASONS = (
+    "success",
+    "no_contact",
+    "missed_box",
+    "not_lifted",
+    "tilted",
+    "weak_force",
+    "wrong_drug",
+    "out_of_workspace",
+    "unstable_physics",
+    "invalid_action",
+    "perception_failed",
+)
+REASON_CODE = {r: i for i, r in enumerate(REASONS)}
+
+
+@dataclass
+class GraspCriteria:
+    """When a grasp attempt counts as a success (all three must hold)."""
+
+    min_lift: float = 0.05
+    """The requested box must rise at least this much (m)."""
+    max_tilt_deg: float = 20.0
+    """... and hang within this tilt from its resting attitude (degrees)."""
+    min_force: float = 1.0
+    """... and the cup's normal (seal) force after the lift must be at least this (N). MuJoCo's adhesion acts
+    through the contacts, so the wrist load cell reads the pads' contact normal force, ~(suction_gain - weight)
+    while a box is held flat and ~0 once it drops or hangs on a single edge contact."""
+    lift_height: float = 0.10
+    """How far the executor lifts after suction (m); must exceed min_lift."""
+    suction_gain: float = 10.0
+    """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
+
+    def validate(self) -> None:
+        """Raise ValueError on an impossible combination."""
+        if self.lift_height < self.min_lift + 0.02 or self.lift_height < 0.10:
+            raise ValueError(
+                f"lift_height {self.lift_height} m must be >= 0.10 m and exceed min_lift {self.min_lift} m by 2 cm"
+            )
+        if not 0.0 < self.max_tilt_deg < 90.0:
+            raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg}")
+        if self.suction_gain <= 0 or self.min_force < 0:
+            raise ValueError("suction_gain must be > 0 and min_force >= 0")
+
+
+@dataclass
+class GraspOutcome:
+    """What one attempt did; `reason` is one of REASONS."""
+
+    success: bool
+    reason: str
+    mispick: bool = False
+    lifted_slot: int = -1
+    lift_height: float = 0.0
+    tilt_deg: float = 0.0
+    force: float = 0.0
+    contact: bool = False
+    pose: list = field(default_factory=list)
+    sim_time: float = 0.0
+
+    @property
+    def reward(self) -> float:
+        """+1 on success, -1 otherwise (the paper's force-feedback reward)."""
+        return 1.0 if self.success else -1.0
+
+
+def judge(env: PharmacyPick, cup: SuctionCup, contact: bool, force: float) -> GraspOutcome:
+    """Classify the attempt from the boxes' rise and attitude and the cup's force reading."""
+    d = env.mj_data
+    pos = d.xpos[env.box_body]
+    up = d.xmat[env.box_body].reshape(-1, 3, 3)[:, :, 2]
+    rise = pos[:, 2] - env.rest_pos[:, 2]
+    tilt = np.degrees(np.arccos(np.clip(np.sum(up * env.rest_up, axis=1), -1.0, 1.0)))
+    crit = env.criteria
+    lifted = np.flatnonzero(rise >= crit.min_lift)
+    target_drug = env.slot_drugs[env.target_slot]
+    ok_slots = (
+        [i for i in range(len(env.slot_drugs)) if env.slot_drugs[i] == target_drug]
+        if env.scene.identical
+        else [env.target_slot]
+    )
+    wrong = [i for i in lifted if i not in ok_slots]
+    right = [i for i in lifted if i in ok_slots]
+    if wrong:
+        i = int(wrong[np.argmax(rise[wrong])])
+        return GraspOutcome(False, "wrong_drug", True, i, float(rise[i]), float(tilt[i]), force, contact)
+    if right:
+        i = int(right[np.argmax(rise[right])])
+        common = (i, float(rise[i]), float(tilt[i]), force, contact)
+        if tilt[i] > crit.max_tilt_deg:
+            return GraspOutcome(False, "tilted", False, *common)
+        if force < crit.min_force:
+            return GraspOutcome(False, "weak_force", False, *common)
+        return GraspOutcome(True, "success", False, *common)
+    i = int(np.argmax(rise))
+    if not contact:
+        return GraspOutcome(False, "no_contact", False, -1, float(rise[i]), 0.0, force, contact)
+    boxes = set(env.box_body.tolist())
+    touched_box = bool(np.any(np.abs(rise) > 0.003)) or cup.touched_body in boxes or cup.touches_any(boxes)
+    reason = "not_lifted" if touched_box else "missed_box"
+    return GraspOutcome(False, reason, False, -1, float(max(rise[i], 0.0)), 0.0, force, contact)

@@ -1,0 +1,119 @@
+"""Suction sensing and the seal model: what the cup touches, what its load cell reads, how much vacuum it holds.
+
+MuJoCo's adhesion actuator pulls with full force through any single contact, but a real cup whose lip hangs
+over a rim or an edge leaks and holds almost nothing: :meth:`SuctionCup.vacuum_level` scales the suction by the
+seal (full vacuum only while every pad seals on one box face). Every robot's executor goes through it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+if TYPE_CHECKING:
+    from pharmapick.sim.task import PharmacyPick
+
+
+class SuctionCup:
+    """The suction gripper of a task's robot: its sensors, its actuator and the seal model."""
+
+    contact_force = 0.5  # touch reading that counts as contact during the descent (N)
+    leak_level = 0.1  # vacuum left when the lip does not seal (fraction of full suction)
+    seal_gap = 0.002  # a pad seals when it is this close to a face ...
+    seal_normal = 0.9  # ... whose normal is within ~25 degrees of the cup axis
+
+    def __init__(self, env: PharmacyPick):
+        m, d = env.mj_model, env.mj_data
+        self.m, self.d = m, d
+        gripper = env.robots[0].gripper["right"]
+        names = [m.actuator(i).name for i in range(m.nu)]
+        self.actuator = names.index(gripper.actuators[0])
+        touch = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, gripper.sensors[2])
+        self.touch_adr = m.sensor_adr[touch]
+        force = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, gripper.sensors[0])
+        self.force_adr = m.sensor_adr[force]
+        # The wrist load cell carries the gripper's own weight: tare it off so it reads the held load.
+        cup_root = m.body(gripper.root_body).id
+        self.tare = float(m.body_subtreemass[cup_root] * np.linalg.norm(m.opt.gravity))
+        self.pad_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, p) for p in gripper.important_geoms["pads"]}
+        self.cup_body = m.body(gripper.naming_prefix + "cup").id
+        self._is_pad = np.zeros(m.ngeom, dtype=bool)
+        self._is_pad[list(self.pad_geoms)] = True
+        self.touched_body = -1  # first body the cup sealed on during the current attempt
+        if -1 in self.pad_geoms:
+            raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
+
+    def start_attempt(self) -> None:
+        """Forget what the previous attempt touched."""
+        self.touched_body = -1
+
+    def touch(self) -> float:
+        """The cup's touch sensor (N)."""
+        return float(self.d.sensordata[self.touch_adr])
+
+    def load(self) -> float:
+        """Normal force along the cup axis read by the wrist load cell, minus the gripper's weight (N)."""
+        fz = float(self.d.sensordata[self.force_adr + 2])
+        return abs(fz) - self.tare
+
+    def pads_touching(self) -> bool:
+        """True when any pad is within 1 mm of (or in) contact with something."""
+        d = self.d
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if (c.geom1 in self.pad_geoms or c.geom2 in self.pad_geoms) and c.dist < 0.001:
+                return True
+        return False
+
+    def touches_any(self, bodies: set[int]) -> bool:
+        """True when a pad has a contact with any of `bodies` (body ids)."""
+        d, m = self.d, self.m
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 in self.pad_geoms or c.geom2 in self.pad_geoms:
+                other = c.geom2 if c.geom1 in self.pad_geoms else c.geom1
+                if m.geom_bodyid[other] in bodies:
+                    return True
+        return False
+
+    def seal(self) -> tuple[int, int]:
+        """(number of pads sealed on one box face, that box's body id or -1)."""
+        d, m = self.d, self.m
+        if d.ncon == 0:
+            return 0, -1
+        con = d.contact
+        g1, g2 = con.geom1, con.geom2
+        pad1, pad2 = self._is_pad[g1], self._is_pad[g2]
+        sel = (pad1 | pad2) & (np.asarray(con.dist) < self.seal_gap)
+        if not sel.any():
+            return 0, -1
+        axis = d.xmat[self.cup_body].reshape(3, 3)[:, 2]
+        normal_ok = np.abs(con.frame[:, :3] @ axis) > self.seal_normal
+        sel &= normal_ok
+        if not sel.any():
+            return 0, -1
+        pads = np.where(pad1, g1, g2)[sel]
+        bodies = m.geom_bodyid[np.where(pad1, g2, g1)[sel]]
+        best, count = -1, 0
+        for b in np.unique(bodies):
+            n = len(np.unique(pads[bodies == b]))
+            if n > count:
+                best, count = int(b), n
+        return count, best
+
+    def vacuum_level(self) -> float:
+        """The seal model: the suction (fraction of full vacuum) the cup holds right now with suction on.
+
+        Full vacuum only while every pad seals on one face, ``leak_level`` otherwise; also remembers the first
+        body the cup sealed on during the attempt (:attr:`touched_body`).
+        """
+        n, body = self.seal()
+        if body >= 0 and self.touched_body < 0:
+            self.touched_body = body
+        return 1.0 if n == len(self.pad_geoms) else self.leak_level
+
+    def command(self, level: float) -> None:
+        """Write the suction actuator's control directly (0 = off, 1 = full vacuum)."""
+        self.d.ctrl[self.actuator] = level
