@@ -8,7 +8,7 @@ pose the simulation executes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from torchrl.envs import Compose, TransformedEnv
@@ -24,24 +24,21 @@ DETECTORS = ("oracle", "depth")
 
 
 @dataclass
-class DetectorConfig:
-    """Which detector finds the drugs and how wrong it is allowed to be."""
+class DetectorConfig(OracleErrorModel):
+    """Which detector finds the drugs and how wrong it is allowed to be (the oracle's error model fields)."""
 
     name: str = "oracle"
     """'oracle' (instance segmentation + an error model standing in for YOLOv3) or 'depth' (OpenCV only)."""
-    centre_px: float = 1.5
-    """Oracle error model: centre jitter (pixels, std)."""
-    scale: float = 0.05
-    """Oracle error model: relative size error (std)."""
-    angle_deg: float = 2.0
-    """Oracle error model: angle error (degrees, std)."""
-    miss_prob: float = 0.02
-    """Oracle error model: probability that a box is not detected at all."""
+
+    def error_model(self) -> OracleErrorModel:
+        """The oracle's error model with these settings."""
+        return _as(OracleErrorModel, self)
 
 
 @dataclass
-class PerceptionConfig:
-    """Candidate regions and action mapping (the paper's Eq. 1-6)."""
+class PerceptionConfig(ActionMappingConfig):
+    """Candidate regions and action mapping (the paper's Eq. 1-6); the action mapping's ranges (depth_range_m,
+    depth_offset_m, footprint_scale, size_range, angle_range) are ActionMappingConfig's fields and defaults."""
 
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     spacing_px: int = 10
@@ -58,12 +55,15 @@ class PerceptionConfig:
     """Candidates per image are padded/truncated to this many."""
     selection: str = "random"
     """Training-time choice of the candidate the policy acts in: 'random' or 'first'."""
-    depth_range_m: float = 0.01
-    """nz maps to a depth offset of +- this around the measured depth (m)."""
-    depth_offset_m: float = 0.01
-    """Centre of the nz range relative to the measured depth (m, + = deeper). Equal to depth_range_m: a one-sided
-    range that never aims above the measured surface (0.0 = the symmetric +-1 cm range, where negative nz
-    stops the cup above the pack: the no_contact failures of docs/results.md)."""
+
+    def action_mapping(self) -> ActionMappingConfig:
+        """The action mapping's ranges from this config."""
+        return _as(ActionMappingConfig, self)
+
+
+def _as(cls, cfg):
+    """An instance of dataclass `cls` with `cfg`'s values of cls's fields (cfg is a subclass instance)."""
+    return cls(**{f.name: getattr(cfg, f.name) for f in fields(cls)})
 
 
 # A flat top face under the scene's lights renders ~1.15x brighter than its configured colour (measured on
@@ -82,10 +82,7 @@ def drug_descriptors(catalogue: Catalogue, gain: float = LABEL_GAIN) -> list[Dru
 def make_detector(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None = None):
     """Build the configured detector; an unknown name lists the valid ones."""
     if cfg.name == "oracle":
-        err = OracleErrorModel(
-            centre_px=cfg.centre_px, scale=cfg.scale, angle_deg=cfg.angle_deg, miss_prob=cfg.miss_prob
-        )
-        return OracleDetector(error=err, seed=seed)
+        return OracleDetector(error=cfg.error_model(), seed=seed)
     if cfg.name == "depth":
         return DepthDetector(drug_descriptors(catalogue), table_from="geometry")
     raise ValueError(f"unknown detector {cfg.name!r}; valid detectors: {', '.join(DETECTORS)}")
@@ -123,7 +120,5 @@ def make_perception_env(
         with_candidates=with_candidates,
         with_image=with_image,
     )
-    mapping = GraspActionMapping(
-        ActionMappingConfig(depth_range_m=cfg.depth_range_m, depth_offset_m=cfg.depth_offset_m)
-    )
+    mapping = GraspActionMapping(cfg.action_mapping())
     return TransformedEnv(base, Compose(regions, mapping))

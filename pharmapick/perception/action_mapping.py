@@ -46,15 +46,26 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
+@dataclass(kw_only=True)
 class ActionMappingConfig:
-    """Ranges of the action mapping; see the module docstring for the equations."""
+    """Ranges of the action mapping; see the module docstring for the equations.
 
-    depth_range_m: float = 0.01  # nz = +-1 moves the contact point +-1 cm along the optical axis
-    depth_offset_m: float = 0.0  # centre of the nz range relative to the measured depth (m, + = deeper)
-    footprint_scale: float = 0.5  # nominal suction footprint as a fraction of the candidate's w, h
-    size_range: float = 0.5  # nw, nh = +-1 scale the footprint by (1 +- size_range)
-    angle_range: float = np.pi / 2  # ntheta = +-1 rotates the footprint by +-angle_range from the box angle
+    Keyword-only, so a config can extend it with fields of its own (``PerceptionConfig`` in ``envs/stack.py``
+    does, keeping the Hydra keys ``perception.depth_range_m`` etc.): these defaults live here only.
+    """
+
+    depth_range_m: float = 0.01
+    """nz maps to a depth offset of +- this around the measured depth (m)."""
+    depth_offset_m: float = 0.01
+    """Centre of the nz range relative to the measured depth (m, + = deeper). Equal to depth_range_m: a one-sided
+    range that never aims above the measured surface (0.0 = the symmetric +-1 cm range, where negative nz
+    stops the cup above the pack: the no_contact failures of docs/results.md)."""
+    footprint_scale: float = 0.5
+    """Nominal suction footprint as a fraction of the candidate's w, h."""
+    size_range: float = 0.5
+    """nw, nh = +-1 scale the footprint by (1 +- size_range)."""
+    angle_range: float = np.pi / 2
+    """ntheta = +-1 rotates the footprint by +-angle_range (radians) from the box angle."""
 
 
 @dataclass
@@ -109,9 +120,10 @@ def action_to_grasp(
     depth: np.ndarray,
     K: np.ndarray,
     T_world_cam: np.ndarray,
-    cfg: ActionMappingConfig = ActionMappingConfig(),
+    cfg: ActionMappingConfig | None = None,
 ) -> GraspPose:
     """Map actions ``[..., 6]`` in their candidate boxes ``[..., 5]`` to world grasp poses (x, y, z, yaw)."""
+    cfg = ActionMappingConfig() if cfg is None else cfg
     a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
     b = np.asarray(box, dtype=np.float64)
     uv = action_to_pixel(a, b)
@@ -131,13 +143,14 @@ def grasp_to_action(
     depth: np.ndarray,
     K: np.ndarray,
     T_world_cam: np.ndarray,
-    cfg: ActionMappingConfig = ActionMappingConfig(),
+    cfg: ActionMappingConfig | None = None,
     footprint: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """Inverse mapping: world poses ``[..., 4]`` -> actions ``[..., 6]`` (unclipped; |n| > 1 is outside).
 
     ``footprint`` = (w_g, h_g) in pixels picks nw, nh; by default the nominal footprint (nw = nh = 0).
     """
+    cfg = ActionMappingConfig() if cfg is None else cfg
     p = np.asarray(pose, dtype=np.float64)
     b = np.asarray(box, dtype=np.float64)
     uv, z_cam = world_to_pixel(p[..., :3], K, T_world_cam)

@@ -147,33 +147,50 @@ def _rect_from_points(points: np.ndarray, pad: float) -> tuple[float, ...]:
     return canonical_box(cx, cy, w + pad, h + pad, np.deg2rad(ang))
 
 
-@dataclass(frozen=True)
+@dataclass(kw_only=True)
 class OracleErrorModel:
-    """Gaussian detection error standing in for a learned detector's box error."""
+    """Gaussian detection error standing in for a learned detector's box error (the paper's YOLOv3 boxes).
 
-    centre_px: float = 1.5  # std of the centre jitter per axis, pixels
-    scale: float = 0.05  # std of the relative w/h error
-    angle_deg: float = 2.0  # std of the angle error, degrees
-    miss_prob: float = 0.02  # probability that a box is not detected
+    Keyword-only, so a config can extend it with leading fields of its own (``DetectorConfig`` in
+    ``envs/stack.py`` adds the detector's ``name``): these defaults live here only.
+    """
+
+    centre_px: float = 1.5
+    """Oracle error model: centre jitter (pixels, std per axis)."""
+    scale: float = 0.05
+    """Oracle error model: relative size error of w and h (std)."""
+    angle_deg: float = 2.0
+    """Oracle error model: angle error (degrees, std)."""
+    miss_prob: float = 0.02
+    """Oracle error model: probability that a box is not detected at all."""
 
 
-ORACLE_EXACT = OracleErrorModel(0.0, 0.0, 0.0, 0.0)
+ORACLE_EXACT = OracleErrorModel(centre_px=0.0, scale=0.0, angle_deg=0.0, miss_prob=0.0)
 
 
 class OracleDetector:
-    """Rotated boxes from the instance segmentation with a seeded error model."""
+    """Rotated boxes from the instance segmentation with a seeded error model.
+
+    Its error draws come from ``seed`` only: :meth:`seed_episode` restarts them for an episode index, so an
+    episode's detections depend on (seed, episode) alone and a resumed run sees what an uninterrupted one saw.
+    """
 
     def __init__(
         self,
         error: OracleErrorModel | None = None,
-        seed: int = 0,
+        seed: int | None = 0,
         min_area_px: int = 20,
         size_pad_px: float = 0.0,
     ):
         self.error = OracleErrorModel() if error is None else error
         self.size_pad_px = size_pad_px
         self.min_area_px = min_area_px
-        self.rng = np.random.default_rng(seed)
+        self.seed = int(np.random.SeedSequence().entropy) if seed is None else int(seed)
+        self.rng = np.random.default_rng(self.seed)
+
+    def seed_episode(self, episode: int) -> None:
+        """Restart the error model's draws for episode index `episode` (derived from this detector's seed)."""
+        self.rng = np.random.default_rng([self.seed, episode])
 
     def detect_segmentation(self, segmentation: np.ndarray, box_drug: np.ndarray | None = None) -> list[Detection]:
         """Detect every instance (id > 0) of an int segmentation [H, W] or [H, W, 1]."""

@@ -117,12 +117,14 @@ class CandidateRegions(Transform):
         self.rng = np.random.default_rng(seed)
 
     def _seed_episode(self, episode: int) -> None:
-        """Per-episode generators for the candidate choice and the detector's error model, derived from
-        (seed, episode index): an episode's perception depends only on its index, so a resumed run sees
-        exactly what an uninterrupted one would have seen."""
+        """Per-episode generators: the candidate choice from (this transform's seed, episode index), and a
+        seeded detector's error model from (its own seed, episode index) through its ``seed_episode``. An
+        episode's perception depends only on its index, so a resumed run sees exactly what an uninterrupted
+        one would have seen."""
         self.rng = np.random.default_rng([self.seed, episode, 0])
-        if hasattr(self.detector, "rng"):
-            self.detector.rng = np.random.default_rng([self.seed, episode, 1])
+        seed_episode = getattr(self.detector, "seed_episode", None)
+        if seed_episode is not None:
+            seed_episode(episode)
 
     def _table(self, frame: Frame) -> np.ndarray | None:
         """Table depth map from geometry, cached while K, T and the table height stay the same."""

@@ -20,6 +20,7 @@ from .test_camera import tilted_extrinsics
 TABLE = 0.8
 CAM = TopDownCamera(width=256, height=256, fovy_deg=60.0, cam_x=0.02, cam_y=0.01, cam_z=TABLE + 0.9)
 CATALOGUE = default_catalogue()
+SYMMETRIC = ActionMappingConfig(depth_range_m=0.01, depth_offset_m=0.0)  # nz = 0 aims at the measured surface
 
 
 @pytest.fixture(scope="module")
@@ -61,9 +62,9 @@ def test_world_action_world_within_1mm(scene):
         d = depth[..., 0][np.rint(uv[:, 1]).astype(int), np.rint(uv[:, 0]).astype(int)]
         pts = pixel_to_world(uv[:, 0], uv[:, 1], d + rng.uniform(-0.008, 0.008, 20), K, T)
         pose = np.column_stack([pts, rng.uniform(-np.pi / 2, np.pi / 2, 20)])
-        action = grasp_to_action(pose, box, depth, K, T)
+        action = grasp_to_action(pose, box, depth, K, T, SYMMETRIC)
         assert np.all(np.abs(action) <= 1.0)
-        back = action_to_grasp(action, box, depth, K, T).world
+        back = action_to_grasp(action, box, depth, K, T, SYMMETRIC).world
         assert np.abs(back[:, :3] - pose[:, :3]).max() < 1e-3
         yaw_err = np.abs((back[:, 3] - pose[:, 3] + np.pi / 2) % np.pi - np.pi / 2)
         assert np.rad2deg(yaw_err).max() < 0.01
@@ -83,7 +84,7 @@ def test_depth_offset_moves_along_optical_axis(scene):
     K, T, depth = obs["intrinsics"], obs["extrinsics"], obs["depth"]
     a = np.zeros((3, 6))
     a[:, 2] = (-1.0, 0.0, 1.0)
-    world = action_to_grasp(a, cands.boxes[0], depth, K, T, ActionMappingConfig(depth_range_m=0.01)).world
+    world = action_to_grasp(a, cands.boxes[0], depth, K, T, SYMMETRIC).world
     centre_depth = depth[int(round(cands.boxes[0, 1])), int(round(cands.boxes[0, 0])), 0]
     np.testing.assert_allclose(world[:, 2], CAM.cam_z - centre_depth - np.array([-0.01, 0.0, 0.01]), atol=1e-6)
 

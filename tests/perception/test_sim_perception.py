@@ -10,6 +10,7 @@ from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, drug_descrip
 from pharmapick.perception.action_mapping import grasp_to_action
 from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, Frame, OracleDetector
 from pharmapick.perception.metrics import rect_iou
+from pharmapick.seeding import child_seeds
 from pharmapick.sim.oracle import top_face_grasp
 
 
@@ -69,5 +70,22 @@ def test_oracle_action_through_the_action_mapping_succeeds():
             td["action"] = torch.as_tensor(np.clip(action, -1, 1), dtype=torch.float32)
             wins += env.step(td)["next", "reward"].item() > 0
         assert wins >= 4
+    finally:
+        env.close()
+
+
+def test_stack_seeds_the_detector_from_its_own_child_seed():
+    """make_perception_env's detector seed reaches the detector and drives its error model."""
+    env = make_perception_env(seed=9, base_env=make_env("multi_drug", seed=0))
+    try:
+        regions = env.transform[0]
+        det_seed, sel_seed = child_seeds(9, 2)
+        assert regions.detector.seed == det_seed and regions.seed == sel_seed
+        td = env.reset()
+        ref = OracleDetector(DetectorConfig().error_model(), seed=det_seed)
+        ref.seed_episode(int(td["episode"]))
+        expected = np.stack([d.to_array() for d in ref(_frame(td))])
+        np.testing.assert_array_equal(td["detections"][: len(expected)].numpy(), expected)
+        assert int(td["detection_mask"].sum()) == len(expected) >= 3
     finally:
         env.close()

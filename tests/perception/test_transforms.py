@@ -8,7 +8,7 @@ from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from pharmapick.perception.action_mapping import action_to_grasp, grasp_to_action
-from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, OracleDetector, OracleErrorModel
+from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, Frame, OracleDetector, OracleErrorModel
 from pharmapick.perception.metrics import quat_to_yaw
 from pharmapick.perception.selection import apply_selection
 from pharmapick.perception.synthetic import default_catalogue, random_scene, render_scene
@@ -126,3 +126,26 @@ def test_missing_drug_fails_with_reason():
 def test_bad_selection_name():
     with pytest.raises(ValueError, match="'random' or 'first'"):
         CandidateRegions(OracleDetector(), selection="critic")
+
+
+def test_detector_noise_comes_from_the_detector_seed():
+    """The selection seed fixed, the detector's own seed decides its error draws, per episode and reproducibly."""
+    td = synthetic_td(0, batch=1)
+    td["episode"] = torch.tensor([[3]])
+    err = OracleErrorModel(miss_prob=0.0)
+
+    def detections(det_seed: int) -> torch.Tensor:
+        regions = CandidateRegions(OracleDetector(err, seed=det_seed), crop_size=S, max_candidates=KMAX, seed=5)
+        return regions(td.clone())["detections"][0, :4]
+
+    a, again, b = detections(1), detections(1), detections(2)
+    assert torch.equal(a, again)
+    assert (a[:, :2] - b[:, :2]).abs().max() > 0.5  # centre jitter (1.5 px std) drawn from another stream
+    exact = CandidateRegions(OracleDetector(ORACLE_EXACT), crop_size=S, max_candidates=KMAX)(td.clone())
+    jitter = (a[:, :2] - exact["detections"][0, :4, :2]).numpy()
+    assert 0.3 < jitter.std() < 3.0  # ~1.5 px per axis
+    # an episode's draws depend on (detector seed, episode index) only
+    ref = OracleDetector(err, seed=1)
+    ref.seed_episode(3)
+    frame = Frame.from_mapping({k: v[0] for k, v in td.items()})
+    np.testing.assert_array_equal(a.numpy(), np.stack([d.to_array() for d in ref(frame)]))
