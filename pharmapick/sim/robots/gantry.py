@@ -9,6 +9,7 @@ outcome and costs most of the physics time.
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -18,6 +19,10 @@ from robosuite.robots import register_robot_class
 from pharmapick.sim.executor import GraspExecutor
 from pharmapick.sim.models import ASSETS
 from pharmapick.sim.robots.spec import RobotSpec
+from pharmapick.sim.workspace import Workspace
+
+if TYPE_CHECKING:
+    from pharmapick.sim.task import PharmacyPick
 
 
 @register_robot_class("FixedBaseRobot")
@@ -77,7 +82,7 @@ class GantryExecutor(GraspExecutor):
     hold_chunks = 3
     chunk = 10  # physics steps between control updates
 
-    def __init__(self, env, workspace):
+    def __init__(self, env: PharmacyPick, workspace: Workspace):
         super().__init__(env, workspace)
         m = self.m
         robot = env.robots[0]

@@ -8,6 +8,8 @@ controller keeps internal state, so every episode takes robosuite's full reset.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import mujoco
 import numpy as np
 from robosuite.controllers import load_composite_controller_config
@@ -16,6 +18,10 @@ from scipy.spatial.transform import Rotation
 
 from pharmapick.sim.executor import GraspExecutor
 from pharmapick.sim.robots.spec import RobotSpec
+from pharmapick.sim.workspace import Workspace
+
+if TYPE_CHECKING:
+    from pharmapick.sim.task import PharmacyPick
 
 # Joint 1 turned by +90 degrees from robosuite's home pose: the arm waits beside the table, out of the view.
 PARK_QPOS = np.array([np.pi / 2, np.pi / 16.0, 0.0, -np.pi / 2.0 - np.pi / 3.0, 0.0, np.pi - 0.2, np.pi / 4])
@@ -39,7 +45,7 @@ class PandaExecutor(GraspExecutor):
     reach = 0.85  # comfortable reach from the shoulder (m)
     shoulder_height = 0.333  # shoulder joint above the base (m)
 
-    def __init__(self, env, workspace):
+    def __init__(self, env: PharmacyPick, workspace: Workspace):
         super().__init__(env, workspace)
         robot = env.robots[0]
         self.robot = robot
