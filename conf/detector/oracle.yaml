@@ -1,7 +1,4 @@
 # @package perception.detector
-# Instance segmentation + an error model standing in for the paper's YOLOv3 boxes.
+# Instance segmentation + an error model standing in for the paper's YOLOv3 boxes; the error model is
+# OracleErrorModel's (pharmapick/perception/detectors.py), e.g. perception.detector.centre_px=3.
 name: oracle
-centre_px: 1.5
-scale: 0.05
-angle_deg: 2.0
-miss_prob: 0.02

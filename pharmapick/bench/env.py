@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> dict:
             },
             "oracle_success_rate": round(successes / n, 4),
             "reasons": reasons,
-            "timestep": float(env._mj_model.opt.timestep),
+            "timestep": float(env.mj_model.opt.timestep),
             "threads": 1,
             "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cpus",
             "date": time.strftime("%Y-%m-%d"),

@@ -18,8 +18,8 @@ from hydra.core.config_store import ConfigStore
 
 from pharmapick.agents import ALGORITHMS, AlgoConfig
 from pharmapick.envs.stack import PerceptionConfig
+from pharmapick.sim.outcomes import GraspCriteria
 from pharmapick.sim.scenes import SceneConfig
-from pharmapick.sim.task import GraspCriteria
 
 
 @dataclass
