@@ -31,7 +31,8 @@ from omegaconf import OmegaConf
 import pharmapick
 from pharmapick.analysis.evaluate import build_config
 from pharmapick.resources import config_dir, repository_root
-from pharmapick.sim.models import Gantry, SuctionGripper
+from pharmapick.sim.models import SuctionGripper
+from pharmapick.sim.robots.gantry import Gantry
 from pharmapick.training.config import register_configs
 from pharmapick.training.provenance import git_sha
 
