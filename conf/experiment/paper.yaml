@@ -4,7 +4,7 @@
 defaults:
   - override /env: multi_drug
 trainer:
-  total_steps: 20000
+  total_attempts: 20000
   eval_every: 1000
   eval_episodes: 100
   checkpoint_every: 2000

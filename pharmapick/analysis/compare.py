@@ -55,7 +55,8 @@ def load_runs(root: Path) -> list[dict]:
                 "scene": cfg["env"]["scene"]["name"],
                 "seed": cfg["seed"],
                 "curves": curves,
-                "total_steps": cfg["trainer"]["total_steps"],
+                # runs written before the trainer keys were named after attempts: total_steps
+                "total_attempts": cfg["trainer"].get("total_attempts", cfg["trainer"].get("total_steps")),
                 "fresh": _read_fresh(run),
             }
         )

@@ -35,25 +35,15 @@ def _split_args(argv: list[str]) -> tuple[dict, list[str]]:
     return own, rest
 
 
-def _legacy_algo(saved: dict, node) -> dict:
-    """A checkpoint's algo config restricted to the fields of its algorithm's dataclass: configs written before
-    each algorithm had its own dataclass list every algorithm's fields (and sac's ``optim.lr_alpha``)."""
-    saved, optim = dict(saved), dict(saved.get("optim", {}))
-    if "lr_alpha" in optim:
-        saved.setdefault("lr_alpha", optim.pop("lr_alpha"))
-        saved["optim"] = optim
-    return {k: v for k, v in saved.items() if k in node}
-
-
 def build_config(meta: dict, overrides: list[str]):
     """The checkpoint's TrainConfig with group and dotted-key overrides applied (validated by the schema)."""
     from pharmapick.agents import algorithm
     from pharmapick.training.config import TrainConfig
 
-    saved = dict(meta["config"])
-    algo_node = OmegaConf.structured(algorithm(saved["algo"]["name"]).config_class)
+    saved = meta["config"]
+    algo_cls = algorithm(saved["algo"]["name"]).config_class  # the algo node is typed by its algorithm
     cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), {k: v for k, v in saved.items() if k != "algo"})
-    cfg.algo = OmegaConf.merge(algo_node, _legacy_algo(saved["algo"], algo_node))
+    cfg.algo = OmegaConf.merge(OmegaConf.structured(algo_cls), saved["algo"])
     for o in overrides:
         if "=" not in o:
             raise ValueError(f"override {o!r} is not key=value")
@@ -99,7 +89,10 @@ class CheckpointJob:
 def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> CheckpointJob:
     """Parse ``checkpoint=PATH [episodes=N] [seed=S] [out=DIR] [overrides]`` and load the checkpoint and its
     config; bad input raises ValueError with a one-line message. ``default_episodes`` None: the config's own."""
+    from omegaconf.errors import OmegaConfBaseException
+
     from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
+    from pharmapick.training.cli import one_line_error
 
     own, overrides = _split_args(argv)
     if "checkpoint" not in own:
@@ -112,6 +105,8 @@ def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> Chec
             raise ValueError(f"episodes must be >= 1, got {episodes}")
     except CheckpointError as err:
         raise ValueError(str(err)) from err
+    except OmegaConfBaseException as err:  # an unknown key or a wrongly typed value, in an override or the checkpoint
+        raise ValueError(one_line_error(err)) from err
     first_seed = int(own.get("seed", cfg.trainer.eval_seed))
     return CheckpointJob(own, overrides, state, meta, ckpt_dir, cfg, episodes, first_seed)
 

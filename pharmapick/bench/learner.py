@@ -75,9 +75,9 @@ def _collect(cfg, agent, attempts: int) -> tuple[float, list]:
     from pharmapick.training.factories import make_collector
 
     cfg = copy.deepcopy(cfg)
-    fpb = cfg.trainer.frames_per_batch
-    cfg.trainer.warmup_steps = 0
-    cfg.trainer.total_steps = attempts + 2 * fpb
+    fpb = cfg.trainer.attempts_per_batch
+    cfg.trainer.warmup_attempts = 0
+    cfg.trainer.total_attempts = attempts + 2 * fpb
     collector = make_collector(cfg, agent.policy)
     batches, t0, n = [], None, 0
     try:
@@ -138,7 +138,7 @@ def _train(args: argparse.Namespace, extra: list[str]) -> float:
             f"algo={args.algo}",
             f"seed={args.seed}",
             f"collector.workers={args.workers}",
-            f"trainer.total_steps={args.attempts}",
+            f"trainer.total_attempts={args.attempts}",
             "trainer.progress=false",
             f"hydra.run.dir={tmp}",
             *extra,

@@ -53,11 +53,11 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
         with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
             compose(config_name="config", overrides=plain)
     except (HydraException, OmegaConfBaseException, ValueError) as err:
-        return _one_line(err)
+        return one_line_error(err)
     return None
 
 
-def _one_line(err: BaseException) -> str:
+def one_line_error(err: BaseException) -> str:
     """The most specific line of an error chain (OmegaConf puts the cause below Hydra's summary)."""
     parts = []
     e: BaseException | None = err

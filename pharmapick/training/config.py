@@ -52,14 +52,14 @@ class RobotConfig:
 class TrainerConfig:
     """The outer loop (the paper's algorithm box)."""
 
-    total_steps: int = 2000
+    total_attempts: int = 2000
     """Grasp attempts to train for (one attempt = one episode = one env step). Paper protocol: 20000."""
-    frames_per_batch: int = 16
+    attempts_per_batch: int = 16
     """Attempts collected per collector iteration."""
-    warmup_steps: int = 160
+    warmup_attempts: int = 160
     """Initial attempts with uniformly random actions before the policy acts."""
     updates_per_batch: int = 4
-    """Gradient updates after each collected batch (update-to-data ratio = this / frames_per_batch)."""
+    """Gradient updates after each collected batch (update-to-data ratio = this / attempts_per_batch)."""
     batch_size: int = 64
     """Replay samples per gradient update."""
     eval_every: int = 500

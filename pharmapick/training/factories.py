@@ -101,10 +101,10 @@ class _ChosenCandidateBox(TensorDictModuleBase):
 def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0):
     """TorchRL Collector (one in-process env) or MultiSyncCollector (``collector.workers`` processes)."""
     t = cfg.trainer
-    remaining = max(t.total_steps - resume_attempts, 0)
-    warmup = max(t.warmup_steps - resume_attempts, 0)
+    remaining = max(t.total_attempts - resume_attempts, 0)
+    warmup = max(t.warmup_attempts - resume_attempts, 0)
     kwargs = dict(
-        frames_per_batch=t.frames_per_batch,
+        frames_per_batch=t.attempts_per_batch,  # one frame = one env step = one grasp attempt
         total_frames=remaining,
         init_random_frames=warmup or None,
         exploration_type=ExplorationType.RANDOM,

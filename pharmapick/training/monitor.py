@@ -21,7 +21,7 @@ class RunMonitor:
     def __init__(self, trainer: TrainerConfig, counters: Counters) -> None:
         self.trainer, self.counters = trainer, counters
         self.bar = tqdm(
-            total=trainer.total_steps, initial=counters.attempts, disable=not trainer.progress, unit="attempt"
+            total=trainer.total_attempts, initial=counters.attempts, disable=not trainer.progress, unit="attempt"
         )
         self._t_start, self._attempts_at_start = time.perf_counter(), counters.attempts
         self._t_recording = 0.0
@@ -37,7 +37,7 @@ class RunMonitor:
     def learning(self, buffer_len: int) -> bool:
         """Past the random warm-up, and the replay buffer holds a batch."""
         t = self.trainer
-        return self.counters.attempts >= t.warmup_steps and buffer_len >= t.batch_size
+        return self.counters.attempts >= t.warmup_attempts and buffer_len >= t.batch_size
 
     @contextlib.contextmanager
     def recording(self) -> Iterator[None]:
@@ -73,8 +73,8 @@ class RunMonitor:
 
     @property
     def done(self) -> bool:
-        """All ``total_steps`` attempts collected."""
-        return self.counters.attempts >= self.trainer.total_steps
+        """All ``total_attempts`` attempts collected."""
+        return self.counters.attempts >= self.trainer.total_attempts
 
     def evaluation_due(self) -> bool:
         """Every ``eval_every`` attempts and at the end; marks the evaluation (and its checkpoint) as done."""

@@ -103,6 +103,14 @@ def test_evaluate_held_out_scene_and_bad_input(sweep, tmp_path):
     assert json.loads(proc.stdout.strip().splitlines()[-1])["scene"] == "multi_drug_heldout"
     proc = _module("pharmapick.evaluate", f"checkpoint={tmp_path / 'missing'}")
     assert proc.returncode == 2 and proc.stderr.strip().splitlines()[-1].startswith("error:")
+    for bad, message in (
+        ("foo.bar=1", "Key 'foo' not in 'TrainConfig'"),
+        ("algo=td3", "the algorithm is the checkpoint's"),
+    ):
+        proc = _module("pharmapick.evaluate", f"checkpoint={sweep / 's0'}", bad)
+        last = proc.stderr.strip().splitlines()[-1]
+        assert proc.returncode == 2 and last.startswith("error:") and message in last, proc.stderr
+        assert "Traceback" not in proc.stderr
 
 
 def test_compare_writes_report_and_plot(sweep, tmp_path):

@@ -42,8 +42,8 @@ def test_bench_cli_rejects_unknown_benchmark():
 
 def test_learner_bench_reports_update_and_throughput_keys(capsys):
     tiny = [
-        "trainer.frames_per_batch=8",
-        "trainer.warmup_steps=8",
+        "trainer.attempts_per_batch=8",
+        "trainer.warmup_attempts=8",
         "trainer.eval_every=0",
         "trainer.eval_episodes=2",
         "trainer.checkpoint_every=0",

@@ -25,7 +25,7 @@ def _flat_state(path: Path) -> dict:
 def test_resume_is_equivalent_to_an_uninterrupted_run(tmp_path, tiny):
     full, part = tmp_path / "full", tmp_path / "part"
     run_train([f"hydra.run.dir={full}", *tiny])  # 32 attempts straight
-    half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
+    half = [a if not a.startswith("trainer.total_attempts") else "trainer.total_attempts=16" for a in tiny]
     run_train([f"hydra.run.dir={part}", *half])  # 16 attempts, then stop
     run_train([f"hydra.run.dir={part}", *tiny])  # same run directory: resumes from checkpoints/last
     params_a, counters_a = _flat_state(full / "checkpoints" / "last")
@@ -43,7 +43,7 @@ def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path, tiny):
     proc = run_train([f"hydra.run.dir={tmp_path / 'a'}", f"resume={tmp_path / 'nowhere'}", *tiny], check=False)
     assert proc.returncode != 0 and "does not exist" in proc.stderr
     run = tmp_path / "b"
-    half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
+    half = [a if not a.startswith("trainer.total_attempts") else "trainer.total_attempts=16" for a in tiny]
     run_train([f"hydra.run.dir={run}", *half])
     last = run / "checkpoints" / "last"  # a symlink to the step-000000000016.torchrl archive
     last.write_bytes(last.read_bytes()[:1000])  # truncated file
@@ -53,7 +53,7 @@ def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path, tiny):
 
 def test_resume_into_a_different_config_is_refused(tmp_path, tiny):
     run = tmp_path / "c"
-    half = [a if not a.startswith("trainer.total_steps") else "trainer.total_steps=16" for a in tiny]
+    half = [a if not a.startswith("trainer.total_attempts") else "trainer.total_attempts=16" for a in tiny]
     run_train([f"hydra.run.dir={run}", *half])
     _, meta, _ = load_checkpoint(run / "checkpoints" / "last")
     assert meta["run"]["algo"] == "self_ddpg"

@@ -55,7 +55,7 @@ def test_bad_override_is_a_one_line_error(tmp_path):
     assert proc.returncode == 2
     err = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
     assert err == ["error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"]
-    proc = run_train(["trainer.total_steps=many"], check=False)
+    proc = run_train(["trainer.total_attempts=many"], check=False)
     assert proc.returncode == 2 and "could not be converted to Integer" in proc.stderr
 
 

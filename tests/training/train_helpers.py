@@ -7,9 +7,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 # A real but tiny run: every stage (collector, replay, update, eval, checkpoint, MCAP) executes.
 TINY = [
-    "trainer.total_steps=32",
-    "trainer.frames_per_batch=8",
-    "trainer.warmup_steps=8",
+    "trainer.total_attempts=32",
+    "trainer.attempts_per_batch=8",
+    "trainer.warmup_attempts=8",
     "trainer.batch_size=8",
     "trainer.updates_per_batch=1",
     "trainer.eval_every=16",
