@@ -302,7 +302,8 @@ class PharmacyPick(ManipulationEnv):
 
     @property
     def mj_data(self) -> mujoco.MjData:
-        """The live MuJoCo data (robosuite's wrapper holds the raw struct)."""
+        """The live MuJoCo data. robosuite's MjData wrapper offers the raw struct only as ``_data`` (robosuite reads
+        it the same way everywhere); this property is the one place pharmapick does."""
         return self.sim.data._data
 
     def physics_warnings(self) -> int:
