@@ -181,10 +181,11 @@ class EpisodeRecorder:
         return channels
 
     def wants(self, episode: int, phase: str) -> bool:
-        """Whether ``record_episode`` would write this episode (lets callers skip rendering work)."""
-        if self.mode == "eval_only":
-            return phase == "eval"
-        return self.mode == "all" or episode % self.every == 0
+        """Whether ``record_episode`` would write this episode (lets callers skip rendering work): every
+        evaluation episode in every mode; training episodes all, one in ``every`` or none (eval_only)."""
+        if phase == "eval" or self.mode == "all":
+            return True
+        return self.mode == "every_n" and episode % self.every == 0
 
     def record_episode(
         self,

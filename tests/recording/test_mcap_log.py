@@ -94,7 +94,9 @@ def test_round_trip_of_images_grasp_outcome_metrics_and_metadata(tmp_path: Path)
     assert all(isinstance(v, str) for v in log.metadata["pharmapick"].values())
 
 
-@pytest.mark.parametrize(("mode", "every", "expected"), [("every_n", 3, [0, 3, 6, 9]), ("eval_only", 1, [9])])
+@pytest.mark.parametrize(
+    ("mode", "every", "expected"), [("every_n", 3, [0, 3, 6, 9]), ("every_n", 4, [0, 4, 8, 9]), ("eval_only", 1, [9])]
+)
 def test_every_n_and_eval_only(tmp_path: Path, mode: str, every: int, expected: list[int]) -> None:
     path = tmp_path / "episodes.mcap"
     write_log(path, 12, mode=mode, every=every)  # synthetic episodes 9, 19, ... are evaluation episodes
