@@ -1,4 +1,4 @@
-"""``python -m pharmapick.bench env|perception|learner [--json] ...``: the project's speed benchmarks."""
+"""``python -m pharmapick.bench env|perception|learner|disk [--json] ...``: the project's speed and disk benchmarks."""
 
 from __future__ import annotations
 
@@ -6,11 +6,12 @@ import argparse
 import json
 import sys
 
+from pharmapick.bench import disk as disk_bench
 from pharmapick.bench import env as env_bench
 from pharmapick.bench import learner as learner_bench
 from pharmapick.bench import perception as perception_bench
 
-BENCHES = {"env": env_bench, "perception": perception_bench, "learner": learner_bench}
+BENCHES = {"env": env_bench, "perception": perception_bench, "learner": learner_bench, "disk": disk_bench}
 
 
 def main(argv: list[str] | None = None) -> int:

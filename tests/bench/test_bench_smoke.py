@@ -1,6 +1,7 @@
 """Smoke tests of the benchmark entry points (the speed figures live in the benchmarks, never in tests)."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -62,3 +63,30 @@ def test_learner_bench_reports_update_and_throughput_keys(capsys):
     assert out["update_ms"] >= out["forward_ms"] > 0 and out["backward_ms"] > 0
     assert out["collect_attempts_per_s"] > 0 and out["train_attempts_per_s"] > 0
     assert abs(out["ratio"] - out["train_attempts_per_s"] / out["collect_attempts_per_s"]) < 0.01
+
+
+def test_disk_bench_measures_and_projects_with_its_arithmetic(capsys):
+    tiny = [
+        "trainer.attempts_per_batch=8",
+        "trainer.warmup_attempts=8",
+        "trainer.batch_size=8",
+        "trainer.eval_every=16",
+        "trainer.eval_episodes=2",
+        "trainer.checkpoint_every=16",
+        "perception.crop_size=32",
+        "buffer.capacity=40",
+        "checkpoint.keep=2",
+        "recording.every=4",
+    ]
+    assert main(["disk", "--json", "--attempts", "32", "--target", "64", *tiny]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    measured, projected = out["measured_bytes"], out["projected_bytes"]
+    assert measured["total"] >= measured["checkpoints"] + measured["episodes_mcap"] + measured["logs"] > 0
+    # 32 attempts: training episodes 0, 4, ..., 28 and 2 evaluations x 2 episodes are recorded
+    assert out["recorded_episodes"] == 8 + 4
+    # 64 attempts: 16 training episodes, 4 evaluations x 2; the buffer is capped at its capacity of 40 rows
+    m = re.fullmatch(r"\(2 \+ 1\) x (\d+) \+ 40 x (\d+)", out["arithmetic"]["checkpoints"])
+    assert m and abs(projected["checkpoints"] - (3 * int(m[1]) + 40 * int(m[2]))) <= 40
+    assert out["arithmetic"]["episodes_mcap"].endswith("x (16 + 8)")
+    assert projected["total"] == sum(v for k, v in projected.items() if k != "total")
+    assert out["within_budget"] is True
