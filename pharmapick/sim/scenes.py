@@ -166,29 +166,35 @@ def sample_placement(
     return Placement(drugs=drugs, positions=pos, yaws=yaws, target_slot=target, stacked=stacked)
 
 
-def _scatter(cfg, sizes, rng, table_z, max_tries):
+def _scatter(cfg, sizes, rng, table_z, max_tries, restarts: int = 50):
+    """Place boxes one by one at random, big ones first; when a box finds no free spot in ``max_tries`` draws the
+    earlier boxes are in the way, so the whole layout is drawn again (up to ``restarts`` times, same generator:
+    a layout that fits first time is exactly what it was without restarts)."""
     n = len(sizes)
-    pos = np.zeros((n, 3))
-    yaws = np.zeros(n)
-    placed: list[np.ndarray] = []
     order = np.argsort(-sizes[:, 0] * sizes[:, 1])  # big boxes first: fewer rejections
-    for i in order:
-        hx, hy, hz = sizes[i] / 2
-        for _ in range(max_tries):
-            x, y = rng.uniform(*cfg.x_range), rng.uniform(*cfg.y_range)
-            yaw = rng.uniform(*cfg.yaw_range)
-            poly = _corners(x, y, hx, hy, yaw)
-            if not any(rects_overlap(poly, p, cfg.min_gap) for p in placed):
-                break
+    for _ in range(restarts):
+        pos = np.zeros((n, 3))
+        yaws = np.zeros(n)
+        placed: list[np.ndarray] = []
+        for i in order:
+            hx, hy, hz = sizes[i] / 2
+            for _ in range(max_tries):
+                x, y = rng.uniform(*cfg.x_range), rng.uniform(*cfg.y_range)
+                yaw = rng.uniform(*cfg.yaw_range)
+                poly = _corners(x, y, hx, hy, yaw)
+                if not any(rects_overlap(poly, p, cfg.min_gap) for p in placed):
+                    break
+            else:
+                break  # this box does not fit among the ones placed: draw the layout again
+            placed.append(poly)
+            pos[i] = (x, y, table_z + hz)
+            yaws[i] = yaw
         else:
-            raise ValueError(
-                f"scene {cfg.name!r}: could not place {n} boxes without overlap in x_range={cfg.x_range}, "
-                f"y_range={cfg.y_range}; widen the ranges or use fewer boxes"
-            )
-        placed.append(poly)
-        pos[i] = (x, y, table_z + hz)
-        yaws[i] = yaw
-    return pos, yaws
+            return pos, yaws
+    raise ValueError(
+        f"scene {cfg.name!r}: could not place {n} boxes without overlap in x_range={cfg.x_range}, "
+        f"y_range={cfg.y_range} ({restarts} layouts tried); widen the ranges or use fewer boxes"
+    )
 
 
 def _clutter(cfg, sizes, rng, table_z):
