@@ -138,14 +138,17 @@ class EpisodeRecorder:
             max_episodes_per_chunk,
             flush_every_s,
         )
-        try:
-            # "x" refuses an existing file atomically; MCAP has no append.
-            self._file = open(self.path, "wb" if overwrite else "xb")  # noqa: SIM115 (closed in close())
-        except FileExistsError:
+        if self.path.exists() and not overwrite:
             raise FileExistsError(
                 f"{self.path} already exists and MCAP files cannot be appended to: pass overwrite=True "
                 f"or record into a new file such as {next_free_path(self.path.parent, self.path.stem)}"
-            ) from None
+            )
+        # The header is written to a hidden staging name and published once it is on disk, so a run killed while
+        # opening leaves no headerless file behind (a stale staging file from such a kill is removed here).
+        for stale in self.path.parent.glob(f".{self.path.name}.partial-*"):
+            stale.unlink(missing_ok=True)
+        staging = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        self._file = open(staging, "wb")  # noqa: SIM115 (closed in close())
         # The writer never closes a chunk by itself (huge chunk_size): _end_chunk_if_due closes chunks at
         # episode boundaries so that a chunk holds whole episodes.
         self._writer = Writer(self._file, chunk_size=1 << 62, compression=_COMPRESSION[compression])
@@ -156,6 +159,18 @@ class EpisodeRecorder:
         self._writer.add_metadata(topics.METADATA_NAME, _metadata_strings(meta))
         self._channels = self._register_channels()
         self._writer.flush()  # header, metadata, schemas and channels reach the disk before any episode
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        try:
+            if overwrite:
+                os.replace(staging, self.path)
+            else:
+                os.link(staging, self.path)  # atomic and refuses an existing file; MCAP has no append
+                staging.unlink()
+        except FileExistsError:
+            self._file.close()
+            staging.unlink(missing_ok=True)
+            raise FileExistsError(f"{self.path} appeared while opening it: record into a new file") from None
         self._last_time_ns = 0
         self._open_bytes = self._open_episodes = 0
         self._open_since = time.monotonic()

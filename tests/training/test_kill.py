@@ -1,0 +1,85 @@
+"""kill -9 at any moment is survivable: a run killed ten times (during checkpoint writes, right after MCAP chunk
+flushes and at spread-out times) and re-run in the same directory each time ends complete and consistent."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from train_helpers import ROOT, TINY
+
+from pharmapick.recording import read_log
+from pharmapick.training.checkpoint import load_checkpoint
+
+TOTAL = 64
+ARGS = [
+    *[a for a in TINY if not a.startswith(("trainer.total_attempts", "trainer.checkpoint_every"))],
+    f"trainer.total_attempts={TOTAL}",
+    "trainer.checkpoint_every=8",
+]
+
+
+def _staging(run_dir: Path) -> bool:
+    """A checkpoint save is under way (its staging files and temporary links are hidden entries)."""
+    ck = run_dir / "checkpoints"
+    return ck.is_dir() and any(p.name.startswith(".") for p in ck.iterdir())
+
+
+def _mcap_sizes(run_dir: Path) -> tuple[int, ...]:
+    return tuple(p.stat().st_size for p in sorted(run_dir.glob("episodes*.mcap")))
+
+
+def _run_and_kill(run_dir: Path, moment: str, delay: float) -> bool:
+    """Start train.py on run_dir and SIGKILL it at ``moment``; False when the run finished first."""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    cmd = [sys.executable, str(ROOT / "train.py"), *ARGS, f"hydra.run.dir={run_dir}"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    start, sizes = time.monotonic(), _mcap_sizes(run_dir)
+    try:
+        while proc.poll() is None:
+            now = time.monotonic() - start
+            if moment == "checkpoint" and _staging(run_dir):
+                break
+            if moment == "mcap_flush" and _mcap_sizes(run_dir) != sizes and now > 1.0:
+                break
+            if moment == "time" and now >= delay:
+                break
+            time.sleep(0.0005)
+        else:
+            return False
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        return True
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.slow
+def test_ten_kills_and_resumes_end_in_a_complete_consistent_run(tmp_path):
+    run_dir = tmp_path / "run"
+    moments = [("checkpoint", 0)] * 3 + [("mcap_flush", 0)] * 3 + [("time", d) for d in (4.0, 6.0, 8.0, 10.0)]
+    killed = [m for m, d in moments if _run_and_kill(run_dir, m, d)]
+    assert len(killed) >= 8, killed  # the run must not outpace the killer
+    assert {"checkpoint", "mcap_flush", "time"} <= set(killed)
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    cmd = [sys.executable, str(ROOT / "train.py"), *ARGS, f"hydra.run.dir={run_dir}"]
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    state, meta, _ = load_checkpoint(run_dir)
+    assert state["counters"]["attempts"] == TOTAL == meta["step"]
+    # no staging files, temporary links or half-opened MCAP files left
+    leftovers = [*(run_dir / "checkpoints").glob(".*"), *run_dir.glob(".episodes*"), *run_dir.rglob("*.tmp*")]
+    assert not leftovers, leftovers
+    logs = [read_log(p) for p in sorted(run_dir.glob("episodes*.mcap"))]  # each readable: its complete chunks
+    assert len(logs) >= 2
+    trained = {e.episode for log in logs for e in log.episodes if e.phase == "train"}
+    assert trained == set(range(TOTAL)), sorted(set(range(TOTAL)) - trained)  # no attempt lost across the kills
+    evals = {e.step for log in logs for e in log.episodes if e.phase == "eval"}
+    assert TOTAL in evals
