@@ -27,7 +27,7 @@ from tqdm import tqdm
 from pharmapick.agents import mean_metrics
 from pharmapick.training.cli import validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
-from pharmapick.training.episodes import batch_stats, record_eval, record_steps
+from pharmapick.training.episodes import batch_stats, eval_recorder, record_steps
 from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import (
     learner_batch,
@@ -68,11 +68,18 @@ def main(dcfg: DictConfig) -> float:
         counters, logger_step = restore(resume_from, agent, buffer, cfg)
         print(f"[pharmapick] resumed from {resume_from} at {counters.attempts} attempts")
     metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
+    metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on (redone)
     recorder = make_recorder(cfg, run_dir, metadata)
     collector = make_collector(cfg, agent.policy, resume_attempts=counters.attempts)
     catalogue = eval_env.base_env.catalogue
 
     monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar
+
+    def checkpoint(names: list[str]) -> None:
+        if recorder is not None:
+            recorder.flush()  # a checkpoint implies every episode before it is on disk (resume never loses one)
+        save(run_dir, counters, agent, buffer, cfg, logger_step, names)
+
     try:
         for batch in collector:
             flat = batch.reshape(-1)
@@ -107,13 +114,13 @@ def main(dcfg: DictConfig) -> float:
             logger_step = counters.attempts
             monitor.progress(metrics)
             if monitor.evaluation_due():
-                result = evaluate(eval_policy, eval_env, t.eval_episodes, t.eval_seed, keep_steps=recorder is not None)
+                record = eval_recorder(recorder, step=counters.attempts, catalogue=catalogue, scene=cfg.env.scene.name)
+                result = evaluate(eval_policy, eval_env, t.eval_episodes, t.eval_seed, on_episode=record)
                 ev = result.metrics()
                 for k, v in ev.items():
                     logger.log_scalar(k, v, step=counters.attempts)
                 if recorder is not None:
                     recorder.record_metrics(counters.attempts, {**metrics, **ev})
-                    record_eval(recorder, result, step=counters.attempts, catalogue=catalogue, scene=cfg.env.scene.name)
                 names = ["last"]
                 if ev["eval/success_rate"] > counters.best_success:
                     counters.best_success = ev["eval/success_rate"]
@@ -123,9 +130,9 @@ def main(dcfg: DictConfig) -> float:
                     f"[{ev['eval/success_ci95_low']:.3f}, {ev['eval/success_ci95_high']:.3f}] "
                     f"mispicks {int(ev['eval/mispicks'])} cornell {ev['eval/cornell_accuracy']:.3f}"
                 )
-                save(run_dir, counters, agent, buffer, cfg, logger_step, names)
+                checkpoint(names)
             elif monitor.checkpoint_due():
-                save(run_dir, counters, agent, buffer, cfg, logger_step, ["last"])
+                checkpoint(["last"])
         # Throughput of the whole loop, evaluations and checkpoints included (start-up excluded).
         logger.log_scalar("time/run_attempts_per_s", monitor.attempts_per_s(), logger_step)
     finally:

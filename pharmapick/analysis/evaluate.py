@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from pharmapick.recording import EpisodeRecorder
-    from pharmapick.training.episodes import record_eval
+    from pharmapick.training.episodes import eval_recorder
     from pharmapick.training.evaluation import evaluate
     from pharmapick.training.factories import make_eval_policy, make_pick_env
 
@@ -143,12 +143,11 @@ def main(argv: list[str] | None = None) -> int:
     out_dir = Path(own["out"]) if "out" in own else ckpt_dir.parent.parent / "eval" / time.strftime("%Y%m%d-%H%M%S")
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        result = evaluate(policy, env, episodes, first_seed, keep_steps=True)
         meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}
         with EpisodeRecorder(out_dir / "episodes.mcap", metadata=meta_rec, mode="all") as rec:
-            record_eval(
-                rec, result, step=int(meta.get("step", 0)), catalogue=env.base_env.catalogue, scene=cfg.env.scene.name
-            )
+            step, catalogue = int(meta.get("step", 0)), env.base_env.catalogue
+            record = eval_recorder(rec, step=step, catalogue=catalogue, scene=cfg.env.scene.name)
+            result = evaluate(policy, env, episodes, first_seed, on_episode=record)  # each attempt written as it ends
     finally:
         env.close()
     m = result.metrics()

@@ -188,13 +188,53 @@ def _iter_file(path: Path, log: McapLog, images: bool) -> Iterator[tuple[str, Me
                 break
 
 
+def _start_attempt(path: Path) -> int | None:
+    """The attempt count a file's run started from (its metadata's ``start_attempt``; None if not recorded)."""
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(_StrictReader(f), validate_crcs=True).records:
+                if isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
+                    value = record.metadata.get("start_attempt")
+                    return int(value) if value not in (None, "", "null") else None
+                if isinstance(record, (Message, Footer)):
+                    return None
+        except Exception:  # noqa: BLE001 (a cut file: no resume point readable)
+            return None
+    return None
+
+
+def _cutoffs(files: list[Path]) -> list[int | None]:
+    """Per file, the attempt count a later file's run started from (the earliest such), or None.
+
+    A run killed after its last checkpoint logged attempts, evaluations and metrics that the resumed run (the next
+    file) logs again from the checkpoint on; records of an earlier file past that point are the abandoned copies.
+    A run restarted from nothing in the same directory starts at 0 and supersedes the earlier file entirely."""
+    points = [_start_attempt(f) for f in files]
+    out: list[int | None] = []
+    for i in range(len(files)):
+        later = [p for p in points[i + 1 :] if p is not None]
+        out.append(min(later) if later else None)
+    return out
+
+
+def _superseded(record: dict[str, Any] | EpisodeRecord, cutoff: int | None) -> bool:
+    if cutoff is None:
+        return False
+    if isinstance(record, EpisodeRecord):
+        return record.episode >= cutoff if record.phase == "train" else record.step > cutoff
+    return int(record.get("step", 0)) > cutoff
+
+
 def _iter_log(log: McapLog, images: bool) -> Iterator[EpisodeRecord]:
-    """Episodes of every file of ``log``, filling its metadata, topics, counts and metrics on the way."""
-    for file in log.files:
+    """Episodes of every file of ``log``, filling its metadata, topics, counts and metrics on the way; records a
+    resumed run logged again (see :func:`_cutoffs`) come from the later file only, so each attempt, evaluation
+    episode and metrics step appears once."""
+    for file, cutoff in zip(log.files, _cutoffs(log.files), strict=True):
         pending: dict[int, dict[str, Any]] = {}
         for topic, message, decoded in _iter_file(file, log, images):
             if topic == topics.METRICS_TOPIC:
-                log.metrics.append(decoded)
+                if not _superseded(decoded, cutoff):
+                    log.metrics.append(decoded)
                 continue
             parts = pending.setdefault(message.log_time, {})
             parts[topic] = decoded
@@ -202,7 +242,7 @@ def _iter_log(log: McapLog, images: bool) -> Iterator[EpisodeRecord]:
                 continue
             del pending[message.log_time]
             rgb, depth = parts.get(topics.RGB_TOPIC), parts.get(topics.DEPTH_TOPIC)
-            yield EpisodeRecord(
+            record = EpisodeRecord(
                 episode=int(decoded.get("episode", message.sequence)),
                 step=int(decoded.get("step", 0)),
                 phase=str(decoded.get("phase", "train")),
@@ -215,6 +255,8 @@ def _iter_log(log: McapLog, images: bool) -> Iterator[EpisodeRecord]:
                 depth=_depth_array(depth) if depth is not None else None,
                 annotations=parts.get(topics.ANNOTATIONS_TOPIC),
             )
+            if not _superseded(record, cutoff):
+                yield record
         log.incomplete_episodes += len(pending)
 
 

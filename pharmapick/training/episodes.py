@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
-import torch
 from tensordict import TensorDictBase
 
 from pharmapick.sim.outcomes import REASONS
@@ -103,10 +104,15 @@ def record_steps(
     return written
 
 
-def record_eval(recorder, result, *, step: int, catalogue, scene: str) -> int:
-    """Write an evaluation's kept steps (``evaluate(..., keep_steps=True)``), episode i = evaluation scene i."""
-    if recorder is None or not result.steps:
-        return 0
-    return record_steps(
-        recorder, torch.stack(result.steps), phase="eval", first_episode=0, step=step, catalogue=catalogue, scene=scene
-    )
+def eval_recorder(recorder, *, step: int, catalogue, scene: str) -> Callable[[int, TensorDictBase], None] | None:
+    """An ``on_episode`` callback for :func:`~pharmapick.training.evaluation.evaluate` that writes each evaluation
+    attempt as it ends (episode i = evaluation scene i); None without a recorder."""
+    if recorder is None:
+        return None
+
+    def record(i: int, td: TensorDictBase) -> None:
+        record_steps(
+            recorder, td.unsqueeze(0), phase="eval", first_episode=i, step=step, catalogue=catalogue, scene=scene
+        )
+
+    return record

@@ -11,6 +11,7 @@ the true top face.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import cv2
@@ -75,7 +76,6 @@ class EvalResult:
     suction_point: int
     seconds: float
     reasons: dict[str, int] = field(default_factory=dict)
-    steps: list = field(default_factory=list, repr=False)
     per_drug: dict[str, dict[str, int]] = field(default_factory=dict)
     """Requested drug -> {"episodes", "successes", "mispicks"}."""
 
@@ -102,13 +102,15 @@ class EvalResult:
 _DRUG_KEYS = ("episodes", "successes", "mispicks")
 
 
-def evaluate(policy, env, episodes: int, first_seed: int, keep_steps: bool = False) -> EvalResult:
-    """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i."""
+def evaluate(
+    policy, env, episodes: int, first_seed: int, on_episode: Callable[[int, TensorDictBase], None] | None = None
+) -> EvalResult:
+    """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i; ``on_episode(i, td)``
+    sees each attempt as it ends (e.g. to record it), so nothing of an attempt is kept past it."""
     successes = mispicks = cornell = suction = 0
     reasons: dict[str, int] = {}
     per_drug: dict[str, dict[str, int]] = {}
     names = [d.name for d in env.base_env.catalogue.drugs]
-    steps = []
     t0 = time.perf_counter()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for i in range(episodes):
@@ -128,8 +130,8 @@ def evaluate(policy, env, episodes: int, first_seed: int, keep_steps: bool = Fal
             g = grasp_metrics(td)
             cornell += g["cornell"]
             suction += g["suction_point"]
-            if keep_steps:
-                steps.append(td)
+            if on_episode is not None:
+                on_episode(i, td)
     seconds = time.perf_counter() - t0
     per_drug = dict(sorted(per_drug.items()))
-    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, steps, per_drug)
+    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug)

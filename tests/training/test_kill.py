@@ -81,5 +81,9 @@ def test_ten_kills_and_resumes_end_in_a_complete_consistent_run(tmp_path):
     assert len(logs) >= 2
     trained = {e.episode for log in logs for e in log.episodes if e.phase == "train"}
     assert trained == set(range(TOTAL)), sorted(set(range(TOTAL)) - trained)  # no attempt lost across the kills
-    evals = {e.step for log in logs for e in log.episodes if e.phase == "eval"}
-    assert TOTAL in evals
+    # The run directory read as one log: every attempt, evaluation episode and metrics step exactly once.
+    run = read_log(run_dir)
+    assert sorted(e.episode for e in run.episodes if e.phase == "train") == list(range(TOTAL))
+    evals = sorted((e.step, e.episode) for e in run.episodes if e.phase == "eval")
+    assert evals == [(s, i) for s in range(16, TOTAL + 1, 16) for i in range(2)]
+    assert sorted(m["step"] for m in run.metrics) == list(range(16, TOTAL + 1, 16))
