@@ -39,6 +39,7 @@ from pharmapick.training.factories import (
     replay_record,
     seeds,
 )
+from pharmapick.training.metrics_log import drop_metrics_after
 from pharmapick.training.monitor import RunMonitor
 from pharmapick.training.provenance import write_provenance
 from pharmapick.training.session import Counters, find_resume, make_logger, make_recorder, restore, save
@@ -67,6 +68,7 @@ def main(dcfg: DictConfig) -> float:
     if resume_from is not None:
         counters, logger_step = restore(resume_from, agent, buffer, cfg)
         print(f"[pharmapick] resumed from {resume_from} at {counters.attempts} attempts")
+    drop_metrics_after(logger, logger_step)  # what a killed run logged past its checkpoint (or any) is logged again
     metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
     metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on (redone)
     recorder = make_recorder(cfg, run_dir, metadata)

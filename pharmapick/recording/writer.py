@@ -63,6 +63,17 @@ def package_versions(names: Sequence[str] = _VERSIONED_PACKAGES) -> dict[str, st
     return versions
 
 
+def _alive(pid: int) -> bool:
+    """Whether a process with this id runs (signal 0 checks without signalling)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def next_free_path(directory: str | os.PathLike[str], stem: str = "episodes") -> Path:
     """``DIR/episodes.mcap`` if free, else the first free ``DIR/episodes-0001.mcap``, ``-0002``, ..."""
     directory = Path(directory)
@@ -144,9 +155,10 @@ class EpisodeRecorder:
                 f"or record into a new file such as {next_free_path(self.path.parent, self.path.stem)}"
             )
         # The header is written to a hidden staging name and published once it is on disk, so a run killed while
-        # opening leaves no headerless file behind (a stale staging file from such a kill is removed here).
-        for stale in self.path.parent.glob(f".{self.path.name}.partial-*"):
-            stale.unlink(missing_ok=True)
+        # opening leaves no headerless file behind; staging files of dead processes (such kills) are removed here.
+        for stale in self.path.parent.glob(f".{self.path.stem.split('-')[0]}*.mcap.partial-*"):
+            if not _alive(int(stale.name.rsplit("-", 1)[1])):
+                stale.unlink(missing_ok=True)
         staging = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
         self._file = open(staging, "wb")  # noqa: SIM115 (closed in close())
         # The writer never closes a chunk by itself (huge chunk_size): _end_chunk_if_due closes chunks at

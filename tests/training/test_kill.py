@@ -3,6 +3,7 @@ flushes and at spread-out times) and re-run in the same directory each time ends
 
 from __future__ import annotations
 
+import csv
 import os
 import signal
 import subprocess
@@ -87,3 +88,7 @@ def test_ten_kills_and_resumes_end_in_a_complete_consistent_run(tmp_path):
     evals = sorted((e.step, e.episode) for e in run.episodes if e.phase == "eval")
     assert evals == [(s, i) for s in range(16, TOTAL + 1, 16) for i in range(2)]
     assert sorted(m["step"] for m in run.metrics) == list(range(16, TOTAL + 1, 16))
+    for name, every in (("train/success_rate", 8), ("eval/success_rate", 16)):  # the CSV series, each step once
+        (path,) = run_dir.glob(f"logs/**/scalars/{name}.csv")
+        with open(path) as f:
+            assert [int(float(r[0])) for r in csv.reader(f)] == list(range(every, TOTAL + 1, every)), name

@@ -3,9 +3,11 @@
 import csv
 from pathlib import Path
 
+import pytest
 import torch
 from train_helpers import run_train
 
+from pharmapick.recording import read_log
 from pharmapick.training.checkpoint import load_checkpoint
 
 
@@ -59,3 +61,35 @@ def test_resume_into_a_different_config_is_refused(tmp_path, tiny):
     assert meta["run"]["algo"] == "self_ddpg"
     proc = run_train([f"hydra.run.dir={tmp_path / 'd'}", f"resume={run}", "algo=ddpg", *tiny], check=False)
     assert proc.returncode != 0 and "trained with algo='self_ddpg'" in proc.stderr
+
+
+def _tb_scalars(run_dir: Path, name: str) -> list[tuple[int, float]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (events_dir,) = {p.parent for p in run_dir.rglob("events.out.tfevents.*")}  # one directory, one file per run
+    acc = EventAccumulator(str(events_dir), size_guidance={"scalars": 0}).Reload()  # reads them in order, purging
+    return [(e.step, e.value) for e in acc.Scalars(name)]
+
+
+@pytest.mark.parametrize("backend", ["csv", "tensorboard"])
+def test_resuming_an_older_checkpoint_logs_each_step_once(tmp_path, tiny, backend):
+    """A run that goes past its checkpoint and is resumed from it (what a kill does) logs each step once."""
+    straight, redone = tmp_path / "straight", tmp_path / "redone"
+    logger = [f"logger={backend}"]
+    run_train([f"hydra.run.dir={straight}", *tiny, *logger])
+    run_train([f"hydra.run.dir={redone}", *tiny, *logger])  # 32 attempts: metrics up to 32 are on disk
+    older = sorted((redone / "checkpoints").glob("step-*016.torchrl"))[0]
+    run_train([f"hydra.run.dir={redone}", f"resume={older}", *tiny, *logger])  # attempts 17..32 again
+    for metric in ("train/success_rate", "train/loss_value", "eval/success_rate"):
+        if backend == "csv":
+            a, b = _rows(straight, metric), _rows(redone, metric)
+        else:
+            a, b = _tb_scalars(straight, metric), _tb_scalars(redone, metric)
+        steps = [int(float(r[0])) for r in b]
+        assert steps == sorted(set(steps)) == [int(float(r[0])) for r in a], metric  # each step once
+        # Up to the checkpoint the series is the straight run's; after it, the resumed run's (an older checkpoint
+        # has no replay buffer, so the redone updates differ: kill -9 resumes from last, which has it).
+        assert [r for r in b if float(r[0]) <= 16] == [r for r in a if float(r[0]) <= 16], metric
+    log = read_log(redone)
+    assert sorted(e.episode for e in log.episodes if e.phase == "train") == list(range(32))
+    assert sorted(m["step"] for m in log.metrics) == [16, 32]
