@@ -132,6 +132,7 @@ def main(dcfg: DictConfig) -> float:
         monitor.close()
         collector.shutdown()
         eval_env.close()
+        logger.close()  # flushes the event file / finishes the wandb run
         if recorder is not None:
             recorder.close()
     return float(counters.best_success)

@@ -24,12 +24,13 @@ def _split(value: str) -> list[str]:
 
 
 def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
-    """An error message for the first bad override in argv, or None."""
+    """An error message for the first bad override in argv (or for an option whose package is missing), or None."""
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.training.config import register_configs
+    from pharmapick.training.session import missing_logger_package
 
     register_configs()
     plain: list[str] = []
@@ -51,10 +52,10 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             plain.append(f"{arg.split('=', 1)[0]}={values[0]}")
     try:
         with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-            compose(config_name="config", overrides=plain)
+            dcfg = compose(config_name="config", overrides=plain)
     except (HydraException, OmegaConfBaseException, ValueError) as err:
         return _one_line(err)
-    return None
+    return missing_logger_package(dcfg.logger.backend)
 
 
 def _one_line(err: BaseException) -> str:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import importlib.metadata
+import importlib.util
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from packaging.requirements import Requirement
 from tensordict import TensorDict
 from torchrl.record.loggers import get_logger
 
@@ -26,15 +29,41 @@ class Counters:
     last_checkpoint: int = 0
 
 
+#: The module each logger backend imports (torchrl checks for it) and the distribution that provides it; both are
+#: dependencies of pharmapick (pyproject.toml), so only a partial install lacks them.
+LOGGER_PACKAGES = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}
+
+
+def _requirement(package: str) -> str:
+    """pharmapick's own requirement for `package` (with its pinned version), else the bare name."""
+    try:
+        lines = importlib.metadata.requires("pharmapick") or []
+    except importlib.metadata.PackageNotFoundError:
+        lines = []
+    pins = [Requirement(line) for line in lines]
+    return next((f"{r.name}{r.specifier}" for r in pins if r.name == package and not r.marker), package)
+
+
+def missing_logger_package(backend: str) -> str | None:
+    """A one-line error naming what to install when `backend`'s package cannot be imported, else None."""
+    package = LOGGER_PACKAGES.get(backend)
+    if package is None or importlib.util.find_spec(package) is not None:
+        return None
+    return f"logger={backend} needs the {package} package, not installed: pip install '{_requirement(package)}'"
+
+
 def make_logger(cfg: TrainConfig, run_dir: Path):
-    """TorchRL logger (csv | tensorboard | wandb) writing under the run directory."""
+    """TorchRL logger (csv | tensorboard | wandb) writing under the run directory (wandb: ``run_dir/wandb``)."""
     lc = cfg.logger
-    valid = ("csv", "tensorboard", "wandb")
-    if lc.backend not in valid:
-        raise ValueError(f"unknown logger backend {lc.backend!r}; valid: {', '.join(valid)}")
+    if lc.backend not in LOGGER_PACKAGES:
+        raise ValueError(f"unknown logger backend {lc.backend!r}; valid: {', '.join(LOGGER_PACKAGES)}")
+    missing = missing_logger_package(lc.backend)
+    if missing is not None:
+        raise ImportError(missing)
     kwargs = {}
     if lc.backend == "wandb":
-        kwargs = {"project": lc.project, "mode": lc.wandb_mode, "save_dir": str(run_dir)}
+        # get_logger hands only ``wandb_kwargs`` to wandb.init; the run's files go to its log_dir (the run directory).
+        kwargs = {"wandb_kwargs": {"project": lc.project, "mode": lc.wandb_mode}}
     return get_logger(lc.backend, logger_name=str(run_dir), experiment_name="logs", **kwargs)
 
 
