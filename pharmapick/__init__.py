@@ -28,3 +28,8 @@ class _BenignRobosuiteNotices(logging.Filter):
 
 
 logging.getLogger("robosuite_logs").addFilter(_BenignRobosuiteNotices())
+
+# gymnasium.make("pharmapick/PharmacyPick-v0") after `import pharmapick` (string entry points: nothing heavy loads).
+from pharmapick.gym.registration import register_envs  # noqa: E402
+
+register_envs()

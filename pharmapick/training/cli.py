@@ -13,7 +13,8 @@ from pathlib import Path
 GROUPS = ("algo", "env", "robot", "noise", "detector", "logger", "experiment")
 
 
-def _options(conf_dir: Path, group: str) -> list[str]:
+def group_options(conf_dir: Path, group: str) -> list[str]:
+    """The options of config group `group` (its YAML files), sorted."""
     return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
 
 
@@ -44,7 +45,7 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             continue
         values = _split(value) if multirun else [value]
         if key in GROUPS:
-            valid = _options(conf_dir, key)
+            valid = group_options(conf_dir, key)
             for v in values:
                 if v not in valid and not (key == "experiment" and v == "null"):
                     return f"{key}={v}: unknown option; valid: {', '.join(valid)}"
