@@ -41,7 +41,6 @@ from pharmapick.training.factories import make_pick_env
 #: gymnasium.make keyword -> the Hydra group whose options it takes. The scene's group is ``env``; the keyword is
 #: ``scene`` because torchrl's ``GymEnv(id, env=...)`` takes ``env`` for a ready-made environment.
 GROUP_KEYWORDS = {"scene": "env", "robot": "robot", "detector": "detector"}
-ACTION_DIM = 6
 
 
 def task_config(
@@ -109,6 +108,8 @@ class _TaskGymEnv(gymnasium.Env):
         self._seed = self.cfg.seed
         self.torchrl_env = self._build(self._seed)
         self.drug_names = list(self.torchrl_env.base_env.catalogue.names)
+        spec = self.torchrl_env.action_spec  # the action mapping's: Bounded(-1, 1, (6,))
+        self.grasp_space = spaces.Box(spec.space.low.numpy(), spec.space.high.numpy(), tuple(spec.shape), np.float32)
         self._td: TensorDictBase | None = None  # the observation being acted on; None once the attempt ran
         self._rgb: torch.Tensor | None = None  # the current scene's camera image (render)
 
@@ -141,7 +142,7 @@ class _TaskGymEnv(gymnasium.Env):
         return self._observation(nxt), reward, terminated, False, self._step_info(nxt)
 
     def render(self):
-        """The overhead camera's RGB image of the current scene (uint8 [H, W, 3], top-left origin)."""
+        """The overhead camera's RGB image of the scene of the current (or just executed) attempt (uint8 [H, W, 3])."""
         if self.render_mode != "rgb_array" or self._rgb is None:
             return None
         return np.array(self._rgb.numpy(), dtype=np.uint8, copy=True)
@@ -154,8 +155,8 @@ class _TaskGymEnv(gymnasium.Env):
     # ------------------------------------------------------------------------------------------ conversions
     def _continuous_action(self, action) -> torch.Tensor:
         a = np.asarray(action, dtype=np.float32)
-        if a.shape != (ACTION_DIM,):
-            raise ValueError(f"action of shape {a.shape}: expected ({ACTION_DIM},) in [-1, 1]")
+        if a.shape != self.grasp_space.shape:
+            raise ValueError(f"action of shape {a.shape}: expected {self.grasp_space.shape} in [-1, 1]")
         return torch.from_numpy(a.copy())
 
     def _act(self, td: TensorDictBase, action) -> TensorDictBase:
@@ -226,7 +227,7 @@ class PharmacyPickGymEnv(_TaskGymEnv):
                 **self._common_spaces(),
             }
         )
-        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self.action_space = self.grasp_space
 
     def _observation(self, td: TensorDictBase) -> dict[str, Any]:
         return {
@@ -261,9 +262,7 @@ class PharmacyPickCandidatesGymEnv(_TaskGymEnv):
                 **self._common_spaces(),
             }
         )
-        self.action_space = spaces.Dict(
-            {"candidate": spaces.Discrete(k), "grasp": spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)}
-        )
+        self.action_space = spaces.Dict({"candidate": spaces.Discrete(k), "grasp": self.grasp_space})
 
     def _act(self, td: TensorDictBase, action) -> TensorDictBase:
         index = int(action["candidate"])
