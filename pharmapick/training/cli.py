@@ -13,7 +13,8 @@ from pathlib import Path
 GROUPS = ("algo", "env", "robot", "noise", "detector", "logger", "experiment")
 
 
-def _options(conf_dir: Path, group: str) -> list[str]:
+def group_options(conf_dir: Path, group: str) -> list[str]:
+    """The options of config group `group` (its YAML files), sorted."""
     return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
 
 
@@ -24,12 +25,13 @@ def _split(value: str) -> list[str]:
 
 
 def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
-    """An error message for the first bad override in argv, or None."""
+    """An error message for the first bad override in argv (or for an option whose package is missing), or None."""
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.training.config import register_configs
+    from pharmapick.training.session import missing_logger_package
 
     register_configs()
     plain: list[str] = []
@@ -43,7 +45,7 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             continue
         values = _split(value) if multirun else [value]
         if key in GROUPS:
-            valid = _options(conf_dir, key)
+            valid = group_options(conf_dir, key)
             for v in values:
                 if v not in valid and not (key == "experiment" and v == "null"):
                     return f"{key}={v}: unknown option; valid: {', '.join(valid)}"
@@ -51,10 +53,10 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             plain.append(f"{arg.split('=', 1)[0]}={values[0]}")
     try:
         with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-            compose(config_name="config", overrides=plain)
+            dcfg = compose(config_name="config", overrides=plain)
     except (HydraException, OmegaConfBaseException, ValueError) as err:
         return one_line_error(err)
-    return None
+    return missing_logger_package(dcfg.logger.backend)
 
 
 def one_line_error(err: BaseException) -> str:
