@@ -46,6 +46,8 @@ def drop_metrics_after(logger, step: int) -> int:
         # A writer opened with purge_step marks its file so that readers drop every earlier event at a step >=
         # purge_step; the logger's own writer (opened without it, nothing written yet) is swapped for one.
         log_dir = logger.experiment.log_dir
+        if len(list(Path(log_dir).glob("events.out.tfevents.*"))) <= 1:
+            return 0  # only the new writer's own file: nothing logged before
         logger.experiment.close()
         logger.experiment = SummaryWriter(log_dir=log_dir, purge_step=step + 1)
     return 0
