@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from pharmapick.agents import mean_metrics
-from pharmapick.training.cli import validate_or_exit
+from pharmapick.training.cli import exit_if_invalid, validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
 from pharmapick.training.episodes import batch_stats, record_eval, record_steps
 from pharmapick.training.evaluation import evaluate
@@ -50,6 +50,7 @@ register_configs()
 def main(dcfg: DictConfig) -> float:
     cfg: TrainConfig = OmegaConf.to_object(dcfg)
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    exit_if_invalid(cfg, run_dir, (".hydra", f"{HydraConfig.get().job.name}.log"))  # before anything is written
     info = write_provenance(run_dir, dcfg, list(HydraConfig.get().overrides.task))
     torch.manual_seed(cfg.seed)
     np.random.seed(seeds(cfg.seed, 4)[3] % 2**32)

@@ -31,7 +31,7 @@ from torch import nn
 from torchrl.data import Bounded, Composite
 from torchrl.objectives import LossModule, ValueEstimators
 
-from pharmapick.agents.config import AlgoConfig
+from pharmapick.agents.config import EVAL_NETWORKS, AlgoConfig
 from pharmapick.exploration.noise import NOISES, make_noise, step_noise
 from pharmapick.objectives import FusedSoftUpdate
 
@@ -142,8 +142,8 @@ class Agent:
     def resolve_eval_networks(cls, choice: str | None) -> str:
         """``eval_networks`` (None -> the default); a one-line ValueError for one this algorithm lacks."""
         choice = cls.eval_network_choices[0] if choice is None else choice
-        if choice not in ("online", "target"):
-            raise ValueError(f"eval_networks={choice!r}: valid: online, target")
+        if choice not in EVAL_NETWORKS:
+            raise ValueError(f"eval_networks={choice!r}: valid: {', '.join(EVAL_NETWORKS)}")
         if choice not in cls.eval_network_choices:
             raise ValueError(
                 f"eval_networks={choice} is not available for {cls.name}; valid for {cls.name}: "

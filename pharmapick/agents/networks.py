@@ -21,6 +21,8 @@ from torch import nn
 from torchrl.data import Bounded, Composite
 from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
 
+from pharmapick.validation import require_valid, setting
+
 __all__ = [
     "NetworkConfig",
     "CropEncoder",
@@ -31,6 +33,7 @@ __all__ = [
     "GraspActor",
     "GraspCritic",
     "observation_shape",
+    "min_crop_side",
     "make_encoder",
     "make_actor",
     "make_critic",
@@ -42,28 +45,34 @@ __all__ = [
 class NetworkConfig:
     """Network architecture, shared by all algorithms so comparisons are fair."""
 
-    conv_channels: tuple[int, ...] = (8, 16, 32)
+    conv_channels: tuple[int, ...] = setting((8, 16, 32), ge=1)
     """Output widths of the 1x1 conv layers; each conv is followed by ReLU and a 2x2 max pool."""
-    input_pool: int = 1
+    input_pool: int = setting(1, ge=1, power_of_two=True)
     """Max-pool kernel applied to the crop before the first conv (1 = none). Perception already max-pools each crop
     when it cuts it (``perception.crop_pool``, default 2: a 64 px crop reaches the networks and the replay buffer at
     32 px), which is the same computation done once per attempt instead of in every update."""
-    feature_dim: int = 256
+    feature_dim: int = setting(256, ge=1)
     """Width of the fully connected transition layer (the encoder's output features)."""
-    actor_hidden: tuple[int, ...] = (128,)
+    actor_hidden: tuple[int, ...] = setting((128,), ge=1)
     """Hidden widths of the actor head between the transition layer and the tanh output."""
     actor_layer_norm: bool = True
     """LayerNorm after each actor-head hidden layer; lets one parameter-noise sigma suit every layer."""
-    critic_feature_dim: int = 256
+    critic_feature_dim: int = setting(256, ge=1)
     """Width of the critic's image-feature stream (paper: 256)."""
-    critic_action_dim: int = 256
+    critic_action_dim: int = setting(256, ge=1)
     """Width of the critic's action stream (paper: 256)."""
-    critic_merge_dim: int = 128
+    critic_merge_dim: int = setting(128, ge=1)
     """Width of the layer that merges both critic streams (paper: 128)."""
     shared_encoder: bool = True
     """Actor and critic use one encoder instance (paper's choice); False gives each its own encoder."""
     observation_key: str = "observation"
     """TensorDict key of the crop [*B, C, S, S]."""
+
+
+def min_crop_side(cfg: NetworkConfig) -> int:
+    """The smallest crop side (pixels, as it reaches the network) the encoder takes: its input pool, then a 2x2
+    pool per conv layer, must leave at least one pixel."""
+    return cfg.input_pool * 2 ** len(cfg.conv_channels)
 
 
 def observation_shape(observation_spec: Composite, key: str = "observation") -> tuple[int, int, int]:
@@ -133,17 +142,19 @@ class CropEncoder(nn.Module):
 
     def __init__(self, in_shape: tuple[int, int, int], cfg: NetworkConfig) -> None:
         super().__init__()
+        require_valid(cfg, "network")
         c, h, w = in_shape
+        if min(h, w) < min_crop_side(cfg):
+            raise ValueError(
+                f"crop {in_shape} too small for input_pool {cfg.input_pool} and {len(cfg.conv_channels)} pooling "
+                f"stages: needs a side of at least {min_crop_side(cfg)} px"
+            )
         layers: list[nn.Module] = []
         if cfg.input_pool > 1:
             k = cfg.input_pool
-            if k & (k - 1):
-                raise ValueError(f"network.input_pool must be a power of two, got {k}")
             layers += [MaxPool2x2() for _ in range(k.bit_length() - 1)]
             h, w = h // k, w // k
         for width in cfg.conv_channels:
-            if h < 2 or w < 2:
-                raise ValueError(f"crop {in_shape} too small for {len(cfg.conv_channels)} pooling stages")
             layers += [PointwiseConv(c, width), PoolReLU()]
             c, h, w = width, h // 2, w // 2
         self.conv = nn.Sequential(*layers)

@@ -8,6 +8,7 @@ pose the simulation executes.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -15,10 +16,12 @@ from torchrl.envs import Compose, TransformedEnv
 
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.action_mapping import ActionMappingConfig
+from pharmapick.perception.candidates import crop_pool_problem
 from pharmapick.perception.detectors import DepthDetector, DrugDescriptor, OracleDetector, OracleErrorModel
-from pharmapick.perception.transforms import CandidateRegions, GraspActionMapping
+from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
 from pharmapick.seeding import child_seeds
 from pharmapick.sim.catalogue import Catalogue
+from pharmapick.validation import Violation, setting
 
 DETECTORS = ("oracle", "depth")
 
@@ -27,7 +30,7 @@ DETECTORS = ("oracle", "depth")
 class DetectorConfig(OracleErrorModel):
     """Which detector finds the drugs and how wrong it is allowed to be (the oracle's error model fields)."""
 
-    name: str = "oracle"
+    name: str = setting("oracle", choices=DETECTORS)
     """'oracle' (instance segmentation + an error model standing in for YOLOv3) or 'depth' (OpenCV only)."""
 
     def error_model(self) -> OracleErrorModel:
@@ -41,20 +44,26 @@ class PerceptionConfig(ActionMappingConfig):
     depth_offset_m, footprint_scale, size_range, angle_range) are ActionMappingConfig's fields and defaults."""
 
     detector: DetectorConfig = field(default_factory=DetectorConfig)
-    spacing_px: int = 10
+    spacing_px: int = setting(10, ge=1)
     """A candidate every this many boundary pixels (the paper's 10)."""
-    crop_size: int = 64
+    crop_size: int = setting(64, ge=1)
     """Side of each candidate crop as cut from the image (pixels)."""
-    crop_pool: int = 2
+    crop_pool: int = setting(2, ge=1)
     """Max-pool kernel applied to each crop when it is cut: the networks, the replay buffer and checkpoints see
     crop_size // crop_pool pixels (32 by default; the paper's encoder max-pools its input the same way)."""
     box_channels: bool = True
     """Append the four box-context channels to every crop (where the crop sits on the detected box, in action
     units; see perception/candidates.py). False gives the paper's plain RGB-D crop."""
-    max_candidates: int = 32
+    max_candidates: int = setting(32, ge=1)
     """Candidates per image are padded/truncated to this many."""
-    selection: str = "random"
+    selection: str = setting("random", choices=SELECTIONS)
     """Training-time choice of the candidate the policy acts in: 'random' or 'first'."""
+
+    def constraints(self) -> Iterator[Violation]:
+        """The crop pool divides the crop."""
+        problem = crop_pool_problem(self.crop_size, self.crop_pool)
+        if problem is not None:
+            yield Violation("crop_pool", self.crop_pool, problem)
 
     def action_mapping(self) -> ActionMappingConfig:
         """The action mapping's ranges from this config."""

@@ -3,6 +3,7 @@ and the per-update noise step (``step_noise``: Eq. 11-12 for adaptive parameter 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import torch
@@ -13,6 +14,7 @@ from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise
+from pharmapick.validation import Violation, setting
 
 __all__ = ["NOISES", "NoiseConfig", "make_noise", "step_noise"]
 
@@ -23,34 +25,43 @@ NOISES: tuple[str, ...] = ("none", "gaussian", "ou", "adaptive_param")
 class NoiseConfig:
     """Exploration noise; ``kind`` selects one of ``none|gaussian|ou|adaptive_param``."""
 
-    kind: str | None = None
+    kind: str | None = setting(None, choices=NOISES)
     """Noise kind; None picks the algorithm's default (ddpg/td3: gaussian, self_ddpg: adaptive_param, sac:
     none)."""
-    sigma: float = 0.2
+    sigma: float = setting(0.2, ge=0)
     """gaussian: initial action-noise std; ou: OU sigma."""
-    sigma_end: float = 0.2
+    sigma_end: float = setting(0.2, ge=0)
     """gaussian: final std after annealing (equal to sigma = constant)."""
-    annealing_steps: int = 10_000
+    annealing_steps: int = setting(10_000, ge=1)
     """gaussian/ou: steps over which the noise scale anneals."""
-    ou_theta: float = 0.15
+    ou_theta: float = setting(0.15, ge=0)
     """ou: mean-reversion rate. With one-step episodes OU restarts every step (is_init), acting like white
     noise."""
-    param_sigma_init: float = 0.1
+    param_sigma_init: float = setting(0.1, gt=0)
     """adaptive_param: initial parameter std (Plappert et al.: 0.1)."""
-    param_target_std: float = 0.2
+    param_target_std: float = setting(0.2, gt=0)
     """adaptive_param: delta, the desired action-space distance (paper/issue: 0.2)."""
-    param_alpha: float = 1.01
+    param_alpha: float = setting(1.01, gt=1)
     """adaptive_param: adaptation factor (paper/issue: 1.01)."""
-    param_sigma_min: float = 1e-3
+    param_sigma_min: float = setting(1e-3, gt=0)
     """adaptive_param: lower clip of sigma."""
-    param_sigma_max: float = 1.0
+    param_sigma_max: float = setting(1.0, gt=0)
     """adaptive_param: upper clip of sigma."""
-    param_resample_every: int | None = None
+    param_resample_every: int | None = setting(None, ge=1)
     """adaptive_param: also resample every N policy calls (None: only at episode starts via is_init)."""
-    param_adapt_every: int = 1
+    param_adapt_every: int = setting(1, ge=1)
     """adaptive_param: adapt sigma every K gradient updates."""
-    seed: int | None = None
+    seed: int | None = setting(None, ge=0)
     """adaptive_param: perturbation generator seed (None: drawn from torch's global RNG)."""
+
+    def constraints(self) -> Iterator[Violation]:
+        """adaptive_param's sigma starts inside its clip range: sigma_min <= sigma_init <= sigma_max."""
+        lo, init, hi = self.param_sigma_min, self.param_sigma_init, self.param_sigma_max
+        if lo > hi:
+            yield Violation("param_sigma_max", hi, f"must be >= param_sigma_min ({lo:g})")
+        elif not lo <= init <= hi:
+            between = f"must be in [param_sigma_min, param_sigma_max] = [{lo:g}, {hi:g}]"
+            yield Violation("param_sigma_init", init, between)
 
 
 def make_noise(kind: str, cfg: NoiseConfig, actor: TensorDictModule, action_spec: Bounded) -> nn.Module | None:

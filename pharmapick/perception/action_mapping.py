@@ -34,6 +34,7 @@ from pharmapick.perception.camera import (
     wrap_angle,
 )
 from pharmapick.perception.depth import as_depth_2d
+from pharmapick.validation import setting
 
 __all__ = [
     "ActionMappingConfig",
@@ -54,17 +55,17 @@ class ActionMappingConfig:
     does, keeping the Hydra keys ``perception.depth_range_m`` etc.): these defaults live here only.
     """
 
-    depth_range_m: float = 0.01
+    depth_range_m: float = setting(0.01, ge=0)
     """nz maps to a depth offset of +- this around the measured depth (m)."""
-    depth_offset_m: float = 0.01
+    depth_offset_m: float = setting(0.01)
     """Centre of the nz range relative to the measured depth (m, + = deeper). Equal to depth_range_m: a one-sided
     range that never aims above the measured surface (0.0 = the symmetric +-1 cm range, where negative nz
     stops the cup above the pack: the no_contact failures of docs/results.md)."""
-    footprint_scale: float = 0.5
+    footprint_scale: float = setting(0.5, gt=0, le=1)
     """Nominal suction footprint as a fraction of the candidate's w, h."""
-    size_range: float = 0.5
+    size_range: float = setting(0.5, ge=0, lt=1)
     """nw, nh = +-1 scale the footprint by (1 +- size_range)."""
-    angle_range: float = np.pi / 2
+    angle_range: float = setting(np.pi / 2, ge=0, le=np.pi)
     """ntheta = +-1 rotates the footprint by +-angle_range (radians) from the box angle."""
 
 

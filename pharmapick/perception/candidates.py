@@ -140,6 +140,13 @@ def _max_pool(crops: np.ndarray, k: int) -> np.ndarray:
     return functools.reduce(np.maximum, (q[:, :, :, i] for i in range(k)))
 
 
+def crop_pool_problem(crop_size: int, pool: int) -> str | None:
+    """Why ``pool`` cannot max-pool ``crop_size`` px crops (None: it can): it must divide them."""
+    if pool < 1 or crop_size % pool:
+        return f"must be a positive divisor of crop_size ({crop_size})"
+    return None
+
+
 def extract_candidates(
     rgb: np.ndarray,
     depth: np.ndarray,
@@ -158,8 +165,8 @@ def extract_candidates(
     box_channels: bool = False,
 ) -> Candidates:
     """Candidate regions along the boundary of the drug inside ``box`` = (cx, cy, w, h, theta)."""
-    if pool < 1 or crop_size % pool:
-        raise ValueError(f"pool must be a positive divisor of crop_size={crop_size}, got {pool}")
+    if crop_pool_problem(crop_size, pool) is not None:
+        raise ValueError(f"pool={pool}: {crop_pool_problem(crop_size, pool)}")
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[-1] != 3:
         raise ValueError(f"rgb must be [H, W, 3] uint8, got shape {rgb.shape}")

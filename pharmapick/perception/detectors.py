@@ -33,6 +33,7 @@ import numpy as np
 
 from pharmapick.perception.camera import table_depth_map
 from pharmapick.perception.depth import as_depth_2d, estimate_table_depth, height_above_table
+from pharmapick.validation import setting
 
 __all__ = [
     "DETECTION_DIM",
@@ -155,13 +156,13 @@ class OracleErrorModel:
     ``envs/stack.py`` adds the detector's ``name``): these defaults live here only.
     """
 
-    centre_px: float = 1.5
+    centre_px: float = setting(1.5, ge=0)
     """Oracle error model: centre jitter (pixels, std per axis)."""
-    scale: float = 0.05
+    scale: float = setting(0.05, ge=0)
     """Oracle error model: relative size error of w and h (std)."""
-    angle_deg: float = 2.0
+    angle_deg: float = setting(2.0, ge=0)
     """Oracle error model: angle error (degrees, std)."""
-    miss_prob: float = 0.02
+    miss_prob: float = setting(0.02, ge=0, le=1)
     """Oracle error model: probability that a box is not detected at all."""
 
 

@@ -26,12 +26,14 @@ from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs.transforms import Transform
 
 from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp
-from pharmapick.perception.candidates import crop_channels, extract_candidates
+from pharmapick.perception.candidates import crop_channels, crop_pool_problem, extract_candidates
 from pharmapick.perception.depth import height_above_table, valid_depth
 from pharmapick.perception.detectors import DETECTION_DIM, Detection, Frame
 
 __all__ = ["CandidateRegions", "GraspActionMapping", "PerceptionStatus"]
 
+SELECTIONS: tuple[str, ...] = ("random", "first")
+"""How :class:`CandidateRegions` picks the acted-on candidate: a random one or the first."""
 _IN_KEYS = ["rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug"]
 _OPTIONAL_KEYS = ["segmentation", "box_drug", "target_slot", "episode"]
 _OUT_KEYS = (
@@ -92,13 +94,13 @@ class CandidateRegions(Transform):
         with_candidates: bool = True,
         candidate_kwargs: dict | None = None,
     ):
-        if selection not in ("random", "first"):
-            raise ValueError(f"selection must be 'random' or 'first', got {selection!r}")
+        if selection not in SELECTIONS:
+            raise ValueError(f"selection must be {' or '.join(map(repr, SELECTIONS))}, got {selection!r}")
         out = [k for k in _OUT_KEYS if with_candidates or k != "candidates"] + (["image"] if with_image else [])
         super().__init__(in_keys=list(_IN_KEYS), out_keys=out)
         self.detector = detector
-        if crop_pool < 1 or crop_size % crop_pool:
-            raise ValueError(f"crop_pool must be a positive divisor of crop_size={crop_size}, got {crop_pool}")
+        if crop_pool_problem(crop_size, crop_pool) is not None:
+            raise ValueError(f"crop_pool={crop_pool}: {crop_pool_problem(crop_size, crop_pool)}")
         self.spacing_px, self.crop_size, self.crop_pool = spacing_px, crop_size, crop_pool
         self.box_channels = box_channels
         self.channels = crop_channels(box_channels)

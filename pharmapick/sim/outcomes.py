@@ -8,10 +8,13 @@ force). Lifting any other drug is a mis-pick (a dispensing error).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from pharmapick.validation import Violation, require_valid, setting
 
 if TYPE_CHECKING:
     from pharmapick.sim.suction import SuctionCup
@@ -31,35 +34,36 @@ REASONS = (
     "perception_failed",
 )
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}
+LIFT_MARGIN_M = 0.02
+"""The executor lifts at least this much higher than ``min_lift`` (m), so a held box clears the threshold."""
 
 
 @dataclass
 class GraspCriteria:
     """When a grasp attempt counts as a success (all three must hold)."""
 
-    min_lift: float = 0.05
+    min_lift: float = setting(0.05, gt=0)
     """The requested box must rise at least this much (m)."""
-    max_tilt_deg: float = 20.0
+    max_tilt_deg: float = setting(20.0, gt=0, lt=90)
     """... and hang within this tilt from its resting attitude (degrees)."""
-    min_force: float = 1.0
+    min_force: float = setting(1.0, ge=0)
     """... and the cup's normal (seal) force after the lift must be at least this (N). MuJoCo's adhesion acts
     through the contacts, so the wrist load cell reads the pads' contact normal force, ~(suction_gain - weight)
     while a box is held flat and ~0 once it drops or hangs on a single edge contact."""
-    lift_height: float = 0.10
-    """How far the executor lifts after suction (m); must exceed min_lift."""
-    suction_gain: float = 10.0
+    lift_height: float = setting(0.10, ge=0.10)
+    """How far the executor lifts after suction (m); at least 10 cm and min_lift + :data:`LIFT_MARGIN_M`."""
+    suction_gain: float = setting(10.0, gt=0)
     """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
 
+    def constraints(self) -> Iterator[Violation]:
+        """The executor lifts higher than success needs, by at least :data:`LIFT_MARGIN_M`."""
+        if self.lift_height < self.min_lift + LIFT_MARGIN_M:
+            need = self.min_lift + LIFT_MARGIN_M
+            yield Violation("lift_height", self.lift_height, f"must be >= min_lift + {LIFT_MARGIN_M} m ({need:g})")
+
     def validate(self) -> None:
-        """Raise ValueError on an impossible combination."""
-        if self.lift_height < self.min_lift + 0.02 or self.lift_height < 0.10:
-            raise ValueError(
-                f"lift_height {self.lift_height} m must be >= 0.10 m and exceed min_lift {self.min_lift} m by 2 cm"
-            )
-        if not 0.0 < self.max_tilt_deg < 90.0:
-            raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg}")
-        if self.suction_gain <= 0 or self.min_force < 0:
-            raise ValueError("suction_gain must be > 0 and min_force >= 0")
+        """Raise a one-line ValueError on an impossible value or combination."""
+        require_valid(self)
 
 
 @dataclass

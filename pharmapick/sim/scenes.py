@@ -7,11 +7,13 @@ Placement is sampled with the task's own seeded ``numpy.random.Generator`` so a 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 from pharmapick.sim.catalogue import Catalogue
+from pharmapick.validation import Violation, first_violation, setting
 
 LAYOUTS = ("scatter", "clutter")
 TARGET_MODES = ("random", "first")
@@ -22,45 +24,51 @@ class SceneConfig:
     """What is on the pick table and which drug is requested."""
 
     name: str = "multi_drug"
-    n_boxes: int = 4
+    n_boxes: int = setting(4, ge=1)
     """Number of medicine boxes on the table."""
     drugs: list[str] | None = None
-    """Drug names to draw from (None: the whole catalogue)."""
+    """Drug names to draw from (None: the whole catalogue); :meth:`fits` checks them against it."""
     distinct: bool = True
     """Every box a different drug (False allows repeats)."""
     identical: bool = False
     """All boxes the same drug (identical_pair): any of them counts as the requested one."""
-    layout: str = "scatter"
+    layout: str = setting("scatter", choices=LAYOUTS)
     """'scatter': separated boxes; 'clutter': packed, touching, some stacked."""
-    x_range: tuple[float, float] = (-0.12, 0.12)
+    x_range: tuple[float, float] = setting((-0.12, 0.12), length=2, ordered=True)
     """Box centre x range relative to the table centre, metres."""
-    y_range: tuple[float, float] = (-0.12, 0.12)
+    y_range: tuple[float, float] = setting((-0.12, 0.12), length=2, ordered=True)
     """Box centre y range relative to the table centre, metres."""
-    yaw_range: tuple[float, float] = (-np.pi, np.pi)
+    yaw_range: tuple[float, float] = setting((-np.pi, np.pi), length=2, ordered=True)
     """Box yaw range, radians."""
-    min_gap: float = 0.01
+    min_gap: float = setting(0.01, ge=0)
     """Minimum clearance between boxes in the scatter layout, metres."""
-    stack_fraction: float = 0.25
+    stack_fraction: float = setting(0.25, ge=0, le=1)
     """Clutter layout: fraction of boxes placed on top of another box."""
-    target: str = "random"
+    target: str = setting("random", choices=TARGET_MODES)
     """Which box is requested: 'random' or 'first' (slot 0)."""
 
-    def validate(self, catalogue: Catalogue) -> None:
-        """Raise ValueError for an impossible scene, naming the valid choices."""
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"scene {self.name!r}: unknown layout {self.layout!r}; valid: {', '.join(LAYOUTS)}")
-        if self.target not in TARGET_MODES:
-            raise ValueError(f"scene {self.name!r}: unknown target {self.target!r}; valid: {TARGET_MODES}")
-        if self.n_boxes < 1:
-            raise ValueError(f"scene {self.name!r}: n_boxes must be >= 1, got {self.n_boxes}")
-        pool = catalogue.indices(self.drugs)
-        if self.distinct and not self.identical and self.n_boxes > len(pool):
-            raise ValueError(
-                f"scene {self.name!r}: {self.n_boxes} distinct drugs requested but only {len(pool)} available"
+    def fits(self, catalogue: Catalogue) -> Iterator[Violation]:
+        """What this scene asks of ``catalogue`` that it lacks: unknown drugs, more distinct drugs than it holds."""
+        if self.drugs is not None:
+            if not self.drugs:
+                yield Violation("drugs", self.drugs, "must name at least one drug (null: the whole catalogue)")
+                return
+            unknown = [d for d in self.drugs if d not in catalogue.names]
+            if unknown:
+                valid = ", ".join(catalogue.names)
+                yield Violation("drugs", self.drugs, f"unknown drug {unknown[0]!r}; valid drugs: {valid}")
+                return
+        pool = len(catalogue.indices(self.drugs))
+        if self.distinct and not self.identical and self.n_boxes > pool:
+            yield Violation(
+                "n_boxes", self.n_boxes, f"must be <= {pool}, the distinct drugs available (distinct=false repeats)"
             )
-        for lo, hi in (self.x_range, self.y_range, self.yaw_range):
-            if lo > hi:
-                raise ValueError(f"scene {self.name!r}: a range has low > high ({lo} > {hi})")
+
+    def validate(self, catalogue: Catalogue) -> None:
+        """Raise ValueError for an impossible scene, naming the key, the value and what is allowed."""
+        problem = first_violation(self) or next(self.fits(catalogue), None)
+        if problem is not None:
+            raise ValueError(f"scene {self.name!r}: {problem}")
 
 
 SCENES: dict[str, SceneConfig] = {

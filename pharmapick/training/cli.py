@@ -2,58 +2,98 @@
 
 Hydra's own messages for an unknown group option or a wrongly typed value span several lines and a stack of
 context; users get ``error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3``
-instead. Multirun value lists (``algo=ddpg,td3``) are checked value by value.
+instead. The composed config is then built (``OmegaConf.to_object``) and checked against the ranges and choices
+its dataclasses declare (:mod:`pharmapick.validation`): ``error: trainer.batch_size=0: must be >= 1``. Multirun
+value lists (``algo=ddpg,td3``, ``seed=range(3)``) are checked value by value, each with the other overrides at
+their first value.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import shutil
 import sys
 from pathlib import Path
 
+from pharmapick.validation import first_violation, path_problem
+
 GROUPS = ("algo", "env", "robot", "noise", "detector", "logger", "experiment")
+_VALUE_FLAGS = ("--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--package", "-p")
+"""Hydra flags whose value is the next argument (and which change what is composed: then only main checks)."""
+_RUN_DIRS = ("hydra.run.dir", "hydra.sweep.dir")
 
 
 def _options(conf_dir: Path, group: str) -> list[str]:
     return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
 
 
-def _split(value: str) -> list[str]:
-    if value.startswith(("range(", "choice(", "glob(", "interval(")):
-        return []  # Hydra sweep functions: let Hydra expand them
-    return [v.strip() for v in value.split(",")] if "," in value and not value.startswith("[") else [value]
+def _override_args(argv: list[str]) -> list[str]:
+    """The overrides in argv: every argument that is not a flag or a flag's value."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in _VALUE_FLAGS:
+            skip = True
+        elif not arg.startswith("-"):
+            out.append(arg)
+    return out
 
 
 def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
     """An error message for the first bad override in argv, or None."""
     from hydra import compose, initialize_config_dir
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import ValueType
     from hydra.errors import HydraException
+    from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.training.config import register_configs
 
+    if any(a.split("=", 1)[0] in _VALUE_FLAGS for a in argv):
+        return None  # another config is composed: train.py's main checks it
+    conf_dir = Path(conf_dir).resolve()
     register_configs()
-    plain: list[str] = []
     multirun = any(a in ("-m", "--multirun") for a in argv)
-    for arg in argv:
-        if arg.startswith("-") or "=" not in arg:
-            continue
-        key, value = arg.split("=", 1)
-        key = key.lstrip("+~")
-        if key.startswith("hydra.") or key.startswith("hydra/"):
-            continue
-        values = _split(value) if multirun else [value]
-        if key in GROUPS:
-            valid = _options(conf_dir, key)
-            for v in values:
-                if v not in valid and not (key == "experiment" and v == "null"):
-                    return f"{key}={v}: unknown option; valid: {', '.join(valid)}"
-        if values:
-            plain.append(f"{arg.split('=', 1)[0]}={values[0]}")
     try:
-        with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-            compose(config_name="config", overrides=plain)
-    except (HydraException, OmegaConfBaseException, ValueError) as err:
+        overrides = OverridesParser.create().parse_overrides(_override_args(argv))
+    except HydraException as err:
         return one_line_error(err)
+    alternatives: list[list[str]] = []  # per override: the override strings it stands for
+    for o in overrides:
+        key = o.get_key_element()
+        if o.is_hydra_override():
+            value = o.get_value_string() if "=" in (o.input_line or "") else ""
+            problem = path_problem(value, "output_dir") if key in _RUN_DIRS and "${" not in value else None
+            if problem is not None:
+                return f"{key}={value}: {problem}"
+            continue
+        if o.is_sweep_override():
+            if not multirun:
+                return f"{o.input_line}: several values need --multirun (-m); one list value is written key=[a,b]"
+            if not o.is_discrete_sweep() or o.value_type == ValueType.GLOB_CHOICE_SWEEP:
+                continue  # glob(...) and interval(...): Hydra expands them
+            alternatives.append([f"{key}={v}" for v in o.sweep_string_iterator()])
+        else:
+            alternatives.append([o.input_line])
+        if o.key_or_group in GROUPS and not o.is_delete():
+            valid = _options(conf_dir, o.key_or_group)
+            for option in (a.split("=", 1)[1] for a in alternatives[-1]):
+                if option not in valid and not (o.key_or_group == "experiment" and option == "null"):
+                    return f"{o.key_or_group}={option}: unknown option; valid: {', '.join(valid)}"
+    first = [alts[0] for alts in alternatives]
+    variants = [first] + [first[:i] + [v] + first[i + 1 :] for i, alts in enumerate(alternatives) for v in alts[1:]]
+    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
+        for plain in variants:
+            try:
+                cfg = OmegaConf.to_object(compose(config_name="config", overrides=plain))
+            except (HydraException, OmegaConfBaseException, ValueError) as err:
+                return one_line_error(err)
+            problem = first_violation(cfg)
+            if problem is not None:
+                return str(problem)
     return None
 
 
@@ -63,7 +103,8 @@ def one_line_error(err: BaseException) -> str:
     e: BaseException | None = err
     while e is not None:
         first = str(e).strip().splitlines()[0] if str(e).strip() else ""
-        if first and first not in parts and "$VALUE" not in first and not first.startswith("invalid literal"):
+        noise = first in ("", "None") or "$VALUE" in first or first.startswith("invalid literal")
+        if not noise and first not in parts:
             parts.append(first)
         e = e.__cause__ or e.__context__
     msg = ": ".join(parts)
@@ -80,3 +121,19 @@ def validate_or_exit(argv: list[str], conf_dir: Path) -> None:
     if msg is not None:
         print(f"error: {msg}", file=sys.stderr)
         sys.exit(2)
+
+
+def exit_if_invalid(cfg: object, run_dir: Path, hydra_files: tuple[str, ...] = (".hydra", "train.log")) -> None:
+    """In train.py's main (a launcher may compose what :func:`check_overrides` did not see): on a violation, take
+    back what Hydra wrote into ``run_dir`` if it holds nothing else, print one line and exit 2."""
+    problem = first_violation(cfg)
+    if problem is None:
+        return
+    if run_dir.is_dir() and not set(os.listdir(run_dir)) - set(hydra_files):
+        for name in hydra_files:
+            path = run_dir / name
+            shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            run_dir.rmdir()
+    print(f"error: {problem}", file=sys.stderr)
+    sys.exit(2)

@@ -12,14 +12,28 @@ code does with it.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from hydra.core.config_store import ConfigStore
 
 from pharmapick.agents import ALGORITHMS, AlgoConfig
+from pharmapick.agents.networks import min_crop_side
 from pharmapick.envs.stack import PerceptionConfig
+from pharmapick.recording.writer import MODES as RECORDER_MODES
+from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.outcomes import GraspCriteria
+from pharmapick.sim.robots import ROBOTS
 from pharmapick.sim.scenes import SceneConfig
+from pharmapick.sim.task import SEGMENTATION_MODES
+from pharmapick.validation import Violation, setting
+
+LOGGER_BACKENDS: tuple[str, ...] = ("csv", "tensorboard", "wandb")
+"""The TorchRL loggers ``session.make_logger`` builds (``torchrl.record.loggers.get_logger`` names)."""
+WANDB_MODES: tuple[str, ...] = ("offline", "online", "disabled")
+"""``wandb.init`` modes."""
+RECORDING_MODES: tuple[str, ...] = (*RECORDER_MODES, "off")
+"""The recorder's modes (:data:`pharmapick.recording.writer.MODES`) plus ``off``: no ``episodes.mcap``."""
 
 
 @dataclass
@@ -32,19 +46,28 @@ class EnvConfig:
     """Success = lifted >= min_lift, tilt <= max_tilt_deg, force >= min_force; plus the cup's strength."""
     catalogue: list | None = None
     """Drug catalogue as a list of {name, size_mm, mass_g, color, label_color}; None: the built-in 10 drugs."""
-    camera_width: int = 256
+    camera_width: int = setting(256, ge=16, le=4096)
     """Overhead camera width (pixels; the paper uses 256x256)."""
-    camera_height: int = 256
+    camera_height: int = setting(256, ge=16, le=4096)
     """Overhead camera height (pixels)."""
-    segmentation: str = "geometric"
+    segmentation: str = setting("geometric", choices=SEGMENTATION_MODES)
     """Instance segmentation for the oracle detector and metrics: geometric | render | none."""
+
+    def constraints(self) -> Iterator[Violation]:
+        """The catalogue is valid and holds what the scene asks for."""
+        try:
+            catalogue = Catalogue.from_config(self.catalogue)
+        except ValueError as err:
+            yield Violation("catalogue", f"<{len(self.catalogue or [])} drugs>", str(err))
+            return
+        yield from (v.under("scene") for v in self.scene.fits(catalogue))
 
 
 @dataclass
 class RobotConfig:
     """The picking robot (group ``robot``)."""
 
-    name: str = "gantry"
+    name: str = setting("gantry", choices=lambda: tuple(ROBOTS))
     """gantry (Cartesian x/y/z/yaw suction picker, fast) | panda (robosuite Panda + OSC, the paper's arm)."""
 
 
@@ -52,25 +75,25 @@ class RobotConfig:
 class TrainerConfig:
     """The outer loop (the paper's algorithm box)."""
 
-    total_attempts: int = 2000
+    total_attempts: int = setting(2000, ge=1)
     """Grasp attempts to train for (one attempt = one episode = one env step). Paper protocol: 20000."""
-    attempts_per_batch: int = 16
+    attempts_per_batch: int = setting(16, ge=1)
     """Attempts collected per collector iteration."""
-    warmup_attempts: int = 160
+    warmup_attempts: int = setting(160, ge=0)
     """Initial attempts with uniformly random actions before the policy acts."""
-    updates_per_batch: int = 4
+    updates_per_batch: int = setting(4, ge=1)
     """Gradient updates after each collected batch (update-to-data ratio = this / attempts_per_batch)."""
-    batch_size: int = 64
+    batch_size: int = setting(64, ge=1)
     """Replay samples per gradient update."""
-    eval_every: int = 500
+    eval_every: int = setting(500, ge=0)
     """Evaluate every this many attempts (and at the end); 0 disables periodic evaluation."""
-    eval_episodes: int = 50
+    eval_episodes: int = setting(50, ge=1)
     """Evaluation attempts, each on its own fixed evaluation seed."""
-    eval_seed: int = 1_000_000
+    eval_seed: int = setting(1_000_000, ge=0)
     """First evaluation seed; evaluation scenes never overlap training ones."""
-    checkpoint_every: int = 500
-    """Save checkpoints/step-XXXXXXXXXXXX.torchrl every this many attempts (and at the end)."""
-    threads: int = 1
+    checkpoint_every: int = setting(500, ge=0)
+    """Save checkpoints/step-XXXXXXXXXXXX.torchrl every this many attempts (and at the end); 0: with evaluations."""
+    threads: int = setting(1, ge=1)
     """torch intra-op threads in the learner process."""
     progress: bool = True
     """Show a tqdm progress bar."""
@@ -80,7 +103,7 @@ class TrainerConfig:
 class CollectorConfig:
     """Data collection (TorchRL ``Collector``; ``workers > 1`` uses ``MultiSyncCollector`` processes)."""
 
-    workers: int = 1
+    workers: int = setting(1, ge=1)
     """Environment worker processes; per-worker seeds come from numpy's SeedSequence."""
 
 
@@ -88,7 +111,7 @@ class CollectorConfig:
 class BufferConfig:
     """Replay buffer (TorchRL ``TensorDictReplayBuffer``)."""
 
-    capacity: int = 20_000
+    capacity: int = setting(20_000, ge=1)
     """Transitions kept (a 4x32x32 crop is stored as float16: 8 kB, so 20000 take 164 MB)."""
     memmap: bool = False
     """Store on disk (LazyMemmapStorage under the run directory) instead of RAM."""
@@ -100,11 +123,11 @@ class BufferConfig:
 class LoggerConfig:
     """Metrics logger (group ``logger``): TorchRL's CSV, TensorBoard or W&B logger."""
 
-    backend: str = "csv"
+    backend: str = setting("csv", choices=LOGGER_BACKENDS)
     """csv | tensorboard | wandb (wandb runs offline unless wandb_mode says otherwise)."""
     project: str = "pharmapick"
     """Project name (wandb)."""
-    wandb_mode: str = "offline"
+    wandb_mode: str = setting("offline", choices=WANDB_MODES)
     """wandb mode: offline | online | disabled."""
 
 
@@ -112,9 +135,9 @@ class LoggerConfig:
 class RecordingConfig:
     """Episode logging to ``episodes.mcap`` (Foxglove schemas)."""
 
-    mode: str = "every_n"
+    mode: str = setting("every_n", choices=RECORDING_MODES)
     """all | every_n | eval_only | off."""
-    every: int = 10
+    every: int = setting(10, ge=1)
     """every_n: record one training episode in this many (evaluation episodes are always recorded)."""
 
 
@@ -122,7 +145,7 @@ class RecordingConfig:
 class CheckpointConfig:
     """Checkpoint retention."""
 
-    keep: int = 3
+    keep: int = setting(3, ge=1)
     """Keep this many step checkpoints (plus the best; ``last`` is the newest)."""
 
 
@@ -130,7 +153,7 @@ class CheckpointConfig:
 class TrainConfig:
     """Everything ``python train.py`` reads."""
 
-    seed: int = 0
+    seed: int = setting(0, ge=0)
     """One seed drives everything (env, perception, networks, noise, replay sampling)."""
     algo: AlgoConfig = field(default_factory=AlgoConfig)
     """The algorithm (group ``algo``): typed by the chosen algorithm's config dataclass (``schema/algo/<name>``)."""
@@ -144,9 +167,37 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
-    resume: str | None = None
+    resume: str | None = setting(None, path="exists")
     """A checkpoint (or a run directory: its checkpoints/last) to resume from; a run directory that
     already holds checkpoints/last is resumed automatically."""
+
+    def constraints(self) -> Iterator[Violation]:
+        """What ties the groups together: a replay batch fits the buffer, the crop fits the camera and the networks
+        fit the crop, the oracle detector gets its segmentation, and ``resume`` is a checkpoint."""
+        t, p, e = self.trainer, self.perception, self.env
+        if t.batch_size > self.buffer.capacity:
+            yield Violation("trainer.batch_size", t.batch_size, f"must be <= buffer.capacity ({self.buffer.capacity})")
+        side = min(e.camera_width, e.camera_height)
+        if p.crop_size > side:
+            camera = f"{e.camera_width}x{e.camera_height}"
+            yield Violation("perception.crop_size", p.crop_size, f"must fit the camera: <= {side} ({camera})")
+        need = min_crop_side(self.algo.network) * p.crop_pool
+        if p.crop_size < need:
+            yield Violation(
+                "perception.crop_size",
+                p.crop_size,
+                f"must be >= {need}: crop_pool {p.crop_pool} x network.input_pool {self.algo.network.input_pool} x "
+                f"2^{len(self.algo.network.conv_channels)} conv pools",
+            )
+        if p.detector.name == "oracle" and e.segmentation == "none":
+            yield Violation("env.segmentation", e.segmentation, "the oracle detector needs geometric or render")
+        if self.resume:
+            from pharmapick.training.checkpoint import CheckpointError, resolve
+
+            try:
+                resolve(self.resume)
+            except CheckpointError as err:
+                yield Violation("resume", self.resume, str(err))
 
 
 def register_configs() -> None:

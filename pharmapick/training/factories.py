@@ -23,6 +23,7 @@ from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
 from pharmapick.seeding import child_seeds
 from pharmapick.training.config import TrainConfig
+from pharmapick.validation import require_valid
 
 # What the learner needs from a transition; everything else (images, candidates) stays out of the buffer.
 REPLAY_KEYS = ["observation", "action", ("next", "reward"), ("next", "done"), ("next", "terminated")]
@@ -110,9 +111,8 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0):
         exploration_type=ExplorationType.RANDOM,
         auto_register_policy_transforms=True,  # InitTracker: parameter noise resamples at episode starts
     )
+    require_valid(cfg.collector, "collector")
     n = cfg.collector.workers
-    if n < 1:
-        raise ValueError(f"collector.workers must be >= 1, got {n}")
     if n == 1:
         return Collector(partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts), policy, **kwargs)
     # Workers receive the policy's parameters through shared memory; the default file-descriptor strategy

@@ -12,6 +12,7 @@ from torchrl.record.loggers import get_logger
 from pharmapick.recording import EpisodeRecorder, next_free_path
 from pharmapick.training import checkpoint as ckpt
 from pharmapick.training.config import TrainConfig
+from pharmapick.validation import require_valid
 
 
 @dataclass
@@ -41,13 +42,11 @@ def make_logger(cfg: TrainConfig, run_dir: Path):
 def make_recorder(cfg: TrainConfig, run_dir: Path, metadata: dict):
     """``episodes.mcap`` (or the next free ``episodes-0001.mcap`` when resuming) unless recording is off."""
     rc = cfg.recording
+    require_valid(rc, "recording")
     if rc.mode == "off":
         return None
     path = next_free_path(run_dir, "episodes")
-    mode = {"every_n": "every_n", "all": "all", "eval_only": "eval_only"}.get(rc.mode)
-    if mode is None:
-        raise ValueError(f"unknown recording.mode {rc.mode!r}; valid: all, every_n, eval_only, off")
-    return EpisodeRecorder(path, metadata=metadata, mode=mode, every=rc.every if mode == "every_n" else 1)
+    return EpisodeRecorder(path, metadata=metadata, mode=rc.mode, every=rc.every if rc.mode == "every_n" else 1)
 
 
 def buffer_state(buffer) -> dict | None:

@@ -15,6 +15,7 @@ from pharmapick.agents.algos.td3 import ensemble_q_value
 from pharmapick.agents.base import Agent, Metrics, register_algorithm
 from pharmapick.agents.config import AlgoConfig
 from pharmapick.agents.networks import make_critic, make_sac_actor
+from pharmapick.validation import setting
 
 
 @dataclass
@@ -22,13 +23,13 @@ class SACConfig(AlgoConfig):
     """sac: the shared fields plus the ensemble size and the entropy temperature."""
 
     name: str = "sac"
-    num_qvalue_nets: int = 2
+    num_qvalue_nets: int = setting(2, ge=1)
     """Critics in the ensemble."""
-    alpha_init: float = 1.0
+    alpha_init: float = setting(1.0, gt=0)
     """Initial entropy temperature."""
     fixed_alpha: bool = False
     """Keep the temperature fixed at alpha_init."""
-    lr_alpha: float = 3e-4
+    lr_alpha: float = setting(3e-4, gt=0)
     """Temperature learning rate."""
 
 

@@ -14,6 +14,7 @@ from torchrl.objectives import TD3Loss
 from pharmapick.agents.base import Agent, Metrics, register_algorithm, value_metrics
 from pharmapick.agents.config import AlgoConfig
 from pharmapick.agents.networks import make_actor, make_critic
+from pharmapick.validation import setting
 
 
 @dataclass
@@ -21,13 +22,13 @@ class TD3Config(AlgoConfig):
     """td3: the shared fields plus the delay, smoothing noise and ensemble size."""
 
     name: str = "td3"
-    policy_delay: int = 2
+    policy_delay: int = setting(2, ge=1)
     """Actor and target updates happen every ``policy_delay`` critic updates."""
-    target_policy_noise: float = 0.2
+    target_policy_noise: float = setting(0.2, ge=0)
     """Std of the target-policy smoothing noise."""
-    target_noise_clip: float = 0.5
+    target_noise_clip: float = setting(0.5, ge=0)
     """Clip of the target-policy smoothing noise."""
-    num_qvalue_nets: int = 2
+    num_qvalue_nets: int = setting(2, ge=1)
     """Critics in the ensemble."""
 
 
