@@ -92,6 +92,8 @@ class Allowed:
     power_of_two: bool = False
     path: str | None = None
     """A path of one of :data:`PATH_KINDS`."""
+    suffix: str | None = None
+    """A path: its file name ends in this (``.png``)."""
 
     def options(self) -> tuple:
         """The valid values (the registry's, read now)."""
@@ -132,6 +134,8 @@ class Allowed:
         if value is None:
             return None
         if self.path is not None:
+            if self.suffix is not None and not str(value).endswith(self.suffix):
+                return f"must end in {self.suffix}"
             return path_problem(value, self.path)
         if self.choices is not None:
             opts = self.options()
@@ -205,12 +209,14 @@ def require_valid(obj: Any, prefix: str = "") -> None:
 def path_problem(value: Any, kind: str) -> str | None:
     """Why ``value`` is not a path of ``kind`` (one of :data:`PATH_KINDS`; None: it is)."""
     p = Path(str(value)).expanduser()
-    if kind == "exists":
-        return None if p.exists() else "no such file or directory"
-    if kind == "file":
-        return None if p.is_file() else "not a file" if p.exists() else "no such file"
-    if kind == "dir":
-        return None if p.is_dir() else "not a directory" if p.exists() else "no such directory"
+    if kind in ("exists", "file", "dir") and not p.exists():
+        return "does not exist"
+    if kind == "file" and not p.is_file():
+        return "is not a file"
+    if kind == "dir" and not p.is_dir():
+        return "is not a directory"
+    if kind in ("exists", "file", "dir"):
+        return None
     if kind == "output_dir":
         return "exists and is not a directory" if p.exists() and not p.is_dir() else None
     if kind == "output_file":
@@ -226,6 +232,13 @@ class OneLineParser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         """Print ``error: message (PROG --help)`` and exit 2 (argparse prints the usage block first)."""
         self.exit(2, f"error: {' '.join(message.split())} ({self.prog} --help)\n")
+
+    def parse_or_status(self, argv: list[str] | None = None) -> argparse.Namespace | int:
+        """The parsed arguments, or the exit status (0 after ``--help``, 2 after an error) for ``main`` to return."""
+        try:
+            return self.parse_args(argv)
+        except SystemExit as done:
+            return int(done.code or 0)
 
 
 def checked(kind: type, rule: Allowed) -> Callable[[str], Any]:
@@ -246,9 +259,9 @@ def checked(kind: type, rule: Allowed) -> Callable[[str], Any]:
     return parse
 
 
-def path_type(kind: str) -> Callable[[str], Path]:
-    """An argparse ``type`` for a path of ``kind`` (one of :data:`PATH_KINDS`)."""
-    return checked(Path, Allowed(path=kind))
+def path_type(kind: str, suffix: str | None = None) -> Callable[[str], Path]:
+    """An argparse ``type`` for a path of ``kind`` (one of :data:`PATH_KINDS`), ending in ``suffix`` if given."""
+    return checked(Path, Allowed(path=kind, suffix=suffix))
 
 
 def option(cls: type, name: str, **kwargs: Any) -> dict:

@@ -15,7 +15,6 @@ intervals over seeds, ``scipy.stats.binomtest`` (Wilson) for success counts, and
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -25,6 +24,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 from scipy import stats
+
+from pharmapick.validation import OneLineParser, path_problem, path_type
 
 METRICS = ("success_rate", "success_ci95_low", "cornell_accuracy", "suction_point_accuracy", "mispicks")
 
@@ -46,20 +47,20 @@ def load_runs(root: Path) -> list[dict]:
         run = cfg_path.parent
         if not list(run.glob("logs/**/scalars/eval/success_rate.csv")):
             continue
-        cfg = yaml.safe_load(cfg_path.read_text())
-        curves = {m: _read_scalar(run, m) for m in METRICS}
-        runs.append(
-            {
-                "dir": run,
+        try:
+            cfg = yaml.safe_load(cfg_path.read_text())
+            identity = {
                 "algo": "_".join(filter(None, (cfg["algo"]["name"], cfg["algo"].get("variant")))),
                 "scene": cfg["env"]["scene"]["name"],
                 "seed": cfg["seed"],
-                "curves": curves,
                 # runs written before the trainer keys were named after attempts: total_steps
                 "total_attempts": cfg["trainer"].get("total_attempts", cfg["trainer"].get("total_steps")),
-                "fresh": _read_fresh(run),
             }
-        )
+            curves = {m: _read_scalar(run, m) for m in METRICS}
+            fresh = _read_fresh(run)
+        except (yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError) as err:  # ValueError: bad JSON too
+            raise ValueError(f"{run} is not a readable pharmapick run ({type(err).__name__}: {err})") from None
+        runs.append({"dir": run, **identity, "curves": curves, "fresh": fresh})
     return runs
 
 
@@ -257,19 +258,25 @@ def _fresh_markdown(summary: dict) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point; a directory without runs is a one-line error."""
-    p = argparse.ArgumentParser(prog="python -m pharmapick.compare", description=__doc__.splitlines()[0])
-    p.add_argument("multirun_dir", type=Path)
-    p.add_argument("--out", type=Path, default=None, help="output directory (default: MULTIRUN_DIR/compare)")
-    args = p.parse_args(argv)
-    if not args.multirun_dir.is_dir():
-        print(f"error: {args.multirun_dir} is not a directory", file=sys.stderr)
-        return 2
-    runs = load_runs(args.multirun_dir)
-    if not runs:
-        print(f"error: no run with evaluation logs under {args.multirun_dir}", file=sys.stderr)
-        return 2
+    """Command-line entry point; bad arguments and a directory without runs are one-line errors (exit status 2)."""
+    p = OneLineParser(prog="python -m pharmapick.compare", description=__doc__.splitlines()[0])
+    p.add_argument("multirun_dir", type=path_type("dir"))
+    p.add_argument(
+        "--out", type=path_type("output_dir"), default=None, help="output directory (default: MULTIRUN_DIR/compare)"
+    )
+    args = p.parse_or_status(argv)
+    if isinstance(args, int):
+        return args
     out = args.out or args.multirun_dir / "compare"
+    try:
+        runs = load_runs(args.multirun_dir)
+        if not runs:
+            raise ValueError(f"no run with evaluation logs under {args.multirun_dir}")
+        if path_problem(out, "output_dir") is not None:
+            raise ValueError(f"{out}: {path_problem(out, 'output_dir')}")
+    except ValueError as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     summary = summarise(runs)
     plot(summary, out / "success_vs_attempts.png")

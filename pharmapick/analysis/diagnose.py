@@ -149,8 +149,12 @@ def main(argv: list[str] | None = None) -> int:
     from pharmapick.training.factories import make_eval_policy, make_pick_env
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    table = "table=true" in argv
+    tables = [a.split("=", 1)[1] for a in argv if a.startswith("table=")]
+    table = bool(tables) and tables[-1] == "true"
     try:
+        for value in tables:
+            if value not in ("true", "false"):
+                raise ValueError(f"table={value}: must be one of true, false")
         job = checkpoint_job([a for a in argv if not a.startswith("table=")], default_episodes=200)
     except ValueError as err:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)

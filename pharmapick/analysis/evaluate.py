@@ -13,31 +13,69 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import yaml
 from omegaconf import OmegaConf
 
 from pharmapick.resources import config_dir
+from pharmapick.validation import require_valid, setting
 
 GROUPS = ("algo", "env", "robot", "noise", "detector", "logger")
 
 
+@dataclass
+class CheckpointArgs:
+    """The arguments of ``evaluate`` and ``diagnose`` themselves; every other argument is a train.py override."""
+
+    checkpoint: str | None = setting(None, path="exists")
+    """A checkpoint, or a run directory (its checkpoints/last); required."""
+    episodes: int | None = setting(None, ge=1)
+    """Evaluation attempts; None: the checkpoint config's trainer.eval_episodes (diagnose: 200)."""
+    seed: int | None = setting(None, ge=0)
+    """First evaluation seed; None: the checkpoint config's trainer.eval_seed."""
+    out: str | None = setting(None, path="output_dir")
+    """Directory for episodes.mcap and result.json (evaluate); None: <checkpoint>/../../eval/<time>."""
+
+
 def _split_args(argv: list[str]) -> tuple[dict, list[str]]:
     own, rest = {}, []
+    names = {f.name for f in fields(CheckpointArgs)}
     for a in argv:
         key = a.split("=", 1)[0]
-        if key in ("checkpoint", "episodes", "out", "seed") and "=" in a:
+        if key in names and "=" in a:
             own[key] = a.split("=", 1)[1]
         else:
             rest.append(a)
     return own, rest
 
 
+def parse_own(own: dict) -> CheckpointArgs:
+    """The command's own ``key=value`` arguments, typed and checked (a one-line ValueError when one is bad)."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    from pharmapick.training.cli import one_line_error
+
+    node = OmegaConf.structured(CheckpointArgs)
+    for key, value in own.items():
+        try:
+            node = OmegaConf.merge(node, OmegaConf.from_dotlist([f"{key}={value}"]))
+        except OmegaConfBaseException as err:
+            raise ValueError(f"{key}={value}: {one_line_error(err)}") from None
+    args = OmegaConf.to_object(node)
+    if args.checkpoint is None:
+        raise ValueError("checkpoint=PATH is required (a checkpoint directory or a run directory)")
+    require_valid(args)
+    return args
+
+
 def build_config(meta: dict, overrides: list[str]):
     """The checkpoint's TrainConfig with group and dotted-key overrides applied (validated by the schema)."""
+    from omegaconf.errors import OmegaConfBaseException
+
     from pharmapick.agents import algorithm
+    from pharmapick.training.cli import one_line_error
     from pharmapick.training.config import TrainConfig
 
     saved = meta["config"]
@@ -65,7 +103,10 @@ def build_config(meta: dict, overrides: list[str]):
             target = {"noise": cfg.algo, "detector": cfg.perception}.get(key, cfg)
             target[key] = OmegaConf.merge(target[key], node)
         else:
-            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([o]))
+            try:
+                cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([o]))
+            except OmegaConfBaseException as err:
+                raise ValueError(f"{o}: {one_line_error(err)}") from None
     return OmegaConf.to_object(cfg)
 
 
@@ -95,19 +136,18 @@ def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> Chec
     from pharmapick.training.cli import one_line_error
 
     own, overrides = _split_args(argv)
-    if "checkpoint" not in own:
-        raise ValueError("checkpoint=PATH is required (a checkpoint directory or a run directory)")
+    args = parse_own(own)  # before reading the checkpoint
     try:
-        state, meta, ckpt_dir = load_checkpoint(own["checkpoint"])
+        state, meta, ckpt_dir = load_checkpoint(args.checkpoint)
         cfg = build_config(meta, overrides)
-        episodes = int(own.get("episodes", cfg.trainer.eval_episodes if default_episodes is None else default_episodes))
-        if episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {episodes}")
     except CheckpointError as err:
         raise ValueError(str(err)) from err
     except OmegaConfBaseException as err:  # an unknown key or a wrongly typed value, in an override or the checkpoint
         raise ValueError(one_line_error(err)) from err
-    first_seed = int(own.get("seed", cfg.trainer.eval_seed))
+    require_valid(replace(cfg, resume=None))  # the merged config, as train.py checks it (evaluation never resumes)
+    default = cfg.trainer.eval_episodes if default_episodes is None else default_episodes
+    episodes = default if args.episodes is None else args.episodes
+    first_seed = cfg.trainer.eval_seed if args.seed is None else args.seed
     return CheckpointJob(own, overrides, state, meta, ckpt_dir, cfg, episodes, first_seed)
 
 

@@ -18,20 +18,22 @@ import numpy as np
 from pharmapick.analysis.plots import plot_learning_curve, write_frames
 from pharmapick.analysis.summary import format_summary, summarize
 from pharmapick.recording.reader import EpisodeRecord, McapReadError, read_episodes, read_log
+from pharmapick.validation import Allowed, OneLineParser, checked, path_type
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="python -m pharmapick.replay", description="Summarise, plot and draw a pharmapick episode log."
     )
-    parser.add_argument("path", type=Path, help="an episodes.mcap file or a run directory")
+    parser.add_argument("path", type=path_type("exists"), help="an episodes.mcap file or a run directory")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
-    parser.add_argument("--plot", type=Path, metavar="FILE", help="write the learning curve PNG here")
-    parser.add_argument("--frames", type=Path, metavar="DIR", help="write annotated frames (PNG) here")
     parser.add_argument(
-        "--max-frames", type=int, default=20, metavar="N", help="frames to draw, evenly spaced (default 20)"
+        "--plot", type=path_type("output_file", ".png"), metavar="FILE", help="write the learning curve PNG here"
     )
-    parser.add_argument("--window", type=int, default=50, help="rolling success window in episodes (default 50)")
+    parser.add_argument("--frames", type=path_type("output_dir"), metavar="DIR", help="write annotated frames here")
+    count = checked(int, Allowed(ge=1))
+    parser.add_argument("--max-frames", type=count, default=20, metavar="N", help="frames to draw, evenly spaced")
+    parser.add_argument("--window", type=count, default=50, metavar="N", help="rolling success window in episodes")
     return parser
 
 
@@ -66,10 +68,9 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; bad input is a one-line message on stderr and exit status 2."""
-    args = _parser().parse_args(argv)
-    if args.max_frames < 1 or args.window < 1:
-        print("error: --max-frames and --window must be >= 1", file=sys.stderr)
-        return 2
+    args = _parser().parse_or_status(argv)  # bad arguments: one line on stderr, exit status 2
+    if isinstance(args, int):
+        return args
     try:
         return run(args)
     except McapReadError as exc:

@@ -2,26 +2,32 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
 from pharmapick.bench import env as env_bench
 from pharmapick.bench import learner as learner_bench
 from pharmapick.bench import perception as perception_bench
+from pharmapick.validation import OneLineParser
 
 BENCHES = {"env": env_bench, "perception": perception_bench, "learner": learner_bench}
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse the command line, run one benchmark, print its figures."""
-    parser = argparse.ArgumentParser(prog="python -m pharmapick.bench", description=__doc__)
+    """Parse the command line, run one benchmark, print its figures; bad arguments are one line, exit status 2."""
+    parser = OneLineParser(prog="python -m pharmapick.bench", description=__doc__)
     sub = parser.add_subparsers(dest="bench", required=True, metavar="{" + ",".join(BENCHES) + "}")
     for name, mod in BENCHES.items():
         p = sub.add_parser(name, help=(mod.__doc__ or "").splitlines()[0])
         p.add_argument("--json", action="store_true", help="print one JSON object")
         mod.add_arguments(p)
-    args = parser.parse_args(argv)
+    args = parser.parse_or_status(argv)
+    if isinstance(args, int):
+        return args
+    problem = BENCHES[args.bench].check(args)  # rules between options, before any work
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     result = BENCHES[args.bench].run(args)
     if args.json:
         print(json.dumps(result))

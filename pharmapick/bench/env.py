@@ -16,24 +16,30 @@ import time
 
 import mujoco
 
-__all__ = ["add_arguments", "run"]
+from pharmapick.sim.scenes import SCENES, SceneConfig
+from pharmapick.training.config import EnvConfig, RobotConfig, TrainConfig
+from pharmapick.validation import Allowed, checked, option
+
+__all__ = ["add_arguments", "check", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Register the env benchmark's options."""
-    parser.add_argument("--robot", choices=["gantry", "panda"], default="gantry")
-    parser.add_argument("--scene", default="multi_drug")
-    parser.add_argument("--attempts", type=int, default=300, help="timed attempts (panda: use ~30)")
-    parser.add_argument("--warmup", type=int, default=10)
-    parser.add_argument("--width", type=int, default=256)
-    parser.add_argument("--height", type=int, default=256)
-    parser.add_argument("--seed", type=int, default=0)
+    """Register the env benchmark's options (defaults and ranges: the training config's fields)."""
+    parser.add_argument("--robot", **option(RobotConfig, "name"))
+    parser.add_argument("--scene", **option(SceneConfig, "name", choices=tuple(SCENES)))
+    parser.add_argument("--attempts", type=checked(int, Allowed(ge=1)), default=300, help="timed (panda: use ~30)")
+    parser.add_argument("--warmup", type=checked(int, Allowed(ge=0)), default=10)
+    parser.add_argument("--width", **option(EnvConfig, "camera_width"))
+    parser.add_argument("--height", **option(EnvConfig, "camera_height"))
+    parser.add_argument("--seed", **option(TrainConfig, "seed"))
     parser.add_argument(
-        "--segmentation",
-        choices=["geometric", "render", "none"],
-        default="geometric",
-        help="instance segmentation in every observation (the env default is geometric)",
+        "--segmentation", **option(EnvConfig, "segmentation", help="instance segmentation in every observation")
     )
+
+
+def check(args: argparse.Namespace) -> str | None:
+    """Rules between options (none: each option's own range is checked as it is parsed)."""
+    return None
 
 
 class _Timed:

@@ -35,8 +35,10 @@ import torch
 
 from pharmapick.agents import ALGOS
 from pharmapick.resources import config_dir, repository_root
+from pharmapick.training.config import CollectorConfig, TrainConfig, TrainerConfig
+from pharmapick.validation import Allowed, checked, option
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "check", "run"]
 
 ROOT = repository_root()
 """The checkout whose train.py the end-to-end run starts (None for an installed package: no train.py there)."""
@@ -45,13 +47,29 @@ ROOT = repository_root()
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the learner benchmark's options."""
     parser.add_argument("--algo", choices=ALGOS, default="self_ddpg")
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--updates", type=int, default=60, help="timed updates (after 10 untimed)")
-    parser.add_argument("--workers", type=int, default=2, help="collector workers for collection and training")
-    parser.add_argument("--collect-attempts", type=int, default=480, help="timed collection attempts")
-    parser.add_argument("--attempts", type=int, default=2000, help="end-to-end training attempts (0: skip)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--batch-size", **option(TrainerConfig, "batch_size"))
+    count = checked(int, Allowed(ge=1))
+    parser.add_argument("--updates", type=count, default=60, help="timed updates (after 10 untimed)")
+    workers = option(CollectorConfig, "workers", default=2, help="collector workers for collection and training")
+    parser.add_argument("--workers", **workers)
+    parser.add_argument("--collect-attempts", type=count, default=480, help="timed collection attempts")
+    attempts = checked(int, Allowed(ge=0))
+    parser.add_argument("--attempts", type=attempts, default=2000, help="end-to-end training attempts (0: skip)")
+    parser.add_argument("--seed", **option(TrainConfig, "seed"))
     parser.add_argument("overrides", nargs="*", help="extra train.py overrides, e.g. env=clutter")
+
+
+def _overrides(args: argparse.Namespace, extra: list[str]) -> list[str]:
+    return [f"algo={args.algo}", f"seed={args.seed}", f"collector.workers={args.workers}", *extra]
+
+
+def check(args: argparse.Namespace) -> str | None:
+    """The overrides and the batch size make a valid training config (train.py's check)."""
+    from pharmapick.training.cli import check_overrides
+
+    trained = _overrides(args, [f"trainer.total_attempts={args.attempts}"] if args.attempts > 0 else [])
+    timed = [*trained, *args.overrides, f"trainer.batch_size={args.batch_size}"]  # what the timed updates use
+    return check_overrides([*trained, *args.overrides], config_dir()) or check_overrides(timed, config_dir())
 
 
 def _config(args: argparse.Namespace, extra: list[str]):
@@ -61,7 +79,7 @@ def _config(args: argparse.Namespace, extra: list[str]):
     from pharmapick.training.config import register_configs
 
     register_configs()
-    overrides = [f"algo={args.algo}", f"seed={args.seed}", f"collector.workers={args.workers}", *extra]
+    overrides = _overrides(args, extra)
     with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
         return OmegaConf.to_object(compose(config_name="config", overrides=overrides))
 

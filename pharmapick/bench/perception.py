@@ -15,23 +15,53 @@ import cv2
 import numpy as np
 import torch
 
+from pharmapick.envs.stack import DetectorConfig, PerceptionConfig
 from pharmapick.perception.candidates import extract_candidates
 from pharmapick.perception.detectors import Frame
+from pharmapick.sim.scenes import SCENES, SceneConfig
+from pharmapick.training.config import EnvConfig, TrainConfig
+from pharmapick.validation import Allowed, checked, first_violation, option, show
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "check", "run"]
+
+_OPTIONS = {"perception.crop_size": "--crop-size", "perception.detector.name": "--detector"}
+"""The config key each cross-checked option sets."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Register the perception benchmark's options."""
-    parser.add_argument("--images", type=int, default=300, help="timed images")
-    parser.add_argument("--warmup", type=int, default=20, help="untimed images first")
-    parser.add_argument("--scenes", type=int, default=50, help="distinct sim scenes cycled through")
-    parser.add_argument("--scene", default="multi_drug")
-    parser.add_argument("--detector", choices=["oracle", "depth"], default="oracle")
-    parser.add_argument("--crop-size", type=int, default=64)
-    parser.add_argument("--spacing-px", type=int, default=10)
-    parser.add_argument("--max-candidates", type=int, default=32)
-    parser.add_argument("--seed", type=int, default=0)
+    """Register the perception benchmark's options (defaults and ranges: the training config's fields)."""
+    parser.add_argument("--images", type=checked(int, Allowed(ge=1)), default=300, help="timed images")
+    parser.add_argument("--warmup", type=checked(int, Allowed(ge=0)), default=20, help="untimed images first")
+    count = checked(int, Allowed(ge=1))
+    parser.add_argument("--scenes", type=count, default=50, help="distinct sim scenes cycled through")
+    parser.add_argument("--scene", **option(SceneConfig, "name", choices=tuple(SCENES)))
+    parser.add_argument("--detector", **option(DetectorConfig, "name"))
+    parser.add_argument("--crop-size", **option(PerceptionConfig, "crop_size"))
+    parser.add_argument("--spacing-px", **option(PerceptionConfig, "spacing_px"))
+    parser.add_argument("--max-candidates", **option(PerceptionConfig, "max_candidates"))
+    parser.add_argument("--seed", **option(TrainConfig, "seed"))
+
+
+def _config(args: argparse.Namespace) -> TrainConfig:
+    """What the benchmark measures as a training config: uncut crops (no crop pool), the default self_ddpg nets."""
+    from pharmapick.agents import algo_config
+
+    perception = PerceptionConfig(
+        detector=DetectorConfig(name=args.detector),
+        crop_size=args.crop_size,
+        crop_pool=1,
+        spacing_px=args.spacing_px,
+        max_candidates=args.max_candidates,
+    )
+    return TrainConfig(algo=algo_config("self_ddpg"), env=EnvConfig(scene=SCENES[args.scene]), perception=perception)
+
+
+def check(args: argparse.Namespace) -> str | None:
+    """The crop fits the camera and the networks, the detector its input: train.py's rules, in option names."""
+    problem = first_violation(_config(args))
+    if problem is None:
+        return None
+    return f"{_OPTIONS.get(problem.key, problem.key)} {show(problem.value)}: {problem.allowed}"
 
 
 def _sim_frames(args) -> tuple[list[Frame], list[np.ndarray], list[int], object]:
@@ -66,7 +96,7 @@ def _default_scorer(crop_size: int):
 
 def run(args: argparse.Namespace) -> dict:
     """Time detect + candidates + batched scoring per image; returns the figures as a dict."""
-    from pharmapick.envs.stack import DetectorConfig, make_detector
+    from pharmapick.envs.stack import make_detector
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
