@@ -273,7 +273,11 @@ def option(cls: type, name: str, **kwargs: Any) -> dict:
     out: dict[str, Any] = {"default": default, "type": checked(type(default), rule)}
     if rule.choices is not None:
         out["metavar"] = "{" + ",".join(str(o) for o in rule.options()) + "}"
-    return {**out, **kwargs}
+    out = {**out, **kwargs}
+    limits = f"; {rule.bounds()}" if rule.bounds() else ""
+    out["help"] = f"{out['help']} " if "help" in out else ""
+    out["help"] += f"(default %(default)s{limits}; the config's {cls.__name__}.{name})"
+    return out
 
 
 def fields_of(obj: Any) -> Iterator[tuple[str, dataclasses.Field, Any]]:

@@ -32,8 +32,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--frames", type=path_type("output_dir"), metavar="DIR", help="write annotated frames here")
     count = checked(int, Allowed(ge=1))
-    parser.add_argument("--max-frames", type=count, default=20, metavar="N", help="frames to draw, evenly spaced")
-    parser.add_argument("--window", type=count, default=50, metavar="N", help="rolling success window in episodes")
+    frames = "frames to draw, evenly spaced (default %(default)s)"
+    parser.add_argument("--max-frames", type=count, default=20, metavar="N", help=frames)
+    window = "rolling success window in episodes (default %(default)s)"
+    parser.add_argument("--window", type=count, default=50, metavar="N", help=window)
     return parser
 
 

@@ -1,4 +1,8 @@
-"""``python -m pharmapick.bench env|perception|learner [--json] ...``: the project's speed benchmarks."""
+"""``python -m pharmapick.bench env|perception|learner [--json] ...``: the project's speed benchmarks.
+
+Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
+(rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
+"""
 
 from __future__ import annotations
 

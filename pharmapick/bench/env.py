@@ -27,8 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the env benchmark's options (defaults and ranges: the training config's fields)."""
     parser.add_argument("--robot", **option(RobotConfig, "name"))
     parser.add_argument("--scene", **option(SceneConfig, "name", choices=tuple(SCENES)))
-    parser.add_argument("--attempts", type=checked(int, Allowed(ge=1)), default=300, help="timed (panda: use ~30)")
-    parser.add_argument("--warmup", type=checked(int, Allowed(ge=0)), default=10)
+    attempts = "timed attempts (panda: use ~30; default %(default)s)"
+    parser.add_argument("--attempts", type=checked(int, Allowed(ge=1)), default=300, help=attempts)
+    parser.add_argument("--warmup", type=checked(int, Allowed(ge=0)), default=10, help="untimed attempts first")
     parser.add_argument("--width", **option(EnvConfig, "camera_width"))
     parser.add_argument("--height", **option(EnvConfig, "camera_height"))
     parser.add_argument("--seed", **option(TrainConfig, "seed"))

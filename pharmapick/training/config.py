@@ -7,7 +7,9 @@ algorithm's own config dataclass is stored as the ConfigStore node ``schema/algo
 ``detector`` (oracle | depth; package ``perception.detector``), ``logger`` (csv | tensorboard | wandb) and
 ``experiment`` (e.g. paper). Every field is documented where it is declared; the agent, scene,
 grasp-criteria and perception fields reuse the library dataclasses, so a config value means exactly what the
-code does with it.
+code does with it. Each field also declares what it allows, once, where it is declared
+(:func:`pharmapick.validation.setting`); :meth:`TrainConfig.constraints` holds the rules between groups. train.py
+checks the composed config against both before a run directory exists (:mod:`pharmapick.training.cli`).
 """
 
 from __future__ import annotations
