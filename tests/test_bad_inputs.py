@@ -156,6 +156,9 @@ BAD = [
     ("bench", "learner --algo ppo", "argument --algo: invalid choice: 'ppo'"),
     ("bench", "learner trainer.batch_size=0", "trainer.batch_size=0: must be >= 1"),
     ("bench", "learner --batch-size 999999", "trainer.batch_size=999999: must be <= buffer.capacity (20000)"),
+    ("bench", "disk --attempts 0", "--attempts 0: must be >= 1"),
+    ("bench", "disk --target -3", "--target -3: must be >= 1"),
+    ("bench", "disk recording.mode=sometimes", "recording.mode=sometimes: must be one of"),
 ]
 
 

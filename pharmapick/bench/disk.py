@@ -36,6 +36,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("overrides", nargs="*", help="train.py overrides, e.g. recording.every=50")
 
 
+def check(args: argparse.Namespace) -> str | None:
+    """Positive counts, a checkout to run train.py from, and overrides train.py accepts (its own check)."""
+    from pharmapick.resources import config_dir
+    from pharmapick.training.cli import check_overrides
+
+    for name in ("attempts", "target"):
+        if getattr(args, name) < 1:
+            return f"--{name} {getattr(args, name)}: must be >= 1"
+    if ROOT is None or not (ROOT / "train.py").is_file():
+        return "the disk benchmark runs train.py from a repository checkout"
+    return check_overrides([f"trainer.total_attempts={args.attempts}", *args.overrides], config_dir())
+
+
 def _bytes(path: Path) -> int:
     if path.is_symlink() or not path.exists():
         return 0
@@ -63,10 +76,6 @@ def run(args: argparse.Namespace) -> dict:
 
     from pharmapick.recording import read_log
 
-    if ROOT is None or not (ROOT / "train.py").is_file():
-        raise SystemExit("error: the disk benchmark runs train.py from a repository checkout")
-    if args.attempts < 1 or args.target < 1:
-        raise SystemExit(f"error: --attempts and --target must be >= 1, got {args.attempts}, {args.target}")
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
         cmd = [sys.executable, str(ROOT / "train.py"), f"trainer.total_attempts={args.attempts}"]
