@@ -1,5 +1,6 @@
 """kill -9 at any moment is survivable: a run killed ten times (during checkpoint writes, right after MCAP chunk
-flushes and at spread-out times) and re-run in the same directory each time ends complete and consistent."""
+flushes, during evaluations and once at a fixed time) and re-run in the same directory each time ends complete and
+consistent."""
 
 from __future__ import annotations
 
@@ -35,16 +36,31 @@ def _mcap_sizes(run_dir: Path) -> tuple[int, ...]:
     return tuple(p.stat().st_size for p in sorted(run_dir.glob("episodes*.mcap")))
 
 
+def _evaluating(run_dir: Path, done: set[int]) -> bool:
+    """An evaluation is under way: the batch that triggers one (every 16 attempts) has just been logged."""
+    paths = list(run_dir.glob("logs/**/scalars/time/attempts_per_s.csv"))
+    if not paths:
+        return False
+    rows = paths[0].read_text().split()
+    step = int(rows[-1].split(",")[0]) if rows else 0
+    return step % 16 == 0 and step not in done
+
+
 def _run_and_kill(run_dir: Path, moment: str, delay: float) -> bool:
     """Start train.py on run_dir and SIGKILL it at ``moment``; False when the run finished first."""
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     cmd = [sys.executable, str(ROOT / "train.py"), *ARGS, f"hydra.run.dir={run_dir}"]
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     start, sizes = time.monotonic(), _mcap_sizes(run_dir)
+    logged = list(run_dir.glob("logs/**/scalars/time/attempts_per_s.csv"))
+    evaluated = {int(r.split(",")[0]) for r in logged[0].read_text().split()} if logged else set()
     try:
         while proc.poll() is None:
             now = time.monotonic() - start
             if moment == "checkpoint" and _staging(run_dir):
+                break
+            if moment == "evaluation" and _evaluating(run_dir, evaluated):
+                time.sleep(0.02)  # inside the evaluation of 2 episodes that follows the batch's log
                 break
             if moment == "mcap_flush" and _mcap_sizes(run_dir) != sizes and now > 1.0:
                 break
@@ -65,10 +81,10 @@ def _run_and_kill(run_dir: Path, moment: str, delay: float) -> bool:
 @pytest.mark.slow
 def test_ten_kills_and_resumes_end_in_a_complete_consistent_run(tmp_path):
     run_dir = tmp_path / "run"
-    moments = [("checkpoint", 0)] * 3 + [("mcap_flush", 0)] * 3 + [("time", d) for d in (4.0, 6.0, 8.0, 10.0)]
+    moments = [("checkpoint", 0), ("mcap_flush", 0), ("evaluation", 0)] * 3 + [("time", 6.0)]
     killed = [m for m, d in moments if _run_and_kill(run_dir, m, d)]
     assert len(killed) >= 8, killed  # the run must not outpace the killer
-    assert {"checkpoint", "mcap_flush", "time"} <= set(killed)
+    assert {"checkpoint", "mcap_flush", "evaluation"} <= set(killed)
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     cmd = [sys.executable, str(ROOT / "train.py"), *ARGS, f"hydra.run.dir={run_dir}"]
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
