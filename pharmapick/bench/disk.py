@@ -57,16 +57,19 @@ def _bytes(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file() and not p.is_symlink())
 
 
-def _evaluations(attempts: int, every: int, per_batch: int) -> int:
-    """Evaluations of a run: one each ``eval_every`` attempts (checked after each batch) and one at the end."""
-    if not every:
-        return 1
-    batches = math.ceil(attempts / per_batch)
-    count, last = 0, 0
-    for b in range(1, batches + 1):
-        done = b * per_batch
-        if done - last >= every or b == batches:
-            count, last = count + 1, done
+def _evaluations(trainer, attempts: int) -> int:
+    """Evaluations of a run of ``attempts``: train.py's own cadence (:class:`RunMonitor`) stepped batch by batch."""
+    from dataclasses import replace
+
+    from pharmapick.training.monitor import RunMonitor
+    from pharmapick.training.session import Counters
+
+    monitor = RunMonitor(replace(trainer, total_attempts=attempts, progress=False), Counters())
+    count = 0
+    while not monitor.done:
+        monitor.collected(trainer.attempts_per_batch)
+        count += monitor.evaluation_due()
+    monitor.close()
     return count
 
 
@@ -75,6 +78,7 @@ def run(args: argparse.Namespace) -> dict:
     from omegaconf import OmegaConf
 
     from pharmapick.recording import read_log
+    from pharmapick.training.config import TrainerConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
@@ -105,7 +109,7 @@ def run(args: argparse.Namespace) -> dict:
     rec = cfg.recording
     train_recorded = {"all": args.target, "every_n": math.ceil(args.target / rec.every), "eval_only": 0}
     train_rec = train_recorded.get(rec.mode, 0)
-    eval_rec = _evaluations(args.target, t.eval_every, t.attempts_per_batch) * t.eval_episodes
+    eval_rec = _evaluations(TrainerConfig(**OmegaConf.to_container(t)), args.target) * t.eval_episodes
     if rec.mode == "off":
         train_rec = eval_rec = 0
     keep = cfg.checkpoint.keep

@@ -73,15 +73,9 @@ def check(args: argparse.Namespace) -> str | None:
 
 
 def _config(args: argparse.Namespace, extra: list[str]):
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
+    from pharmapick.training.config import compose_config
 
-    from pharmapick.training.config import register_configs
-
-    register_configs()
-    overrides = _overrides(args, extra)
-    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-        return OmegaConf.to_object(compose(config_name="config", overrides=overrides))
+    return compose_config(_overrides(args, extra))
 
 
 def _median_ms(times: list[float]) -> float:

@@ -25,8 +25,6 @@ import gymnasium
 import numpy as np
 import torch
 from gymnasium import spaces
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
@@ -35,7 +33,7 @@ from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.resources import config_dir
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.training.cli import check_overrides, group_options
-from pharmapick.training.config import TrainConfig, register_configs
+from pharmapick.training.config import TrainConfig, compose_config
 from pharmapick.training.factories import make_pick_env
 
 #: gymnasium.make keyword -> the Hydra group whose options it takes. The scene's group is ``env``; the keyword is
@@ -70,9 +68,7 @@ def task_config(
     msg = check_overrides(args, conf)
     if msg is not None:
         raise ValueError(msg)
-    register_configs()
-    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
-        return OmegaConf.to_object(compose(config_name="config", overrides=args))
+    return compose_config(args, conf)
 
 
 def _array(td: TensorDictBase, key, dtype) -> np.ndarray:

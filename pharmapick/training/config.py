@@ -14,7 +14,8 @@ checks the composed config against both before a run directory exists (:mod:`pha
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import os
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 from hydra.core.config_store import ConfigStore
@@ -210,3 +211,16 @@ def register_configs() -> None:
     cs.store(name="train_schema", node=TrainConfig)
     for name, cls in ALGORITHMS.items():
         cs.store(group="schema/algo", name=name, node=cls.config_class)
+
+
+def compose_config(overrides: Sequence[str] = (), conf_dir: str | os.PathLike | None = None) -> TrainConfig:
+    """train.py's config from ``conf/`` (the installed or the checkout's copy) with these overrides, through
+    Hydra's compose API: no run directory, no validation beyond the schema's types (see ``validation``)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from pharmapick.resources import config_dir
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(conf_dir or config_dir()), version_base="1.3"):
+        return OmegaConf.to_object(compose(config_name="config", overrides=list(overrides)))

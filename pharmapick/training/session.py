@@ -51,8 +51,7 @@ def missing_logger_package(backend: str) -> str | None:
 def make_logger(cfg: TrainConfig, run_dir: Path):
     """TorchRL logger (csv | tensorboard | wandb) writing under the run directory (wandb: ``run_dir/wandb``)."""
     lc = cfg.logger
-    if lc.backend not in LOGGER_PACKAGES:
-        raise ValueError(f"unknown logger backend {lc.backend!r}; valid: {', '.join(LOGGER_PACKAGES)}")
+    require_valid(lc, "logger")  # the backend is one of LOGGER_PACKAGES (LoggerConfig declares it)
     missing = missing_logger_package(lc.backend)
     if missing is not None:
         raise ImportError(missing)

@@ -10,13 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 from train_helpers import TINY
 
-from pharmapick.resources import config_dir
 from pharmapick.sim.outcomes import REASONS
-from pharmapick.training.config import register_configs
+from pharmapick.training.config import compose_config
 from pharmapick.training.factories import (
     learner_batch,
     make_pick_env,
@@ -45,10 +42,7 @@ class _BlindOnce:
 
 @pytest.mark.filterwarnings("ignore:No target network updater")
 def test_injected_faults_are_failed_episodes_and_training_goes_on(tmp_path):
-    register_configs()
-    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-        overrides = [o for o in TINY if not o.startswith("recording")] + ["env=single_drug"]
-        cfg = OmegaConf.to_object(compose(config_name="config", overrides=overrides))
+    cfg = compose_config([o for o in TINY if not o.startswith("recording")] + ["env=single_drug"])
     torch.manual_seed(0)
     env = make_pick_env(cfg, seed=0)
     try:
