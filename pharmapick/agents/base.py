@@ -95,11 +95,6 @@ class Agent:
         self.num_updates = 0
         self.extra: dict[str, Any] = {"noise": noise_kind}  # carried in checkpoints (e.g. td3's last actor loss)
 
-    @property
-    def algo(self) -> str:
-        """The registry name."""
-        return self.name
-
     # -- what an algorithm defines -------------------------------------------------------------------------
     def build(self, observation_spec: Composite, action_spec: Bounded) -> None:
         """Set ``actor``, ``critic``, ``loss``, ``optimizers`` and ``shared_encoder``."""
