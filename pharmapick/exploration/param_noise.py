@@ -17,8 +17,10 @@ Multi-process collectors: the perturbed actor is a registered submodule whose we
 (``requires_grad=False``) and ``sigma`` is a buffer, so ``TensorDict.from_module(policy)`` -- what TorchRL's
 weight sync sends on ``collector.update_policy_weights_()`` -- carries the clean weights, the perturbed
 weights and sigma. Workers also resample locally at episode starts from their synced clean weights and synced
-sigma. Each copy owns its own generator: call :meth:`seed` per worker if workers must not draw identical
-noise.
+sigma. In a collection worker (one that entered a :class:`~pharmapick.seeding.WorkerStream`), the first forward
+gives the copy its own generator stream, derived from (this module's seed, worker index, first episode), and a
+private acting copy of the perturbed actor: the registered one lives in shared memory under a multi-process
+collector, and every worker writing its own perturbation into it would race.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type
+
+from pharmapick.seeding import WorkerStream, worker_stream
 
 __all__ = ["AdaptiveParameterNoise", "unperturbed_parameter_names"]
 
@@ -102,6 +106,7 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
         self._steps = 0  # forward calls under RANDOM exploration
         self._updates = 0  # calls of step()
         self._has_sample = False
+        self._stream: WorkerStream | None = None  # the worker stream this copy draws from (None: its own seed)
 
     @property
     def actor(self) -> TensorDictModule:
@@ -115,7 +120,23 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
 
     def seed(self, seed: int) -> None:
         """Seed this module's perturbation generator."""
-        self._generator.manual_seed(int(seed))
+        self._seed = int(seed)
+        self._generator.manual_seed(self._seed)
+
+    @property
+    def acting_actor(self) -> TensorDictModule:
+        """The perturbed actor that acts: the registered one, or a worker's private copy (see the module doc)."""
+        return self.__dict__.get("_acting", self.perturbed_actor)
+
+    def _follow_worker_stream(self) -> None:
+        """In a collection worker, switch once to the worker's generator stream and a private acting copy."""
+        stream = worker_stream()
+        if stream is None or stream == self._stream:
+            return
+        self._stream = stream
+        self._generator.manual_seed(stream.seed_for(self._seed))
+        self.__dict__["_acting"] = copy.deepcopy(self.perturbed_actor)  # a deep copy owns fresh, unshared storage
+        self._has_sample = False
 
     def _plan(self, target: nn.Module) -> tuple[list, list, int]:
         """(clean, target) tensor pairs to perturb and to copy, and the perturbed element count, for ``target``.
@@ -151,7 +172,7 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
 
     def resample(self) -> None:
         """Draw a fresh perturbation of the current clean actor with the current sigma."""
-        self._perturb_into(self.perturbed_actor, self.sigma)
+        self._perturb_into(self.acting_actor, self.sigma)
         self._has_sample = True
 
     def _episode_started(self, tensordict: TensorDictBase) -> bool:
@@ -162,6 +183,7 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
         """Under RANDOM exploration, replace the action with the perturbed actor's action."""
         if exploration_type() is not ExplorationType.RANDOM:
             return tensordict
+        self._follow_worker_stream()
         due = not self._has_sample
         due |= self.resample_on_episode_start and self._episode_started(tensordict)
         due |= self.resample_every is not None and self._steps % self.resample_every == 0
@@ -169,7 +191,7 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
             self.resample()
         self._steps += 1
         with torch.no_grad():
-            out = self.perturbed_actor(tensordict.select(*self.actor.in_keys).copy())
+            out = self.acting_actor(tensordict.select(*self.actor.in_keys).copy())
         tensordict.set(self.action_key, out.get(self.action_key).clamp(-1.0, 1.0))
         return tensordict
 

@@ -14,6 +14,7 @@ checks the composed config against both before a run directory exists (:mod:`pha
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -104,12 +105,27 @@ class TrainerConfig:
     """Show a tqdm progress bar."""
 
 
+COLLECTOR_BACKENDS: tuple[str, ...] = ("mp", "ray")
+"""mp: TorchRL ``Collector`` in-process (one worker) or ``MultiSyncCollector`` processes; ray: ``RayCollector``."""
+
+
 @dataclass
 class CollectorConfig:
-    """Data collection (TorchRL ``Collector``; ``workers > 1`` uses ``MultiSyncCollector`` processes)."""
+    """Data collection: where the env workers run (``backend``) and how many (``workers``)."""
 
     workers: int = setting(1, ge=1)
-    """Environment worker processes; per-worker seeds come from numpy's SeedSequence."""
+    """Environment workers. Each has its own env seed, and its own exploration-noise, torch and numpy streams from
+    (seed, worker index) (:mod:`pharmapick.seeding`); one mp worker runs in the training process."""
+    backend: str = setting("mp", choices=COLLECTOR_BACKENDS)
+    """mp: processes on this machine (TorchRL ``MultiSyncCollector``; in-process for one worker); ray: one Ray actor
+    per worker (TorchRL ``RayCollector``), on a local Ray started here or the cluster at ``ray_address``."""
+    ray_address: str | None = None
+    """ray: the cluster to join (``host:port`` of ``ray start --head``, or ``auto``: the one this machine runs or
+    ``RAY_ADDRESS`` names); None starts a local Ray in this process and stops it at the end."""
+    ray_timeout_s: float = setting(30.0, gt=0)
+    """ray: seconds to reach the cluster and to start the workers before a one-line error."""
+    ray_cpus_per_worker: float = setting(1.0, gt=0)
+    """ray: CPUs each worker actor reserves (the cluster needs workers x this many free)."""
 
 
 @dataclass
@@ -194,6 +210,23 @@ class TrainConfig:
                 f"must be >= {need}: crop_pool {p.crop_pool} x network.input_pool {self.algo.network.input_pool} x "
                 f"2^{len(self.algo.network.conv_channels)} conv pools",
             )
+        c = self.collector
+        if c.backend == "ray" and t.attempts_per_batch % c.workers:
+            yield Violation(
+                "trainer.attempts_per_batch",
+                t.attempts_per_batch,
+                f"must be a multiple of collector.workers ({c.workers}) with collector.backend=ray",
+            )
+        if c.ray_address is not None and c.backend != "ray":
+            yield Violation("collector.ray_address", c.ray_address, "needs collector.backend=ray")
+        if c.backend == "ray":
+            if importlib.util.find_spec("ray") is None:
+                yield Violation("collector.backend", c.backend, "needs Ray: pip install -e '.[ray]'")
+            elif c.ray_address is not None:
+                from pharmapick.training.ray_backend import probe
+
+                if (problem := probe(c.ray_address, c.ray_timeout_s)) is not None:
+                    yield Violation("collector.ray_address", c.ray_address, problem.partition(": ")[2])
         if p.detector.name == "oracle" and e.segmentation == "none":
             yield Violation("env.segmentation", e.segmentation, "the oracle detector needs geometric or render")
         if self.resume:

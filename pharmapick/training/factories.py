@@ -21,7 +21,7 @@ from pharmapick.agents.candidates import CriticRefinement, TargetNetworkPolicy
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
-from pharmapick.seeding import child_seeds
+from pharmapick.seeding import child_seeds, enter_worker
 from pharmapick.training.config import TrainConfig
 from pharmapick.validation import require_valid
 
@@ -55,8 +55,11 @@ def make_pick_env(
     return make_perception_env(seed=seed, perception=pcfg, base_env=base, with_candidates=evaluation)
 
 
-def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0) -> EnvBase:
+def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0, worker: int | None = None) -> EnvBase:
+    """One worker's env; a worker process (``worker`` given) first enters its own random streams."""
     torch.set_num_threads(1)
+    if worker is not None:
+        enter_worker(cfg.seed, worker, start_episode)
     env = make_pick_env(cfg, seed)
     env.base_env.task.episode_index = start_episode  # a resumed run continues the episode sequence
     return env
@@ -99,8 +102,18 @@ class _ChosenCandidateBox(TensorDictModuleBase):
         return apply_selection(td, td.get("candidate_index"))
 
 
-def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0):
-    """TorchRL Collector (one in-process env) or MultiSyncCollector (``collector.workers`` processes)."""
+def worker_env_factories(cfg: TrainConfig, resume_attempts: int = 0, env_seeds: list[int] | None = None) -> list:
+    """One env factory per collection worker: worker i gets env seed ``env_seeds[i]`` (default: the run seed's
+    children), its own noise/torch/numpy streams (:func:`pharmapick.seeding.enter_worker`), and continues the episode
+    sequence of a resumed run."""
+    n = cfg.collector.workers
+    env_seeds = seeds(cfg.seed, n) if env_seeds is None else env_seeds
+    return [partial(_env_factory, cfg, s, resume_attempts // n, i) for i, s in enumerate(env_seeds)]
+
+
+def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds: list[int] | None = None):
+    """The ``collector.backend``'s collector: TorchRL ``Collector`` (one in-process mp worker),
+    ``MultiSyncCollector`` (``collector.workers`` processes) or ``RayCollector`` (one Ray actor per worker)."""
     t = cfg.trainer
     remaining = max(t.total_attempts - resume_attempts, 0)
     warmup = max(t.warmup_attempts - resume_attempts, 0)
@@ -112,14 +125,21 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0):
         auto_register_policy_transforms=True,  # InitTracker: parameter noise resamples at episode starts
     )
     require_valid(cfg.collector, "collector")
-    n = cfg.collector.workers
-    if n == 1:
+    c = cfg.collector
+    if c.backend == "ray":
+        from pharmapick.training.ray_backend import make_ray_collector  # ray is an optional extra
+
+        kwargs["init_random_frames"] = warmup
+        fns = worker_env_factories(cfg, resume_attempts, env_seeds)
+        ray_options = dict(address=c.ray_address, timeout_s=c.ray_timeout_s, cpus_per_worker=c.ray_cpus_per_worker)
+        return make_ray_collector(fns, policy, **ray_options, **kwargs)
+    if c.workers == 1 and env_seeds is None:
+        # In-process: the training process's own streams, exactly as a run without workers draws them.
         return Collector(partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts), policy, **kwargs)
     # Workers receive the policy's parameters through shared memory; the default file-descriptor strategy
     # fails for them here ("unable to resize file ... (22)"), the file_system strategy works.
     torch.multiprocessing.set_sharing_strategy("file_system")
-    fns = [partial(_env_factory, cfg, s, resume_attempts // n) for s in seeds(cfg.seed, n)]
-    return MultiSyncCollector(fns, policy, **kwargs)
+    return MultiSyncCollector(worker_env_factories(cfg, resume_attempts, env_seeds), policy, **kwargs)
 
 
 def make_replay_buffer(cfg: TrainConfig, run_dir: str, seed: int) -> TensorDictReplayBuffer:
