@@ -25,11 +25,12 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from pharmapick.agents import mean_metrics
-from pharmapick.training.cli import exit_if_invalid, validate_or_exit
+from pharmapick.training.cli import exit_if_invalid, exit_on, validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
 from pharmapick.training.episodes import batch_stats, eval_recorder, record_steps
 from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import (
+    BackendUnavailable,
     learner_batch,
     make_collector,
     make_eval_policy,
@@ -73,7 +74,8 @@ def main(dcfg: DictConfig) -> float:
     metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
     metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on (redone)
     recorder = make_recorder(cfg, run_dir, metadata)
-    collector = make_collector(cfg, agent.policy, resume_attempts=counters.attempts)
+    with exit_on(BackendUnavailable):  # e.g. a Ray cluster that cannot be reached: one line, exit 2
+        collector = make_collector(cfg, agent.policy, resume_attempts=counters.attempts)
     catalogue = eval_env.base_env.catalogue
 
     monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar

@@ -14,6 +14,7 @@ import contextlib
 import os
 import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from pharmapick.validation import first_violation, path_problem
@@ -142,3 +143,14 @@ def exit_if_invalid(cfg: object, run_dir: Path, hydra_files: tuple[str, ...] = (
             run_dir.rmdir()
     print(f"error: {problem}", file=sys.stderr)
     sys.exit(2)
+
+
+@contextlib.contextmanager
+def exit_on(*errors: type[BaseException]) -> Iterator[None]:
+    """Inside train.py's main: these errors (a user's setup, not a bug: e.g. an unreachable Ray cluster) print one
+    line and exit 2 instead of Hydra's stack trace."""
+    try:
+        yield
+    except errors as err:
+        print(f"error: {str(err).strip().splitlines()[0]}", file=sys.stderr)
+        sys.exit(2)

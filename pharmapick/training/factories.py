@@ -102,6 +102,10 @@ class _ChosenCandidateBox(TensorDictModuleBase):
         return apply_selection(td, td.get("candidate_index"))
 
 
+class BackendUnavailable(RuntimeError):
+    """The collection backend cannot host the workers (e.g. no Ray cluster at ``collector.ray_address``)."""
+
+
 def worker_env_factories(cfg: TrainConfig, resume_attempts: int = 0, env_seeds: list[int] | None = None) -> list:
     """One env factory per collection worker: worker i gets env seed ``env_seeds[i]`` (default: the run seed's
     children), its own noise/torch/numpy streams (:func:`pharmapick.seeding.enter_worker`), and continues the episode
@@ -127,12 +131,15 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
     require_valid(cfg.collector, "collector")
     c = cfg.collector
     if c.backend == "ray":
-        from pharmapick.training.ray_backend import make_ray_collector  # ray is an optional extra
+        from pharmapick.training.ray_backend import RayUnavailable, make_ray_collector  # ray is an optional extra
 
         kwargs["init_random_frames"] = warmup
         fns = worker_env_factories(cfg, resume_attempts, env_seeds)
         ray_options = dict(address=c.ray_address, timeout_s=c.ray_timeout_s, cpus_per_worker=c.ray_cpus_per_worker)
-        return make_ray_collector(fns, policy, **ray_options, **kwargs)
+        try:
+            return make_ray_collector(fns, policy, **ray_options, **kwargs)
+        except RayUnavailable as err:
+            raise BackendUnavailable(str(err)) from None
     if c.workers == 1 and env_seeds is None:
         # In-process: the training process's own streams, exactly as a run without workers draws them.
         return Collector(partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts), policy, **kwargs)

@@ -9,7 +9,9 @@ started here or on an existing cluster (``collector.ray_address``).
   multi-process backend; the policy's weights (clean and perturbed actor, sigma) reach the actors through TorchRL's
   ``RayWeightSyncScheme`` on every ``update_policy_weights_()``.
 
-On a cluster, every node needs the same pharmapick install (the actors import it) and ``MUJOCO_GL`` set.
+On a cluster, every node needs the same pharmapick install (the actors import it) and ``MUJOCO_GL`` set. ``ray start``
+turns Ray's token authentication on; a client joining it by address needs ``RAY_AUTH_MODE=token`` in its environment
+(Ray reads it when imported, and never enables it by itself for an explicit address) and the head's token.
 """
 
 from __future__ import annotations
@@ -88,9 +90,12 @@ def connect(address: str | None, timeout_s: float, cpus_needed: float) -> bool:
         if problem is not None:
             raise RayUnavailable(problem)
         try:
-            ray.init(address=_resolve(address), include_dashboard=False)
+            ray.init(address=_resolve(address))
         except ConnectionError as err:
-            raise RayUnavailable(f"collector.ray_address={address}: {str(err).splitlines()[0]}") from None
+            hint = ""
+            if os.environ.get("RAY_AUTH_MODE", "").lower() != "token":
+                hint = " (a cluster with token authentication, Ray's default, needs RAY_AUTH_MODE=token here)"
+            raise RayUnavailable(f"collector.ray_address={address}: {str(err).splitlines()[0]}{hint}") from None
         started = False
     total = ray.available_resources().get("CPU", 0.0)
     if total < cpus_needed:

@@ -100,10 +100,23 @@ def test_help_lists_groups():
     assert "adaptive_param" in groups["noise"] and groups["detector"] == "depth, oracle" and "csv" in groups["logger"]
 
 
+# What a run learned from what it collected: a run that collects other data or updates differently logs other values.
+LEARNED = ["train/success_rate", "train/loss_value", "train/loss_actor", "train/sigma", "eval/success_rate"]
+
+
 @pytest.mark.slow
-def test_two_worker_collector(tmp_path, tiny):
-    """collector.workers=2: MultiSyncCollector processes; the (perturbed) actor weights reach them."""
-    run_dir = tmp_path / "mw"
-    run_train(["collector.workers=2", f"hydra.run.dir={run_dir}", *tiny])
-    assert load_checkpoint(run_dir)[1]["step"] == 32
-    assert [s for s, _ in _scalar(run_dir, "train/success_rate")] == [8, 16, 24, 32]
+def test_two_worker_runs_are_reproducible_on_both_backends(tmp_path, tiny):
+    """collector.workers=2 twice with MultiSyncCollector processes, once with Ray actors (a local Ray started and
+    stopped by the run): the three runs log the same values, so the per-worker exploration streams are seeded from
+    (seed, worker) alone and the (perturbed) actor weights reach the Ray actors as they reach the processes."""
+    pytest.importorskip("ray")
+    runs = {}
+    for name, backend in [("mp", "mp"), ("mp_again", "mp"), ("ray", "ray")]:
+        run_dir = tmp_path / name
+        run_train([f"collector.backend={backend}", "collector.workers=2", f"hydra.run.dir={run_dir}", *tiny])
+        assert load_checkpoint(run_dir)[1]["step"] == 32
+        runs[name] = {k: _scalar(run_dir, k) for k in LEARNED}
+    assert [s for s, _ in runs["mp"]["train/success_rate"]] == [8, 16, 24, 32]
+    assert len(runs["mp"]["train/loss_value"]) == 4  # an update after every batch (the buffer holds a batch)
+    assert runs["mp_again"] == runs["mp"]
+    assert runs["ray"] == runs["mp"]

@@ -1,0 +1,62 @@
+"""An existing Ray cluster (``ray start --head`` on this machine, as users start one): train.py's collection joins it
+(``collector.ray_address``) and a Hydra sweep runs its jobs on it (``hydra/launcher=ray_cluster``).
+
+The fixture stops the cluster with ``ray stop``, which stops every Ray process of this user on the machine."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from train_helpers import run_train
+
+from pharmapick.training.checkpoint import load_checkpoint
+
+pytest.importorskip("ray")
+RAY = str(Path(sys.executable).with_name("ray"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A two-CPU head node with token authentication (Ray's default); clients get RAY_AUTH_MODE=token."""
+    if shutil.which(RAY) is None:
+        pytest.skip("the ray command is not installed")
+    port = _free_port()
+    env = {**os.environ, "RAY_AUTH_MODE": "token"}
+    start = [RAY, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false"]
+    subprocess.run([*start, "--disable-usage-stats"], check=True, capture_output=True, env=env, timeout=120)
+    os.environ["RAY_AUTH_MODE"] = "token"  # for run_train's subprocesses
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        del os.environ["RAY_AUTH_MODE"]
+        subprocess.run([RAY, "stop"], capture_output=True, env=env, timeout=120)
+
+
+@pytest.mark.slow
+def test_collection_joins_an_existing_cluster(tmp_path, tiny, cluster):
+    run_dir = tmp_path / "joined"
+    args = ["collector.backend=ray", "collector.workers=2", f"collector.ray_address={cluster}"]
+    run_train([*args, f"hydra.run.dir={run_dir}", *tiny])
+    assert load_checkpoint(run_dir)[1]["step"] == 32
+
+
+@pytest.mark.slow
+def test_sweep_runs_on_the_cluster(tmp_path, tiny, cluster):
+    sweep = tmp_path / "sweep"
+    launcher = ["hydra/launcher=ray_cluster", f"hydra.launcher.ray.init.address={cluster}"]
+    run_train(["-m", *launcher, "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
+    for s in (0, 1):
+        assert load_checkpoint(sweep / f"s{s}")[1]["step"] == 32
+    assert (sweep / "multirun.yaml").is_file()
