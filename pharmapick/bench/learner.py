@@ -38,7 +38,7 @@ from pharmapick.resources import config_dir, repository_root
 from pharmapick.training.config import CollectorConfig, TrainConfig, TrainerConfig
 from pharmapick.validation import Allowed, checked, option
 
-__all__ = ["add_arguments", "check", "run"]
+__all__ = ["add_arguments", "check", "collect", "run", "time_updates"]
 
 ROOT = repository_root()
 """The checkout whose train.py the end-to-end run starts (None for an installed package: no train.py there)."""
@@ -82,7 +82,7 @@ def _median_ms(times: list[float]) -> float:
     return round(1000 * statistics.median(times), 3)
 
 
-def _collect(cfg, agent, attempts: int) -> tuple[float, list]:
+def collect(cfg, agent, attempts: int) -> tuple[float, list]:
     """Attempts/s of the collector alone (policy acting from the start) and the collected batches."""
     from pharmapick.training.factories import make_collector
 
@@ -105,7 +105,7 @@ def _collect(cfg, agent, attempts: int) -> tuple[float, list]:
     return n / (time.perf_counter() - t0), batches
 
 
-def _time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
+def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
     from pharmapick.training.factories import learner_batch, make_replay_buffer, replay_record
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -176,8 +176,8 @@ def run(args: argparse.Namespace) -> dict:
         agent = make_training_agent(cfg, env)
     finally:
         env.close()
-    collect_aps, batches = _collect(cfg, agent, args.collect_attempts)
-    out = {"algo": args.algo, "batch_size": args.batch_size, "threads": 1, **_time_updates(cfg, agent, batches, args)}
+    collect_aps, batches = collect(cfg, agent, args.collect_attempts)
+    out = {"algo": args.algo, "batch_size": args.batch_size, "threads": 1, **time_updates(cfg, agent, batches, args)}
     out["collect_attempts_per_s"] = round(collect_aps, 2)
     out["workers"] = args.workers
     if args.attempts > 0:

@@ -123,12 +123,14 @@ class _PharmapickRayCollector(RayCollector):
     owns_ray: bool = False
 
     def shutdown(self, timeout: float | None = None, shutdown_ray: bool | None = None) -> None:
-        if getattr(self, "_closed", False):
-            return
-        self._closed = True
-        super().shutdown(timeout=timeout, shutdown_ray=self.owns_ray if shutdown_ray is None else shutdown_ray)
-        if self.owns_ray and shutdown_ray is None and ray.is_initialized():
-            ray.shutdown()
+        # RayCollector calls shutdown(shutdown_ray=False) itself when its frames are collected; the owner's
+        # shutdown() (shutdown_ray None) after that still has to stop the local Ray.
+        if not getattr(self, "_closed", False):
+            self._closed = True
+            super().shutdown(timeout=timeout, shutdown_ray=False)
+        if shutdown_ray or (shutdown_ray is None and self.owns_ray):
+            if ray.is_initialized():
+                ray.shutdown()
 
 
 def make_ray_collector(

@@ -5,6 +5,7 @@ import re
 import subprocess
 import sys
 
+import pytest
 import torch
 
 from pharmapick.bench.__main__ import main
@@ -90,3 +91,27 @@ def test_disk_bench_measures_and_projects_with_its_arithmetic(capsys):
     assert out["arithmetic"]["episodes_mcap"].endswith("x (16 + 8)")
     assert projected["total"] == sum(v for k, v in projected.items() if k != "total")
     assert out["within_budget"] is True
+
+
+@pytest.mark.slow
+def test_collect_bench_reports_both_backends_and_the_learner(capsys):
+    pytest.importorskip("ray")
+    small = ["trainer.attempts_per_batch=4", "perception.crop_size=32", "recording.mode=off"]
+    threads = torch.get_num_threads()
+    try:
+        args = ["collect", "--json", "--workers", "1,2", "--backend", "mp,ray", "--attempts", "8", "--updates", "3"]
+        assert main([*args, *small]) == 0
+    finally:
+        torch.set_num_threads(threads)
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(out["collect"]) == {"mp", "ray"} and all(set(r) == {"1", "2"} for r in out["collect"].values())
+    assert all(r > 0 for per in out["collect"].values() for r in per.values())
+    assert out["speedup"]["mp"]["1"] == out["speedup"]["ray"]["1"] == 1.0
+    assert out["attempts_per_batch"] == 4 and out["updates_per_batch"] == 4
+    expected = out["learner_updates_per_s"] * 4 / 4
+    assert abs(out["learner_attempts_per_s"] - expected) <= 0.1 + 0.01 * expected
+
+
+def test_collect_bench_rejects_a_bad_backend_list(capsys):
+    assert main(["collect", "--backend", "mp,spark"]) == 2
+    assert "mp,spark" in capsys.readouterr().err

@@ -1,0 +1,111 @@
+"""Collection scaling: attempts/s per backend and worker count, and what the learner can consume, in one run.
+
+``python -m pharmapick.bench collect --workers 1,2 --backend mp,ray --json [overrides]`` builds the default agent
+once, then for every (backend, workers) pair times the collector alone (env + perception + exploration policy, the
+policy acting from the first attempt, weights synced after every batch as train.py does, no updates; the first two
+batches, which include worker start-up, are not timed). On the batches collected it times the learner step of
+train.py (``learner.time_updates``), so one run gives both sides of the balance:
+
+* ``collect[backend][workers]``: attempts/s; ``speedup[backend][workers]``: over the same backend's smallest count;
+* ``learner_updates_per_s`` (1 thread) and ``learner_attempts_per_s`` = updates/s x attempts_per_batch /
+  updates_per_batch: the most attempts/s the learner keeps up with at train.py's update-to-data ratio. A run is
+  collection-bound below it and learner-bound above it (docs/scaling.md projects the worker count where a cluster
+  saturates from these figures).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+from types import SimpleNamespace
+
+import torch
+
+from pharmapick.bench.learner import collect, time_updates
+from pharmapick.training.config import COLLECTOR_BACKENDS, TrainConfig, TrainerConfig
+from pharmapick.validation import Allowed, checked, option
+
+__all__ = ["add_arguments", "check", "run"]
+
+
+def _list(kind: type, allowed: Allowed | None = None, choices: tuple[str, ...] = ()):
+    """An argparse type for a comma-separated list whose entries are checked one by one."""
+    one = checked(kind, allowed) if allowed is not None else kind
+
+    def parse(text: str) -> list:
+        values = [one(t.strip()) for t in text.split(",") if t.strip()]
+        bad = [v for v in values if choices and v not in choices]
+        if not values or bad:
+            raise argparse.ArgumentTypeError(f"{text}: expected a comma-separated list of {', '.join(choices)}")
+        return values
+
+    return parse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the collection benchmark's options."""
+    parser.add_argument("--workers", type=_list(int, Allowed(ge=1)), default=[1, 2], help="worker counts, e.g. 1,2")
+    backends = _list(str, choices=COLLECTOR_BACKENDS)
+    parser.add_argument("--backend", type=backends, default=list(COLLECTOR_BACKENDS), help="backends, e.g. mp,ray")
+    parser.add_argument("--attempts", type=checked(int, Allowed(ge=1)), default=480, help="timed attempts per pair")
+    parser.add_argument("--updates", type=checked(int, Allowed(ge=1)), default=60, help="timed learner updates")
+    parser.add_argument("--batch-size", **option(TrainerConfig, "batch_size"))
+    parser.add_argument("--seed", **option(TrainConfig, "seed"))
+    parser.add_argument("overrides", nargs="*", help="extra train.py overrides, e.g. env=clutter")
+
+
+def _overrides(args: argparse.Namespace, backend: str, workers: int) -> list[str]:
+    return [f"seed={args.seed}", f"collector.backend={backend}", f"collector.workers={workers}", *args.overrides]
+
+
+def check(args: argparse.Namespace) -> str | None:
+    """Every (backend, workers) pair makes a valid training config (train.py's own check)."""
+    from pharmapick.resources import config_dir
+    from pharmapick.training.cli import check_overrides
+
+    for backend in args.backend:
+        for workers in args.workers:
+            problem = check_overrides(_overrides(args, backend, workers), config_dir())
+            if problem is not None:
+                return problem
+    return None
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run the benchmark and return its figures."""
+    from pharmapick.training.config import compose_config
+    from pharmapick.training.factories import make_pick_env, make_training_agent
+
+    torch.manual_seed(args.seed)
+    base = compose_config(_overrides(args, "mp", 1))
+    env = make_pick_env(base, seed=base.trainer.eval_seed, selection="first", evaluation=True)
+    try:
+        agent = make_training_agent(base, env)
+    finally:
+        env.close()
+    rates: dict[str, dict[str, float]] = {}
+    batches: list = []
+    for backend in args.backend:
+        for workers in args.workers:
+            cfg = compose_config(_overrides(args, backend, workers))
+            aps, collected = collect(cfg, agent, args.attempts)
+            rates.setdefault(backend, {})[str(workers)] = round(aps, 2)
+            batches = batches or collected
+    least = str(min(args.workers))
+    speedup = {b: {w: round(r / per[least], 3) for w, r in per.items()} for b, per in rates.items()}
+    timing = time_updates(
+        base, agent, batches, SimpleNamespace(batch_size=args.batch_size, updates=args.updates, seed=args.seed)
+    )
+    t = base.trainer
+    updates_per_s = 1000.0 / timing["update_ms"]
+    return {
+        "collect": rates,
+        "speedup": speedup,
+        "attempts_per_batch": t.attempts_per_batch,
+        "updates_per_batch": t.updates_per_batch,
+        "update_ms": timing["update_ms"],
+        "learner_updates_per_s": round(updates_per_s, 1),
+        "learner_attempts_per_s": round(updates_per_s * t.attempts_per_batch / t.updates_per_batch, 1),
+        "machine": f"{platform.machine()} {os.cpu_count()} cores",
+    }
