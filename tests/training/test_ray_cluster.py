@@ -35,6 +35,7 @@ def cluster():
     port = _free_port()
     env = {**os.environ, "RAY_AUTH_MODE": "token"}
     start = [RAY, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false"]
+    start += ["--object-store-memory=200000000"]  # not 30% of RAM in /dev/shm
     subprocess.run([*start, "--disable-usage-stats"], check=True, capture_output=True, env=env, timeout=120)
     os.environ["RAY_AUTH_MODE"] = "token"  # for run_train's subprocesses
     try:
