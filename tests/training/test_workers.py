@@ -105,3 +105,14 @@ def test_workers_explore_differently_and_backends_agree():
     ray_batch = _first_batch("ray")
     torch.testing.assert_close(ray_batch["observation"], mp["observation"], rtol=0, atol=0)
     torch.testing.assert_close(ray_batch["action"], mp["action"], rtol=0, atol=0)
+
+
+def test_gaussian_and_ou_noise_draw_from_the_workers_own_global_stream(no_worker_stream):
+    """torchrl's AdditiveGaussianModule and OrnsteinUhlenbeckProcessModule (and SAC's sampling) draw from torch's
+    global generator, which enter_worker seeds per worker."""
+    draws = {}
+    for index in (0, 1, 0):
+        seeding.enter_worker(run_seed=3, index=index)
+        draws.setdefault(index, []).append(torch.randn(8))
+    torch.testing.assert_close(draws[0][0], draws[0][1], rtol=0, atol=0)
+    assert not torch.equal(draws[0][0], draws[1][0])
