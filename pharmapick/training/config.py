@@ -123,7 +123,7 @@ class CollectorConfig:
     """ray: the cluster to join (``host:port`` of ``ray start --head``, or ``auto``: the one this machine runs or
     ``RAY_ADDRESS`` names); None starts a local Ray in this process and stops it at the end."""
     ray_timeout_s: float = setting(30.0, gt=0)
-    """ray: seconds to reach the cluster and to start the workers before a one-line error."""
+    """ray: seconds the head at ``ray_address`` has to accept a connection before a one-line error."""
     ray_cpus_per_worker: float = setting(1.0, gt=0)
     """ray: CPUs each worker actor reserves (the cluster needs workers x this many free)."""
 
