@@ -27,7 +27,17 @@ from scipy import stats
 
 from pharmapick.validation import OneLineParser, path_problem, path_type
 
-METRICS = ("success_rate", "success_ci95_low", "cornell_accuracy", "suction_point_accuracy", "mispicks")
+METRICS = (
+    "success_rate",
+    "success_ci95_low",
+    "cornell_accuracy",
+    "suction_point_accuracy",
+    "mispicks",
+    "dispensed_mispicks",
+    "caught_mispicks",
+    "target_occluded",
+)
+"""The eval/... scalars read from each run (runs logged before the interlock lack the last three: shown as -)."""
 
 
 def _read_scalar(run: Path, name: str) -> dict[int, float]:
@@ -99,6 +109,10 @@ def _fresh_summary(rs: list[dict]) -> dict | None:
         "pooled_wilson": list(wilson_interval(k, n)),
         "min_seed_wilson_low": float(min(f["ci95"][0] for f in fresh)),
         "mispicks": int(sum(f["mispicks"] for f in fresh)),
+        # results written before the interlock: every wrong pack lifted was dispensed (wrong_drug)
+        "dispensed_mispicks": int(sum(f.get("dispensed_mispicks", f["reasons"].get("wrong_drug", 0)) for f in fresh)),
+        "caught_mispicks": int(sum(f.get("caught_mispicks", 0) for f in fresh)),
+        "target_occluded": int(sum(f.get("target_occluded", 0) for f in fresh)),
         "reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
         "per_drug": {name: ks / ns for name, (ks, ns) in sorted(drugs.items())},
     }
@@ -207,8 +221,8 @@ def report_markdown(summary: dict, plot_name: str, root: Path) -> str:
         "Final evaluation (last evaluation of each run; mean over seeds, IQM, 95% bootstrap interval):",
         "",
         "| algo | scene | seeds | success mean | success IQM | success 95% CI | Cornell acc. | suction-point acc. "
-        "| mis-picks | attempts to 95% (Wilson low) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| mis-picks (dispensed / caught) | target occluded | attempts to 95% (Wilson low) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary.values():
         f = s["final"]
@@ -221,7 +235,8 @@ def report_markdown(summary: dict, plot_name: str, root: Path) -> str:
         lines.append(
             f"| {s['algo']} | {s['scene']} | {len(s['seeds'])} | {cell('success_rate')} | "
             f"{cell('success_rate', 'iqm')} | {ci} | {cell('cornell_accuracy')} | "
-            f"{cell('suction_point_accuracy')} | {cell('mispicks')} | {reach} |"
+            f"{cell('suction_point_accuracy')} | {cell('mispicks')} ({cell('dispensed_mispicks')} / "
+            f"{cell('caught_mispicks')}) | {cell('target_occluded')} | {reach} |"
         )
     lines += _fresh_markdown(summary)
     return "\n".join(lines) + "\n"
@@ -237,15 +252,16 @@ def _fresh_markdown(summary: dict) -> list[str]:
         "interval over seeds; Wilson interval of all episodes pooled; lowest per-seed Wilson lower bound):",
         "",
         "| algo / scene | seeds x episodes | success mean | IQM | 95% CI | pooled Wilson | min seed Wilson low "
-        "| mis-picks | failures |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| mis-picks (dispensed / caught) | target occluded | failures |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, f in rows:
         fails = ", ".join(f"{r} {c}" for r, c in f["reasons"].items() if r != "success") or "none"
         lines.append(
             f"| {key} | {f['runs']} x {'/'.join(map(str, f['episodes_per_run']))} | {f['mean']:.3f} | {f['iqm']:.3f} "
             f"| [{f['low']:.3f}, {f['high']:.3f}] | [{f['pooled_wilson'][0]:.3f}, {f['pooled_wilson'][1]:.3f}] "
-            f"| {f['min_seed_wilson_low']:.3f} | {f['mispicks']} | {fails} |"
+            f"| {f['min_seed_wilson_low']:.3f} | {f['mispicks']} ({f['dispensed_mispicks']} / {f['caught_mispicks']}) "
+            f"| {f['target_occluded']} | {fails} |"
         )
     drugs = sorted({d for _, f in rows for d in f["per_drug"]})
     lines += ["", "Per-drug success (fresh evaluations, pooled over seeds):", ""]

@@ -4,7 +4,9 @@ The checkpoint's own training config is the base (same algorithm and networks); 
 the same overrides train.py takes (groups such as ``env=clutter`` or ``detector=depth``, dotted keys such as
 ``env.scene.x_range=[-0.16,0.16]``), which is how drugs and poses unseen in training are evaluated
 (``env=multi_drug_heldout``: a held-out catalogue on wider pose ranges). Prints one JSON line with
-``success_rate``, ``ci95``, ``mispicks``, ``cornell_accuracy``, ``suction_point_accuracy``, ``attempts_per_s``
+``success_rate``, ``ci95``, ``mispicks`` (wrong packs lifted) with ``dispensed_mispicks`` (of them, dispensed) and
+``caught_mispicks`` (caught by the interlock and put back), ``target_occluded`` (requested drug too covered to
+attempt), ``cornell_accuracy``, ``suction_point_accuracy``, ``attempts_per_s``
 and writes the episodes to ``<out>/episodes.mcap`` (default: ``<checkpoint>/../../eval/<time>``).
 """
 
@@ -199,6 +201,10 @@ def main(argv: list[str] | None = None) -> int:
         "success_rate": m["eval/success_rate"],
         "ci95": [m["eval/success_ci95_low"], m["eval/success_ci95_high"]],
         "mispicks": result.mispicks,
+        "dispensed_mispicks": result.dispensed_mispicks,
+        "caught_mispicks": result.caught_mispicks,
+        "target_occluded": result.target_occluded,
+        "interlock": cfg.env.criteria.interlock,
         "cornell_accuracy": m["eval/cornell_accuracy"],
         "suction_point_accuracy": m["eval/suction_point_accuracy"],
         "attempts_per_s": m["time/eval_attempts_per_s"],

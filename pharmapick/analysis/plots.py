@@ -93,10 +93,13 @@ def draw_frame(ep: EpisodeRecord, *, min_size: int = 512) -> np.ndarray:
             org = (round(t.position.x * scale), round(t.position.y * scale))
             cv2.putText(img, t.text, org, _FONT, 0.45, _bgr(t.text_color), 1, cv2.LINE_AA)
     out = ep.outcome
-    verdict = "SUCCESS" if ep.success else ("MIS-PICK" if ep.mispick else "FAIL")
+    caught = out.get("reason") == "mispick_caught"
+    verdict = "SUCCESS" if ep.success else ("MIS-PICK CAUGHT" if caught else "MIS-PICK" if ep.mispick else "FAIL")
     banner = f"ep {ep.episode} {ep.phase} {out.get('drug', '')}: {verdict} ({out.get('reason', '')})"
     if out.get("force") is not None:
         banner += f" F={float(out['force']):.1f}N"
+    if out.get("interlock"):
+        banner += f" {float(out.get('held_mass_g') or 0):.0f}g {out['interlock']}"
     cv2.rectangle(img, (0, 0), (img.shape[1], 24), (0, 0, 0), -1)
     cv2.putText(img, banner, (6, 17), _FONT, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
     return img

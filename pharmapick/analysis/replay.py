@@ -1,8 +1,12 @@
-"""Replay an episode log: ``python -m pharmapick.replay PATH [--json] [--plot FILE] [--frames DIR]``.
+"""Replay an episode log: ``python -m pharmapick.replay PATH [--json] [--plot FILE] [--frames DIR] [--where K=V]``.
 
 PATH is an ``episodes.mcap`` or a run directory (all its ``episodes*.mcap``, in name order). Files from killed
-runs are read up to their last complete chunk. A missing path, a file that is not MCAP, or one cut inside its
-header is a one-line error on stderr and exit status 2.
+runs are read up to their last complete chunk. ``--where FIELD=VALUE[,VALUE...]`` keeps only the episodes whose
+FIELD is one of the values (``reason``, ``drug``, ``phase``, ``scene``, ``interlock``, ``success``, ``mispick``;
+repeat it to require several): the summary, the plot and the frames are then of those episodes alone, e.g.
+``--frames DIR --where reason=wrong_drug`` draws the dispensed mis-picks. A missing path, a file that is not MCAP,
+one cut inside its header, or a ``--where`` that is not FIELD=VALUE or names an unknown field is a one-line error
+on stderr and exit status 2; a filter that matches no episode is one line on stderr and exit status 1.
 """
 
 from __future__ import annotations
@@ -10,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +23,38 @@ from pharmapick.analysis.plots import plot_learning_curve, write_frames
 from pharmapick.analysis.summary import format_summary, summarize
 from pharmapick.recording.reader import EpisodeRecord, McapReadError, read_episodes, read_log
 from pharmapick.validation import Allowed, OneLineParser, checked, path_type
+
+WHERE_FIELDS: dict[str, Callable[[EpisodeRecord], str]] = {
+    "reason": lambda ep: str(ep.outcome.get("reason", "")),
+    "drug": lambda ep: str(ep.outcome.get("drug", "")),
+    "phase": lambda ep: ep.phase,
+    "scene": lambda ep: str(ep.outcome.get("scene", "")),
+    "interlock": lambda ep: str(ep.outcome.get("interlock", "")),
+    "success": lambda ep: str(ep.success).lower(),
+    "mispick": lambda ep: str(ep.mispick).lower(),
+}
+"""What ``--where`` can filter on: field name -> the episode's value as text."""
+
+
+def where_filter(text: str) -> tuple[str, frozenset[str]]:
+    """An argparse ``type``: ``FIELD=VALUE[,VALUE...]`` -> (field, accepted values)."""
+    field, sep, values = text.partition("=")
+    field = field.strip()
+    accepted = frozenset(v.strip() for v in values.split(",") if v.strip())
+    if not sep or not field or not accepted:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected FIELD=VALUE[,VALUE...], e.g. reason=wrong_drug")
+    if field not in WHERE_FIELDS:
+        raise argparse.ArgumentTypeError(f"{text!r}: unknown field {field!r}; valid: {', '.join(WHERE_FIELDS)}")
+    return field, accepted
+
+
+def matches(ep: EpisodeRecord, filters: Iterable[tuple[str, frozenset[str]]]) -> bool:
+    """Whether an episode passes every ``--where`` filter."""
+    return all(WHERE_FIELDS[field](ep) in accepted for field, accepted in filters)
+
+
+def _describe(filters: Sequence[tuple[str, frozenset[str]]]) -> str:
+    return " ".join(f"{field}={','.join(sorted(values))}" for field, values in filters)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,13 +72,19 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-frames", type=count, default=20, metavar="N", help=frames)
     window = "rolling success window in episodes (default %(default)s)"
     parser.add_argument("--window", type=count, default=50, metavar="N", help=window)
+    where = f"keep only episodes whose FIELD is one of the VALUEs (repeatable; fields: {', '.join(WHERE_FIELDS)})"
+    parser.add_argument(
+        "--where", type=where_filter, action="append", default=[], metavar="FIELD=VALUE[,VALUE]", help=where
+    )
     return parser
 
 
-def _selected(path: Path, count: int, max_frames: int) -> Iterator[EpisodeRecord]:
-    """Evenly spaced episodes (first and last included), streamed with their images."""
+def _selected(path: Path, count: int, max_frames: int, filters=()) -> Iterator[EpisodeRecord]:
+    """Evenly spaced episodes among the ``count`` that pass ``filters`` (first and last included), streamed with
+    their images."""
     wanted = set(np.linspace(0, count - 1, min(max_frames, count)).round().astype(int).tolist()) if count else set()
-    for i, ep in enumerate(read_episodes(path, images=True)):
+    kept = (ep for ep in read_episodes(path, images=True) if matches(ep, filters))
+    for i, ep in enumerate(kept):
         if i in wanted:
             yield ep
 
@@ -50,16 +92,30 @@ def _selected(path: Path, count: int, max_frames: int) -> Iterator[EpisodeRecord
 def run(args: argparse.Namespace) -> int:
     """Run the replay for parsed arguments; returns the exit status."""
     log = read_log(args.path, images=False)
+    filters = list(getattr(args, "where", []))
+    if filters:
+        every = log.episodes
+        log.episodes = [ep for ep in every if matches(ep, filters)]
+        if not log.episodes:
+            seen = {f: sorted({WHERE_FIELDS[f](ep) for ep in every}) for f, _ in filters}
+            present = "; ".join(f"{f} values here: {', '.join(v) or 'none'}" for f, v in seen.items())
+            where = _describe(filters)
+            print(f"no episode matches --where {where} ({len(every)} episodes read; {present})", file=sys.stderr)
+            return 1
     summary = summarize(log, window=args.window)
+    if filters:
+        summary["where"] = _describe(filters)
     outputs: dict[str, object] = {}
     if args.plot is not None:
         outputs["plot"] = str(plot_learning_curve(log.episodes, args.plot, window=args.window))
     if args.frames is not None:
-        frames = write_frames(_selected(args.path, len(log.episodes), args.max_frames), args.frames)
+        frames = write_frames(_selected(args.path, len(log.episodes), args.max_frames, filters), args.frames)
         outputs["frames"] = [str(f) for f in frames]
     if args.json:
         print(json.dumps({**summary, **outputs}))
     else:
+        if filters:
+            print(f"where {summary['where']}: {len(log.episodes)} episodes")
         print(format_summary(summary))
         if "plot" in outputs:
             print(f"learning curve: {outputs['plot']}")

@@ -1,4 +1,5 @@
-"""Numbers behind ``python -m pharmapick.replay``: success rates, mis-picks, forces, failure reasons."""
+"""Numbers behind ``python -m pharmapick.replay``: success rates, mis-picks (lifted, of them dispensed and caught by
+the interlock), occluded targets, forces, failure reasons."""
 
 from __future__ import annotations
 
@@ -48,11 +49,15 @@ def _counts(episodes: Sequence[EpisodeRecord]) -> dict[str, Any]:
     n = len(episodes)
     successes = sum(ep.success for ep in episodes)
     mispicks = sum(ep.mispick for ep in episodes)
+    reasons = Counter(ep.outcome.get("reason", "") for ep in episodes)
     return {
         "episodes": n,
         "successes": successes,
         "success_rate": successes / n if n else None,
         "mispicks": mispicks,
+        "dispensed_mispicks": reasons["wrong_drug"],  # logs from before the interlock: every mis-pick was dispensed
+        "caught_mispicks": reasons["mispick_caught"],
+        "target_occluded": reasons["target_occluded"],
     }
 
 
@@ -82,6 +87,9 @@ def summarize(log: McapLog, *, window: int = 50, curve_points: int = 200) -> dic
         "success_rate": overall["success_rate"],
         "mispicks": overall["mispicks"],
         "mispick_rate": overall["mispicks"] / len(episodes) if episodes else None,
+        "dispensed_mispicks": overall["dispensed_mispicks"],
+        "caught_mispicks": overall["caught_mispicks"],
+        "target_occluded": overall["target_occluded"],
         "phases": dict(sorted(Counter(ep.phase for ep in episodes).items())),
         "by_phase": _grouped(episodes, lambda ep: ep.phase),
         "by_drug": _grouped(episodes, lambda ep: ep.outcome.get("drug", "")),
@@ -104,7 +112,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines = [
         f"files: {', '.join(summary['files'])}",
         f"episodes: {summary['episodes']}  success: {_pct(summary['success_rate'])}  "
-        f"mis-picks: {summary['mispicks']}  phases: {summary['phases']}",
+        f"mis-picks: {summary['mispicks']} (dispensed {summary['dispensed_mispicks']}, caught "
+        f"{summary['caught_mispicks']})  target occluded: {summary['target_occluded']}  phases: {summary['phases']}",
     ]
     if summary["truncated_files"]:
         lines.append(
@@ -116,7 +125,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         for name, row in summary[key].items():
             lines.append(
                 f"  {name or '?':<20} {row['episodes']:>6} episodes  {_pct(row['success_rate'])}  "
-                f"mis-picks {row['mispicks']}"
+                f"mis-picks {row['mispicks']} (dispensed {row['dispensed_mispicks']}, caught {row['caught_mispicks']})"
             )
     for title, key, unit in (("force", "force", "N"), ("lift height", "lift_height", "m")):
         s = summary[key]

@@ -7,8 +7,10 @@ truth ``box_drug`` [N], ``box_pose`` [N, 7] (x, y, z, qw, qx, qy, qz), ``box_siz
 detector and the grasp metrics, and ``episode`` [1] (the episode index that, with the seed, fixes the scene).
 The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
 writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
-force, tilt, contact). The episode then terminates; the terminal observation repeats the pre-grasp picture
-(nothing reads it when T = 1) unless ``render_terminal=True``.
+force, tilt, contact, the interlock's weighed mass and verdict code). A requested drug with no graspable visible top
+face (:meth:`~pharmapick.sim.task.PharmacyPick.target_occluded`) ends the step as ``target_occluded`` before any
+motion, and one perception found no candidate for as ``perception_failed``. The episode then terminates; the
+terminal observation repeats the pre-grasp picture (nothing reads it when T = 1) unless ``render_terminal=True``.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from torchrl.envs import EnvBase
 
 import pharmapick.sim.task  # noqa: F401  (registers PharmacyPick with robosuite)
 from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASON_CODE, REASONS, GraspCriteria
 from pharmapick.sim.robots import make_robot
 from pharmapick.sim.scenes import SceneConfig, make_scene
@@ -106,6 +109,8 @@ class PharmacyPickEnv(EnvBase):
                 lift_height=Unbounded((1,), dtype=f32),
                 force=Unbounded((1,), dtype=f32),
                 tilt_deg=Unbounded((1,), dtype=f32),
+                held_mass_g=Unbounded((1,), dtype=f32),
+                interlock=Bounded(-1, len(VERDICTS) - 1, (1,), dtype=torch.int64),
             ),
         )
         lo, hi = self.workspace_bounds()
@@ -157,6 +162,8 @@ class PharmacyPickEnv(EnvBase):
             lift_height=torch.tensor([float(out.get("lift_height", 0.0))], dtype=f32),
             force=torch.tensor([float(out.get("force", 0.0))], dtype=f32),
             tilt_deg=torch.tensor([float(out.get("tilt_deg", 0.0))], dtype=f32),
+            held_mass_g=torch.tensor([float(out.get("held_mass_g", 0.0))], dtype=f32),
+            interlock=torch.tensor([VERDICTS.index(out["interlock"]) if out.get("interlock") else -1]),
             batch_size=[],
         )
 
@@ -172,7 +179,10 @@ class PharmacyPickEnv(EnvBase):
     def _step(self, tensordict: TensorDict) -> TensorDict:
         pose = tensordict["action"].detach().cpu().double().numpy().reshape(-1)
         perceived = tensordict.get("perception_ok", None)
-        if perceived is not None and not bool(perceived.all()):
+        if self.task.target_occluded():
+            # Nothing of the requested drug the cup can seal on is in view: no motion, not a grasp failure.
+            out = {"success": False, "reason": "target_occluded", "mispick": False, "pose": pose.tolist()}
+        elif perceived is not None and not bool(perceived.all()):
             # Perception found no candidate for the requested drug: nothing sensible to grasp, a failed episode.
             out = {"success": False, "reason": "perception_failed", "mispick": False, "pose": pose.tolist()}
         else:

@@ -66,8 +66,17 @@ OUTCOME_SCHEMA: dict[str, Any] = {
         "success": {"type": "boolean"},
         "mispick": {"type": "boolean", "description": "a drug other than the requested one was lifted"},
         "force": {"type": ["number", "null"], "description": "suction normal force after the lift, N"},
+        "held_mass_g": {"type": ["number", "null"], "description": "mass the interlock weighed, g (0: not run)"},
+        "interlock": {
+            "type": "string",
+            "description": "the interlock's verdict: passed, weight_mismatch, code_mismatch, no_read ('': not run)",
+        },
         "lift_height": {"type": ["number", "null"], "description": "height the box was lifted, m"},
-        "reason": {"type": "string", "description": "why the attempt succeeded or failed"},
+        "reason": {
+            "type": "string",
+            "description": "why the attempt succeeded or failed (wrong_drug: a wrong pack dispensed; mispick_caught: "
+            "lifted, caught by the interlock and put back)",
+        },
         "drug": {"type": "string", "description": "requested drug"},
         "scene": {"type": "string"},
     },

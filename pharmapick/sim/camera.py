@@ -161,6 +161,13 @@ def _pixel_rays(K: np.ndarray, H: int, W: int) -> np.ndarray:
     return _RAYS[key]
 
 
+def surface_height(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
+    """World z (m) of the surface each pixel sees, [H, W]."""
+    H, W = depth.shape
+    up = _pixel_rays(K, H, W) @ T_world_cam[2, :3].astype(np.float32)
+    return depth * up + np.float32(T_world_cam[2, 3])
+
+
 def geometric_segmentation(
     depth: np.ndarray,
     K: np.ndarray,

@@ -3,8 +3,10 @@
 An attempt approaches above the pose at a safe travel height, descends until the cup touches something (or the
 target depth plus a small press is reached), switches suction on (through the seal model of
 :mod:`~pharmapick.sim.suction`), lifts by ``criteria.lift_height`` and holds; :func:`~pharmapick.sim.outcomes.judge`
-then classifies it. :class:`GraspExecutor` holds what every robot shares (input and workspace checks, the physics
-watchdog, the bookkeeping); each robot's motion lives in its own module under :mod:`pharmapick.sim.robots`.
+then classifies it. With ``criteria.interlock`` on, a lifted pack is then weighed and, where weight cannot tell,
+its code read (:mod:`~pharmapick.sim.interlock`); a mismatch puts it back. :class:`GraspExecutor` holds what every
+robot shares (input and workspace checks, the physics watchdog, the interlock, the bookkeeping); each robot's motion
+lives in its own module under :mod:`pharmapick.sim.robots`.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from pharmapick.sim.interlock import verify
 from pharmapick.sim.outcomes import GraspOutcome, judge
 from pharmapick.sim.suction import SuctionCup
 from pharmapick.sim.workspace import Workspace
@@ -31,6 +34,10 @@ class GraspExecutor:
 
     press_depth = 0.006  # how far below the requested contact height the cup is pushed (m)
     max_speed = 500.0  # any joint speed above this is a blow-up (rad/s or m/s)
+    # The load cell settles within ~0.15 s of the lift (an exponential approach, 0.1 g left after 0.16 s,
+    # measured on every catalogue drug); it is then read over a short window.
+    weigh_settle_s = 0.16
+    weigh_window_s = 0.08
 
     def __init__(self, env: PharmacyPick, workspace: Workspace):
         self.env = env
@@ -50,6 +57,24 @@ class GraspExecutor:
         """Approach, descend, suction on, lift, hold; returns (cup touched something, force after the lift)."""
         raise NotImplementedError
 
+    def _hold_step(self) -> float:
+        """Hold the lifted pose, suction on, for one control period; returns its length (s)."""
+        raise NotImplementedError
+
+    def put_back(self) -> None:
+        """Lower what the cup holds back to where it was picked, release it and move clear."""
+        raise NotImplementedError
+
+    def weigh(self) -> float:
+        """Hold still until the load cell settles, then the held weight (N) averaged over the reading window."""
+        held, readings = 0.0, []
+        gain = self.env.criteria.suction_gain
+        while held < self.weigh_settle_s + self.weigh_window_s:
+            held += self._hold_step()
+            if held > self.weigh_settle_s:
+                readings.append(self.cup.held_weight(gain))
+        return float(np.mean(readings))
+
     def execute(self, pose: np.ndarray) -> GraspOutcome:
         """One grasp attempt at world pose (x, y, z, yaw)."""
         if pose.shape != (4,) or not np.isfinite(pose).all():
@@ -64,9 +89,24 @@ class GraspExecutor:
             self.env.recover_physics()
             return GraspOutcome(False, "unstable_physics", pose=pose.tolist())
         out = judge(self.env, self.cup, contact, force)
+        if self.env.criteria.interlock and out.reason in ("success", "wrong_drug"):
+            try:
+                self._interlock(out)
+            except PhysicsUnstable:
+                self.env.recover_physics()
+                return GraspOutcome(False, "unstable_physics", pose=pose.tolist())
         out.pose = pose.tolist()
         out.sim_time = float(self.d.time - t0)
         return out
+
+    def _interlock(self, out: GraspOutcome) -> None:
+        """Weigh (and where needed scan) the lifted pack; a mismatch puts it back and fails the attempt."""
+        reading = verify(self.env, self.cup, self.weigh(), self.env.episode_generator("interlock"))
+        out.held_mass_g, out.interlock = reading.mass_g, reading.verdict
+        if not reading.accepted:
+            self.put_back()
+            out.success = False
+            out.reason = "mispick_caught" if out.mispick else "interlock_rejected"
 
     def check_stable(self) -> None:
         """Raise :class:`PhysicsUnstable` when the last physics step went wrong."""

@@ -3,7 +3,10 @@ and :func:`judge`.
 
 Success needs the requested drug lifted >= ``criteria.min_lift``, hanging within ``max_tilt_deg`` and the cup's
 normal-force sensor above ``min_force`` (force alone misleads: a box hanging by one edge can read a large
-force). Lifting any other drug is a mis-pick (a dispensing error).
+force), and, with ``criteria.interlock`` on, the mis-pick interlock's confirmation (:mod:`pharmapick.sim.interlock`).
+Lifting a pack of any other drug is a mis-pick: ``wrong_drug`` when it is dispensed (no interlock, or the interlock
+let it through), ``mispick_caught`` when the interlock caught it and put it back. Any pack of the requested drug
+counts as the requested one (a dispensing error is the wrong drug, not another pack of the right one).
 """
 
 from __future__ import annotations
@@ -32,7 +35,18 @@ REASONS = (
     "unstable_physics",
     "invalid_action",
     "perception_failed",
+    "mispick_caught",
+    "interlock_rejected",
+    "target_occluded",
 )
+"""Outcome reasons, in code order (new ones are appended: a code keeps its meaning in older logs).
+
+``wrong_drug``: a pack of another drug was lifted and dispensed; ``mispick_caught``: it was lifted, the interlock
+caught it and put it back (a near-miss); ``interlock_rejected``: the requested drug was lifted but the interlock did
+not confirm it (a false alarm, put back); ``target_occluded``: no pack of the requested drug shows a spot of its top
+face where the cup fits, so nothing was attempted; ``perception_failed``: perception found no candidate for it."""
+MISPICK_REASONS = ("wrong_drug", "mispick_caught")
+"""The reasons of an attempt that lifted a wrong pack (``GraspOutcome.mispick``): dispensed, caught."""
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}
 LIFT_MARGIN_M = 0.02
 """The executor lifts at least this much higher than ``min_lift`` (m), so a held box clears the threshold."""
@@ -54,6 +68,15 @@ class GraspCriteria:
     """How far the executor lifts after suction (m); at least 10 cm and min_lift + :data:`LIFT_MARGIN_M`."""
     suction_gain: float = setting(10.0, gt=0)
     """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
+    interlock: bool = True
+    """The mis-pick interlock: weigh the lifted pack (and read its code where weight cannot tell) before it counts
+    as dispensed; a mismatch puts it back (``python train.py env.criteria.interlock=false`` turns it off)."""
+    load_cell_noise_g: float = setting(1.0, ge=0)
+    """Interlock: standard deviation of the wrist load cell's weight reading once settled (grams)."""
+    mass_tolerance_g: float = setting(4.0, gt=0)
+    """Interlock: the weighed mass must be within this of the requested drug's catalogue mass (grams)."""
+    scan_max_tilt_deg: float = setting(30.0, gt=0, le=90)
+    """Interlock: the pack's code reads only while its labelled top face is within this of level (degrees)."""
 
     def constraints(self) -> Iterator[Violation]:
         """The executor lifts higher than success needs, by at least :data:`LIFT_MARGIN_M`."""
@@ -80,6 +103,10 @@ class GraspOutcome:
     contact: bool = False
     pose: list = field(default_factory=list)
     sim_time: float = 0.0
+    held_mass_g: float = 0.0
+    """What the interlock's load cell weighed (grams; 0 when the interlock did not run)."""
+    interlock: str = ""
+    """The interlock's verdict (one of :data:`pharmapick.sim.interlock.VERDICTS`; empty when it did not run)."""
 
     @property
     def reward(self) -> float:
@@ -97,11 +124,7 @@ def judge(env: PharmacyPick, cup: SuctionCup, contact: bool, force: float) -> Gr
     crit = env.criteria
     lifted = np.flatnonzero(rise >= crit.min_lift)
     target_drug = env.slot_drugs[env.target_slot]
-    ok_slots = (
-        [i for i in range(len(env.slot_drugs)) if env.slot_drugs[i] == target_drug]
-        if env.scene.identical
-        else [env.target_slot]
-    )
+    ok_slots = [i for i in range(len(env.slot_drugs)) if env.slot_drugs[i] == target_drug]
     wrong = [i for i in lifted if i not in ok_slots]
     right = [i for i in lifted if i in ok_slots]
     if wrong:

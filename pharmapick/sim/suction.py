@@ -41,6 +41,8 @@ class SuctionCup:
         self.cup_body = m.body(gripper.naming_prefix + "cup").id
         self._is_pad = np.zeros(m.ngeom, dtype=bool)
         self._is_pad[list(self.pad_geoms)] = True
+        # How far the outer pads sit from the cup's axis: all five seal only where the face reaches this far.
+        self.pad_span = float(max(np.linalg.norm(m.geom_pos[g][:2]) for g in self.pad_geoms))
         self.touched_body = -1  # first body the cup sealed on during the current attempt
         if -1 in self.pad_geoms:
             raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
@@ -57,6 +59,27 @@ class SuctionCup:
         """Normal force along the cup axis read by the wrist load cell, minus the gripper's weight (N)."""
         fz = float(self.d.sensordata[self.force_adr + 2])
         return abs(fz) - self.tare
+
+    def held_weight(self, gain: float) -> float:
+        """Weight of what the cup holds (N), as a tared wrist load cell reads it (0 when it holds nothing).
+
+        MuJoCo applies an adhesion actuator's pull outside the body forces its force sensor sums (``cfrc_int``), so
+        the sensor reads the pads' contact reaction (vacuum force minus the held weight, less the gripper's weight)
+        instead of the held weight. The vacuum force is known (``gain`` x the commanded level, what a real cup's
+        pressure sensor gives) and acts while a pad has a contact, so adding it back gives what a load cell at the
+        wrist would read; the gripper's own weight is tared off.
+        """
+        fz = float(self.d.sensordata[self.force_adr + 2])
+        pulling = self._pad_contact()
+        vacuum = gain * float(self.d.ctrl[self.actuator]) if pulling else 0.0
+        return vacuum - fz - self.tare
+
+    def _pad_contact(self) -> bool:
+        """True when a pad has any contact (adhesion acts through every contact inside the pads' margin)."""
+        con = self.d.contact
+        if self.d.ncon == 0:
+            return False
+        return bool((self._is_pad[con.geom1] | self._is_pad[con.geom2]).any())
 
     def pads_touching(self) -> bool:
         """True when any pad is within 1 mm of (or in) contact with something."""

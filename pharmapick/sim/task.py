@@ -12,6 +12,7 @@ import contextlib
 import logging
 from dataclasses import asdict, replace
 
+import cv2
 import mujoco
 import numpy as np
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
@@ -19,7 +20,7 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import new_element
 
-from pharmapick.sim.camera import OverheadCamera, geometric_segmentation
+from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.executor import GraspExecutor
 from pharmapick.sim.models import DrugBox  # also registers the suction gripper with robosuite
@@ -30,6 +31,10 @@ from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement
 # Instance segmentation: a second render pass with segment colours ("render"), or from depth + true box poses
 # ("geometric", ~10x cheaper, equal except on boundary pixels), or none.
 SEGMENTATION_MODES = ("geometric", "render", "none")
+_STREAMS = {"interlock": 1}
+"""Per-episode random streams of the task besides the scene's (see :meth:`PharmacyPick.episode_generator`)."""
+TOP_FACE_TOL_M = 0.004
+"""A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
 
 
 @contextlib.contextmanager
@@ -98,6 +103,7 @@ class PharmacyPick(ManipulationEnv):
         self.slot_drugs: list[int] = [0] * self.scene.n_boxes
         self.target_slot = 0
         self.camera: OverheadCamera | None = None
+        self._last_capture: dict | None = None
         kwargs.setdefault("has_renderer", False)
         kwargs.setdefault("has_offscreen_renderer", False)
         kwargs.setdefault("use_camera_obs", False)
@@ -256,14 +262,25 @@ class PharmacyPick(ManipulationEnv):
             d.qpos[a + 3 : a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
             d.qvel[self.box_qvel[i] : self.box_qvel[i] + 6] = 0.0
         self.park_robot()
+        self.settle(150 if self.scene.layout == "clutter" else 10)
+
+    def settle(self, steps: int) -> None:
+        """Let the boxes come to rest for `steps` physics steps and take their poses as the episode's resting ones
+        (what :func:`~pharmapick.sim.outcomes.judge` measures rise and tilt against)."""
+        m, d = self._mj_model, self.mj_data
         mujoco.mj_forward(m, d)
-        settle = 150 if self.scene.layout == "clutter" else 10
-        mujoco.mj_step(m, d, nstep=settle)
+        mujoco.mj_step(m, d, nstep=steps)
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
         self.rest_pos = d.xpos[self.box_body].copy()
         self.rest_up = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
         self._warnings0 = self._warning_total()
+        self._last_capture = None
+
+    def episode_generator(self, purpose: str) -> np.random.Generator:
+        """A random generator for one purpose (``interlock``: the load cell's noise) in the current episode, from
+        (seed, episode index, purpose) only: a resumed run draws what an uninterrupted one would."""
+        return np.random.default_rng([self.base_seed, self.current_episode, _STREAMS[purpose]])
 
     def reset(self):
         """robosuite reset; its controller loader warns about absent body parts on every reset: silence it."""
@@ -336,7 +353,39 @@ class PharmacyPick(ManipulationEnv):
             seg = geometric_segmentation(depth, K, T, d.xpos[self.box_body], rot, self._slot_sizes / 2, self.table_z)
         else:
             seg = np.zeros(depth.shape, np.int64)
-        return {"rgb": rgb, "depth": depth, "segmentation": seg, "intrinsics": K, "extrinsics": T}
+        self._last_capture = {"rgb": rgb, "depth": depth, "segmentation": seg, "intrinsics": K, "extrinsics": T}
+        return dict(self._last_capture)
+
+    def target_occluded(self) -> bool:
+        """True when, in the last picture, no box of the requested drug shows a spot of its top face where the
+        cup's five pads all land (the requested pack is covered, or only a sliver or a side of it shows).
+
+        Judged from the rendered (or geometric) segmentation and the true box tops, so every detector gets the same
+        verdict; a spot fits when the top-face pixels around it reach the cup's pad circle in every direction.
+        """
+        cap = self._last_capture if self._last_capture is not None else self.capture()
+        depth, K, T = cap["depth"], cap["intrinsics"], cap["extrinsics"]
+        seg = cap["segmentation"]
+        if self.segmentation_mode == "none":
+            rot = self.mj_data.xmat[self.box_body].reshape(-1, 3, 3)
+            seg = geometric_segmentation(
+                depth, K, T, self.mj_data.xpos[self.box_body], rot, self._slot_sizes / 2, self.table_z
+            )
+        height = surface_height(depth, K, T)
+        tops = self.box_tops()
+        pads = self.executor.cup.pad_span
+        for slot in np.flatnonzero(np.array(self.slot_drugs) == self.target_drug):
+            face = (seg == slot + 1) & (height > tops[slot] - TOP_FACE_TOL_M)
+            if not face.any():
+                continue
+            vs, us = np.nonzero(face)
+            v0, v1, u0, u1 = vs.min(), vs.max() + 1, us.min(), us.max() + 1
+            patch = np.pad(face[v0:v1, u0:u1].astype(np.uint8), 1)  # a border so the image edge counts as an edge
+            inside = float(cv2.distanceTransform(patch, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).max())
+            z = float(np.median(depth[face]))
+            if inside >= pads * K[0, 0] / z:
+                return False
+        return True
 
     def box_tops(self) -> np.ndarray:
         """World z of each box's highest point, [N]."""

@@ -7,12 +7,31 @@ from collections.abc import Callable
 import numpy as np
 from tensordict import TensorDictBase
 
+from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASONS
+
+TRAIN_REASONS = (
+    "no_contact",
+    "missed_box",
+    "not_lifted",
+    "tilted",
+    "wrong_drug",
+    "perception_failed",
+    "mispick_caught",
+    "interlock_rejected",
+    "target_occluded",
+)
+"""The outcome reasons logged as ``train/reason_<name>`` (the share of a batch's attempts)."""
 
 
 def reason_name(code: int) -> str:
     """Outcome reason string for an outcome code."""
     return REASONS[code] if 0 <= code < len(REASONS) else "none"
+
+
+def verdict_name(code: int) -> str:
+    """The interlock's verdict for a verdict code ("" when it did not run)."""
+    return VERDICTS[code] if 0 <= code < len(VERDICTS) else ""
 
 
 def batch_stats(batch: TensorDictBase) -> dict[str, float]:
@@ -24,11 +43,12 @@ def batch_stats(batch: TensorDictBase) -> dict[str, float]:
     stats = {
         "train/success_rate": float(out["success"].float().mean()),
         "train/mispick_rate": float(out["mispick"].float().mean()),
+        "train/dispensed_mispick_rate": sum(REASONS[r] == "wrong_drug" for r in reasons if r >= 0) / n,
         "train/reward_mean": float(flat["next", "reward"].mean()),
         "train/perception_ok": float(flat["perception_ok"].float().mean()),
         "train/lift_height": float(out["lift_height"].mean()),
     }
-    for name in ("no_contact", "missed_box", "not_lifted", "tilted", "wrong_drug", "perception_failed"):
+    for name in TRAIN_REASONS:
         stats[f"train/reason_{name}"] = sum(REASONS[r] == name for r in reasons if r >= 0) / n
     return stats
 
@@ -85,7 +105,9 @@ def record_steps(
             "force": float(out["force"]),
             "lift_height": float(out["lift_height"]),
             "tilt_deg": float(out["tilt_deg"]),
-            "reason": "perception_failed" if not bool(td["perception_ok"]) else reason_name(int(out["reason"])),
+            "held_mass_g": float(out["held_mass_g"]),
+            "interlock": verdict_name(int(out["interlock"])),
+            "reason": reason_name(int(out["reason"])),
             "drug": names[drug] if 0 <= drug < len(names) else "unknown",
             "scene": scene,
         }

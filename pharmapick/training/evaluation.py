@@ -1,4 +1,5 @@
-"""Deterministic evaluation on fixed evaluation seeds: success rate (95% Wilson interval), mis-picks and the
+"""Deterministic evaluation on fixed evaluation seeds: success rate (95% Wilson interval), mis-picks (every wrong pack
+lifted; of them the ones dispensed and the ones the interlock caught), requested packs too covered to attempt, and the
 paper's grasp-detection accuracy (Cornell rectangle metric and suction-point accuracy) on sim ground truth.
 
 The predicted grasp rectangle for the Cornell metric follows the paper's suction setting: it is centred on
@@ -72,12 +73,28 @@ class EvalResult:
     episodes: int
     successes: int
     mispicks: int
+    """Attempts that lifted a pack of another drug (dispensed or caught)."""
     cornell: int
     suction_point: int
     seconds: float
     reasons: dict[str, int] = field(default_factory=dict)
     per_drug: dict[str, dict[str, int]] = field(default_factory=dict)
-    """Requested drug -> {"episodes", "successes", "mispicks"}."""
+    """Requested drug -> {"episodes", "successes", "mispicks", "dispensed_mispicks"}."""
+
+    @property
+    def dispensed_mispicks(self) -> int:
+        """Wrong packs that left the bin (``wrong_drug``): the dispensing errors."""
+        return self.reasons.get("wrong_drug", 0)
+
+    @property
+    def caught_mispicks(self) -> int:
+        """Wrong packs lifted that the interlock caught and put back (``mispick_caught``)."""
+        return self.reasons.get("mispick_caught", 0)
+
+    @property
+    def target_occluded(self) -> int:
+        """Episodes whose requested drug showed no graspable top face (nothing attempted)."""
+        return self.reasons.get("target_occluded", 0)
 
     def metrics(self) -> dict[str, float]:
         """Flat metrics dict for the logger."""
@@ -89,6 +106,10 @@ class EvalResult:
             "eval/success_ci95_high": hi,
             "eval/mispicks": float(self.mispicks),
             "eval/mispick_rate": self.mispicks / n,
+            "eval/dispensed_mispicks": float(self.dispensed_mispicks),
+            "eval/caught_mispicks": float(self.caught_mispicks),
+            "eval/target_occluded": float(self.target_occluded),
+            "eval/success_rate_unoccluded": self.successes / max(self.episodes - self.target_occluded, 1),
             "eval/cornell_accuracy": self.cornell / n,
             "eval/suction_point_accuracy": self.suction_point / n,
             "eval/episodes": float(self.episodes),
@@ -99,7 +120,7 @@ class EvalResult:
         return out
 
 
-_DRUG_KEYS = ("episodes", "successes", "mispicks")
+_DRUG_KEYS = ("episodes", "successes", "mispicks", "dispensed_mispicks")
 
 
 def evaluate(
@@ -120,13 +141,12 @@ def evaluate(
             successes += bool(out["success"])
             mispicks += bool(out["mispick"])
             reason = REASONS[int(out["reason"])] if int(out["reason"]) >= 0 else "none"
-            if not bool(td["perception_ok"]):
-                reason = "perception_failed"
             reasons[reason] = reasons.get(reason, 0) + 1
             row = per_drug.setdefault(names[int(td["target_drug"].reshape(-1)[0])], dict.fromkeys(_DRUG_KEYS, 0))
             row["episodes"] += 1
             row["successes"] += bool(out["success"])
             row["mispicks"] += bool(out["mispick"])
+            row["dispensed_mispicks"] += reason == "wrong_drug"
             g = grasp_metrics(td)
             cornell += g["cornell"]
             suction += g["suction_point"]

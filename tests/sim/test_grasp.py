@@ -106,12 +106,13 @@ def test_force_threshold_is_respected():
 
 
 def test_mispick_is_detected(gantry_multi):
+    """A wrong pack lifted is a mis-pick; the interlock (on by default) catches it (tests/sim/test_interlock.py)."""
     env = gantry_multi
     env.reset()
     other = next(i for i in range(env.scene.n_boxes) if i != env.target_slot)
     out = env.execute_grasp(top_centre_pose(env, other)[0])
     assert not out["success"]
-    assert out["mispick"] and out["reason"] == "wrong_drug"
+    assert out["mispick"] and out["reason"] == "mispick_caught"
     assert out["lifted_slot"] == other
 
 

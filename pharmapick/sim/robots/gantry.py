@@ -158,6 +158,7 @@ class GantryExecutor(GraspExecutor):
         cup.command(cup.vacuum_level())
         self._step(self.chunk)
         z0 = d.qpos[self.joint_qpos[2]]
+        self._pick_z = float(z0)
         z_top = z0 + self.env.criteria.lift_height
         z_cmd, v = z0, 0.0
         k = 0
@@ -175,6 +176,26 @@ class GantryExecutor(GraspExecutor):
             forces.append(cup.load())
         cup.command(cup.vacuum_level())
         return contact, float(np.mean(forces[len(forces) // 2 :]))
+
+    def _hold_step(self) -> float:
+        """One control chunk at the commanded pose."""
+        self._step(self.chunk)
+        return self.chunk * self.m.opt.timestep
+
+    def put_back(self) -> None:
+        """Lower back to the height the lift started from, release the pack onto its place and rise clear."""
+        m, d = self.m, self.d
+        dt = m.opt.timestep * self.chunk
+        z_cmd, z_goal = float(d.ctrl[self.act[2]]), self._pick_z + 0.001
+        while z_cmd > z_goal:
+            z_cmd = max(z_goal, z_cmd - self.descend_speed * dt)
+            d.ctrl[self.act[2]] = z_cmd
+            self._step(self.chunk)
+        self._step(2 * self.chunk)  # let the pack come to rest on its place before the vacuum goes
+        self.cup.command(0.0)
+        self._step(5 * self.chunk)
+        d.ctrl[self.act[2]] = z_goal + 0.05
+        self._step(5 * self.chunk)
 
     def _tops_under(self, xy: np.ndarray) -> float:
         """Highest box top within the cup's reach of `xy` (the table if none)."""

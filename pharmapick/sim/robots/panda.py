@@ -131,11 +131,27 @@ class PandaExecutor(GraspExecutor):
             self._send(here - np.array([0, 0, 0.002]), rot, 1.0)
         lift = here + np.array([0.0, 0.0, self.env.criteria.lift_height + 0.01])
         self._move(lift, rot, self.lift_speed, 1.0)
+        self._held = (here, lift, rot)  # where the pack was picked and where it is held (put_back, _hold_step)
         forces = []
         for _ in range(5):
             self._send(lift, rot, 1.0)
             forces.append(cup.load())
         return contact, float(np.mean(forces[len(forces) // 2 :]))
+
+    def _hold_step(self) -> float:
+        """One control step at the held pose, suction on."""
+        _, lift, rot = self._held
+        self._send(lift, rot, 1.0)
+        return self.dt
+
+    def put_back(self) -> None:
+        """Lower back to where the pack was picked, release it and rise clear."""
+        here, _, rot = self._held
+        place = here + np.array([0.0, 0.0, 0.001])
+        self._move(place, rot, self.descend_speed, 1.0)
+        for _ in range(3):
+            self._send(place, rot, -1.0)
+        self._move(place + np.array([0.0, 0.0, 0.05]), rot, self.lift_speed, -1.0)
 
 
 def _base_beside_table(robot_model: ManipulatorModel, table_z: float, table_length: float) -> tuple[float, ...]:

@@ -1,0 +1,181 @@
+"""The mis-pick interlock: a wrong pack lifted is weighed (and, where weight cannot tell, its code read) and put back;
+with the interlock off it is dispensed. A requested pack that is covered ends the episode before any motion."""
+
+import numpy as np
+import pytest
+import robosuite
+import torch
+
+from pharmapick.envs import make_env
+from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.interlock import ambiguous_drugs
+from pharmapick.sim.oracle import top_face_grasp
+from pharmapick.sim.outcomes import GraspCriteria, GraspOutcome
+
+# amoxicillin_250 (60 g) and metformin_850 (110 g) are 50 g apart; paracetamol_500 and vitamin_d3 both weigh 30 g.
+DISTINCT = ["amoxicillin_250", "metformin_850"]
+SAME_MASS = ["paracetamol_500", "vitamin_d3"]
+
+
+def _pair(drugs, seed=0, **criteria):
+    scene = {"name": "pair", "n_boxes": 2, "drugs": drugs, "target": "first"}
+    return robosuite.make("PharmacyPick", robots="Gantry", scene=scene, seed=seed, criteria=GraspCriteria(**criteria))
+
+
+@pytest.fixture(scope="module")
+def distinct_on():
+    env = _pair(DISTINCT)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def same_mass_on():
+    env = _pair(SAME_MASS)
+    yield env
+    env.close()
+
+
+def _rise(env, slot):
+    return float(env.mj_data.xpos[env.box_body[slot], 2] - env.rest_pos[slot, 2])
+
+
+def test_ambiguous_drugs_are_those_within_tolerance_plus_four_sigma():
+    env = _pair(DISTINCT)
+    try:
+        cat = env.catalogue
+        names = lambda drug: sorted(cat[i].name for i in ambiguous_drugs(env, cat.index(drug)))  # noqa: E731
+        # 4 g tolerance + 4 x 1 g noise = 8 g: 30 g paracetamol vs 25 g omeprazole and 30 g vitamin_d3, not 40 g
+        assert names("paracetamol_500") == ["omeprazole_20", "vitamin_d3"]
+        assert names("amoxicillin_250") == [] and names("insulin_pen_kit") == []
+        assert names("ibuprofen_400") == ["salbutamol_inhaler"]  # 40 g vs 45 g
+    finally:
+        env.close()
+
+
+def test_wrong_pack_is_weighed_caught_and_put_back(distinct_on):
+    env = distinct_on
+    for _ in range(3):
+        env.reset()
+        other = 1 - env.target_slot
+        wrong_mass = env.catalogue[env.slot_drugs[other]].mass_g
+        out = env.execute_grasp(top_face_grasp(env, other)[0])
+        assert out["reason"] == "mispick_caught" and out["mispick"] and not out["success"]
+        assert GraspOutcome(out["success"], out["reason"]).reward == -1.0
+        assert out["interlock"] == "weight_mismatch"
+        assert abs(out["held_mass_g"] - wrong_mass) < 4.0  # it weighed the wrong pack (1 g noise)
+        assert out["lift_height"] > 0.09  # it had been lifted ~10 cm ...
+        assert abs(_rise(env, other)) < 0.005  # ... and is back on the table
+        R = env.mj_data.xmat[env.box_body[other]].reshape(3, 3)
+        assert np.degrees(np.arccos(np.clip(R[:, 2] @ env.rest_up[other], -1, 1))) < 3.0
+
+
+def test_interlock_off_dispenses_the_wrong_pack():
+    env = _pair(DISTINCT, interlock=False)
+    try:
+        env.reset()
+        other = 1 - env.target_slot
+        out = env.execute_grasp(top_face_grasp(env, other)[0])
+        assert out["reason"] == "wrong_drug" and out["mispick"] and not out["success"]
+        assert out["interlock"] == "" and out["held_mass_g"] == 0.0
+        assert _rise(env, other) > 0.09  # still held up: it leaves the bin
+    finally:
+        env.close()
+
+
+def test_requested_pack_passes_and_weighs_its_catalogue_mass(distinct_on):
+    env = distinct_on
+    errors = []
+    for _ in range(4):
+        env.reset()
+        out = env.execute_grasp(top_face_grasp(env)[0])
+        assert out["reason"] == "success" and out["interlock"] == "passed"
+        errors.append(out["held_mass_g"] - env.catalogue[env.target_drug].mass_g)
+        assert _rise(env, env.target_slot) > 0.09  # dispensed: still held
+    assert np.max(np.abs(errors)) < 4.0 and np.std(errors) > 0.05  # the 1 g reading noise is drawn
+
+
+def test_identical_masses_are_told_apart_by_the_code(same_mass_on):
+    env = same_mass_on
+    env.reset()
+    other = 1 - env.target_slot
+    wrong = env.execute_grasp(top_face_grasp(env, other)[0])
+    assert abs(wrong["held_mass_g"] - 30.0) < 4.0  # weight alone would have let it through
+    assert wrong["interlock"] == "code_mismatch" and wrong["reason"] == "mispick_caught"
+    assert abs(_rise(env, other)) < 0.005
+    env.reset()
+    right = env.execute_grasp(top_face_grasp(env)[0])
+    assert right["interlock"] == "passed" and right["reason"] == "success"
+
+
+def test_a_right_pack_the_load_cell_cannot_confirm_is_rejected_not_a_mispick():
+    env = _pair(DISTINCT, mass_tolerance_g=0.01)  # 1 g noise against a 0.01 g tolerance: almost never within
+    try:
+        env.reset()
+        out = env.execute_grasp(top_face_grasp(env)[0])
+        assert out["reason"] == "interlock_rejected" and not out["success"] and not out["mispick"]
+        assert abs(_rise(env, env.target_slot)) < 0.005
+    finally:
+        env.close()
+
+
+def test_the_reading_noise_depends_on_seed_and_episode_only(distinct_on):
+    env = distinct_on
+    masses = []
+    for _ in range(2):
+        env.reseed(5)
+        env.reset()
+        masses.append(env.execute_grasp(top_face_grasp(env)[0])["held_mass_g"])
+    assert masses[0] == masses[1]
+
+
+# ------------------------------------------------------------------------------------------- occluded target
+def _cover(task, small: int, big: int) -> None:
+    """Lay the box in slot ``big`` flat over the one in slot ``small`` and let them settle."""
+    d = task.mj_data
+    a, b = task.box_qpos[small], task.box_qpos[big]
+    d.qpos[b : b + 2] = d.qpos[a : a + 2]
+    d.qpos[b + 2] = d.qpos[a + 2] + (task.box_sizes()[small, 2] + task.box_sizes()[big, 2]) / 2 + 0.001
+    d.qpos[b + 3 : b + 7] = d.qpos[a + 3 : a + 7]
+    task.settle(100)
+
+
+def test_a_covered_target_ends_as_target_occluded_before_any_motion():
+    scene = {"name": "covered", "n_boxes": 2, "drugs": ["eye_drops_5ml", "insulin_pen_kit"], "target": "first"}
+    env = make_env(scene, "gantry", seed=0)
+    try:
+        td = env.reset()
+        task = env.task
+        assert not task.target_occluded()
+        target = task.target_slot
+        _cover(task, target, 1 - target)  # the 130 x 70 mm kit on the 50 x 30 mm eye drops
+        assert task.target_occluded()
+        hand = task.executor.joint_qpos
+        before = task.mj_data.qpos[hand].copy(), task.mj_data.time
+        pose, _, _ = top_face_grasp(task, 1 - target)
+        td["action"] = torch.tensor(pose, dtype=torch.float32)
+        nxt = env.step(td)["next"]
+        assert env.last_outcome["reason"] == "target_occluded" and float(nxt["reward"]) == -1.0
+        assert not bool(nxt["outcome", "mispick"])
+        np.testing.assert_array_equal(task.mj_data.qpos[hand], before[0])  # the robot never moved
+        assert task.mj_data.time == before[1]
+    finally:
+        env.close()
+
+
+def test_a_partly_covered_target_with_room_for_the_cup_is_attempted():
+    scene = {"name": "half", "n_boxes": 2, "drugs": ["insulin_pen_kit", "eye_drops_5ml"], "target": "first"}
+    env = robosuite.make("PharmacyPick", robots="Gantry", scene=scene, seed=0)
+    try:
+        env.reset()
+        target = env.target_slot
+        _cover(env, target, 1 - target)  # the small eye drops on the big kit: most of the kit's top still shows
+        env.capture()
+        assert not env.target_occluded()
+    finally:
+        env.close()
+
+
+def test_catalogue_masses_are_what_the_interlock_compares():
+    cat = Catalogue()
+    assert cat[cat.index("paracetamol_500")].mass_g == cat[cat.index("vitamin_d3")].mass_g == 30.0
