@@ -13,6 +13,10 @@ The action is interpreted inside the chosen candidate box (cx, cy, w, h, theta) 
   ``w_g = footprint_scale * w * (1 + nw * size_range)``, ``h_g`` likewise with ``nh``, and its angle
   ``theta_g = theta + ntheta * angle_range`` (default +-90 deg, so every orientation is reachable; the two
   suction directions are 90 deg apart as in the paper).
+* Visible face (neighbour-safe grasps): given the requested pack's visible top face (a mask of its unoccluded
+  pixels), a grasp pixel off it moves to the nearest face pixel at least ``face_margin_m`` inside the face's edge
+  (the most interior face pixel where none is that far in), so the cup never lands on a neighbour lying on or
+  beside the pack. A pixel on the face stays where the policy put it.
 * Eq. 3-4: pixel + depth -> camera frame by ``K`` -> world by ``T_world_cam``
   (:func:`~pharmapick.perception.camera.pixel_to_world`). The world ``yaw`` is the orientation of the
   footprint's long axis, wrapped to ``[-pi/2, pi/2)`` (a rectangle is symmetric under a half turn).
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from pharmapick.perception.camera import (
@@ -44,6 +49,7 @@ __all__ = [
     "grasp_to_action",
     "pixel_to_action",
     "sample_depth",
+    "snap_to_face",
 ]
 
 
@@ -67,6 +73,11 @@ class ActionMappingConfig:
     """nw, nh = +-1 scale the footprint by (1 +- size_range)."""
     angle_range: float = setting(np.pi / 2, ge=0, le=np.pi)
     """ntheta = +-1 rotates the footprint by +-angle_range (radians) from the box angle."""
+    snap_to_face: bool = True
+    """Move a grasp pixel that misses the requested pack's visible top face onto it (see face_margin_m)."""
+    face_margin_m: float = setting(0.008, ge=0)
+    """How far inside the visible face's edge a moved grasp lands (m): the cup's outer pads sit 7 mm off its axis,
+    so at 8 mm all five seal on the face."""
 
 
 @dataclass
@@ -108,6 +119,30 @@ def sample_depth(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return np.where(finite & np.isfinite(z) & (z > 0), z, np.nan)
 
 
+def snap_to_face(uv: np.ndarray, face: np.ndarray, margin_px: float) -> np.ndarray:
+    """Grasp pixels ``uv [..., 2]`` off the visible face mask ``face [H, W]`` moved to the nearest face pixel at least
+    ``margin_px`` inside its edge (the most interior one where none is); pixels on the face are returned as they are.
+    An empty mask leaves every pixel unchanged."""
+    p = np.array(uv, dtype=np.float64)
+    flat = p.reshape(-1, 2)
+    H, W = face.shape
+    u = np.clip(np.rint(np.nan_to_num(flat[:, 0])), 0, W - 1).astype(np.intp)
+    v = np.clip(np.rint(np.nan_to_num(flat[:, 1])), 0, H - 1).astype(np.intp)
+    off = ~face[v, u] & np.isfinite(flat).all(axis=1)
+    if not off.any() or not face.any():
+        return p
+    vs, us = np.nonzero(face)
+    v0, u0 = vs.min(), us.min()
+    patch = np.pad(face[v0 : vs.max() + 1, u0 : us.max() + 1].astype(np.uint8), 1)  # the image edge is an edge
+    inside = cv2.distanceTransform(patch, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    deep = inside >= min(margin_px, float(inside.max()))
+    dv, du = np.nonzero(deep)
+    targets = np.stack([du + u0, dv + v0], axis=1).astype(np.float64)
+    for i in np.flatnonzero(off):
+        flat[i] = targets[np.argmin(np.sum((targets - flat[i]) ** 2, axis=1))]
+    return p
+
+
 def _footprint(a: np.ndarray, b: np.ndarray, cfg: ActionMappingConfig) -> tuple[np.ndarray, ...]:
     w = cfg.footprint_scale * b[..., 2] * (1 + a[..., 3] * cfg.size_range)
     h = cfg.footprint_scale * b[..., 3] * (1 + a[..., 4] * cfg.size_range)
@@ -122,12 +157,18 @@ def action_to_grasp(
     K: np.ndarray,
     T_world_cam: np.ndarray,
     cfg: ActionMappingConfig | None = None,
+    face: np.ndarray | None = None,
 ) -> GraspPose:
-    """Map actions ``[..., 6]`` in their candidate boxes ``[..., 5]`` to world grasp poses (x, y, z, yaw)."""
+    """Map actions ``[..., 6]`` in their candidate boxes ``[..., 5]`` to world grasp poses (x, y, z, yaw); with the
+    requested pack's visible top face ``face [H, W]`` (bool) a grasp pixel off it moves onto it (``snap_to_face``)."""
     cfg = ActionMappingConfig() if cfg is None else cfg
     a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
     b = np.asarray(box, dtype=np.float64)
     uv = action_to_pixel(a, b)
+    if face is not None and cfg.snap_to_face and face.any():
+        d = as_depth_2d(depth)
+        z = float(np.median(d[face]))
+        uv = snap_to_face(uv, face, cfg.face_margin_m * float(K[0, 0]) / z)
     z = sample_depth(depth, uv) + cfg.depth_offset_m + a[..., 2] * cfg.depth_range_m
     xyz = pixel_to_world(uv[..., 0], uv[..., 1], z, K, T_world_cam)
     w, h, theta = _footprint(a, b, cfg)

@@ -3,7 +3,10 @@
 Pipeline for one detection box (cx, cy, w, h, theta):
 
 1. Boundary: inside the detection (grown by ``margin_frac`` and 2 px) the target mask is the set of pixels
-   higher than ``min_height_m`` above the table; its outer contour (``cv2.findContours``) is the boundary.
+   higher than ``min_height_m`` above the table; its outer contour (``cv2.findContours``) is the boundary. Given
+   the requested pack's visible top face (``face``: its unoccluded pixels, e.g. from the instance segmentation),
+   the mask is that face alone, so in clutter the candidates follow the pack's own visible edge rather than the
+   outline of the packs touching or lying on it.
    The table depth is ``table_depth`` when given (a scalar or an [H, W] map, e.g. from
    :func:`~pharmapick.perception.camera.table_depth_map`), else the plane fitted by
    :func:`~pharmapick.perception.depth.estimate_table_depth`.
@@ -163,8 +166,10 @@ def extract_candidates(
     max_candidates: int | None = None,
     pool: int = 1,
     box_channels: bool = False,
+    face: np.ndarray | None = None,
 ) -> Candidates:
-    """Candidate regions along the boundary of the drug inside ``box`` = (cx, cy, w, h, theta)."""
+    """Candidate regions along the boundary of the drug inside ``box`` = (cx, cy, w, h, theta); ``face`` [H, W]
+    (bool), where given, is the drug's visible top face and replaces the height mask."""
     if crop_pool_problem(crop_size, pool) is not None:
         raise ValueError(f"pool={pool}: {crop_pool_problem(crop_size, pool)}")
     rgb = np.asarray(rgb)
@@ -200,7 +205,8 @@ def extract_candidates(
     height = height_above_table(d[y0:y1, x0:x1], table[y0:y1, x0:x1])
     inside = np.zeros(height.shape, np.uint8)
     cv2.fillPoly(inside, [np.round((poly - (x0, y0)) * 16).astype(np.int32)], 1, cv2.LINE_8, shift=4)
-    mask = ((height > min_height_m) & ok[y0:y1, x0:x1] & inside.astype(bool)).astype(np.uint8)
+    target = height > min_height_m if face is None else np.asarray(face, bool)[y0:y1, x0:x1]
+    mask = (target & ok[y0:y1, x0:x1] & inside.astype(bool)).astype(np.uint8)
     dense = walk_boundary(mask)
     if dense is None or len(dense) < 2 * spacing_px:
         return Candidates.empty(out_size, "no target boundary inside the detection", channels)

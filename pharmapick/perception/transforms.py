@@ -10,6 +10,9 @@ crop pool, the resolution the networks see):
 ``observation [C, S, S]`` (the chosen crop), ``candidate_index [1]`` int64, ``candidate_box [5]``,
 ``target_box [5]`` (the chosen detection), ``image [4, H, W]`` (RGB in [0, 1] + height above table, metres),
 ``detections [Dmax, 8]`` (cx, cy, w, h, theta, drug, confidence, slot; zero padded),
+``target_face [H, W]`` bool (the requested pack's visible top face the candidates follow and the action mapping
+snaps grasps onto: its pixels in the instance segmentation when the detection names its slot; all False, i.e. not
+known, otherwise),
 ``detection_mask [Dmax]``,
 ``perception_ok [1]`` bool and ``perception_reason [1]`` int64 (a :class:`PerceptionStatus`).
 """
@@ -46,6 +49,7 @@ _OUT_KEYS = (
     "target_box",
     "detections",
     "detection_mask",
+    "target_face",
     "perception_ok",
     "perception_reason",
 )
@@ -64,6 +68,20 @@ class PerceptionStatus(IntEnum):
 
 def _np(x: torch.Tensor) -> np.ndarray:
     return x.detach().cpu().numpy()
+
+
+def visible_face(frame: Frame, target: Detection) -> np.ndarray | None:
+    """The requested pack's visible top face as a bool mask [H, W], or None where the detector cannot say.
+
+    From the instance segmentation when the detection names its slot (the oracle detector); a detector that gives
+    the visible part itself attaches it to its detection as ``visible_mask`` ([H, W] bool).
+    """
+    own = getattr(target, "visible_mask", None)
+    if own is not None:
+        return np.asarray(own, bool)
+    if frame.segmentation is None or target.slot < 0:
+        return None
+    return frame.segmentation == target.slot + 1
 
 
 def _choose_target(dets: list[Detection], drug: int, slot: int | None) -> Detection | None:
@@ -155,6 +173,7 @@ class CandidateRegions(Transform):
             "target_box": np.zeros(5, np.float32),
             "detections": np.zeros((Dm, DETECTION_DIM), np.float32),
             "detection_mask": np.zeros(Dm, bool),
+            "target_face": np.zeros((H, W), bool),
             "perception_ok": np.zeros(1, bool),
             "perception_reason": np.array([PerceptionStatus.NO_DEPTH], np.int64),
         }
@@ -178,6 +197,9 @@ class CandidateRegions(Transform):
             out["perception_reason"][0] = reason
             return out
         out["target_box"][:] = target.box
+        face = visible_face(frame, target)
+        if face is not None:
+            out["target_face"][:] = face
         cands = extract_candidates(
             frame.rgb,
             frame.depth,
@@ -188,6 +210,7 @@ class CandidateRegions(Transform):
             box_channels=self.box_channels,
             table_depth=table,
             max_candidates=Km,
+            face=face,
             **self.candidate_kwargs,
         )
         k = len(cands)
@@ -251,6 +274,7 @@ class CandidateRegions(Transform):
         observation_spec["target_box"] = f32(5)
         observation_spec["detections"] = f32(Dm, DETECTION_DIM)
         observation_spec["detection_mask"] = flag(Dm)
+        observation_spec["target_face"] = flag(H, W)
         observation_spec["perception_ok"] = flag(1)
         observation_spec["perception_reason"] = Categorical(
             len(PerceptionStatus), shape=(*b, 1), dtype=torch.int64, device=dev
@@ -263,7 +287,8 @@ class CandidateRegions(Transform):
 class GraspActionMapping(Transform):
     """Inverse transform: policy ``action [6]`` in [-1, 1] -> env ``action [4]`` = world (x, y, z, yaw).
 
-    Reads ``candidate_box``, ``depth``, ``intrinsics`` and ``extrinsics`` from the same tensordict, writes the
+    Reads ``candidate_box``, ``depth``, ``intrinsics``, ``extrinsics`` and (where present) ``target_face`` from the same
+    tensordict (a grasp pixel off the requested pack's visible face moves onto it), writes the
     world pose to ``grasp_pose [4]`` and the image grasp rectangle to ``grasp_rect [5]`` (both copied into the
     step's ``next`` data). Where the mapping is undefined (no valid depth at the pixel) the pose falls back to
     the centre of the env's action box; world poses are clipped to the env's action bounds when it has them.
@@ -278,8 +303,15 @@ class GraspActionMapping(Transform):
         self._bounds_read = False
 
     def _map_frame(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        face = obs.get("target_face")
         pose = action_to_grasp(
-            obs["action"], obs["candidate_box"], obs["depth"], obs["intrinsics"], obs["extrinsics"], self.cfg
+            obs["action"],
+            obs["candidate_box"],
+            obs["depth"],
+            obs["intrinsics"],
+            obs["extrinsics"],
+            self.cfg,
+            face=None if face is None else face.reshape(face.shape[:2]),
         )
         world, rect = pose.world, pose.rect
         if not pose.valid:
@@ -301,6 +333,7 @@ class GraspActionMapping(Transform):
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         self._read_env_bounds()
         keys = [self.action_key, "candidate_box", "depth", "intrinsics", "extrinsics"]
+        keys += [k for k in ("target_face",) if k in tensordict.keys()]
         batch = tensordict.batch_size
         flat = tensordict.select(*keys).reshape(-1)
         arrays = {k: _np(flat.get(k)) for k in keys}

@@ -62,6 +62,7 @@ def test_rollout_writes_keys_and_world_pose():
             td["depth"][i].numpy(),
             td["intrinsics"][i].numpy(),
             td["extrinsics"][i].numpy(),
+            face=td["target_face"][i].numpy(),  # a random action off the pack's visible face moves onto it
         ).world
         low, high = env.base_env.action_spec.space.low.numpy(), env.base_env.action_spec.space.high.numpy()
         np.testing.assert_allclose(td["next", "grasp_pose"][i].numpy(), np.clip(expected, low, high), atol=1e-5)
