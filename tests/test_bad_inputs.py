@@ -134,6 +134,11 @@ BAD = [
     ("replay", "{ckpt} --plot {ws}/empty", "must end in .png"),
     ("replay", "{ckpt} --frames {ws}/a_file.txt", "argument --frames: {ws}/a_file.txt: exists and is not a"),
     ("replay", "{ckpt} --speed 2", "unrecognized arguments: --speed 2"),
+    ("replay", "{ckpt} --where reason", "argument --where: 'reason': expected FIELD=VALUE[,VALUE...]"),
+    ("replay", "{ckpt} --where reason=", "argument --where: 'reason=': expected FIELD=VALUE[,VALUE...]"),
+    ("replay", "{ckpt} --where colour=red", "unknown field 'colour'; valid: reason, drug, phase"),
+    ("evaluate", "checkpoint={ckpt} env.criteria.interlock=maybe", "env.criteria.interlock=maybe"),
+    ("evaluate", "checkpoint={ckpt} env.criteria.mass_tolerance_g=0", "mass_tolerance_g=0: must be > 0"),
     # compare
     ("compare", "{ws}/missing", "argument multirun_dir: {ws}/missing: does not exist"),
     ("compare", "{ws}/a_file.txt", "is not a directory"),

@@ -9,7 +9,9 @@ One episode is one grasp attempt (the paper's T = 1): ``reset`` shows a new scen
 always terminates, reward +1 (the requested drug lifted and held) or -1. ``info`` after a step: ``success``,
 ``reason`` (the outcome vocabulary of :mod:`pharmapick.sim.outcomes`), ``drug`` (requested), ``mispick``,
 ``lifted_drug`` ("" if none), ``grasp_pose`` (world x, y, z in metres and yaw in radians, float32 [4]),
-``grasp_rect`` (the image rectangle cx, cy, w, h, theta), ``lift_height``, ``force``, ``tilt_deg``, ``episode``.
+``grasp_rect`` (the image rectangle cx, cy, w, h, theta), ``lift_height``, ``force``, ``tilt_deg``,
+``held_mass_g`` and ``interlock`` (the mis-pick interlock's weighed mass and verdict, "" if it did not run),
+``episode``.
 The terminal observation is the TorchRL stack's own (perception skips terminal frames: zeros).
 
 Seeding: scenes and perception noise are drawn from (seed, episode index), as in training. ``reset(seed=s)``
@@ -34,6 +36,7 @@ from pharmapick.resources import config_dir
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.training.cli import check_overrides, group_options
 from pharmapick.training.config import TrainConfig, compose_config
+from pharmapick.training.episodes import verdict_name
 from pharmapick.training.factories import make_pick_env
 
 #: gymnasium.make keyword -> the Hydra group whose options it takes. The scene's group is ``env``; the keyword is
@@ -195,6 +198,8 @@ class _TaskGymEnv(gymnasium.Env):
             "lift_height": float(out.get("lift_height").item()),
             "force": float(out.get("force").item()),
             "tilt_deg": float(out.get("tilt_deg").item()),
+            "held_mass_g": float(out.get("held_mass_g").item()),
+            "interlock": verdict_name(int(out.get("interlock").item())),
             "episode": int(nxt.get("episode").item()),
         }
 

@@ -127,3 +127,35 @@ def test_module_entry_point(run_dir, tmp_path) -> None:
     (tmp_path / "bad.mcap").write_text("hello")
     bad = subprocess.run([sys.executable, "-m", "pharmapick.replay", str(tmp_path / "bad.mcap")], capture_output=True)
     assert bad.returncode == 2 and b"Traceback" not in bad.stderr and bad.stderr.count(b"\n") == 1
+
+
+def test_where_keeps_only_the_episodes_asked_for(run_dir, tmp_path, capsys) -> None:
+    directory, outcomes = run_dir
+    chased = [i for i, o in enumerate(outcomes) if o["reason"] == "wrong_drug"]
+    assert chased  # the synthetic log has some
+    summary = _replay_json(capsys, str(directory), "--where", "reason=wrong_drug")
+    assert summary["episodes"] == len(chased) and summary["where"] == "reason=wrong_drug"
+    assert summary["mispicks"] == len(chased) and summary["dispensed_mispicks"] == len(chased)
+    frames = tmp_path / "frames"
+    assert main([str(directory), "--frames", str(frames), "--where", "reason=wrong_drug", "--max-frames", "50"]) == 0
+    assert sorted(int(p.name[7:13]) for p in frames.glob("*.png")) == chased
+    assert capsys.readouterr().out.startswith(f"where reason=wrong_drug: {len(chased)} episodes\n")
+    both = _replay_json(capsys, str(directory), "--where", "drug=aspirin", "--where", "phase=eval,train")
+    assert both["episodes"] == sum(o["drug"] == "aspirin" for o in outcomes) > 0
+
+
+def test_where_that_matches_nothing_says_so_in_one_line(run_dir, capsys) -> None:
+    directory, _ = run_dir
+    assert main([str(directory), "--where", "reason=mispick_caught"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1
+    assert captured.err.startswith(f"no episode matches --where reason=mispick_caught ({N} episodes read; reason")
+    assert "wrong_drug" in captured.err  # the values that are there
+
+
+def test_where_bad_syntax_is_a_one_line_error(run_dir, capsys) -> None:
+    directory, _ = run_dir
+    for bad in ("reason", "=wrong_drug", "colour=red"):
+        assert main([str(directory), "--where", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("error: argument --where:")
