@@ -31,7 +31,8 @@ class SceneConfig:
     distinct: bool = True
     """Every box a different drug (False allows repeats)."""
     identical: bool = False
-    """All boxes the same drug (identical_pair): any of them counts as the requested one."""
+    """All boxes the same drug (identical_pair). In every scene any box of the requested drug counts as the requested
+    one (:func:`pharmapick.sim.outcomes.judge`)."""
     layout: str = setting("scatter", choices=LAYOUTS)
     """'scatter': separated boxes; 'clutter': packed, touching, some stacked."""
     x_range: tuple[float, float] = setting((-0.12, 0.12), length=2, ordered=True)
