@@ -179,3 +179,19 @@ def test_a_partly_covered_target_with_room_for_the_cup_is_attempted():
 def test_catalogue_masses_are_what_the_interlock_compares():
     cat = Catalogue()
     assert cat[cat.index("paracetamol_500")].mass_g == cat[cat.index("vitamin_d3")].mass_g == 30.0
+
+
+def test_the_panda_weighs_puts_back_and_dispenses_too():
+    scene = {"name": "pair", "n_boxes": 2, "drugs": DISTINCT, "target": "first"}
+    env = robosuite.make("PharmacyPick", robots="Panda", scene=scene, seed=0)
+    try:
+        env.reset()
+        right = env.execute_grasp(top_face_grasp(env)[0])
+        assert right["reason"] == "success" and abs(right["held_mass_g"] - env.catalogue[env.target_drug].mass_g) < 4
+        env.reset()
+        other = 1 - env.target_slot
+        wrong = env.execute_grasp(top_face_grasp(env, other)[0])
+        assert wrong["reason"] == "mispick_caught" and wrong["interlock"] == "weight_mismatch"
+        assert abs(_rise(env, other)) < 0.005
+    finally:
+        env.close()

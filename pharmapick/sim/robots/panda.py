@@ -44,6 +44,10 @@ class PandaExecutor(GraspExecutor):
     clearance = 0.04  # pre-grasp height above the requested pose (m)
     reach = 0.85  # comfortable reach from the shoulder (m)
     shoulder_height = 0.333  # shoulder joint above the base (m)
+    # The OSC arm sways after the lift: its load cell reads within 0.5 g after ~0.35 s (measured on 60 g and 110 g
+    # packs, 3 lifts each; the gantry's servos settle in 0.16 s).
+    weigh_settle_s = 0.4
+    weigh_window_s = 0.1
 
     def __init__(self, env: PharmacyPick, workspace: Workspace):
         super().__init__(env, workspace)
