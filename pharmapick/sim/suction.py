@@ -64,22 +64,28 @@ class SuctionCup:
         """Weight of what the cup holds (N), as a tared wrist load cell reads it (0 when it holds nothing).
 
         MuJoCo applies an adhesion actuator's pull outside the body forces its force sensor sums (``cfrc_int``), so
-        the sensor reads the pads' contact reaction (vacuum force minus the held weight, less the gripper's weight)
-        instead of the held weight. The vacuum force is known (``gain`` x the commanded level, what a real cup's
-        pressure sensor gives) and acts while a pad has a contact, so adding it back gives what a load cell at the
-        wrist would read; the gripper's own weight is tared off.
+        the sensor reads the pads' contact reaction (vacuum pull minus the held weight, less the gripper's weight)
+        instead of the held weight. The pull is known: ``gain`` x the commanded level (what a real cup's pressure
+        sensor gives), which MuJoCo shares equally among the pads' contacts along each contact normal; its component
+        along the cup axis is added back, giving what a load cell at the wrist would read. (Without the normals a
+        pack hanging with one pad on its rim reads ~15 g heavy: that pad's normal leans ~20 degrees.)
         """
         fz = float(self.d.sensordata[self.force_adr + 2])
-        pulling = self._pad_contact()
-        vacuum = gain * float(self.d.ctrl[self.actuator]) if pulling else 0.0
-        return vacuum - fz - self.tare
+        return self._axial_pull(gain) - fz - self.tare
 
-    def _pad_contact(self) -> bool:
-        """True when a pad has any contact (adhesion acts through every contact inside the pads' margin)."""
-        con = self.d.contact
-        if self.d.ncon == 0:
-            return False
-        return bool((self._is_pad[con.geom1] | self._is_pad[con.geom2]).any())
+    def _axial_pull(self, gain: float) -> float:
+        """The adhesion's pull along the cup axis (N): ``gain`` x level split over the pads' contacts, each along
+        its normal (0 without a contact: adhesion acts through contacts only)."""
+        d = self.d
+        if d.ncon == 0:
+            return 0.0
+        con = d.contact
+        mine = self._is_pad[con.geom1] | self._is_pad[con.geom2]
+        if not mine.any():
+            return 0.0
+        axis = d.xmat[self.cup_body].reshape(3, 3)[:, 2]
+        along = np.abs(con.frame[mine, :3] @ axis)
+        return gain * float(d.ctrl[self.actuator]) * float(along.mean())
 
     def pads_touching(self) -> bool:
         """True when any pad is within 1 mm of (or in) contact with something."""

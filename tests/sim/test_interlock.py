@@ -195,3 +195,20 @@ def test_the_panda_weighs_puts_back_and_dispenses_too():
         assert abs(_rise(env, other)) < 0.005
     finally:
         env.close()
+
+
+def test_an_off_centre_hold_weighs_what_it_holds():
+    """A pad on the pack's rim pulls along a leaning contact normal: the load cell still reads the pack's mass."""
+    env = robosuite.make(
+        "PharmacyPick", robots="Gantry", scene="single_drug", seed=0, criteria=GraspCriteria(load_cell_noise_g=0.0)
+    )
+    try:
+        env.scene.drugs = ["omeprazole_20"]  # 80 x 40 mm, 25 g
+        for frac in (0.0, 0.7):
+            env.reset()
+            pose, R, size = top_face_grasp(env)
+            pose[:2] += R[:2, 1] * frac * size[1] / 2  # 0.7: 14 mm off the long axis, the outer pad on the rim
+            out = env.execute_grasp(pose)
+            assert out["reason"] == "success" and abs(out["held_mass_g"] - 25.0) < 0.5, (frac, out)
+    finally:
+        env.close()
