@@ -13,10 +13,10 @@ The action is interpreted inside the chosen candidate box (cx, cy, w, h, theta) 
   ``w_g = footprint_scale * w * (1 + nw * size_range)``, ``h_g`` likewise with ``nh``, and its angle
   ``theta_g = theta + ntheta * angle_range`` (default +-90 deg, so every orientation is reachable; the two
   suction directions are 90 deg apart as in the paper).
-* Visible face (neighbour-safe grasps): given the requested pack's visible top face (a mask of its unoccluded
-  pixels), a grasp pixel off it moves to the nearest face pixel at least ``face_margin_m`` inside the face's edge
-  (the most interior face pixel where none is that far in), so the cup never lands on a neighbour lying on or
-  beside the pack. A pixel on the face stays where the policy put it.
+* Visible face (``snap_to_face``, off by default): given the requested pack's visible top face (a mask of its
+  unoccluded pixels), a grasp pixel off it moves to the nearest face pixel at least ``face_margin_m`` inside the
+  face's edge (the most interior face pixel where none is that far in). A pixel on the face stays where the policy
+  put it.
 * Eq. 3-4: pixel + depth -> camera frame by ``K`` -> world by ``T_world_cam``
   (:func:`~pharmapick.perception.camera.pixel_to_world`). The world ``yaw`` is the orientation of the
   footprint's long axis, wrapped to ``[-pi/2, pi/2)`` (a rectangle is symmetric under a half turn).
@@ -73,8 +73,11 @@ class ActionMappingConfig:
     """nw, nh = +-1 scale the footprint by (1 +- size_range)."""
     angle_range: float = setting(np.pi / 2, ge=0, le=np.pi)
     """ntheta = +-1 rotates the footprint by +-angle_range (radians) from the box angle."""
-    snap_to_face: bool = True
-    """Move a grasp pixel that misses the requested pack's visible top face onto it (see face_margin_m)."""
+    snap_to_face: bool = False
+    """Move a grasp pixel that misses the requested pack's visible top face onto it (see face_margin_m). Off by
+    default: measured (docs/results.md section 7), the default training with it ended at 0.74 on multi_drug against
+    1.00 without (the moved grasps flatten the reward around the face's edge and the actor drifts there), and the
+    candidates on the visible face alone already stop the neighbour mis-picks in clutter."""
     face_margin_m: float = setting(0.008, ge=0)
     """How far inside the visible face's edge a moved grasp lands (m): the cup's outer pads sit 7 mm off its axis,
     so at 8 mm all five seal on the face."""

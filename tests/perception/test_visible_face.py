@@ -1,5 +1,6 @@
 """Neighbour-safe grasps: candidates follow the requested pack's visible face and grasps that miss it move onto it."""
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -56,22 +57,23 @@ def test_the_mapped_grasp_lands_on_the_visible_face():
     a = np.zeros((5, 6))
     a[:, 0] = [-1.0, -0.75, 0.25, 0.5, 1.0]  # x = 120, 125 (on LEFT), 145, 150, 160 (on RIGHT)
     plain = action_to_grasp(a, box, depth, CAMERA.K, CAMERA.T_world_cam).rect[:, :2]
-    safe = action_to_grasp(a, box, depth, CAMERA.K, CAMERA.T_world_cam, face=face).rect[:, :2]
+    snap = ActionMappingConfig(snap_to_face=True)
+    safe = action_to_grasp(a, box, depth, CAMERA.K, CAMERA.T_world_cam, snap, face=face).rect[:, :2]
     on_face = face[np.rint(safe[:, 1]).astype(int), np.rint(safe[:, 0]).astype(int)]
     assert on_face.all() and not face[np.rint(plain[:, 1]).astype(int), np.rint(plain[:, 0]).astype(int)].all()
     np.testing.assert_array_equal(safe[:2], plain[:2])  # the two grasps on LEFT are kept
     margin_px = 0.008 * CAMERA.K[0, 0] / (TABLE_DEPTH - 0.03)
     assert (130.0 - safe[2:, 0] >= margin_px - 0.5).all()  # the others moved >= 8 mm inside LEFT's edge at x = 130
-    off = action_to_grasp(a, box, depth, CAMERA.K, CAMERA.T_world_cam, ActionMappingConfig(snap_to_face=False), face)
+    off = action_to_grasp(a, box, depth, CAMERA.K, CAMERA.T_world_cam, face=face)  # the default: not moved
     np.testing.assert_array_equal(off.rect, action_to_grasp(a, box, depth, CAMERA.K, CAMERA.T_world_cam).rect)
 
 
 @pytest.mark.parametrize("scene", ["clutter"])
-def test_in_clutter_every_random_grasp_lands_on_the_requested_packs_visible_face(scene):
+def test_with_snapping_every_random_grasp_in_clutter_lands_on_the_requested_packs_visible_face(scene):
     from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
 
     exact = DetectorConfig(centre_px=0.0, scale=0.0, angle_deg=0.0, miss_prob=0.0)
-    env = make_perception_env(scene, "gantry", seed=3, perception=PerceptionConfig(detector=exact))
+    env = make_perception_env(scene, "gantry", seed=3, perception=PerceptionConfig(detector=exact, snap_to_face=True))
     rng = np.random.default_rng(0)
     try:
         landed = tried = 0
@@ -88,5 +90,29 @@ def test_in_clutter_every_random_grasp_lands_on_the_requested_packs_visible_face
             tried += 1
             landed += bool(face[v, u])
         assert tried >= 8 and landed == tried
+    finally:
+        env.close()
+
+
+def test_in_clutter_the_candidates_lie_on_the_requested_packs_visible_face():
+    from pharmapick.envs.stack import PerceptionConfig, make_perception_env
+
+    env = make_perception_env("clutter", "gantry", seed=5, perception=PerceptionConfig())
+    try:
+        checked = 0
+        for _ in range(10):
+            td = env.reset()
+            if not bool(td["perception_ok"]):
+                continue
+            face = td["target_face"].numpy()
+            boxes = td["candidate_boxes"][td["candidate_mask"]].numpy()
+            # each candidate's boundary point sits 3/8 of its side behind its centre, against the inward normal
+            points = boxes[:, :2] - 0.375 * boxes[:, 2:3] * np.stack([np.cos(boxes[:, 4]), np.sin(boxes[:, 4])], 1)
+            off_face = cv2.distanceTransform((~face).astype(np.uint8), cv2.DIST_L2, 5)  # px to the face
+            u, v = np.clip(np.rint(points).astype(int), 0, face.shape[0] - 1).T
+            # on the face's own edge; the height mask's outline puts half of them on neighbours (up to 10 px off)
+            assert off_face[v, u].max() <= 1.5
+            checked += 1
+        assert checked >= 7
     finally:
         env.close()
