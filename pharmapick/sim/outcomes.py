@@ -43,8 +43,9 @@ REASONS = (
 
 ``wrong_drug``: a pack of another drug was lifted and dispensed; ``mispick_caught``: it was lifted, the interlock
 caught it and put it back (a near-miss); ``interlock_rejected``: the requested drug was lifted but the interlock did
-not confirm it (a false alarm, put back); ``target_occluded``: no pack of the requested drug shows a spot of its top
-face where the cup fits, so nothing was attempted; ``perception_failed``: perception found no candidate for it."""
+not confirm it (a neighbour dragged along that rose less than ``min_lift``, or a false alarm; put back);
+``target_occluded``: no pack of the requested drug shows a spot of its top face where the cup fits, so nothing was
+attempted; ``perception_failed``: perception found no candidate for it."""
 MISPICK_REASONS = ("wrong_drug", "mispick_caught")
 """The reasons of an attempt that lifted a wrong pack (``GraspOutcome.mispick``): dispensed, caught."""
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}
