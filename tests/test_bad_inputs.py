@@ -138,7 +138,7 @@ BAD = [
     ("replay", "{ckpt} --where reason=", "argument --where: 'reason=': expected FIELD=VALUE[,VALUE...]"),
     ("replay", "{ckpt} --where colour=red", "unknown field 'colour'; valid: reason, drug, phase"),
     ("evaluate", "checkpoint={ckpt} env.criteria.interlock=maybe", "env.criteria.interlock=maybe"),
-    ("evaluate", "checkpoint={ckpt} env.criteria.mass_tolerance_g=0", "mass_tolerance_g=0: must be > 0"),
+    ("evaluate", "checkpoint={ckpt} env.criteria.mass_tolerance_g=0", "mass_tolerance_g=0.0: must be > 0"),
     # compare
     ("compare", "{ws}/missing", "argument multirun_dir: {ws}/missing: does not exist"),
     ("compare", "{ws}/a_file.txt", "is not a directory"),
