@@ -41,6 +41,8 @@ class SuctionCup:
         self.cup_body = m.body(gripper.naming_prefix + "cup").id
         self._is_pad = np.zeros(m.ngeom, dtype=bool)
         self._is_pad[list(self.pad_geoms)] = True
+        # How far the outer pads sit from the cup's axis: all five seal only where the face reaches this far.
+        self.pad_span = float(max(np.linalg.norm(m.geom_pos[g][:2]) for g in self.pad_geoms))
         self.touched_body = -1  # first body the cup sealed on during the current attempt
         if -1 in self.pad_geoms:
             raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
@@ -57,6 +59,33 @@ class SuctionCup:
         """Normal force along the cup axis read by the wrist load cell, minus the gripper's weight (N)."""
         fz = float(self.d.sensordata[self.force_adr + 2])
         return abs(fz) - self.tare
+
+    def held_weight(self, gain: float) -> float:
+        """Weight of what the cup holds (N), as a tared wrist load cell reads it (0 when it holds nothing).
+
+        MuJoCo applies an adhesion actuator's pull outside the body forces its force sensor sums (``cfrc_int``), so
+        the sensor reads the pads' contact reaction (vacuum pull minus the held weight, less the gripper's weight)
+        instead of the held weight. The pull is known: ``gain`` x the commanded level (what a real cup's pressure
+        sensor gives), which MuJoCo shares equally among the pads' contacts along each contact normal; its component
+        along the cup axis is added back, giving what a load cell at the wrist would read. (Without the normals a
+        pack hanging with one pad on its rim reads ~15 g heavy: that pad's normal leans ~20 degrees.)
+        """
+        fz = float(self.d.sensordata[self.force_adr + 2])
+        return self._axial_pull(gain) - fz - self.tare
+
+    def _axial_pull(self, gain: float) -> float:
+        """The adhesion's pull along the cup axis (N): ``gain`` x level split over the pads' contacts, each along
+        its normal (0 without a contact: adhesion acts through contacts only)."""
+        d = self.d
+        if d.ncon == 0:
+            return 0.0
+        con = d.contact
+        mine = self._is_pad[con.geom1] | self._is_pad[con.geom2]
+        if not mine.any():
+            return 0.0
+        axis = d.xmat[self.cup_body].reshape(3, 3)[:, 2]
+        along = np.abs(con.frame[mine, :3] @ axis)
+        return gain * float(d.ctrl[self.actuator]) * float(along.mean())
 
     def pads_touching(self) -> bool:
         """True when any pad is within 1 mm of (or in) contact with something."""
