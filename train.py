@@ -133,7 +133,8 @@ def main(dcfg: DictConfig) -> float:
                 tqdm.write(
                     f"[eval @ {counters.attempts}] success {ev['eval/success_rate']:.3f} "
                     f"[{ev['eval/success_ci95_low']:.3f}, {ev['eval/success_ci95_high']:.3f}] "
-                    f"mispicks {int(ev['eval/mispicks'])} cornell {ev['eval/cornell_accuracy']:.3f}"
+                    f"mispicks {int(ev['eval/mispicks'])} (dispensed {int(ev['eval/dispensed_mispicks'])}, caught "
+                    f"{int(ev['eval/caught_mispicks'])}) cornell {ev['eval/cornell_accuracy']:.3f}"
                 )
                 checkpoint(names)
             elif monitor.checkpoint_due():
