@@ -1,0 +1,294 @@
+"""A learned drug detector: a small fully convolutional network, then vote clustering and one box per pack.
+
+Why this design (measured on the 2-core CPU machine, one thread, see README "Learned detector"): torchvision's
+smallest detectors take ~70-110 ms per image on 4 cores, far from 70 images/s on one; this network takes ~5 ms
+for a 256x256 RGB-D frame, and the decoding below ~1-2 ms.
+
+The network (:class:`DrugSegNet`, ~0.14 M parameters, a 3-level U-Net) sees the frame at half resolution
+(128x128: RGB and height above the table) and predicts on a stride-4 grid (64x64 cells of 4x4 camera pixels):
+
+* ``logits`` [1 + drugs]: background or the drug whose *visible top face* covers the cell (side faces and
+  packs hidden under others are background);
+* ``offset`` [2]: the vector from the cell to the centre of its pack's *whole* top face (also under occluders);
+* ``log_size`` [2]: log of the whole top face's long and short side (pixels);
+* ``angle`` [2]: cos 2 theta, sin 2 theta of the long side (the doubled angle has no pi ambiguity).
+
+Decoding (:func:`decode`): per drug class, every cell votes for its pack's centre; peaks of the vote map are the
+packs, each cell joins its nearest peak, and a pack's box is the mean of its cells' centre, size and angle
+predictions. Two touching packs of the same drug are told apart by their centres, and a pack split in two by
+one lying on it is one pack because both parts vote for the same centre. The cells that joined a pack are its
+visible top face (:attr:`LearnedDetection.visible`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from pharmapick.perception.depth import height_above_table
+from pharmapick.perception.detectors import Detection, Frame, canonical_box
+
+__all__ = [
+    "DEFAULT_WEIGHTS",
+    "DetectorNetConfig",
+    "DrugSegNet",
+    "LearnedDetection",
+    "LearnedDetector",
+    "decode",
+    "load_detector_net",
+    "net_input",
+    "save_detector_net",
+]
+
+STRIDE = 4  # camera pixels per output cell side
+INPUT_DOWNSAMPLE = 2  # camera pixels per network input pixel side
+HEIGHT_SCALE_MM = 50.0  # input height channel: millimetres above the table / this
+OFFSET_SCALE_PX = 32.0  # offsets are predicted in units of this many camera pixels
+SIZE_SCALE_PX = 32.0  # log_size is log(side / this)
+DEFAULT_WEIGHTS = "learned_detector.pt"
+"""File name of the shipped weights in ``pharmapick/perception/weights/`` (provenance: the .json beside it)."""
+
+
+@dataclass
+class DetectorNetConfig:
+    """Shape of a :class:`DrugSegNet` (stored beside its weights)."""
+
+    n_drugs: int = 10
+    """Drug classes (the catalogue's size); class 0 of the logits is background."""
+    widths: tuple[int, int, int] = (16, 32, 64)
+    """Channels at strides 2, 4 and 8 of the network input."""
+
+
+def _conv(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, stride, padding=dilation, dilation=dilation, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+    )
+
+
+class DrugSegNet(nn.Module):
+    """U-Net-like FCN: [B, 4, 128, 128] uint8-scaled input -> [B, 1 + drugs + 6, 64, 64] per-cell predictions."""
+
+    def __init__(self, cfg: DetectorNetConfig | None = None):
+        super().__init__()
+        self.cfg = cfg or DetectorNetConfig()
+        c1, c2, c3 = self.cfg.widths
+        self.enc1 = nn.Sequential(_conv(4, c1, 2), _conv(c1, c1))  # 64x64
+        self.enc2 = nn.Sequential(_conv(c1, c2, 2), _conv(c2, c2))  # 32x32
+        # Dilated convolutions at 16x16 give a ~100-camera-pixel receptive field: a large pack's far centre.
+        self.enc3 = nn.Sequential(_conv(c2, c3, 2), _conv(c3, c3, dilation=2), _conv(c3, c3, dilation=4))
+        self.dec2 = _conv(c3 + c2, c2)
+        self.dec1 = _conv(c2 + c1, c1)
+        self.head = nn.Conv2d(c1, 1 + self.cfg.n_drugs + 6, 1)
+        scale = torch.tensor([1 / 255.0] * 3 + [1 / HEIGHT_SCALE_MM]).view(1, 4, 1, 1)
+        self.register_buffer("input_scale", scale, persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x``: uint8 or float [B, 4, H, W] as :func:`net_input` makes it (RGB 0-255, height in mm)."""
+        x = x.float() * self.input_scale
+        a = self.enc1(x)
+        b = self.enc2(a)
+        c = self.enc3(b)
+        b = self.dec2(torch.cat([F.interpolate(c, scale_factor=2.0), b], 1))
+        a = self.dec1(torch.cat([F.interpolate(b, scale_factor=2.0), a], 1))
+        return self.head(a)
+
+    def split(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(logits, offset, log_size, angle) of a forward output."""
+        n = 1 + self.cfg.n_drugs
+        return out[:, :n], out[:, n : n + 2], out[:, n + 2 : n + 4], out[:, n + 4 : n + 6]
+
+
+def net_input(rgb: np.ndarray, depth: np.ndarray, table_depth: np.ndarray) -> np.ndarray:
+    """The network's input [4, H/2, W/2] uint8: RGB and height above the table in mm (clipped to 0-255)."""
+    h_mm = np.clip(height_above_table(depth, table_depth) * 1000.0, 0.0, 255.0)
+    size = (rgb.shape[1] // INPUT_DOWNSAMPLE, rgb.shape[0] // INPUT_DOWNSAMPLE)
+    small_rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    small_h = cv2.resize(h_mm.astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    out = np.empty((4, size[1], size[0]), np.uint8)
+    out[:3] = np.moveaxis(small_rgb, -1, 0)
+    out[3] = np.rint(small_h).astype(np.uint8)
+    return out
+
+
+def cell_centres(rows: int, cols: int) -> np.ndarray:
+    """Camera-pixel (u, v) of every output cell's centre, [rows, cols, 2] float32."""
+    half = (STRIDE - 1) / 2.0
+    v, u = np.mgrid[0:rows, 0:cols].astype(np.float32) * STRIDE + half
+    return np.stack([u, v], axis=-1)
+
+
+@dataclass(frozen=True)
+class LearnedDetection(Detection):
+    """A :class:`Detection` with the pack's visible (unoccluded) top face, as the learned detector saw it.
+
+    ``visible`` holds the outlines (``cv2.findContours`` polygons, camera pixels, int32 [P, 2] each) of the
+    visible top face; it may be several pieces when another pack lies across this one. ``visible_px`` is its area.
+    """
+
+    visible: tuple[np.ndarray, ...] = field(default=(), compare=False, repr=False)
+    visible_px: int = 0
+
+    def visible_mask(self, height: int, width: int) -> np.ndarray:
+        """The visible top face as a bool mask [height, width]."""
+        mask = np.zeros((height, width), np.uint8)
+        if self.visible:
+            cv2.fillPoly(mask, list(self.visible), 1)
+        return mask.astype(bool)
+
+
+def decode(
+    logits: np.ndarray,
+    offset: np.ndarray,
+    log_size: np.ndarray,
+    angle: np.ndarray,
+    *,
+    min_cells: int = 2,
+    peak_radius: int = 2,
+    join_radius_px: float = 14.0,
+    image_shape: tuple[int, int] | None = None,
+) -> list[LearnedDetection]:
+    """Packs from one frame's network output ([C, h, w] arrays): vote clustering per drug class (module doc).
+
+    ``min_cells``: fewest cells a pack needs; ``peak_radius``: vote peaks closer than this many cells are one;
+    ``join_radius_px``: a cell whose vote lands farther than this from every peak of its class is dropped.
+    """
+    C, rows, cols = logits.shape
+    cls = logits.argmax(0)
+    fg = cls > 0
+    if not fg.any():
+        return []
+    z = logits - logits.max(0, keepdims=True)
+    prob = np.exp(z)
+    prob /= prob.sum(0, keepdims=True)
+    centres = cell_centres(rows, cols)
+    votes = centres + np.moveaxis(offset, 0, -1) * OFFSET_SCALE_PX  # [rows, cols, 2] camera px
+    H, W = image_shape or (rows * STRIDE, cols * STRIDE)
+    kernel = np.ones((2 * peak_radius + 1, 2 * peak_radius + 1), np.uint8)
+    out: list[LearnedDetection] = []
+    for c in np.unique(cls[fg]):
+        ii, jj = np.nonzero(cls == c)
+        if ii.size < min_cells:
+            continue
+        v = votes[ii, jj]
+        vc = np.clip(np.floor(v / STRIDE).astype(np.int64), 0, [cols - 1, rows - 1])
+        acc = np.zeros((rows, cols), np.float32)
+        np.add.at(acc, (vc[:, 1], vc[:, 0]), 1.0)
+        acc = cv2.GaussianBlur(acc, (5, 5), 1.0)
+        peak = (acc >= cv2.dilate(acc, kernel)) & (acc >= 0.5)
+        pr, pc = np.nonzero(peak)
+        if pr.size == 0:
+            continue
+        order = np.argsort(-acc[pr, pc])
+        peaks = centres[pr[order], pc[order]]  # strongest first
+        d = np.linalg.norm(v[:, None, :] - peaks[None], axis=-1)
+        owner = d.argmin(1)
+        owner[d[np.arange(len(v)), owner] > join_radius_px] = -1
+        for k in range(len(peaks)):
+            sel = owner == k
+            n = int(sel.sum())
+            if n < min_cells:
+                continue
+            si, sj = ii[sel], jj[sel]
+            cx, cy = v[sel].mean(0)
+            w, h = np.exp(log_size[:, si, sj].mean(1)) * SIZE_SCALE_PX
+            th = 0.5 * np.arctan2(angle[1, si, sj].mean(), angle[0, si, sj].mean())
+            p = prob[1:, si, sj].mean(1)
+            drug = int(p.argmax())
+            mask = np.zeros((rows, cols), np.uint8)
+            mask[si, sj] = 1
+            full = cv2.resize(mask, (W, H), interpolation=cv2.INTER_NEAREST)
+            polys, _ = cv2.findContours(full, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            box = canonical_box(cx, cy, w, h, th)
+            out.append(
+                LearnedDetection(
+                    *box,
+                    drug=drug,
+                    confidence=float(p[drug]),
+                    visible=tuple(q.reshape(-1, 2) for q in polys),
+                    visible_px=int(full.sum()),
+                )
+            )
+    out.sort(key=lambda det: -det.visible_px)
+    return out
+
+
+def _weights_dir():
+    return resources.files("pharmapick.perception") / "weights"
+
+
+def save_detector_net(net: DrugSegNet, path: str | Path, provenance: dict | None = None) -> None:
+    """Write the weights (a plain tensor state dict) and a JSON beside them: the net's shape and provenance."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({k: v.detach().cpu() for k, v in net.state_dict().items()}, path)
+    meta = {"net": {"n_drugs": net.cfg.n_drugs, "widths": list(net.cfg.widths)}, **(provenance or {})}
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+def load_detector_net(path: str | Path | None = None) -> DrugSegNet:
+    """Load a network written by :func:`save_detector_net` (None: the shipped default weights), in eval mode."""
+    if path is None:
+        ref = _weights_dir() / DEFAULT_WEIGHTS
+        with resources.as_file(ref) as p:
+            return load_detector_net(p)
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"detector weights {str(path)!r} not found; train them with "
+                                "python -m pharmapick.perception.train_detector")
+    meta_path = path.with_suffix(".json")
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{str(meta_path)!r} (the network's shape, written beside the weights) not found")
+    meta = json.loads(meta_path.read_text())["net"]
+    net = DrugSegNet(DetectorNetConfig(n_drugs=int(meta["n_drugs"]), widths=tuple(meta["widths"])))
+    net.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+    return net.eval()
+
+
+class LearnedDetector:
+    """The detector train.py uses with ``detector=learned``: ``detector(frame) -> list[LearnedDetection]``.
+
+    Needs the frame's RGB, depth and the table (K, extrinsics and table height, or a plane fitted to the depth).
+    """
+
+    def __init__(self, net: DrugSegNet | None = None, n_drugs: int | None = None, **decode_kwargs):
+        self.net = (net if net is not None else load_detector_net()).eval()
+        if n_drugs is not None and n_drugs != self.net.cfg.n_drugs:
+            raise ValueError(
+                f"the detector's weights know {self.net.cfg.n_drugs} drugs but the catalogue has {n_drugs}; "
+                "train weights for this catalogue (python -m pharmapick.perception.train_detector)"
+            )
+        self.decode_kwargs = decode_kwargs
+        self._table_key: bytes | None = None
+        self._table: np.ndarray | None = None
+
+    def _table_depth(self, frame: Frame) -> np.ndarray | None:
+        if frame.K is None or frame.T_world_cam is None or frame.table_height is None:
+            return frame.table_depth()
+        key = np.asarray(frame.K).tobytes() + np.asarray(frame.T_world_cam).tobytes() + bytes(frame.depth.shape)
+        if key != self._table_key:  # the camera is fixed: the table's depth map is computed once
+            self._table_key, self._table = key, frame.table_depth()
+        return self._table
+
+    def detect_input(self, x: np.ndarray, image_shape: tuple[int, int]) -> list[LearnedDetection]:
+        """Detect from a :func:`net_input` array [4, h, w]."""
+        with torch.inference_mode():
+            out = self.net(torch.from_numpy(x)[None])
+        parts = [p[0].numpy() for p in self.net.split(out)]
+        return decode(*parts, image_shape=image_shape, **self.decode_kwargs)
+
+    def __call__(self, frame: Frame) -> list[LearnedDetection]:
+        """Detect every visible pack of a frame."""
+        table = self._table_depth(frame)
+        if table is None:
+            return []
+        return self.detect_input(net_input(frame.rgb, frame.depth, table), frame.depth.shape)
