@@ -1,4 +1,4 @@
-"""``python -m pharmapick.bench env|perception|learner|disk [--json] ...``: the project's speed and disk benchmarks.
+"""``python -m pharmapick.bench env|perception|detector|learner|disk [--json] ...``: speed, accuracy, disk.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -9,13 +9,20 @@ from __future__ import annotations
 import json
 import sys
 
+from pharmapick.bench import detector as detector_bench
 from pharmapick.bench import disk as disk_bench
 from pharmapick.bench import env as env_bench
 from pharmapick.bench import learner as learner_bench
 from pharmapick.bench import perception as perception_bench
 from pharmapick.validation import OneLineParser
 
-BENCHES = {"env": env_bench, "perception": perception_bench, "learner": learner_bench, "disk": disk_bench}
+BENCHES = {
+    "env": env_bench,
+    "perception": perception_bench,
+    "detector": detector_bench,
+    "learner": learner_bench,
+    "disk": disk_bench,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,7 +23,7 @@ from pharmapick.seeding import child_seeds
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.validation import Violation, setting
 
-DETECTORS = ("oracle", "depth")
+DETECTORS = ("oracle", "depth", "learned")
 
 
 @dataclass
@@ -31,7 +31,11 @@ class DetectorConfig(OracleErrorModel):
     """Which detector finds the drugs and how wrong it is allowed to be (the oracle's error model fields)."""
 
     name: str = setting("oracle", choices=DETECTORS)
-    """'oracle' (instance segmentation + an error model standing in for YOLOv3) or 'depth' (OpenCV only)."""
+    """'oracle' (instance segmentation + an error model standing in for YOLOv3), 'depth' (OpenCV only) or
+    'learned' (a network trained on the simulator's renders, perception/learned.py: no simulator state)."""
+    weights: str | None = setting(None, path="file", suffix=".pt")
+    """The learned detector's weights (a .pt with its .json beside it); null: the shipped default
+    (pharmapick/perception/weights/learned_detector.pt). Other detectors ignore it."""
 
     def error_model(self) -> OracleErrorModel:
         """The oracle's error model with these settings."""
@@ -94,6 +98,10 @@ def make_detector(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None = 
         return OracleDetector(error=cfg.error_model(), seed=seed)
     if cfg.name == "depth":
         return DepthDetector(drug_descriptors(catalogue), table_from="geometry")
+    if cfg.name == "learned":
+        from pharmapick.perception.learned import LearnedDetector, load_detector_net
+
+        return LearnedDetector(load_detector_net(cfg.weights), n_drugs=len(catalogue))
     raise ValueError(f"unknown detector {cfg.name!r}; valid detectors: {', '.join(DETECTORS)}")
 
 

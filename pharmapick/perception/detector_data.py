@@ -15,7 +15,6 @@ covering each stride-4 cell's centre pixel, 0 none), ``boxes`` float32 [N, M, 5]
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -27,6 +26,7 @@ import cv2
 import numpy as np
 
 from pharmapick.perception.camera import world_to_pixel
+from pharmapick.perception.detection_metrics import MIN_VISIBLE_PX
 from pharmapick.perception.detectors import Frame, canonical_box
 from pharmapick.perception.learned import STRIDE, net_input
 from pharmapick.validation import Allowed, OneLineParser, checked
@@ -35,8 +35,6 @@ __all__ = ["DATA_SCENES", "LabelledFrame", "labelled_frames", "true_boxes", "vis
 
 DATA_SCENES = ("clutter", "multi_drug", "identical_pair")
 MAX_PACKS = 9  # the most packs any of DATA_SCENES holds
-MIN_VISIBLE_PX = 20
-"""A pack counts as visible with at least this many unoccluded top-face pixels (the oracle's min_area_px)."""
 
 
 def _rotations(quat: np.ndarray) -> np.ndarray:
@@ -158,10 +156,17 @@ def main(argv: list[str] | None = None) -> int:
         help="scene presets to render",
     )
     parser.add_argument(
-        "--images", type=checked(int, Allowed(ge=1)), nargs="+", default=[3000], help="images per scene (one or one each)"
+        "--images",
+        type=checked(int, Allowed(ge=1)),
+        nargs="+",
+        default=[3000],
+        help="images per scene (one or one each)",
     )
     parser.add_argument(
-        "--seed", type=checked(int, Allowed(ge=0)), default=1000, help="scene k is rendered with seed + k (default 1000)"
+        "--seed",
+        type=checked(int, Allowed(ge=0)),
+        default=1000,
+        help="scene k is rendered with seed + k (default 1000)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_or_status(argv)
@@ -176,16 +181,20 @@ def main(argv: list[str] | None = None) -> int:
     counts = args.images * len(args.scenes) if len(args.images) == 1 else args.images
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    meta = {"command": "python -m pharmapick.perception.detector_data " + " ".join(sys.argv[1:] if argv is None else argv),
-            "scenes": {}}
+    words = sys.argv[1:] if argv is None else argv
+    meta = {"command": " ".join(["python -m pharmapick.perception.detector_data", *words]), "scenes": {}}
     for k, (scene, count) in enumerate(zip(args.scenes, counts, strict=True)):
         seed = args.seed + k
         t0 = time.perf_counter()
         arrays = render_scene(scene, seed, count, progress=not args.quiet)
         np.savez_compressed(out / f"{scene}.npz", **arrays)
         visible = int((arrays["visible_px"] >= MIN_VISIBLE_PX).sum())
-        meta["scenes"][scene] = {"seed": seed, "images": count, "visible_packs": visible,
-                                 "seconds": round(time.perf_counter() - t0, 1)}
+        meta["scenes"][scene] = {
+            "seed": seed,
+            "images": count,
+            "visible_packs": visible,
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     print(json.dumps(meta))
     return 0

@@ -243,8 +243,9 @@ def load_detector_net(path: str | Path | None = None) -> DrugSegNet:
             return load_detector_net(p)
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"detector weights {str(path)!r} not found; train them with "
-                                "python -m pharmapick.perception.train_detector")
+        raise FileNotFoundError(
+            f"detector weights {str(path)!r} not found; train them with python -m pharmapick.perception.train_detector"
+        )
     meta_path = path.with_suffix(".json")
     if not meta_path.is_file():
         raise FileNotFoundError(f"{str(meta_path)!r} (the network's shape, written beside the weights) not found")
@@ -274,7 +275,7 @@ class LearnedDetector:
     def _table_depth(self, frame: Frame) -> np.ndarray | None:
         if frame.K is None or frame.T_world_cam is None or frame.table_height is None:
             return frame.table_depth()
-        key = np.asarray(frame.K).tobytes() + np.asarray(frame.T_world_cam).tobytes() + bytes(frame.depth.shape)
+        key = np.asarray(frame.K).tobytes() + np.asarray(frame.T_world_cam).tobytes() + str(frame.depth.shape).encode()
         if key != self._table_key:  # the camera is fixed: the table's depth map is computed once
             self._table_key, self._table = key, frame.table_depth()
         return self._table

@@ -4,7 +4,7 @@ Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg 
 algorithm's own config dataclass is stored as the ConfigStore node ``schema/algo/<name>``, see
 :mod:`pharmapick.agents.algos`), ``env`` (the scene),
 ``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param; package ``algo.noise``),
-``detector`` (oracle | depth; package ``perception.detector``), ``logger`` (csv | tensorboard | wandb) and
+``detector`` (oracle | depth | learned; package ``perception.detector``), ``logger`` (csv | tensorboard | wandb) and
 ``experiment`` (e.g. paper). Every field is documented where it is declared; the agent, scene,
 grasp-criteria and perception fields reuse the library dataclasses, so a config value means exactly what the
 code does with it. Each field also declares what it allows, once, where it is declared

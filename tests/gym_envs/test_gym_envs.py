@@ -186,7 +186,7 @@ def test_torchrl_gymenv_wraps_the_id(env_id):
     [
         ({"scene": "pharmacy"}, "scene='pharmacy': unknown option; valid: clutter, identical_pair, multi_drug, "),
         ({"robot": "ur5"}, "robot='ur5': unknown option; valid: gantry, panda"),
-        ({"detector": "yolo"}, "detector='yolo': unknown option; valid: depth, oracle"),
+        ({"detector": "yolo"}, "detector='yolo': unknown option; valid: depth, learned, oracle"),
         ({"seed": "zero"}, "seed='zero': expected an integer"),
         ({"overrides": ["perception.crop_size=big"]}, "Value 'big' of type 'str' could not be converted to Integer"),
         ({"env": "clutter"}, "got an unexpected keyword argument 'env'; valid: scene, robot, detector, seed, "),

@@ -1,0 +1,73 @@
+"""Learned-detector benchmark: accuracy against the simulator's exact labels and speed per image, one thread.
+
+``run(args)`` renders ``--images`` fresh scenes of ``--scene`` (episodes of ``--seed``; the shipped weights were
+trained on seeds 1000-1003 and validated on 2000-2002) and returns ``accuracy`` (visible packs detected with the
+right drug and IoU >= 0.5 with the pack's whole top face; a pack is visible with >= 20 unoccluded top-face pixels),
+``target_accuracy`` (the same for the requested pack), ``median_iou`` (each visible pack's best IoU with any
+detection), ``precision`` (the share of detections that matched a pack), the accuracy on unoccluded (>= 95% of
+the top face seen) and on occluded packs, and ``images_per_s``, ``p50_ms``, ``p95_ms``: the detector call alone
+(network input, forward pass, decoding), timed per image while rendering is not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import cv2
+import numpy as np
+import torch
+
+from pharmapick.envs.stack import DetectorConfig
+from pharmapick.perception.detector_data import DATA_SCENES
+from pharmapick.sim.scenes import SceneConfig
+from pharmapick.training.config import TrainConfig
+from pharmapick.validation import Allowed, checked, option
+
+__all__ = ["add_arguments", "check", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the detector benchmark's options (defaults and ranges: the config fields')."""
+    parser.add_argument("--scene", **option(SceneConfig, "name", choices=DATA_SCENES, default="clutter"))
+    parser.add_argument("--images", type=checked(int, Allowed(ge=1)), default=500, help="scored and timed images")
+    parser.add_argument("--warmup", type=checked(int, Allowed(ge=0)), default=10, help="untimed images first")
+    parser.add_argument("--weights", **option(DetectorConfig, "weights", type=checked(str, Allowed(path="file"))))
+    parser.add_argument("--seed", **option(TrainConfig, "seed"))
+
+
+def check(args: argparse.Namespace) -> str | None:
+    """Rules between options (none: each option's own range is checked as it is parsed)."""
+    return None
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Score and time the learned detector on fresh renders; returns the figures as a dict."""
+    from pharmapick.perception.detection_metrics import DetectionScore, match_frame
+    from pharmapick.perception.detector_data import labelled_frames
+    from pharmapick.perception.learned import LearnedDetector, load_detector_net
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    detector = LearnedDetector(load_detector_net(args.weights))
+    score = DetectionScore()
+    times = []
+    for i, lf in enumerate(labelled_frames(args.scene, args.seed, args.warmup + args.images)):
+        t0 = time.perf_counter()
+        dets = detector(lf.frame)
+        dt = time.perf_counter() - t0
+        if i < args.warmup:
+            continue
+        times.append(dt)
+        score.add(match_frame(dets, lf.boxes, lf.drugs, lf.visible_px, lf.target))
+    ms = np.array(times) * 1e3
+    return {
+        **score.summary(),
+        "images_per_s": len(times) / float(np.sum(times)),
+        "p50_ms": float(np.percentile(ms, 50)),
+        "p95_ms": float(np.percentile(ms, 95)),
+        "threads": torch.get_num_threads(),
+        "scene": args.scene,
+        "seed": args.seed,
+        "weights": args.weights or "default",
+    }

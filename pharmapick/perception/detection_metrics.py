@@ -1,0 +1,105 @@
+"""How well detections match the true packs of a frame: the learned detector's accuracy figures.
+
+A pack is *visible* with at least ``MIN_VISIBLE_PX`` unoccluded top-face pixels. Detections are matched to visible
+packs one to one, greedily by rotated-box IoU, only where the drug is right and the IoU is >= 0.5 (the usual
+per-class detection matching). Per frame :func:`match_frame` reports, for every visible pack, whether it was
+found (right drug, IoU >= 0.5) and its best IoU with any detection; :class:`DetectionScore` sums frames up.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pharmapick.perception.detectors import Detection
+from pharmapick.perception.metrics import rect_iou
+
+__all__ = ["IOU_THRESHOLD", "MIN_VISIBLE_PX", "DetectionScore", "FrameMatch", "match_frame"]
+
+IOU_THRESHOLD = 0.5
+MIN_VISIBLE_PX = 20
+"""A pack counts as visible with at least this many unoccluded top-face pixels (the oracle's min_area_px)."""
+
+
+@dataclass
+class FrameMatch:
+    """One frame's packs against its detections."""
+
+    slots: np.ndarray  # visible slots
+    found: np.ndarray  # bool per visible slot: right drug and IoU >= 0.5
+    best_iou: np.ndarray  # best IoU with any detection per visible slot
+    visible_fraction: np.ndarray  # unoccluded share of each visible slot's top face
+    target_found: bool | None  # the requested slot found (None: it is not visible)
+    unmatched: int  # detections matched to no pack (false positives)
+
+
+def match_frame(
+    detections: Sequence[Detection],
+    boxes: np.ndarray,
+    drugs: np.ndarray,
+    visible_px: np.ndarray,
+    target: int | None = None,
+    min_visible_px: int = MIN_VISIBLE_PX,
+) -> FrameMatch:
+    """Match ``detections`` to the true packs (whole top-face ``boxes`` [N, 5], ``drugs`` [N], ``visible_px`` [N])."""
+    slots = np.flatnonzero((np.asarray(drugs) >= 0) & (np.asarray(visible_px) >= min_visible_px))
+    iou = np.array([[rect_iou(boxes[s], d.box) for d in detections] for s in slots]).reshape(len(slots), -1)
+    same = np.array([[d.drug == drugs[s] for d in detections] for s in slots], bool).reshape(iou.shape)
+    found = np.zeros(len(slots), bool)
+    used = np.zeros(len(detections), bool)
+    ok = same & (iou >= IOU_THRESHOLD)
+    for flat in np.argsort(-np.where(ok, iou, -1.0), axis=None):
+        i, j = np.unravel_index(flat, iou.shape)
+        if not ok[i, j]:
+            break
+        if not found[i] and not used[j]:
+            found[i] = used[j] = True
+    area = np.array([boxes[s][2] * boxes[s][3] for s in slots], np.float64)
+    target_found = None
+    if target is not None and target in slots:
+        target_found = bool(found[list(slots).index(target)])
+    return FrameMatch(
+        slots=slots,
+        found=found,
+        best_iou=iou.max(1) if iou.shape[1] else np.zeros(len(slots)),
+        visible_fraction=np.asarray(visible_px)[slots] / np.maximum(area, 1e-6),
+        target_found=target_found,
+        unmatched=int((~used).sum()),
+    )
+
+
+@dataclass
+class DetectionScore:
+    """Accumulated :class:`FrameMatch` figures over many frames."""
+
+    matches: list[FrameMatch] = field(default_factory=list)
+
+    def add(self, m: FrameMatch) -> None:
+        """Count one frame."""
+        self.matches.append(m)
+
+    def summary(self) -> dict:
+        """accuracy, target_accuracy, median_iou, precision, and accuracy split by occlusion."""
+        found = np.concatenate([m.found for m in self.matches]) if self.matches else np.zeros(0, bool)
+        iou = np.concatenate([m.best_iou for m in self.matches]) if self.matches else np.zeros(0)
+        frac = np.concatenate([m.visible_fraction for m in self.matches]) if self.matches else np.zeros(0)
+        targets = [m.target_found for m in self.matches if m.target_found is not None]
+        detections = int(found.sum()) + sum(m.unmatched for m in self.matches)
+        whole = frac >= 0.95
+
+        def mean(a) -> float | None:
+            return float(np.mean(a)) if len(a) else None
+
+        return {
+            "accuracy": mean(found),
+            "target_accuracy": mean(targets),
+            "median_iou": float(np.median(iou)) if len(iou) else None,
+            "precision": float(found.sum() / detections) if detections else None,
+            "accuracy_unoccluded": mean(found[whole]),
+            "accuracy_occluded": mean(found[~whole]),
+            "images": len(self.matches),
+            "visible_packs": int(len(found)),
+            "occluded_packs": int((~whole).sum()),
+        }

@@ -1,0 +1,188 @@
+"""The learned detector: exact labels, the data-set command, a tiny training run that learns, the config path."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
+from pharmapick.perception.camera import TopDownCamera
+from pharmapick.perception.detection_metrics import match_frame
+from pharmapick.perception.detector_data import main as data_main
+from pharmapick.perception.detector_data import render_scene, top_face_corners, true_boxes
+from pharmapick.perception.detectors import ORACLE_EXACT, Detection, OracleDetector
+from pharmapick.perception.learned import (
+    OFFSET_SCALE_PX,
+    SIZE_SCALE_PX,
+    DetectorNetConfig,
+    DrugSegNet,
+    LearnedDetector,
+    load_detector_net,
+)
+from pharmapick.perception.metrics import rect_iou
+from pharmapick.perception.train_detector import DetectorData, _transform, batch_targets, evaluate, train
+from pharmapick.training.config import compose_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_true_box_of_a_flat_box_is_its_projected_top_face():
+    """A 100 x 50 x 20 mm box yawed 30 deg at the image centre, 0.68 m below the camera (top face): 406 px focal."""
+    cam = TopDownCamera(width=256, height=256, fovy_deg=35.0, cam_z=0.70)  # the table at world z = 0
+    K, T = cam.K, cam.T_world_cam
+    yaw = np.deg2rad(30.0)
+    pose = np.array([[0.0, 0.0, 0.01, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]])
+    cx, cy, w, h, theta = true_boxes(top_face_corners(pose, np.array([[0.1, 0.05, 0.02]]), K, T))[0]
+    f = K[0, 0]
+    depth_top = 0.70 - 0.02  # camera above the table minus the box height
+    assert (cx, cy) == pytest.approx((127.5, 127.5), abs=1e-3)
+    assert w == pytest.approx(0.1 * f / depth_top, rel=1e-3) and h == pytest.approx(0.05 * f / depth_top, rel=1e-3)
+    # world yaw +30 deg about +z is -30 deg in the image (v points down, the camera is turned over)
+    assert abs(np.rad2deg(theta)) == pytest.approx(30.0, abs=0.01)
+
+
+def test_data_set_command_writes_exact_labels(tmp_path):
+    out = tmp_path / "data"
+    assert data_main([str(out), "--scenes", "multi_drug", "clutter", "--images", "3", "--seed", "7", "--quiet"]) == 0
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["scenes"]["multi_drug"]["seed"] == 7 and meta["scenes"]["clutter"]["seed"] == 8
+    with np.load(out / "multi_drug.npz") as z:
+        assert z["x"].shape == (3, 4, 128, 128) and z["x"].dtype == np.uint8
+        assert z["cells"].shape == (3, 64, 64)
+        assert ((z["drugs"] >= 0).sum(1) == 4).all()  # four packs per multi_drug scene, the rest padding
+        for i in range(3):  # separated packs: every pack labels cells, its top face is seen whole
+            assert set(np.unique(z["cells"][i])) == {0, 1, 2, 3, 4}
+            area = z["boxes"][i, :4, 2] * z["boxes"][i, :4, 3]
+            assert np.all(np.abs(z["visible_px"][i, :4] / area - 1) < 0.08)
+            assert z["x"][i, 3].max() >= 15  # height channel in mm: the packs are 15-40 mm tall
+    with np.load(out / "clutter.npz") as z:
+        assert ((z["drugs"] >= 0).sum(1) == 9).all()
+        area = z["boxes"][..., 2] * z["boxes"][..., 3]
+        frac = z["visible_px"] / np.maximum(area, 1)
+        assert (frac[z["drugs"] >= 0] < 0.9).any()  # some packs lie partly under others
+    # the same seed renders the same scenes (bit-identical labels)
+    again = render_scene("multi_drug", 7, 3, progress=False)
+    with np.load(out / "multi_drug.npz") as z:
+        np.testing.assert_array_equal(again["boxes"], z["boxes"])
+        np.testing.assert_array_equal(again["cells"], z["cells"])
+
+
+def test_match_frame_counts_identity_and_iou():
+    boxes = np.array([[50, 50, 40, 20, 0.0], [150, 150, 40, 20, 0.5]], np.float32)
+    drugs, vis = np.array([1, 2]), np.array([800, 10])  # the second pack is hidden (< 20 px visible)
+    right = Detection(52, 50, 40, 20, 0.0, drug=1)
+    m = match_frame([right, Detection(52, 50, 40, 20, 0.0, drug=1)], boxes, drugs, vis, target=0)
+    assert m.found.tolist() == [True] and m.target_found and m.unmatched == 1  # one pack, one duplicate
+    m = match_frame([Detection(52, 50, 40, 20, 0.0, drug=3)], boxes, drugs, vis, target=0)
+    assert m.found.tolist() == [False] and m.best_iou[0] == pytest.approx(rect_iou(boxes[0], right.box))
+    m = match_frame([Detection(50, 50, 40, 20, np.pi / 2, drug=1)], boxes, drugs, vis, target=1)
+    assert m.found.tolist() == [False] and m.best_iou[0] == pytest.approx(1 / 3, abs=0.01) and m.target_found is None
+
+
+def test_a_tiny_detector_learns_a_few_images():
+    """Four clutter renders, 250 steps of a narrow net: the loss falls, cells get their drug, packs are found."""
+    torch.manual_seed(0)
+    data = DetectorData.from_arrays(render_scene("clutter", 3, 4, progress=False))
+    net = DrugSegNet(DetectorNetConfig(widths=(8, 16, 32)))
+    before = evaluate(net, data)
+    history = train(net, data, epochs=250, batch_size=4, lr=1e-2, progress=False)
+    after = evaluate(net, data)
+    assert history[-1]["loss"] < 0.25 * history[0]["loss"]
+    with torch.no_grad():
+        logits = net.split(net.eval()(data.x))[0]
+    t = batch_targets(data.cells, data.boxes, data.drugs)
+    fg_acc = (logits.argmax(1)[t["fg"]] == t["cls"][t["fg"]]).float().mean().item()
+    assert fg_acc > 0.3  # the drug under each visible top-face cell (chance: 0.1)
+    assert before["accuracy"] == 0.0 and after["accuracy"] >= 0.25
+
+
+@pytest.mark.parametrize("k", range(8))
+def test_flips_transform_the_labels_exactly(k):
+    """After each of the 8 symmetries every labelled cell still lies inside its pack's (transformed) box."""
+    data = DetectorData.from_arrays(render_scene("clutter", 5, 2, progress=False))
+    x, cells, boxes = _transform(data.x, data.cells, data.boxes, k)
+    t = batch_targets(cells, boxes, data.drugs)
+    off = t["reg"][..., :2][t["fg"]] * OFFSET_SCALE_PX  # box centre - cell centre, pixels
+    theta = boxes[torch.arange(2).view(2, 1, 1).expand_as(cells), (cells - 1).clamp(min=0)][..., 4][t["fg"]]
+    along = off[:, 0] * torch.cos(theta) + off[:, 1] * torch.sin(theta)
+    across = -off[:, 0] * torch.sin(theta) + off[:, 1] * torch.cos(theta)
+    size = torch.exp(t["reg"][..., 2:4][t["fg"]]) * SIZE_SCALE_PX
+    assert (along.abs() <= size[:, 0] / 2 + 2).all() and (across.abs() <= size[:, 1] / 2 + 2).all()
+    assert (x[:, 3, 1::2, 1::2][cells > 0] > 0).float().mean() > 0.95  # the height channel moved with the labels
+
+
+def test_shipped_weights_detect_multi_drug_packs_like_the_oracle():
+    """The default weights (pharmapick/perception/weights) on fresh separated scenes: right drug, tight boxes."""
+    from pharmapick.perception.detector_data import labelled_frames
+
+    det = LearnedDetector(load_detector_net())
+    oracle = OracleDetector(error=ORACLE_EXACT)
+    found, ious = [], []
+    for lf in labelled_frames("multi_drug", 11, 6):
+        dets = det(lf.frame)
+        m = match_frame(dets, lf.boxes, lf.drugs, lf.visible_px, lf.target)
+        found += m.found.tolist()
+        ious += m.best_iou.tolist()
+        assert len(oracle(lf.frame)) == 4
+        for d in dets:  # the visible top face comes with each detection and lies inside its box
+            mask = d.visible_mask(256, 256)
+            assert d.visible_px > 0 and mask.sum() == pytest.approx(d.visible_px, rel=0.2)
+    assert np.mean(found) >= 0.95 and np.median(ious) > 0.8
+
+
+def test_detector_learned_composes_and_builds_the_stacked_env():
+    cfg = compose_config(["detector=learned", "env=multi_drug"])
+    assert cfg.perception.detector.name == "learned" and cfg.perception.detector.weights is None
+    env = make_perception_env("multi_drug", seed=0, perception=PerceptionConfig(detector=DetectorConfig("learned")))
+    try:
+        assert isinstance(env.transform[0].detector, LearnedDetector)
+        check_env_specs(env)
+        oks = [bool(env.reset()["perception_ok"]) for _ in range(4)]
+        assert all(oks)
+    finally:
+        env.close()
+
+
+def test_a_missing_weights_file_is_a_one_line_error():
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), "detector=learned", "perception.detector.weights=nope.pt"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["error: perception.detector.weights=nope.pt: does not exist"]
+
+
+@pytest.mark.slow
+def test_train_and_evaluate_with_the_learned_detector(tmp_path):
+    """train.py and python -m pharmapick.evaluate run end to end with detector=learned on clutter."""
+    sys.path.insert(0, str(ROOT / "tests" / "training"))
+    from train_helpers import TINY, run_train
+
+    run_dir = tmp_path / "run"
+    run_train(["env=clutter", "detector=learned", f"hydra.run.dir={run_dir}", *TINY])
+    cfg = (run_dir / "config.yaml").read_text()
+    assert "name: learned" in cfg
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pharmapick.evaluate",
+            f"checkpoint={run_dir}",
+            "episodes=4",
+            "env=clutter",
+            "detector=learned",
+            f"out={tmp_path / 'eval'}",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
