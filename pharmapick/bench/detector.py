@@ -6,7 +6,7 @@ right drug and IoU >= 0.5 with the pack's whole top face; a pack is visible with
 ``target_accuracy`` (the same for the requested pack), ``median_iou`` (each visible pack's best IoU with any
 detection), ``precision`` (the share of detections that matched a pack), the accuracy on unoccluded (>= 95% of
 the top face seen) and on occluded packs, and ``images_per_s``, ``p50_ms``, ``p95_ms``: the detector call alone
-(network input, forward pass, decoding), timed per image while rendering is not.
+(network input, forward pass, decoding), timed per image on frames rendered before timing starts.
 """
 
 from __future__ import annotations
@@ -45,21 +45,26 @@ def run(args: argparse.Namespace) -> dict:
     """Score and time the learned detector on fresh renders; returns the figures as a dict."""
     from pharmapick.perception.detection_metrics import DetectionScore, match_frame
     from pharmapick.perception.detector_data import labelled_frames
+    from pharmapick.perception.detectors import Frame
     from pharmapick.perception.learned import LearnedDetector, load_detector_net
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
     detector = LearnedDetector(load_detector_net(args.weights))
+    frames, labels = [], []
+    for lf in labelled_frames(args.scene, args.seed, args.warmup + args.images):
+        f = lf.frame  # what the detector may use (no segmentation): rgb, depth and the camera
+        frames.append(Frame(rgb=f.rgb, depth=f.depth, K=f.K, T_world_cam=f.T_world_cam, table_height=f.table_height))
+        labels.append((lf.boxes, lf.drugs, lf.visible_px, lf.target))
+    for frame in frames[: args.warmup]:
+        detector(frame)
     score = DetectionScore()
     times = []
-    for i, lf in enumerate(labelled_frames(args.scene, args.seed, args.warmup + args.images)):
+    for frame, (boxes, drugs, visible_px, target) in zip(frames[args.warmup :], labels[args.warmup :], strict=True):
         t0 = time.perf_counter()
-        dets = detector(lf.frame)
-        dt = time.perf_counter() - t0
-        if i < args.warmup:
-            continue
-        times.append(dt)
-        score.add(match_frame(dets, lf.boxes, lf.drugs, lf.visible_px, lf.target))
+        dets = detector(frame)
+        times.append(time.perf_counter() - t0)
+        score.add(match_frame(dets, boxes, drugs, visible_px, target))
     ms = np.array(times) * 1e3
     return {
         **score.summary(),

@@ -128,10 +128,10 @@ def detector_loss(net: DrugSegNet, out: torch.Tensor, targets: dict[str, torch.T
 
 def evaluate(net: DrugSegNet, data: DetectorData, limit: int | None = None) -> dict:
     """The detection figures (:class:`DetectionScore`) of ``net`` on a data set's frames."""
-    det = LearnedDetector(net.eval())
+    det = LearnedDetector(net.eval(), fast=False)  # the net is trained further: no frozen copy
     score = DetectionScore()
     for i in range(min(len(data), limit or len(data))):
-        dets = det.detect_input(data.x[i].numpy(), (IMAGE_SIDE, IMAGE_SIDE))
+        dets = det.detect_input(data.x[i].numpy())
         score.add(
             match_frame(dets, data.boxes[i].numpy(), data.drugs[i].numpy(), data.visible_px[i], int(data.target[i]))
         )
