@@ -80,6 +80,7 @@ BAD = [
     ("train", "perception.detector.miss_prob=1.5", "perception.detector.miss_prob=1.5: must be in [0, 1]"),
     ("train", "perception.detector.name=yolo", "perception.detector.name=yolo: must be one of oracle, depth, learned"),
     ("train", "perception.detector.weights=w.txt", "perception.detector.weights=w.txt: must end in .pt"),
+    ("train", "detector=learned perception.detector.weights=no.pt", "detector.weights=no.pt: does not exist"),
     ("train", "perception.selection=best", "perception.selection=best: must be one of random, first"),
     ("train", "perception.footprint_scale=0", "perception.footprint_scale=0.0: must be in (0, 1]"),
     # train.py: rules between fields

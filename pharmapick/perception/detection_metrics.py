@@ -32,6 +32,7 @@ class FrameMatch:
     best_iou: np.ndarray  # best IoU with any detection per visible slot
     visible_fraction: np.ndarray  # unoccluded share of each visible slot's top face
     target_found: bool | None  # the requested slot found (None: it is not visible)
+    target_fraction: float | None  # unoccluded share of the requested slot's top face (None: not visible)
     unmatched: int  # detections matched to no pack (false positives)
 
 
@@ -57,15 +58,18 @@ def match_frame(
         if not found[i] and not used[j]:
             found[i] = used[j] = True
     area = np.array([boxes[s][2] * boxes[s][3] for s in slots], np.float64)
-    target_found = None
+    target_found = target_fraction = None
+    fraction = np.asarray(visible_px)[slots] / np.maximum(area, 1e-6)
     if target is not None and target in slots:
-        target_found = bool(found[list(slots).index(target)])
+        k = list(slots).index(target)
+        target_found, target_fraction = bool(found[k]), float(fraction[k])
     return FrameMatch(
         slots=slots,
         found=found,
         best_iou=iou.max(1) if iou.shape[1] else np.zeros(len(slots)),
-        visible_fraction=np.asarray(visible_px)[slots] / np.maximum(area, 1e-6),
+        visible_fraction=fraction,
         target_found=target_found,
+        target_fraction=target_fraction,
         unmatched=int((~used).sum()),
     )
 
@@ -81,11 +85,15 @@ class DetectionScore:
         self.matches.append(m)
 
     def summary(self) -> dict:
-        """accuracy, target_accuracy, median_iou, precision, and accuracy split by occlusion."""
+        """accuracy, target_accuracy, median_iou, precision, and both accuracies on unoccluded packs (>= 95% of
+        the top face seen) apart."""
         found = np.concatenate([m.found for m in self.matches]) if self.matches else np.zeros(0, bool)
         iou = np.concatenate([m.best_iou for m in self.matches]) if self.matches else np.zeros(0)
         frac = np.concatenate([m.visible_fraction for m in self.matches]) if self.matches else np.zeros(0)
         targets = [m.target_found for m in self.matches if m.target_found is not None]
+        whole_targets = [
+            m.target_found for m in self.matches if m.target_found is not None and m.target_fraction >= 0.95
+        ]
         detections = int(found.sum()) + sum(m.unmatched for m in self.matches)
         whole = frac >= 0.95
 
@@ -97,9 +105,11 @@ class DetectionScore:
             "target_accuracy": mean(targets),
             "median_iou": float(np.median(iou)) if len(iou) else None,
             "precision": float(found.sum() / detections) if detections else None,
+            "target_accuracy_unoccluded": mean(whole_targets),
             "accuracy_unoccluded": mean(found[whole]),
             "accuracy_occluded": mean(found[~whole]),
             "images": len(self.matches),
             "visible_packs": int(len(found)),
             "occluded_packs": int((~whole).sum()),
+            "occluded_targets": len(targets) - len(whole_targets),
         }

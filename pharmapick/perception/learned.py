@@ -283,9 +283,7 @@ class LearnedDetector:
     Needs the frame's RGB, depth and the table (K, extrinsics and table height, or a plane fitted to the depth).
     """
 
-    def __init__(
-        self, net: DrugSegNet | None = None, n_drugs: int | None = None, fast: bool = True, **decode_kwargs
-    ):
+    def __init__(self, net: DrugSegNet | None = None, n_drugs: int | None = None, fast: bool = True, **decode_kwargs):
         self.net = (net if net is not None else load_detector_net()).eval()
         self.fast = fast
         self._fast_net = fused_for_inference(self.net) if fast else None

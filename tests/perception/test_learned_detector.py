@@ -22,6 +22,7 @@ from pharmapick.perception.learned import (
     DetectorNetConfig,
     DrugSegNet,
     LearnedDetector,
+    fused_for_inference,
     load_detector_net,
 )
 from pharmapick.perception.metrics import rect_iou
@@ -101,10 +102,15 @@ def test_a_tiny_detector_learns_a_few_images():
     assert before["accuracy"] == 0.0 and after["accuracy"] >= 0.25
 
 
+@pytest.fixture(scope="module")
+def two_clutter_frames():
+    return DetectorData.from_arrays(render_scene("clutter", 5, 2, progress=False))
+
+
 @pytest.mark.parametrize("k", range(8))
-def test_flips_transform_the_labels_exactly(k):
+def test_flips_transform_the_labels_exactly(two_clutter_frames, k):
     """After each of the 8 symmetries every labelled cell still lies inside its pack's (transformed) box."""
-    data = DetectorData.from_arrays(render_scene("clutter", 5, 2, progress=False))
+    data = two_clutter_frames
     x, cells, boxes = _transform(data.x, data.cells, data.boxes, k)
     t = batch_targets(cells, boxes, data.drugs)
     off = t["reg"][..., :2][t["fg"]] * OFFSET_SCALE_PX  # box centre - cell centre, pixels
@@ -135,6 +141,16 @@ def test_shipped_weights_detect_multi_drug_packs_like_the_oracle():
     assert np.mean(found) >= 0.95 and np.median(ious) > 0.8
 
 
+def test_fast_inference_copy_equals_the_network():
+    net = load_detector_net()
+    x = torch.randint(0, 256, (2, 4, 128, 128), dtype=torch.uint8)
+    with torch.no_grad():
+        ref = net(x)
+        fast = fused_for_inference(net)(x.contiguous(memory_format=torch.channels_last))
+    assert torch.allclose(fast, ref, atol=1e-4, rtol=1e-4)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused_for_inference(net).modules())
+
+
 def test_detector_learned_composes_and_builds_the_stacked_env():
     cfg = compose_config(["detector=learned", "env=multi_drug"])
     assert cfg.perception.detector.name == "learned" and cfg.perception.detector.weights is None
@@ -146,17 +162,6 @@ def test_detector_learned_composes_and_builds_the_stacked_env():
         assert all(oks)
     finally:
         env.close()
-
-
-def test_a_missing_weights_file_is_a_one_line_error():
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "train.py"), "detector=learned", "perception.detector.weights=nope.pt"],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == ["error: perception.detector.weights=nope.pt: does not exist"]
 
 
 @pytest.mark.slow
