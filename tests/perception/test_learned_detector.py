@@ -164,7 +164,20 @@ def test_detector_learned_composes_and_builds_the_stacked_env():
         env.close()
 
 
-@pytest.mark.slow
+def test_detector_bench_reports_its_keys(capsys):
+    from pharmapick.bench.__main__ import main as bench_main
+
+    threads = torch.get_num_threads()
+    try:
+        assert bench_main(["detector", "--json", "--scene", "multi_drug", "--images", "4", "--warmup", "1"]) == 0
+    finally:
+        torch.set_num_threads(threads)
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["images"] == 4 and out["visible_packs"] == 16 and out["threads"] == 1
+    assert out["accuracy"] >= 0.9 and out["target_accuracy"] >= 0.75 and out["median_iou"] > 0.8
+    assert out["p95_ms"] >= out["p50_ms"] > 0 and out["images_per_s"] > 0
+
+
 def test_train_and_evaluate_with_the_learned_detector(tmp_path):
     """train.py and python -m pharmapick.evaluate run end to end with detector=learned on clutter."""
     sys.path.insert(0, str(ROOT / "tests" / "training"))
