@@ -97,7 +97,8 @@ def test_help_lists_groups():
     for option in ("clutter", "identical_pair", "multi_drug", "single_drug"):
         assert option in groups["env"].split(", ")
     assert groups["robot"] == "gantry, panda"
-    assert "adaptive_param" in groups["noise"] and groups["detector"] == "depth, oracle" and "csv" in groups["logger"]
+    assert "adaptive_param" in groups["noise"] and "csv" in groups["logger"]
+    assert groups["detector"] == "depth, learned, oracle"
 
 
 @pytest.mark.slow
