@@ -204,3 +204,26 @@ def test_train_and_evaluate_with_the_learned_detector(tmp_path):
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+@pytest.mark.parametrize(
+    ("command", "argv", "message"),
+    [
+        ("data", ["{tmp}/d", "--images", "0"], "argument --images: 0: must be >= 1"),
+        ("data", ["{tmp}/d", "--scenes", "kitchen"], "argument --scenes: kitchen: must be one of clutter, multi_drug"),
+        ("data", ["{tmp}/d", "--scenes", "clutter", "multi_drug", "--images", "1", "2", "3"], "give one count or one"),
+        ("train", ["{tmp}"], "no <scene>.npz in"),
+        ("train", ["{tmp}", "--epochs", "0"], "argument --epochs: 0: must be >= 1"),
+    ],
+)
+def test_bad_data_and_training_arguments_are_one_line_errors(tmp_path, capsys, command, argv, message):
+    from pharmapick.perception.train_detector import main as train_main
+
+    main = {"data": data_main, "train": train_main}[command]
+    try:
+        code = main([a.format(tmp=tmp_path) for a in argv])
+    except SystemExit as exit_:
+        code = exit_.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0]
+    assert not (tmp_path / "d").exists()
