@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import socket
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -97,7 +98,10 @@ def connect(address: str | None, timeout_s: float, cpus_needed: float) -> bool:
                 hint = " (a cluster with token authentication, Ray's default, needs RAY_AUTH_MODE=token here)"
             raise RayUnavailable(f"collector.ray_address={address}: {str(err).splitlines()[0]}{hint}") from None
         started = False
-    total = ray.available_resources().get("CPU", 0.0)
+    # A node's resources reach the cluster's view shortly after ray.init (seconds on a loaded machine): wait for them.
+    deadline = time.monotonic() + timeout_s
+    while (total := ray.available_resources().get("CPU", 0.0)) < cpus_needed and time.monotonic() < deadline:
+        time.sleep(0.2)
     if total < cpus_needed:
         if started:
             ray.shutdown()
