@@ -74,9 +74,12 @@ def visible_face(frame: Frame, target: Detection) -> np.ndarray | None:
     """The requested pack's visible top face as a bool mask [H, W], or None where the detector cannot say.
 
     From the instance segmentation when the detection names its slot (the oracle detector); a detector that gives
-    the visible part itself attaches it to its detection as ``visible_mask`` ([H, W] bool).
+    the visible part itself attaches it to its detection as ``visible_mask``: an [H, W] bool array, or a method
+    ``visible_mask(H, W)`` (the learned detector's :class:`~pharmapick.perception.learned.LearnedDetection`).
     """
     own = getattr(target, "visible_mask", None)
+    if callable(own):
+        own = own(*frame.depth.shape[:2])
     if own is not None:
         return np.asarray(own, bool)
     if frame.segmentation is None or target.slot < 0:

@@ -103,6 +103,8 @@ def test_collect_bench_reports_both_backends_and_the_learner(capsys):
         assert main([*args, *small]) == 0
     finally:
         torch.set_num_threads(threads)
+        ray = pytest.importorskip("ray")
+        assert not ray.is_initialized()  # the local Ray each collector started is stopped with it
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(out["collect"]) == {"mp", "ray"} and all(set(r) == {"1", "2"} for r in out["collect"].values())
     assert all(r > 0 for per in out["collect"].values() for r in per.values())

@@ -32,6 +32,10 @@ def cluster():
     """A two-CPU head node with token authentication (Ray's default); clients get RAY_AUTH_MODE=token."""
     if shutil.which(RAY) is None:
         pytest.skip("the ray command is not installed")
+    import ray
+
+    if ray.is_initialized():  # a local Ray left in this process would die with `ray stop`, and take pytest with it
+        ray.shutdown()
     port = _free_port()
     env = {**os.environ, "RAY_AUTH_MODE": "token"}
     start = [RAY, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false"]
