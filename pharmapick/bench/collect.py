@@ -29,15 +29,17 @@ from pharmapick.validation import Allowed, checked, option
 __all__ = ["add_arguments", "check", "run"]
 
 
-def _list(kind: type, allowed: Allowed | None = None, choices: tuple[str, ...] = ()):
-    """An argparse type for a comma-separated list whose entries are checked one by one."""
-    one = checked(kind, allowed) if allowed is not None else kind
+def _list(kind: type, allowed: Allowed):
+    """An argparse type for a comma-separated list, each entry parsed and checked by :func:`checked`."""
+    one = checked(kind, allowed)
 
     def parse(text: str) -> list:
-        values = [one(t.strip()) for t in text.split(",") if t.strip()]
-        bad = [v for v in values if choices and v not in choices]
-        if not values or bad:
-            raise argparse.ArgumentTypeError(f"{text}: expected a comma-separated list of {', '.join(choices)}")
+        try:
+            values = [one(t.strip()) for t in text.split(",") if t.strip()]
+        except argparse.ArgumentTypeError as err:
+            raise argparse.ArgumentTypeError(f"{text}: {err}") from None
+        if not values:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a comma-separated list")
         return values
 
     return parse
@@ -46,7 +48,7 @@ def _list(kind: type, allowed: Allowed | None = None, choices: tuple[str, ...] =
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the collection benchmark's options."""
     parser.add_argument("--workers", type=_list(int, Allowed(ge=1)), default=[1, 2], help="worker counts, e.g. 1,2")
-    backends = _list(str, choices=COLLECTOR_BACKENDS)
+    backends = _list(str, Allowed(choices=COLLECTOR_BACKENDS))
     parser.add_argument("--backend", type=backends, default=list(COLLECTOR_BACKENDS), help="backends, e.g. mp,ray")
     parser.add_argument("--attempts", type=checked(int, Allowed(ge=1)), default=480, help="timed attempts per pair")
     parser.add_argument("--updates", type=checked(int, Allowed(ge=1)), default=60, help="timed learner updates")
