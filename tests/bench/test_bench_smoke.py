@@ -11,13 +11,18 @@ import torch
 from pharmapick.bench.__main__ import main
 
 
-def test_env_bench_reports_its_keys(capsys):
+def _bench(capsys, argv: list[str]) -> dict:
+    """Run one benchmark through its CLI (which sets 1 torch thread; restored after) and return its JSON line."""
     threads = torch.get_num_threads()
     try:
-        assert main(["env", "--json", "--attempts", "5", "--warmup", "1"]) == 0
+        assert main(argv) == 0
     finally:
         torch.set_num_threads(threads)
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_env_bench_reports_its_keys(capsys):
+    out = _bench(capsys, ["env", "--json", "--attempts", "5", "--warmup", "1"])
     for key in ("attempts_per_s", "render_fps", "physics_steps_per_s", "limit_attempts_per_s", "ratio"):
         assert out[key] > 0
     assert out["oracle_success_rate"] == 1.0  # scripted top-face-centre grasps
@@ -25,12 +30,7 @@ def test_env_bench_reports_its_keys(capsys):
 
 
 def test_perception_bench_reports_its_keys(capsys):
-    threads = torch.get_num_threads()
-    try:
-        assert main(["perception", "--json", "--images", "4", "--warmup", "1", "--scenes", "2"]) == 0
-    finally:
-        torch.set_num_threads(threads)
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    out = _bench(capsys, ["perception", "--json", "--images", "4", "--warmup", "1", "--scenes", "2"])
     for key in ("images_per_s", "p50_ms", "p95_ms", "candidates_per_image", "threads"):
         assert key in out
     assert out["threads"] == 1 and out["candidates_per_image"] > 4
@@ -53,13 +53,8 @@ def test_learner_bench_reports_update_and_throughput_keys(capsys):
         "buffer.capacity=256",
         "recording.mode=off",
     ]
-    threads = torch.get_num_threads()
-    try:
-        args = ["learner", "--json", "--workers", "1", "--collect-attempts", "16", "--updates", "3"]
-        assert main([*args, "--attempts", "24", *tiny]) == 0
-    finally:
-        torch.set_num_threads(threads)
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    args = ["learner", "--json", "--workers", "1", "--collect-attempts", "16", "--updates", "3"]
+    out = _bench(capsys, [*args, "--attempts", "24", *tiny])
     assert out["algo"] == "self_ddpg" and out["threads"] == 1 and out["batch_size"] == 64
     assert out["update_ms"] >= out["forward_ms"] > 0 and out["backward_ms"] > 0
     assert out["collect_attempts_per_s"] > 0 and out["train_attempts_per_s"] > 0
@@ -97,15 +92,10 @@ def test_disk_bench_measures_and_projects_with_its_arithmetic(capsys):
 def test_collect_bench_reports_both_backends_and_the_learner(capsys):
     pytest.importorskip("ray")
     small = ["trainer.attempts_per_batch=4", "perception.crop_size=32", "recording.mode=off"]
-    threads = torch.get_num_threads()
-    try:
-        args = ["collect", "--json", "--workers", "1,2", "--backend", "mp,ray", "--attempts", "8", "--updates", "3"]
-        assert main([*args, *small]) == 0
-    finally:
-        torch.set_num_threads(threads)
-        ray = pytest.importorskip("ray")
-        assert not ray.is_initialized()  # the local Ray each collector started is stopped with it
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    args = ["collect", "--json", "--workers", "1,2", "--backend", "mp,ray", "--attempts", "8", "--updates", "3"]
+    out = _bench(capsys, [*args, *small])
+    ray = pytest.importorskip("ray")
+    assert not ray.is_initialized()  # the local Ray each collector started is stopped with it
     assert set(out["collect"]) == {"mp", "ray"} and all(set(r) == {"1", "2"} for r in out["collect"].values())
     assert all(r > 0 for per in out["collect"].values() for r in per.values())
     assert out["speedup"]["mp"]["1"] == out["speedup"]["ray"]["1"] == 1.0
