@@ -16,6 +16,7 @@ turns Ray's token authentication on; a client joining it by address needs ``RAY_
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import tempfile
@@ -45,8 +46,9 @@ def _resolve(address: str) -> str:
     if os.environ.get("RAY_ADDRESS"):
         return os.environ["RAY_ADDRESS"]
     current = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"  # written by `ray start --head`
-    if current.is_file() and current.read_text().strip():
-        return current.read_text().strip()
+    recorded = current.read_text().strip() if current.is_file() else ""
+    if recorded:
+        return recorded
     raise RayUnavailable(
         "collector.ray_address=auto: no Ray cluster runs on this machine and RAY_ADDRESS is not set "
         "(start one with `ray start --head`, or drop collector.ray_address for a local Ray)"
@@ -81,7 +83,7 @@ def connect(address: str | None, timeout_s: float, cpus_needed: float) -> bool:
         started = False
     elif address is None:
         ray.init(
-            num_cpus=max(1, int(-(-cpus_needed // 1))),  # the workers reserve exactly these (oversubscribed like mp)
+            num_cpus=max(1, math.ceil(cpus_needed)),  # the workers reserve exactly these (oversubscribed like mp)
             include_dashboard=False,
             object_store_memory=LOCAL_OBJECT_STORE_BYTES,
         )
