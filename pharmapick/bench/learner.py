@@ -83,7 +83,8 @@ def _median_ms(times: list[float]) -> float:
 
 
 def collect(cfg, agent, attempts: int) -> tuple[float, list]:
-    """Attempts/s of the collector alone (policy acting from the start) and the collected batches."""
+    """Attempts/s of the collector alone (policy acting from the start; from the end of the second batch to the end
+    of the last, so worker start-up and shutdown are not counted) and the collected batches."""
     from pharmapick.training.factories import make_collector
 
     cfg = copy.deepcopy(cfg)
@@ -91,7 +92,7 @@ def collect(cfg, agent, attempts: int) -> tuple[float, list]:
     cfg.trainer.warmup_attempts = 0
     cfg.trainer.total_attempts = attempts + 2 * fpb
     collector = make_collector(cfg, agent.policy)
-    batches, t0, n = [], None, 0
+    batches, t0, t1, n = [], None, None, 0
     try:
         for i, batch in enumerate(collector):
             batches.append(batch.reshape(-1))
@@ -100,9 +101,10 @@ def collect(cfg, agent, attempts: int) -> tuple[float, list]:
             elif t0 is not None:
                 n += batch.numel()
             collector.update_policy_weights_()
+            t1 = time.perf_counter()  # the clock stops at the last batch: worker shutdown is not collection
     finally:
         collector.shutdown()
-    return n / (time.perf_counter() - t0), batches
+    return n / (t1 - t0), batches
 
 
 def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:

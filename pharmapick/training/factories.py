@@ -28,6 +28,19 @@ from pharmapick.validation import require_valid
 # What the learner needs from a transition; everything else (images, candidates) stays out of the buffer.
 REPLAY_KEYS = ["observation", "action", ("next", "reward"), ("next", "done"), ("next", "terminated")]
 
+WORKER_ONLY_KEYS = [
+    "segmentation",  # read by the oracle detector in the worker; int64, 0.5 MB per attempt
+    "target_face",  # read by the action mapping in the worker
+    *(("next", k) for k in ("rgb", "depth", "segmentation", "target_face")),  # the terminal frame: never read
+]
+"""Keys of a collected step that the training process never reads (the recorder reads the root ``rgb`` and
+``depth``); 1.6 of the 2.2 MB per attempt at 256 x 256."""
+
+
+def trainer_view(batch: TensorDictBase) -> TensorDictBase:
+    """A collected batch without :data:`WORKER_ONLY_KEYS`: what a remote worker ships to the training process."""
+    return batch.exclude(*WORKER_ONLY_KEYS)
+
 
 def seeds(seed: int, n: int) -> list[int]:
     """n independent child seeds of the run seed (see :func:`pharmapick.seeding.child_seeds`)."""
@@ -128,6 +141,8 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
         exploration_type=ExplorationType.RANDOM,
         auto_register_policy_transforms=True,  # InitTracker: parameter noise resamples at episode starts
     )
+    # Every backend hands the training process the same keys (on Ray the actors drop the rest before sending).
+    postproc = dict(postproc=trainer_view)
     require_valid(cfg.collector, "collector")
     c = cfg.collector
     if c.backend == "ray":
@@ -136,17 +151,19 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
         kwargs["init_random_frames"] = warmup
         fns = worker_env_factories(cfg, resume_attempts, env_seeds)
         ray_options = dict(address=c.ray_address, timeout_s=c.ray_timeout_s, cpus_per_worker=c.ray_cpus_per_worker)
+        ray_options["worker_postproc"] = trainer_view  # each actor drops what the trainer never reads
         try:
             return make_ray_collector(fns, policy, **ray_options, **kwargs)
         except RayUnavailable as err:
             raise BackendUnavailable(str(err)) from None
     if c.workers == 1 and env_seeds is None:
         # In-process: the training process's own streams, exactly as a run without workers draws them.
-        return Collector(partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts), policy, **kwargs)
+        env_fn = partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts)
+        return Collector(env_fn, policy, **kwargs, **postproc)
     # Workers receive the policy's parameters through shared memory; the default file-descriptor strategy
     # fails for them here ("unable to resize file ... (22)"), the file_system strategy works.
     torch.multiprocessing.set_sharing_strategy("file_system")
-    return MultiSyncCollector(worker_env_factories(cfg, resume_attempts, env_seeds), policy, **kwargs)
+    return MultiSyncCollector(worker_env_factories(cfg, resume_attempts, env_seeds), policy, **kwargs, **postproc)
 
 
 def make_replay_buffer(cfg: TrainConfig, run_dir: str, seed: int) -> TensorDictReplayBuffer:

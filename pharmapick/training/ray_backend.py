@@ -146,13 +146,18 @@ def make_ray_collector(
     address: str | None,
     timeout_s: float,
     cpus_per_worker: float,
+    worker_postproc: Callable | None = None,
     **collector_kwargs,
 ) -> RayCollector:
     """A synchronous ``RayCollector``: one actor per env factory, each batch the stack of theirs (worker-major,
     like ``MultiSyncCollector``). ``collector_kwargs`` are the usual collector arguments (frames_per_batch,
-    total_frames, init_random_frames, exploration_type, ...)."""
+    total_frames, init_random_frames, exploration_type, ...); ``worker_postproc`` runs in each actor on its batch
+    before the batch leaves it (e.g. dropping keys the driver never reads, so they are never serialised)."""
     owns = connect(address, timeout_s, cpus_per_worker * len(env_factories))
-    inner = {"auto_register_policy_transforms": collector_kwargs.pop("auto_register_policy_transforms", False)}
+    inner = {
+        "auto_register_policy_transforms": collector_kwargs.pop("auto_register_policy_transforms", False),
+        "postproc": worker_postproc,
+    }
     try:
         collector = _PharmapickRayCollector(
             list(env_factories),

@@ -15,7 +15,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick import seeding
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise
 from pharmapick.training.config import compose_config
-from pharmapick.training.factories import make_collector, make_pick_env, make_training_agent
+from pharmapick.training.factories import WORKER_ONLY_KEYS, make_collector, make_pick_env, make_training_agent
 
 SCENE_SEED = 12345
 
@@ -91,7 +91,7 @@ def _first_batch(backend: str) -> TensorDict:
         batch = next(iter(collector))
     finally:
         collector.shutdown()
-    return batch.reshape(2, -1).select("observation", "action").clone()
+    return batch.reshape(2, -1).clone()
 
 
 @pytest.mark.slow
@@ -105,6 +105,10 @@ def test_workers_explore_differently_and_backends_agree():
     ray_batch = _first_batch("ray")
     torch.testing.assert_close(ray_batch["observation"], mp["observation"], rtol=0, atol=0)
     torch.testing.assert_close(ray_batch["action"], mp["action"], rtol=0, atol=0)
+    # Both hand the trainer the same keys: without what only the worker reads, with what the recorder reads.
+    assert set(ray_batch.keys(True, True)) == set(mp.keys(True, True))
+    assert not any(k in mp.keys(True) for k in WORKER_ONLY_KEYS)
+    assert {"rgb", "depth", ("next", "outcome", "reason"), ("next", "grasp_pose")} <= set(mp.keys(True, True))
 
 
 def test_gaussian_and_ou_noise_draw_from_the_workers_own_global_stream(no_worker_stream):
