@@ -95,9 +95,9 @@ def main(dcfg: DictConfig) -> float:
                 steps = []
                 for _ in range(t.updates_per_batch):
                     sample = learner_batch(buffer.sample())
-                    step = agent.adapt_noise(sample)  # Eq. 11-12: sigma *= alpha or /= alpha, from d(mu, mu~)
-                    step.update(agent.update(sample))  # Eq. 7-9: critic on the TD target, actor, soft targets
-                    steps.append(step)
+                    # Eq. 11-12: sigma *= alpha or /= alpha, from d(mu, mu~); Eq. 7-9: critic on the TD target,
+                    # actor, soft targets
+                    steps.append(agent.update(sample))
                 metrics.update(mean_metrics(steps))  # one float per metric per batch, averaged over its updates
                 counters.updates += len(steps)
             collector.update_policy_weights_()  # the (perturbed) actor reaches every worker

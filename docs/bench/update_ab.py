@@ -31,8 +31,8 @@ if hasattr(agents, "algo_config"):  # one class per algorithm
     agent = agents.make_agent(cfg, *specs)
 
     def update(agent, b):
-        agent.adapt_noise(b)
-        agent.update(b)
+        if "train/sigma" not in agent.update(b):  # versions whose update did not include the noise step
+            agent.adapt_noise(b)
 
 else:  # one function per algorithm
     cfg = agents.AgentConfig()

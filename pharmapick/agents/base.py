@@ -14,7 +14,10 @@ Python conversion; :func:`mean_metrics` averages a batch's updates into floats f
   ``train/loss_actor`` repeats the last actor loss); each algorithm may add its own (sac: ``train/alpha``, ...).
 
 :meth:`Agent.adapt_noise` is the exploration step of the same update (Eq. 11-12 for adaptive parameter noise):
-``train/sigma`` and, for adaptive_param, ``train/param_noise_distance``.
+``train/sigma`` and, for adaptive_param, ``train/param_noise_distance``. Each algorithm's :meth:`Agent.learn` calls it
+once, on the same batch and before any optimiser step, so :meth:`Agent.update` is the whole learner step of train.py
+(ddpg and self_ddpg call it inside the loss's feature reuse: the clean actor's pass of Eq. 11 then costs only its
+head).
 """
 
 from __future__ import annotations
@@ -105,7 +108,8 @@ class Agent:
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=self.cfg.gamma)
 
     def learn(self, batch: TensorDictBase) -> Metrics:
-        """One gradient step of every loss on a replay batch (and the target update); returns the metrics."""
+        """One gradient step of every loss on a replay batch (and the target update), with one call of
+        :meth:`adapt_noise` on the same batch before any optimiser step; returns the metrics of both."""
         raise NotImplementedError
 
     def q_value(self, td: TensorDictBase) -> torch.Tensor:
@@ -147,7 +151,8 @@ class Agent:
         return choice
 
     def update(self, batch: TensorDictBase) -> Metrics:
-        """One learning step (:meth:`learn`) and the update counter."""
+        """One learner step on a replay batch (:meth:`learn`: the noise step, Eq. 11-12, and the learning step, Eq.
+        7-9) and the update counter."""
         metrics = self.learn(batch)
         self.num_updates += 1
         return metrics

@@ -2,7 +2,7 @@
 
 ``run(args)`` returns:
 
-* ``update_ms``: median wall time of one learner step of train.py (``agent.adapt_noise`` + ``agent.update``;
+* ``update_ms``: median wall time of one learner step of train.py (``agent.update``: the noise step and the update;
   batch ``--batch-size``, 1 torch thread) on batches sampled from real collected transitions; ``forward_ms`` (the
   loss forward, with the feature reuse the update uses) and ``backward_ms`` (backward of the summed losses) are
   measured on the same batches without stepping, so ``update_ms - forward_ms - backward_ms`` is the optimiser,
@@ -124,8 +124,7 @@ def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
         for i, s in enumerate(samples):
             t = time.perf_counter()
             s = s.clone()
-            agent.adapt_noise(s)  # one learner step of train.py: the noise step and the update
-            agent.update(s)
+            agent.update(s)  # one learner step of train.py: the noise step and the update
             if i >= 10:
                 upd.append(time.perf_counter() - t)
         params = [p for p in agent.loss.parameters() if p.requires_grad]

@@ -37,8 +37,8 @@ def _batch_from_specs(b: int = 16, seed: int = 0) -> TensorDict:
 
 
 def _learner_step(agent, batch: TensorDict) -> dict:
-    """What train.py does per update: the noise step (Eq. 11-12), then the gradient step."""
-    return {**agent.adapt_noise(batch), **agent.update(batch)}
+    """What train.py does per update: the noise step (Eq. 11-12) and the gradient step."""
+    return agent.update(batch)
 
 
 def _params(agent):

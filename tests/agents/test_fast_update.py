@@ -101,6 +101,34 @@ def test_feature_reuse_encodes_once_and_only_inside_the_block():
     assert len(calls) == 4  # outside the block: value loss + actor loss's actor and critic (targets skipped)
 
 
+def test_noise_step_inside_the_update_matches_it_before_and_encodes_the_batch_once():
+    """self_ddpg's update measures Eq. 11 inside the loss's feature reuse: the same distance, sigma and losses as
+    the noise step on its own before the update, and the clean actor costs no encoder pass of its own."""
+    agents = []
+    for _ in range(2):  # two identical agents (a deep copy's optimisers would not step its loss's parameters)
+        torch.manual_seed(0)
+        agents.append(make_agent(algo_config("self_ddpg"), OBS, ACT))
+    fast, ref = agents
+    batches = [_batch() for _ in range(3)]
+    for batch in batches:
+        ref_noise = ref.adapt_noise(batch.clone())  # the reference: the noise step alone, then the loss
+        ref_out = ref.loss(batch.clone())
+        ref.step_optimizers(("critic", "actor"), ref_out["loss_actor"] + ref_out["loss_value"])
+        ref.target_updater.step()
+        metrics = fast.update(batch.clone())
+        for key in ("train/sigma", "train/param_noise_distance"):
+            torch.testing.assert_close(metrics[key], ref_noise[key], rtol=0, atol=1e-7)
+        torch.testing.assert_close(metrics["train/loss_value"], ref_out["loss_value"].detach(), **TOL)
+        torch.testing.assert_close(metrics["train/loss_actor"], ref_out["loss_actor"].detach(), **TOL)
+    assert fast.noise.sigma == ref.noise.sigma != fast.cfg.noise.param_sigma_init  # sigma moved, identically
+    enc = fast.critic.module.encoder
+    calls = []
+    original = enc._encode
+    enc._encode = lambda obs: calls.append(1) or original(obs)
+    fast.update(_batch())
+    assert len(calls) == 1  # value loss, actor loss, its critic and the clean actor of Eq. 11: one encoding
+
+
 @pytest.mark.parametrize("terminated", [True, None, False])
 def test_terminal_td0_matches_td0_and_skips_targets_only_when_all_terminal(terminated):
     torch.manual_seed(0)

@@ -72,7 +72,7 @@ def test_self_ddpg_learns_bandit():
         rb.extend(td.exclude("is_init"))
         if len(rb) >= 64:
             sample = rb.sample()
-            metrics = {**agent.adapt_noise(sample), **agent.update(sample)}
+            metrics = agent.update(sample)
     final = success()
     print(f"success {initial:.2f} -> {final:.2f}")
     assert initial < 0.2

@@ -74,7 +74,7 @@ def test_injected_faults_are_failed_episodes_and_training_goes_on(tmp_path):
             buffer.extend(replay_record(td.unsqueeze(0)))
             if len(buffer) >= 4:
                 sample = learner_batch(buffer.sample(4))
-                metrics = {**agent.adapt_noise(sample), **agent.update(sample)}
+                metrics = agent.update(sample)
                 losses.append(float(metrics["train/loss_value"]))
         for attempt, reason in FAULTS.items():
             assert reasons[attempt] == reason, reasons

@@ -76,11 +76,14 @@ class DDPG(Agent):
         # detached critic): inside reused_encodings the encoder does it once and hands out (detached) copies.
         with self.reused_encodings():
             out = self.loss(batch)
+            # Eq. 11-12 on the same batch and (pre-step) weights: the clean actor reuses the loss's encoding.
+            noise = self.adapt_noise(batch)
         # One backward over both losses: the actor loss sees detached critic parameters, so each head only gets
         # its own loss's gradient; a shared encoder gets what the actor module lets through.
         self.step_optimizers(("critic", "actor"), out["loss_actor"] + out["loss_value"])
         self.target_updater.step()
         return {
+            **noise,
             "train/loss_actor": out["loss_actor"].detach(),
             "train/loss_value": out["loss_value"].detach(),
             "train/actor_updated": torch.ones(()),

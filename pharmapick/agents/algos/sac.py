@@ -61,6 +61,7 @@ class SAC(Agent):
             self.optimizers["alpha"] = self.adam([self.loss.log_alpha], cfg.lr_alpha)
 
     def learn(self, batch: TensorDictBase) -> Metrics:
+        noise = self.adapt_noise(batch)  # sac takes no noise: nothing to adapt, and no metric
         out = self.loss(batch)
         names = ("critic", "actor", "alpha") if "alpha" in self.optimizers else ("critic", "actor")
         # The actor loss reads detached critics and the alpha loss detached log-probs, so one backward is clean.
@@ -69,6 +70,7 @@ class SAC(Agent):
         with torch.no_grad():
             q = self.q_value(batch)
         return {
+            **noise,
             "train/loss_actor": out["loss_actor"].detach(),
             "train/loss_value": out["loss_qvalue"].detach(),
             "train/loss_alpha": out["loss_alpha"].detach(),

@@ -57,6 +57,7 @@ class TD3(Agent):
         self.optimizers = self.actor_critic_optimizers(self.loss.actor_network_params, self.loss.qvalue_network_params)
 
     def learn(self, batch: TensorDictBase) -> Metrics:
+        noise = self.adapt_noise(batch)  # Eq. 11-12 (adaptive_param) before the critics and the actor step
         loss_value, meta = self.loss.value_loss(batch)
         self.step_optimizers(("critic",), loss_value)
         actor_updated = self.num_updates % self.cfg.policy_delay == 0
@@ -67,6 +68,7 @@ class TD3(Agent):
             self.target_updater.step()
             self.extra["last_loss_actor"] = float(loss_actor.detach())
         return {
+            **noise,
             "train/loss_actor": torch.tensor(self.extra.get("last_loss_actor", float("nan"))),
             "train/loss_value": loss_value.detach(),
             "train/actor_updated": torch.tensor(float(actor_updated)),
