@@ -253,6 +253,16 @@ def _clutter(cfg, sizes, rng, table_z):
     return pos, yaws, stacked
 
 
+def uncovered_target(target: int, pos: np.ndarray, sizes: np.ndarray, yaws: np.ndarray, rng) -> int:
+    """``target``, or, when a box lies over it, a slot no box lies over (drawn with ``rng``; ``target`` if every
+    slot is covered). :func:`sample_placement` checks the sampled poses; the task checks again once the boxes have
+    settled, because a stacked pack can slide onto its neighbour."""
+    if not _covered(target, pos, sizes, yaws, None):
+        return target
+    free = [i for i in range(len(pos)) if not _covered(i, pos, sizes, yaws, None)]
+    return int(rng.choice(free)) if free else target
+
+
 def _covered(i, pos, sizes, yaws, stacked) -> bool:
     top_i = pos[i, 2] + sizes[i, 2] / 2
     pi = _corners(pos[i, 0], pos[i, 1], sizes[i, 0] / 2, sizes[i, 1] / 2, yaws[i])

@@ -26,7 +26,7 @@ from pharmapick.sim.executor import GraspExecutor
 from pharmapick.sim.models import DrugBox  # also registers the suction gripper with robosuite
 from pharmapick.sim.outcomes import GraspCriteria
 from pharmapick.sim.robots import RobotSpec, make_robot  # registers the gantry with robosuite
-from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement
+from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement, uncovered_target
 
 # Instance segmentation: a second render pass with segment colours ("render"), or from depth + true box poses
 # ("geometric", ~10x cheaper, equal except on boundary pixels), or none.
@@ -263,6 +263,11 @@ class PharmacyPick(ManipulationEnv):
             d.qvel[self.box_qvel[i] : self.box_qvel[i] + 6] = 0.0
         self.park_robot()
         self.settle(150 if self.scene.layout == "clutter" else 10)
+        if self.scene.layout == "clutter" and self.scene.target == "random":
+            # A request for a pack that a neighbour slid onto while settling goes to one nothing lies on.
+            xaxis = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 0]  # each box's long axis, settled
+            yaws = np.arctan2(xaxis[:, 1], xaxis[:, 0])
+            self.target_slot = uncovered_target(self.target_slot, self.rest_pos, self._slot_sizes, yaws, rng)
 
     def settle(self, steps: int) -> None:
         """Let the boxes come to rest for `steps` physics steps and take their poses as the episode's resting ones

@@ -45,3 +45,15 @@ def test_an_impossible_scene_is_a_clear_error():
     crowded = SceneConfig(name="crowded", n_boxes=6, distinct=False, x_range=(-0.03, 0.03), y_range=(-0.03, 0.03))
     with pytest.raises(ValueError, match=r"could not place 6 boxes .* layouts tried\); widen the ranges"):
         sample_placement(crowded, Catalogue(), np.random.default_rng(0), 0.8)
+
+
+def test_a_covered_request_moves_to_a_pack_nothing_lies_on():
+    sizes = np.array([[0.10, 0.06, 0.03], [0.05, 0.03, 0.02], [0.08, 0.05, 0.03]])
+    pos = np.array([[0.0, 0.0, 0.015], [0.01, 0.0, 0.041], [0.2, 0.0, 0.015]])  # slot 1 lies on slot 0
+    yaws = np.zeros(3)
+    rng = np.random.default_rng(0)
+    assert scenes.uncovered_target(1, pos, sizes, yaws, rng) == 1  # the top pack stays requested
+    assert scenes.uncovered_target(2, pos, sizes, yaws, rng) == 2
+    assert {scenes.uncovered_target(0, pos, sizes, yaws, rng) for _ in range(20)} == {1, 2}
+    every = np.array([[0.0, 0.0, 0.015], [0.0, 0.0, 0.015]])  # both overlap at the same height: neither covers
+    assert scenes.uncovered_target(0, every, sizes[:2], np.zeros(2), rng) == 0

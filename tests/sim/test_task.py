@@ -6,7 +6,7 @@ import robosuite
 
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.oracle import top_face_grasp as top_centre_pose
-from pharmapick.sim.scenes import SCENES, make_scene
+from pharmapick.sim.scenes import SCENES, make_scene, uncovered_target
 
 
 def test_catalogue_spans_small_to_large():
@@ -77,6 +77,12 @@ def test_clutter_is_packed_and_stacked():
         assert len(st["drug"]) >= 8
         bottoms = st["pose"][:, 2] - st["size"][:, 2] / 2
         assert np.sum(bottoms > env.table_z + 0.01) >= 1  # something is stacked on another box
+        for _ in range(60):  # once the boxes have settled, nothing lies on the requested pack
+            env.reset()
+            xaxis = env.mj_data.xmat[env.box_body].reshape(-1, 3, 3)[:, :, 0]
+            yaws = np.arctan2(xaxis[:, 1], xaxis[:, 0])
+            rng = np.random.default_rng(0)
+            assert uncovered_target(env.target_slot, env.rest_pos, env._slot_sizes, yaws, rng) == env.target_slot
     finally:
         env.close()
 
