@@ -7,11 +7,13 @@ the same overrides train.py takes (groups such as ``env=clutter`` or ``detector=
 ``success_rate``, ``ci95``, ``mispicks`` (wrong packs lifted) with ``dispensed_mispicks`` (of them, dispensed) and
 ``caught_mispicks`` (caught by the interlock and put back), ``target_occluded`` (requested drug too covered to
 attempt), ``cornell_accuracy``, ``suction_point_accuracy``, ``attempts_per_s``
-and writes the episodes to ``<out>/episodes.mcap`` (default: ``<checkpoint>/../../eval/<time>``).
+and writes the episodes to ``<out>/episodes.mcap`` (default: a new ``<checkpoint>/../../eval/<time>``; every attempt,
+or none with ``recording.mode=off``) and the report to ``<out>/result.json``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
@@ -106,10 +108,23 @@ def build_config(meta: dict, overrides: list[str]):
             target[key] = OmegaConf.merge(target[key], node)
         else:
             try:
-                cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([o]))
+                OmegaConf.update(cfg, key, _override_value(o), merge=True)  # typed and checked by the schema
             except OmegaConfBaseException as err:
                 raise ValueError(f"{o}: {one_line_error(err)}") from None
     return OmegaConf.to_object(cfg)
+
+
+def _override_value(override: str):
+    """An override's value as train.py (Hydra's override grammar) reads it: ``recording.mode=off`` is the string
+    ``off`` (YAML 1.1, which ``OmegaConf.from_dotlist`` follows, makes it False), lists and numbers are typed."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import OverrideParseException
+
+    try:
+        (parsed,) = OverridesParser.create().parse_overrides([override])
+    except OverrideParseException as err:
+        raise ValueError(f"{override}: {' '.join(str(err).split())}") from None
+    return parsed.value()
 
 
 @dataclass
@@ -162,6 +177,21 @@ def trained_agent(job: CheckpointJob, env):
     return agent
 
 
+def _new_eval_dir(root: Path) -> Path:
+    """A fresh ``root/<time>`` directory, created here: a second evaluation started in the same second gets
+    ``<time>-2`` (and so on) instead of writing over the first one's files."""
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    n = 1
+    while True:
+        path = root / (stamp if n == 1 else f"{stamp}-{n}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            n += 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; bad input is a one-line error and exit status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -182,11 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
     policy = make_eval_policy(trained_agent(job, env))
-    out_dir = Path(own["out"]) if "out" in own else ckpt_dir.parent.parent / "eval" / time.strftime("%Y%m%d-%H%M%S")
+    out_dir = Path(own["out"]) if "out" in own else _new_eval_dir(ckpt_dir.parent.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
+    mcap = out_dir / "episodes.mcap" if cfg.recording.mode != "off" else None  # every other mode: all attempts
     try:
         meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}
-        with EpisodeRecorder(out_dir / "episodes.mcap", metadata=meta_rec, mode="all") as rec:
+        recorder = EpisodeRecorder(mcap, metadata=meta_rec, mode="all") if mcap else contextlib.nullcontext()
+        with recorder as rec:
             step, catalogue = int(meta.get("step", 0)), env.base_env.catalogue
             record = eval_recorder(rec, step=step, catalogue=catalogue, scene=cfg.env.scene.name)
             result = evaluate(policy, env, episodes, first_seed, on_episode=record)  # each attempt written as it ends
@@ -213,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
             name: {**row, "success_rate": round(row["successes"] / row["episodes"], 4)}
             for name, row in result.per_drug.items()
         },
-        "mcap": str(out_dir / "episodes.mcap"),
+        "mcap": str(mcap) if mcap else None,
     }
     (out_dir / "result.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report))

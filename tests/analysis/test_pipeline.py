@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from pharmapick.analysis.evaluate import _new_eval_dir
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "training"))
 from train_helpers import TINY, run_train  # noqa: E402
@@ -82,6 +84,22 @@ def test_evaluate_prints_the_json_keys(sweep, tmp_path):
     assert (tmp_path / "episodes.mcap").stat().st_size > 0
 
 
+def test_evaluate_without_recording_writes_no_mcap_and_each_evaluation_gets_its_own_directory(sweep, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(sweep / "s1", run)
+    proc = _module(
+        "pharmapick.evaluate", f"checkpoint={run}", "episodes=2", "perception.crop_size=32", "recording.mode=off"
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["mcap"] is None and out["episodes"] == 2
+    (made,) = (run / "eval").iterdir()
+    assert sorted(p.name for p in made.iterdir()) == ["result.json"]
+    # Two evaluations started in the same second: the second gets a directory of its own.
+    first, second = _new_eval_dir(run / "eval"), _new_eval_dir(run / "eval")
+    assert first != second and first.is_dir() and second.is_dir() and not any(second.iterdir())
+
+
 def test_diagnose_tells_policy_from_action_space_bound(sweep):
     proc = _module(
         "pharmapick.analysis.diagnose", f"checkpoint={sweep / 's1'}", "episodes=3", "perception.crop_size=32"
@@ -106,6 +124,7 @@ def test_evaluate_held_out_scene_and_bad_input(sweep, tmp_path):
     for bad, message in (
         ("foo.bar=1", "Key 'foo' not in 'TrainConfig'"),
         ("algo=td3", "the algorithm is the checkpoint's"),
+        ("recording.mode=sometimes", "recording.mode"),
     ):
         proc = _module("pharmapick.evaluate", f"checkpoint={sweep / 's0'}", bad)
         last = proc.stderr.strip().splitlines()[-1]
