@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 import sys
 import time
 from dataclasses import dataclass, fields, replace
@@ -79,7 +80,7 @@ def build_config(meta: dict, overrides: list[str]):
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.agents import algorithm
-    from pharmapick.training.cli import one_line_error
+    from pharmapick.training.cli import did_you_mean, one_line_error
     from pharmapick.training.config import TrainConfig
 
     saved = meta["config"]
@@ -110,7 +111,9 @@ def build_config(meta: dict, overrides: list[str]):
             try:
                 OmegaConf.update(cfg, key, _override_value(o), merge=True)  # typed and checked by the schema
             except OmegaConfBaseException as err:
-                raise ValueError(f"{o}: {one_line_error(err)}") from None
+                message = one_line_error(err)
+                hint = did_you_mean(key, cfg) if re.search(r"Key '[^']+' not in", message) else ""
+                raise ValueError(f"{o}: {message}{hint}") from None
     return OmegaConf.to_object(cfg)
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 import sys
 from collections.abc import Iterator
@@ -93,7 +94,9 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             try:
                 cfg = OmegaConf.to_object(compose(config_name="config", overrides=plain))
             except (HydraException, OmegaConfBaseException, ValueError) as err:
-                return one_line_error(err)
+                message = one_line_error(err)
+                unknown = re.search(r"Could not override '([^']+)'.*Key '[^']+' not in", message)
+                return message + (did_you_mean(unknown.group(1), compose(config_name="config")) if unknown else "")
             problem = first_violation(cfg)
             if problem is not None:
                 return str(problem)
@@ -101,6 +104,26 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             if missing is not None:
                 return missing
     return None
+
+
+def did_you_mean(key: str, cfg) -> str:
+    """``" (did you mean a.b.key?)"`` when ``key`` is not in the config ``cfg`` but keys of it end in its last part
+    (e.g. ``interlock`` -> ``env.criteria.interlock``); else ``""``."""
+    from omegaconf import OmegaConf
+
+    leaf = key.split(".")[-1]
+    found: list[str] = []
+
+    def walk(node: dict, prefix: str) -> None:
+        for name, child in node.items():
+            path = f"{prefix}{name}"
+            if isinstance(child, dict):
+                walk(child, f"{path}.")
+            if name == leaf and path != key:
+                found.append(path)
+
+    walk(OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False), "")
+    return f" (did you mean {' or '.join(sorted(found)[:3])}?)" if found else ""
 
 
 def one_line_error(err: BaseException) -> str:
