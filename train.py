@@ -32,7 +32,7 @@ from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import (
     BackendUnavailable,
     learner_batch,
-    make_collector,
+    make_batches,
     make_eval_policy,
     make_pick_env,
     make_replay_buffer,
@@ -75,7 +75,7 @@ def main(dcfg: DictConfig) -> float:
     metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on (redone)
     recorder = make_recorder(cfg, run_dir, metadata)
     with exit_on(BackendUnavailable):  # e.g. a Ray cluster that cannot be reached: one line, exit 2
-        collector = make_collector(cfg, agent.policy, resume_attempts=counters.attempts)
+        batches = make_batches(cfg, agent.policy, resume_attempts=counters.attempts)
     catalogue = eval_env.base_env.catalogue
 
     monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar
@@ -86,7 +86,7 @@ def main(dcfg: DictConfig) -> float:
         save(run_dir, counters, agent, buffer, cfg, logger_step, names)
 
     try:
-        for batch in collector:
+        for batch in batches:
             flat = batch.reshape(-1)
             first_episode = monitor.collected(flat.shape[0])
             buffer.extend(replay_record(flat))  # store (s, a, r, s') in the experience pool
@@ -100,7 +100,7 @@ def main(dcfg: DictConfig) -> float:
                     steps.append(agent.update(sample))
                 metrics.update(mean_metrics(steps))  # one float per metric per batch, averaged over its updates
                 counters.updates += len(steps)
-            collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
+            batches.learned()  # the (perturbed) actor reaches every worker (overlapped: before their next batch)
             with monitor.recording():
                 q = agent.q_value(flat).detach().numpy() if recorder is not None else None
                 record_steps(
@@ -143,7 +143,8 @@ def main(dcfg: DictConfig) -> float:
         logger.log_scalar("time/run_attempts_per_s", monitor.attempts_per_s(), logger_step)
     finally:
         monitor.close()
-        collector.shutdown()
+        batches.close()  # a collection still running ends first
+        batches.collector.shutdown()
         eval_env.close()
         logger.close()  # flushes the event file / finishes the wandb run
         if recorder is not None:

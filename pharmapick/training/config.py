@@ -126,6 +126,10 @@ class CollectorConfig:
     """ray: seconds the head at ``ray_address`` has to accept a connection before a one-line error."""
     ray_cpus_per_worker: float = setting(1.0, gt=0)
     """ray: CPUs each worker actor reserves (the cluster needs workers x this many free)."""
+    overlap: bool = True
+    """Worker processes (workers >= 2) and Ray actors collect the next batch while the training process learns on
+    this one, acting with the weights of one batch earlier (:mod:`pharmapick.training.batches`); false: they wait.
+    In-process collection (one mp worker) never overlaps."""
 
 
 @dataclass

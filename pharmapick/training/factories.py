@@ -22,6 +22,7 @@ from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
 from pharmapick.seeding import child_seeds, enter_worker
+from pharmapick.training.batches import CollectedBatches, behaviour_policy
 from pharmapick.training.config import TrainConfig
 from pharmapick.validation import require_valid
 
@@ -164,6 +165,16 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
     # fails for them here ("unable to resize file ... (22)"), the file_system strategy works.
     torch.multiprocessing.set_sharing_strategy("file_system")
     return MultiSyncCollector(worker_env_factories(cfg, resume_attempts, env_seeds), policy, **kwargs, **postproc)
+
+
+def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0) -> CollectedBatches:
+    """The collector of :func:`make_collector` and the batches train.py learns from: overlapped with learning for
+    worker processes and Ray actors when ``collector.overlap`` (see :mod:`pharmapick.training.batches`)."""
+    c = cfg.collector
+    overlapped = c.overlap and (c.backend == "ray" or c.workers > 1)
+    behaviour = behaviour_policy(policy) if overlapped else None
+    collector = make_collector(cfg, behaviour if overlapped else policy, resume_attempts)
+    return CollectedBatches(collector, policy, behaviour)
 
 
 def make_replay_buffer(cfg: TrainConfig, run_dir: str, seed: int) -> TensorDictReplayBuffer:
