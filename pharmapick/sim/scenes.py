@@ -170,7 +170,7 @@ def sample_placement(
     target = 0 if cfg.target == "first" else int(rng.integers(cfg.n_boxes))
     if cfg.layout == "clutter" and cfg.target == "random":
         # A requested box buried under another cannot be picked first; request a visible one.
-        free = [i for i in range(cfg.n_boxes) if not _covered(i, pos, sizes, yaws, stacked)]
+        free = uncovered_slots(pos, sizes, yaws)
         target = int(rng.choice(free)) if free else target
     return Placement(drugs=drugs, positions=pos, yaws=yaws, target_slot=target, stacked=stacked)
 
@@ -257,13 +257,18 @@ def uncovered_target(target: int, pos: np.ndarray, sizes: np.ndarray, yaws: np.n
     """``target``, or, when a box lies over it, a slot no box lies over (drawn with ``rng``; ``target`` if every
     slot is covered). :func:`sample_placement` checks the sampled poses; the task checks again once the boxes have
     settled, because a stacked pack can slide onto its neighbour."""
-    if not _covered(target, pos, sizes, yaws, None):
+    if not _covered(target, pos, sizes, yaws):
         return target
-    free = [i for i in range(len(pos)) if not _covered(i, pos, sizes, yaws, None)]
+    free = uncovered_slots(pos, sizes, yaws)
     return int(rng.choice(free)) if free else target
 
 
-def _covered(i, pos, sizes, yaws, stacked) -> bool:
+def uncovered_slots(pos: np.ndarray, sizes: np.ndarray, yaws: np.ndarray) -> list[int]:
+    """The slots no box lies over (no higher box overlaps their footprint)."""
+    return [i for i in range(len(pos)) if not _covered(i, pos, sizes, yaws)]
+
+
+def _covered(i, pos, sizes, yaws) -> bool:
     top_i = pos[i, 2] + sizes[i, 2] / 2
     pi = _corners(pos[i, 0], pos[i, 1], sizes[i, 0] / 2, sizes[i, 1] / 2, yaws[i])
     for j in range(len(pos)):

@@ -265,9 +265,7 @@ class PharmacyPick(ManipulationEnv):
         self.settle(150 if self.scene.layout == "clutter" else 10)
         if self.scene.layout == "clutter" and self.scene.target == "random":
             # A request for a pack that a neighbour slid onto while settling goes to one nothing lies on.
-            xaxis = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 0]  # each box's long axis, settled
-            yaws = np.arctan2(xaxis[:, 1], xaxis[:, 0])
-            self.target_slot = uncovered_target(self.target_slot, self.rest_pos, self._slot_sizes, yaws, rng)
+            self.target_slot = uncovered_target(self.target_slot, self.rest_pos, self._slot_sizes, self.box_yaws(), rng)
 
     def settle(self, steps: int) -> None:
         """Let the boxes come to rest for `steps` physics steps and take their poses as the episode's resting ones
@@ -422,6 +420,11 @@ class PharmacyPick(ManipulationEnv):
             "size": size,
             "target_slot": self.target_slot,
         }
+
+    def box_yaws(self) -> np.ndarray:
+        """Each slot's yaw (rad) now: the angle of the box's long (x) axis in the table plane."""
+        xaxis = self.mj_data.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 0]
+        return np.arctan2(xaxis[:, 1], xaxis[:, 0])
 
     @property
     def target_drug(self) -> int:

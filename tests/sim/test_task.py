@@ -79,10 +79,9 @@ def test_clutter_is_packed_and_stacked():
         assert np.sum(bottoms > env.table_z + 0.01) >= 1  # something is stacked on another box
         for _ in range(60):  # once the boxes have settled, nothing lies on the requested pack
             env.reset()
-            xaxis = env.mj_data.xmat[env.box_body].reshape(-1, 3, 3)[:, :, 0]
-            yaws = np.arctan2(xaxis[:, 1], xaxis[:, 0])
             rng = np.random.default_rng(0)
-            assert uncovered_target(env.target_slot, env.rest_pos, env._slot_sizes, yaws, rng) == env.target_slot
+            target = uncovered_target(env.target_slot, env.rest_pos, env._slot_sizes, env.box_yaws(), rng)
+            assert target == env.target_slot
     finally:
         env.close()
 
