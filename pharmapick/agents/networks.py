@@ -163,18 +163,18 @@ class CropEncoder(nn.Module):
         self.in_shape = tuple(in_shape)
         self.out_dim = cfg.feature_dim
         self._reuse = False
-        self._cache: tuple[tuple, torch.Tensor] | None = None
+        self._cache: dict[tuple, torch.Tensor] = {}
         _xavier_init(self)
 
     @contextlib.contextmanager
     def reuse_features(self) -> Iterator[None]:
         """Within this block, encode each (observation, parameters) pair once. Only for code that does not step
         an optimiser or modify an observation in place inside the block (e.g. one loss forward)."""
-        self._reuse, self._cache = True, None
+        self._reuse, self._cache = True, {}
         try:
             yield
         finally:
-            self._reuse, self._cache = False, None
+            self._reuse, self._cache = False, {}
 
     def _weights(self) -> list[torch.Tensor]:
         # Attribute access, not .parameters(): TorchRL's functional calls (``to_module``) swap detached or target
@@ -186,16 +186,22 @@ class CropEncoder(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Map crops [*B, C, S, S] to features [*B, feature_dim]."""
         batch = obs.shape[:-3]
+        if batch.numel() > 1 and all(st == 0 for st in obs.stride()[: len(batch)]):
+            # One crop broadcast over the batch (an ``expand``ed tensor, e.g. the terminal-observation placeholder
+            # of :func:`~pharmapick.training.factories.learner_batch`): encode it once. Gradients flow back
+            # through the expand, summed over the batch, exactly as for B copies.
+            return self.forward(obs[(0,) * len(batch)].unsqueeze(0))[0].expand(*batch, self.out_dim)
         if not self._reuse:
             return self._encode(obs).reshape(*batch, self.out_dim)
         weights = self._weights()
         key = (obs.data_ptr(), tuple(obs.shape), tuple(obs.stride()), tuple(p.data_ptr() for p in weights))
         need_grad = torch.is_grad_enabled() and any(p.requires_grad for p in weights)
-        if self._cache is not None and self._cache[0] == key and (self._cache[1].requires_grad or not need_grad):
-            feats = self._cache[1] if need_grad else self._cache[1].detach()
+        cached = self._cache.get(key)
+        if cached is not None and (cached.requires_grad or not need_grad):
+            feats = cached if need_grad else cached.detach()
         else:
             feats = self._encode(obs)
-            self._cache = (key, feats)
+            self._cache[key] = feats
         return feats.reshape(*batch, self.out_dim)
 
     def _encode(self, obs: torch.Tensor) -> torch.Tensor:

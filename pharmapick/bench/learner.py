@@ -116,22 +116,23 @@ def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
         buffer = make_replay_buffer(cfg, tmp, seed=args.seed)
         for b in batches:
             buffer.extend(replay_record(b))
-        samples = [learner_batch(buffer.sample()) for _ in range(10 + args.updates)]
+        samples = [buffer.sample() for _ in range(10 + args.updates)]
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         upd, fwd, bwd = [], [], []
-        for i, s in enumerate(samples):
+        for i, raw in enumerate(samples):
+            s = learner_batch(raw.clone())  # a fresh sample, as train.py hands one to the update
             t = time.perf_counter()
-            s = s.clone()
             agent.update(s)  # one learner step of train.py: the noise step and the update
             if i >= 10:
                 upd.append(time.perf_counter() - t)
         params = [p for p in agent.loss.parameters() if p.requires_grad]
-        for s in samples[10:]:
+        for raw in samples[10:]:
+            s = learner_batch(raw.clone())
             t = time.perf_counter()
             with agent.reused_encodings():
-                out = agent.loss(s.clone())
+                out = agent.loss(s)
             t1 = time.perf_counter()
             losses = [v for k, v in out.items() if k.startswith("loss_")]
             torch.autograd.grad(sum(losses), params, allow_unused=True)

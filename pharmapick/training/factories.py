@@ -205,8 +205,15 @@ def replay_record(batch: TensorDictBase) -> TensorDictBase:
 
 
 def learner_batch(sample: TensorDictBase) -> TensorDictBase:
-    """A replay sample as the losses read it: float32 crops, and ``("next", "observation")`` filled with the
-    current crop (a placeholder of the right shape: the value estimator masks it by done = True)."""
-    sample["observation"] = sample["observation"].to(torch.float32)
-    sample["next", "observation"] = sample["observation"]
+    """A replay sample as the losses read it: float32 crops, and ``("next", "observation")`` filled with a
+    placeholder of the right shape, one zero crop expanded over the batch (no memory).
+
+    Every stored transition is terminal (:func:`replay_record`), so each loss multiplies the next-state value by
+    (1 - done) = 0. TorchRL's ``TD3Loss`` and ``SACLoss`` still run their target networks on the next observation;
+    on this placeholder the crop encoder encodes one crop instead of the batch
+    (:class:`~pharmapick.agents.networks.CropEncoder`), so those passes cost little. Do not clone the result: a
+    clone materialises the expanded placeholder."""
+    obs = sample["observation"].to(torch.float32)
+    sample["observation"] = obs
+    sample["next", "observation"] = obs.new_zeros(()).expand_as(obs)
     return sample

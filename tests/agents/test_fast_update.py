@@ -205,3 +205,96 @@ def test_crops_pooled_when_cut_equal_the_networks_input_pool():
         pooled_in = F.max_pool2d(torch.from_numpy(full.crops), 2)
         torch.testing.assert_close(pooled_in, torch.from_numpy(pooled.crops))
         torch.testing.assert_close(enc32(torch.from_numpy(pooled.crops)), enc64(torch.from_numpy(full.crops)), **TOL)
+
+
+@pytest.mark.parametrize("batch_shape", [(16,), (2, 16)])
+def test_encoder_encodes_a_broadcast_crop_once_with_the_gradients_of_its_copies(batch_shape):
+    """An expanded (stride-0) batch of one crop is encoded once; features and gradients equal those of the
+    materialised copies."""
+    torch.manual_seed(0)
+    enc = CropEncoder((4, S, S), NetworkConfig())
+    crop = torch.rand(4, S, S) - 0.3
+    broadcast = crop.expand(*batch_shape, 4, S, S)
+    calls = []
+    original = enc._encode
+    enc._encode = lambda obs: calls.append(obs.shape[:-3].numel()) or original(obs)
+    fast = enc(broadcast)
+    assert calls == [1]
+    ref = enc(broadcast.contiguous())
+    assert calls == [1, int(np.prod(batch_shape))]
+    torch.testing.assert_close(fast, ref, **TOL)
+    weights = torch.rand(*batch_shape, fast.shape[-1])  # a different gradient for every row
+    g_fast = torch.autograd.grad((fast * weights).sum(), list(enc.parameters()))
+    g_ref = torch.autograd.grad((ref * weights).sum(), list(enc.parameters()))
+    for a, b in zip(g_fast, g_ref, strict=True):
+        torch.testing.assert_close(a, b, **TOL)
+
+
+def _twin_agents(algo: str):
+    agents = []
+    for _ in range(2):  # two identical agents (a deep copy's optimisers would not step its loss's parameters)
+        torch.manual_seed(0)
+        agents.append(make_agent(algo_config(algo), OBS, ACT))
+    return agents
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_learner_batch_placeholder_costs_one_crop_and_learns_what_a_full_one_does(algo):
+    """``learner_batch`` puts one zero crop, expanded, where the terminal observation would be. TorchRL's TD3 and
+    SAC losses still run their target networks on it, on one crop instead of the batch; every update (losses,
+    targets, gradient steps) is the one a materialised zero placeholder gives."""
+    from pharmapick.training.factories import learner_batch
+
+    fast, ref = _twin_agents(algo)
+    raw = _batch().exclude(("next", "observation"))
+    sample = learner_batch(raw.clone())
+    placeholder = sample["next", "observation"]
+    assert placeholder.shape == sample["observation"].shape and placeholder.stride()[0] == 0
+    assert not placeholder.any()
+    encoders = {id(m): m for net in (fast.actor, fast.critic) for m in net.modules() if isinstance(m, CropEncoder)}
+    calls = []
+    for enc in encoders.values():
+        original = enc._encode
+        enc._encode = lambda obs, original=original: calls.append(obs.shape[:-3].numel()) or original(obs)
+    for _ in range(3):
+        torch.manual_seed(1)  # the same target-policy noise and action samples for both
+        m_fast = fast.update(learner_batch(raw.clone()))
+        full = learner_batch(raw.clone())
+        full["next", "observation"] = full["next", "observation"].contiguous()
+        torch.manual_seed(1)
+        m_ref = ref.update(full)
+        for key in ("train/loss_value", "train/loss_actor", "train/q_mean"):
+            torch.testing.assert_close(m_fast[key], m_ref[key], **TOL)
+    assert calls.count(1) >= 3 and set(calls) == {1, 16}  # target actor and both target critics on one crop
+    for a, b in zip(fast.loss.parameters(), ref.loss.parameters(), strict=True):
+        torch.testing.assert_close(a, b, **TOL)
+
+
+def test_sac_critics_encode_the_batch_once_per_update():
+    """SACLoss runs both critics on the batch in the value loss, and again with detached parameters in the actor
+    loss; with the feature reuse the second time costs no encoding, and the update is unchanged."""
+    from pharmapick.training.factories import learner_batch
+
+    fast, ref = _twin_agents("sac")
+    raw = _batch().exclude(("next", "observation"))
+    for _ in range(2):
+        torch.manual_seed(1)
+        m_fast = fast.update(learner_batch(raw.clone()))
+        torch.manual_seed(1)
+        with torch.no_grad():
+            q_ref = ref.q_value(raw)  # the reference: no reuse, the first critic before the step
+        out = ref.loss(learner_batch(raw.clone()))
+        ref.step_optimizers(("critic", "actor", "alpha"), out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"])
+        ref.target_updater.step()
+        torch.testing.assert_close(m_fast["train/loss_value"], out["loss_qvalue"].detach(), **TOL)
+        torch.testing.assert_close(m_fast["train/loss_actor"], out["loss_actor"].detach(), **TOL)
+        torch.testing.assert_close(m_fast["train/q_mean"], q_ref.mean(), **TOL)
+    for a, b in zip(fast.loss.parameters(), ref.loss.parameters(), strict=True):
+        torch.testing.assert_close(a, b, **TOL)
+    critic_encoders = {id(m): m for m in fast.critic.modules() if isinstance(m, CropEncoder)}
+    calls = []
+    for enc in critic_encoders.values():
+        original = enc._encode
+        enc._encode = lambda obs, original=original: calls.append(obs.shape[:-3].numel()) or original(obs)
+    fast.update(learner_batch(raw.clone()))
+    assert calls.count(16) == 2  # each critic's encoder once on the batch (the targets on the one-crop placeholder)

@@ -62,13 +62,16 @@ class SAC(Agent):
 
     def learn(self, batch: TensorDictBase) -> Metrics:
         noise = self.adapt_noise(batch)  # sac takes no noise: nothing to adapt, and no metric
-        out = self.loss(batch)
+        # The actor loss runs both critics on the batch again with detached copies of their parameters: inside
+        # reused_encodings those passes reuse the value loss's encodings (detached) instead of recomputing them.
+        with self.reused_encodings():
+            out = self.loss(batch)
+            with torch.no_grad():
+                q = self.q_value(batch)  # the first critic before the step, from the value loss's encoding
         names = ("critic", "actor", "alpha") if "alpha" in self.optimizers else ("critic", "actor")
         # The actor loss reads detached critics and the alpha loss detached log-probs, so one backward is clean.
         self.step_optimizers(names, out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"])
         self.target_updater.step()
-        with torch.no_grad():
-            q = self.q_value(batch)
         return {
             **noise,
             "train/loss_actor": out["loss_actor"].detach(),
