@@ -36,6 +36,7 @@ from torchrl.objectives import LossModule, ValueEstimators
 
 from pharmapick.agents.config import EVAL_NETWORKS, AlgoConfig
 from pharmapick.exploration.noise import NOISES, make_noise, step_noise
+from pharmapick.exploration.param_noise import AdaptiveParameterNoise, ParameterNoisePolicy
 from pharmapick.objectives import FusedSoftUpdate
 
 __all__ = ["ALGORITHMS", "Agent", "Metrics", "mean_metrics", "register_algorithm"]
@@ -91,10 +92,15 @@ class Agent:
         self.make_value_estimator()
         self.target_updater = FusedSoftUpdate(self.loss, tau=cfg.tau)
         self.noise: nn.Module | None = make_noise(noise_kind, cfg.noise, self.actor, action_spec)
-        # Exploration policy for collectors: the actor followed by the noise module (or the sac actor).
-        self.policy: TensorDictModuleBase = (
-            self.actor if self.noise is None else TensorDictSequential(self.actor, self.noise)
-        )
+        # Exploration policy for collectors: the actor followed by the noise module (or the sac actor); parameter
+        # noise acts with its perturbed actor alone (ParameterNoisePolicy).
+        self.policy: TensorDictModuleBase
+        if self.noise is None:
+            self.policy = self.actor
+        elif isinstance(self.noise, AdaptiveParameterNoise):
+            self.policy = ParameterNoisePolicy(self.actor, self.noise)
+        else:
+            self.policy = TensorDictSequential(self.actor, self.noise)
         self.num_updates = 0
         self.extra: dict[str, Any] = {"noise": noise_kind}  # carried in checkpoints (e.g. td3's last actor loss)
 

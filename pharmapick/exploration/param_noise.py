@@ -29,14 +29,14 @@ import copy
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from pharmapick.seeding import WorkerStream, worker_stream
 
-__all__ = ["AdaptiveParameterNoise", "unperturbed_parameter_names"]
+__all__ = ["AdaptiveParameterNoise", "ParameterNoisePolicy", "unperturbed_parameter_names"]
 
 # Normalisation layers keep their affine parameters clean (Plappert et al.: LayerNorm is not perturbed).
 _NORM_TYPES = (nn.LayerNorm, nn.GroupNorm, nn.modules.batchnorm._NormBase)
@@ -238,3 +238,21 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
         self._steps = int(state["steps"])
         self._updates = int(state["updates"])
         self._has_sample = bool(state["has_sample"])
+
+
+class ParameterNoisePolicy(TensorDictSequential):
+    """The exploration policy of parameter noise: ``TensorDictSequential(actor, noise)``, the same modules and
+    weights (so TorchRL's weight sync and a deep copy see what they would see), except that under RANDOM
+    exploration, where the noise module replaces the clean action with the perturbed actor's, the clean actor's
+    pass, whose output nothing reads, is skipped. Under any other exploration type both run, and the noise
+    module is the identity."""
+
+    def __init__(self, actor: TensorDictModule, noise: AdaptiveParameterNoise) -> None:
+        super().__init__(actor, noise)
+
+    def forward(self, *args, **kwargs):
+        """Under RANDOM exploration the noise module alone (on a tensordict); otherwise the sequence."""
+        if exploration_type() is ExplorationType.RANDOM and len(args) == 1 and not kwargs:
+            if isinstance(args[0], TensorDictBase):
+                return self.module[1](args[0])
+        return super().forward(*args, **kwargs)

@@ -10,7 +10,11 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.agents.networks import NetworkConfig, make_actor
-from pharmapick.exploration.param_noise import AdaptiveParameterNoise, unperturbed_parameter_names
+from pharmapick.exploration.param_noise import (
+    AdaptiveParameterNoise,
+    ParameterNoisePolicy,
+    unperturbed_parameter_names,
+)
 
 S = 16
 OBS = Composite(observation=Unbounded(shape=(4, S, S)))
@@ -86,9 +90,10 @@ def test_distance_is_rms_action_difference():
     assert float(noise.last_distance) == pytest.approx(d)
 
 
-def test_deterministic_evaluation_uses_clean_actor():
+@pytest.mark.parametrize("policy_class", [TensorDictSequential, ParameterNoisePolicy])
+def test_deterministic_evaluation_uses_clean_actor(policy_class):
     actor = _actor()
-    policy = TensorDictSequential(actor, AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0))
+    policy = policy_class(actor, AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0))
     with torch.no_grad():
         clean = actor(_obs())["action"]
         with set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -151,6 +156,29 @@ def test_weight_sync_payload_carries_perturbed_weights_and_sigma():
     keys = {".".join(k) for k in TensorDict.from_module(policy).keys(True, True)}
     assert any(k.startswith("module.1.perturbed_actor.") for k in keys)
     assert "module.1._sigma" in keys
+    fast = {".".join(k) for k in TensorDict.from_module(ParameterNoisePolicy(actor, noise)).keys(True, True)}
+    assert fast == keys  # the agent's policy syncs exactly what the plain sequence would
+
+
+def test_parameter_noise_policy_acts_like_the_sequence_without_the_clean_pass():
+    """Under RANDOM exploration the agent's policy gives the sequence's actions (same perturbations) and never
+    runs the clean actor; under DETERMINISTIC it is the clean actor."""
+    actor = _actor()
+    plain = TensorDictSequential(actor, AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0))
+    fast = ParameterNoisePolicy(actor, AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0))
+    calls = []
+    handle = actor.register_forward_hook(lambda *a: calls.append(1))
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        for is_init in (True, False, True):
+            want = plain(_obs(is_init=is_init))["action"]
+            n = len(calls)
+            got = fast(_obs(is_init=is_init))["action"]
+            assert len(calls) == n  # no clean-actor pass
+            assert torch.equal(got, want)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(fast(_obs())["action"], actor(_obs())["action"])
+    handle.remove()
+    assert len(calls) >= 4
 
 
 def test_invalid_arguments_raise():
