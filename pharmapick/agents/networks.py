@@ -163,13 +163,15 @@ class CropEncoder(nn.Module):
         self.in_shape = tuple(in_shape)
         self.out_dim = cfg.feature_dim
         self._reuse = False
-        self._cache: dict[tuple, torch.Tensor] = {}
+        self._cache: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
         _xavier_init(self)
 
     @contextlib.contextmanager
     def reuse_features(self) -> Iterator[None]:
-        """Within this block, encode each (observation, parameters) pair once. Only for code that does not step
-        an optimiser or modify an observation in place inside the block (e.g. one loss forward)."""
+        """Within this block, encode each (observation, parameters) pair once. Pairs are told apart by tensor
+        address, shape and strides (the block keeps each observation it encoded alive, so no other tensor takes its
+        address); so only for code that does not step an optimiser or modify an observation or a weight in place
+        inside the block (e.g. one loss forward)."""
         self._reuse, self._cache = True, {}
         try:
             yield
@@ -196,12 +198,13 @@ class CropEncoder(nn.Module):
         weights = self._weights()
         key = (obs.data_ptr(), tuple(obs.shape), tuple(obs.stride()), tuple(p.data_ptr() for p in weights))
         need_grad = torch.is_grad_enabled() and any(p.requires_grad for p in weights)
-        cached = self._cache.get(key)
+        _, cached = self._cache.get(key, (None, None))
         if cached is not None and (cached.requires_grad or not need_grad):
             feats = cached if need_grad else cached.detach()
         else:
             feats = self._encode(obs)
-            self._cache[key] = feats
+            # The entry holds the observation: while it lives, no other tensor can take its address (and key).
+            self._cache[key] = (obs, feats)
         return feats.reshape(*batch, self.out_dim)
 
     def _encode(self, obs: torch.Tensor) -> torch.Tensor:

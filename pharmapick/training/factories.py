@@ -197,7 +197,8 @@ def replay_record(batch: TensorDictBase) -> TensorDictBase:
     (1 - done) = 0: storing the terminal crop would double the buffer for nothing (see :func:`learner_batch`).
     """
     flat = batch.reshape(-1).select(*REPLAY_KEYS).clone()
-    if not bool(flat["next", "done"].all()):
+    # terminated, not done: a truncated transition (done, not terminated) bootstraps from its next observation.
+    if not bool(flat["next", "terminated"].all()):
         raise RuntimeError("replay_record assumes one-step episodes; store ('next', 'observation') for T > 1")
     # Crops are RGB in [0, 1] and heights of a few cm: float16 keeps ~3 significant digits at half the memory.
     flat["observation"] = flat["observation"].to(torch.float16)
@@ -212,7 +213,10 @@ def learner_batch(sample: TensorDictBase) -> TensorDictBase:
     (1 - done) = 0. TorchRL's ``TD3Loss`` and ``SACLoss`` still run their target networks on the next observation;
     on this placeholder the crop encoder encodes one crop instead of the batch
     (:class:`~pharmapick.agents.networks.CropEncoder`), so those passes cost little. Do not clone the result: a
-    clone materialises the expanded placeholder."""
+    clone materialises the expanded placeholder. Raises if a transition is not terminal (its next observation
+    would matter)."""
+    if not bool(sample["next", "terminated"].all()):
+        raise RuntimeError("learner_batch needs terminal transitions only (T = 1): a next observation would be lost")
     obs = sample["observation"].to(torch.float32)
     sample["observation"] = obs
     sample["next", "observation"] = obs.new_zeros(()).expand_as(obs)

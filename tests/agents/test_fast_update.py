@@ -101,6 +101,38 @@ def test_feature_reuse_encodes_once_and_only_inside_the_block():
     assert len(calls) == 4  # outside the block: value loss + actor loss's actor and critic (targets skipped)
 
 
+def test_feature_reuse_holds_its_observations_until_the_block_ends():
+    """The cache is keyed by the observation's address: it keeps the observation alive, so a new tensor cannot take
+    a freed one's address (and its features) inside the block; the block's end releases it."""
+    import weakref
+
+    enc = CropEncoder((4, S, S), NetworkConfig())
+    with enc.reuse_features(), torch.no_grad():
+        obs = torch.rand(8, 4, S, S)
+        ref = weakref.ref(obs)
+        first = enc(obs)
+        del obs
+        assert ref() is not None
+        other = torch.rand(8, 4, S, S)
+        torch.testing.assert_close(enc(other), enc._encode(other))
+        assert not torch.equal(enc(other), first)
+    assert ref() is None
+
+
+def test_learner_batch_and_replay_record_refuse_transitions_that_bootstrap():
+    """The zero-crop placeholder is only right when every transition is terminal: a truncated one (done but not
+    terminated) or a non-terminal one would bootstrap from a next observation that is not there."""
+    from pharmapick.training.factories import learner_batch, replay_record
+
+    truncated = _batch()
+    truncated["next", "terminated"][0] = False  # done stays True: a time-limit truncation
+    with pytest.raises(RuntimeError, match="one-step episodes"):
+        replay_record(truncated)
+    with pytest.raises(RuntimeError, match="terminal transitions only"):
+        learner_batch(_batch(terminated=None).exclude(("next", "observation")))
+    assert learner_batch(_batch().exclude(("next", "observation")))["next", "observation"].stride()[0] == 0
+
+
 def test_noise_step_inside_the_update_matches_it_before_and_encodes_the_batch_once():
     """self_ddpg's update measures Eq. 11 inside the loss's feature reuse: the same distance, sigma and losses as
     the noise step on its own before the update, and the clean actor costs no encoder pass of its own."""

@@ -6,6 +6,7 @@ The fixture stops the cluster with ``ray stop``, which stops every Ray process o
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -29,7 +30,8 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def cluster():
-    """A two-CPU head node with token authentication (Ray's default); clients get RAY_AUTH_MODE=token."""
+    """A two-CPU head node with token authentication (Ray's default); clients get RAY_AUTH_MODE=token and the
+    cluster's token in RAY_AUTH_TOKEN."""
     if shutil.which(RAY) is None:
         pytest.skip("the ray command is not installed")
     import ray
@@ -37,15 +39,18 @@ def cluster():
     if ray.is_initialized():  # a local Ray left in this process would die with `ray stop`, and take pytest with it
         ray.shutdown()
     port = _free_port()
-    env = {**os.environ, "RAY_AUTH_MODE": "token"}
+    # `ray start` needs a token to exist (only ray.init() makes ~/.ray/auth_token): a fresh one for this cluster.
+    auth = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    env = {**os.environ, **auth}
     start = [RAY, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false"]
     start += ["--object-store-memory=200000000"]  # not 30% of RAM in /dev/shm
     subprocess.run([*start, "--disable-usage-stats"], check=True, capture_output=True, env=env, timeout=120)
-    os.environ["RAY_AUTH_MODE"] = "token"  # for run_train's subprocesses
+    os.environ.update(auth)  # for run_train's subprocesses
     try:
         yield f"127.0.0.1:{port}"
     finally:
-        del os.environ["RAY_AUTH_MODE"]
+        for key in auth:
+            del os.environ[key]
         subprocess.run([RAY, "stop"], capture_output=True, env=env, timeout=120)
 
 

@@ -1,8 +1,10 @@
 # Hydra sweeps on a Ray cluster through hydra-ray-launcher (the ".[ray]" extra), one Ray task per job:
-#   ray start --head --port=6379                       # on the head node; `ray start --address=HEAD:6379` on the others
+#   ray get-auth-token --generate                      # on the head: ~/.ray/auth_token; copy it to every node and client
+#   RAY_AUTH_MODE=token ray start --head --port=6379   # on the head node; `ray start --address=HEAD:6379` on the others
 #   RAY_AUTH_MODE=token python train.py -m hydra/launcher=ray_cluster hydra.launcher.ray.init.address=HEAD:6379 algo=ddpg,td3 seed=0,1,2
-# Ray's token authentication (on by default since Ray 2.5x): clients need RAY_AUTH_MODE=token and the head's
-# ~/.ray/auth_token (or RAY_AUTH_TOKEN) on every machine. Every node needs the same pharmapick install. Run directories are written on the node that runs the job, under
+# Ray's token authentication: `ray start` runs without it where no token exists, so make one first; clients need
+# RAY_AUTH_MODE=token and the token (~/.ray/auth_token or RAY_AUTH_TOKEN). Every node needs the same pharmapick
+# install. Run directories are written on the node that runs the job, under
 # hydra.sweep.dir: use a shared file system (or run the sweep from the head with a single node's paths).
 # `hydra/launcher=ray` (the plugin's own config) starts a local Ray instead.
 defaults:
