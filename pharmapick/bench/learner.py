@@ -6,7 +6,9 @@
   batch ``--batch-size``, 1 torch thread) on batches sampled from real collected transitions; ``forward_ms`` (the
   loss forward, with the feature reuse the update uses) and ``backward_ms`` (backward of the summed losses) are
   measured on the same batches without stepping, so ``update_ms - forward_ms - backward_ms`` is the optimiser,
-  target update and noise adaptation;
+  target update and noise adaptation; ``sample_ms``: drawing the replay batch and :func:`~pharmapick.training.
+  factories.learner_batch` (float32 channels-last crops and the terminal placeholder), what train.py does before
+  each update and ``update_ms`` does not include;
 * ``collect_attempts_per_s``: env + perception + exploration policy alone (TorchRL collector with
   ``--workers`` workers, the policy acting from the first attempt, no updates);
 * ``train_attempts_per_s``: ``python train.py`` with the default config (plus ``--workers`` and ``--attempts``) in a
@@ -117,7 +119,16 @@ def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
         for b in batches:
             buffer.extend(replay_record(b))
         samples = [buffer.sample() for _ in range(10 + args.updates)]
-    threads = torch.get_num_threads()
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            prep = []
+            for _ in range(10 + args.updates):  # what train.py does before each update: sample, learner_batch
+                t = time.perf_counter()
+                learner_batch(buffer.sample())
+                prep.append(time.perf_counter() - t)
+        finally:
+            torch.set_num_threads(threads)
     torch.set_num_threads(1)
     try:
         upd, fwd, bwd = [], [], []
@@ -140,7 +151,12 @@ def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
             bwd.append(time.perf_counter() - t1)
     finally:
         torch.set_num_threads(threads)
-    return {"update_ms": _median_ms(upd), "forward_ms": _median_ms(fwd), "backward_ms": _median_ms(bwd)}
+    return {
+        "update_ms": _median_ms(upd),
+        "forward_ms": _median_ms(fwd),
+        "backward_ms": _median_ms(bwd),
+        "sample_ms": _median_ms(prep[10:]),
+    }
 
 
 def _train(args: argparse.Namespace, extra: list[str]) -> float:

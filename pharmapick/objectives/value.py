@@ -49,7 +49,7 @@ def use_terminal_td0(loss: DDPGLoss, gamma: float) -> DDPGLoss:
 
 
 class FusedSoftUpdate(SoftUpdate):
-    """Eq. 9, ``theta' <- tau * theta + (1 - tau) * theta'``, one in-place ``lerp_`` per tensor under ``no_grad``.
+    """Eq. 9, ``theta' <- tau * theta + (1 - tau) * theta'``: one in-place foreach ``lerp_`` over every tensor.
 
     TorchRL's ``SoftUpdate`` lerps through ``.data`` views of each parameter TensorDict (building new TensorDicts on
     every call); this implements its ``_step`` hook with the same arithmetic, pairing tensors by key (a
@@ -59,6 +59,6 @@ class FusedSoftUpdate(SoftUpdate):
 
     @torch.no_grad()
     def _step(self, p_source: TensorDictBase, p_target: TensorDictBase) -> None:
-        weight = 1 - self.eps
-        for key, target in p_target.items(True, True):
-            target.lerp_(p_source.get(key), weight)
+        pairs = list(p_target.items(True, True))
+        targets, sources = [t for _, t in pairs], [p_source.get(key) for key, _ in pairs]
+        torch._foreach_lerp_(targets, sources, 1 - self.eps)  # one call for every tensor (PyTorch's foreach ops)

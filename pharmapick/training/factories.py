@@ -206,8 +206,8 @@ def replay_record(batch: TensorDictBase) -> TensorDictBase:
 
 
 def learner_batch(sample: TensorDictBase) -> TensorDictBase:
-    """A replay sample as the losses read it: float32 crops, and ``("next", "observation")`` filled with a
-    placeholder of the right shape, one zero crop expanded over the batch (no memory).
+    """A replay sample as the losses read it: float32 crops (channels-last), and ``("next", "observation")`` filled
+    with a placeholder of the right shape, one zero crop expanded over the batch (no memory).
 
     Every stored transition is terminal (:func:`replay_record`), so each loss multiplies the next-state value by
     (1 - done) = 0. TorchRL's ``TD3Loss`` and ``SACLoss`` still run their target networks on the next observation;
@@ -217,7 +217,13 @@ def learner_batch(sample: TensorDictBase) -> TensorDictBase:
     would matter)."""
     if not bool(sample["next", "terminated"].all()):
         raise RuntimeError("learner_batch needs terminal transitions only (T = 1): a next observation would be lost")
-    obs = sample["observation"].to(torch.float32)
+    obs = sample["observation"]
+    if obs.dim() == 4:
+        # The float16 -> float32 copy lays the crops out channels-last as it goes: the encoder's 1x1 convs want that
+        # layout (CropEncoder), and would otherwise make a second copy of the batch on every encoding.
+        obs = obs.to(torch.float32, memory_format=torch.channels_last)
+    else:
+        obs = obs.to(torch.float32)
     sample["observation"] = obs
     sample["next", "observation"] = obs.new_zeros(()).expand_as(obs)
     return sample

@@ -133,6 +133,24 @@ def test_learner_batch_and_replay_record_refuse_transitions_that_bootstrap():
     assert learner_batch(_batch().exclude(("next", "observation")))["next", "observation"].stride()[0] == 0
 
 
+def test_learner_batch_hands_the_encoder_channels_last_crops_it_does_not_copy_again(monkeypatch):
+    """The float16 -> float32 copy of a replay sample lays the crops out channels-last, with the same values; the
+    encoder then encodes them without a layout copy of its own (its ``contiguous`` returns the input's storage)."""
+    from pharmapick.training.factories import learner_batch, replay_record
+
+    raw = replay_record(_batch())
+    sample = learner_batch(raw.clone())
+    obs = sample["observation"]
+    assert obs.dtype == torch.float32 and obs.is_contiguous(memory_format=torch.channels_last)
+    torch.testing.assert_close(obs, raw["observation"].float(), rtol=0, atol=0)
+    enc = CropEncoder((4, S, S), NetworkConfig())
+    layer = enc.conv[0]
+    seen = []
+    monkeypatch.setattr(layer, "forward", lambda x: (seen.append(x.data_ptr()), PointwiseConv.forward(layer, x))[1])
+    torch.testing.assert_close(enc(obs), enc(obs.contiguous()), **TOL)  # both layouts, the same features
+    assert seen[0] == obs.data_ptr() and seen[1] != obs.data_ptr()
+
+
 def test_noise_step_inside_the_update_matches_it_before_and_encodes_the_batch_once():
     """self_ddpg's update measures Eq. 11 inside the loss's feature reuse: the same distance, sigma and losses as
     the noise step on its own before the update, and the clean actor costs no encoder pass of its own."""

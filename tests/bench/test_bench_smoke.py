@@ -56,7 +56,7 @@ def test_learner_bench_reports_update_and_throughput_keys(capsys):
     args = ["learner", "--json", "--workers", "1", "--collect-attempts", "16", "--updates", "3"]
     out = _bench(capsys, [*args, "--attempts", "24", *tiny])
     assert out["algo"] == "self_ddpg" and out["threads"] == 1 and out["batch_size"] == 64
-    assert out["update_ms"] >= out["forward_ms"] > 0 and out["backward_ms"] > 0
+    assert out["update_ms"] >= out["forward_ms"] > 0 and out["backward_ms"] > 0 and out["sample_ms"] > 0
     assert out["collect_attempts_per_s"] > 0 and out["train_attempts_per_s"] > 0
     assert abs(out["ratio"] - out["train_attempts_per_s"] / out["collect_attempts_per_s"]) < 0.01
 
