@@ -28,6 +28,7 @@ from pharmapick.agents import mean_metrics
 from pharmapick.training.cli import exit_if_invalid, exit_on, validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
 from pharmapick.training.episodes import batch_stats, eval_recorder, record_steps
+from pharmapick.training.eval_workers import EvalWorkers
 from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import (
     BackendUnavailable,
@@ -74,6 +75,8 @@ def main(dcfg: DictConfig) -> float:
     metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
     metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on (redone)
     recorder = make_recorder(cfg, run_dir, metadata)
+    # Started before the collection workers, so both start up at once (evaluation workers: daemons, stopped at exit).
+    eval_workers = EvalWorkers(cfg, agent, t.eval_workers, t.eval_seed) if t.eval_workers else None
     with exit_on(BackendUnavailable):  # e.g. a Ray cluster that cannot be reached: one line, exit 2
         batches = make_batches(cfg, agent.policy, resume_attempts=counters.attempts)
     catalogue = eval_env.base_env.catalogue
@@ -120,7 +123,7 @@ def main(dcfg: DictConfig) -> float:
             monitor.progress(metrics)
             if monitor.evaluation_due():
                 record = eval_recorder(recorder, step=counters.attempts, catalogue=catalogue, scene=cfg.env.scene.name)
-                result = evaluate(eval_policy, eval_env, t.eval_episodes, t.eval_seed, on_episode=record)
+                result = evaluate(eval_policy, eval_env, t.eval_episodes, t.eval_seed, record, eval_workers)
                 ev = result.metrics()
                 for k, v in ev.items():
                     logger.log_scalar(k, v, step=counters.attempts)
@@ -146,6 +149,8 @@ def main(dcfg: DictConfig) -> float:
         batches.close()  # a collection still running ends first
         batches.collector.shutdown()
         eval_env.close()
+        if eval_workers is not None:
+            eval_workers.close()
         logger.close()  # flushes the event file / finishes the wandb run
         if recorder is not None:
             recorder.close()

@@ -156,6 +156,8 @@ def main(argv: list[str] | None = None) -> int:
             if value not in ("true", "false"):
                 raise ValueError(f"table={value}: must be one of true, false")
         job = checkpoint_job([a for a in argv if not a.startswith("table=")], default_episodes=200)
+        if "workers" in job.own:
+            raise ValueError("workers= is evaluate's option: diagnose runs its episodes in this process")
     except ValueError as err:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2

@@ -6,7 +6,8 @@ the same overrides train.py takes (groups such as ``env=clutter`` or ``detector=
 (``env=multi_drug_heldout``: a held-out catalogue on wider pose ranges). Prints one JSON line with
 ``success_rate``, ``ci95``, ``mispicks`` (wrong packs lifted) with ``dispensed_mispicks`` (of them, dispensed) and
 ``caught_mispicks`` (caught by the interlock and put back), ``target_occluded`` (requested drug too covered to
-attempt), ``cornell_accuracy``, ``suction_point_accuracy``, ``attempts_per_s``
+attempt), ``cornell_accuracy``, ``suction_point_accuracy``, ``attempts_per_s`` (``workers=N``: the episodes run in N
+processes, with the same results)
 and writes the episodes to ``<out>/episodes.mcap`` (default: a new ``<checkpoint>/../../eval/<time>``; every attempt,
 or none with ``recording.mode=off``) and the report to ``<out>/result.json``.
 """
@@ -42,6 +43,8 @@ class CheckpointArgs:
     """First evaluation seed; None: the checkpoint config's trainer.eval_seed."""
     out: str | None = setting(None, path="output_dir")
     """Directory for episodes.mcap and result.json (evaluate); None: <checkpoint>/../../eval/<time>."""
+    workers: int = setting(0, ge=0)
+    """evaluate: processes that run the episodes (0: this process); the same results, in episode order."""
 
 
 def _split_args(argv: list[str]) -> tuple[dict, list[str]]:
@@ -135,7 +138,7 @@ class CheckpointJob:
     """What a checkpoint command line resolves to (``evaluate``, ``diagnose``)."""
 
     own: dict
-    """This command's own arguments (checkpoint, episodes, out, seed)."""
+    """This command's own arguments (checkpoint, episodes, out, seed, workers)."""
     overrides: list[str]
     """The train.py overrides applied on top of the checkpoint's config."""
     state: dict
@@ -145,6 +148,8 @@ class CheckpointJob:
     """The resolved TrainConfig."""
     episodes: int
     first_seed: int
+    workers: int = 0
+    """evaluate's episode processes (0: in this process)."""
 
 
 def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> CheckpointJob:
@@ -168,7 +173,7 @@ def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> Chec
     default = cfg.trainer.eval_episodes if default_episodes is None else default_episodes
     episodes = default if args.episodes is None else args.episodes
     first_seed = cfg.trainer.eval_seed if args.seed is None else args.seed
-    return CheckpointJob(own, overrides, state, meta, ckpt_dir, cfg, episodes, first_seed)
+    return CheckpointJob(own, overrides, state, meta, ckpt_dir, cfg, episodes, first_seed, args.workers)
 
 
 def trained_agent(job: CheckpointJob, env):
@@ -207,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from pharmapick.recording import EpisodeRecorder
     from pharmapick.training.episodes import eval_recorder
+    from pharmapick.training.eval_workers import EvalWorkers
     from pharmapick.training.evaluation import evaluate
     from pharmapick.training.factories import make_eval_policy, make_pick_env
 
@@ -214,17 +220,20 @@ def main(argv: list[str] | None = None) -> int:
     episodes, first_seed = job.episodes, job.first_seed
     torch.set_num_threads(1)
     env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
-    policy = make_eval_policy(trained_agent(job, env))
+    agent = trained_agent(job, env)
+    policy = make_eval_policy(agent)
     out_dir = Path(own["out"]) if "out" in own else _new_eval_dir(ckpt_dir.parent.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
     mcap = out_dir / "episodes.mcap" if cfg.recording.mode != "off" else None  # every other mode: all attempts
     try:
         meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}
         recorder = EpisodeRecorder(mcap, metadata=meta_rec, mode="all") if mcap else contextlib.nullcontext()
-        with recorder as rec:
+        n = job.workers
+        workers = EvalWorkers(cfg, agent, n, env_seed=first_seed) if n else contextlib.nullcontext()
+        with recorder as rec, workers as pool:
             step, catalogue = int(meta.get("step", 0)), env.base_env.catalogue
             record = eval_recorder(rec, step=step, catalogue=catalogue, scene=cfg.env.scene.name)
-            result = evaluate(policy, env, episodes, first_seed, on_episode=record)  # each attempt written as it ends
+            result = evaluate(policy, env, episodes, first_seed, record, pool)  # each attempt written as it ends
     finally:
         env.close()
     m = result.metrics()

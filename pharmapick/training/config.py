@@ -97,6 +97,10 @@ class TrainerConfig:
     """Evaluation attempts, each on its own fixed evaluation seed."""
     eval_seed: int = setting(1_000_000, ge=0)
     """First evaluation seed; evaluation scenes never overlap training ones."""
+    eval_workers: int = setting(0, ge=0)
+    """Processes that run the evaluation episodes, started once per run (0: the training process runs them). Each
+    episode is fixed by its seed, so the results are the same; the collection workers idle during an evaluation, and
+    these use the cores they leave (:mod:`pharmapick.training.eval_workers`)."""
     checkpoint_every: int = setting(500, ge=0)
     """Save checkpoints/step-XXXXXXXXXXXX.torchrl every this many attempts (and at the end); 0: with evaluations."""
     threads: int = setting(1, ge=1)

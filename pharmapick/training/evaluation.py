@@ -25,6 +25,7 @@ from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.metrics import cornell_success, suction_point_success, world_top_face_rect
 from pharmapick.sim.outcomes import REASONS
+from pharmapick.training.eval_workers import EvalWorkers, run_episode
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -124,19 +125,28 @@ _DRUG_KEYS = ("episodes", "successes", "mispicks", "dispensed_mispicks")
 
 
 def evaluate(
-    policy, env, episodes: int, first_seed: int, on_episode: Callable[[int, TensorDictBase], None] | None = None
+    policy,
+    env,
+    episodes: int,
+    first_seed: int,
+    on_episode: Callable[[int, TensorDictBase], None] | None = None,
+    workers: EvalWorkers | None = None,
 ) -> EvalResult:
     """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i; ``on_episode(i, td)``
-    sees each attempt as it ends (e.g. to record it), so nothing of an attempt is kept past it."""
+    sees each attempt as it ends (e.g. to record it), so nothing of an attempt is kept past it. With ``workers``
+    the attempts run in those processes (on the weights of the agent they serve; ``policy`` is not used) and arrive
+    here in episode order: the same result."""
     successes = mispicks = cornell = suction = 0
     reasons: dict[str, int] = {}
     per_drug: dict[str, dict[str, int]] = {}
     names = [d.name for d in env.base_env.catalogue.drugs]
     t0 = time.perf_counter()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        for i in range(episodes):
-            env.set_seed(first_seed + i)
-            td = env.rollout(1, policy, break_when_any_done=True)[0]
+        if workers is not None:
+            steps = workers.episodes(episodes, first_seed)
+        else:
+            steps = (run_episode(policy, env, first_seed + i) for i in range(episodes))
+        for i, td in enumerate(steps):
             out = td["next", "outcome"]
             successes += bool(out["success"])
             mispicks += bool(out["mispick"])

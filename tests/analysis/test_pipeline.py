@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from pharmapick.analysis.evaluate import _new_eval_dir
+from pharmapick.recording import read_log
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "training"))
@@ -82,6 +83,27 @@ def test_evaluate_prints_the_json_keys(sweep, tmp_path):
     assert sum(row["episodes"] for row in out["per_drug"].values()) == 3
     assert sum(row["successes"] for row in out["per_drug"].values()) == round(3 * out["success_rate"])
     assert (tmp_path / "episodes.mcap").stat().st_size > 0
+
+
+def test_evaluate_with_workers_reports_what_one_process_reports(sweep, tmp_path):
+    reports = {}
+    for n in (0, 2):
+        args = [f"checkpoint={sweep / 's1'}", "episodes=5", f"out={tmp_path / str(n)}", "perception.crop_size=32"]
+        proc = _module("pharmapick.evaluate", *args, f"workers={n}")
+        assert proc.returncode == 0, proc.stderr
+        reports[n] = json.loads(proc.stdout.strip().splitlines()[-1])
+    for report in reports.values():
+        report.pop("attempts_per_s"), report.pop("mcap")
+    assert reports[2] == reports[0] and reports[0]["episodes"] == 5
+    outcomes = [[e.outcome for e in read_log(tmp_path / str(n) / "episodes.mcap").episodes] for n in (0, 2)]
+    assert outcomes[1] == outcomes[0] and len(outcomes[0]) == 5  # every attempt recorded, in episode order
+    for command, bad, message in (
+        ("pharmapick.evaluate", "workers=-1", "workers"),
+        ("pharmapick.analysis.diagnose", "workers=2", "evaluate's option"),
+    ):
+        proc = _module(command, f"checkpoint={sweep / 's1'}", bad)
+        last = proc.stderr.strip().splitlines()[-1]
+        assert proc.returncode == 2 and last.startswith("error:") and message in last, proc.stderr
 
 
 def test_evaluate_without_recording_writes_no_mcap_and_each_evaluation_gets_its_own_directory(sweep, tmp_path):

@@ -1,0 +1,144 @@
+"""Evaluation episodes run in worker processes, with the results the in-process evaluation gives.
+
+An evaluation episode is fixed by its seed (``env.set_seed(first_seed + i)``: the scene, the detector's errors and
+the deterministic policy's choice), not by the episodes before it, so episode ``i`` may run anywhere. Each of ``n``
+workers holds its own evaluation env and inference policy, built from the run's config; for an evaluation it loads
+the trained weights (the loss's state: online and target networks) and runs episodes ``w, w + n, w + 2n, ...``. The
+caller receives every episode in episode order (:meth:`EvalWorkers.episodes`), so the metrics, the per-drug table
+and the MCAP recording are those of :func:`~pharmapick.training.evaluation.evaluate` in one process.
+
+In training (``trainer.eval_workers``) the workers are started once and live across evaluations: while the main
+process evaluates, the collection workers idle, so evaluating in parallel uses the cores they leave. The
+``pharmapick.evaluate`` command takes ``workers=N`` the same way.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import traceback
+from collections.abc import Iterator
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+__all__ = ["EvalWorkers", "run_episode"]
+
+
+def run_episode(policy, env, seed: int) -> TensorDictBase:
+    """One deterministic evaluation attempt on ``seed`` (call under ``torch.no_grad`` and DETERMINISTIC exploration)."""
+    env.set_seed(seed)
+    return env.rollout(1, policy, break_when_any_done=True)[0]
+
+
+def _serve(cfg, env_seed: int, index: int, workers: int, conn) -> None:
+    """A worker's loop: build the env and the inference policy once, then run evaluations until told to stop."""
+    from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
+
+    env = None
+    try:
+        torch.set_num_threads(1)
+        env = make_pick_env(cfg, seed=env_seed, selection="first", evaluation=True)
+        agent = make_training_agent(cfg, env)
+        policy = make_eval_policy(agent)
+        conn.send(("ready", None))
+        while (job := conn.recv()) is not None:
+            state, episodes, first_seed = job
+            agent.loss.load_state_dict(state)
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                for i in range(index, episodes, workers):
+                    conn.send(("episode", run_episode(policy, env, first_seed + i)))
+    except (EOFError, KeyboardInterrupt):  # the trainer went away: nothing to report to
+        pass
+    except BaseException as err:  # noqa: BLE001 - reported to the trainer, which raises it as one line
+        last = traceback.format_exception_only(type(err), err)[-1].strip()
+        try:
+            conn.send(("error", f"evaluation worker {index}: {last}"))
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+    finally:
+        if env is not None:
+            env.close()
+        conn.close()
+
+
+class EvalWorkers:
+    """``workers`` evaluation processes for ``agent``'s config (``cfg``, the run's TrainConfig; see the module doc);
+    each evaluation sends them the agent's weights as they are then. Use as a context manager or :meth:`close` it."""
+
+    def __init__(self, cfg, agent, workers: int, env_seed: int) -> None:
+        if workers < 1:
+            raise ValueError(f"EvalWorkers needs workers >= 1, got {workers}")
+        ctx = mp.get_context("spawn")  # like TorchRL's collector workers: no forked MuJoCo/EGL or torch state
+        self.agent, self.workers = agent, workers
+        self._conns, self._procs = [], []
+        try:
+            for w in range(workers):
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(
+                    target=_serve, args=(cfg, env_seed, w, workers, child), daemon=True, name=f"pharmapick-eval-{w}"
+                )
+                proc.start()
+                child.close()
+                self._conns.append(parent)
+                self._procs.append(proc)
+        except BaseException:
+            self.close()
+            raise
+        self._ready = False  # the workers start in the background; the first evaluation waits for them
+
+    def _receive(self, w: int, expected: str) -> Any:
+        try:
+            kind, payload = self._conns[w].recv()
+        except (EOFError, ConnectionError) as err:
+            code = self._procs[w].exitcode
+            raise RuntimeError(f"evaluation worker {w} died (exit code {code})") from err
+        if kind == "error":
+            raise RuntimeError(payload)
+        if kind != expected:
+            raise RuntimeError(f"evaluation worker {w} sent {kind!r}, expected {expected!r}")
+        return payload
+
+    def episodes(self, episodes: int, first_seed: int) -> Iterator[TensorDictBase]:
+        """Evaluate the agent's current weights: yield episode 0, 1, ..., ``episodes - 1`` (seed ``first_seed + i``).
+        Stopping early (or an error) stops the workers: their remaining episodes would answer the next call."""
+        if not self._conns:
+            raise RuntimeError("the evaluation workers are closed")
+        if not self._ready:
+            for w in range(self.workers):
+                self._receive(w, "ready")
+            self._ready = True
+        state = self.agent.loss.state_dict()
+        for conn in self._conns:
+            conn.send((state, episodes, first_seed))
+        done = 0
+        try:
+            for i in range(episodes):
+                yield self._receive(i % self.workers, "episode")
+                done += 1
+        finally:
+            if done < episodes:
+                self.close()
+
+    def close(self) -> None:
+        """Stop the workers (waits a few seconds for each, then terminates it)."""
+        for conn in self._conns:
+            try:
+                conn.send(None)
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout=5)
+        for conn in self._conns:
+            conn.close()
+        self._conns, self._procs = [], []
+
+    def __enter__(self) -> EvalWorkers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

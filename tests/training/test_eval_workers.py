@@ -1,0 +1,74 @@
+"""Evaluation in worker processes gives what evaluation in the training process gives, episode for episode."""
+
+import csv
+from pathlib import Path
+
+import pytest
+import torch
+from train_helpers import TINY, run_train
+
+from pharmapick.training.config import compose_config
+from pharmapick.training.eval_workers import EvalWorkers
+from pharmapick.training.evaluation import evaluate
+from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
+
+OVERRIDES = ["perception.crop_size=32", "algo=td3"]  # td3: its critics' weights live in the loss, not the modules
+SEED = 1_000_000
+
+
+def _episodes(agent, env, n, workers=None):
+    seen = []
+
+    def keep(i, td):
+        seen.append((i, td["action"], td["next", "outcome"]))
+
+    return evaluate(make_eval_policy(agent), env, n, SEED, keep, workers), seen
+
+
+def test_worker_evaluation_equals_in_process_evaluation_and_follows_the_weights():
+    torch.manual_seed(0)
+    cfg = compose_config(OVERRIDES)
+    env = make_pick_env(cfg, seed=SEED, selection="first", evaluation=True)
+    try:
+        agent = make_training_agent(cfg, env)
+        with EvalWorkers(cfg, agent, workers=2, env_seed=SEED) as workers:
+            for round_ in range(2):
+                if round_:  # new weights: the workers must act with them, not with the first round's
+                    with torch.no_grad():
+                        for p in agent.loss.parameters():
+                            p.add_(0.05 * torch.randn_like(p))
+                local, local_eps = _episodes(agent, env, 5)
+                remote, remote_eps = _episodes(agent, env, 5, workers)
+                assert [i for i, *_ in remote_eps] == list(range(5))
+                for (_, a, o), (_, b, p) in zip(local_eps, remote_eps, strict=True):
+                    torch.testing.assert_close(a, b, rtol=0, atol=0)
+                    assert (o == p).all()
+                assert (remote.successes, remote.reasons, remote.per_drug, remote.cornell) == (
+                    local.successes,
+                    local.reasons,
+                    local.per_drug,
+                    local.cornell,
+                )
+                if round_ == 0:
+                    first = [a for _, a, _ in remote_eps]
+            assert any(not torch.equal(a, b) for a, (_, b, _) in zip(first, remote_eps, strict=True))
+        with pytest.raises(RuntimeError, match="closed"):
+            next(workers.episodes(1, SEED))
+    finally:
+        env.close()
+
+
+def _scalars(run_dir: Path, name: str) -> list[tuple[str, str]]:
+    path = next(run_dir.glob(f"logs/**/scalars/{name}.csv"))
+    with open(path) as f:
+        return [tuple(r) for r in csv.reader(f)]
+
+
+@pytest.mark.slow
+def test_training_with_evaluation_workers_logs_the_same_evaluations(tmp_path):
+    runs = {}
+    for n in (0, 2):
+        runs[n] = tmp_path / f"w{n}"
+        run_train([*TINY, "trainer.eval_episodes=3", f"trainer.eval_workers={n}", f"hydra.run.dir={runs[n]}"])
+    for name in ("eval/success_rate", "eval/cornell_accuracy", "train/loss_value"):
+        assert _scalars(runs[2], name) == _scalars(runs[0], name)
