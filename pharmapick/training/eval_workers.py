@@ -23,7 +23,22 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-__all__ = ["EvalWorkers", "run_episode"]
+__all__ = ["NOT_SENT", "EvalWorkers", "run_episode"]
+
+NOT_SENT = (
+    "segmentation",
+    "candidates",
+    "target_face",
+    ("next", "segmentation"),
+    ("next", "candidates"),
+    ("next", "target_face"),
+    ("next", "rgb"),
+    ("next", "depth"),
+    ("next", "observation"),
+)
+"""Keys of an episode a worker does not send back: nothing the evaluation's metrics or its MCAP recording read (the
+candidate crops, the segmentation and the next-state images: 3.8 of an episode's 4.3 MB, whose pickling cost as
+much as the episode)."""
 
 
 def run_episode(policy, env, seed: int) -> TensorDictBase:
@@ -48,7 +63,7 @@ def _serve(cfg, env_seed: int, index: int, workers: int, conn) -> None:
             agent.loss.load_state_dict(state)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
                 for i in range(index, episodes, workers):
-                    conn.send(("episode", run_episode(policy, env, first_seed + i)))
+                    conn.send(("episode", run_episode(policy, env, first_seed + i).exclude(*NOT_SENT)))
     except (EOFError, KeyboardInterrupt):  # the trainer went away: nothing to report to
         pass
     except BaseException as err:  # noqa: BLE001 - reported to the trainer, which raises it as one line
@@ -100,15 +115,20 @@ class EvalWorkers:
             raise RuntimeError(f"evaluation worker {w} sent {kind!r}, expected {expected!r}")
         return payload
 
-    def episodes(self, episodes: int, first_seed: int) -> Iterator[TensorDictBase]:
-        """Evaluate the agent's current weights: yield episode 0, 1, ..., ``episodes - 1`` (seed ``first_seed + i``).
-        Stopping early (or an error) stops the workers: their remaining episodes would answer the next call."""
+    def wait_ready(self) -> None:
+        """Wait until every worker has built its env and policy (the first evaluation does; call it to keep start-up
+        out of a timed region)."""
         if not self._conns:
             raise RuntimeError("the evaluation workers are closed")
         if not self._ready:
             for w in range(self.workers):
                 self._receive(w, "ready")
             self._ready = True
+
+    def episodes(self, episodes: int, first_seed: int) -> Iterator[TensorDictBase]:
+        """Evaluate the agent's current weights: yield episode 0, 1, ..., ``episodes - 1`` (seed ``first_seed + i``).
+        Stopping early (or an error) stops the workers: their remaining episodes would answer the next call."""
+        self.wait_ready()
         state = self.agent.loss.state_dict()
         for conn in self._conns:
             conn.send((state, episodes, first_seed))

@@ -140,6 +140,8 @@ def evaluate(
     reasons: dict[str, int] = {}
     per_drug: dict[str, dict[str, int]] = {}
     names = [d.name for d in env.base_env.catalogue.drugs]
+    if workers is not None:
+        workers.wait_ready()  # their start-up is not evaluation time
     t0 = time.perf_counter()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         if workers is not None:

@@ -97,13 +97,16 @@ def test_evaluate_with_workers_reports_what_one_process_reports(sweep, tmp_path)
     assert reports[2] == reports[0] and reports[0]["episodes"] == 5
     outcomes = [[e.outcome for e in read_log(tmp_path / str(n) / "episodes.mcap").episodes] for n in (0, 2)]
     assert outcomes[1] == outcomes[0] and len(outcomes[0]) == 5  # every attempt recorded, in episode order
+    before = (tmp_path / "0" / "result.json").read_bytes()
     for command, bad, message in (
         ("pharmapick.evaluate", "workers=-1", "workers"),
         ("pharmapick.analysis.diagnose", "workers=2", "evaluate's option"),
+        ("pharmapick.evaluate", f"out={tmp_path / '0'}", "already holds result.json and episodes.mcap"),
     ):
         proc = _module(command, f"checkpoint={sweep / 's1'}", bad)
         last = proc.stderr.strip().splitlines()[-1]
         assert proc.returncode == 2 and last.startswith("error:") and message in last, proc.stderr
+    assert (tmp_path / "0" / "result.json").read_bytes() == before
 
 
 def test_evaluate_without_recording_writes_no_mcap_and_each_evaluation_gets_its_own_directory(sweep, tmp_path):
