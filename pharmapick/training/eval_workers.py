@@ -15,6 +15,7 @@ process evaluates, the collection workers idle, so evaluating in parallel uses t
 from __future__ import annotations
 
 import multiprocessing as mp
+import pickle
 import traceback
 from collections.abc import Iterator
 from typing import Any
@@ -47,6 +48,16 @@ def run_episode(policy, env, seed: int) -> TensorDictBase:
     return env.rollout(1, policy, break_when_any_done=True)[0]
 
 
+def _send(conn, obj) -> None:
+    # Plain pickle bytes: ``Connection.send`` pickles with multiprocessing's ForkingPickler, for which torch moves
+    # every tensor into a shared-memory segment of its own (dozens per episode), which costs more than the episode.
+    conn.send_bytes(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def _recv(conn):
+    return pickle.loads(conn.recv_bytes())
+
+
 def _serve(cfg, env_seed: int, index: int, workers: int, conn) -> None:
     """A worker's loop: build the env and the inference policy once, then run evaluations until told to stop."""
     from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
@@ -57,19 +68,19 @@ def _serve(cfg, env_seed: int, index: int, workers: int, conn) -> None:
         env = make_pick_env(cfg, seed=env_seed, selection="first", evaluation=True)
         agent = make_training_agent(cfg, env)
         policy = make_eval_policy(agent)
-        conn.send(("ready", None))
-        while (job := conn.recv()) is not None:
+        _send(conn, ("ready", None))
+        while (job := _recv(conn)) is not None:
             state, episodes, first_seed = job
             agent.loss.load_state_dict(state)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
                 for i in range(index, episodes, workers):
-                    conn.send(("episode", run_episode(policy, env, first_seed + i).exclude(*NOT_SENT)))
+                    _send(conn, ("episode", run_episode(policy, env, first_seed + i).exclude(*NOT_SENT)))
     except (EOFError, KeyboardInterrupt):  # the trainer went away: nothing to report to
         pass
     except BaseException as err:  # noqa: BLE001 - reported to the trainer, which raises it as one line
         last = traceback.format_exception_only(type(err), err)[-1].strip()
         try:
-            conn.send(("error", f"evaluation worker {index}: {last}"))
+            _send(conn, ("error", f"evaluation worker {index}: {last}"))
         except (BrokenPipeError, EOFError, OSError):
             pass
     finally:
@@ -105,7 +116,7 @@ class EvalWorkers:
 
     def _receive(self, w: int, expected: str) -> Any:
         try:
-            kind, payload = self._conns[w].recv()
+            kind, payload = _recv(self._conns[w])
         except (EOFError, ConnectionError) as err:
             code = self._procs[w].exitcode
             raise RuntimeError(f"evaluation worker {w} died (exit code {code})") from err
@@ -131,7 +142,7 @@ class EvalWorkers:
         self.wait_ready()
         state = self.agent.loss.state_dict()
         for conn in self._conns:
-            conn.send((state, episodes, first_seed))
+            _send(conn, (state, episodes, first_seed))
         done = 0
         try:
             for i in range(episodes):
@@ -145,7 +156,7 @@ class EvalWorkers:
         """Stop the workers (waits a few seconds for each, then terminates it)."""
         for conn in self._conns:
             try:
-                conn.send(None)
+                _send(conn, None)
             except (BrokenPipeError, EOFError, OSError):
                 pass
         for proc in self._procs:
