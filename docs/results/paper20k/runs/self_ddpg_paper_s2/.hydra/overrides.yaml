@@ -1,0 +1,5 @@
+- experiment=paper
+- algo=self_ddpg_paper
+- seed=2
+- collector.workers=2
+- trainer.progress=false
