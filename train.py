@@ -75,10 +75,17 @@ def main(dcfg: DictConfig) -> float:
     metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
     metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on (redone)
     recorder = make_recorder(cfg, run_dir, metadata)
-    # Started before the collection workers, so both start up at once (evaluation workers: daemons, stopped at exit).
-    eval_workers = EvalWorkers(cfg, agent, t.eval_workers, t.eval_seed) if t.eval_workers else None
-    with exit_on(BackendUnavailable):  # e.g. a Ray cluster that cannot be reached: one line, exit 2
-        batches = make_batches(cfg, agent.policy, resume_attempts=counters.attempts)
+    # Started before the collection workers, so both start up at once.
+    eval_workers = EvalWorkers(cfg, agent, t.eval_workers, t.eval_seed, t.threads) if t.eval_workers else None
+    try:
+        with exit_on(BackendUnavailable):  # e.g. a Ray cluster that cannot be reached: one line, exit 2
+            batches = make_batches(cfg, agent.policy, resume_attempts=counters.attempts)
+        if eval_workers is not None:
+            eval_workers.wait_ready()  # a worker that cannot start fails the run now, not at its first evaluation
+    except BaseException:
+        if eval_workers is not None:
+            eval_workers.close()
+        raise
     catalogue = eval_env.base_env.catalogue
 
     monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar
@@ -145,12 +152,12 @@ def main(dcfg: DictConfig) -> float:
         # Throughput of the whole loop, evaluations and checkpoints included (start-up excluded).
         logger.log_scalar("time/run_attempts_per_s", monitor.attempts_per_s(), logger_step)
     finally:
+        if eval_workers is not None:
+            eval_workers.close()
         monitor.close()
         batches.close()  # a collection still running ends first
         batches.collector.shutdown()
         eval_env.close()
-        if eval_workers is not None:
-            eval_workers.close()
         logger.close()  # flushes the event file / finishes the wandb run
         if recorder is not None:
             recorder.close()

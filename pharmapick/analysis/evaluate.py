@@ -218,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
 
     own, overrides, meta, ckpt_dir, cfg = job.own, job.overrides, job.meta, job.ckpt_dir, job.cfg
     episodes, first_seed = job.episodes, job.first_seed
-    taken = [p.name for p in (Path(own.get("out", "")) / n for n in ("result.json", "episodes.mcap")) if p.is_file()]
+    written = ("result.json",) if cfg.recording.mode == "off" else ("result.json", "episodes.mcap")
+    taken = [p.name for p in (Path(own.get("out", "")) / n for n in written) if p.is_file()]
     if "out" in own and taken:  # an earlier evaluation's files: never written over
         held = " and ".join(taken)
         print(f"error: out={own['out']} already holds {held}: pass a new out= directory", file=sys.stderr)
@@ -232,10 +233,10 @@ def main(argv: list[str] | None = None) -> int:
     mcap = out_dir / "episodes.mcap" if cfg.recording.mode != "off" else None  # every other mode: all attempts
     try:
         meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}
-        recorder = EpisodeRecorder(mcap, metadata=meta_rec, mode="all") if mcap else contextlib.nullcontext()
         n = job.workers
-        workers = EvalWorkers(cfg, agent, n, env_seed=first_seed) if n else contextlib.nullcontext()
-        with recorder as rec, workers as pool:
+        with contextlib.ExitStack() as stack:
+            pool = stack.enter_context(EvalWorkers(cfg, agent, n, env_seed=first_seed)) if n else None
+            rec = stack.enter_context(EpisodeRecorder(mcap, metadata=meta_rec, mode="all")) if mcap else None
             step, catalogue = int(meta.get("step", 0)), env.base_env.catalogue
             record = eval_recorder(rec, step=step, catalogue=catalogue, scene=cfg.env.scene.name)
             result = evaluate(policy, env, episodes, first_seed, record, pool)  # each attempt written as it ends

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import pickle
-import traceback
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -58,29 +58,36 @@ def _recv(conn):
     return pickle.loads(conn.recv_bytes())
 
 
-def _serve(cfg, env_seed: int, index: int, workers: int, conn) -> None:
+def _serve(cfg, env_seed: int, index: int, workers: int, threads: int, conn) -> None:
     """A worker's loop: build the env and the inference policy once, then run evaluations until told to stop."""
     from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
 
     env = None
     try:
-        torch.set_num_threads(1)
+        torch.set_num_threads(threads)  # the caller's thread count: the same kernels, the same rounding
         env = make_pick_env(cfg, seed=env_seed, selection="first", evaluation=True)
         agent = make_training_agent(cfg, env)
         policy = make_eval_policy(agent)
         _send(conn, ("ready", None))
-        while (job := _recv(conn)) is not None:
+        while True:
+            try:
+                job = _recv(conn)
+            except (EOFError, OSError):  # the trainer went away: nothing to report to
+                break
+            if job is None:
+                break
             state, episodes, first_seed = job
             agent.loss.load_state_dict(state)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
                 for i in range(index, episodes, workers):
                     _send(conn, ("episode", run_episode(policy, env, first_seed + i).exclude(*NOT_SENT)))
-    except (EOFError, KeyboardInterrupt):  # the trainer went away: nothing to report to
+    except KeyboardInterrupt:
         pass
     except BaseException as err:  # noqa: BLE001 - reported to the trainer, which raises it as one line
-        last = traceback.format_exception_only(type(err), err)[-1].strip()
+        message = " ".join(str(err).split())  # one line, whatever the message's own line breaks
+        message = message if len(message) <= 400 else message[:400] + " ..."
         try:
-            _send(conn, ("error", f"evaluation worker {index}: {last}"))
+            _send(conn, ("error", f"evaluation worker {index}: {type(err).__name__}: {message}"))
         except (BrokenPipeError, EOFError, OSError):
             pass
     finally:
@@ -93,7 +100,7 @@ class EvalWorkers:
     """``workers`` evaluation processes for ``agent``'s config (``cfg``, the run's TrainConfig; see the module doc);
     each evaluation sends them the agent's weights as they are then. Use as a context manager or :meth:`close` it."""
 
-    def __init__(self, cfg, agent, workers: int, env_seed: int) -> None:
+    def __init__(self, cfg, agent, workers: int, env_seed: int, threads: int = 1) -> None:
         if workers < 1:
             raise ValueError(f"EvalWorkers needs workers >= 1, got {workers}")
         ctx = mp.get_context("spawn")  # like TorchRL's collector workers: no forked MuJoCo/EGL or torch state
@@ -102,9 +109,8 @@ class EvalWorkers:
         try:
             for w in range(workers):
                 parent, child = ctx.Pipe()
-                proc = ctx.Process(
-                    target=_serve, args=(cfg, env_seed, w, workers, child), daemon=True, name=f"pharmapick-eval-{w}"
-                )
+                args = (cfg, env_seed, w, workers, threads, child)
+                proc = ctx.Process(target=_serve, args=args, daemon=True, name=f"pharmapick-eval-{w}")
                 proc.start()
                 child.close()
                 self._conns.append(parent)
@@ -117,14 +123,17 @@ class EvalWorkers:
     def _receive(self, w: int, expected: str) -> Any:
         try:
             kind, payload = _recv(self._conns[w])
-        except (EOFError, ConnectionError) as err:
-            code = self._procs[w].exitcode
-            raise RuntimeError(f"evaluation worker {w} died (exit code {code})") from err
+        except (EOFError, OSError) as err:
+            raise self._died(w) from err
         if kind == "error":
             raise RuntimeError(payload)
         if kind != expected:
             raise RuntimeError(f"evaluation worker {w} sent {kind!r}, expected {expected!r}")
         return payload
+
+    def _died(self, w: int) -> RuntimeError:
+        self._procs[w].join(timeout=2)  # reaped, so its exit code is known
+        return RuntimeError(f"evaluation worker {w} died (exit code {self._procs[w].exitcode})")
 
     def wait_ready(self) -> None:
         """Wait until every worker has built its env and policy (the first evaluation does; call it to keep start-up
@@ -141,10 +150,13 @@ class EvalWorkers:
         Stopping early (or an error) stops the workers: their remaining episodes would answer the next call."""
         self.wait_ready()
         state = self.agent.loss.state_dict()
-        for conn in self._conns:
-            _send(conn, (state, episodes, first_seed))
         done = 0
         try:
+            for w, conn in enumerate(self._conns):
+                try:
+                    _send(conn, (state, episodes, first_seed))
+                except OSError as err:  # a worker that died while idle
+                    raise self._died(w) from err
             for i in range(episodes):
                 yield self._receive(i % self.workers, "episode")
                 done += 1
@@ -153,14 +165,17 @@ class EvalWorkers:
                 self.close()
 
     def close(self) -> None:
-        """Stop the workers (waits a few seconds for each, then terminates it)."""
+        """Stop the workers: an idle one exits on the stop message; one still busy with an evaluation the caller
+        abandoned is terminated after a few seconds."""
         for conn in self._conns:
             try:
                 _send(conn, None)
             except (BrokenPipeError, EOFError, OSError):
                 pass
+        deadline = time.monotonic() + 5
         for proc in self._procs:
-            proc.join(timeout=10)
+            proc.join(timeout=max(0.0, deadline - time.monotonic()))
+        for proc in self._procs:
             if proc.is_alive():
                 proc.terminate()
                 proc.join(timeout=5)

@@ -72,3 +72,22 @@ def test_training_with_evaluation_workers_logs_the_same_evaluations(tmp_path):
         run_train([*TINY, "trainer.eval_episodes=3", f"trainer.eval_workers={n}", f"hydra.run.dir={runs[n]}"])
     for name in ("eval/success_rate", "eval/cornell_accuracy", "train/loss_value"):
         assert _scalars(runs[2], name) == _scalars(runs[0], name)
+
+
+def test_a_worker_error_is_one_line_and_closes_the_workers():
+    """Weights that do not fit the workers' networks (a multi-line load_state_dict error in the worker) reach the
+    caller as one line naming the worker; the workers are stopped."""
+    cfg = compose_config(OVERRIDES)
+    other = compose_config([*OVERRIDES, "algo.network.feature_dim=64"])
+    env = make_pick_env(other, seed=SEED, selection="first", evaluation=True)
+    try:
+        agent = make_training_agent(other, env)
+        workers = EvalWorkers(cfg, agent, workers=1, env_seed=SEED)
+        with pytest.raises(RuntimeError) as err:
+            list(workers.episodes(2, SEED))
+        message = str(err.value)
+        assert "\n" not in message and len(message) < 500
+        assert message.startswith("evaluation worker 0: ValueError: Failed to update")
+        assert not workers._procs
+    finally:
+        env.close()
