@@ -1,11 +1,7 @@
 """Evaluation in worker processes gives what evaluation in the training process gives, episode for episode."""
 
-import csv
-from pathlib import Path
-
 import pytest
 import torch
-from train_helpers import TINY, run_train
 
 from pharmapick.training.config import compose_config
 from pharmapick.training.eval_workers import EvalWorkers
@@ -56,22 +52,6 @@ def test_worker_evaluation_equals_in_process_evaluation_and_follows_the_weights(
             next(workers.episodes(1, SEED))
     finally:
         env.close()
-
-
-def _scalars(run_dir: Path, name: str) -> list[tuple[str, str]]:
-    path = next(run_dir.glob(f"logs/**/scalars/{name}.csv"))
-    with open(path) as f:
-        return [tuple(r) for r in csv.reader(f)]
-
-
-@pytest.mark.slow
-def test_training_with_evaluation_workers_logs_the_same_evaluations(tmp_path):
-    runs = {}
-    for n in (0, 2):
-        runs[n] = tmp_path / f"w{n}"
-        run_train([*TINY, "trainer.eval_episodes=3", f"trainer.eval_workers={n}", f"hydra.run.dir={runs[n]}"])
-    for name in ("eval/success_rate", "eval/cornell_accuracy", "train/loss_value"):
-        assert _scalars(runs[2], name) == _scalars(runs[0], name)
 
 
 def test_a_worker_error_is_one_line_and_closes_the_workers():

@@ -43,13 +43,17 @@ def test_tiny_run_per_algorithm(tmp_path, tiny, algo):
     assert sum(1 for e in log.episodes if e.phase == "train") == 32
 
 
-@pytest.mark.parametrize(("mode", "train_episodes"), [("every_n", [0, 10, 20, 30]), ("eval_only", [])])
-def test_every_evaluation_episode_is_recorded(tmp_path, tiny, mode, train_episodes):
-    """The documented promise: every_n and eval_only thin out training episodes only."""
+@pytest.mark.parametrize(
+    ("mode", "train_episodes", "eval_workers"), [("every_n", [0, 10, 20, 30], 0), ("eval_only", [], 2)]
+)
+def test_every_evaluation_episode_is_recorded(tmp_path, tiny, mode, train_episodes, eval_workers):
+    """The documented promise: every_n and eval_only thin out training episodes only; evaluation workers
+    (tests/training/test_eval_workers.py: the same episodes) record every evaluation episode, in order, too."""
     run_dir = tmp_path / mode
     args = [
         *tiny,
         "trainer.eval_episodes=3",
+        f"trainer.eval_workers={eval_workers}",
         f"recording.mode={mode}",
         "recording.every=10",
         f"hydra.run.dir={run_dir}",
@@ -58,7 +62,7 @@ def test_every_evaluation_episode_is_recorded(tmp_path, tiny, mode, train_episod
     log = read_log(run_dir / "episodes.mcap")
     assert [e.episode for e in log.episodes if e.phase == "train"] == train_episodes
     evals = [(e.step, e.episode) for e in log.episodes if e.phase == "eval"]
-    assert sorted(evals) == [(s, i) for s in (16, 32) for i in range(3)]  # 2 evaluations x 3 episodes
+    assert evals == [(s, i) for s in (16, 32) for i in range(3)]  # 2 evaluations x 3 episodes, in order
 
 
 def test_multirun_two_seeds(tmp_path, tiny):
