@@ -218,12 +218,13 @@ def main(argv: list[str] | None = None) -> int:
 
     own, overrides, meta, ckpt_dir, cfg = job.own, job.overrides, job.meta, job.ckpt_dir, job.cfg
     episodes, first_seed = job.episodes, job.first_seed
-    written = ("result.json",) if cfg.recording.mode == "off" else ("result.json", "episodes.mcap")
-    taken = [p.name for p in (Path(own.get("out", "")) / n for n in written) if p.is_file()]
-    if "out" in own and taken:  # an earlier evaluation's files: never written over
-        held = " and ".join(taken)
-        print(f"error: out={own['out']} already holds {held}: pass a new out= directory", file=sys.stderr)
-        return 2
+    if "out" in own:  # an earlier evaluation's files are never written over
+        written = ("result.json",) if cfg.recording.mode == "off" else ("result.json", "episodes.mcap")
+        taken = [name for name in written if (Path(own["out"]) / name).is_file()]
+        if taken:
+            held = " and ".join(taken)
+            print(f"error: out={own['out']} already holds {held}: pass a new out= directory", file=sys.stderr)
+            return 2
     torch.set_num_threads(1)
     env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
     agent = trained_agent(job, env)

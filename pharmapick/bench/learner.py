@@ -112,25 +112,21 @@ def collect(cfg, agent, attempts: int) -> tuple[float, list]:
 def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
     from pharmapick.training.factories import learner_batch, make_replay_buffer, replay_record
 
-    with tempfile.TemporaryDirectory() as tmp:
-        cfg = copy.deepcopy(cfg)
-        cfg.trainer.batch_size = args.batch_size
-        buffer = make_replay_buffer(cfg, tmp, seed=args.seed)
-        for b in batches:
-            buffer.extend(replay_record(b))
-        samples = [buffer.sample() for _ in range(10 + args.updates)]
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = copy.deepcopy(cfg)
+            cfg.trainer.batch_size = args.batch_size
+            buffer = make_replay_buffer(cfg, tmp, seed=args.seed)
+            for b in batches:
+                buffer.extend(replay_record(b))
+            samples = [buffer.sample() for _ in range(10 + args.updates)]
             prep = []
             for _ in range(10 + args.updates):  # what train.py does before each update: sample, learner_batch
                 t = time.perf_counter()
                 learner_batch(buffer.sample())
                 prep.append(time.perf_counter() - t)
-        finally:
-            torch.set_num_threads(threads)
-    torch.set_num_threads(1)
-    try:
         upd, fwd, bwd = [], [], []
         for i, raw in enumerate(samples):
             s = learner_batch(raw.clone())  # a fresh sample, as train.py hands one to the update
