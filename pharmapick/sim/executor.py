@@ -18,6 +18,7 @@ import numpy as np
 
 from pharmapick.sim.interlock import verify
 from pharmapick.sim.outcomes import GraspOutcome, judge
+from pharmapick.sim.state import read_box_poses
 from pharmapick.sim.suction import SuctionCup
 from pharmapick.sim.workspace import Workspace
 
@@ -42,7 +43,7 @@ class GraspExecutor:
     def __init__(self, env: PharmacyPick, workspace: Workspace):
         self.env = env
         self.m, self.d = env.mj_model, env.mj_data
-        self.cup = SuctionCup(env)
+        self.cup = SuctionCup(self.m, self.d, env.robots[0].gripper["right"])
         self.workspace = workspace
 
     def park(self) -> None:
@@ -88,7 +89,7 @@ class GraspExecutor:
         except PhysicsUnstable:
             self.env.recover_physics()
             return GraspOutcome(False, "unstable_physics", pose=pose.tolist())
-        out = judge(self.env, self.cup, contact, force)
+        out = self._judge(contact, force)
         if self.env.criteria.interlock and out.reason in ("success", "wrong_drug"):
             try:
                 self._interlock(out)
@@ -99,9 +100,20 @@ class GraspExecutor:
         out.sim_time = float(self.d.time - t0)
         return out
 
+    def _judge(self, contact: bool, force: float) -> GraspOutcome:
+        """:func:`~pharmapick.sim.outcomes.judge` on the boxes' poses now and what the cup sensed."""
+        pick, cup = self.env.pick, self.cup
+        boxes = set(pick.box_body.tolist())
+        cup_on_box = cup.touched_body in boxes or cup.touches_any(boxes)
+        return judge(pick, read_box_poses(self.d, pick.box_body), contact, force, cup_on_box)
+
     def _interlock(self, out: GraspOutcome) -> None:
         """Weigh (and where needed scan) the lifted pack; a mismatch puts it back and fails the attempt."""
-        reading = verify(self.env, self.cup, self.weigh(), self.env.episode_generator("interlock"))
+        weight = self.weigh()
+        pick = self.env.pick
+        _, sealed_body = self.cup.seal()
+        poses = read_box_poses(self.d, pick.box_body)
+        reading = verify(pick, weight, sealed_body, poses, self.env.episode_generator("interlock"))
         out.held_mass_g, out.interlock = reading.mass_g, reading.verdict
         if not reading.accepted:
             self.put_back()

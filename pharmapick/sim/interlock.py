@@ -18,18 +18,21 @@ Two checks, as dispensing robots make them:
 
 A mismatch puts the pack back (:meth:`~pharmapick.sim.executor.GraspExecutor.put_back`); the executor then turns a
 lifted wrong pack into ``mispick_caught`` and a rejected right one into ``interlock_rejected``.
+
+:func:`verify` works on plain state: the pick as the task set it up (:class:`~pharmapick.sim.state.PickState`),
+the load cell's reading, the body the cup's pads are sealed on and the boxes' poses then
+(:class:`~pharmapick.sim.state.BoxPoses`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from pharmapick.sim.suction import SuctionCup
-    from pharmapick.sim.task import PharmacyPick
+from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.criteria import GraspCriteria
+from pharmapick.sim.state import BoxPoses, PickState
 
 VERDICTS = ("passed", "weight_mismatch", "code_mismatch", "no_read")
 """What the interlock can conclude; only ``passed`` lets the pack be dispensed."""
@@ -57,43 +60,47 @@ class InterlockReading:
         return self.verdict == "passed"
 
 
-def ambiguous_drugs(env: PharmacyPick, drug: int) -> list[int]:
+def ambiguous_drugs(catalogue: Catalogue, criteria: GraspCriteria, drug: int) -> list[int]:
     """Catalogue indices of the other drugs whose mass the load cell cannot tell from ``drug``'s."""
-    crit = env.criteria
-    band = crit.mass_tolerance_g + NOISE_SIGMAS * crit.load_cell_noise_g
-    mass = env.catalogue[drug].mass_g
-    return [i for i, d in enumerate(env.catalogue.drugs) if i != drug and abs(d.mass_g - mass) <= band]
+    band = criteria.mass_tolerance_g + NOISE_SIGMAS * criteria.load_cell_noise_g
+    mass = catalogue[drug].mass_g
+    return [i for i, d in enumerate(catalogue.drugs) if i != drug and abs(d.mass_g - mass) <= band]
 
 
-def _tilt_deg(env: PharmacyPick, slot: int) -> float:
+def _tilt_deg(pick: PickState, poses: BoxPoses, slot: int) -> float:
     """How far slot's box is tilted from its resting attitude (degrees)."""
-    up = env.mj_data.xmat[env.box_body[slot]].reshape(3, 3)[:, 2]
-    return float(np.degrees(np.arccos(np.clip(up @ env.rest_up[slot], -1.0, 1.0))))
+    up = poses.rot[slot][:, 2]
+    return float(np.degrees(np.arccos(np.clip(up @ pick.rest_up[slot], -1.0, 1.0))))
 
 
-def read_code(env: PharmacyPick, cup: SuctionCup) -> int:
-    """Catalogue index of the pack sealed on the cup as its code reads, or -1 (nothing sealed, label tilted away)."""
-    _, body = cup.seal()
-    slots = np.flatnonzero(env.box_body == body)
-    if body < 0 or slots.size == 0:
+def read_code(pick: PickState, poses: BoxPoses, sealed_body: int) -> int:
+    """Catalogue index of the pack sealed on the cup (body ``sealed_body``, -1: none) as its code reads, or -1
+    (nothing sealed, label tilted away)."""
+    slots = np.flatnonzero(pick.box_body == sealed_body)
+    if sealed_body < 0 or slots.size == 0:
         return -1
     slot = int(slots[0])
-    if _tilt_deg(env, slot) > env.criteria.scan_max_tilt_deg:
+    if _tilt_deg(pick, poses, slot) > pick.criteria.scan_max_tilt_deg:
         return -1
-    return int(env.slot_drugs[slot])
+    return int(pick.slot_drugs[slot])
 
 
-def verify(env: PharmacyPick, cup: SuctionCup, weight_n: float, rng: np.random.Generator) -> InterlockReading:
-    """Check a lifted pack weighing ``weight_n`` (N, from the load cell) against the requested drug."""
-    crit = env.criteria
-    requested = env.target_drug
-    g = float(np.linalg.norm(env.mj_model.opt.gravity))
-    mass = weight_n / g * 1000.0 + float(rng.normal(0.0, crit.load_cell_noise_g))
-    if abs(mass - env.catalogue[requested].mass_g) > crit.mass_tolerance_g:
+def verify(
+    pick: PickState, weight_n: float, sealed_body: int, poses: BoxPoses, rng: np.random.Generator
+) -> InterlockReading:
+    """Check a lifted pack weighing ``weight_n`` (N, from the load cell) against the requested drug.
+
+    ``sealed_body``: the body the cup's pads are sealed on (-1: none) and ``poses`` the boxes' poses, for the code
+    reader; ``rng``: the episode's interlock stream (one reading-noise draw).
+    """
+    crit = pick.criteria
+    requested = pick.target_drug
+    mass = weight_n / pick.gravity * 1000.0 + float(rng.normal(0.0, crit.load_cell_noise_g))
+    if abs(mass - pick.catalogue[requested].mass_g) > crit.mass_tolerance_g:
         return InterlockReading(mass, "weight_mismatch")
-    if not ambiguous_drugs(env, requested):
+    if not ambiguous_drugs(pick.catalogue, crit, requested):
         return InterlockReading(mass, "passed")
-    drug = read_code(env, cup)
+    drug = read_code(pick, poses, sealed_body)
     if drug < 0:
         return InterlockReading(mass, "no_read", scanned=True)
     return InterlockReading(mass, "passed" if drug == requested else "code_mismatch", scanned=True, scanned_drug=drug)

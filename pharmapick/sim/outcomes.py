@@ -1,5 +1,4 @@
-"""What a grasp attempt did: the outcome vocabulary (:data:`REASONS`), :class:`GraspCriteria`, :class:`GraspOutcome`
-and :func:`judge`.
+"""What a grasp attempt did: the outcome vocabulary (:data:`REASONS`), :class:`GraspOutcome` and :func:`judge`.
 
 Success needs the requested drug lifted >= ``criteria.min_lift``, hanging within ``max_tilt_deg`` and the cup's
 normal-force sensor above ``min_force`` (force alone misleads: a box hanging by one edge can read a large
@@ -7,21 +6,30 @@ force), and, with ``criteria.interlock`` on, the mis-pick interlock's confirmati
 Lifting a pack of any other drug is a mis-pick: ``wrong_drug`` when it is dispensed (no interlock, or the interlock
 let it through), ``mispick_caught`` when the interlock caught it and put it back. Any pack of the requested drug
 counts as the requested one (a dispensing error is the wrong drug, not another pack of the right one).
+
+:func:`judge` works on plain state: the pick as the task set it up (:class:`~pharmapick.sim.state.PickState`), the
+boxes' poses now (:class:`~pharmapick.sim.state.BoxPoses`) and what the cup sensed. The criteria themselves live in
+:mod:`pharmapick.sim.criteria` (re-exported here).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pharmapick.validation import Violation, require_valid, setting
+from pharmapick.sim.criteria import LIFT_MARGIN_M, GraspCriteria
+from pharmapick.sim.state import BoxPoses, PickState
 
-if TYPE_CHECKING:
-    from pharmapick.sim.suction import SuctionCup
-    from pharmapick.sim.task import PharmacyPick
+__all__ = [
+    "LIFT_MARGIN_M",
+    "MISPICK_REASONS",
+    "REASONS",
+    "REASON_CODE",
+    "GraspCriteria",
+    "GraspOutcome",
+    "judge",
+]
 
 REASONS = (
     "success",
@@ -49,45 +57,6 @@ attempted; ``perception_failed``: perception found no candidate for it."""
 MISPICK_REASONS = ("wrong_drug", "mispick_caught")
 """The reasons of an attempt that lifted a wrong pack (``GraspOutcome.mispick``): dispensed, caught."""
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}
-LIFT_MARGIN_M = 0.02
-"""The executor lifts at least this much higher than ``min_lift`` (m), so a held box clears the threshold."""
-
-
-@dataclass
-class GraspCriteria:
-    """When a grasp attempt counts as a success (all three must hold)."""
-
-    min_lift: float = setting(0.05, gt=0)
-    """The requested box must rise at least this much (m)."""
-    max_tilt_deg: float = setting(20.0, gt=0, lt=90)
-    """... and hang within this tilt from its resting attitude (degrees)."""
-    min_force: float = setting(1.0, ge=0)
-    """... and the cup's normal (seal) force after the lift must be at least this (N). MuJoCo's adhesion acts
-    through the contacts, so the wrist load cell reads the pads' contact normal force, ~(suction_gain - weight)
-    while a box is held flat and ~0 once it drops or hangs on a single edge contact."""
-    lift_height: float = setting(0.10, ge=0.10)
-    """How far the executor lifts after suction (m); at least 10 cm and min_lift + :data:`LIFT_MARGIN_M`."""
-    suction_gain: float = setting(10.0, gt=0)
-    """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
-    interlock: bool = True
-    """The mis-pick interlock: weigh the lifted pack (and read its code where weight cannot tell) before it counts
-    as dispensed; a mismatch puts it back (``python train.py env.criteria.interlock=false`` turns it off)."""
-    load_cell_noise_g: float = setting(1.0, ge=0)
-    """Interlock: standard deviation of the wrist load cell's weight reading once settled (grams)."""
-    mass_tolerance_g: float = setting(4.0, gt=0)
-    """Interlock: the weighed mass must be within this of the requested drug's catalogue mass (grams)."""
-    scan_max_tilt_deg: float = setting(30.0, gt=0, le=90)
-    """Interlock: the pack's code reads only while its labelled top face is within this of level (degrees)."""
-
-    def constraints(self) -> Iterator[Violation]:
-        """The executor lifts higher than success needs, by at least :data:`LIFT_MARGIN_M`."""
-        if self.lift_height < self.min_lift + LIFT_MARGIN_M:
-            need = self.min_lift + LIFT_MARGIN_M
-            yield Violation("lift_height", self.lift_height, f"must be >= min_lift + {LIFT_MARGIN_M} m ({need:g})")
-
-    def validate(self) -> None:
-        """Raise a one-line ValueError on an impossible value or combination."""
-        require_valid(self)
 
 
 @dataclass
@@ -115,17 +84,19 @@ class GraspOutcome:
         return 1.0 if self.success else -1.0
 
 
-def judge(env: PharmacyPick, cup: SuctionCup, contact: bool, force: float) -> GraspOutcome:
-    """Classify the attempt from the boxes' rise and attitude and the cup's force reading."""
-    d = env.mj_data
-    pos = d.xpos[env.box_body]
-    up = d.xmat[env.box_body].reshape(-1, 3, 3)[:, :, 2]
-    rise = pos[:, 2] - env.rest_pos[:, 2]
-    tilt = np.degrees(np.arccos(np.clip(np.sum(up * env.rest_up, axis=1), -1.0, 1.0)))
-    crit = env.criteria
+def judge(pick: PickState, poses: BoxPoses, contact: bool, force: float, cup_on_box: bool) -> GraspOutcome:
+    """Classify the attempt from the boxes' rise and attitude and what the cup sensed.
+
+    ``contact``: the cup touched something during the descent; ``force``: the load cell's reading after the lift (N);
+    ``cup_on_box``: the cup sealed on or touches a box (tells ``not_lifted`` from ``missed_box``, with any box moved).
+    """
+    pos, up = poses.pos, poses.up
+    rise = pos[:, 2] - pick.rest_pos[:, 2]
+    tilt = np.degrees(np.arccos(np.clip(np.sum(up * pick.rest_up, axis=1), -1.0, 1.0)))
+    crit = pick.criteria
     lifted = np.flatnonzero(rise >= crit.min_lift)
-    target_drug = env.slot_drugs[env.target_slot]
-    ok_slots = [i for i in range(len(env.slot_drugs)) if env.slot_drugs[i] == target_drug]
+    target_drug = pick.slot_drugs[pick.target_slot]
+    ok_slots = [i for i in range(len(pick.slot_drugs)) if pick.slot_drugs[i] == target_drug]
     wrong = [i for i in lifted if i not in ok_slots]
     right = [i for i in lifted if i in ok_slots]
     if wrong:
@@ -142,7 +113,6 @@ def judge(env: PharmacyPick, cup: SuctionCup, contact: bool, force: float) -> Gr
     i = int(np.argmax(rise))
     if not contact:
         return GraspOutcome(False, "no_contact", False, -1, float(rise[i]), 0.0, force, contact)
-    boxes = set(env.box_body.tolist())
-    touched_box = bool(np.any(np.abs(rise) > 0.003)) or cup.touched_body in boxes or cup.touches_any(boxes)
+    touched_box = bool(np.any(np.abs(rise) > 0.003)) or cup_on_box
     reason = "not_lifted" if touched_box else "missed_box"
     return GraspOutcome(False, reason, False, -1, float(max(rise[i], 0.0)), 0.0, force, contact)

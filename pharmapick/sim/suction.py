@@ -13,21 +13,20 @@ import mujoco
 import numpy as np
 
 if TYPE_CHECKING:
-    from pharmapick.sim.task import PharmacyPick
+    from robosuite.models.grippers import GripperModel
 
 
 class SuctionCup:
-    """The suction gripper of a task's robot: its sensors, its actuator and the seal model."""
+    """The suction gripper of a robot: its sensors, its actuator and the seal model, on the task's MuJoCo model/data."""
 
     contact_force = 0.5  # touch reading that counts as contact during the descent (N)
     leak_level = 0.1  # vacuum left when the lip does not seal (fraction of full suction)
     seal_gap = 0.002  # a pad seals when it is this close to a face ...
     seal_normal = 0.9  # ... whose normal is within ~25 degrees of the cup axis
 
-    def __init__(self, env: PharmacyPick):
-        m, d = env.mj_model, env.mj_data
+    def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, gripper: GripperModel):
+        """``gripper``: the robosuite model of the suction gripper (its actuator, sensor, pad geom and body names)."""
         self.m, self.d = m, d
-        gripper = env.robots[0].gripper["right"]
         names = [m.actuator(i).name for i in range(m.nu)]
         self.actuator = names.index(gripper.actuators[0])
         touch = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, gripper.sensors[2])

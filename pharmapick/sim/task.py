@@ -3,7 +3,10 @@
 The model is compiled once (``hard_reset=False``, ~2 ms resets instead of ~200 ms): each reset re-dresses the
 fixed box slots as the sampled drugs by writing their size, mass, inertia and colours into the compiled model,
 places them, parks the robot out of the camera's view and lets the stack settle. One grasp attempt is one episode
-(the paper's T = 1): see :meth:`PharmacyPick.execute_grasp`.
+(the paper's T = 1): see :meth:`PharmacyPick.execute_grasp`. What a reset sets up (which body is which slot, the
+drugs, the requested slot, the resting poses, the criteria and the table) lives in one plain
+:class:`~pharmapick.sim.state.PickState` (:attr:`PharmacyPick.pick`), handed down to the executor's judge and
+interlock.
 """
 
 from __future__ import annotations
@@ -22,11 +25,12 @@ from robosuite.utils.mjcf_utils import new_element
 
 from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
+from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.executor import GraspExecutor
 from pharmapick.sim.models import DrugBox  # also registers the suction gripper with robosuite
-from pharmapick.sim.outcomes import GraspCriteria
 from pharmapick.sim.robots import RobotSpec, make_robot  # registers the gantry with robosuite
 from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement, uncovered_target
+from pharmapick.sim.state import PickState, TableGeometry
 
 # Instance segmentation: a second render pass with segment colours ("render"), or from depth + true box poses
 # ("geometric", ~10x cheaper, equal except on boundary pixels), or none.
@@ -79,14 +83,14 @@ class PharmacyPick(ManipulationEnv):
     ):
         self.robot_spec = _robot_spec(robots)
         self._executor: GraspExecutor | None = None
-        self.catalogue = catalogue if catalogue is not None else Catalogue()
+        catalogue = catalogue if catalogue is not None else Catalogue()
         self.scene = make_scene(scene)
-        self.scene.validate(self.catalogue)
-        self.criteria = criteria or GraspCriteria()
-        self.criteria.validate()
-        self.table_full_size = table_full_size
-        self.table_offset = np.array(table_offset, dtype=float)
-        self.table_z = float(self.table_offset[2])
+        self.scene.validate(catalogue)
+        criteria = criteria or GraspCriteria()
+        criteria.validate()
+        table = TableGeometry(np.array(table_offset, dtype=float), table_full_size)
+        self.pick = PickState(criteria, catalogue, table, slot_drugs=[0] * self.scene.n_boxes)
+        """The episode's pick as the last reset set it up (what the executor's judge and interlock read)."""
         self.cam_w, self.cam_h = int(camera_width), int(camera_height)
         if not (16 <= self.cam_w <= 2048 and 16 <= self.cam_h <= 2048):
             raise ValueError(f"camera size {self.cam_w}x{self.cam_h} outside 16..2048 px")
@@ -100,8 +104,6 @@ class PharmacyPick(ManipulationEnv):
         self.physics_timestep = physics_timestep
         self.table_rgba = tuple(table_rgba)
         self.reseed(seed)
-        self.slot_drugs: list[int] = [0] * self.scene.n_boxes
-        self.target_slot = 0
         self.camera: OverheadCamera | None = None
         self._last_capture: dict | None = None
         kwargs.setdefault("has_renderer", False)
@@ -125,17 +127,17 @@ class PharmacyPick(ManipulationEnv):
     def _load_model(self):
         super()._load_model()
         robot_model = self.robots[0].robot_model
-        robot_model.set_base_xpos(self.robot_spec.base_xpos(robot_model, self.table_z, self.table_full_size[0]))
+        robot_model.set_base_xpos(self.robot_spec.base_xpos(robot_model, self.table_z, self.table.full_size[0]))
         for gripper in robot_model.grippers.values():
             if hasattr(gripper, "set_suction_gain"):
                 gripper.set_suction_gain(self.criteria.suction_gain)
-        arena = TableArena(table_full_size=self.table_full_size, table_offset=self.table_offset)
+        arena = TableArena(table_full_size=self.table.full_size, table_offset=self.table.offset)
         arena.set_origin([0, 0, 0])
         arena.worldbody.append(
             new_element(
                 "camera",
                 name="overhead",
-                pos=f"{self.table_offset[0]} {self.table_offset[1]} {self.table_z + self.cam_above}",
+                pos=f"{self.table.offset[0]} {self.table.offset[1]} {self.table_z + self.cam_above}",
                 quat="1 0 0 0",
                 fovy=f"{self.cam_fovy}",
             )
@@ -177,7 +179,8 @@ class PharmacyPick(ManipulationEnv):
         # Implicit-in-velocity integration of the servo and contact damping: with explicit Euler the suction
         # cup and a light box chatter (adhesion pulls, contact pushes) and held boxes rock and tilt.
         m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-        self.box_body = np.array([self.sim.model.body_name2id(b.root_body) for b in self.boxes])
+        self.pick.box_body = np.array([self.sim.model.body_name2id(b.root_body) for b in self.boxes])
+        self.pick.gravity = float(np.linalg.norm(m.opt.gravity))
         self.box_qpos = [self.sim.model.get_joint_qpos_addr(b.joints[0])[0] for b in self.boxes]
         self.box_qvel = [self.sim.model.get_joint_qvel_addr(b.joints[0])[0] for b in self.boxes]
 
@@ -252,20 +255,21 @@ class PharmacyPick(ManipulationEnv):
                 self.dress_slot(i, self.catalogue[drug])
             mujoco.mj_setConst(m, d)
             self._dressed = True
-        self.slot_drugs = list(placement.drugs)
+        self.pick.slot_drugs = list(placement.drugs)
         self._slot_sizes = np.array([self.catalogue[k].size_m for k in self.slot_drugs])
-        self.target_slot = placement.target_slot
+        self.pick.target_slot = placement.target_slot
         for i in range(self.scene.n_boxes):
             a = self.box_qpos[i]
             yaw = placement.yaws[i]
-            d.qpos[a : a + 3] = placement.positions[i] + self.table_offset * np.array([1.0, 1.0, 0.0])
+            d.qpos[a : a + 3] = placement.positions[i] + self.table.offset * np.array([1.0, 1.0, 0.0])
             d.qpos[a + 3 : a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
             d.qvel[self.box_qvel[i] : self.box_qvel[i] + 6] = 0.0
         self.park_robot()
         self.settle(150 if self.scene.layout == "clutter" else 10)
         if self.scene.layout == "clutter" and self.scene.target == "random":
             # A request for a pack that a neighbour slid onto while settling goes to one nothing lies on.
-            self.target_slot = uncovered_target(self.target_slot, self.rest_pos, self._slot_sizes, self.box_yaws(), rng)
+            target = uncovered_target(self.target_slot, self.rest_pos, self._slot_sizes, self.box_yaws(), rng)
+            self.pick.target_slot = target
 
     def settle(self, steps: int) -> None:
         """Let the boxes come to rest for `steps` physics steps and take their poses as the episode's resting ones
@@ -275,8 +279,8 @@ class PharmacyPick(ManipulationEnv):
         mujoco.mj_step(m, d, nstep=steps)
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
-        self.rest_pos = d.xpos[self.box_body].copy()
-        self.rest_up = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
+        self.pick.rest_pos = d.xpos[self.box_body].copy()
+        self.pick.rest_up = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
         self._warnings0 = self._warning_total()
         self._last_capture = None
 
@@ -403,7 +407,7 @@ class PharmacyPick(ManipulationEnv):
 
     def workspace_bounds(self) -> tuple[list[float], list[float]]:
         """(low, high) of a grasp pose (x, y, z, yaw) over the table; outside is a failed attempt."""
-        return self.robot_spec.workspace.bounds(self)
+        return self.robot_spec.workspace.bounds(self.table)
 
     def box_sizes(self) -> np.ndarray:
         """Full size (m) of the box in each slot, [N, 3]."""
@@ -426,10 +430,51 @@ class PharmacyPick(ManipulationEnv):
         xaxis = self.mj_data.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 0]
         return np.arctan2(xaxis[:, 1], xaxis[:, 0])
 
+    # ----------------------------------------------------------------------------------------- the pick's state
+    @property
+    def catalogue(self) -> Catalogue:
+        """The drugs a slot may hold."""
+        return self.pick.catalogue
+
+    @property
+    def criteria(self) -> GraspCriteria:
+        """When an attempt counts as a success, and what the interlock tolerates."""
+        return self.pick.criteria
+
+    @property
+    def table(self) -> TableGeometry:
+        """The pick table."""
+        return self.pick.table
+
+    @property
+    def table_z(self) -> float:
+        """World z of the table top (m)."""
+        return self.pick.table.top_z
+
+    @property
+    def box_body(self) -> np.ndarray:
+        """MuJoCo body id of each slot's box, [N]."""
+        return self.pick.box_body
+
+    @property
+    def slot_drugs(self) -> list[int]:
+        """Catalogue index of the drug in each slot, [N]."""
+        return self.pick.slot_drugs
+
+    @property
+    def target_slot(self) -> int:
+        """The slot of the requested pack."""
+        return self.pick.target_slot
+
+    @property
+    def rest_pos(self) -> np.ndarray:
+        """World position of each box once the scene settled, [N, 3]."""
+        return self.pick.rest_pos
+
     @property
     def target_drug(self) -> int:
         """Catalogue index of the requested drug."""
-        return self.slot_drugs[self.target_slot]
+        return self.pick.target_drug
 
     # ----------------------------------------------------------------------------------------- acting
     def execute_grasp(self, pose) -> dict:

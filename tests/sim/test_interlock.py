@@ -41,16 +41,12 @@ def _rise(env, slot):
 
 
 def test_ambiguous_drugs_are_those_within_tolerance_plus_four_sigma():
-    env = _pair(DISTINCT)
-    try:
-        cat = env.catalogue
-        names = lambda drug: sorted(cat[i].name for i in ambiguous_drugs(env, cat.index(drug)))  # noqa: E731
-        # 4 g tolerance + 4 x 1 g noise = 8 g: 30 g paracetamol vs 25 g omeprazole and 30 g vitamin_d3, not 40 g
-        assert names("paracetamol_500") == ["omeprazole_20", "vitamin_d3"]
-        assert names("amoxicillin_250") == [] and names("insulin_pen_kit") == []
-        assert names("ibuprofen_400") == ["salbutamol_inhaler"]  # 40 g vs 45 g
-    finally:
-        env.close()
+    cat, crit = Catalogue(), GraspCriteria()
+    names = lambda drug: sorted(cat[i].name for i in ambiguous_drugs(cat, crit, cat.index(drug)))  # noqa: E731
+    # 4 g tolerance + 4 x 1 g noise = 8 g: 30 g paracetamol vs 25 g omeprazole and 30 g vitamin_d3, not 40 g
+    assert names("paracetamol_500") == ["omeprazole_20", "vitamin_d3"]
+    assert names("amoxicillin_250") == [] and names("insulin_pen_kit") == []
+    assert names("ibuprofen_400") == ["salbutamol_inhaler"]  # 40 g vs 45 g
 
 
 def test_wrong_pack_is_weighed_caught_and_put_back(distinct_on):
@@ -67,7 +63,7 @@ def test_wrong_pack_is_weighed_caught_and_put_back(distinct_on):
         assert out["lift_height"] > 0.09  # it had been lifted ~10 cm ...
         assert abs(_rise(env, other)) < 0.005  # ... and is back on the table
         R = env.mj_data.xmat[env.box_body[other]].reshape(3, 3)
-        assert np.degrees(np.arccos(np.clip(R[:, 2] @ env.rest_up[other], -1, 1))) < 3.0
+        assert np.degrees(np.arccos(np.clip(R[:, 2] @ env.pick.rest_up[other], -1, 1))) < 3.0
 
 
 def test_interlock_off_dispenses_the_wrong_pack():

@@ -36,10 +36,11 @@ def test_workspace_bounds_in_metres(gantry_single):
     np.testing.assert_allclose(low, [-0.38, -0.38, 0.80, -np.pi], atol=1e-12)
     np.testing.assert_allclose(high, [0.38, 0.38, 1.10, np.pi], atol=1e-12)
     ws = env.robot_spec.workspace
-    assert ws.contains(env, np.array([0.38, -0.38, 0.796, 0.0]))
-    assert not ws.contains(env, np.array([0.381, 0.0, 0.85, 0.0]))
-    assert not ws.contains(env, np.array([0.0, 0.0, 0.794, 0.0]))
-    assert ws.contains(env, np.array([0.0, 0.0, 1.10, 0.0])) and not ws.contains(env, np.array([0.0, 0.0, 1.101, 0]))
+    assert ws.contains(env.table, np.array([0.38, -0.38, 0.796, 0.0]))
+    assert not ws.contains(env.table, np.array([0.381, 0.0, 0.85, 0.0]))
+    assert not ws.contains(env.table, np.array([0.0, 0.0, 0.794, 0.0]))
+    assert ws.contains(env.table, np.array([0.0, 0.0, 1.10, 0.0]))
+    assert not ws.contains(env.table, np.array([0.0, 0.0, 1.101, 0]))
     # the gantry adds its joint ranges: x, y within +-0.40 m of its base, and the same table box here
     assert env.executor.in_workspace(np.array([0.38, 0.38, 0.80, 0.0]))
     assert not env.executor.in_workspace(np.array([0.39, 0.0, 0.80, 0.0]))

@@ -131,7 +131,7 @@ class GantryExecutor(GraspExecutor):
         """Over the table (see :class:`~pharmapick.sim.workspace.Workspace`) and within the x/y/z joint ranges."""
         q = self.joint_targets(pose)
         in_range = all(self.joint_range[k, 0] <= q[k] <= self.joint_range[k, 1] for k in range(3))
-        return bool(self.workspace.contains(self.env, pose) and in_range)
+        return bool(self.workspace.contains(self.env.table, pose) and in_range)
 
     def _attempt(self, pose: np.ndarray) -> tuple[bool, float]:
         m, d, cup = self.m, self.d, self.cup

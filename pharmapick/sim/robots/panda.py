@@ -81,7 +81,7 @@ class PandaExecutor(GraspExecutor):
         x, y, z = pose[:3]
         shoulder = self.base_pos + np.array([0.0, 0.0, self.shoulder_height])
         reach = np.linalg.norm(np.array([x, y, z + 0.1]) - shoulder)
-        return bool(self.workspace.contains(self.env, pose) and reach < self.reach)
+        return bool(self.workspace.contains(self.env.table, pose) and reach < self.reach)
 
     # ------------------------------------------------------------------------------------------- motion
     def _eef(self) -> np.ndarray:
