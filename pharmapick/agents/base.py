@@ -1,10 +1,11 @@
 """The algorithm interface: :class:`Agent`, the base class each algorithm of :mod:`pharmapick.agents.algos`
 subclasses, and the registry it enters with :func:`register_algorithm`.
 
-An algorithm is one class: its config dataclass (``config_class``, the Hydra ``algo`` group node), the noises it
-accepts and its default one, the inference networks it offers, :meth:`Agent.build` (networks, TorchRL loss,
-optimisers) and :meth:`Agent.learn` (one gradient step on a replay batch). Everything else (noise, target updater,
-value estimator, checkpoint state, candidate scoring) is common and lives here.
+An algorithm is one class: its config dataclass (``config_class``, the Hydra ``algo`` group node, which also
+holds the algorithm's facts: its default noise, the noises it accepts, the inference networks it offers),
+:meth:`Agent.build` (networks, TorchRL loss, optimisers), optionally :meth:`Agent.forward_losses` (the loss terms on
+the pre-step weights) and :meth:`Agent.learn` (the optimiser steps of one update). Everything else (noise and its
+per-update step, target updater, value estimator, checkpoint state, candidate scoring) is common and lives here.
 
 Metric names returned by :meth:`Agent.update` (values are detached 0-d tensors, so an update never waits on a
 Python conversion; :func:`mean_metrics` averages a batch's updates into floats for the logger):
@@ -14,17 +15,17 @@ Python conversion; :func:`mean_metrics` averages a batch's updates into floats f
   ``train/loss_actor`` repeats the last actor loss); each algorithm may add its own (sac: ``train/alpha``, ...).
 
 :meth:`Agent.adapt_noise` is the exploration step of the same update (Eq. 11-12 for adaptive parameter noise):
-``train/sigma`` and, for adaptive_param, ``train/param_noise_distance``. Each algorithm's :meth:`Agent.learn` calls it
-once, on the same batch and before any optimiser step, so :meth:`Agent.update` is the whole learner step of train.py
-(ddpg and self_ddpg call it inside the loss's feature reuse: the clean actor's pass of Eq. 11 then costs only its
-head).
+``train/sigma`` and, for adaptive_param, ``train/param_noise_distance``. :meth:`Agent.update` calls it once, on the
+same batch and before any optimiser step, so it is the whole learner step of train.py: within one feature reuse it
+runs :meth:`Agent.forward_losses` and then the noise step (so after a ddpg/self_ddpg loss the clean actor's pass of
+Eq. 11 costs only its head), then :meth:`Agent.learn`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any, ClassVar
 
 import torch
@@ -34,24 +35,35 @@ from torch import nn
 from torchrl.data import Bounded, Composite
 from torchrl.objectives import LossModule, ValueEstimators
 
-from pharmapick.agents.config import EVAL_NETWORKS, AlgoConfig
-from pharmapick.exploration.noise import NOISES, make_noise, step_noise
+from pharmapick.agents.config import ALGO_CONFIGS, AlgoConfig
+from pharmapick.exploration.noise import make_noise, step_noise
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise, ParameterNoisePolicy
 from pharmapick.objectives import FusedSoftUpdate
 
-__all__ = ["ALGORITHMS", "Agent", "Metrics", "mean_metrics", "register_algorithm"]
+__all__ = ["ALGORITHMS", "Agent", "Losses", "Metrics", "mean_metrics", "register_algorithm"]
 
 Metrics = dict[str, torch.Tensor]
+Losses = Mapping[str, torch.Tensor]
+"""What :meth:`Agent.forward_losses` hands :meth:`Agent.learn`: loss terms (with their graphs) by name."""
 
 ALGORITHMS: dict[str, type[Agent]] = {}
 """Registered algorithms by name (filled by :func:`register_algorithm`)."""
 
 
+_CONFIG_FACTS = ("default_noise", "noises", "eval_network_choices")
+
+
 def register_algorithm(cls: type[Agent]) -> type[Agent]:
-    """Class decorator: enter an :class:`Agent` subclass in :data:`ALGORITHMS` under ``cls.name``."""
+    """Class decorator: enter an :class:`Agent` subclass in :data:`ALGORITHMS` under ``cls.name``, and its config
+    class in :data:`~pharmapick.agents.config.ALGO_CONFIGS`."""
     if cls.config_class().name != cls.name:
         raise TypeError(f"{cls.__name__}.config_class().name must be {cls.name!r}")
+    misplaced = [fact for fact in _CONFIG_FACTS if hasattr(cls, fact)]  # the Agent base defines none of them
+    if misplaced:
+        facts = ", ".join(misplaced)
+        raise TypeError(f"{cls.__name__} sets {facts}: an algorithm's facts live on its config class, not the Agent")
     ALGORITHMS[cls.name] = cls
+    ALGO_CONFIGS[cls.name] = cls.config_class
     return cls
 
 
@@ -61,13 +73,8 @@ class Agent:
     name: ClassVar[str]
     """Registry name (also the ``algo.name`` config value)."""
     config_class: ClassVar[type[AlgoConfig]]
-    """The algorithm's config dataclass; its ``name`` default is :attr:`name`."""
-    default_noise: ClassVar[str] = "gaussian"
-    """Exploration noise used when ``noise.kind`` is None."""
-    noises: ClassVar[tuple[str, ...]] = NOISES
-    """Noise kinds the algorithm accepts."""
-    eval_network_choices: ClassVar[tuple[str, ...]] = ("online",)
-    """Inference networks it offers; the first is the default (``target``: the Polyak averages)."""
+    """The algorithm's config dataclass; its ``name`` default is :attr:`name`, and its class attributes are the
+    algorithm's facts (``default_noise``, ``noises``, ``eval_network_choices``)."""
 
     # Set by build():
     actor: TensorDictModule
@@ -83,9 +90,10 @@ class Agent:
         if not isinstance(cfg, self.config_class):
             raise TypeError(f"{self.name} needs a {self.config_class.__name__}, got {type(cfg).__name__}")
         self.cfg = cfg
-        noise_kind = self.resolve_noise(cfg.noise.kind)
+        # The resolved noise.kind (None -> the algorithm's default); it picks the noise's per-update step too.
+        self.noise_kind = noise_kind = self.config_class.resolve_noise(cfg.noise.kind)
         # Networks the inference policy acts with: online or target (the resolved cfg.eval_networks).
-        self.eval_networks = self.resolve_eval_networks(cfg.eval_networks)
+        self.eval_networks = self.config_class.resolve_eval_networks(cfg.eval_networks)
         if isinstance(action_spec, Composite):
             action_spec = action_spec["action"]
         self.build(observation_spec, action_spec)
@@ -113,9 +121,14 @@ class Agent:
         """Install the loss's TD target (default: TorchRL's TD(0) with ``gamma``)."""
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=self.cfg.gamma)
 
-    def learn(self, batch: TensorDictBase) -> Metrics:
-        """One gradient step of every loss on a replay batch (and the target update), with one call of
-        :meth:`adapt_noise` on the same batch before any optimiser step; returns the metrics of both."""
+    def forward_losses(self, batch: TensorDictBase) -> Losses:
+        """The loss terms :meth:`learn` steps on, computed on the pre-step weights inside :meth:`reused_encodings`
+        (so no optimiser step here); default none (an algorithm whose later losses need stepped networks, td3)."""
+        return {}
+
+    def learn(self, batch: TensorDictBase, losses: Losses) -> Metrics:
+        """One gradient step of every loss on a replay batch (and the target update), given what
+        :meth:`forward_losses` computed on it; returns the metrics. The noise step is not its business."""
         raise NotImplementedError
 
     def q_value(self, td: TensorDictBase) -> torch.Tensor:
@@ -130,43 +143,20 @@ class Agent:
         yield  # pragma: no cover
 
     # -- common ----------------------------------------------------------------------------------------------
-    @classmethod
-    def resolve_noise(cls, kind: str | None) -> str:
-        """The noise kind (None -> the default); a one-line ValueError for an unknown or impossible one."""
-        kind = cls.default_noise if kind is None else kind
-        if kind not in NOISES:
-            raise ValueError(f"unknown noise '{kind}'; valid noises: {', '.join(NOISES)}")
-        if kind not in cls.noises:
-            raise ValueError(
-                f"noise '{kind}' is not valid with algo '{cls.name}': {cls.name} explores through its stochastic "
-                f"policy; valid noises for {cls.name}: {', '.join(cls.noises)}"
-            )
-        return kind
-
-    @classmethod
-    def resolve_eval_networks(cls, choice: str | None) -> str:
-        """``eval_networks`` (None -> the default); a one-line ValueError for one this algorithm lacks."""
-        choice = cls.eval_network_choices[0] if choice is None else choice
-        if choice not in EVAL_NETWORKS:
-            raise ValueError(f"eval_networks={choice!r}: valid: {', '.join(EVAL_NETWORKS)}")
-        if choice not in cls.eval_network_choices:
-            raise ValueError(
-                f"eval_networks={choice} is not available for {cls.name}; valid for {cls.name}: "
-                f"{', '.join(cls.eval_network_choices)}"
-            )
-        return choice
-
     def update(self, batch: TensorDictBase) -> Metrics:
-        """One learner step on a replay batch (:meth:`learn`: the noise step, Eq. 11-12, and the learning step, Eq.
-        7-9) and the update counter."""
-        metrics = self.learn(batch)
+        """One learner step on a replay batch: the loss terms, the noise step (Eq. 11-12) on the same batch and
+        pre-step weights, the learning step (:meth:`learn`, Eq. 7-9) and the update counter."""
+        with self.reused_encodings():
+            losses = self.forward_losses(batch)
+            noise = self.adapt_noise(batch)
+        metrics = self.learn(batch, losses)
         self.num_updates += 1
-        return metrics
+        return {**noise, **metrics}
 
     def adapt_noise(self, batch: TensorDictBase) -> Metrics:
         """The exploration step of an update: adaptive_param adapts sigma to the action-space distance between
         the clean and the perturbed actor on ``batch`` (Eq. 11-12); every noise reports its scale."""
-        return step_noise(self.noise, self.cfg.noise, batch)
+        return step_noise(self.noise_kind, self.noise, self.cfg.noise, batch)
 
     @contextlib.contextmanager
     def reused_encodings(self) -> Iterator[None]:

@@ -1,24 +1,29 @@
 """Settings every algorithm shares: :class:`AlgoConfig` (the base of each algorithm's own config, which is the
 Hydra ``algo`` group node) and :class:`OptimConfig`. Algorithm-specific fields live in the algorithm's module
-(:mod:`pharmapick.agents.algos`)."""
+(:mod:`pharmapick.agents.algos`), and so do its facts (class attributes of its config: default noise, the noises
+it takes, its inference networks), which this module checks a config against. It knows no behaviour: the Agent
+registry (:mod:`pharmapick.agents.base`) reads these facts and enters each config class in :data:`ALGO_CONFIGS`."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from omegaconf import MISSING
 
 from pharmapick.agents.networks import NetworkConfig
-from pharmapick.exploration.noise import NoiseConfig
+from pharmapick.exploration.noise import NOISES, NoiseConfig
 from pharmapick.validation import Violation, setting
 
-__all__ = ["EVAL_NETWORKS", "LOSS_FUNCTIONS", "AlgoConfig", "OptimConfig"]
+__all__ = ["ALGO_CONFIGS", "EVAL_NETWORKS", "LOSS_FUNCTIONS", "AlgoConfig", "OptimConfig"]
 
 LOSS_FUNCTIONS: tuple[str, ...] = ("l1", "l2", "smooth_l1")
 """The TD distances TorchRL's losses take (``torchrl.objectives.utils.distance_loss``)."""
 EVAL_NETWORKS: tuple[str, ...] = ("online", "target")
-"""Networks an agent can act with at inference; each algorithm offers some (``Agent.eval_network_choices``)."""
+"""Networks an agent can act with at inference; each algorithm offers some (``AlgoConfig.eval_network_choices``)."""
+ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {}
+"""Each registered algorithm's config class by name (entered with its Agent by ``register_algorithm``)."""
 
 
 @dataclass
@@ -43,6 +48,14 @@ class OptimConfig:
 class AlgoConfig:
     """The learning algorithm (group ``algo``): what every algorithm reads. Each algorithm subclasses it with
     its own fields and its ``name`` (see :mod:`pharmapick.agents.algos`); the ``noise`` group fills ``noise``."""
+
+    # The algorithm's facts (not settings: Hydra never sees them); each algorithm's config class sets its own.
+    default_noise: ClassVar[str] = "gaussian"
+    """Exploration noise used when ``noise.kind`` is None."""
+    noises: ClassVar[tuple[str, ...] | None] = None
+    """Noise kinds the algorithm accepts (None: every registered one)."""
+    eval_network_choices: ClassVar[tuple[str, ...]] = ("online",)
+    """Inference networks it offers; the first is the default (``target``: the Polyak averages)."""
 
     name: str = MISSING
     """The algorithm: a registered name (ddpg | td3 | sac | self_ddpg)."""
@@ -73,22 +86,48 @@ class AlgoConfig:
 
     def constraints(self) -> Iterator[Violation]:
         """The name is a registered algorithm whose config class this is, and it offers the chosen noise and
-        inference networks (its own resolvers say why not)."""
-        from pharmapick.agents.base import ALGORITHMS
-
-        cls = ALGORITHMS.get(self.name)
-        if cls is None:
-            yield Violation("name", self.name, f"must be one of {', '.join(sorted(ALGORITHMS))}")
+        inference networks (its resolvers say why not)."""
+        own = ALGO_CONFIGS.get(self.name)
+        if own is None:
+            yield Violation("name", self.name, f"must be one of {', '.join(sorted(ALGO_CONFIGS))}")
             return
-        if not isinstance(self, cls.config_class):
+        if not isinstance(self, own):
             mine = type(self).__name__
             yield Violation("name", self.name, f"not the algorithm of a {mine}; choose it with algo={self.name}")
             return
         for key, value, resolve in (
-            ("noise.kind", self.noise.kind, cls.resolve_noise),
-            ("eval_networks", self.eval_networks, cls.resolve_eval_networks),
+            ("noise.kind", self.noise.kind, own.resolve_noise),
+            ("eval_networks", self.eval_networks, own.resolve_eval_networks),
         ):
             try:
                 resolve(value)
             except ValueError as err:
                 yield Violation(key, value, str(err))
+
+    @classmethod
+    def resolve_noise(cls, kind: str | None) -> str:
+        """The noise kind (None -> the default); a one-line ValueError for an unknown or impossible one."""
+        kind = cls.default_noise if kind is None else kind
+        name = cls.name  # the dataclass default: this algorithm's registry name
+        if kind not in NOISES:
+            raise ValueError(f"unknown noise '{kind}'; valid noises: {', '.join(NOISES)}")
+        if cls.noises is not None and kind not in cls.noises:
+            raise ValueError(
+                f"noise '{kind}' is not valid with algo '{name}': {name} explores through its stochastic "
+                f"policy; valid noises for {name}: {', '.join(cls.noises)}"
+            )
+        return kind
+
+    @classmethod
+    def resolve_eval_networks(cls, choice: str | None) -> str:
+        """``eval_networks`` (None -> the default); a one-line ValueError for one this algorithm lacks."""
+        choice = cls.eval_network_choices[0] if choice is None else choice
+        name = cls.name
+        if choice not in EVAL_NETWORKS:
+            raise ValueError(f"eval_networks={choice!r}: valid: {', '.join(EVAL_NETWORKS)}")
+        if choice not in cls.eval_network_choices:
+            raise ValueError(
+                f"eval_networks={choice} is not available for {name}; valid for {name}: "
+                f"{', '.join(cls.eval_network_choices)}"
+            )
+        return choice

@@ -1,9 +1,11 @@
-"""The exploration-noise registry: ``NoiseConfig`` (Hydra group ``noise``, package ``algo.noise``), ``make_noise``
-and the per-update noise step (``step_noise``: Eq. 11-12 for adaptive parameter noise, sigma for the others)."""
+"""The exploration-noise registry (none, gaussian, ou, adaptive_param): ``NoiseConfig`` (Hydra group ``noise``,
+package ``algo.noise``), :data:`NOISES` (each kind's builder and per-update step, entered with
+:func:`register_noise`), ``make_noise`` and ``step_noise`` (Eq. 11-12 for adaptive parameter noise, sigma for the
+others). Adding a noise is one decorated builder here (or in any module imported before the config is checked)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import torch
@@ -16,16 +18,14 @@ from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModu
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise
 from pharmapick.validation import Violation, setting
 
-__all__ = ["NOISES", "NoiseConfig", "make_noise", "step_noise"]
-
-NOISES: tuple[str, ...] = ("none", "gaussian", "ou", "adaptive_param")
+__all__ = ["NOISES", "NoiseConfig", "NoiseKind", "make_noise", "noise_kind", "register_noise", "step_noise"]
 
 
 @dataclass
 class NoiseConfig:
-    """Exploration noise; ``kind`` selects one of ``none|gaussian|ou|adaptive_param``."""
+    """Exploration noise; ``kind`` selects a registered one (:data:`NOISES`)."""
 
-    kind: str | None = setting(None, choices=NOISES)
+    kind: str | None = setting(None, choices=lambda: tuple(NOISES))
     """Noise kind; None picks the algorithm's default (ddpg/td3: gaussian, self_ddpg: adaptive_param, sac:
     none)."""
     sigma: float = setting(0.2, ge=0)
@@ -64,44 +64,101 @@ class NoiseConfig:
             yield Violation("param_sigma_init", init, between)
 
 
+NoiseBuilder = Callable[[NoiseConfig, TensorDictModule, Bounded], nn.Module | None]
+"""(config, clean actor, action spec) -> the module placed after the actor in the exploration policy (None: none)."""
+NoiseStep = Callable[[nn.Module, NoiseConfig, TensorDictBase], dict[str, torch.Tensor]]
+"""(noise module, config, replay batch) -> its metrics, after the noise's one step of a gradient update."""
+
+
+@dataclass(frozen=True)
+class NoiseKind:
+    """A registered exploration noise: how its module is built and what it does once per gradient update."""
+
+    build: NoiseBuilder
+    step: NoiseStep | None = None
+    """None: nothing to adapt and no metric."""
+
+
+NOISES: dict[str, NoiseKind] = {}
+"""Registered noises by name, in registration order (filled by :func:`register_noise`)."""
+
+
+def register_noise(name: str, step: NoiseStep | None = None) -> Callable[[NoiseBuilder], NoiseBuilder]:
+    """Function decorator: enter a builder under ``name`` in :data:`NOISES`, with its per-update ``step``."""
+
+    def enter(build: NoiseBuilder) -> NoiseBuilder:
+        NOISES[name] = NoiseKind(build=build, step=step)
+        return build
+
+    return enter
+
+
+def noise_kind(name: str) -> NoiseKind:
+    """The registered noise ``name`` (a one-line ValueError naming the valid ones)."""
+    if name not in NOISES:
+        raise ValueError(f"unknown noise '{name}'; valid noises: {', '.join(NOISES)}")
+    return NOISES[name]
+
+
 def make_noise(kind: str, cfg: NoiseConfig, actor: TensorDictModule, action_spec: Bounded) -> nn.Module | None:
-    """``none|gaussian|ou|adaptive_param`` -> the module placed after the actor in the exploration policy."""
-    if kind == "none":
-        return None
-    if kind == "gaussian":
-        return AdditiveGaussianModule(
-            spec=action_spec, sigma_init=cfg.sigma, sigma_end=cfg.sigma_end, annealing_num_steps=cfg.annealing_steps
-        )
-    if kind == "ou":
-        return OrnsteinUhlenbeckProcessModule(
-            spec=action_spec, theta=cfg.ou_theta, sigma=cfg.sigma, annealing_num_steps=cfg.annealing_steps
-        )
-    if kind == "adaptive_param":
-        return AdaptiveParameterNoise(
-            actor,
-            sigma_init=cfg.param_sigma_init,
-            target_std=cfg.param_target_std,
-            alpha=cfg.param_alpha,
-            sigma_min=cfg.param_sigma_min,
-            sigma_max=cfg.param_sigma_max,
-            resample_every=cfg.param_resample_every,
-            adapt_every=cfg.param_adapt_every,
-            seed=cfg.seed,
-        )
-    raise ValueError(f"unknown noise '{kind}'; valid noises: {', '.join(NOISES)}")
+    """The registered noise ``kind``'s module, placed after the actor in the exploration policy (None: none)."""
+    return noise_kind(kind).build(cfg, actor, action_spec)
 
 
-def step_noise(noise: nn.Module | None, cfg: NoiseConfig, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-    """One noise step per gradient update: adaptive_param adapts sigma on ``batch`` (Eq. 11-12); every kind
-    reports its current scale as ``train/sigma`` (adaptive_param also ``train/param_noise_distance``)."""
-    if isinstance(noise, AdaptiveParameterNoise):
-        m = noise.step(batch)
-        return {
-            "train/sigma": torch.tensor(m["sigma"]),
-            "train/param_noise_distance": torch.tensor(m["param_noise_distance"]),
-        }
-    if isinstance(noise, AdditiveGaussianModule):
-        return {"train/sigma": noise.sigma.detach().clone()}
-    if isinstance(noise, OrnsteinUhlenbeckProcessModule):
-        return {"train/sigma": noise.eps.detach() * cfg.sigma}
-    return {}
+def step_noise(kind: str, noise: nn.Module | None, cfg: NoiseConfig, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+    """One noise step per gradient update: adaptive_param adapts sigma on ``batch`` (Eq. 11-12); every kind but
+    none reports its current scale as ``train/sigma`` (adaptive_param also ``train/param_noise_distance``)."""
+    step = noise_kind(kind).step
+    return {} if step is None or noise is None else step(noise, cfg, batch)
+
+
+@register_noise("none")
+def _no_noise(cfg: NoiseConfig, actor: TensorDictModule, action_spec: Bounded) -> None:
+    return None
+
+
+def _gaussian_step(noise: AdditiveGaussianModule, cfg: NoiseConfig, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+    return {"train/sigma": noise.sigma.detach().clone()}
+
+
+@register_noise("gaussian", step=_gaussian_step)
+def _gaussian(cfg: NoiseConfig, actor: TensorDictModule, action_spec: Bounded) -> AdditiveGaussianModule:
+    return AdditiveGaussianModule(
+        spec=action_spec, sigma_init=cfg.sigma, sigma_end=cfg.sigma_end, annealing_num_steps=cfg.annealing_steps
+    )
+
+
+def _ou_step(noise: OrnsteinUhlenbeckProcessModule, cfg: NoiseConfig, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+    return {"train/sigma": noise.eps.detach() * cfg.sigma}
+
+
+@register_noise("ou", step=_ou_step)
+def _ou(cfg: NoiseConfig, actor: TensorDictModule, action_spec: Bounded) -> OrnsteinUhlenbeckProcessModule:
+    return OrnsteinUhlenbeckProcessModule(
+        spec=action_spec, theta=cfg.ou_theta, sigma=cfg.sigma, annealing_num_steps=cfg.annealing_steps
+    )
+
+
+def _adaptive_param_step(
+    noise: AdaptiveParameterNoise, cfg: NoiseConfig, batch: TensorDictBase
+) -> dict[str, torch.Tensor]:
+    m = noise.step(batch)
+    return {
+        "train/sigma": torch.tensor(m["sigma"]),
+        "train/param_noise_distance": torch.tensor(m["param_noise_distance"]),
+    }
+
+
+@register_noise("adaptive_param", step=_adaptive_param_step)
+def _adaptive_param(cfg: NoiseConfig, actor: TensorDictModule, action_spec: Bounded) -> AdaptiveParameterNoise:
+    return AdaptiveParameterNoise(
+        actor,
+        sigma_init=cfg.param_sigma_init,
+        target_std=cfg.param_target_std,
+        alpha=cfg.param_alpha,
+        sigma_min=cfg.param_sigma_min,
+        sigma_max=cfg.param_sigma_max,
+        resample_every=cfg.param_resample_every,
+        adapt_every=cfg.param_adapt_every,
+        seed=cfg.seed,
+    )

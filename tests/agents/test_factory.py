@@ -10,6 +10,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 
 from pharmapick.agents import ALGOS, AlgoConfig, NetworkConfig, algo_config, make_agent, mean_metrics
+from pharmapick.validation import validate
 
 pytestmark = pytest.mark.filterwarnings("ignore:No target network updater")
 
@@ -168,17 +169,19 @@ def test_an_algorithm_is_one_registered_class():
 
     from pharmapick.agents import ALGORITHMS, register_algorithm
     from pharmapick.agents.algos.ddpg import DDPG, DDPGConfig
+    from pharmapick.agents.config import ALGO_CONFIGS
     from pharmapick.training.config import register_configs
 
     @dataclass
     class SlowDDPGConfig(DDPGConfig):
+        default_noise = "ou"  # a fact of the algorithm, on its config class
+
         name: str = "slow_ddpg"
         lr_scale: float = 0.5
 
     class SlowDDPG(DDPG):
         name = "slow_ddpg"
         config_class = SlowDDPGConfig
-        default_noise = "ou"
 
         def build(self, observation_spec, action_spec):
             super().build(observation_spec, action_spec)
@@ -195,8 +198,10 @@ def test_an_algorithm_is_one_registered_class():
         assert set(_learner_step(agent, _batch_from_specs())) >= {"train/loss_value", "train/sigma"}
         register_configs()
         assert "slow_ddpg.yaml" in ConfigStore.instance().list("schema/algo")
+        assert ALGO_CONFIGS["slow_ddpg"] is SlowDDPGConfig and validate(cfg) == []
     finally:
         ALGORITHMS.pop("slow_ddpg", None)
+        ALGO_CONFIGS.pop("slow_ddpg", None)
 
 
 def test_a_config_whose_name_disagrees_is_not_registered():

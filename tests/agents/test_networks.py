@@ -129,9 +129,9 @@ def test_target_network_policy_acts_with_the_averages_and_restores_the_online_we
 
     torch.manual_seed(0)
     agent = make_agent(algo_config("self_ddpg", network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
-    assert agent.eval_networks == "target" and algorithm("td3").resolve_eval_networks(None) == "online"
+    assert agent.eval_networks == "target" and algorithm("td3").config_class.resolve_eval_networks(None) == "online"
     with pytest.raises(ValueError, match="not available for sac"):
-        algorithm("sac").resolve_eval_networks("target")
+        algorithm("sac").config_class.resolve_eval_networks("target")
     with torch.no_grad():  # online weights move away from the targets
         for p in agent.loss.actor_network_params.values(True, True):
             p.add_(0.05 * torch.randn_like(p))

@@ -1,7 +1,8 @@
 """The algorithms, one module each (ddpg, self_ddpg, td3, sac), found and registered on import.
 
 Adding an algorithm is one module here (a config dataclass subclassing
-:class:`~pharmapick.agents.config.AlgoConfig` and an :class:`~pharmapick.agents.base.Agent` subclass decorated with
+:class:`~pharmapick.agents.config.AlgoConfig`, with the algorithm's facts as class attributes: ``default_noise``,
+``noises``, ``eval_network_choices``; and an :class:`~pharmapick.agents.base.Agent` subclass decorated with
 :func:`~pharmapick.agents.base.register_algorithm`) and one ``conf/algo/<name>.yaml`` naming its schema node
 (``defaults: [/schema/algo/<name>@_here_, _self_]``; :func:`~pharmapick.training.config.register_configs` stores
 every registered config dataclass there).

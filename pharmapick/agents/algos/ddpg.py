@@ -25,7 +25,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.objectives import DDPGLoss
 
-from pharmapick.agents.base import Agent, Metrics, register_algorithm, value_metrics
+from pharmapick.agents.base import Agent, Losses, Metrics, register_algorithm, value_metrics
 from pharmapick.agents.config import AlgoConfig
 from pharmapick.agents.networks import make_actor, make_critic, make_encoder
 from pharmapick.objectives import use_terminal_td0
@@ -34,6 +34,9 @@ from pharmapick.objectives import use_terminal_td0
 @dataclass
 class DDPGConfig(AlgoConfig):
     """ddpg: the shared AlgoConfig fields only."""
+
+    default_noise = "gaussian"
+    eval_network_choices = ("target", "online")
 
     name: str = "ddpg"
 
@@ -44,8 +47,6 @@ class DDPG(Agent):
 
     name = "ddpg"
     config_class = DDPGConfig
-    default_noise = "gaussian"
-    eval_network_choices = ("target", "online")
 
     def detach_actor_features(self) -> bool:
         """Whether the actor sees its (shared) encoder's features as constants (self_ddpg's rule)."""
@@ -71,23 +72,22 @@ class DDPG(Agent):
     def make_value_estimator(self) -> None:
         use_terminal_td0(self.loss, self.cfg.gamma)  # y = r without target-network passes when all terminal
 
-    def learn(self, batch: TensorDictBase) -> Metrics:
+    def forward_losses(self, batch: TensorDictBase) -> Losses:
         # DDPGLoss encodes the batch three times with the same parameters (value loss; actor loss's actor and its
-        # detached critic): inside reused_encodings the encoder does it once and hands out (detached) copies.
-        with self.reused_encodings():
-            out = self.loss(batch)
-            # Eq. 11-12 on the same batch and (pre-step) weights: the clean actor reuses the loss's encoding.
-            noise = self.adapt_noise(batch)
+        # detached critic): inside the update's reused_encodings the encoder does it once and hands out (detached)
+        # copies, and the noise step's clean actor (Eq. 11, after this) reuses that encoding too.
+        return dict(self.loss(batch).items())
+
+    def learn(self, batch: TensorDictBase, losses: Losses) -> Metrics:
         # One backward over both losses: the actor loss sees detached critic parameters, so each head only gets
         # its own loss's gradient; a shared encoder gets what the actor module lets through.
-        self.step_optimizers(("critic", "actor"), out["loss_actor"] + out["loss_value"])
+        self.step_optimizers(("critic", "actor"), losses["loss_actor"] + losses["loss_value"])
         self.target_updater.step()
         return {
-            **noise,
-            "train/loss_actor": out["loss_actor"].detach(),
-            "train/loss_value": out["loss_value"].detach(),
+            "train/loss_actor": losses["loss_actor"].detach(),
+            "train/loss_value": losses["loss_value"].detach(),
             "train/actor_updated": torch.ones(()),
-            **value_metrics(out["pred_value"], out["target_value"]),
+            **value_metrics(losses["pred_value"], losses["target_value"]),
         }
 
     @contextlib.contextmanager

@@ -12,7 +12,7 @@ from torchrl.data import Bounded, Composite
 from torchrl.objectives import SACLoss
 
 from pharmapick.agents.algos.td3 import ensemble_q_value
-from pharmapick.agents.base import Agent, Metrics, register_algorithm
+from pharmapick.agents.base import Agent, Losses, Metrics, register_algorithm
 from pharmapick.agents.config import AlgoConfig
 from pharmapick.agents.networks import make_critic, make_sac_actor
 from pharmapick.validation import setting
@@ -21,6 +21,9 @@ from pharmapick.validation import setting
 @dataclass
 class SACConfig(AlgoConfig):
     """sac: the shared fields plus the ensemble size and the entropy temperature."""
+
+    default_noise = "none"
+    noises = ("none",)
 
     name: str = "sac"
     num_qvalue_nets: int = setting(2, ge=1)
@@ -39,8 +42,6 @@ class SAC(Agent):
 
     name = "sac"
     config_class = SACConfig
-    default_noise = "none"
-    noises = ("none",)
 
     def build(self, observation_spec: Composite, action_spec: Bounded) -> None:
         cfg = self.cfg
@@ -60,27 +61,28 @@ class SAC(Agent):
         if not cfg.fixed_alpha:
             self.optimizers["alpha"] = self.adam([self.loss.log_alpha], cfg.lr_alpha)
 
-    def learn(self, batch: TensorDictBase) -> Metrics:
-        noise = self.adapt_noise(batch)  # sac takes no noise: nothing to adapt, and no metric
-        # The actor loss runs both critics on the batch again with detached copies of their parameters: inside
-        # reused_encodings those passes reuse the value loss's encodings (detached) instead of recomputing them.
-        with self.reused_encodings():
-            out = self.loss(batch)
-            with torch.no_grad():
-                q = self.q_value(batch)  # the first critic before the step, from the value loss's encoding
+    def forward_losses(self, batch: TensorDictBase) -> Losses:
+        # The actor loss runs both critics on the batch again with detached copies of their parameters: inside the
+        # update's reused_encodings those passes reuse the value loss's encodings (detached) instead of
+        # recomputing them.
+        losses = dict(self.loss(batch).items())
+        with torch.no_grad():
+            losses["q_value"] = self.q_value(batch)  # the first critic before the step, from the value loss's pass
+        return losses
+
+    def learn(self, batch: TensorDictBase, losses: Losses) -> Metrics:
         names = ("critic", "actor", "alpha") if "alpha" in self.optimizers else ("critic", "actor")
         # The actor loss reads detached critics and the alpha loss detached log-probs, so one backward is clean.
-        self.step_optimizers(names, out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"])
+        self.step_optimizers(names, losses["loss_qvalue"] + losses["loss_actor"] + losses["loss_alpha"])
         self.target_updater.step()
         return {
-            **noise,
-            "train/loss_actor": out["loss_actor"].detach(),
-            "train/loss_value": out["loss_qvalue"].detach(),
-            "train/loss_alpha": out["loss_alpha"].detach(),
-            "train/alpha": out["alpha"].detach(),
-            "train/entropy": out["entropy"].detach(),
+            "train/loss_actor": losses["loss_actor"].detach(),
+            "train/loss_value": losses["loss_qvalue"].detach(),
+            "train/loss_alpha": losses["loss_alpha"].detach(),
+            "train/alpha": losses["alpha"].detach(),
+            "train/entropy": losses["entropy"].detach(),
             "train/actor_updated": torch.ones(()),
-            "train/q_mean": q.mean(),
+            "train/q_mean": losses["q_value"].mean(),
             "train/target_mean": torch.tensor(float("nan")),  # SACLoss does not expose its soft target
             "train/td_error": batch.get("td_error").float().pow(2).mean(),
         }

@@ -29,6 +29,8 @@ from pharmapick.agents.base import register_algorithm
 class SelfDDPGConfig(DDPGConfig):
     """self_ddpg: DDPG's fields plus the shared-encoder rule."""
 
+    default_noise = "adaptive_param"
+
     name: str = "self_ddpg"
     actor_encoder_grad: bool = False
     """Let the actor loss reach the shared encoder too (default: TD loss only, see this module)."""
@@ -40,7 +42,6 @@ class SelfDDPG(DDPG):
 
     name = "self_ddpg"
     config_class = SelfDDPGConfig
-    default_noise = "adaptive_param"
 
     def detach_actor_features(self) -> bool:
         return not self.cfg.actor_encoder_grad

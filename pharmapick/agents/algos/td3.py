@@ -11,7 +11,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.objectives import TD3Loss
 
-from pharmapick.agents.base import Agent, Metrics, register_algorithm, value_metrics
+from pharmapick.agents.base import Agent, Losses, Metrics, register_algorithm, value_metrics
 from pharmapick.agents.config import AlgoConfig
 from pharmapick.agents.networks import make_actor, make_critic
 from pharmapick.validation import setting
@@ -20,6 +20,8 @@ from pharmapick.validation import setting
 @dataclass
 class TD3Config(AlgoConfig):
     """td3: the shared fields plus the delay, smoothing noise and ensemble size."""
+
+    default_noise = "gaussian"
 
     name: str = "td3"
     policy_delay: int = setting(2, ge=1)
@@ -38,7 +40,6 @@ class TD3(Agent):
 
     name = "td3"
     config_class = TD3Config
-    default_noise = "gaussian"
 
     def build(self, observation_spec: Composite, action_spec: Bounded) -> None:
         cfg = self.cfg
@@ -56,8 +57,10 @@ class TD3(Agent):
         )
         self.optimizers = self.actor_critic_optimizers(self.loss.actor_network_params, self.loss.qvalue_network_params)
 
-    def learn(self, batch: TensorDictBase) -> Metrics:
-        noise = self.adapt_noise(batch)  # Eq. 11-12 (adaptive_param) before the critics and the actor step
+    # forward_losses: none ahead of the steps (the actor loss must see the freshly stepped critics); the update's
+    # noise step (Eq. 11-12) still comes before the critics and the actor step.
+
+    def learn(self, batch: TensorDictBase, losses: Losses) -> Metrics:
         loss_value, meta = self.loss.value_loss(batch)
         self.step_optimizers(("critic",), loss_value)
         actor_updated = self.num_updates % self.cfg.policy_delay == 0
@@ -68,7 +71,6 @@ class TD3(Agent):
             self.target_updater.step()
             self.extra["last_loss_actor"] = float(loss_actor.detach())
         return {
-            **noise,
             "train/loss_actor": torch.tensor(self.extra.get("last_loss_actor", float("nan"))),
             "train/loss_value": loss_value.detach(),
             "train/actor_updated": torch.tensor(float(actor_updated)),
