@@ -3,12 +3,13 @@
 ``make_perception_env`` returns ``TransformedEnv(PharmacyPickEnv, Compose(CandidateRegions, GraspActionMapping))``:
 the policy sees ``observation`` (one candidate crop, [4, S, S]) plus all ``candidates`` for critic-argmax
 selection, and acts with the paper's 6-d action in [-1, 1] that the action mapping turns into the world grasp
-pose the simulation executes.
+pose the simulation executes. The detector is looked up by name in :data:`DETECTORS` (adding one is one function
+decorated with :func:`register_detector`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -17,20 +18,18 @@ from torchrl.envs import Compose, TransformedEnv
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.action_mapping import ActionMappingConfig
 from pharmapick.perception.candidates import crop_pool_problem
-from pharmapick.perception.detectors import DepthDetector, DrugDescriptor, OracleDetector, OracleErrorModel
+from pharmapick.perception.detectors import DepthDetector, DrugDescriptor, Frame, OracleDetector, OracleErrorModel
 from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
 from pharmapick.seeding import child_seeds
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.validation import Violation, setting
-
-DETECTORS = ("oracle", "depth", "learned")
 
 
 @dataclass
 class DetectorConfig(OracleErrorModel):
     """Which detector finds the drugs and how wrong it is allowed to be (the oracle's error model fields)."""
 
-    name: str = setting("oracle", choices=DETECTORS)
+    name: str = setting("oracle", choices=lambda: tuple(DETECTORS))
     """'oracle' (instance segmentation + an error model standing in for YOLOv3), 'depth' (OpenCV only) or
     'learned' (a network trained on the simulator's renders, perception/learned.py: no simulator state)."""
     weights: str | None = setting(None, path="file", suffix=".pt")
@@ -92,17 +91,48 @@ def drug_descriptors(catalogue: Catalogue, gain: float = LABEL_GAIN) -> list[Dru
     ]
 
 
-def make_detector(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None = None):
-    """Build the configured detector; an unknown name lists the valid ones."""
-    if cfg.name == "oracle":
-        return OracleDetector(error=cfg.error_model(), seed=seed)
-    if cfg.name == "depth":
-        return DepthDetector(drug_descriptors(catalogue), table_from="geometry")
-    if cfg.name == "learned":
-        from pharmapick.perception.learned import LearnedDetector, load_detector_net
+Detector = Callable[[Frame], list]
+"""What ``CandidateRegions`` calls: ``detector(frame) -> list of detections`` (boxes with a drug and a confidence)."""
+DetectorBuilder = Callable[[DetectorConfig, Catalogue, int | None], Detector]
+"""(config, the scene's catalogue, seed) -> a detector."""
 
-        return LearnedDetector(load_detector_net(cfg.weights), n_drugs=len(catalogue))
-    raise ValueError(f"unknown detector {cfg.name!r}; valid detectors: {', '.join(DETECTORS)}")
+DETECTORS: dict[str, DetectorBuilder] = {}
+"""Registered detectors by name, in registration order (filled by :func:`register_detector`)."""
+
+
+def register_detector(name: str) -> Callable[[DetectorBuilder], DetectorBuilder]:
+    """Function decorator: enter a detector builder in :data:`DETECTORS` under ``name``."""
+
+    def enter(build: DetectorBuilder) -> DetectorBuilder:
+        DETECTORS[name] = build
+        return build
+
+    return enter
+
+
+def make_detector(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None = None) -> Detector:
+    """Build the configured detector; an unknown name lists the valid ones."""
+    build = DETECTORS.get(cfg.name)
+    if build is None:
+        raise ValueError(f"unknown detector {cfg.name!r}; valid detectors: {', '.join(DETECTORS)}")
+    return build(cfg, catalogue, seed)
+
+
+@register_detector("oracle")
+def _oracle(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> OracleDetector:
+    return OracleDetector(error=cfg.error_model(), seed=seed)
+
+
+@register_detector("depth")
+def _depth(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> DepthDetector:
+    return DepthDetector(drug_descriptors(catalogue), table_from="geometry")
+
+
+@register_detector("learned")
+def _learned(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Detector:
+    from pharmapick.perception.learned import LearnedDetector, load_detector_net  # imported only when chosen
+
+    return LearnedDetector(load_detector_net(cfg.weights), n_drugs=len(catalogue))
 
 
 def make_perception_env(

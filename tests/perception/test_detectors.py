@@ -111,3 +111,46 @@ def test_depth_detector_sees_only_top_of_stack():
     dets = DepthDetector(catalogue)(frame)
     assert len(dets) == 1  # the stack is one blob; the top box (drug 0, red) dominates its colour
     assert dets[0].drug == 0
+
+
+def test_the_detector_registry_builds_each_by_name_and_lists_the_valid_ones():
+    from pharmapick.envs.stack import DETECTORS, DetectorConfig, make_detector
+    from pharmapick.sim.catalogue import Catalogue
+    from pharmapick.validation import validate
+
+    assert list(DETECTORS) == ["oracle", "depth", "learned"]
+    catalogue = Catalogue()
+    oracle = make_detector(DetectorConfig(name="oracle", centre_px=0.0, miss_prob=0.5), catalogue, seed=3)
+    assert isinstance(oracle, OracleDetector) and oracle.seed == 3
+    assert (oracle.error.centre_px, oracle.error.miss_prob, oracle.error.scale) == (0.0, 0.5, 0.05)
+    depth = make_detector(DetectorConfig(name="depth"), catalogue)
+    assert isinstance(depth, DepthDetector) and depth.table_from == "geometry"
+    assert len(depth.catalogue) == len(catalogue.drugs) > 0
+    with pytest.raises(ValueError, match=r"^unknown detector 'yolo'; valid detectors: oracle, depth, learned$"):
+        make_detector(DetectorConfig(name="yolo"), catalogue)
+    assert [str(v) for v in validate(DetectorConfig(name="yolo"))] == [
+        "name=yolo: must be one of oracle, depth, learned"
+    ]
+
+
+def test_a_new_detector_is_one_registered_builder():
+    from pharmapick.envs.stack import DETECTORS, DetectorConfig, make_detector, register_detector
+    from pharmapick.sim.catalogue import Catalogue
+    from pharmapick.validation import validate
+
+    @register_detector("exact_test")
+    def build(cfg, catalogue, seed):
+        return OracleDetector(error=ORACLE_EXACT, seed=seed)
+
+    try:
+        cfg = DetectorConfig(name="exact_test")
+        assert validate(cfg) == []
+        detector = make_detector(cfg, Catalogue(), seed=7)
+        frame = Frame(rgb=np.zeros((64, 64, 3), np.uint8), depth=np.ones((64, 64), np.float32))
+        frame.segmentation = np.zeros((64, 64), np.int32)
+        frame.segmentation[10:30, 20:50] = 1  # one 30 x 20 px box, slot 0
+        (det,) = detector(frame)
+        assert (det.cx, det.cy, det.w, det.h, det.slot) == pytest.approx((34.5, 19.5, 29.0, 19.0, 0))
+    finally:
+        DETECTORS.pop("exact_test", None)
+    assert validate(cfg)[0].allowed == "must be one of oracle, depth, learned"
