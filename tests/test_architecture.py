@@ -1,5 +1,6 @@
 """The package's shape, checked on its source with ``ast``: no import cycle, sim/ needs no function-local imports
-to dodge one, and only the robot registry tells robots apart by name."""
+to dodge one, only the robot registry tells robots apart by name, and the task's parts (suction, outcomes,
+workspace, interlock) and the per-pick state they read never reach back to the task, in any form."""
 
 from __future__ import annotations
 
@@ -9,6 +10,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1] / "pharmapick"
 ROBOT_NAMES = {"gantry", "panda"}
 REGISTRY = "pharmapick.sim.robots"  # the registry package and its per-robot modules may name robots
+TASK = "pharmapick.sim.task"
+BELOW_TASK = tuple(
+    f"pharmapick.sim.{m}" for m in ("suction", "outcomes", "workspace", "interlock", "state", "criteria")
+)
+"""Modules the task hands plain state down to: none may import the task, directly or through another module."""
+LEAVES = {"pharmapick.sim.state": {"pharmapick.sim.catalogue", "pharmapick.sim.criteria"}}
+"""Leaf modules and the only pharmapick modules they may import (in any form)."""
 
 
 def _module_name(path: Path, root: Path) -> str:
@@ -95,6 +103,51 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
+def _dynamic_import_names(tree: ast.Module):
+    """Module names given as string constants to ``importlib.import_module(...)`` or ``__import__(...)``."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            fn = node.func
+            name = fn.id if isinstance(fn, ast.Name) else fn.attr if isinstance(fn, ast.Attribute) else ""
+            if name in ("import_module", "__import__") and isinstance(node.args[0].value, str):
+                yield node.args[0].value
+
+
+def any_form_graph(modules: dict[str, tuple[Path, ast.Module]]) -> dict[str, set[str]]:
+    """Module -> the pharmapick modules it imports in any form: module level, in a function, under
+    ``if TYPE_CHECKING:``, or by name through ``importlib.import_module`` / ``__import__``."""
+    known = set(modules)
+    graph = {}
+    for name, (path, tree) in modules.items():
+        is_package = path.name == "__init__.py"
+        edges: set[str] = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                edges |= _targets(node, name, is_package, known)
+        edges |= set(_dynamic_import_names(tree)) & known
+        graph[name] = edges - {name}
+    return graph
+
+
+def reaches(graph: dict[str, set[str]], start: str, goal: str) -> list[str] | None:
+    """An import path [start, ..., goal] through the graph, or None."""
+    parent: dict[str, str | None] = {start: None}
+    frontier = [start]
+    while frontier:
+        here = frontier.pop()
+        for nxt in sorted(graph.get(here, ())):
+            if nxt in parent:
+                continue
+            parent[nxt] = here
+            if nxt == goal:
+                path = [goal]
+                while parent[path[-1]] is not None:
+                    path.append(parent[path[-1]])
+                return path[::-1]
+            frontier.append(nxt)
+    return None
+
+
 def _function_local_imports(tree: ast.Module):
     for fn in ast.walk(tree):
         if isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
@@ -151,6 +204,37 @@ def test_the_checks_see_what_they_look_for(tmp_path):
     assert list(_robot_names_compared(modules["pharmapick.sim.c"][1])) == []
 
 
+def test_the_any_form_check_sees_every_form(tmp_path):
+    """An import of the task at module level, in a function, under TYPE_CHECKING, relative, by name, or through
+    another module: each is seen; a docstring naming the task is not an import."""
+    pkg = tmp_path / "pharmapick"
+    (pkg / "sim").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sim" / "__init__.py").write_text("")
+    (pkg / "sim" / "task.py").write_text("")
+    (pkg / "sim" / "leaf.py").write_text('"""Filled by :class:`pharmapick.sim.task.PharmacyPick`."""\nimport numpy\n')
+    forms = {
+        "top": "import pharmapick.sim.task\n",
+        "local": "def f():\n    from pharmapick.sim.task import PharmacyPick\n",
+        "typing": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from pharmapick.sim.task import X\n",
+        "relative": "from . import task\n",
+        "dynamic": "import importlib\ndef f():\n    return importlib.import_module('pharmapick.sim.task')\n",
+        "through": "from pharmapick.sim import local\n",
+    }
+    for name, text in forms.items():
+        (pkg / "sim" / f"{name}.py").write_text(text)
+    graph = any_form_graph(_modules(pkg))
+    for name in forms:
+        assert reaches(graph, f"pharmapick.sim.{name}", "pharmapick.sim.task"), name
+    assert reaches(graph, "pharmapick.sim.through", "pharmapick.sim.task") == [
+        "pharmapick.sim.through",
+        "pharmapick.sim.local",
+        "pharmapick.sim.task",
+    ]
+    assert reaches(graph, "pharmapick.sim.leaf", "pharmapick.sim.task") is None
+    assert graph["pharmapick.sim.leaf"] == set()
+
+
 # ------------------------------------------------------------------------------------------- the package
 def test_no_import_cycle():
     graph = import_graph(_modules())
@@ -178,3 +262,21 @@ def test_robot_names_are_compared_only_in_the_registry():
             continue
         found += [f"{path.relative_to(ROOT.parent)}:{line} compares {r!r}" for line, r in _robot_names_compared(tree)]
     assert not found, "robot names compared outside pharmapick/sim/robots:\n" + "\n".join(found)
+
+
+def test_the_tasks_parts_and_the_pick_state_never_reach_the_task():
+    """Dependencies run task -> {suction, outcomes, workspace, interlock} -> state: no path back, in any form."""
+    graph = any_form_graph(_modules())
+    found = [f"{m}: no such module" for m in (TASK, *BELOW_TASK) if m not in graph]
+    found += [" -> ".join(path) for m in BELOW_TASK if (path := reaches(graph, m, TASK))]
+    assert not found, "these reach back to the task:\n" + "\n".join(found)
+
+
+def test_the_pick_state_is_a_leaf():
+    graph = any_form_graph(_modules())
+    for leaf, allowed in LEAVES.items():
+        assert leaf in graph, f"{leaf}: no such module"
+        assert graph[leaf] <= allowed, f"{leaf} imports {sorted(graph[leaf] - allowed)}; a leaf may import {allowed}"
+        for dep in allowed:  # and what it imports imports no pharmapick.sim module but the allowed ones
+            beyond = {m for m in graph[dep] if m.startswith("pharmapick.sim")} - allowed
+            assert not beyond, f"{leaf} -> {dep} imports {sorted(beyond)}"
