@@ -10,17 +10,89 @@ one-worker, in-process run draws exactly what it drew before workers existed.
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-__all__ = ["WorkerStream", "child_seeds", "enter_worker", "stream_seed", "worker_stream"]
+__all__ = [
+    "STREAMS",
+    "RunStreams",
+    "WorkerStream",
+    "child_seeds",
+    "enter_worker",
+    "named_seed",
+    "run_streams",
+    "stack_seeds",
+    "stream_seed",
+    "worker_stream",
+]
+
+STREAMS: dict[str, str] = {
+    "env": "a collection worker's simulated scenes (index: the worker)",
+    "buffer": "the replay buffer's sampling generator",
+    "noise": "the exploration noise module's own generator (per worker: WorkerStream.seed_for)",
+    "numpy": "the training process's global numpy generator",
+    "worker": "a collection worker's global torch/numpy generators (index: the worker)",
+    "detector": "a perception stack's detector error model (run seed: the stack's env seed)",
+    "selection": "a perception stack's candidate selection (run seed: the stack's env seed)",
+    "randomization": "domain randomization of the simulated cell (index: the worker)",
+}
+"""Every random stream a run draws from, by name: each is seeded from (run seed, the name, an index), so no two
+streams share a seed whatever the number of workers. Evaluation scenes are not here: they are fixed by
+``trainer.eval_seed`` alone, the same for every run, so runs are compared on the same scenes."""
 
 
 def child_seeds(seed: int | None, n: int) -> list[int]:
     """n independent child seeds of `seed` (fresh entropy when seed is None)."""
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def named_seed(run_seed: int, stream: str, index: int = 0) -> int:
+    """The 32-bit seed of stream ``stream`` (one of :data:`STREAMS`) number ``index`` of run ``run_seed``."""
+    if stream not in STREAMS:
+        raise ValueError(f"unknown seed stream {stream!r}; valid: {', '.join(STREAMS)}")
+    entropy = [int(run_seed), zlib.crc32(stream.encode()), int(index)]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+
+@dataclass(frozen=True)
+class RunStreams:
+    """The named seeds of one run (see :data:`STREAMS`)."""
+
+    run_seed: int
+
+    def env(self, worker: int = 0) -> int:
+        return named_seed(self.run_seed, "env", worker)
+
+    @property
+    def buffer(self) -> int:
+        return named_seed(self.run_seed, "buffer")
+
+    @property
+    def noise(self) -> int:
+        return named_seed(self.run_seed, "noise")
+
+    @property
+    def numpy(self) -> int:
+        return named_seed(self.run_seed, "numpy")
+
+    def randomization(self, worker: int = 0) -> int:
+        return named_seed(self.run_seed, "randomization", worker)
+
+
+def run_streams(run_seed: int) -> RunStreams:
+    """The named seed streams of the run seeded ``run_seed``."""
+    return RunStreams(int(run_seed))
+
+
+def stack_seeds(env_seed: int | None) -> tuple[int | None, int | None]:
+    """(detector, selection) seeds of a perception stack on the env seeded ``env_seed`` (None: fresh entropy)."""
+    if env_seed is None:
+        det, sel = child_seeds(None, 2)
+        return det, sel
+    return named_seed(env_seed, "detector"), named_seed(env_seed, "selection")
 
 
 def stream_seed(*keys: int) -> int:
@@ -51,9 +123,8 @@ def enter_worker(run_seed: int, index: int, start_episode: int = 0) -> WorkerStr
     index, start episode) and record the stream for :func:`worker_stream`. Call it in the worker process only."""
     global _CURRENT
     stream = WorkerStream(int(run_seed), int(index), int(start_episode))
-    torch_seed, numpy_seed = np.random.SeedSequence(
-        [stream.run_seed, stream.index, stream.start_episode]
-    ).generate_state(2)
+    entropy = [stream.run_seed, zlib.crc32(b"worker"), stream.index, stream.start_episode]
+    torch_seed, numpy_seed = np.random.SeedSequence(entropy).generate_state(2)
     torch.manual_seed(int(torch_seed))
     np.random.seed(int(numpy_seed))
     _CURRENT = stream

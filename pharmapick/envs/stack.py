@@ -20,7 +20,7 @@ from pharmapick.perception.action_mapping import ActionMappingConfig
 from pharmapick.perception.candidates import crop_pool_problem
 from pharmapick.perception.detectors import DepthDetector, DrugDescriptor, Frame, OracleDetector, OracleErrorModel
 from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
-from pharmapick.seeding import child_seeds
+from pharmapick.seeding import stack_seeds
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.validation import Violation, setting
 
@@ -153,7 +153,7 @@ def make_perception_env(
     """
     cfg = perception or PerceptionConfig()
     base = base_env if base_env is not None else make_env(scene, robot, seed=seed, **env_overrides)
-    det_seed, sel_seed = child_seeds(seed, 2)
+    det_seed, sel_seed = stack_seeds(seed)
     detector = make_detector(cfg.detector, base.catalogue, seed=det_seed)
     regions = CandidateRegions(
         detector,

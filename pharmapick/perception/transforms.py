@@ -25,7 +25,7 @@ from enum import IntEnum
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp
@@ -39,20 +39,6 @@ SELECTIONS: tuple[str, ...] = ("random", "first")
 """How :class:`CandidateRegions` picks the acted-on candidate: a random one or the first."""
 _IN_KEYS = ["rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug"]
 _OPTIONAL_KEYS = ["segmentation", "box_drug", "target_slot", "episode"]
-_OUT_KEYS = (
-    "candidates",
-    "candidate_boxes",
-    "candidate_mask",
-    "observation",
-    "candidate_index",
-    "candidate_box",
-    "target_box",
-    "detections",
-    "detection_mask",
-    "target_face",
-    "perception_ok",
-    "perception_reason",
-)
 Detector = Callable[[Frame], list[Detection]]
 
 
@@ -97,7 +83,10 @@ def _choose_target(dets: list[Detection], drug: int, slot: int | None) -> Detect
 
 
 class CandidateRegions(Transform):
-    """Detect the requested drug, cut candidate regions along its boundary and pick one as ``observation``."""
+    """Detect the requested drug, cut candidate regions along its boundary and pick one as ``observation``.
+
+    What it writes is declared once, in :meth:`outputs`: the out keys, each frame's zero-filled arrays and the
+    observation specs all read it."""
 
     def __init__(
         self,
@@ -117,8 +106,7 @@ class CandidateRegions(Transform):
     ):
         if selection not in SELECTIONS:
             raise ValueError(f"selection must be {' or '.join(map(repr, SELECTIONS))}, got {selection!r}")
-        out = [k for k in _OUT_KEYS if with_candidates or k != "candidates"] + (["image"] if with_image else [])
-        super().__init__(in_keys=list(_IN_KEYS), out_keys=out)
+        super().__init__(in_keys=list(_IN_KEYS), out_keys=[])
         self.detector = detector
         if crop_pool_problem(crop_size, crop_pool) is not None:
             raise ValueError(f"crop_pool={crop_pool}: {crop_pool_problem(crop_size, crop_pool)}")
@@ -133,6 +121,31 @@ class CandidateRegions(Transform):
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self._table_cache: tuple[bytes, np.ndarray] | None = None
+        self.out_keys = list(self.outputs(0, 0))
+
+    def outputs(self, height: int, width: int) -> dict[str, tuple[tuple[int, ...], type, int | None]]:
+        """Every key this transform writes for one [height, width] frame: (shape, numpy dtype, number of
+        categories: None for a float, 2 for a flag, n for an index)."""
+        S, Km, Dm, C = self.crop_size // self.crop_pool, self.max_candidates, self.max_detections, self.channels
+        layout: dict[str, tuple[tuple[int, ...], type, int | None]] = {}
+        if self.with_candidates:  # training with a random candidate never reads the other crops
+            layout["candidates"] = ((Km, C, S, S), np.float32, None)
+        layout.update(
+            candidate_boxes=((Km, 5), np.float32, None),
+            candidate_mask=((Km,), np.bool_, 2),
+            observation=((C, S, S), np.float32, None),
+            candidate_index=((1,), np.int64, Km),
+            candidate_box=((5,), np.float32, None),
+            target_box=((5,), np.float32, None),
+            detections=((Dm, DETECTION_DIM), np.float32, None),
+            detection_mask=((Dm,), np.bool_, 2),
+            target_face=((height, width), np.bool_, 2),
+            perception_ok=((1,), np.bool_, 2),
+            perception_reason=((1,), np.int64, len(PerceptionStatus)),
+        )
+        if self.with_image:
+            layout["image"] = ((4, height, width), np.float32, None)
+        return layout
 
     def reseed(self, seed: int) -> None:
         """Reseed the candidate-selection generator (give each worker its own, e.g. from a SeedSequence)."""
@@ -161,32 +174,19 @@ class CandidateRegions(Transform):
 
     def _frame(self, obs: dict[str, np.ndarray], skip: bool = False) -> dict[str, np.ndarray]:
         """All output arrays for one unbatched observation (zeros and NO_DEPTH status when `skip`)."""
-        S, Km, Dm = self.crop_size // self.crop_pool, self.max_candidates, self.max_detections
+        Km, Dm = self.max_candidates, self.max_detections
         if "episode" in obs and not skip:
             self._seed_episode(int(np.ravel(obs["episode"])[0]))
         frame = Frame.from_mapping(obs)
         H, W = frame.depth.shape
-        out = {
-            "candidates": np.zeros((Km if self.with_candidates else 0, self.channels, S, S), np.float32),
-            "candidate_boxes": np.zeros((Km, 5), np.float32),
-            "candidate_mask": np.zeros(Km, bool),
-            "observation": np.zeros((self.channels, S, S), np.float32),
-            "candidate_index": np.zeros(1, np.int64),
-            "candidate_box": np.zeros(5, np.float32),
-            "target_box": np.zeros(5, np.float32),
-            "detections": np.zeros((Dm, DETECTION_DIM), np.float32),
-            "detection_mask": np.zeros(Dm, bool),
-            "target_face": np.zeros((H, W), bool),
-            "perception_ok": np.zeros(1, bool),
-            "perception_reason": np.array([PerceptionStatus.NO_DEPTH], np.int64),
-        }
+        out = {key: np.zeros(shape, dtype) for key, (shape, dtype, _) in self.outputs(H, W).items()}
+        out["perception_reason"][0] = PerceptionStatus.NO_DEPTH
         table = self._table(frame) if not skip and valid_depth(frame.depth).any() else None
         if self.with_image:
-            img = np.zeros((4, H, W), np.float32)
+            img = out["image"]
             img[:3] = np.moveaxis(frame.rgb, -1, 0) * np.float32(1 / 255)
             if table is not None:
                 img[3] = height_above_table(frame.depth, table)
-            out["image"] = img
         if table is None:
             return out
         dets = self.detector(frame)[:Dm]
@@ -243,8 +243,6 @@ class CandidateRegions(Transform):
         results = [self._frame({k: v[i] for k, v in arrays.items()}, skip=done[i]) for i in range(flat.shape[0])]
         device = next_tensordict.device
         for key in results[0]:
-            if key == "candidates" and not self.with_candidates:
-                continue
             stacked = torch.from_numpy(np.stack([r[key] for r in results]))
             next_tensordict.set(key, stacked.reshape(*batch, *stacked.shape[1:]).to(device))
         return next_tensordict
@@ -258,32 +256,13 @@ class CandidateRegions(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         b, dev = observation_spec.shape, observation_spec.device
-        S, Km, Dm = self.crop_size // self.crop_pool, self.max_candidates, self.max_detections
         H, W = observation_spec["rgb"].shape[-3:-1]
-
-        def f32(*shape: int) -> TensorSpec:
-            return Unbounded(shape=(*b, *shape), dtype=torch.float32, device=dev)
-
-        def flag(*shape: int) -> TensorSpec:
-            return Categorical(2, shape=(*b, *shape), dtype=torch.bool, device=dev)
-
-        if self.with_candidates:
-            observation_spec["candidates"] = f32(Km, self.channels, S, S)
-        observation_spec["candidate_boxes"] = f32(Km, 5)
-        observation_spec["candidate_mask"] = flag(Km)
-        observation_spec["observation"] = f32(self.channels, S, S)
-        observation_spec["candidate_index"] = Categorical(Km, shape=(*b, 1), dtype=torch.int64, device=dev)
-        observation_spec["candidate_box"] = f32(5)
-        observation_spec["target_box"] = f32(5)
-        observation_spec["detections"] = f32(Dm, DETECTION_DIM)
-        observation_spec["detection_mask"] = flag(Dm)
-        observation_spec["target_face"] = flag(H, W)
-        observation_spec["perception_ok"] = flag(1)
-        observation_spec["perception_reason"] = Categorical(
-            len(PerceptionStatus), shape=(*b, 1), dtype=torch.int64, device=dev
-        )
-        if self.with_image:
-            observation_spec["image"] = f32(4, H, W)
+        for key, (shape, dtype, categories) in self.outputs(H, W).items():
+            tdtype = torch.from_numpy(np.zeros(0, dtype)).dtype
+            if categories is None:
+                observation_spec[key] = Unbounded(shape=(*b, *shape), dtype=tdtype, device=dev)
+            else:
+                observation_spec[key] = Categorical(categories, shape=(*b, *shape), dtype=tdtype, device=dev)
         return observation_spec
 
 

@@ -206,13 +206,20 @@ def _load(directory: Path, **components: Any) -> dict:
     return result.values
 
 
-def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict, Path]:
-    """(state, meta, directory) without touching any RNG: ``state`` holds ``agent`` (what
-    ``agent.state_dict()`` returned), ``counters``, ``logger_step`` and ``buffer_len``."""
+def read_meta(path: str | os.PathLike) -> dict:
+    """The metadata of a pharmapick checkpoint (run identity, config), without loading its tensors."""
     d = resolve(path)
     meta = Checkpoint.manifest(d)["metadata"]
     if meta.get("pharmapick_format") != FORMAT:
         raise CheckpointError(f"{d} is a torchrl checkpoint but not one written by pharmapick (format {FORMAT})")
+    return meta
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict, Path]:
+    """(state, meta, directory) without touching any RNG: ``state`` holds ``agent`` (what
+    ``agent.state_dict()`` returned), ``counters``, ``logger_step`` and ``buffer_len``."""
+    d = resolve(path)
+    meta = read_meta(d)
     agent = StateDict()
     progress = _load(d, agent=agent, progress={})["progress"]
     return {"agent": agent.state, **progress}, meta, d

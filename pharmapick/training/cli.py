@@ -15,6 +15,7 @@ import os
 import re
 import shutil
 import sys
+import traceback
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -54,7 +55,6 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.training.config import register_configs
-    from pharmapick.training.session import missing_logger_package
 
     if any(a.split("=", 1)[0] in _VALUE_FLAGS for a in argv):
         return None  # another config is composed: train.py's main checks it
@@ -100,9 +100,34 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             problem = first_violation(cfg)
             if problem is not None:
                 return str(problem)
-            missing = missing_logger_package(cfg.logger.backend)
-            if missing is not None:
-                return missing
+            problem = preflight(cfg)
+            if problem is not None:
+                return problem
+    return None
+
+
+def preflight(cfg) -> str | None:
+    """What a valid config still needs from the machine, checked before a run directory is made (the run checks
+    each again where it uses it): the logger's package, a Ray cluster that answers at ``collector.ray_address``,
+    a ``resume`` checkpoint that reads and fits this run. One line, or None."""
+    from pharmapick.training import checkpoint as ckpt
+    from pharmapick.training.session import missing_logger_package, run_identity
+
+    missing = missing_logger_package(cfg.logger.backend)
+    if missing is not None:
+        return missing
+    c = cfg.collector
+    if c.backend == "ray" and c.ray_address is not None:
+        from pharmapick.training.ray_backend import probe
+
+        problem = probe(c.ray_address, c.ray_timeout_s)
+        if problem is not None:
+            return f"collector.ray_address={c.ray_address}: {problem.partition(': ')[2]}"
+    if cfg.resume:
+        try:
+            ckpt.check_compatible(ckpt.read_meta(cfg.resume), **run_identity(cfg))
+        except ckpt.CheckpointError as err:
+            return f"resume={cfg.resume}: {err}"
     return None
 
 
@@ -168,12 +193,32 @@ def exit_if_invalid(cfg: object, run_dir: Path, hydra_files: tuple[str, ...] = (
     sys.exit(2)
 
 
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Errors of a user's setup, not of pharmapick (a checkpoint from another run, an unreachable Ray cluster, a
+    missing optional package, a missing file): their one line says it all, no traceback is kept."""
+    from pharmapick.training.checkpoint import CheckpointError
+    from pharmapick.training.factories import BackendUnavailable
+
+    return CheckpointError, BackendUnavailable, ImportError, FileNotFoundError
+
+
 @contextlib.contextmanager
-def exit_on(*errors: type[BaseException]) -> Iterator[None]:
-    """Inside train.py's main: these errors (a user's setup, not a bug: e.g. an unreachable Ray cluster) print one
-    line and exit 2 instead of Hydra's stack trace."""
+def one_line_errors(run_dir: Path) -> Iterator[None]:
+    """Inside train.py's Hydra job: any error the run raises prints ``error: <one line>`` and exits 2, as the
+    validation errors do, instead of Hydra's stack trace. For an error that is not a user's setup error
+    (:func:`user_errors`), the traceback goes to ``run_dir/error.txt`` and the line says so.
+    ``HYDRA_FULL_ERROR=1`` lets the error through as it is (Hydra then prints the whole traceback)."""
     try:
         yield
-    except errors as err:
-        print(f"error: {str(err).strip().splitlines()[0]}", file=sys.stderr)
+    except Exception as err:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        line = one_line_error(err) or type(err).__name__
+        if not isinstance(err, user_errors()):
+            line = f"{type(err).__name__}: {line}"
+            with contextlib.suppress(OSError):
+                path = Path(run_dir) / "error.txt"
+                path.write_text("".join(traceback.format_exception(err)))
+                line += f" (traceback: {path})"
+        print(f"error: {line}", file=sys.stderr)
         sys.exit(2)

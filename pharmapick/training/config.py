@@ -202,7 +202,8 @@ class TrainConfig:
 
     def constraints(self) -> Iterator[Violation]:
         """What ties the groups together: a replay batch fits the buffer, the crop fits the camera and the networks
-        fit the crop, the oracle detector gets its segmentation, and ``resume`` is a checkpoint."""
+        fit the crop, the oracle detector gets its segmentation. Values only: what needs I/O (a Ray cluster that
+        answers, a checkpoint that reads) is :func:`pharmapick.training.cli.preflight`'s."""
         t, p, e = self.trainer, self.perception, self.env
         if t.batch_size > self.buffer.capacity:
             yield Violation("trainer.batch_size", t.batch_size, f"must be <= buffer.capacity ({self.buffer.capacity})")
@@ -227,23 +228,10 @@ class TrainConfig:
             )
         if c.ray_address is not None and c.backend != "ray":
             yield Violation("collector.ray_address", c.ray_address, "needs collector.backend=ray")
-        if c.backend == "ray":
-            if importlib.util.find_spec("ray") is None:
-                yield Violation("collector.backend", c.backend, "needs Ray: pip install -e '.[ray]'")
-            elif c.ray_address is not None:
-                from pharmapick.training.ray_backend import probe
-
-                if (problem := probe(c.ray_address, c.ray_timeout_s)) is not None:
-                    yield Violation("collector.ray_address", c.ray_address, problem.partition(": ")[2])
+        if c.backend == "ray" and importlib.util.find_spec("ray") is None:
+            yield Violation("collector.backend", c.backend, "needs Ray: pip install -e '.[ray]'")
         if p.detector.name == "oracle" and e.segmentation == "none":
             yield Violation("env.segmentation", e.segmentation, "the oracle detector needs geometric or render")
-        if self.resume:
-            from pharmapick.training.checkpoint import CheckpointError, resolve
-
-            try:
-                resolve(self.resume)
-            except CheckpointError as err:
-                yield Violation("resume", self.resume, str(err))
 
 
 def register_configs() -> None:

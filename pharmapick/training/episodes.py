@@ -10,18 +10,9 @@ from tensordict import TensorDictBase
 from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASONS
 
-TRAIN_REASONS = (
-    "no_contact",
-    "missed_box",
-    "not_lifted",
-    "tilted",
-    "wrong_drug",
-    "perception_failed",
-    "mispick_caught",
-    "interlock_rejected",
-    "target_occluded",
-)
-"""The outcome reasons logged as ``train/reason_<name>`` (the share of a batch's attempts)."""
+TRAIN_REASONS = tuple(r for r in REASONS if r != "success")
+"""The outcome reasons logged as ``train/reason_<name>`` (the share of a batch's attempts): every failure reason
+of :data:`~pharmapick.sim.outcomes.REASONS` (success is ``train/success_rate``)."""
 
 
 def reason_name(code: int) -> str:

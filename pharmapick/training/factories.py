@@ -21,7 +21,7 @@ from pharmapick.agents.candidates import CriticRefinement, TargetNetworkPolicy
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
-from pharmapick.seeding import child_seeds, enter_worker
+from pharmapick.seeding import enter_worker, run_streams
 from pharmapick.training.batches import CollectedBatches, behaviour_policy
 from pharmapick.training.config import TrainConfig
 from pharmapick.validation import require_valid
@@ -41,11 +41,6 @@ WORKER_ONLY_KEYS = [
 def trainer_view(batch: TensorDictBase) -> TensorDictBase:
     """A collected batch without :data:`WORKER_ONLY_KEYS`: what a remote worker ships to the training process."""
     return batch.exclude(*WORKER_ONLY_KEYS)
-
-
-def seeds(seed: int, n: int) -> list[int]:
-    """n independent child seeds of the run seed (see :func:`pharmapick.seeding.child_seeds`)."""
-    return child_seeds(seed, n)
 
 
 def make_pick_env(
@@ -83,7 +78,7 @@ def agent_config(cfg: TrainConfig) -> AlgoConfig:
     """The algo group (the algorithm's config, with the noise group in it); the noise seeded from the run seed."""
     agent_cfg = copy.deepcopy(cfg.algo)
     if agent_cfg.noise.seed is None:
-        agent_cfg.noise.seed = seeds(cfg.seed, 3)[2]
+        agent_cfg.noise.seed = run_streams(cfg.seed).noise
     return agent_cfg
 
 
@@ -121,11 +116,11 @@ class BackendUnavailable(RuntimeError):
 
 
 def worker_env_factories(cfg: TrainConfig, resume_attempts: int = 0, env_seeds: list[int] | None = None) -> list:
-    """One env factory per collection worker: worker i gets env seed ``env_seeds[i]`` (default: the run seed's
-    children), its own noise/torch/numpy streams (:func:`pharmapick.seeding.enter_worker`), and continues the episode
-    sequence of a resumed run."""
+    """One env factory per collection worker: worker i gets env seed ``env_seeds[i]`` (default: the run's ``env``
+    stream i, :func:`pharmapick.seeding.run_streams`), its own noise/torch/numpy streams
+    (:func:`pharmapick.seeding.enter_worker`), and continues the episode sequence of a resumed run."""
     n = cfg.collector.workers
-    env_seeds = seeds(cfg.seed, n) if env_seeds is None else env_seeds
+    env_seeds = [run_streams(cfg.seed).env(i) for i in range(n)] if env_seeds is None else env_seeds
     return [partial(_env_factory, cfg, s, resume_attempts // n, i) for i, s in enumerate(env_seeds)]
 
 
@@ -159,7 +154,7 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
             raise BackendUnavailable(str(err)) from None
     if c.workers == 1 and env_seeds is None:
         # In-process: the training process's own streams, exactly as a run without workers draws them.
-        env_fn = partial(_env_factory, cfg, seeds(cfg.seed, 1)[0], resume_attempts)
+        env_fn = partial(_env_factory, cfg, run_streams(cfg.seed).env(0), resume_attempts)
         return Collector(env_fn, policy, **kwargs, **postproc)
     # Workers receive the policy's parameters through shared memory; the default file-descriptor strategy
     # fails for them here ("unable to resize file ... (22)"), the file_system strategy works.

@@ -106,6 +106,12 @@ def find_resume(cfg: TrainConfig, run_dir: Path) -> Path | None:
     return ckpt.resolve(run_dir) if last.exists() or last.is_symlink() else None
 
 
+def check_resumable(path: Path, cfg: TrainConfig) -> None:
+    """Refuse, before anything is written or built, to resume ``path`` into a run of another algorithm, scene or
+    robot (reads the checkpoint's manifest only)."""
+    ckpt.check_compatible(ckpt.read_meta(path), **run_identity(cfg))
+
+
 def save(run_dir: Path, counters: Counters, agent, buffer, cfg: TrainConfig, logger_step: int, names) -> Path:
     """Write a checkpoint (see :mod:`pharmapick.training.checkpoint`); every save becomes ``last``, and
     ``"best" in names`` marks a new best eval success rate (``counters.best_success``)."""

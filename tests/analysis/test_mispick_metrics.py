@@ -22,6 +22,28 @@ def test_new_reasons_are_appended_so_old_codes_keep_their_meaning():
     assert set(REASONS[11:]) <= set(TRAIN_REASONS)  # logged as train/reason_...
 
 
+def test_training_logs_every_failure_reason_as_evaluation_does():
+    """train/reason_<r> for every reason but success (weak_force, out_of_workspace, unstable_physics and
+    invalid_action were once missing), each the share of the batch, summing with the success rate to 1."""
+    import torch
+    from tensordict import TensorDict
+
+    from pharmapick.training.episodes import batch_stats
+
+    codes = torch.tensor([REASON_CODE[r] for r in ("success", "weak_force", "unstable_physics", "invalid_action")])
+    n = len(codes)
+    outcome = {"reason": codes, "success": codes == 0, "mispick": torch.zeros(n, dtype=torch.bool)}
+    outcome["lift_height"] = torch.zeros(n)
+    td = TensorDict({"perception_ok": torch.ones(n, dtype=torch.bool)}, batch_size=[n])
+    td["next"] = TensorDict({"outcome": TensorDict(outcome, [n]), "reward": torch.zeros(n)}, [n])
+    stats = batch_stats(td)
+    assert TRAIN_REASONS == REASONS[1:]
+    assert {k for k in stats if k.startswith("train/reason_")} == {f"train/reason_{r}" for r in REASONS[1:]}
+    assert stats["train/reason_weak_force"] == stats["train/reason_invalid_action"] == 0.25
+    assert stats["train/reason_tilted"] == 0.0
+    assert stats["train/success_rate"] + sum(v for k, v in stats.items() if k.startswith("train/reason_")) == 1.0
+
+
 def test_eval_metrics_split_mispicks_and_count_occluded_targets():
     result = EvalResult(100, 90, 5, 88, 87, 10.0, dict(REASON_COUNTS))
     m = result.metrics()

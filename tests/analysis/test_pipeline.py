@@ -1,25 +1,25 @@
-"""Sweep -> replay -> evaluate -> compare on tiny real runs (joblib launcher, two jobs)."""
+"""Sweep -> replay -> evaluate -> compare on tiny real runs: ``python train.py -m`` with the joblib launcher (two
+jobs, the command line's multirun contract), then each analysis command's ``main`` in this process (their
+processes' exit status and one-line errors: tests/test_bad_inputs.py)."""
 
+import contextlib
+import importlib
+import io
 import json
 import shutil
-import subprocess
-import sys
-from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
+from train_helpers import TINY, run_cli
 
 from pharmapick.analysis.evaluate import _new_eval_dir
 from pharmapick.recording import read_log
-
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tests" / "training"))
-from train_helpers import TINY, run_train  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
-    run_train(
+    run_cli(
         [
             "-m",
             "hydra/launcher=joblib",
@@ -33,8 +33,16 @@ def sweep(tmp_path_factory):
     return root
 
 
-def _module(*args):
-    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, cwd=ROOT, timeout=600)
+def _module(module: str, *args: str) -> SimpleNamespace:
+    """``python -m module args`` run in this process: its exit status and what it printed."""
+    main = importlib.import_module(module).main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exit_:
+            code = exit_.code
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def test_joblib_sweep_ran_two_jobs(sweep):
@@ -171,7 +179,7 @@ def test_compare_writes_report_and_plot(sweep, tmp_path):
 @pytest.mark.slow
 def test_submitit_local_launcher(tmp_path):
     root = tmp_path / "submitit"
-    run_train(
+    run_cli(
         ["-m", "hydra/launcher=submitit_local", "seed=0", f"hydra.sweep.dir={root}", "hydra.sweep.subdir=s0", *TINY]
     )
     assert (root / "s0" / "checkpoints" / "last").is_file()

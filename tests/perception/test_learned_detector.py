@@ -180,11 +180,10 @@ def test_detector_bench_reports_its_keys(capsys):
 
 def test_train_and_evaluate_with_the_learned_detector(tmp_path):
     """train.py and python -m pharmapick.evaluate run end to end with detector=learned on clutter."""
-    sys.path.insert(0, str(ROOT / "tests" / "training"))
-    from train_helpers import TINY, run_train
+    from train_helpers import TINY, train_in_process
 
     run_dir = tmp_path / "run"
-    run_train(["env=clutter", "detector=learned", f"hydra.run.dir={run_dir}", *TINY])
+    train_in_process(run_dir, ["env=clutter", "detector=learned", *TINY])
     cfg = (run_dir / "config.yaml").read_text()
     assert "name: learned" in cfg
     proc = subprocess.run(

@@ -10,7 +10,7 @@ from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, drug_descrip
 from pharmapick.perception.action_mapping import grasp_to_action
 from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, Frame, OracleDetector
 from pharmapick.perception.metrics import rect_iou
-from pharmapick.seeding import child_seeds
+from pharmapick.seeding import stack_seeds
 from pharmapick.sim.oracle import top_face_grasp
 
 
@@ -74,12 +74,12 @@ def test_oracle_action_through_the_action_mapping_succeeds():
         env.close()
 
 
-def test_stack_seeds_the_detector_from_its_own_child_seed():
+def test_stack_seeds_the_detector_from_its_own_stream():
     """make_perception_env's detector seed reaches the detector and drives its error model."""
     env = make_perception_env(seed=9, base_env=make_env("multi_drug", seed=0))
     try:
         regions = env.transform[0]
-        det_seed, sel_seed = child_seeds(9, 2)
+        det_seed, sel_seed = stack_seeds(9)
         assert regions.detector.seed == det_seed and regions.seed == sel_seed
         td = env.reset()
         ref = OracleDetector(DetectorConfig().error_model(), seed=det_seed)

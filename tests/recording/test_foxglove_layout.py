@@ -2,7 +2,6 @@
 
 import json
 import re
-import sys
 from pathlib import Path
 
 from pharmapick.recording import TOPIC_SCHEMAS, read_log
@@ -17,8 +16,6 @@ from pharmapick.recording.topics import (
 )
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tests" / "training"))
-from train_helpers import TINY, run_train  # noqa: E402
 
 LAYOUT = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
 # Foxglove message paths: the topic, then .field or ."quoted field" (topic names have no dots).
@@ -80,10 +77,8 @@ def test_plotted_fields_are_in_the_metrics_schema():
     }
 
 
-def test_a_real_run_writes_the_plotted_metrics(tmp_path):
-    run_dir = tmp_path / "run"
-    run_train([f"hydra.run.dir={run_dir}", *TINY, "recording.mode=eval_only"])
-    log = read_log(run_dir / "episodes.mcap")
+def test_a_real_run_writes_the_plotted_metrics(tiny_run):
+    log = read_log(tiny_run / "episodes.mcap")
     assert log.topics == TOPIC_SCHEMAS
     assert [m["step"] for m in log.metrics] == [16, 32]
     for topic, fields in _plot_paths():

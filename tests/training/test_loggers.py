@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-from train_helpers import ROOT, run_train
+from train_helpers import ROOT, train_in_process
 
 from pharmapick.training import session
 from pharmapick.training.cli import check_overrides
@@ -20,7 +20,7 @@ TRAIN_STEPS, EVAL_STEPS = [8, 16, 24, 32], [16, 32]
 
 def _run(tmp_path: Path, tiny: list[str], backend: str) -> Path:
     run_dir = tmp_path / backend
-    run_train([f"logger={backend}", f"hydra.run.dir={run_dir}", *tiny, "recording.mode=off"])
+    train_in_process(run_dir, [f"logger={backend}", *tiny, "recording.mode=off"])
     return run_dir
 
 

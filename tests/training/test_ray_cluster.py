@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from train_helpers import run_train
+from train_helpers import run_cli, train_in_process
 
 from pharmapick.training.checkpoint import load_checkpoint
 
@@ -45,7 +45,7 @@ def cluster():
     start = [RAY, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false"]
     start += ["--object-store-memory=200000000"]  # not 30% of RAM in /dev/shm
     subprocess.run([*start, "--disable-usage-stats"], check=True, capture_output=True, env=env, timeout=120)
-    os.environ.update(auth)  # for run_train's subprocesses
+    os.environ.update(auth)  # for the runs (in-process and train.py subprocesses)
     try:
         yield f"127.0.0.1:{port}"
     finally:
@@ -58,7 +58,7 @@ def cluster():
 def test_collection_joins_an_existing_cluster(tmp_path, tiny, cluster):
     run_dir = tmp_path / "joined"
     args = ["collector.backend=ray", "collector.workers=2", f"collector.ray_address={cluster}"]
-    run_train([*args, f"hydra.run.dir={run_dir}", *tiny])
+    train_in_process(run_dir, [*args, *tiny])
     assert load_checkpoint(run_dir)[1]["step"] == 32
 
 
@@ -66,7 +66,7 @@ def test_collection_joins_an_existing_cluster(tmp_path, tiny, cluster):
 def test_sweep_runs_on_the_cluster(tmp_path, tiny, cluster):
     sweep = tmp_path / "sweep"
     launcher = ["hydra/launcher=ray_cluster", f"hydra.launcher.ray.init.address={cluster}"]
-    run_train(["-m", *launcher, "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
+    run_cli(["-m", *launcher, "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
     for s in (0, 1):
         assert load_checkpoint(sweep / f"s{s}")[1]["step"] == 32
     assert (sweep / "multirun.yaml").is_file()

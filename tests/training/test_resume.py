@@ -5,10 +5,10 @@ from pathlib import Path
 
 import pytest
 import torch
-from train_helpers import run_train
+from train_helpers import train_in_process, with_override
 
 from pharmapick.recording import read_log
-from pharmapick.training.checkpoint import load_checkpoint
+from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
 
 
 def _rows(run_dir: Path, name: str) -> list[list[str]]:
@@ -24,12 +24,10 @@ def _flat_state(path: Path) -> dict:
     return {k: v for k, v in state["agent"]["loss"].items() if torch.is_tensor(v)}, state["counters"]
 
 
-def test_resume_is_equivalent_to_an_uninterrupted_run(tmp_path, tiny):
-    full, part = tmp_path / "full", tmp_path / "part"
-    run_train([f"hydra.run.dir={full}", *tiny])  # 32 attempts straight
-    half = [a if not a.startswith("trainer.total_attempts") else "trainer.total_attempts=16" for a in tiny]
-    run_train([f"hydra.run.dir={part}", *half])  # 16 attempts, then stop
-    run_train([f"hydra.run.dir={part}", *tiny])  # same run directory: resumes from checkpoints/last
+def test_resume_is_equivalent_to_an_uninterrupted_run(tmp_path, tiny, tiny_run):
+    full, part = tiny_run, tmp_path / "part"  # the session's 32 attempts straight
+    train_in_process(part, with_override(tiny, "trainer.total_attempts=16"))  # 16 attempts, then stop
+    train_in_process(part, tiny)  # same run directory: resumes from checkpoints/last
     params_a, counters_a = _flat_state(full / "checkpoints" / "last")
     params_b, counters_b = _flat_state(part / "checkpoints" / "last")
     assert counters_a == counters_b and counters_a["attempts"] == 32
@@ -42,25 +40,26 @@ def test_resume_is_equivalent_to_an_uninterrupted_run(tmp_path, tiny):
 
 
 def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path, tiny):
-    proc = run_train([f"hydra.run.dir={tmp_path / 'a'}", f"resume={tmp_path / 'nowhere'}", *tiny], check=False)
-    assert proc.returncode != 0 and "does not exist" in proc.stderr
+    with pytest.raises(ValueError, match="nowhere: does not exist"):  # the config's check
+        train_in_process(tmp_path / "a", [f"resume={tmp_path / 'nowhere'}", *tiny])
+    assert not (tmp_path / "a").exists()  # refused before anything was written
     run = tmp_path / "b"
-    half = [a if not a.startswith("trainer.total_attempts") else "trainer.total_attempts=16" for a in tiny]
-    run_train([f"hydra.run.dir={run}", *half])
+    train_in_process(run, with_override(tiny, "trainer.total_attempts=16"))
     last = run / "checkpoints" / "last"  # a symlink to the step-000000000016.torchrl archive
     last.write_bytes(last.read_bytes()[:1000])  # truncated file
-    proc = run_train([f"hydra.run.dir={run}", *tiny], check=False)
-    assert proc.returncode != 0 and "corrupt or truncated" in proc.stderr
+    config = (run / "config.yaml").read_text()
+    with pytest.raises(CheckpointError, match="corrupt or truncated"):
+        train_in_process(run, tiny)
+    assert (run / "config.yaml").read_text() == config
 
 
-def test_resume_into_a_different_config_is_refused(tmp_path, tiny):
-    run = tmp_path / "c"
-    half = [a if not a.startswith("trainer.total_attempts") else "trainer.total_attempts=16" for a in tiny]
-    run_train([f"hydra.run.dir={run}", *half])
+def test_resume_into_a_different_config_is_refused(tmp_path, tiny, tiny_run):
+    run = tiny_run
     _, meta, _ = load_checkpoint(run / "checkpoints" / "last")
     assert meta["run"]["algo"] == "self_ddpg"
-    proc = run_train([f"hydra.run.dir={tmp_path / 'd'}", f"resume={run}", "algo=ddpg", *tiny], check=False)
-    assert proc.returncode != 0 and "trained with algo='self_ddpg'" in proc.stderr
+    with pytest.raises(CheckpointError, match="trained with algo='self_ddpg'"):
+        train_in_process(tmp_path / "d", [f"resume={run}", "algo=ddpg", *tiny])
+    assert not (tmp_path / "d").exists()
 
 
 def _tb_scalars(run_dir: Path, name: str) -> list[tuple[int, float]]:
@@ -72,14 +71,17 @@ def _tb_scalars(run_dir: Path, name: str) -> list[tuple[int, float]]:
 
 
 @pytest.mark.parametrize("backend", ["csv", "tensorboard"])
-def test_resuming_an_older_checkpoint_logs_each_step_once(tmp_path, tiny, backend):
+def test_resuming_an_older_checkpoint_logs_each_step_once(tmp_path, tiny, tiny_run, backend):
     """A run that goes past its checkpoint and is resumed from it (what a kill does) logs each step once."""
     straight, redone = tmp_path / "straight", tmp_path / "redone"
     logger = [f"logger={backend}"]
-    run_train([f"hydra.run.dir={straight}", *tiny, *logger])
-    run_train([f"hydra.run.dir={redone}", *tiny, *logger])  # 32 attempts: metrics up to 32 are on disk
+    if backend == "csv":
+        straight = tiny_run  # the session's run: csv is the default logger
+    else:
+        train_in_process(straight, [*tiny, *logger])
+    train_in_process(redone, [*tiny, *logger])  # 32 attempts: metrics up to 32 are on disk
     older = sorted((redone / "checkpoints").glob("step-*016.torchrl"))[0]
-    run_train([f"hydra.run.dir={redone}", f"resume={older}", *tiny, *logger])  # attempts 17..32 again
+    train_in_process(redone, [f"resume={older}", *tiny, *logger])  # attempts 17..32 again
     for metric in ("train/success_rate", "train/loss_value", "eval/success_rate"):
         if backend == "csv":
             a, b = _rows(straight, metric), _rows(redone, metric)

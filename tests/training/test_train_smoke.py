@@ -1,11 +1,12 @@
-"""Entry-point smoke tests: a tiny real run per algorithm, multirun, MCAP contents, bad overrides."""
+"""Entry-point smoke tests: a tiny real run per algorithm (in-process), MCAP contents; and the command line's
+contract (``python train.py`` in a subprocess): a run, one-line errors and exit 2, --help, multirun."""
 
 import csv
 import json
 from pathlib import Path
 
 import pytest
-from train_helpers import run_train
+from train_helpers import run_cli, train_in_process, with_override
 
 from pharmapick.recording import TOPIC_SCHEMAS, read_log
 from pharmapick.training.checkpoint import load_checkpoint
@@ -18,13 +19,18 @@ def _scalar(run_dir: Path, name: str) -> list[tuple[int, float]]:
 
 
 @pytest.mark.parametrize("algo", ["ddpg", "td3", "sac", "self_ddpg"])
-def test_tiny_run_per_algorithm(tmp_path, tiny, algo):
-    run_dir = tmp_path / algo
-    run_train([f"algo={algo}", f"hydra.run.dir={run_dir}", *tiny])
+def test_tiny_run_per_algorithm(request, tmp_path, tiny, algo):
+    if algo == "self_ddpg":  # the default algorithm: the session's shared tiny run
+        run_dir, args = request.getfixturevalue("tiny_run"), tiny
+    else:
+        run_dir, args = tmp_path / algo, [f"algo={algo}", *tiny]
+        result = train_in_process(run_dir, args)
+        assert result.attempts == 32 and result.updates == 4 and 0.0 <= result.best_success <= 1.0
+        assert result.last_eval["eval/episodes"] == 2
     for name in ("config.yaml", "overrides.yaml", "provenance.json", "command.txt", "episodes.mcap"):
         assert (run_dir / name).is_file(), name
     prov = json.loads((run_dir / "provenance.json").read_text())
-    assert prov["git_sha"] and "torch" in prov["versions"] and f"algo={algo}" in prov["command"]
+    assert prov["git_sha"] and "torch" in prov["versions"] and prov["overrides"] == args
     ck = run_dir / "checkpoints"
     steps = ["step-000000000016.torchrl", "step-000000000032.torchrl"]
     # one replay buffer (last's), no temporary or half-written entry left behind (hidden names included)
@@ -56,29 +62,51 @@ def test_every_evaluation_episode_is_recorded(tmp_path, tiny, mode, train_episod
         f"trainer.eval_workers={eval_workers}",
         f"recording.mode={mode}",
         "recording.every=10",
-        f"hydra.run.dir={run_dir}",
     ]
-    run_train(args)
+    train_in_process(run_dir, args)
     log = read_log(run_dir / "episodes.mcap")
     assert [e.episode for e in log.episodes if e.phase == "train"] == train_episodes
     evals = [(e.step, e.episode) for e in log.episodes if e.phase == "eval"]
     assert evals == [(s, i) for s in (16, 32) for i in range(3)]  # 2 evaluations x 3 episodes, in order
 
 
+@pytest.mark.slow
 def test_multirun_two_seeds(tmp_path, tiny):
+    """Hydra's basic launcher, one job after the other (tests/analysis/test_pipeline.py runs the joblib one)."""
     sweep = tmp_path / "sweep"
-    run_train(["-m", "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
+    run_cli(["-m", "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
     for s in (0, 1):
         assert load_checkpoint(sweep / f"s{s}")[1]["step"] == 32
 
 
 def test_bad_override_is_a_one_line_error(tmp_path):
-    proc = run_train(["algo=ppo", f"hydra.run.dir={tmp_path}"], check=False)
+    proc = run_cli(["algo=ppo", f"hydra.run.dir={tmp_path}"], check=False)
     assert proc.returncode == 2
-    err = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
-    assert err == ["error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"]
-    proc = run_train(["trainer.total_attempts=many"], check=False)
+    assert proc.stderr.splitlines() == [
+        "error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"
+    ]
+    proc = run_cli(["trainer.total_attempts=many"], check=False)
     assert proc.returncode == 2 and "could not be converted to Integer" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_command_line_run_and_an_error_inside_it(tmp_path, tiny):
+    """``python train.py`` trains and records its command; an error raised inside the Hydra job (resuming a
+    self_ddpg run directory as td3) reaches the user as one line and exit 2, like a bad override, and leaves the
+    run directory's checkpoint as it was."""
+    run_dir = tmp_path / "run"
+    half = with_override(tiny, "trainer.total_attempts=16")
+    proc = run_cli([f"hydra.run.dir={run_dir}", *half])
+    prov = json.loads((run_dir / "provenance.json").read_text())
+    assert prov["command"] == f"train.py hydra.run.dir={run_dir} {' '.join(half)}" and prov["overrides"] == half
+    assert load_checkpoint(run_dir)[1]["step"] == 16
+    before = (run_dir / "checkpoints" / "last").read_bytes()
+    proc = run_cli(["algo=td3", f"hydra.run.dir={run_dir}", *tiny], check=False)
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "trained with algo='self_ddpg'" in lines[0]
+    assert "Traceback" not in proc.stdout + proc.stderr and not (run_dir / "error.txt").exists()
+    assert (run_dir / "checkpoints" / "last").read_bytes() == before
 
 
 def test_algorithm_fields_are_typed_per_algorithm():
@@ -95,7 +123,7 @@ def test_algorithm_fields_are_typed_per_algorithm():
 
 
 def test_help_lists_groups():
-    out = run_train(["--help"]).stdout
+    out = run_cli(["--help"]).stdout
     groups = {line.split(":")[0]: line.split(":", 1)[1].strip() for line in out.splitlines() if ": " in line}
     assert groups["algo"] == "ddpg, sac, self_ddpg, self_ddpg_paper, td3"
     for option in ("clutter", "identical_pair", "multi_drug", "single_drug"):
@@ -118,7 +146,7 @@ def test_two_worker_runs_are_reproducible_on_both_backends(tmp_path, tiny):
     runs = {}
     for name, backend in [("mp", "mp"), ("mp_again", "mp"), ("ray", "ray")]:
         run_dir = tmp_path / name
-        run_train([f"collector.backend={backend}", "collector.workers=2", f"hydra.run.dir={run_dir}", *tiny])
+        train_in_process(run_dir, [f"collector.backend={backend}", "collector.workers=2", *tiny])
         assert load_checkpoint(run_dir)[1]["step"] == 32
         runs[name] = {k: _scalar(run_dir, k) for k in LEARNED}
     assert [s for s, _ in runs["mp"]["train/success_rate"]] == [8, 16, 24, 32]

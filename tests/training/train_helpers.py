@@ -1,7 +1,17 @@
+"""Tiny training runs for the tests: in-process through :func:`pharmapick.training.loop.train` (what train.py's
+Hydra job calls), and as the ``python train.py`` command for the few tests of the command line itself."""
+
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from pharmapick.training.config import register_configs
+from pharmapick.training.loop import TrainResult, train
+from pharmapick.validation import first_violation
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -22,9 +32,28 @@ TINY = [
 ]
 
 
-def run_train(args, check=True, timeout=600):
-    """Run train.py in a subprocess (as users do) and return the CompletedProcess."""
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "HYDRA_FULL_ERROR": "1"}
+def with_override(args: list[str], override: str) -> list[str]:
+    """``args`` with ``override`` (key=value) in place of any override of the same key."""
+    key = override.split("=", 1)[0]
+    return [a for a in args if a.split("=", 1)[0] != key] + [override]
+
+
+def train_in_process(run_dir: Path, args: list[str]) -> TrainResult:
+    """Compose conf/ with ``args`` as train.py does, validate once, and train into ``run_dir`` in this process."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        dcfg = compose(config_name="config", overrides=list(args))
+    cfg = OmegaConf.to_object(dcfg)
+    problem = first_violation(cfg)
+    if problem is not None:
+        raise ValueError(str(problem))
+    return train(cfg, run_dir, config=dcfg, overrides=list(args))
+
+
+def run_cli(args, check=True, timeout=600):
+    """Run ``python train.py`` in a subprocess (as users do) and return the CompletedProcess."""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env.pop("HYDRA_FULL_ERROR", None)  # the one-line errors are part of the command line's contract
     proc = subprocess.run(
         [sys.executable, str(ROOT / "train.py"), *args],
         capture_output=True,

@@ -1,7 +1,0 @@
-import pytest
-from train_helpers import TINY
-
-
-@pytest.fixture
-def tiny():
-    return list(TINY)
