@@ -19,7 +19,7 @@ import torch
 from stable_baselines3 import SAC
 
 import pharmapick  # noqa: F401  (registers the pharmapick/... ids)
-from pharmapick.perception.candidates import BOX_CHANNELS
+from pharmapick.perception.regions import BOX_CHANNELS
 
 ENV_ID = "pharmapick/PharmacyPick-v0"
 DX = 4 + BOX_CHANNELS.index("box_dx")  # after RGB + height: where the detected centre is, in action units

@@ -1,9 +1,10 @@
 """Agents: the paper's networks, one module per algorithm (:mod:`pharmapick.agents.algos`: ddpg, self_ddpg, td3,
-sac) behind one interface (:class:`~pharmapick.agents.base.Agent`), and inference-time candidate selection."""
+sac) behind one interface (:class:`~pharmapick.agents.base.Agent`), and inference-time candidate choice
+(:mod:`pharmapick.agents.candidate_choice`)."""
 
 from pharmapick.agents.algos import ALGORITHMS, algo_config, algorithm, make_agent
 from pharmapick.agents.base import Agent, mean_metrics, register_algorithm
-from pharmapick.agents.candidates import CandidateSelector, make_candidate_selector
+from pharmapick.agents.candidate_choice import CandidateSelector, make_candidate_selector
 from pharmapick.agents.config import AlgoConfig, OptimConfig
 from pharmapick.agents.networks import NetworkConfig
 from pharmapick.exploration.noise import NOISES, NoiseConfig

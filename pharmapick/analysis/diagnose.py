@@ -28,7 +28,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from pharmapick.perception.action_mapping import ActionMappingConfig, grasp_to_action
-from pharmapick.perception.metrics import world_top_face_rect
+from pharmapick.perception.grasp_metrics import world_top_face_rect
 from pharmapick.perception.selection import apply_selection
 
 __all__ = ["OracleCandidatePolicy", "top_face_pose", "main"]

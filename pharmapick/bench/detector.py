@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from pharmapick.envs.stack import DetectorConfig
-from pharmapick.perception.detector_data import DATA_SCENES
+from pharmapick.perception.detector.data import DATA_SCENES
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.training.config import TrainConfig
 from pharmapick.validation import Allowed, checked, option
@@ -43,10 +43,10 @@ def check(args: argparse.Namespace) -> str | None:
 
 def run(args: argparse.Namespace) -> dict:
     """Score and time the learned detector on fresh renders; returns the figures as a dict."""
-    from pharmapick.perception.detection_metrics import DetectionScore, match_frame
-    from pharmapick.perception.detector_data import labelled_frames
+    from pharmapick.perception.detector.data import labelled_frames
+    from pharmapick.perception.detector.metrics import DetectionScore, match_frame
+    from pharmapick.perception.detector.model import LearnedDetector, load_detector_net
     from pharmapick.perception.detectors import Frame
-    from pharmapick.perception.learned import LearnedDetector, load_detector_net
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)

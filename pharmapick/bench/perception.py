@@ -16,8 +16,8 @@ import numpy as np
 import torch
 
 from pharmapick.envs.stack import DetectorConfig, PerceptionConfig
-from pharmapick.perception.candidates import extract_candidates
 from pharmapick.perception.detectors import Frame
+from pharmapick.perception.regions import extract_candidates
 from pharmapick.sim.scenes import SCENES, SceneConfig
 from pharmapick.training.config import EnvConfig, TrainConfig
 from pharmapick.validation import Allowed, checked, first_violation, option, show
@@ -86,7 +86,7 @@ def _default_scorer(crop_size: int):
     from torchrl.data import Bounded, Composite, Unbounded
 
     from pharmapick.agents import make_agent
-    from pharmapick.agents.candidates import make_candidate_selector
+    from pharmapick.agents.candidate_choice import make_candidate_selector
 
     obs_spec = Composite(observation=Unbounded((4, crop_size, crop_size)))
     act_spec = Bounded(-1.0, 1.0, (6,))

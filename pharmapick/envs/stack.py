@@ -17,8 +17,8 @@ from torchrl.envs import Compose, TransformedEnv
 
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.action_mapping import ActionMappingConfig
-from pharmapick.perception.candidates import crop_pool_problem
 from pharmapick.perception.detectors import DepthDetector, DrugDescriptor, Frame, OracleDetector, OracleErrorModel
+from pharmapick.perception.regions import crop_pool_problem
 from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
 from pharmapick.seeding import stack_seeds
 from pharmapick.sim.catalogue import Catalogue
@@ -31,10 +31,10 @@ class DetectorConfig(OracleErrorModel):
 
     name: str = setting("oracle", choices=lambda: tuple(DETECTORS))
     """'oracle' (instance segmentation + an error model standing in for YOLOv3), 'depth' (OpenCV only) or
-    'learned' (a network trained on the simulator's renders, perception/learned.py: no simulator state)."""
+    'learned' (a network trained on the simulator's renders, perception/detector/model.py: no simulator state)."""
     weights: str | None = setting(None, path="file", suffix=".pt")
     """The learned detector's weights (a .pt with its .json beside it); null: the shipped default
-    (pharmapick/perception/weights/learned_detector.pt). Other detectors ignore it."""
+    (pharmapick/perception/detector/weights/learned_detector.pt). Other detectors ignore it."""
 
     def error_model(self) -> OracleErrorModel:
         """The oracle's error model with these settings."""
@@ -56,7 +56,7 @@ class PerceptionConfig(ActionMappingConfig):
     crop_size // crop_pool pixels (32 by default; the paper's encoder max-pools its input the same way)."""
     box_channels: bool = True
     """Append the four box-context channels to every crop (where the crop sits on the detected box, in action
-    units; see perception/candidates.py). False gives the paper's plain RGB-D crop."""
+    units; see perception/regions.py). False gives the paper's plain RGB-D crop."""
     max_candidates: int = setting(32, ge=1)
     """Candidates per image are padded/truncated to this many."""
     selection: str = setting("random", choices=SELECTIONS)
@@ -130,7 +130,7 @@ def _depth(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Depth
 
 @register_detector("learned")
 def _learned(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Detector:
-    from pharmapick.perception.learned import LearnedDetector, load_detector_net  # imported only when chosen
+    from pharmapick.perception.detector.model import LearnedDetector, load_detector_net  # imported only when chosen
 
     return LearnedDetector(load_detector_net(cfg.weights), n_drugs=len(catalogue))
 

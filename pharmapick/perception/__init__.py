@@ -1,6 +1,11 @@
 """Perception: camera geometry, drug detectors, boundary candidate regions, action mapping and grasp metrics.
 
-The numpy/OpenCV functions import eagerly; the TorchRL transforms and candidate scoring import on first use.
+Modules: ``camera``, ``depth`` (table plane), ``detectors`` (the Frame/Detection interface, oracle and depth
+detectors), ``detector/`` (the learned detector: model, training data, training, its accuracy metrics, weights),
+``regions`` (candidate grasp regions on a detection's boundary), ``selection`` (acting on a chosen candidate),
+``action_mapping``, ``grasp_metrics`` (Cornell and suction-point accuracy), ``transforms`` (TorchRL), ``synthetic``.
+
+The numpy/OpenCV functions import eagerly; the TorchRL transforms and candidate selection import on first use.
 """
 
 from pharmapick.perception.action_mapping import (
@@ -19,7 +24,6 @@ from pharmapick.perception.camera import (
     world_to_pixel,
     world_yaw_to_image_angle,
 )
-from pharmapick.perception.candidates import Candidates, extract_candidates
 from pharmapick.perception.detectors import (
     ORACLE_EXACT,
     DepthDetector,
@@ -29,13 +33,13 @@ from pharmapick.perception.detectors import (
     OracleDetector,
     OracleErrorModel,
 )
-from pharmapick.perception.metrics import cornell_success, rect_iou, suction_point_success
+from pharmapick.perception.grasp_metrics import cornell_success, rect_iou, suction_point_success
+from pharmapick.perception.regions import Candidates, extract_candidates
 
 _LAZY = {
     "CandidateRegions": "pharmapick.perception.transforms",
     "GraspActionMapping": "pharmapick.perception.transforms",
     "PerceptionStatus": "pharmapick.perception.transforms",
-    "score_candidates": "pharmapick.perception.selection",
     "apply_selection": "pharmapick.perception.selection",
 }
 

@@ -1,6 +1,6 @@
 """TorchRL transforms: :class:`CandidateRegions` (observations) and :class:`GraspActionMapping` (actions).
 
-Both are thin wrappers over the pure functions in :mod:`~pharmapick.perception.candidates` and
+Both are thin wrappers over the pure functions in :mod:`~pharmapick.perception.regions` and
 :mod:`~pharmapick.perception.action_mapping`; they loop over the env's batch dims one frame at a time.
 
 Keys written by :class:`CandidateRegions` (shapes per frame; ``Kmax``, ``Dmax`` config, ``S`` = crop size //
@@ -29,9 +29,9 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp
-from pharmapick.perception.candidates import crop_channels, crop_pool_problem, extract_candidates
 from pharmapick.perception.depth import height_above_table, valid_depth
 from pharmapick.perception.detectors import DETECTION_DIM, Detection, Frame
+from pharmapick.perception.regions import crop_channels, crop_pool_problem, extract_candidates
 
 __all__ = ["CandidateRegions", "GraspActionMapping", "PerceptionStatus"]
 
@@ -61,7 +61,7 @@ def visible_face(frame: Frame, target: Detection) -> np.ndarray | None:
 
     From the instance segmentation when the detection names its slot (the oracle detector); a detector that gives
     the visible part itself attaches it to its detection as ``visible_mask``: an [H, W] bool array, or a method
-    ``visible_mask(H, W)`` (the learned detector's :class:`~pharmapick.perception.learned.LearnedDetection`).
+    ``visible_mask(H, W)`` (the learned detector's :class:`~pharmapick.perception.detector.model.LearnedDetection`).
     """
     own = getattr(target, "visible_mask", None)
     if callable(own):

@@ -132,8 +132,3 @@ class GraspExecutor:
         """Switch the suction off and let physics run (a held box drops)."""
         self.cup.command(0.0)
         mujoco.mj_step(self.m, self.d, nstep=steps)
-
-
-def executor_for(env: PharmacyPick) -> GraspExecutor:
-    """The grasp executor of env's robot (built from its registry entry, kept by the task)."""
-    return env.executor

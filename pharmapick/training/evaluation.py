@@ -23,7 +23,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detectors import canonical_box
-from pharmapick.perception.metrics import cornell_success, suction_point_success, world_top_face_rect
+from pharmapick.perception.grasp_metrics import cornell_success, suction_point_success, world_top_face_rect
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.training.eval_workers import EvalWorkers, run_episode
 

@@ -17,7 +17,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType
 
 from pharmapick.agents import Agent, AlgoConfig, make_agent, make_candidate_selector
-from pharmapick.agents.candidates import CriticRefinement, TargetNetworkPolicy
+from pharmapick.agents.candidate_choice import CriticRefinement, TargetNetworkPolicy
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection

@@ -22,7 +22,7 @@ from torchrl.objectives import SoftUpdate, ValueEstimators
 from pharmapick.agents import NetworkConfig, algo_config, make_agent
 from pharmapick.agents.networks import CropEncoder, PointwiseConv
 from pharmapick.objectives import FusedSoftUpdate, TerminalTD0Estimator
-from pharmapick.perception.candidates import extract_candidates
+from pharmapick.perception.regions import extract_candidates
 
 S = 32
 OBS = Composite(observation=Unbounded(shape=(4, S, S)))

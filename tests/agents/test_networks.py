@@ -102,7 +102,7 @@ def test_agent_selector_matches_q_of_actor(algo):
 
 
 def test_critic_refinement_never_lowers_q_and_is_deterministic():
-    from pharmapick.agents.candidates import CriticRefinement
+    from pharmapick.agents.candidate_choice import CriticRefinement
 
     torch.manual_seed(0)
     agent = make_agent(algo_config("self_ddpg", network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
@@ -125,7 +125,7 @@ def test_target_network_policy_acts_with_the_averages_and_restores_the_online_we
 
     from tensordict import TensorDict as TD
 
-    from pharmapick.agents.candidates import TargetNetworkPolicy
+    from pharmapick.agents.candidate_choice import TargetNetworkPolicy
 
     torch.manual_seed(0)
     agent = make_agent(algo_config("self_ddpg", network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)

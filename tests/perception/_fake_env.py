@@ -9,7 +9,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from pharmapick.perception.camera import TopDownCamera
-from pharmapick.perception.metrics import suction_point_success, world_top_face_rect
+from pharmapick.perception.grasp_metrics import suction_point_success, world_top_face_rect
 from pharmapick.perception.synthetic import default_catalogue, random_scene, render_scene
 
 N_SLOTS = 4

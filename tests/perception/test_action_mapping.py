@@ -11,8 +11,8 @@ from pharmapick.perception.action_mapping import (
     pixel_to_action,
 )
 from pharmapick.perception.camera import TopDownCamera, pixel_to_world, world_to_pixel
-from pharmapick.perception.candidates import extract_candidates
 from pharmapick.perception.detectors import ORACLE_EXACT, Frame, OracleDetector
+from pharmapick.perception.regions import extract_candidates
 from pharmapick.perception.synthetic import SceneBox, default_catalogue, render_scene
 
 from .test_camera import tilted_extrinsics

@@ -13,7 +13,7 @@ from pharmapick.perception.detectors import (
     OracleErrorModel,
     canonical_box,
 )
-from pharmapick.perception.metrics import angle_difference, rect_iou
+from pharmapick.perception.grasp_metrics import angle_difference, rect_iou
 from pharmapick.perception.synthetic import SceneBox, default_catalogue, random_scene, render_scene
 
 from ._scenes import CAMERA, COLOURS, draw_rects

@@ -12,11 +12,10 @@ from torchrl.envs.utils import check_env_specs
 
 from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
 from pharmapick.perception.camera import TopDownCamera
-from pharmapick.perception.detection_metrics import match_frame
-from pharmapick.perception.detector_data import main as data_main
-from pharmapick.perception.detector_data import render_scene, top_face_corners, true_boxes
-from pharmapick.perception.detectors import ORACLE_EXACT, Detection, OracleDetector
-from pharmapick.perception.learned import (
+from pharmapick.perception.detector.data import main as data_main
+from pharmapick.perception.detector.data import render_scene, top_face_corners, true_boxes
+from pharmapick.perception.detector.metrics import match_frame
+from pharmapick.perception.detector.model import (
     OFFSET_SCALE_PX,
     SIZE_SCALE_PX,
     DetectorNetConfig,
@@ -25,8 +24,9 @@ from pharmapick.perception.learned import (
     fused_for_inference,
     load_detector_net,
 )
-from pharmapick.perception.metrics import rect_iou
-from pharmapick.perception.train_detector import DetectorData, _transform, batch_targets, evaluate, train
+from pharmapick.perception.detector.train import DetectorData, _transform, batch_targets, evaluate, train
+from pharmapick.perception.detectors import ORACLE_EXACT, Detection, OracleDetector
+from pharmapick.perception.grasp_metrics import rect_iou
 from pharmapick.training.config import compose_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -123,8 +123,8 @@ def test_flips_transform_the_labels_exactly(two_clutter_frames, k):
 
 
 def test_shipped_weights_detect_multi_drug_packs_like_the_oracle():
-    """The default weights (pharmapick/perception/weights) on fresh separated scenes: right drug, tight boxes."""
-    from pharmapick.perception.detector_data import labelled_frames
+    """The shipped weights (perception/detector/weights) on fresh separated scenes: right drug, tight boxes."""
+    from pharmapick.perception.detector.data import labelled_frames
 
     det = LearnedDetector(load_detector_net())
     oracle = OracleDetector(error=ORACLE_EXACT)
@@ -216,7 +216,7 @@ def test_train_and_evaluate_with_the_learned_detector(tmp_path):
     ],
 )
 def test_bad_data_and_training_arguments_are_one_line_errors(tmp_path, capsys, command, argv, message):
-    from pharmapick.perception.train_detector import main as train_main
+    from pharmapick.perception.detector.train import main as train_main
 
     main = {"data": data_main, "train": train_main}[command]
     try:

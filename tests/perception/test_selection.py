@@ -1,51 +1,9 @@
-"""Candidate scoring: one batched forward pass, argmax of Q over valid candidates, -inf for invalid ones."""
+"""Acting on a chosen candidate: its crop and box replace the observation and candidate_box."""
 
 import torch
 from tensordict import TensorDict
 
-from pharmapick.perception.selection import apply_selection, score_candidates
-
-
-class CountingNets:
-    """actor: the crop's mean per channel; critic: Q = first crop pixel of channel 0 + sum of the action."""
-
-    def __init__(self):
-        self.actor_calls = 0
-        self.critic_calls = 0
-
-    def actor(self, crops):
-        self.actor_calls += 1
-        return torch.zeros(crops.shape[0], 6)
-
-    def critic(self, crops, actions):
-        self.critic_calls += 1
-        return crops[:, 0, 0, 0].unsqueeze(-1) + actions.sum(-1, keepdim=True)
-
-
-def crops_with_q(q):
-    c = torch.zeros(*q.shape, 4, 8, 8)
-    c[..., 0, 0, 0] = q
-    return c
-
-
-def test_picks_argmax_of_q_in_one_pass():
-    nets = CountingNets()
-    q = torch.tensor([0.1, 0.9, 0.5, 2.0])
-    mask = torch.tensor([True, True, True, False])  # the best one is padding
-    best, values = score_candidates(nets.actor, nets.critic, crops_with_q(q), mask)
-    assert int(best) == 1
-    assert torch.allclose(values[:3], q[:3]) and values[3] == float("-inf")
-    assert nets.actor_calls == 1 and nets.critic_calls == 1
-
-
-def test_batched_and_all_invalid():
-    nets = CountingNets()
-    q = torch.tensor([[0.3, 0.1, 0.2], [0.0, 0.5, 0.7]])
-    mask = torch.tensor([[True, True, True], [False, False, False]])
-    best, values = score_candidates(nets.actor, nets.critic, crops_with_q(q), mask)
-    assert best.tolist() == [0, 0]
-    assert torch.isinf(values[1]).all()
-    assert nets.critic_calls == 1
+from pharmapick.perception.selection import apply_selection
 
 
 def test_apply_selection_rewrites_observation():

@@ -9,7 +9,7 @@ from pharmapick.envs import make_env
 from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, drug_descriptors, make_perception_env
 from pharmapick.perception.action_mapping import grasp_to_action
 from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, Frame, OracleDetector
-from pharmapick.perception.metrics import rect_iou
+from pharmapick.perception.grasp_metrics import rect_iou
 from pharmapick.seeding import stack_seeds
 from pharmapick.sim.oracle import top_face_grasp
 

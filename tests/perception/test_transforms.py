@@ -9,7 +9,7 @@ from torchrl.envs.utils import check_env_specs
 
 from pharmapick.perception.action_mapping import action_to_grasp, grasp_to_action
 from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, Frame, OracleDetector, OracleErrorModel
-from pharmapick.perception.metrics import quat_to_yaw
+from pharmapick.perception.grasp_metrics import quat_to_yaw
 from pharmapick.perception.selection import apply_selection
 from pharmapick.perception.synthetic import default_catalogue, random_scene, render_scene
 from pharmapick.perception.transforms import CandidateRegions, GraspActionMapping, PerceptionStatus

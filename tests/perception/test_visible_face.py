@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp, snap_to_face
-from pharmapick.perception.candidates import extract_candidates
+from pharmapick.perception.regions import extract_candidates
 
 from ._scenes import CAMERA, TABLE_DEPTH, distance_to_rect_sides, draw_rects
 

@@ -5,7 +5,6 @@ import pytest
 import robosuite
 
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
-from pharmapick.sim.executor import executor_for
 from pharmapick.sim.oracle import top_face_grasp as top_centre_pose
 from pharmapick.sim.outcomes import GraspCriteria
 
@@ -62,7 +61,7 @@ def test_suction_off_releases(gantry_single):
     pose, _, _ = top_centre_pose(env)
     out = env.execute_grasp(pose)
     assert out["success"]
-    ex = executor_for(env)
+    ex = env.executor
     body = env.box_body[env.target_slot]
     z_held = env.sim.data.xpos[body][2]
     ex.release(steps=150)

@@ -1,4 +1,4 @@
-"""Labelled renders for the learned detector: ``python -m pharmapick.perception.detector_data OUT [...]``.
+"""Labelled renders for the learned detector: ``python -m pharmapick.perception.detector.data OUT [...]``.
 
 Frames come from the project's own environment (:func:`pharmapick.envs.make_env`, the ``--scenes`` presets,
 episodes of one seed per scene, the same scenes train.py sees for that seed). Labels are exact, from the
@@ -7,7 +7,7 @@ convention) and its visible part (the instance segmentation restricted to that p
 covered parts are excluded, :func:`visible_top_faces`).
 
 Each scene is written to ``OUT/<scene>.npz``: ``x`` uint8 [N, 4, 128, 128] (the network input, see
-:func:`pharmapick.perception.learned.net_input`), ``cells`` uint8 [N, 64, 64] (slot + 1 of the visible top face
+:func:`pharmapick.perception.detector.model.net_input`), ``cells`` uint8 [N, 64, 64] (slot + 1 of the visible top face
 covering each stride-4 cell's centre pixel, 0 none), ``boxes`` float32 [N, M, 5], ``drugs`` int16 [N, M]
 (-1: no pack), ``visible_px`` int32 [N, M] (visible top-face pixels at camera resolution) and ``target`` int16 [N]
 (the requested slot), plus ``meta.json`` with the command line, scenes, seeds and counts.
@@ -26,9 +26,9 @@ import cv2
 import numpy as np
 
 from pharmapick.perception.camera import world_to_pixel
-from pharmapick.perception.detection_metrics import MIN_VISIBLE_PX
+from pharmapick.perception.detector.metrics import MIN_VISIBLE_PX
+from pharmapick.perception.detector.model import STRIDE, net_input
 from pharmapick.perception.detectors import Frame, canonical_box
-from pharmapick.perception.learned import STRIDE, net_input
 from pharmapick.validation import Allowed, OneLineParser, checked
 
 __all__ = ["DATA_SCENES", "LabelledFrame", "labelled_frames", "true_boxes", "visible_top_faces", "main"]
@@ -146,7 +146,7 @@ def render_scene(scene: str, seed: int, count: int, progress: bool = True) -> di
 
 def main(argv: list[str] | None = None) -> int:
     """Render the data set; one line and exit status 2 on a bad argument."""
-    parser = OneLineParser(prog="python -m pharmapick.perception.detector_data", description=__doc__)
+    parser = OneLineParser(prog="python -m pharmapick.perception.detector.data", description=__doc__)
     parser.add_argument("out", help="output folder (keep it under outputs/: data sets are not committed)")
     parser.add_argument(
         "--scenes",
@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     words = sys.argv[1:] if argv is None else argv
-    meta = {"command": " ".join(["python -m pharmapick.perception.detector_data", *words]), "scenes": {}}
+    meta = {"command": " ".join(["python -m pharmapick.perception.detector.data", *words]), "scenes": {}}
     for k, (scene, count) in enumerate(zip(args.scenes, counts, strict=True)):
         seed = args.seed + k
         t0 = time.perf_counter()

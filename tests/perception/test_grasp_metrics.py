@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pharmapick.perception.metrics import (
+from pharmapick.perception.grasp_metrics import (
     angle_difference,
     cornell_success,
     quat_to_yaw,

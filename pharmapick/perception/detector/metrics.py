@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pharmapick.perception.detectors import Detection
-from pharmapick.perception.metrics import rect_iou
+from pharmapick.perception.grasp_metrics import rect_iou
 
 __all__ = ["IOU_THRESHOLD", "MIN_VISIBLE_PX", "DetectionScore", "FrameMatch", "match_frame"]
 

@@ -55,7 +55,7 @@ HEIGHT_SCALE_MM = 50.0  # input height channel: millimetres above the table / th
 OFFSET_SCALE_PX = 32.0  # offsets are predicted in units of this many camera pixels
 SIZE_SCALE_PX = 32.0  # log_size is log(side / this)
 DEFAULT_WEIGHTS = "learned_detector.pt"
-"""File name of the shipped weights in ``pharmapick/perception/weights/`` (provenance: the .json beside it)."""
+"""File name of the shipped weights in ``pharmapick/perception/detector/weights/`` (provenance: the .json beside it)."""
 
 
 @dataclass
@@ -245,7 +245,7 @@ def decode(
 
 
 def _weights_dir():
-    return resources.files("pharmapick.perception") / "weights"
+    return resources.files("pharmapick.perception.detector") / "weights"
 
 
 def save_detector_net(net: DrugSegNet, path: str | Path, provenance: dict | None = None) -> None:
@@ -266,7 +266,7 @@ def load_detector_net(path: str | Path | None = None) -> DrugSegNet:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(
-            f"detector weights {str(path)!r} not found; train them with python -m pharmapick.perception.train_detector"
+            f"detector weights {str(path)!r} not found; train them with python -m pharmapick.perception.detector.train"
         )
     meta_path = path.with_suffix(".json")
     if not meta_path.is_file():
@@ -290,7 +290,7 @@ class LearnedDetector:
         if n_drugs is not None and n_drugs != self.net.cfg.n_drugs:
             raise ValueError(
                 f"the detector's weights know {self.net.cfg.n_drugs} drugs but the catalogue has {n_drugs}; "
-                "train weights for this catalogue (python -m pharmapick.perception.train_detector)"
+                "train weights for this catalogue (python -m pharmapick.perception.detector.train)"
             )
         self.decode_kwargs = decode_kwargs
         self._table_key: bytes | None = None

@@ -1,4 +1,9 @@
-"""Inference-time candidate selection: score each candidate crop by Q(c, mu(c)) and act on the best one.
+"""Inference-time choices made with the critic: which candidate to act on, and the action within it.
+
+* :class:`CandidateSelector` (:func:`make_candidate_selector`): score each candidate crop by Q(c, mu(c)) and act
+  on the best one;
+* :class:`CriticRefinement`: after the actor, refine mu(s) inside the chosen candidate by scoring samples around it;
+* :class:`TargetNetworkPolicy`: run such a policy with the agent's target (Polyak-averaged) weights.
 
 The env may provide ``candidates`` [*B, K, C, S, S] and ``candidate_mask`` [*B, K] (the detector's candidate
 grasp regions). :class:`CandidateSelector` writes the best valid crop to ``observation`` (plus

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pharmapick.perception.candidates import extract_candidates
-from pharmapick.perception.metrics import angle_difference
+from pharmapick.perception.grasp_metrics import angle_difference
+from pharmapick.perception.regions import extract_candidates
 
 from ._scenes import TABLE_DEPTH, distance_to_rect_sides, draw_rects, rect_corners
 
@@ -131,7 +131,7 @@ def test_box_context_is_the_action_that_reaches_the_detected_centre():
     """(dx, dy) fed to the networks are exactly the (nx, ny) that land on the detection's centre; (ex, ey) its half
     extents along the candidate's axes, in the same units."""
     from pharmapick.perception.action_mapping import action_to_pixel
-    from pharmapick.perception.candidates import box_context
+    from pharmapick.perception.regions import box_context
 
     detection = np.array([100.0, 60.0, 80.0, 40.0, 0.3])
     boxes = np.array([[100.0, 60.0, 40.0, 40.0, 0.3], [90.0, 70.0, 50.0, 50.0, -1.1], [130.0, 40.0, 20.0, 20.0, 2.0]])
