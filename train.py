@@ -26,7 +26,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from pharmapick.training.cli import exit_if_invalid, one_line_errors, validate_or_exit
+from pharmapick.training.command_line import exit_if_invalid, one_line_errors, validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
 
 register_configs()

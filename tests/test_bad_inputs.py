@@ -18,9 +18,9 @@ from pharmapick.agents import algo_config
 from pharmapick.analysis import compare, diagnose, evaluate, replay
 from pharmapick.bench import __main__ as bench
 from pharmapick.training.checkpoint import save_checkpoint
-from pharmapick.training.cli import validate_or_exit
+from pharmapick.training.command_line import validate_or_exit
 from pharmapick.training.config import TrainConfig
-from pharmapick.training.session import Counters, run_identity
+from pharmapick.training.resume import Counters, run_identity
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 3
@@ -244,7 +244,7 @@ def test_bad_input_is_a_short_error_that_writes_nothing(workspace, capfd, cli, a
 
 # train.py with its pre-check switched off: what a launcher that composes on its own would run.
 MAIN_ONLY = (
-    "import runpy, sys; import pharmapick.training.cli as cli; cli.validate_or_exit = lambda *a: None; "
+    "import runpy, sys; import pharmapick.training.command_line as cli; cli.validate_or_exit = lambda *a: None; "
     "sys.argv[0] = 'train.py'; runpy.run_path('train.py', run_name='__main__')"
 )
 

@@ -34,7 +34,7 @@ from pharmapick.resources import config_dir, repository_root
 from pharmapick.sim.models import SuctionGripper
 from pharmapick.sim.robots.gantry import Gantry
 from pharmapick.training.config import register_configs
-from pharmapick.training.provenance import git_sha
+from pharmapick.training.run_outputs import git_sha
 
 robot, gripper = Gantry(), SuctionGripper()
 register_configs()

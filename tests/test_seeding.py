@@ -6,8 +6,9 @@ import torch
 
 from pharmapick import seeding
 from pharmapick.seeding import STREAMS, child_seeds, enter_worker, named_seed, run_streams, stack_seeds
+from pharmapick.training.collection import worker_env_factories
 from pharmapick.training.config import TrainConfig
-from pharmapick.training.factories import agent_config, worker_env_factories
+from pharmapick.training.factories import agent_config
 
 
 def _run_seeds(run_seed: int, workers: int) -> dict[str, int]:

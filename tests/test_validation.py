@@ -12,7 +12,7 @@ import pytest
 from pharmapick.agents import ALGORITHMS, algo_config
 from pharmapick.sim.outcomes import GraspCriteria
 from pharmapick.sim.scenes import SceneConfig
-from pharmapick.training.cli import check_overrides
+from pharmapick.training.command_line import check_overrides
 from pharmapick.training.config import TrainConfig
 from pharmapick.validation import (
     Allowed,

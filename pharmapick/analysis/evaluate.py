@@ -63,7 +63,7 @@ def parse_own(own: dict) -> CheckpointArgs:
     """The command's own ``key=value`` arguments, typed and checked (a one-line ValueError when one is bad)."""
     from omegaconf.errors import OmegaConfBaseException
 
-    from pharmapick.training.cli import one_line_error
+    from pharmapick.training.command_line import one_line_error
 
     node = OmegaConf.structured(CheckpointArgs)
     for key, value in own.items():
@@ -83,7 +83,7 @@ def build_config(meta: dict, overrides: list[str]):
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.agents import algorithm
-    from pharmapick.training.cli import did_you_mean, one_line_error
+    from pharmapick.training.command_line import did_you_mean, one_line_error
     from pharmapick.training.config import TrainConfig
 
     saved = meta["config"]
@@ -158,7 +158,7 @@ def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> Chec
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.training.checkpoint import CheckpointError, load_checkpoint
-    from pharmapick.training.cli import one_line_error
+    from pharmapick.training.command_line import one_line_error
 
     own, overrides = _split_args(argv)
     args = parse_own(own)  # before reading the checkpoint
@@ -211,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from pharmapick.recording import EpisodeRecorder
-    from pharmapick.training.episodes import eval_recorder
+    from pharmapick.training.episode_records import eval_recorder
     from pharmapick.training.eval_workers import EvalWorkers
     from pharmapick.training.evaluation import evaluate
     from pharmapick.training.factories import make_eval_policy, make_pick_env

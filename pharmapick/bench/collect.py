@@ -64,7 +64,7 @@ def _overrides(args: argparse.Namespace, backend: str, workers: int) -> list[str
 def check(args: argparse.Namespace) -> str | None:
     """Every (backend, workers) pair makes a valid training config (train.py's own check)."""
     from pharmapick.resources import config_dir
-    from pharmapick.training.cli import check_overrides
+    from pharmapick.training.command_line import check_overrides
 
     for backend in args.backend:
         for workers in args.workers:

@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def check(args: argparse.Namespace) -> str | None:
     """Positive counts, a checkout to run train.py from, and overrides train.py accepts (its own check)."""
     from pharmapick.resources import config_dir
-    from pharmapick.training.cli import check_overrides
+    from pharmapick.training.command_line import check_overrides
 
     for name in ("attempts", "target"):
         if getattr(args, name) < 1:
@@ -61,8 +61,8 @@ def _evaluations(trainer, attempts: int) -> int:
     """Evaluations of a run of ``attempts``: train.py's own cadence (:class:`RunMonitor`) stepped batch by batch."""
     from dataclasses import replace
 
-    from pharmapick.training.monitor import RunMonitor
-    from pharmapick.training.session import Counters
+    from pharmapick.training.progress import RunMonitor
+    from pharmapick.training.resume import Counters
 
     monitor = RunMonitor(replace(trainer, total_attempts=attempts, progress=False), Counters())
     count = 0

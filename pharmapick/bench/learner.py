@@ -67,7 +67,7 @@ def _overrides(args: argparse.Namespace, extra: list[str]) -> list[str]:
 
 def check(args: argparse.Namespace) -> str | None:
     """The overrides and the batch size make a valid training config (train.py's check)."""
-    from pharmapick.training.cli import check_overrides
+    from pharmapick.training.command_line import check_overrides
 
     trained = _overrides(args, [f"trainer.total_attempts={args.attempts}"] if args.attempts > 0 else [])
     timed = [*trained, *args.overrides, f"trainer.batch_size={args.batch_size}"]  # what the timed updates use
@@ -87,7 +87,7 @@ def _median_ms(times: list[float]) -> float:
 def collect(cfg, agent, attempts: int) -> tuple[float, list]:
     """Attempts/s of the collector alone (policy acting from the start; from the end of the second batch to the end
     of the last, so worker start-up and shutdown are not counted) and the collected batches."""
-    from pharmapick.training.factories import make_collector
+    from pharmapick.training.collection import make_collector
 
     cfg = copy.deepcopy(cfg)
     fpb = cfg.trainer.attempts_per_batch
@@ -110,7 +110,7 @@ def collect(cfg, agent, attempts: int) -> tuple[float, list]:
 
 
 def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
-    from pharmapick.training.factories import learner_batch, make_replay_buffer, replay_record
+    from pharmapick.training.replay import learner_batch, make_replay_buffer, replay_record
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

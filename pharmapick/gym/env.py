@@ -34,9 +34,9 @@ from pharmapick.perception.selection import apply_selection
 from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.resources import config_dir
 from pharmapick.sim.outcomes import REASONS
-from pharmapick.training.cli import check_overrides, group_options
+from pharmapick.training.command_line import check_overrides, group_options
 from pharmapick.training.config import TrainConfig, compose_config
-from pharmapick.training.episodes import verdict_name
+from pharmapick.training.episode_records import verdict_name
 from pharmapick.training.factories import make_pick_env
 
 #: gymnasium.make keyword -> the Hydra group whose options it takes. The scene's group is ``env``; the keyword is

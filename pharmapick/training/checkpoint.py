@@ -25,7 +25,7 @@ its ``dump``/``load`` (what ``DumpLoadCheckpointAdapter`` calls) write the stora
 capacity (164 MB for the default 20,000 slots, however few are filled) and pickle the prefetch queue
 (``prefetch.pkl``, read back with ``pickle.load``), and its ``state_dict()`` holds the whole capacity too. It
 is stored as ``buffer.state_dict()`` with the storage entry cut to the filled rows (see
-:func:`pharmapick.training.session.buffer_state`), through the same ``StateDictCheckpointAdapter`` as the
+:func:`pharmapick.training.replay.buffer_state`), through the same ``StateDictCheckpointAdapter`` as the
 agent. And ``CheckpointRotation.save`` prunes before the caller can repoint ``last``, which with ``keep=1``
 deletes the checkpoint ``last`` still names; so step checkpoints are written with ``Checkpoint.save`` under
 the rotation's own names (``{prefix}-{step:012d}.torchrl``) and the rotation prunes (``keep_last``,

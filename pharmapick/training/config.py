@@ -9,7 +9,7 @@ algorithm's own config dataclass is stored as the ConfigStore node ``schema/algo
 grasp-criteria and perception fields reuse the library dataclasses, so a config value means exactly what the
 code does with it. Each field also declares what it allows, once, where it is declared
 (:func:`pharmapick.validation.setting`); :meth:`TrainConfig.constraints` holds the rules between groups. train.py
-checks the composed config against both before a run directory exists (:mod:`pharmapick.training.cli`).
+checks the composed config against both before a run directory exists (:mod:`pharmapick.training.command_line`).
 """
 
 from __future__ import annotations
@@ -132,7 +132,7 @@ class CollectorConfig:
     """ray: CPUs each worker actor reserves (the cluster needs workers x this many free)."""
     overlap: bool = True
     """Worker processes (workers >= 2) and Ray actors collect the next batch while the training process learns on
-    this one, acting with the weights of one batch earlier (:mod:`pharmapick.training.batches`); false: they wait.
+    this one, acting with the weights of one batch earlier (:mod:`pharmapick.training.collection`); false: they wait.
     In-process collection (one mp worker) never overlaps."""
 
 
@@ -203,7 +203,7 @@ class TrainConfig:
     def constraints(self) -> Iterator[Violation]:
         """What ties the groups together: a replay batch fits the buffer, the crop fits the camera and the networks
         fit the crop, the oracle detector gets its segmentation. Values only: what needs I/O (a Ray cluster that
-        answers, a checkpoint that reads) is :func:`pharmapick.training.cli.preflight`'s."""
+        answers, a checkpoint that reads) is :func:`pharmapick.training.command_line.preflight`'s."""
         t, p, e = self.trainer, self.perception, self.env
         if t.batch_size > self.buffer.capacity:
             yield Violation("trainer.batch_size", t.batch_size, f"must be <= buffer.capacity ({self.buffer.capacity})")

@@ -26,31 +26,16 @@ from tqdm import tqdm
 
 from pharmapick.agents import mean_metrics
 from pharmapick.seeding import run_streams
+from pharmapick.training.collection import make_batches
 from pharmapick.training.config import TrainConfig
-from pharmapick.training.episodes import batch_stats, eval_recorder, record_steps
+from pharmapick.training.episode_records import batch_stats, eval_recorder, record_steps
 from pharmapick.training.eval_workers import EvalWorkers
 from pharmapick.training.evaluation import evaluate
-from pharmapick.training.factories import (
-    learner_batch,
-    make_batches,
-    make_eval_policy,
-    make_pick_env,
-    make_replay_buffer,
-    make_training_agent,
-    replay_record,
-)
-from pharmapick.training.metrics_log import drop_metrics_after
-from pharmapick.training.monitor import RunMonitor
-from pharmapick.training.provenance import write_provenance
-from pharmapick.training.session import (
-    Counters,
-    check_resumable,
-    find_resume,
-    make_logger,
-    make_recorder,
-    restore,
-    save,
-)
+from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
+from pharmapick.training.progress import RunMonitor
+from pharmapick.training.replay import learner_batch, make_replay_buffer, replay_record
+from pharmapick.training.resume import Counters, check_resumable, find_resume, restore, save
+from pharmapick.training.run_outputs import drop_metrics_after, make_logger, make_recorder, write_provenance
 
 __all__ = ["TrainResult", "train"]
 

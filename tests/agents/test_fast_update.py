@@ -122,7 +122,7 @@ def test_feature_reuse_holds_its_observations_until_the_block_ends():
 def test_learner_batch_and_replay_record_refuse_transitions_that_bootstrap():
     """The zero-crop placeholder is only right when every transition is terminal: a truncated one (done but not
     terminated) or a non-terminal one would bootstrap from a next observation that is not there."""
-    from pharmapick.training.factories import learner_batch, replay_record
+    from pharmapick.training.replay import learner_batch, replay_record
 
     truncated = _batch()
     truncated["next", "terminated"][0] = False  # done stays True: a time-limit truncation
@@ -136,7 +136,7 @@ def test_learner_batch_and_replay_record_refuse_transitions_that_bootstrap():
 def test_learner_batch_hands_the_encoder_channels_last_crops_it_does_not_copy_again(monkeypatch):
     """The float16 -> float32 copy of a replay sample lays the crops out channels-last, with the same values; the
     encoder then encodes them without a layout copy of its own (its ``contiguous`` returns the input's storage)."""
-    from pharmapick.training.factories import learner_batch, replay_record
+    from pharmapick.training.replay import learner_batch, replay_record
 
     raw = replay_record(_batch())
     sample = learner_batch(raw.clone())
@@ -293,7 +293,7 @@ def test_learner_batch_placeholder_costs_one_crop_and_learns_what_a_full_one_doe
     """``learner_batch`` puts one zero crop, expanded, where the terminal observation would be. TorchRL's TD3 and
     SAC losses still run their target networks on it, on one crop instead of the batch; every update (losses,
     targets, gradient steps) is the one a materialised zero placeholder gives."""
-    from pharmapick.training.factories import learner_batch
+    from pharmapick.training.replay import learner_batch
 
     fast, ref = _twin_agents(algo)
     raw = _batch().exclude(("next", "observation"))
@@ -323,7 +323,7 @@ def test_learner_batch_placeholder_costs_one_crop_and_learns_what_a_full_one_doe
 def test_sac_critics_encode_the_batch_once_per_update():
     """SACLoss runs both critics on the batch in the value loss, and again with detached parameters in the actor
     loss; with the feature reuse the second time costs no encoding, and the update is unchanged."""
-    from pharmapick.training.factories import learner_batch
+    from pharmapick.training.replay import learner_batch
 
     fast, ref = _twin_agents("sac")
     raw = _batch().exclude(("next", "observation"))

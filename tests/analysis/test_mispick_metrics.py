@@ -9,7 +9,7 @@ from pharmapick.analysis.compare import _fresh_summary
 from pharmapick.analysis.summary import _counts
 from pharmapick.recording.reader import EpisodeRecord
 from pharmapick.sim.outcomes import MISPICK_REASONS, REASON_CODE, REASONS
-from pharmapick.training.episodes import TRAIN_REASONS
+from pharmapick.training.episode_records import TRAIN_REASONS
 from pharmapick.training.evaluation import EvalResult, wilson_interval
 
 REASON_COUNTS = {"success": 90, "wrong_drug": 1, "mispick_caught": 4, "target_occluded": 5}
@@ -28,7 +28,7 @@ def test_training_logs_every_failure_reason_as_evaluation_does():
     import torch
     from tensordict import TensorDict
 
-    from pharmapick.training.episodes import batch_stats
+    from pharmapick.training.episode_records import batch_stats
 
     codes = torch.tensor([REASON_CODE[r] for r in ("success", "weak_force", "unstable_physics", "invalid_action")])
     n = len(codes)

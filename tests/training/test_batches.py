@@ -14,7 +14,7 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from pharmapick.training.batches import CollectedBatches, behaviour_policy
+from pharmapick.training.collection import CollectedBatches, behaviour_policy
 
 
 class _Collector:

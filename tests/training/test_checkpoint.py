@@ -13,7 +13,7 @@ from torchrl.checkpoint import Checkpoint, GlobalRNGState
 from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
 
 from pharmapick.training import checkpoint as ckpt
-from pharmapick.training.session import buffer_state, load_buffer_state
+from pharmapick.training.replay import buffer_state, load_buffer_state
 
 ROW = 4 * 32 * 32 * 2  # bytes of one stored float16 crop
 RUN = {"algo": "self_ddpg", "scene": "multi_drug", "robot": "gantry"}

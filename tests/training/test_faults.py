@@ -14,13 +14,8 @@ from train_helpers import TINY
 
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.training.config import compose_config
-from pharmapick.training.factories import (
-    learner_batch,
-    make_pick_env,
-    make_replay_buffer,
-    make_training_agent,
-    replay_record,
-)
+from pharmapick.training.factories import make_pick_env, make_training_agent
+from pharmapick.training.replay import learner_batch, make_replay_buffer, replay_record
 
 FAULTS = {1: "unstable_physics", 3: "perception_failed", 5: "out_of_workspace"}
 

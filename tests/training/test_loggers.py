@@ -10,8 +10,8 @@ import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from train_helpers import ROOT, train_in_process
 
-from pharmapick.training import session
-from pharmapick.training.cli import check_overrides
+from pharmapick.training import run_outputs
+from pharmapick.training.command_line import check_overrides
 from pharmapick.training.config import LoggerConfig, TrainConfig
 
 # A tiny run logs train/... after each 8-attempt batch and eval/... at 16 and 32 attempts.
@@ -71,10 +71,12 @@ def test_a_missing_logger_package_is_a_one_line_error(monkeypatch, backend):
     assert "\n" not in msg
     assert check_overrides(["logger=csv"], ROOT / "conf") is None
     with pytest.raises(ImportError, match=f"^logger={backend} needs the {backend} package"):
-        session.make_logger(TrainConfig(logger=LoggerConfig(backend=backend)), Path("/nonexistent"))
+        run_outputs.make_logger(TrainConfig(logger=LoggerConfig(backend=backend)), Path("/nonexistent"))
 
 
 def test_the_install_hint_is_pharmapicks_own_pin(monkeypatch):
-    monkeypatch.setattr(session.importlib.metadata, "requires", lambda name: ["tensorboard==2.21.0", "wandb==0.31.0"])
-    assert session._requirement("wandb") == "wandb==0.31.0"
-    assert session._requirement("somethingelse") == "somethingelse"
+    monkeypatch.setattr(
+        run_outputs.importlib.metadata, "requires", lambda name: ["tensorboard==2.21.0", "wandb==0.31.0"]
+    )
+    assert run_outputs._requirement("wandb") == "wandb==0.31.0"
+    assert run_outputs._requirement("somethingelse") == "somethingelse"

@@ -111,7 +111,7 @@ def test_a_command_line_run_and_an_error_inside_it(tmp_path, tiny):
 
 def test_algorithm_fields_are_typed_per_algorithm():
     """Each algorithm's config dataclass is its algo node: td3's fields exist for td3 only."""
-    from pharmapick.training.cli import check_overrides
+    from pharmapick.training.command_line import check_overrides
 
     conf = Path(__file__).resolve().parents[2] / "conf"
     assert check_overrides(["algo=td3", "algo.policy_delay=3"], conf) is None

@@ -14,8 +14,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick import seeding
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise
+from pharmapick.training.collection import WORKER_ONLY_KEYS, make_collector
 from pharmapick.training.config import compose_config
-from pharmapick.training.factories import WORKER_ONLY_KEYS, make_collector, make_pick_env, make_training_agent
+from pharmapick.training.factories import make_pick_env, make_training_agent
 
 SCENE_SEED = 12345
 

@@ -111,14 +111,15 @@ def preflight(cfg) -> str | None:
     each again where it uses it): the logger's package, a Ray cluster that answers at ``collector.ray_address``,
     a ``resume`` checkpoint that reads and fits this run. One line, or None."""
     from pharmapick.training import checkpoint as ckpt
-    from pharmapick.training.session import missing_logger_package, run_identity
+    from pharmapick.training.resume import run_identity
+    from pharmapick.training.run_outputs import missing_logger_package
 
     missing = missing_logger_package(cfg.logger.backend)
     if missing is not None:
         return missing
     c = cfg.collector
     if c.backend == "ray" and c.ray_address is not None:
-        from pharmapick.training.ray_backend import probe
+        from pharmapick.training.ray_collection import probe
 
         problem = probe(c.ray_address, c.ray_timeout_s)
         if problem is not None:
@@ -197,7 +198,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
     """Errors of a user's setup, not of pharmapick (a checkpoint from another run, an unreachable Ray cluster, a
     missing optional package, a missing file): their one line says it all, no traceback is kept."""
     from pharmapick.training.checkpoint import CheckpointError
-    from pharmapick.training.factories import BackendUnavailable
+    from pharmapick.training.collection import BackendUnavailable
 
     return CheckpointError, BackendUnavailable, ImportError, FileNotFoundError
 

@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from tqdm import tqdm
 
 from pharmapick.training.config import TrainerConfig
-from pharmapick.training.session import Counters
+from pharmapick.training.resume import Counters
 
 __all__ = ["RunMonitor"]
 

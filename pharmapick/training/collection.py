@@ -1,0 +1,194 @@
+"""Collection: the collection workers' envs, TorchRL's collectors (in-process, worker processes, Ray actors) and the
+batches the training loop learns from, with when the learned weights reach the workers.
+
+Synchronous (in-process collection, or ``collector.overlap=false``): the workers collect batch k+1 after the
+trainer has learned on batch k and sent the weights (:meth:`CollectedBatches.learned`), and they wait while it
+learns. Overlapped (worker processes or Ray actors, ``collector.overlap=true``): while the trainer learns on batch
+k, a thread already collects batch k+1, with the weights learned up to batch k-1; the weights learned on batch k are
+sent between the two collections, before batch k+2 starts. The policy the workers act with is one batch staler,
+and the schedule is the same in every run, so a seeded run stays reproducible.
+
+The workers of an overlapped run act with their own copy of the exploration policy (``behaviour``): under
+``MultiSyncCollector`` the policy's parameters become the workers' shared-memory weights, and the trainer's optimiser
+stepping them in place while the workers act would be a race. In-process collection is never overlapped: it would
+run the policy and the learner in one process at once, drawing from the same global random stream (gaussian noise,
+SAC, TD3's target smoothing), so a seeded run would no longer be reproducible.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from functools import partial
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType
+
+from pharmapick.seeding import enter_worker, run_streams
+from pharmapick.training.config import TrainConfig
+from pharmapick.training.factories import make_pick_env
+from pharmapick.validation import require_valid
+
+__all__ = [
+    "BackendUnavailable",
+    "CollectedBatches",
+    "WORKER_ONLY_KEYS",
+    "behaviour_policy",
+    "make_batches",
+    "make_collector",
+    "trainer_view",
+    "worker_env_factories",
+]
+
+
+def behaviour_policy(policy: nn.Module) -> nn.Module:
+    """A copy of the exploration policy for the workers of an overlapped run (weights copied in by
+    :class:`CollectedBatches`)."""
+    return copy.deepcopy(policy)
+
+
+class CollectedBatches:
+    """Iterate the batches of ``collector``; call :meth:`learned` after learning on each one.
+
+    ``behaviour`` None: synchronous, the collector acts with ``policy`` itself. Otherwise the collector acts with
+    ``behaviour`` (see :func:`behaviour_policy`) and batches are collected one ahead, in a thread.
+    """
+
+    def __init__(self, collector, policy: nn.Module, behaviour: nn.Module | None = None) -> None:
+        self.collector, self.policy, self.behaviour = collector, policy, behaviour
+        self.overlapped = behaviour is not None
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: Future | None = None
+
+    def __iter__(self) -> Iterator[TensorDictBase]:
+        if not self.overlapped:
+            yield from self.collector
+            return
+        it = iter(self.collector)
+
+        def collect() -> TensorDictBase | None:
+            return next(it, None)
+
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="pharmapick-collect")
+        self._pending = self._pool.submit(collect)
+        while True:
+            batch, self._pending = self._pending.result(), None
+            if batch is None:
+                return
+            batch = batch.clone()  # the next collection writes into the collector's buffers
+            self._send_weights()  # what was learned so far, before the next collection starts
+            self._pending = self._pool.submit(collect)
+            yield batch
+
+    def learned(self) -> None:
+        """After the updates of a batch: synchronous runs send the weights now (overlapped ones send them between two
+        collections)."""
+        if not self.overlapped:
+            self.collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
+
+    @torch.no_grad()
+    def _send_weights(self) -> None:
+        TensorDict.from_module(self.behaviour).update_(TensorDict.from_module(self.policy))
+        self.collector.update_policy_weights_()
+
+    def close(self) -> None:
+        """Wait for a collection still running (so the collector can be shut down safely) and stop the thread."""
+        if self._pending is not None:
+            try:
+                self._pending.result()
+            except Exception:  # noqa: BLE001 - the run is ending on another error; this one would hide it
+                pass
+            self._pending = None
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+
+WORKER_ONLY_KEYS = [
+    "segmentation",  # read by the oracle detector in the worker; int64, 0.5 MB per attempt
+    "target_face",  # read by the action mapping in the worker
+    *(("next", k) for k in ("rgb", "depth", "segmentation", "target_face")),  # the terminal frame: never read
+]
+"""Keys of a collected step that the training process never reads (the recorder reads the root ``rgb`` and
+``depth``); 1.6 of the 2.2 MB per attempt at 256 x 256."""
+
+
+def trainer_view(batch: TensorDictBase) -> TensorDictBase:
+    """A collected batch without :data:`WORKER_ONLY_KEYS`: what a remote worker ships to the training process."""
+    return batch.exclude(*WORKER_ONLY_KEYS)
+
+
+def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0, worker: int | None = None) -> EnvBase:
+    """One worker's env; a worker process (``worker`` given) first enters its own random streams."""
+    torch.set_num_threads(1)
+    if worker is not None:
+        enter_worker(cfg.seed, worker, start_episode)
+    env = make_pick_env(cfg, seed)
+    env.base_env.task.episode_index = start_episode  # a resumed run continues the episode sequence
+    return env
+
+
+class BackendUnavailable(RuntimeError):
+    """The collection backend cannot host the workers (e.g. no Ray cluster at ``collector.ray_address``)."""
+
+
+def worker_env_factories(cfg: TrainConfig, resume_attempts: int = 0, env_seeds: list[int] | None = None) -> list:
+    """One env factory per collection worker: worker i gets env seed ``env_seeds[i]`` (default: the run's ``env``
+    stream i, :func:`pharmapick.seeding.run_streams`), its own noise/torch/numpy streams
+    (:func:`pharmapick.seeding.enter_worker`), and continues the episode sequence of a resumed run."""
+    n = cfg.collector.workers
+    env_seeds = [run_streams(cfg.seed).env(i) for i in range(n)] if env_seeds is None else env_seeds
+    return [partial(_env_factory, cfg, s, resume_attempts // n, i) for i, s in enumerate(env_seeds)]
+
+
+def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds: list[int] | None = None):
+    """The ``collector.backend``'s collector: TorchRL ``Collector`` (one in-process mp worker),
+    ``MultiSyncCollector`` (``collector.workers`` processes) or ``RayCollector`` (one Ray actor per worker)."""
+    t = cfg.trainer
+    remaining = max(t.total_attempts - resume_attempts, 0)
+    warmup = max(t.warmup_attempts - resume_attempts, 0)
+    kwargs = dict(
+        frames_per_batch=t.attempts_per_batch,  # one frame = one env step = one grasp attempt
+        total_frames=remaining,
+        init_random_frames=warmup or None,
+        exploration_type=ExplorationType.RANDOM,
+        auto_register_policy_transforms=True,  # InitTracker: parameter noise resamples at episode starts
+    )
+    # Every backend hands the training process the same keys (on Ray the actors drop the rest before sending).
+    postproc = dict(postproc=trainer_view)
+    require_valid(cfg.collector, "collector")
+    c = cfg.collector
+    if c.backend == "ray":
+        from pharmapick.training.ray_collection import RayUnavailable, make_ray_collector
+
+        kwargs["init_random_frames"] = warmup
+        fns = worker_env_factories(cfg, resume_attempts, env_seeds)
+        ray_options = dict(address=c.ray_address, timeout_s=c.ray_timeout_s, cpus_per_worker=c.ray_cpus_per_worker)
+        ray_options["worker_postproc"] = trainer_view  # each actor drops what the trainer never reads
+        try:
+            return make_ray_collector(fns, policy, **ray_options, **kwargs)
+        except RayUnavailable as err:
+            raise BackendUnavailable(str(err)) from None
+    if c.workers == 1 and env_seeds is None:
+        # In-process: the training process's own streams, exactly as a run without workers draws them.
+        env_fn = partial(_env_factory, cfg, run_streams(cfg.seed).env(0), resume_attempts)
+        return Collector(env_fn, policy, **kwargs, **postproc)
+    # Workers receive the policy's parameters through shared memory; the default file-descriptor strategy
+    # fails for them here ("unable to resize file ... (22)"), the file_system strategy works.
+    torch.multiprocessing.set_sharing_strategy("file_system")
+    return MultiSyncCollector(worker_env_factories(cfg, resume_attempts, env_seeds), policy, **kwargs, **postproc)
+
+
+def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0) -> CollectedBatches:
+    """The collector of :func:`make_collector` and the batches train.py learns from: overlapped with learning for
+    worker processes and Ray actors when ``collector.overlap`` (the module docstring)."""
+    c = cfg.collector
+    overlapped = c.overlap and (c.backend == "ray" or c.workers > 1)
+    behaviour = behaviour_policy(policy) if overlapped else None
+    collector = make_collector(cfg, behaviour if overlapped else policy, resume_attempts)
+    return CollectedBatches(collector, policy, behaviour)
