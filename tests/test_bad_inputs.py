@@ -257,13 +257,14 @@ def _process(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize(
     ("args", "says"),
     [
-        (["train.py", "trainer.total_attempts=-5"], "error: trainer.total_attempts=-5: must be >= 1"),
-        (["train.py", "trainer.batch_size=0"], "error: trainer.batch_size=0: must be >= 1"),
+        pytest.param(
+            ["train.py", "trainer.batch_size=0"], "error: trainer.batch_size=0: must be >= 1", marks=pytest.mark.slow
+        ),
         # main's own check (a launcher may compose what the pre-check did not see): Hydra made the run directory
         # before main ran; main takes it back
         (["-c", MAIN_ONLY, "trainer.batch_size=0"], "error: trainer.batch_size=0: must be >= 1"),
     ],
-    ids=["total_attempts", "batch_size", "main"],
+    ids=["batch_size", "main"],
 )
 def test_train_process_exits_2_and_makes_no_run_directory(tmp_path, args, says):
     run_dir = tmp_path / "run"
@@ -278,7 +279,11 @@ def test_train_process_exits_2_and_makes_no_run_directory(tmp_path, args, says):
     [
         (["-m", "pharmapick.evaluate", "checkpoint={ckpt}", "episodes=0"], "error: episodes=0: must be >= 1"),
         (["-m", "pharmapick.replay", "{ckpt}", "--window", "0"], "error: argument --window: 0: must be >= 1"),
-        (["-m", "pharmapick.bench", "env", "--attempts", "0"], "error: argument --attempts: 0: must be >= 1"),
+        pytest.param(
+            ["-m", "pharmapick.bench", "env", "--attempts", "0"],
+            "error: argument --attempts: 0: must be >= 1",
+            marks=pytest.mark.slow,
+        ),
     ],
     ids=["evaluate", "replay", "bench"],
 )

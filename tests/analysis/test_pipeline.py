@@ -1,6 +1,6 @@
-"""Sweep -> replay -> evaluate -> compare on tiny real runs: ``python train.py -m`` with the joblib launcher (two
-jobs, the command line's multirun contract), then each analysis command's ``main`` in this process (their
-processes' exit status and one-line errors: tests/test_bad_inputs.py)."""
+"""Sweep -> replay -> evaluate -> compare on tiny real runs: two seeds trained in-process into one sweep directory,
+then each analysis command's ``main`` in this process (their processes' exit status and one-line errors:
+tests/test_bad_inputs.py); ``python train.py -m`` with the joblib and submitit launchers in the slow tier."""
 
 import contextlib
 import importlib
@@ -10,7 +10,7 @@ import shutil
 from types import SimpleNamespace
 
 import pytest
-from train_helpers import TINY, run_cli
+from train_helpers import TINY, run_cli, train_in_process
 
 from pharmapick.analysis.evaluate import _new_eval_dir
 from pharmapick.recording import read_log
@@ -18,7 +18,17 @@ from pharmapick.recording import read_log
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
+    """A sweep directory of two tiny runs, seeds 0 and 1 (what ``-m seed=0,1`` makes, trained in this process)."""
     root = tmp_path_factory.mktemp("sweep")
+    for seed in (0, 1):
+        train_in_process(root / f"s{seed}", [f"seed={seed}", *TINY])
+    return root
+
+
+@pytest.mark.slow
+def test_joblib_sweep_runs_two_jobs(tmp_path):
+    """``python train.py -m`` with the joblib launcher: two jobs in parallel, each a complete run."""
+    root = tmp_path / "sweep"
     run_cli(
         [
             "-m",
@@ -30,7 +40,10 @@ def sweep(tmp_path_factory):
             *TINY,
         ]
     )
-    return root
+    for s in (0, 1):
+        assert (root / f"s{s}" / "checkpoints" / "last").is_file()
+        assert read_log(root / f"s{s}" / "episodes.mcap").message_counts["/outcome"] == 36
+    assert (root / "multirun.yaml").is_file()
 
 
 def _module(module: str, *args: str) -> SimpleNamespace:
@@ -43,11 +56,6 @@ def _module(module: str, *args: str) -> SimpleNamespace:
         except SystemExit as exit_:
             code = exit_.code
     return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
-
-
-def test_joblib_sweep_ran_two_jobs(sweep):
-    for s in (0, 1):
-        assert (sweep / f"s{s}" / "checkpoints" / "last").is_file()
 
 
 def test_replay_agrees_with_the_training_log(sweep):
@@ -93,6 +101,7 @@ def test_evaluate_prints_the_json_keys(sweep, tmp_path):
     assert (tmp_path / "episodes.mcap").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_evaluate_with_workers_reports_what_one_process_reports(sweep, tmp_path):
     reports = {}
     for n in (0, 2):

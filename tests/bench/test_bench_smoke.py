@@ -2,8 +2,6 @@
 
 import json
 import re
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -37,11 +35,13 @@ def test_perception_bench_reports_its_keys(capsys):
     assert out["p95_ms"] >= out["p50_ms"] > 0
 
 
-def test_bench_cli_rejects_unknown_benchmark():
-    proc = subprocess.run([sys.executable, "-m", "pharmapick.bench", "gpu"], capture_output=True, text=True)
-    assert proc.returncode != 0 and "invalid choice" in proc.stderr
+def test_bench_cli_rejects_unknown_benchmark(capsys):
+    assert main(["gpu"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "invalid choice" in err[0]
 
 
+@pytest.mark.slow
 def test_learner_bench_reports_update_and_throughput_keys(capsys):
     tiny = [
         "trainer.attempts_per_batch=8",
@@ -61,6 +61,7 @@ def test_learner_bench_reports_update_and_throughput_keys(capsys):
     assert abs(out["ratio"] - out["train_attempts_per_s"] / out["collect_attempts_per_s"]) < 0.01
 
 
+@pytest.mark.slow
 def test_disk_bench_measures_and_projects_with_its_arithmetic(capsys):
     tiny = [
         "trainer.attempts_per_batch=8",

@@ -6,9 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_sb3_example_trains_and_reports_success_rates():
     cmd = [sys.executable, str(ROOT / "docs/examples/gymnasium_sac.py"), "--attempts", "24", "--learning-starts", "8"]
     cmd += ["--eval-episodes", "4", "perception.crop_size=32"]

@@ -1,8 +1,6 @@
 """The learned detector: exact labels, the data-set command, a tiny training run that learns, the config path."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +83,7 @@ def test_match_frame_counts_identity_and_iou():
     assert m.found.tolist() == [False] and m.best_iou[0] == pytest.approx(1 / 3, abs=0.01) and m.target_found is None
 
 
+@pytest.mark.slow
 def test_a_tiny_detector_learns_a_few_images():
     """Four clutter renders, 250 steps of a narrow net: the loss falls, cells get their drug, packs are found."""
     torch.manual_seed(0)
@@ -186,23 +185,12 @@ def test_train_and_evaluate_with_the_learned_detector(tmp_path):
     train_in_process(run_dir, ["env=clutter", "detector=learned", *TINY])
     cfg = (run_dir / "config.yaml").read_text()
     assert "name: learned" in cfg
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pharmapick.evaluate",
-            f"checkpoint={run_dir}",
-            "episodes=4",
-            "env=clutter",
-            "detector=learned",
-            f"out={tmp_path / 'eval'}",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    from pharmapick.analysis.evaluate import main as evaluate_main
+
+    argv = [f"checkpoint={run_dir}", "episodes=4", "env=clutter", "detector=learned", f"out={tmp_path / 'eval'}"]
+    assert evaluate_main(argv) == 0
+    result = json.loads((tmp_path / "eval" / "result.json").read_text())
+    assert result["episodes"] == 4 and result["scene"] == "clutter"
 
 
 @pytest.mark.parametrize(

@@ -36,6 +36,7 @@ def test_tensorboard_logger_writes_an_event_file(tmp_path, tiny):
     assert all(0.0 <= e.value <= 1.0 for e in events.Scalars("eval/success_rate"))
 
 
+@pytest.mark.slow
 def test_wandb_logger_writes_an_offline_run(tmp_path, tiny):
     run_dir = _run(tmp_path, tiny, "wandb")
     (offline_run,) = (run_dir / "wandb").glob("offline-run-*")  # offline: nothing was sent anywhere

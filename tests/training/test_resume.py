@@ -70,7 +70,7 @@ def _tb_scalars(run_dir: Path, name: str) -> list[tuple[int, float]]:
     return [(e.step, e.value) for e in acc.Scalars(name)]
 
 
-@pytest.mark.parametrize("backend", ["csv", "tensorboard"])
+@pytest.mark.parametrize("backend", ["csv", pytest.param("tensorboard", marks=pytest.mark.slow)])
 def test_resuming_an_older_checkpoint_logs_each_step_once(tmp_path, tiny, tiny_run, backend):
     """A run that goes past its checkpoint and is resumed from it (what a kill does) logs each step once."""
     straight, redone = tmp_path / "straight", tmp_path / "redone"

@@ -3,13 +3,16 @@ contract (``python train.py`` in a subprocess): a run, one-line errors and exit 
 
 import csv
 import json
+import runpy
+import sys
 from pathlib import Path
 
 import pytest
-from train_helpers import run_cli, train_in_process, with_override
+from train_helpers import ROOT, run_cli, train_in_process, with_override
 
 from pharmapick.recording import TOPIC_SCHEMAS, read_log
 from pharmapick.training.checkpoint import load_checkpoint
+from pharmapick.training.command_line import check_overrides
 
 
 def _scalar(run_dir: Path, name: str) -> list[tuple[int, float]]:
@@ -85,9 +88,8 @@ def test_bad_override_is_a_one_line_error(tmp_path):
     assert proc.stderr.splitlines() == [
         "error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"
     ]
-    proc = run_cli(["trainer.total_attempts=many"], check=False)
-    assert proc.returncode == 2 and "could not be converted to Integer" in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
+    msg = check_overrides(["trainer.total_attempts=many"], ROOT / "conf")  # the same check, in this process
+    assert "could not be converted to Integer" in msg and "\n" not in msg
 
 
 def test_a_command_line_run_and_an_error_inside_it(tmp_path, tiny):
@@ -122,8 +124,13 @@ def test_algorithm_fields_are_typed_per_algorithm():
     assert "actor_encoder_grad" in msg
 
 
-def test_help_lists_groups():
-    out = run_cli(["--help"]).stdout
+def test_help_lists_groups(capsys, monkeypatch):
+    """``python train.py --help`` (train.py run as __main__ in this process: Hydra prints the help and exits 0)."""
+    monkeypatch.setattr(sys, "argv", ["train.py", "--help"])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(ROOT / "train.py"), run_name="__main__")
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
     groups = {line.split(":")[0]: line.split(":", 1)[1].strip() for line in out.splitlines() if ": " in line}
     assert groups["algo"] == "ddpg, sac, self_ddpg, self_ddpg_paper, td3"
     for option in ("clutter", "identical_pair", "multi_drug", "single_drug"):
