@@ -5,6 +5,7 @@ workspace, interlock) and the per-pick state they read never reach back to the t
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1] / "pharmapick"
@@ -243,6 +244,36 @@ def test_no_import_cycle():
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
+def test_no_import_cycle_in_any_form():
+    """Not even through a function-local import, an import under TYPE_CHECKING or importlib: dependencies run
+    one way (the task drives the robots through the executor's PickTask protocol, not its own class)."""
+    graph = any_form_graph(_modules())
+    assert len(graph) > 50
+    cycle = find_cycle(graph)
+    assert cycle is None, "import cycle (any form): " + " -> ".join(cycle)
+
+
+def _readme_layout() -> str:
+    text = (ROOT.parent / "README.md").read_text()
+    return text[text.index("## Layout") : text.index("## Documentation")]
+
+
+def test_the_readme_layout_matches_the_tree():
+    """Every module of the package is named in the README's layout, and every module it names exists."""
+    layout = _readme_layout()
+    files = [p for p in ROOT.rglob("*.py") if p.name != "__init__.py"]
+    missing = sorted(str(p.relative_to(ROOT)) for p in files if p.stem not in layout)
+    assert not missing, "modules the README's layout does not name: " + ", ".join(missing)
+    stems = {p.stem for p in files} | {"train", "setup"}
+    named = set(re.findall(r"\b(\w+)\.py\b", layout))
+    assert named and named <= stems, "the README's layout names modules that do not exist: " + ", ".join(
+        sorted(named - stems)
+    )
+    packages = {p.parent.name for p in ROOT.rglob("__init__.py")} | {"training"}
+    listed = set(re.findall(r"^\s+(\w+)/\s", layout, flags=re.M))
+    assert listed <= packages | {"tests", "docs"} and packages - {"pharmapick"} <= listed | _nested(layout)
+
+
 def test_sim_has_no_function_local_imports_of_sim():
     found = []
     for name, (path, tree) in _modules().items():
@@ -280,3 +311,8 @@ def test_the_pick_state_is_a_leaf():
         for dep in allowed:  # and what it imports imports no pharmapick.sim module but the allowed ones
             beyond = {m for m in graph[dep] if m.startswith("pharmapick.sim")} - allowed
             assert not beyond, f"{leaf} -> {dep} imports {sorted(beyond)}"
+
+
+def _nested(layout: str) -> set[str]:
+    """Subpackages the layout names inside another package's entry (``robots/:``, ``algos/:``, ``detector/:``)."""
+    return set(re.findall(r"(\w+)/:?", layout))

@@ -11,19 +11,62 @@ lives in its own module under :mod:`pharmapick.sim.robots`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
 
+from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.interlock import verify
 from pharmapick.sim.outcomes import GraspOutcome, judge
-from pharmapick.sim.state import read_box_poses
+from pharmapick.sim.state import PickState, TableGeometry, read_box_poses
 from pharmapick.sim.suction import SuctionCup
 from pharmapick.sim.workspace import Workspace
 
-if TYPE_CHECKING:
-    from pharmapick.sim.task import PharmacyPick
+
+class PickTask(Protocol):
+    """The task as the executors and robots drive it (:class:`pharmapick.sim.task.PharmacyPick` is one): its
+    simulation, the pick's state and the robosuite step. Declared here so that dependencies run one way, task ->
+    robots -> executor."""
+
+    sim: Any
+    robots: list
+    control_timestep: float
+
+    @property
+    def mj_model(self) -> mujoco.MjModel: ...
+
+    @property
+    def mj_data(self) -> mujoco.MjData: ...
+
+    @property
+    def pick(self) -> PickState: ...
+
+    @property
+    def criteria(self) -> GraspCriteria: ...
+
+    @property
+    def table(self) -> TableGeometry: ...
+
+    @property
+    def table_z(self) -> float: ...
+
+    @property
+    def box_body(self) -> np.ndarray: ...
+
+    @property
+    def box_tops(self) -> np.ndarray: ...
+
+    @property
+    def box_sizes(self) -> np.ndarray: ...
+
+    def step(self, action: np.ndarray) -> Any: ...
+
+    def recover_physics(self) -> None: ...
+
+    def physics_warnings(self) -> int: ...
+
+    def episode_generator(self, purpose: str) -> np.random.Generator: ...
 
 
 class PhysicsUnstable(Exception):
@@ -40,7 +83,7 @@ class GraspExecutor:
     weigh_settle_s = 0.16
     weigh_window_s = 0.08
 
-    def __init__(self, env: PharmacyPick, workspace: Workspace):
+    def __init__(self, env: PickTask, workspace: Workspace):
         self.env = env
         self.m, self.d = env.mj_model, env.mj_data
         self.cup = SuctionCup(self.m, self.d, env.robots[0].gripper["right"])

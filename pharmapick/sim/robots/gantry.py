@@ -9,20 +9,16 @@ outcome and costs most of the physics time.
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
 from robosuite.robots import register_robot_class
 
-from pharmapick.sim.executor import GraspExecutor
+from pharmapick.sim.executor import GraspExecutor, PickTask
 from pharmapick.sim.models import ASSETS
 from pharmapick.sim.robots.spec import RobotSpec
 from pharmapick.sim.workspace import Workspace
-
-if TYPE_CHECKING:
-    from pharmapick.sim.task import PharmacyPick
 
 
 @register_robot_class("FixedBaseRobot")
@@ -82,7 +78,7 @@ class GantryExecutor(GraspExecutor):
     hold_chunks = 3
     chunk = 10  # physics steps between control updates
 
-    def __init__(self, env: PharmacyPick, workspace: Workspace):
+    def __init__(self, env: PickTask, workspace: Workspace):
         super().__init__(env, workspace)
         m = self.m
         robot = env.robots[0]

@@ -8,20 +8,15 @@ controller keeps internal state, so every episode takes robosuite's full reset.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import mujoco
 import numpy as np
 from robosuite.controllers import load_composite_controller_config
 from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
 from scipy.spatial.transform import Rotation
 
-from pharmapick.sim.executor import GraspExecutor
+from pharmapick.sim.executor import GraspExecutor, PickTask
 from pharmapick.sim.robots.spec import RobotSpec
 from pharmapick.sim.workspace import Workspace
-
-if TYPE_CHECKING:
-    from pharmapick.sim.task import PharmacyPick
 
 # Joint 1 turned by +90 degrees from robosuite's home pose: the arm waits beside the table, out of the view.
 PARK_QPOS = np.array([np.pi / 2, np.pi / 16.0, 0.0, -np.pi / 2.0 - np.pi / 3.0, 0.0, np.pi - 0.2, np.pi / 4])
@@ -49,7 +44,7 @@ class PandaExecutor(GraspExecutor):
     weigh_settle_s = 0.4
     weigh_window_s = 0.1
 
-    def __init__(self, env: PharmacyPick, workspace: Workspace):
+    def __init__(self, env: PickTask, workspace: Workspace):
         super().__init__(env, workspace)
         robot = env.robots[0]
         self.robot = robot

@@ -11,8 +11,7 @@ from pharmapick.sim.workspace import Workspace
 if TYPE_CHECKING:
     from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
 
-    from pharmapick.sim.executor import GraspExecutor
-    from pharmapick.sim.task import PharmacyPick
+    from pharmapick.sim.executor import GraspExecutor, PickTask
 
 
 @dataclass(frozen=True)
@@ -34,6 +33,6 @@ class RobotSpec:
     workspace: Workspace = field(default_factory=Workspace)
     """Where a grasp pose may lie over the table (the executor adds the robot's own reach)."""
 
-    def make_executor(self, task: PharmacyPick) -> GraspExecutor:
+    def make_executor(self, task: PickTask) -> GraspExecutor:
         """This robot's grasp executor on `task`."""
         return self.executor(task, self.workspace)
