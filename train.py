@@ -26,7 +26,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from pharmapick.training.command_line import exit_if_invalid, one_line_errors, validate_or_exit
+from pharmapick.training.command_line import one_line_errors, validate_or_exit
 from pharmapick.training.config import TrainConfig, register_configs
 
 register_configs()
@@ -36,9 +36,8 @@ register_configs()
 def main(dcfg: DictConfig) -> float:
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)
-    cfg: TrainConfig = OmegaConf.to_object(dcfg)
-    exit_if_invalid(cfg, run_dir, (".hydra", f"{hydra_cfg.job.name}.log"))  # before anything is written
-    with one_line_errors(run_dir):
+    with one_line_errors(run_dir, (".hydra", f"{hydra_cfg.job.name}.log")):
+        cfg: TrainConfig = OmegaConf.to_object(dcfg)
         from pharmapick.training.loop import train  # after the overrides are checked: the simulator's imports
 
         return train(cfg, run_dir, config=dcfg, overrides=list(hydra_cfg.overrides.task)).best_success

@@ -199,11 +199,15 @@ def first_violation(obj: Any, prefix: str = "") -> Violation | None:
     return next(iter(validate(obj, prefix)), None)
 
 
+class ConfigError(ValueError):
+    """A config value that its schema does not allow (one line: ``key=value: what is allowed``)."""
+
+
 def require_valid(obj: Any, prefix: str = "") -> None:
-    """Raise a one-line ValueError for the first violation in ``obj``."""
+    """Raise a one-line :class:`ConfigError` for the first violation in ``obj``."""
     problem = first_violation(obj, prefix)
     if problem is not None:
-        raise ValueError(str(problem))
+        raise ConfigError(str(problem))
 
 
 def path_problem(value: Any, kind: str) -> str | None:

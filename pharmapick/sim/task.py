@@ -35,6 +35,9 @@ from pharmapick.sim.state import PickState, TableGeometry
 # Instance segmentation: a second render pass with segment colours ("render"), or from depth + true box poses
 # ("geometric", ~10x cheaper, equal except on boundary pixels), or none.
 SEGMENTATION_MODES = ("geometric", "render", "none")
+CAMERA_SIDE_PX = (16, 2048)
+"""The overhead camera's width and height may each lie in this range (pixels): the one declaration the config
+schema (``env.camera_width``, ``env.camera_height``) and the task read."""
 _STREAMS = {"interlock": 1}
 """Per-episode random streams of the task besides the scene's (see :meth:`PharmacyPick.episode_generator`)."""
 TOP_FACE_TOL_M = 0.004
@@ -92,8 +95,9 @@ class PharmacyPick(ManipulationEnv):
         self.pick = PickState(criteria, catalogue, table, slot_drugs=[0] * self.scene.n_boxes)
         """The episode's pick as the last reset set it up (what the executor's judge and interlock read)."""
         self.cam_w, self.cam_h = int(camera_width), int(camera_height)
-        if not (16 <= self.cam_w <= 2048 and 16 <= self.cam_h <= 2048):
-            raise ValueError(f"camera size {self.cam_w}x{self.cam_h} outside 16..2048 px")
+        lo, hi = CAMERA_SIDE_PX
+        if not (lo <= self.cam_w <= hi and lo <= self.cam_h <= hi):
+            raise ValueError(f"camera size {self.cam_w}x{self.cam_h} outside {lo}..{hi} px")
         self.cam_above = float(camera_height_above_table)
         self.cam_fovy = float(camera_fovy)
         if segmentation not in SEGMENTATION_MODES:

@@ -32,7 +32,6 @@ from torchrl.envs.utils import ExplorationType
 from pharmapick.seeding import enter_worker, run_streams
 from pharmapick.training.config import TrainConfig
 from pharmapick.training.factories import make_pick_env
-from pharmapick.validation import require_valid
 
 __all__ = [
     "BackendUnavailable",
@@ -161,7 +160,6 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
     )
     # Every backend hands the training process the same keys (on Ray the actors drop the rest before sending).
     postproc = dict(postproc=trainer_view)
-    require_valid(cfg.collector, "collector")
     c = cfg.collector
     if c.backend == "ray":
         from pharmapick.training.ray_collection import RayUnavailable, make_ray_collector

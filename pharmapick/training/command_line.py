@@ -19,7 +19,7 @@ import traceback
 from collections.abc import Iterator
 from pathlib import Path
 
-from pharmapick.validation import first_violation, path_problem
+from pharmapick.validation import ConfigError, first_violation, path_problem
 
 GROUPS = ("algo", "env", "robot", "noise", "detector", "logger", "experiment")
 _VALUE_FLAGS = ("--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--package", "-p")
@@ -178,44 +178,31 @@ def validate_or_exit(argv: list[str], conf_dir: Path) -> None:
         sys.exit(2)
 
 
-def exit_if_invalid(cfg: object, run_dir: Path, hydra_files: tuple[str, ...] = (".hydra", "train.log")) -> None:
-    """In train.py's main (a launcher may compose what :func:`check_overrides` did not see): on a violation, take
-    back what Hydra wrote into ``run_dir`` if it holds nothing else, print one line and exit 2."""
-    problem = first_violation(cfg)
-    if problem is None:
-        return
-    if run_dir.is_dir() and not set(os.listdir(run_dir)) - set(hydra_files):
-        for name in hydra_files:
-            path = run_dir / name
-            shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
-        with contextlib.suppress(OSError):
-            run_dir.rmdir()
-    print(f"error: {problem}", file=sys.stderr)
-    sys.exit(2)
-
-
 def user_errors() -> tuple[type[BaseException], ...]:
     """Errors of a user's setup, not of pharmapick (a checkpoint from another run, an unreachable Ray cluster, a
     missing optional package, a missing file): their one line says it all, no traceback is kept."""
     from pharmapick.training.checkpoint import CheckpointError
     from pharmapick.training.collection import BackendUnavailable
 
-    return CheckpointError, BackendUnavailable, ImportError, FileNotFoundError
+    return ConfigError, CheckpointError, BackendUnavailable, ImportError, FileNotFoundError
 
 
 @contextlib.contextmanager
-def one_line_errors(run_dir: Path) -> Iterator[None]:
+def one_line_errors(run_dir: Path, hydra_files: tuple[str, ...] = (".hydra", "train.log")) -> Iterator[None]:
     """Inside train.py's Hydra job: any error the run raises prints ``error: <one line>`` and exits 2, as the
-    validation errors do, instead of Hydra's stack trace. For an error that is not a user's setup error
-    (:func:`user_errors`), the traceback goes to ``run_dir/error.txt`` and the line says so.
-    ``HYDRA_FULL_ERROR=1`` lets the error through as it is (Hydra then prints the whole traceback)."""
+    checks before Hydra do, instead of Hydra's stack trace. A user's setup error (:func:`user_errors`: a config
+    value, a checkpoint, a backend, a package) that came before the run wrote anything takes back what Hydra wrote
+    into ``run_dir`` (``hydra_files``); any other error keeps its traceback in ``run_dir/error.txt`` and the line
+    says so. ``HYDRA_FULL_ERROR=1`` lets the error through as it is (Hydra then prints the whole traceback)."""
     try:
         yield
     except Exception as err:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
         line = one_line_error(err) or type(err).__name__
-        if not isinstance(err, user_errors()):
+        if isinstance(err, user_errors()):
+            _take_back(run_dir, hydra_files)
+        else:
             line = f"{type(err).__name__}: {line}"
             with contextlib.suppress(OSError):
                 path = Path(run_dir) / "error.txt"
@@ -223,3 +210,13 @@ def one_line_errors(run_dir: Path) -> Iterator[None]:
                 line += f" (traceback: {path})"
         print(f"error: {line}", file=sys.stderr)
         sys.exit(2)
+
+
+def _take_back(run_dir: Path, hydra_files: tuple[str, ...]) -> None:
+    """Remove what Hydra wrote into ``run_dir`` (and the directory) when it holds nothing else."""
+    if run_dir.is_dir() and not set(os.listdir(run_dir)) - set(hydra_files):
+        for name in hydra_files:
+            path = run_dir / name
+            shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            run_dir.rmdir()

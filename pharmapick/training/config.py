@@ -29,7 +29,7 @@ from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.outcomes import GraspCriteria
 from pharmapick.sim.robots import ROBOTS
 from pharmapick.sim.scenes import SceneConfig
-from pharmapick.sim.task import SEGMENTATION_MODES
+from pharmapick.sim.task import CAMERA_SIDE_PX, SEGMENTATION_MODES
 from pharmapick.validation import Violation, setting
 
 LOGGER_PACKAGES: dict[str, str | None] = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}
@@ -52,9 +52,9 @@ class EnvConfig:
     """Success = lifted >= min_lift, tilt <= max_tilt_deg, force >= min_force; plus the cup's strength."""
     catalogue: list | None = None
     """Drug catalogue as a list of {name, size_mm, mass_g, color, label_color}; None: the built-in 10 drugs."""
-    camera_width: int = setting(256, ge=16, le=4096)
+    camera_width: int = setting(256, ge=CAMERA_SIDE_PX[0], le=CAMERA_SIDE_PX[1])
     """Overhead camera width (pixels; the paper uses 256x256)."""
-    camera_height: int = setting(256, ge=16, le=4096)
+    camera_height: int = setting(256, ge=CAMERA_SIDE_PX[0], le=CAMERA_SIDE_PX[1])
     """Overhead camera height (pixels)."""
     segmentation: str = setting("geometric", choices=SEGMENTATION_MODES)
     """Instance segmentation for the oracle detector and metrics: geometric | render | none."""

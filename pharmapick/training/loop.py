@@ -36,6 +36,7 @@ from pharmapick.training.progress import RunMonitor
 from pharmapick.training.replay import learner_batch, make_replay_buffer, replay_record
 from pharmapick.training.resume import Counters, check_resumable, find_resume, restore, save
 from pharmapick.training.run_outputs import drop_metrics_after, make_logger, make_recorder, write_provenance
+from pharmapick.validation import require_valid
 
 __all__ = ["TrainResult", "train"]
 
@@ -70,9 +71,11 @@ def train(
 ) -> TrainResult:
     """Train, evaluate and checkpoint into ``run_dir`` (resuming from its checkpoints/last or ``cfg.resume``).
 
-    ``cfg`` is a validated :class:`TrainConfig` (train.py validates once, after composing); ``config`` is the
+    ``cfg`` is checked once here (:func:`~pharmapick.validation.require_valid`: schema ranges and choices, and
+    what ties the groups together), then trusted by every builder; ``config`` is the
     composed DictConfig it came from (written as config.yaml and into the MCAP metadata; default: ``cfg`` itself)
     and ``overrides`` the command-line overrides, for the run's provenance."""
+    require_valid(cfg)  # the one check of the composed config (a ConfigError names the key); builders trust it
     run_dir = Path(run_dir)
     resume_from = find_resume(cfg, run_dir)  # a missing, corrupt or incompatible checkpoint: before any write
     if resume_from is not None:

@@ -33,7 +33,6 @@ from torchrl.record.loggers import CSVLogger, TensorboardLogger, get_logger
 from pharmapick.recording import EpisodeRecorder, next_free_path, package_versions
 from pharmapick.resources import repository_root
 from pharmapick.training.config import LOGGER_PACKAGES, TrainConfig
-from pharmapick.validation import require_valid
 
 __all__ = [
     "drop_metrics_after",
@@ -88,7 +87,6 @@ def missing_logger_package(backend: str) -> str | None:
 def make_logger(cfg: TrainConfig, run_dir: Path):
     """TorchRL logger (csv | tensorboard | wandb) writing under the run directory (wandb: ``run_dir/wandb``)."""
     lc = cfg.logger
-    require_valid(lc, "logger")  # the backend is one of LOGGER_PACKAGES (LoggerConfig declares it)
     missing = missing_logger_package(lc.backend)
     if missing is not None:
         raise ImportError(missing)
@@ -102,7 +100,6 @@ def make_logger(cfg: TrainConfig, run_dir: Path):
 def make_recorder(cfg: TrainConfig, run_dir: Path, metadata: dict):
     """``episodes.mcap`` (or the next free ``episodes-0001.mcap`` when resuming) unless recording is off."""
     rc = cfg.recording
-    require_valid(rc, "recording")
     if rc.mode == "off":
         return None
     path = next_free_path(run_dir, "episodes")

@@ -11,7 +11,6 @@ from omegaconf import OmegaConf
 
 from pharmapick.training.config import register_configs
 from pharmapick.training.loop import TrainResult, train
-from pharmapick.validation import first_violation
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -39,15 +38,11 @@ def with_override(args: list[str], override: str) -> list[str]:
 
 
 def train_in_process(run_dir: Path, args: list[str]) -> TrainResult:
-    """Compose conf/ with ``args`` as train.py does, validate once, and train into ``run_dir`` in this process."""
+    """Compose conf/ with ``args`` as train.py does and train into ``run_dir`` in this process (train validates)."""
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         dcfg = compose(config_name="config", overrides=list(args))
-    cfg = OmegaConf.to_object(dcfg)
-    problem = first_violation(cfg)
-    if problem is not None:
-        raise ValueError(str(problem))
-    return train(cfg, run_dir, config=dcfg, overrides=list(args))
+    return train(OmegaConf.to_object(dcfg), run_dir, config=dcfg, overrides=list(args))
 
 
 def run_cli(args, check=True, timeout=600):
