@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from train_helpers import run_cli, train_in_process
+from train_helpers import run_cli
 
 from pharmapick.training.checkpoint import load_checkpoint
 
@@ -58,7 +58,7 @@ def cluster():
 def test_collection_joins_an_existing_cluster(tmp_path, tiny, cluster):
     run_dir = tmp_path / "joined"
     args = ["collector.backend=ray", "collector.workers=2", f"collector.ray_address={cluster}"]
-    train_in_process(run_dir, [*args, *tiny])
+    run_cli([*args, f"hydra.run.dir={run_dir}", *tiny])  # its own process: Ray joins a cluster once per process
     assert load_checkpoint(run_dir)[1]["step"] == 32
 
 
