@@ -1,18 +1,9 @@
 """pharmapick training: ``python train.py algo=self_ddpg env=multi_drug`` (Hydra; ``--help`` lists the groups).
 
-The Hydra shell of :func:`pharmapick.training.loop.train`, where the loop reads as the paper's Table 1
-(self-learning DDPG with detection constraints, T = 1 attempt per episode):
+The Hydra shell of :func:`pharmapick.training.loop.train`, whose loop reads as the paper's Table 1 (self-learning
+DDPG with detection constraints, T = 1 attempt per episode; the algorithm box is that module's docstring).
 
-    for each batch of grasp attempts:
-        s  <- candidate region crops of the requested drug          (perception transforms on the sim)
-        a  <- mu~(s): actor with (adaptive parameter-space) noise   (Eq. 10-12)
-        r  <- +1 / -1 from the force-checked lift                   (the simulated suction pick)
-        store (s, a, r, s') in the experience pool
-        sample the pool: critic on the TD target (Eq. 7-8), actor by the deterministic policy gradient,
-        soft target updates (Eq. 9), sigma adapted to the action-space distance
-    evaluate deterministically (critic-argmax candidate), checkpoint
-
-Overrides are checked before Hydra starts (one line, exit 2), the composed config once more inside the job (a
+Overrides are checked before Hydra starts (one line, exit 2); ``train`` checks the composed config once more (a
 launcher may compose what the first check did not see), and any error the run raises reaches the user as one line
 and exit 2 too (with the traceback written into the run directory when it is not a user's setup error).
 """

@@ -89,47 +89,47 @@ def train(
 def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume_from: Path | None) -> TrainResult:
     streams = run_streams(cfg.seed)
     torch.manual_seed(cfg.seed)
-    np.random.seed(streams.numpy % 2**32)
+    np.random.seed(streams.numpy)
     t = cfg.trainer
-
-    # sim -> perception -> policy -> action mapping -> sim
-    eval_env = make_pick_env(cfg, seed=t.eval_seed, selection="first", evaluation=True)
-    agent = make_training_agent(cfg, eval_env)
-    eval_policy = make_eval_policy(agent)
-    buffer = make_replay_buffer(cfg, str(run_dir), seed=streams.buffer)
-    logger = make_logger(cfg, run_dir)
-    counters, logger_step = Counters(), 0
-    if resume_from is not None:
-        counters, logger_step = restore(resume_from, agent, buffer, cfg)
-        print(f"[pharmapick] resumed from {resume_from} at {counters.attempts} attempts")
-    drop_metrics_after(logger, logger_step)  # what a killed run logged past its checkpoint (or any) is logged again
-    metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
-    metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on (redone)
-    recorder = make_recorder(cfg, run_dir, metadata)
-    # Started before the collection workers, so both start up at once.
-    eval_workers = EvalWorkers(cfg, agent, t.eval_workers, t.eval_seed, t.threads) if t.eval_workers else None
-    try:
+    with contextlib.ExitStack() as cleanup:  # one scope: what is built is closed in reverse order, on every path
+        # sim -> perception -> policy -> action mapping -> sim
+        eval_env = make_pick_env(cfg, seed=t.eval_seed, selection="first", evaluation=True)
+        cleanup.callback(eval_env.close)
+        agent = make_training_agent(cfg, eval_env)
+        eval_policy = make_eval_policy(agent)
+        buffer = make_replay_buffer(cfg, str(run_dir), seed=streams.buffer)
+        logger = make_logger(cfg, run_dir)
+        cleanup.callback(logger.close)  # flushes the event file / finishes the wandb run
+        counters, logger_step = Counters(), 0
+        if resume_from is not None:
+            counters, logger_step = restore(resume_from, agent, buffer, cfg)
+            print(f"[pharmapick] resumed from {resume_from} at {counters.attempts} attempts")
+        drop_metrics_after(logger, logger_step)  # what a killed run logged past its checkpoint is logged again
+        metadata = {"config": OmegaConf.to_yaml(dcfg, resolve=True), "seed": cfg.seed, "git_sha": info["git_sha"]}
+        metadata["start_attempt"] = counters.attempts  # readers drop what earlier files logged from here on
+        recorder = make_recorder(cfg, run_dir, metadata)
+        if recorder is not None:
+            cleanup.callback(recorder.close)
+        # Started before the collection workers, so both start up at once; closed first (also below).
+        eval_workers = EvalWorkers(cfg, agent, t.eval_workers, t.eval_seed, t.threads) if t.eval_workers else None
+        if eval_workers is not None:
+            cleanup.callback(eval_workers.close)
         batches = make_batches(cfg, agent.policy, resume_attempts=counters.attempts)
+        cleanup.callback(batches.collector.shutdown)
+        cleanup.callback(batches.close)  # a collection still running ends first
         if eval_workers is not None:
+            cleanup.callback(eval_workers.close)
             eval_workers.wait_ready()  # a worker that cannot start fails the run now, not at its first evaluation
-    except BaseException:
-        if eval_workers is not None:
-            eval_workers.close()
-        eval_env.close()
-        logger.close()
-        if recorder is not None:
-            recorder.close()
-        raise
-    catalogue = eval_env.base_env.catalogue
-    monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar
-    last_eval: dict[str, float] = {}
+        catalogue = eval_env.base_env.catalogue
+        monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar
+        cleanup.callback(monitor.close)
+        last_eval: dict[str, float] = {}
 
-    def checkpoint(names: list[str]) -> None:
-        if recorder is not None:
-            recorder.flush()  # a checkpoint implies every episode before it is on disk (resume never loses one)
-        save(run_dir, counters, agent, buffer, cfg, logger_step, names)
+        def checkpoint(names: list[str]) -> None:
+            if recorder is not None:
+                recorder.flush()  # a checkpoint implies every episode before it is on disk (resume never loses one)
+            save(run_dir, counters, agent, buffer, cfg, logger_step, names)
 
-    try:
         for batch in batches:
             flat = batch.reshape(-1)
             first_episode = monitor.collected(flat.shape[0])
@@ -139,8 +139,8 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
                 steps = []
                 for _ in range(t.updates_per_batch):
                     sample = learner_batch(buffer.sample())
-                    # Eq. 7-9: critic on the TD target, actor, soft targets; Eq. 11-12: sigma *= alpha or /= alpha,
-                    # from d(mu, mu~)
+                    # Eq. 11-12: sigma *= alpha or /= alpha from d(mu, mu~), then Eq. 7-9: critic on the TD
+                    # target, actor, soft targets
                     steps.append(agent.update(sample))
                 metrics.update(mean_metrics(steps))  # one float per metric per batch, averaged over its updates
                 counters.updates += len(steps)
@@ -185,14 +185,4 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
                 checkpoint(["last"])
         # Throughput of the whole loop, evaluations and checkpoints included (start-up excluded).
         logger.log_scalar("time/run_attempts_per_s", monitor.attempts_per_s(), logger_step)
-    finally:
-        if eval_workers is not None:
-            eval_workers.close()
-        monitor.close()
-        batches.close()  # a collection still running ends first
-        batches.collector.shutdown()
-        eval_env.close()
-        logger.close()  # flushes the event file / finishes the wandb run
-        if recorder is not None:
-            recorder.close()
     return TrainResult(run_dir, float(counters.best_success), counters.attempts, counters.updates, last_eval)
