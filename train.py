@@ -15,6 +15,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from pharmapick.training.command_line import one_line_errors, validate_or_exit
@@ -27,7 +28,8 @@ register_configs()
 def main(dcfg: DictConfig) -> float:
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)
-    with one_line_errors(run_dir, (".hydra", f"{hydra_cfg.job.name}.log")):
+    # A multirun's failed job is recorded by the launcher, which runs the other jobs; a single run exits 2.
+    with one_line_errors(run_dir, (".hydra", f"{hydra_cfg.job.name}.log"), exit=hydra_cfg.mode == RunMode.RUN):
         cfg: TrainConfig = OmegaConf.to_object(dcfg)
         from pharmapick.training.loop import train  # after the overrides are checked: the simulator's imports
 

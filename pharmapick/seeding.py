@@ -26,6 +26,7 @@ __all__ = [
     "run_streams",
     "stack_seeds",
     "stream_seed",
+    "worker_global_seeds",
     "worker_stream",
 ]
 
@@ -123,12 +124,19 @@ def enter_worker(run_seed: int, index: int, start_episode: int = 0) -> WorkerStr
     index, start episode) and record the stream for :func:`worker_stream`. Call it in the worker process only."""
     global _CURRENT
     stream = WorkerStream(int(run_seed), int(index), int(start_episode))
-    entropy = [stream.run_seed, zlib.crc32(b"worker"), stream.index, stream.start_episode]
-    torch_seed, numpy_seed = np.random.SeedSequence(entropy).generate_state(2)
-    torch.manual_seed(int(torch_seed))
-    np.random.seed(int(numpy_seed))
+    torch_seed, numpy_seed = worker_global_seeds(stream)
+    torch.manual_seed(torch_seed)
+    np.random.seed(numpy_seed)
     _CURRENT = stream
     return stream
+
+
+def worker_global_seeds(stream: WorkerStream) -> tuple[int, int]:
+    """(torch, numpy) seeds of a collection worker's global generators: the ``worker`` stream of its run seed, by
+    worker index and first episode."""
+    entropy = [stream.run_seed, zlib.crc32(b"worker"), stream.index, stream.start_episode]
+    torch_seed, numpy_seed = np.random.SeedSequence(entropy).generate_state(2)
+    return int(torch_seed), int(numpy_seed)
 
 
 def worker_stream() -> WorkerStream | None:

@@ -258,20 +258,45 @@ def _readme_layout() -> str:
     return text[text.index("## Layout") : text.index("## Documentation")]
 
 
+def _layout_entries(layout: str) -> dict[str, str]:
+    """The README layout's text per package of pharmapick (``  sim/  ...`` up to the next entry), and under ""
+    the lines for its top-level modules."""
+    entries: dict[str, str] = {"": ""}
+    current = None
+    for line in layout.splitlines():
+        top = re.match(r"^  (\S+)", line)
+        if re.match(r"^\S", line):
+            current = None  # train.py, conf/, tests/, docs/: outside the package
+        elif top:
+            name = top.group(1)
+            current = name[:-1] if name.endswith("/") else ""
+            entries[current] = entries.get(current, "") + line + "\n"
+        elif current is not None:
+            entries[current] += line + "\n"
+    return entries
+
+
 def test_the_readme_layout_matches_the_tree():
-    """Every module of the package is named in the README's layout, and every module it names exists."""
-    layout = _readme_layout()
-    files = [p for p in ROOT.rglob("*.py") if p.name != "__init__.py"]
-    missing = sorted(str(p.relative_to(ROOT)) for p in files if p.stem not in layout)
-    assert not missing, "modules the README's layout does not name: " + ", ".join(missing)
-    stems = {p.stem for p in files} | {"train", "setup"}
-    named = set(re.findall(r"\b(\w+)\.py\b", layout))
-    assert named and named <= stems, "the README's layout names modules that do not exist: " + ", ".join(
-        sorted(named - stems)
+    """Each package's entry in the README's layout names every module of that package (its subpackages' too), and
+    every module an entry names exists there."""
+    entries = _layout_entries(_readme_layout())
+    packages = sorted(
+        p.name for p in ROOT.iterdir() if p.is_dir() and (p / "__init__.py").exists() or p.name == "training"
     )
-    packages = {p.parent.name for p in ROOT.rglob("__init__.py")} | {"training"}
-    listed = set(re.findall(r"^\s+(\w+)/\s", layout, flags=re.M))
-    assert listed <= packages | {"tests", "docs"} and packages - {"pharmapick"} <= listed | _nested(layout)
+    assert set(packages) <= set(entries), f"packages without a layout entry: {sorted(set(packages) - set(entries))}"
+    problems = []
+    for package in ["", *packages]:
+        folder = ROOT / package
+        files = folder.glob("*.py") if not package else folder.rglob("*.py")
+        stems = {p.stem for p in files if p.name != "__init__.py"}
+        text = entries.get(package, "")
+        problems += [
+            f"{package or 'pharmapick'}/: {s}.py not named" for s in sorted(stems) if not re.search(rf"\b{s}\b", text)
+        ]
+        named = set(re.findall(r"\b(\w+)\.py\b", text)) | set(re.findall(r"\{([\w,]+)\}\.py", text))
+        named = {n for group in named for n in group.split(",")}
+        problems += [f"{package or 'pharmapick'}/: names {n}.py, which is not there" for n in sorted(named - stems)]
+    assert not problems, "the README's layout and the tree disagree:\n" + "\n".join(problems)
 
 
 def test_sim_has_no_function_local_imports_of_sim():
@@ -311,8 +336,3 @@ def test_the_pick_state_is_a_leaf():
         for dep in allowed:  # and what it imports imports no pharmapick.sim module but the allowed ones
             beyond = {m for m in graph[dep] if m.startswith("pharmapick.sim")} - allowed
             assert not beyond, f"{leaf} -> {dep} imports {sorted(beyond)}"
-
-
-def _nested(layout: str) -> set[str]:
-    """Subpackages the layout names inside another package's entry (``robots/:``, ``algos/:``, ``detector/:``)."""
-    return set(re.findall(r"(\w+)/:?", layout))

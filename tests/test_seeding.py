@@ -5,21 +5,38 @@ import pytest
 import torch
 
 from pharmapick import seeding
-from pharmapick.seeding import STREAMS, child_seeds, enter_worker, named_seed, run_streams, stack_seeds
+from pharmapick.seeding import (
+    STREAMS,
+    WorkerStream,
+    child_seeds,
+    enter_worker,
+    named_seed,
+    run_streams,
+    stack_seeds,
+    worker_global_seeds,
+)
 from pharmapick.training.collection import worker_env_factories
 from pharmapick.training.config import TrainConfig
 from pharmapick.training.factories import agent_config
 
 
 def _run_seeds(run_seed: int, workers: int) -> dict[str, int]:
-    """Every seed a run with ``workers`` collection workers hands out, by what it seeds."""
-    s = run_streams(run_seed)
-    seeds = {"buffer": s.buffer, "noise": s.noise, "numpy": s.numpy}
-    for i in range(workers):
-        env = s.env(i)
+    """Every seed a run with ``workers`` collection workers hands out, by what it seeds, taken from the builders:
+    the worker env factories, the agent's noise config, each worker's own streams, the perception stacks (the
+    evaluation env's too) and the training process's generators."""
+    cfg = TrainConfig(seed=run_seed)
+    cfg.collector.workers = workers
+    streams = run_streams(run_seed)
+    noise = agent_config(cfg).noise.seed
+    seeds = {"buffer": streams.buffer, "noise": noise, "numpy": streams.numpy, "torch": run_seed}
+    seeds |= dict(zip(("eval/detector", "eval/selection"), stack_seeds(cfg.trainer.eval_seed), strict=True))
+    for i, factory in enumerate(worker_env_factories(cfg)):
+        env = factory.args[1]
         det, sel = stack_seeds(env)
-        seeds |= {f"env/{i}": env, f"detector/{i}": det, f"selection/{i}": sel}
-        seeds[f"randomization/{i}"] = s.randomization(i)
+        worker = WorkerStream(run_seed, i)
+        torch_seed, numpy_seed = worker_global_seeds(worker)
+        seeds |= {f"env/{i}": env, f"detector/{i}": det, f"selection/{i}": sel, f"noise/{i}": worker.seed_for(noise)}
+        seeds |= {f"torch/{i}": torch_seed, f"numpy/{i}": numpy_seed, f"randomization/{i}": streams.randomization(i)}
     return seeds
 
 
@@ -27,7 +44,7 @@ def _run_seeds(run_seed: int, workers: int) -> dict[str, int]:
 def test_every_stream_is_distinct_for_1_to_64_workers(run_seed):
     for workers in (1, 2, 3, 4, 8, 16, 32, 64):
         seeds = _run_seeds(run_seed, workers)
-        assert len(seeds) == 3 + 4 * workers
+        assert len(seeds) == 6 + 7 * workers
         assert len(set(seeds.values())) == len(seeds), workers
     # a stream's seed does not depend on how many workers there are
     assert _run_seeds(run_seed, 64)["env/3"] == _run_seeds(run_seed, 4)["env/3"]
@@ -38,17 +55,13 @@ def test_the_old_collision_is_gone():
     the noise's and worker 3's numpy's (673228719 for seed 0)."""
     old = child_seeds(0, 4)
     assert old[1] == child_seeds(0, 2)[1] == 673228719
-    s = run_streams(0)
-    assert {s.env(i) for i in range(4)}.isdisjoint({s.buffer, s.noise, s.numpy})
+    seeds = _run_seeds(0, 4)
+    assert {seeds[f"env/{i}"] for i in range(4)}.isdisjoint({seeds["buffer"], seeds["noise"], seeds["numpy"]})
 
 
-def test_the_run_hands_out_the_named_streams():
+def test_a_seed_the_user_gave_is_kept():
     cfg = TrainConfig()
-    cfg.collector.workers = 4
-    factories = worker_env_factories(cfg)
-    assert [f.args[1] for f in factories] == [run_streams(cfg.seed).env(i) for i in range(4)]
-    assert agent_config(cfg).noise.seed == run_streams(cfg.seed).noise
-    cfg.algo.noise.seed = 7  # a seed the user gave is kept
+    cfg.algo.noise.seed = 7
     assert agent_config(cfg).noise.seed == 7
 
 
@@ -63,16 +76,22 @@ def test_named_seeds_are_fixed_numbers_and_names_are_checked():
     assert set(STREAMS) >= {"env", "buffer", "noise", "numpy", "worker", "detector", "selection", "randomization"}
 
 
-def test_worker_global_generators_differ_per_worker_and_from_the_run_streams():
+def test_entering_a_worker_seeds_its_generators_from_its_own_stream():
     state, torch_state = np.random.get_state(), torch.get_rng_state()
     try:
         draws = []
         for i in range(3):
             enter_worker(0, i)
-            draws.append(np.random.randint(2**31))
-        assert len(set(draws)) == 3
-        enter_worker(0, 1)
-        assert np.random.randint(2**31) == draws[1]
+            draws.append((np.random.randint(2**31), int(torch.randint(2**31, ()))))
+        assert len({d for pair in draws for d in pair}) == 6  # per worker, and torch's apart from numpy's
+        torch_seed, numpy_seed = worker_global_seeds(WorkerStream(0, 1))
+        generator = torch.Generator().manual_seed(torch_seed)
+        expected = (
+            np.random.RandomState(numpy_seed).randint(2**31),
+            int(torch.randint(2**31, (), generator=generator)),
+        )
+        assert draws[1] == expected  # what enter_worker(0, 1) seeded is the worker stream's seed pair
+        assert seeding.worker_stream() == WorkerStream(0, 2)
     finally:
         np.random.set_state(state)
         torch.set_rng_state(torch_state)

@@ -16,9 +16,9 @@ Python conversion; :func:`mean_metrics` averages a batch's updates into floats f
 
 :meth:`Agent.adapt_noise` is the exploration step of the same update (Eq. 11-12 for adaptive parameter noise):
 ``train/sigma`` and, for adaptive_param, ``train/param_noise_distance``. :meth:`Agent.update` calls it once, on the
-same batch and before any optimiser step, so it is the whole learner step of train.py: within one feature reuse it
-runs :meth:`Agent.forward_losses` and then the noise step (so after a ddpg/self_ddpg loss the clean actor's pass of
-Eq. 11 costs only its head), then :meth:`Agent.learn`.
+same batch and before any optimiser step, so it is the whole learner step of the training loop
+(:mod:`pharmapick.training.loop`): within one feature reuse it runs :meth:`Agent.forward_losses` and then the noise
+step (so after a ddpg/self_ddpg loss the clean actor's pass of Eq. 11 costs only its head), then :meth:`Agent.learn`.
 """
 
 from __future__ import annotations

@@ -137,7 +137,7 @@ class CropEncoder(nn.Module):
     Runs channels-last (1x1 convs become contiguous channel matmuls). Inside :meth:`reuse_features`, a forward on
     the same observation tensor with the same parameter tensors returns the first call's features instead of
     recomputing them: DDPG's value loss, actor loss and the actor loss's critic all encode one batch with one
-    shared encoder, and only the first pass needs doing (see :func:`pharmapick.agents.update`).
+    shared encoder, and only the first pass needs doing (see :meth:`pharmapick.agents.base.Agent.update`).
     """
 
     def __init__(self, in_shape: tuple[int, int, int], cfg: NetworkConfig) -> None:
@@ -190,7 +190,7 @@ class CropEncoder(nn.Module):
         batch = obs.shape[:-3]
         if batch.numel() > 1 and all(st == 0 for st in obs.stride()[: len(batch)]):
             # One crop broadcast over the batch (an ``expand``ed tensor, e.g. the terminal-observation placeholder
-            # of :func:`~pharmapick.training.factories.learner_batch`): encode it once. Gradients flow back
+            # of :func:`~pharmapick.training.replay.learner_batch`): encode it once. Gradients flow back
             # through the expand, summed over the batch, exactly as for B copies.
             return self.forward(obs[(0,) * len(batch)].unsqueeze(0))[0].expand(*batch, self.out_dim)
         if not self._reuse:

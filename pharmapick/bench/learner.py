@@ -2,13 +2,13 @@
 
 ``run(args)`` returns:
 
-* ``update_ms``: median wall time of one learner step of train.py (``agent.update``: the noise step and the update;
-  batch ``--batch-size``, 1 torch thread) on batches sampled from real collected transitions; ``forward_ms`` (the
-  loss forward, with the feature reuse the update uses) and ``backward_ms`` (backward of the summed losses) are
-  measured on the same batches without stepping, so ``update_ms - forward_ms - backward_ms`` is the optimiser,
-  target update and noise adaptation; ``sample_ms``: drawing the replay batch and :func:`~pharmapick.training.
-  factories.learner_batch` (float32 channels-last crops and the terminal placeholder), what train.py does before
-  each update and ``update_ms`` does not include;
+* ``update_ms``: median wall time of one learner step of the training loop (``agent.update``: the noise step and the
+  update; batch ``--batch-size``, 1 torch thread) on batches sampled from real collected transitions; ``forward_ms``
+  (the loss forward, with the feature reuse the update uses) and ``backward_ms`` (backward of the summed losses) are
+  measured on the same batches without stepping, so ``update_ms - forward_ms - backward_ms`` is the optimiser, target
+  update and noise adaptation; ``sample_ms``: drawing the replay batch and
+  :func:`~pharmapick.training.replay.learner_batch` (float32 channels-last crops and the terminal placeholder), what
+  the training loop does before each update and ``update_ms`` does not include;
 * ``collect_attempts_per_s``: env + perception + exploration policy alone (TorchRL collector with
   ``--workers`` workers, the policy acting from the first attempt, no updates);
 * ``train_attempts_per_s``: ``python train.py`` with the default config (plus ``--workers`` and ``--attempts``) in a
@@ -123,15 +123,15 @@ def time_updates(cfg, agent, batches: list, args: argparse.Namespace) -> dict:
                 buffer.extend(replay_record(b))
             samples = [buffer.sample() for _ in range(10 + args.updates)]
             prep = []
-            for _ in range(10 + args.updates):  # what train.py does before each update: sample, learner_batch
+            for _ in range(10 + args.updates):  # what the loop does before each update: sample, learner_batch
                 t = time.perf_counter()
                 learner_batch(buffer.sample())
                 prep.append(time.perf_counter() - t)
         upd, fwd, bwd = [], [], []
         for i, raw in enumerate(samples):
-            s = learner_batch(raw.clone())  # a fresh sample, as train.py hands one to the update
+            s = learner_batch(raw.clone())  # a fresh sample, as the loop hands one to the update
             t = time.perf_counter()
-            agent.update(s)  # one learner step of train.py: the noise step and the update
+            agent.update(s)  # one learner step of the loop: the noise step and the update
             if i >= 10:
                 upd.append(time.perf_counter() - t)
         params = [p for p in agent.loss.parameters() if p.requires_grad]

@@ -183,8 +183,8 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
 
 
 def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0) -> CollectedBatches:
-    """The collector of :func:`make_collector` and the batches train.py learns from: overlapped with learning for
-    worker processes and Ray actors when ``collector.overlap`` (the module docstring)."""
+    """The collector of :func:`make_collector` and the batches the training loop learns from: overlapped with
+    learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring)."""
     c = cfg.collector
     overlapped = c.overlap and (c.backend == "ray" or c.workers > 1)
     behaviour = behaviour_policy(policy) if overlapped else None

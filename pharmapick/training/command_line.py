@@ -55,6 +55,7 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
     from omegaconf.errors import OmegaConfBaseException
 
     from pharmapick.training.config import register_configs
+    from pharmapick.training.setup_checks import preflight
 
     if any(a.split("=", 1)[0] in _VALUE_FLAGS for a in argv):
         return None  # another config is composed: train.py's main checks it
@@ -66,6 +67,7 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
     except HydraException as err:
         return one_line_error(err)
     alternatives: list[list[str]] = []  # per override: the override strings it stands for
+    run_dir = None  # a named run directory that may hold a run to resume (checked before Hydra writes into it)
     for o in overrides:
         key = o.get_key_element()
         if o.is_hydra_override():
@@ -73,6 +75,8 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             problem = path_problem(value, "output_dir") if key in _RUN_DIRS and "${" not in value else None
             if problem is not None:
                 return f"{key}={value}: {problem}"
+            if key == "hydra.run.dir" and not multirun and "${" not in value:
+                run_dir = Path(value)
             continue
         if o.is_sweep_override():
             if not multirun:
@@ -100,35 +104,10 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             problem = first_violation(cfg)
             if problem is not None:
                 return str(problem)
-            problem = preflight(cfg)
-            if problem is not None:
-                return problem
-    return None
-
-
-def preflight(cfg) -> str | None:
-    """What a valid config still needs from the machine, checked before a run directory is made (the run checks
-    each again where it uses it): the logger's package, a Ray cluster that answers at ``collector.ray_address``,
-    a ``resume`` checkpoint that reads and fits this run. One line, or None."""
-    from pharmapick.training import checkpoint as ckpt
-    from pharmapick.training.resume import run_identity
-    from pharmapick.training.run_outputs import missing_logger_package
-
-    missing = missing_logger_package(cfg.logger.backend)
-    if missing is not None:
-        return missing
-    c = cfg.collector
-    if c.backend == "ray" and c.ray_address is not None:
-        from pharmapick.training.ray_collection import probe
-
-        problem = probe(c.ray_address, c.ray_timeout_s)
-        if problem is not None:
-            return f"collector.ray_address={c.ray_address}: {problem.partition(': ')[2]}"
-    if cfg.resume:
-        try:
-            ckpt.check_compatible(ckpt.read_meta(cfg.resume), **run_identity(cfg))
-        except ckpt.CheckpointError as err:
-            return f"resume={cfg.resume}: {err}"
+            try:
+                preflight(cfg, run_dir)
+            except user_errors() as err:
+                return one_line_error(err)
     return None
 
 
@@ -183,17 +162,22 @@ def user_errors() -> tuple[type[BaseException], ...]:
     missing optional package, a missing file): their one line says it all, no traceback is kept."""
     from pharmapick.training.checkpoint import CheckpointError
     from pharmapick.training.collection import BackendUnavailable
+    from pharmapick.training.run_outputs import MissingPackage
 
-    return ConfigError, CheckpointError, BackendUnavailable, ImportError, FileNotFoundError
+    return ConfigError, CheckpointError, BackendUnavailable, MissingPackage
 
 
 @contextlib.contextmanager
-def one_line_errors(run_dir: Path, hydra_files: tuple[str, ...] = (".hydra", "train.log")) -> Iterator[None]:
+def one_line_errors(
+    run_dir: Path, hydra_files: tuple[str, ...] = (".hydra", "train.log"), exit: bool = True
+) -> Iterator[None]:
     """Inside train.py's Hydra job: any error the run raises prints ``error: <one line>`` and exits 2, as the
     checks before Hydra do, instead of Hydra's stack trace. A user's setup error (:func:`user_errors`: a config
     value, a checkpoint, a backend, a package) that came before the run wrote anything takes back what Hydra wrote
     into ``run_dir`` (``hydra_files``); any other error keeps its traceback in ``run_dir/error.txt`` and the line
-    says so. ``HYDRA_FULL_ERROR=1`` lets the error through as it is (Hydra then prints the whole traceback)."""
+    says so. ``HYDRA_FULL_ERROR=1`` lets the error through as it is (Hydra then prints the whole traceback).
+    ``exit`` False (a job of a multirun): the line is printed and the error raised on, so the launcher records the
+    failed job and runs the others."""
     try:
         yield
     except Exception as err:
@@ -209,6 +193,8 @@ def one_line_errors(run_dir: Path, hydra_files: tuple[str, ...] = (".hydra", "tr
                 path.write_text("".join(traceback.format_exception(err)))
                 line += f" (traceback: {path})"
         print(f"error: {line}", file=sys.stderr)
+        if not exit:
+            raise
         sys.exit(2)
 
 

@@ -33,7 +33,7 @@ from pharmapick.sim.task import CAMERA_SIDE_PX, SEGMENTATION_MODES
 from pharmapick.validation import Violation, setting
 
 LOGGER_PACKAGES: dict[str, str | None] = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}
-"""The TorchRL loggers ``session.make_logger`` builds (``torchrl.record.loggers.get_logger`` names) and the package
+"""The TorchRL loggers ``run_outputs.make_logger`` builds (``torchrl.record.loggers.get_logger`` names) and the package
 each imports (torchrl checks for it); both are dependencies of pharmapick, so only a partial install lacks them."""
 LOGGER_BACKENDS: tuple[str, ...] = tuple(LOGGER_PACKAGES)
 WANDB_MODES: tuple[str, ...] = ("offline", "online", "disabled")

@@ -15,6 +15,7 @@ The loop is the paper's Table 1 (self-learning DDPG with detection constraints),
 from __future__ import annotations
 
 import contextlib
+import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,8 +35,9 @@ from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
 from pharmapick.training.progress import RunMonitor
 from pharmapick.training.replay import learner_batch, make_replay_buffer, replay_record
-from pharmapick.training.resume import Counters, check_resumable, find_resume, restore, save
+from pharmapick.training.resume import Counters, restore, save
 from pharmapick.training.run_outputs import drop_metrics_after, make_logger, make_recorder, write_provenance
+from pharmapick.training.setup_checks import preflight
 from pharmapick.validation import require_valid
 
 __all__ = ["TrainResult", "train"]
@@ -57,6 +59,7 @@ def _process_state(threads: int):
     """Leave the caller's torch thread count and global generators as they were (a test process or a notebook
     runs several trainings; each seeds the generators itself)."""
     torch_threads, torch_rng, numpy_rng = torch.get_num_threads(), torch.get_rng_state(), np.random.get_state()
+    python_rng = random.getstate()
     torch.set_num_threads(threads)
     try:
         yield
@@ -64,6 +67,7 @@ def _process_state(threads: int):
         torch.set_num_threads(torch_threads)
         torch.set_rng_state(torch_rng)
         np.random.set_state(numpy_rng)
+        random.setstate(python_rng)
 
 
 def train(
@@ -77,9 +81,7 @@ def train(
     and ``overrides`` the command-line overrides, for the run's provenance."""
     require_valid(cfg)  # the one check of the composed config (a ConfigError names the key); builders trust it
     run_dir = Path(run_dir)
-    resume_from = find_resume(cfg, run_dir)  # a missing, corrupt or incompatible checkpoint: before any write
-    if resume_from is not None:
-        check_resumable(resume_from, cfg)
+    resume_from = preflight(cfg, run_dir)  # a missing package or cluster, a checkpoint that does not fit: no write
     dcfg = config if config is not None else OmegaConf.structured(cfg)
     info = write_provenance(run_dir, dcfg, list(overrides))
     with _process_state(cfg.trainer.threads):

@@ -39,6 +39,7 @@ __all__ = [
     "git_sha",
     "make_logger",
     "make_recorder",
+    "MissingPackage",
     "missing_logger_package",
     "write_provenance",
 ]
@@ -76,6 +77,10 @@ def write_provenance(run_dir: Path, cfg: DictConfig, overrides: list[str]) -> di
     return info
 
 
+class MissingPackage(ImportError):
+    """An optional package a chosen option needs is not installed (the message says what to pip install)."""
+
+
 def missing_logger_package(backend: str) -> str | None:
     """A one-line error naming what to install when `backend`'s package cannot be imported, else None."""
     package = LOGGER_PACKAGES.get(backend)
@@ -89,7 +94,7 @@ def make_logger(cfg: TrainConfig, run_dir: Path):
     lc = cfg.logger
     missing = missing_logger_package(lc.backend)
     if missing is not None:
-        raise ImportError(missing)
+        raise MissingPackage(missing)
     kwargs = {}
     if lc.backend == "wandb":
         # get_logger hands only ``wandb_kwargs`` to wandb.init; the run's files go to its log_dir (the run directory).

@@ -45,7 +45,7 @@ def cluster():
     start = [RAY, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false"]
     start += ["--object-store-memory=200000000"]  # not 30% of RAM in /dev/shm
     subprocess.run([*start, "--disable-usage-stats"], check=True, capture_output=True, env=env, timeout=120)
-    os.environ.update(auth)  # for the runs (in-process and train.py subprocesses)
+    os.environ.update(auth)  # for the train.py subprocesses
     try:
         yield f"127.0.0.1:{port}"
     finally:

@@ -3,7 +3,9 @@ contract (``python train.py`` in a subprocess): a run, one-line errors and exit 
 
 import csv
 import json
+import os
 import runpy
+import subprocess
 import sys
 from pathlib import Path
 
@@ -92,23 +94,53 @@ def test_bad_override_is_a_one_line_error(tmp_path):
     assert "could not be converted to Integer" in msg and "\n" not in msg
 
 
+# train.py with its check before Hydra switched off: what a launcher that composes on its own runs.
+NO_PRECHECK = (
+    "import runpy, sys; import pharmapick.training.command_line as cli; cli.validate_or_exit = lambda *a: None; "
+    "sys.argv[0] = 'train.py'; runpy.run_path('train.py', run_name='__main__')"
+)
+
+
 def test_a_command_line_run_and_an_error_inside_it(tmp_path, tiny):
-    """``python train.py`` trains and records its command; an error raised inside the Hydra job (resuming a
-    self_ddpg run directory as td3) reaches the user as one line and exit 2, like a bad override, and leaves the
-    run directory's checkpoint as it was."""
+    """``python train.py`` trains and records its command. Resuming that self_ddpg run directory as td3 is refused
+    by the check before Hydra starts (so Hydra never rewrites the run's .hydra record); with that check switched
+    off, as a launcher composes, the same error raised inside the Hydra job reaches the user as one line and exit
+    2 too, and the checkpoint stays as it was."""
     run_dir = tmp_path / "run"
     half = with_override(tiny, "trainer.total_attempts=16")
-    proc = run_cli([f"hydra.run.dir={run_dir}", *half])
+    run_cli([f"hydra.run.dir={run_dir}", *half])
     prov = json.loads((run_dir / "provenance.json").read_text())
     assert prov["command"] == f"train.py hydra.run.dir={run_dir} {' '.join(half)}" and prov["overrides"] == half
     assert load_checkpoint(run_dir)[1]["step"] == 16
     before = (run_dir / "checkpoints" / "last").read_bytes()
-    proc = run_cli(["algo=td3", f"hydra.run.dir={run_dir}", *tiny], check=False)
+    msg = check_overrides(["algo=td3", f"hydra.run.dir={run_dir}", *tiny], ROOT / "conf")  # train.py's first check
+    assert msg.startswith("checkpoint was trained with algo='self_ddpg' but this run has algo='td3'")
+    proc = subprocess.run(
+        [sys.executable, "-c", NO_PRECHECK, "algo=td3", f"hydra.run.dir={run_dir}", *tiny],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"},
+        timeout=600,
+    )
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: ") and "trained with algo='self_ddpg'" in lines[0]
     assert "Traceback" not in proc.stdout + proc.stderr and not (run_dir / "error.txt").exists()
     assert (run_dir / "checkpoints" / "last").read_bytes() == before
+
+
+@pytest.mark.slow
+def test_a_failed_job_of_a_multirun_does_not_stop_the_others(tmp_path, tiny):
+    """A sweep whose first job cannot run (it would resume a self_ddpg run as td3) reports that job in one line
+    and still runs the next one; the sweep's exit status says a job failed."""
+    sweep = tmp_path / "sweep"
+    train_in_process(sweep / "same", with_override(tiny, "trainer.total_attempts=16"))
+    args = ["-m", "algo=td3,self_ddpg", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=same", *tiny]
+    proc = run_cli(args, check=False)
+    assert proc.returncode != 0
+    assert "error: checkpoint was trained with algo='self_ddpg' but this run has algo='td3'" in proc.stderr
+    assert load_checkpoint(sweep / "same")[1]["step"] == 32  # the second job resumed the run and finished it
 
 
 def test_algorithm_fields_are_typed_per_algorithm():

@@ -1,0 +1,37 @@
+"""What a valid config still needs from the machine, checked before a run writes anything: the logger's package,
+a Ray cluster that answers at ``collector.ray_address``, and a checkpoint to resume (``resume=`` or the run
+directory's ``checkpoints/last``) that reads and fits this run. train.py's check before Hydra starts and
+:func:`pharmapick.training.loop.train` both call :func:`preflight`; each part is checked again where it is used."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pharmapick.training.collection import BackendUnavailable
+from pharmapick.training.config import TrainConfig
+from pharmapick.training.resume import check_resumable, find_resume
+from pharmapick.training.run_outputs import MissingPackage, missing_logger_package
+
+__all__ = ["preflight"]
+
+
+def preflight(cfg: TrainConfig, run_dir: str | Path | None = None) -> Path | None:
+    """Raise :class:`MissingPackage`, :class:`BackendUnavailable` or
+    :class:`~pharmapick.training.checkpoint.CheckpointError` (one line each) for what this machine lacks; return
+    the checkpoint the run resumes from (None: a fresh run). ``run_dir`` None: only ``resume=`` is looked at."""
+    missing = missing_logger_package(cfg.logger.backend)
+    if missing is not None:
+        raise MissingPackage(missing)
+    c = cfg.collector
+    if c.backend == "ray" and c.ray_address is not None:
+        from pharmapick.training.ray_collection import probe  # ray is an optional extra
+
+        problem = probe(c.ray_address, c.ray_timeout_s)
+        if problem is not None:
+            raise BackendUnavailable(f"collector.ray_address={c.ray_address}: {problem.partition(': ')[2]}")
+    resume = find_resume(cfg, Path(run_dir)) if run_dir is not None else None
+    if resume is None and cfg.resume:
+        resume = find_resume(cfg, Path("."))
+    if resume is not None:
+        check_resumable(resume, cfg)
+    return resume
