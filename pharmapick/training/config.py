@@ -242,14 +242,20 @@ def register_configs() -> None:
         cs.store(group="schema/algo", name=name, node=cls.config_class)
 
 
-def compose_config(overrides: Sequence[str] = (), conf_dir: str | os.PathLike | None = None) -> TrainConfig:
-    """train.py's config from ``conf/`` (the installed or the checkout's copy) with these overrides, through
-    Hydra's compose API: no run directory, no validation beyond the schema's types (see ``validation``)."""
+def compose_dictconfig(overrides: Sequence[str] = (), conf_dir: str | os.PathLike | None = None):
+    """train.py's composed DictConfig from ``conf/`` (the installed or the checkout's copy) with these overrides,
+    through Hydra's compose API: no run directory, no validation beyond the schema's types (see ``validation``)."""
     from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
 
     from pharmapick.resources import config_dir
 
     register_configs()
     with initialize_config_dir(config_dir=str(conf_dir or config_dir()), version_base="1.3"):
-        return OmegaConf.to_object(compose(config_name="config", overrides=list(overrides)))
+        return compose(config_name="config", overrides=list(overrides))
+
+
+def compose_config(overrides: Sequence[str] = (), conf_dir: str | os.PathLike | None = None) -> TrainConfig:
+    """:func:`compose_dictconfig` as the typed :class:`TrainConfig`."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_object(compose_dictconfig(overrides, conf_dir))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pharmapick.training import checkpoint as ckpt
 from pharmapick.training.collection import BackendUnavailable
 from pharmapick.training.config import TrainConfig
 from pharmapick.training.resume import check_resumable, find_resume
@@ -29,9 +30,10 @@ def preflight(cfg: TrainConfig, run_dir: str | Path | None = None) -> Path | Non
         problem = probe(c.ray_address, c.ray_timeout_s)
         if problem is not None:
             raise BackendUnavailable(f"collector.ray_address={c.ray_address}: {problem.partition(': ')[2]}")
-    resume = find_resume(cfg, Path(run_dir)) if run_dir is not None else None
-    if resume is None and cfg.resume:
-        resume = find_resume(cfg, Path("."))
+    if run_dir is not None:
+        resume = find_resume(cfg, Path(run_dir))  # resume=, or the run directory's checkpoints/last
+    else:
+        resume = ckpt.resolve(cfg.resume) if cfg.resume else None
     if resume is not None:
         check_resumable(resume, cfg)
     return resume

@@ -6,10 +6,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from pharmapick.training.config import register_configs
+from pharmapick.training.config import compose_dictconfig
 from pharmapick.training.loop import TrainResult, train
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,9 +38,7 @@ def with_override(args: list[str], override: str) -> list[str]:
 
 def train_in_process(run_dir: Path, args: list[str]) -> TrainResult:
     """Compose conf/ with ``args`` as train.py does and train into ``run_dir`` in this process (train validates)."""
-    register_configs()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        dcfg = compose(config_name="config", overrides=list(args))
+    dcfg = compose_dictconfig(args, ROOT / "conf")
     return train(OmegaConf.to_object(dcfg), run_dir, config=dcfg, overrides=list(args))
 
 
