@@ -263,7 +263,11 @@ def _process(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
         ),
         # main's own check (a launcher may compose what the pre-check did not see): Hydra made the run directory
         # before main ran; main takes it back
-        (["-c", MAIN_ONLY, "trainer.batch_size=0"], "error: trainer.batch_size=0: must be >= 1"),
+        pytest.param(
+            ["-c", MAIN_ONLY, "trainer.batch_size=0"],
+            "error: trainer.batch_size=0: must be >= 1",
+            marks=pytest.mark.slow,  # the same path in-process: tests/training/test_command_line.py
+        ),
     ],
     ids=["batch_size", "main"],
 )

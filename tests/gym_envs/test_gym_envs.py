@@ -41,6 +41,7 @@ def test_both_ids_are_registered_by_the_import():
     assert set(ENV_IDS) == {V0, CANDIDATES} and all(i in gymnasium.registry for i in ENV_IDS)
 
 
+@pytest.mark.slow
 def test_the_module_prefix_makes_it_without_an_import():
     probe = (
         "import sys, gymnasium; "

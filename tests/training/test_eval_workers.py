@@ -54,6 +54,7 @@ def test_worker_evaluation_equals_in_process_evaluation_and_follows_the_weights(
         env.close()
 
 
+@pytest.mark.slow
 def test_a_worker_error_is_one_line_and_closes_the_workers():
     """Weights that do not fit the workers' networks (a multi-line load_state_dict error in the worker) reach the
     caller as one line naming the worker; the workers are stopped."""
