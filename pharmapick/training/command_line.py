@@ -158,8 +158,8 @@ def validate_or_exit(argv: list[str], conf_dir: Path) -> None:
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
-    """Errors of a user's setup, not of pharmapick (a checkpoint from another run, an unreachable Ray cluster, a
-    missing optional package, a missing file): their one line says it all, no traceback is kept."""
+    """Errors of a user's setup, not of pharmapick (a config value, a checkpoint from another run or a corrupt one,
+    an unreachable Ray cluster, a missing optional package): their one line says it all, no traceback is kept."""
     from pharmapick.training.checkpoint import CheckpointError
     from pharmapick.training.collection import BackendUnavailable
     from pharmapick.training.run_outputs import MissingPackage
@@ -190,7 +190,9 @@ def one_line_errors(
             line = f"{type(err).__name__}: {line}"
             with contextlib.suppress(OSError):
                 path = Path(run_dir) / "error.txt"
-                path.write_text("".join(traceback.format_exception(err)))
+                partial = path.with_name(".error.txt.partial")  # written whole, then renamed: never half a file
+                partial.write_text("".join(traceback.format_exception(err)))
+                os.replace(partial, path)
                 line += f" (traceback: {path})"
         print(f"error: {line}", file=sys.stderr)
         if not exit:
