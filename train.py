@@ -19,9 +19,6 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from pharmapick.training.command_line import one_line_errors, validate_or_exit
-from pharmapick.training.config import TrainConfig, register_configs
-
-register_configs()
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
@@ -30,12 +27,16 @@ def main(dcfg: DictConfig) -> float:
     run_dir = Path(hydra_cfg.runtime.output_dir)
     # A multirun's failed job is recorded by the launcher, which runs the other jobs; a single run exits 2.
     with one_line_errors(run_dir, (".hydra", f"{hydra_cfg.job.name}.log"), exit=hydra_cfg.mode == RunMode.RUN):
-        cfg: TrainConfig = OmegaConf.to_object(dcfg)
         from pharmapick.training.loop import train  # after the overrides are checked: the simulator's imports
+
+        cfg = OmegaConf.to_object(dcfg)  # a TrainConfig
 
         return train(cfg, run_dir, config=dcfg, overrides=list(hydra_cfg.overrides.task)).best_success
 
 
 if __name__ == "__main__":
-    validate_or_exit(sys.argv[1:], Path(__file__).parent / "conf")
+    validate_or_exit(sys.argv[1:], Path(__file__).parent / "conf")  # a bad override: one line, before any import
+    from pharmapick.training.config import register_configs  # the schema Hydra composes conf/ against
+
+    register_configs()
     main()

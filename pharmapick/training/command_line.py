@@ -54,13 +54,9 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    from pharmapick.training.config import register_configs
-    from pharmapick.training.setup_checks import preflight
-
     if any(a.split("=", 1)[0] in _VALUE_FLAGS for a in argv):
         return None  # another config is composed: train.py's main checks it
     conf_dir = Path(conf_dir).resolve()
-    register_configs()
     multirun = any(a in ("-m", "--multirun") for a in argv)
     try:
         overrides = OverridesParser.create().parse_overrides(_override_args(argv))
@@ -91,6 +87,12 @@ def check_overrides(argv: list[str], conf_dir: Path) -> str | None:
             for option in (a.split("=", 1)[1] for a in alternatives[-1]):
                 if option not in valid and not (o.key_or_group == "experiment" and option == "null"):
                     return f"{o.key_or_group}={option}: unknown option; valid: {', '.join(valid)}"
+    # The override syntax and the group options are checked: only composing needs the schema (and its imports:
+    # the algorithms, the simulator), so a mistyped option is answered in well under a second.
+    from pharmapick.training.config import register_configs
+    from pharmapick.training.setup_checks import preflight
+
+    register_configs()
     first = [alts[0] for alts in alternatives]
     variants = [first] + [first[:i] + [v] + first[i + 1 :] for i, alts in enumerate(alternatives) for v in alts[1:]]
     with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):

@@ -143,6 +143,25 @@ def test_a_failed_job_of_a_multirun_does_not_stop_the_others(tmp_path, tiny):
     assert load_checkpoint(sweep / "same")[1]["step"] == 32  # the second job resumed the run and finished it
 
 
+def test_a_mistyped_option_is_answered_before_the_heavy_imports():
+    """train.py checks the override syntax and the group options before it imports the schema (the algorithms,
+    torchrl, robosuite), so a typo is answered at once."""
+    probe = (
+        "import runpy, sys\n"
+        "sys.argv = ['train.py', 'algo=ppo']\n"
+        "try:\n    runpy.run_path('train.py', run_name='__main__')\n"
+        "except SystemExit as e:\n"
+        "    names = ('torchrl', 'robosuite', 'mujoco', 'pharmapick.training.config')\n"
+        "    heavy = [m for m in names if m in sys.modules]\n"
+        "    print(e.code, heavy)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.stdout.strip().splitlines()[-1] == "2 []", proc.stdout + proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"
+    ]
+
+
 def test_algorithm_fields_are_typed_per_algorithm():
     """Each algorithm's config dataclass is its algo node: td3's fields exist for td3 only."""
     from pharmapick.training.command_line import check_overrides
