@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 
 import numpy as np
@@ -30,17 +31,17 @@ def batch_stats(batch: TensorDictBase) -> dict[str, float]:
     flat = batch.reshape(-1)
     out = flat["next", "outcome"]
     n = flat.shape[0]
-    reasons = out["reason"].reshape(-1).tolist()
+    counts = Counter(REASONS[r] for r in out["reason"].reshape(-1).tolist() if r >= 0)
     stats = {
         "train/success_rate": float(out["success"].float().mean()),
         "train/mispick_rate": float(out["mispick"].float().mean()),
-        "train/dispensed_mispick_rate": sum(REASONS[r] == "wrong_drug" for r in reasons if r >= 0) / n,
+        "train/dispensed_mispick_rate": counts["wrong_drug"] / n,
         "train/reward_mean": float(flat["next", "reward"].mean()),
         "train/perception_ok": float(flat["perception_ok"].float().mean()),
         "train/lift_height": float(out["lift_height"].mean()),
     }
     for name in TRAIN_REASONS:
-        stats[f"train/reason_{name}"] = sum(REASONS[r] == name for r in reasons if r >= 0) / n
+        stats[f"train/reason_{name}"] = counts[name] / n
     return stats
 
 
