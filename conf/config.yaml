@@ -1,5 +1,5 @@
 # pharmapick training configuration. Compose with groups, e.g.
-#   python train.py algo=self_ddpg env=multi_drug robot=gantry noise=default detector=oracle logger=csv
+#   python train.py algo=self_ddpg env=multi_drug robot=gantry noise=default detector=oracle randomization=none logger=csv
 # The typed schema (every field documented) is pharmapick/training/config.py.
 defaults:
   - train_schema
@@ -8,6 +8,7 @@ defaults:
   - robot: gantry
   - noise: default
   - detector: oracle
+  - randomization: none
   - logger: csv
   - experiment: null
   - _self_

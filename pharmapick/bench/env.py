@@ -17,7 +17,7 @@ import time
 import mujoco
 
 from pharmapick.sim.scenes import SCENES, SceneConfig
-from pharmapick.training.config import EnvConfig, RobotConfig, TrainConfig
+from pharmapick.training.config import RANDOMIZATION_PRESETS, EnvConfig, RobotConfig, TrainConfig, randomization_preset
 from pharmapick.validation import Allowed, checked, option
 
 __all__ = ["add_arguments", "check", "run"]
@@ -35,6 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", **option(TrainConfig, "seed"))
     parser.add_argument(
         "--segmentation", **option(EnvConfig, "segmentation", help="instance segmentation in every observation")
+    )
+    parser.add_argument(
+        "--randomization",
+        choices=RANDOMIZATION_PRESETS,
+        default="none",
+        help="domain randomization (conf/randomization/); other than none, the same run also times none and prints "
+        "the ratio (default %(default)s)",
     )
 
 
@@ -59,7 +66,18 @@ class _Timed:
 
 
 def run(args: argparse.Namespace) -> dict:
-    """Run the benchmark and return its figures."""
+    """Run the benchmark and return its figures (with ``--randomization`` other than none: that run's, plus the
+    clean cell's timed in the same process as ``none`` and ``randomization_cost_ratio``)."""
+    if args.randomization == "none":
+        return _run(args, "none")
+    out = _run(args, args.randomization)
+    clean = _run(args, "none")
+    out["none"] = {k: clean[k] for k in ("attempts_per_s", "ms_per_attempt", "oracle_success_rate", "reasons")}
+    out["randomization_cost_ratio"] = round(out["attempts_per_s"] / clean["attempts_per_s"], 3)
+    return out
+
+
+def _run(args: argparse.Namespace, randomization: str) -> dict:
     import robosuite
 
     import pharmapick.sim.task  # noqa: F401
@@ -75,6 +93,7 @@ def run(args: argparse.Namespace) -> dict:
         camera_width=args.width,
         camera_height=args.height,
         segmentation=args.segmentation,
+        randomization=randomization_preset(randomization),
     )
     try:
         reset = env.fast_reset
@@ -115,6 +134,7 @@ def run(args: argparse.Namespace) -> dict:
             "scene": args.scene,
             "image": [args.height, args.width],
             "segmentation": args.segmentation,
+            "randomization": randomization,
             "attempts": n,
             "attempts_per_s": round(attempts_per_s, 2),
             "render_fps": round(render.count / render.seconds, 1),

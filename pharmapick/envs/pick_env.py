@@ -4,7 +4,10 @@ Observation (unbatched): ``rgb`` uint8 [H, W, 3] (top-left origin), ``depth`` fl
 ``segmentation`` int64 [H, W, 1] (slot + 1, 0 = table), ``intrinsics`` [3, 3], ``extrinsics`` [4, 4]
 (T_world_cam, OpenCV camera frame), ``table_height`` [1], ``target_slot`` / ``target_drug`` [1], and the ground
 truth ``box_drug`` [N], ``box_pose`` [N, 7] (x, y, z, qw, qx, qy, qz), ``box_size`` [N, 3] used by the oracle
-detector and the grasp metrics, and ``episode`` [1] (the episode index that, with the seed, fixes the scene).
+detector and the grasp metrics, ``episode`` [1] (the episode index that, with the seed, fixes the scene) and
+``randomization`` [len(DRAW_FIELDS)] (this episode's domain-randomization draws,
+:data:`~pharmapick.sim.randomization.DRAW_FIELDS`).
+``intrinsics`` and ``extrinsics`` are what perception is told (the calibration's under ``calibration: estimate``).
 The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
 writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
 force, tilt, contact, the interlock's weighed mass and verdict code). A requested drug with no graspable visible top
@@ -27,6 +30,7 @@ import pharmapick.sim.task  # noqa: F401  (registers PharmacyPick with robosuite
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASON_CODE, REASONS, GraspCriteria
+from pharmapick.sim.randomization import DRAW_FIELDS
 from pharmapick.sim.robots import make_robot
 from pharmapick.sim.scenes import SceneConfig, make_scene
 
@@ -39,6 +43,7 @@ ENV_OPTIONS = (
     "physics_timestep",
     "table_rgba",
     "control_freq",
+    "randomization",
 )
 
 
@@ -100,6 +105,7 @@ class PharmacyPickEnv(EnvBase):
             box_pose=Unbounded((n, 7), dtype=f32),
             box_size=Unbounded((n, 3), dtype=f32),
             episode=Unbounded((1,), dtype=torch.int64),
+            randomization=Unbounded((len(DRAW_FIELDS),), dtype=f32),
             outcome=Composite(
                 success=Binary(1, shape=(1,), dtype=torch.bool),
                 mispick=Binary(1, shape=(1,), dtype=torch.bool),
@@ -131,6 +137,7 @@ class PharmacyPickEnv(EnvBase):
         t = self.task
         cap = t.capture()
         st = t.box_state()
+        summary = t.randomization_summary()
         f32 = torch.float32
         td = TensorDict(
             rgb=torch.from_numpy(cap["rgb"]),
@@ -145,6 +152,7 @@ class PharmacyPickEnv(EnvBase):
             box_pose=torch.as_tensor(st["pose"], dtype=f32),
             box_size=torch.as_tensor(st["size"], dtype=f32),
             episode=torch.tensor([t.current_episode]),
+            randomization=torch.tensor([summary[k] for k in DRAW_FIELDS], dtype=f32),
             batch_size=[],
         )
         return td

@@ -66,6 +66,8 @@ class PickTask(Protocol):
 
     def episode_generator(self, purpose: str) -> np.random.Generator: ...
 
+    def suction_gain(self) -> float: ...
+
 
 class PhysicsUnstable(Exception):
     """The simulation blew up during an attempt (non-finite accelerations, MuJoCo warnings, runaway speeds)."""
@@ -110,7 +112,7 @@ class GraspExecutor:
     def weigh(self) -> float:
         """Hold still until the load cell settles, then the held weight (N) averaged over the reading window."""
         held, readings = 0.0, []
-        gain = self.env.criteria.suction_gain
+        gain = self.env.suction_gain()  # the cup's pull as its vacuum sensor reads it (this pick's seal)
         while held < self.weigh_settle_s + self.weigh_window_s:
             held += self._hold_step()
             if held > self.weigh_settle_s:

@@ -60,11 +60,16 @@ class InterlockReading:
         return self.verdict == "passed"
 
 
-def ambiguous_drugs(catalogue: Catalogue, criteria: GraspCriteria, drug: int) -> list[int]:
-    """Catalogue indices of the other drugs whose mass the load cell cannot tell from ``drug``'s."""
+def ambiguous_drugs(catalogue: Catalogue, criteria: GraspCriteria, drug: int, mass_spread: float = 0.0) -> list[int]:
+    """Catalogue indices of the other drugs whose mass the load cell cannot tell from ``drug``'s (``mass_spread``:
+    the fraction by which a pack's mass may differ from its SKU's, on both drugs)."""
     band = criteria.mass_tolerance_g + NOISE_SIGMAS * criteria.load_cell_noise_g
     mass = catalogue[drug].mass_g
-    return [i for i, d in enumerate(catalogue.drugs) if i != drug and abs(d.mass_g - mass) <= band]
+    return [
+        i
+        for i, d in enumerate(catalogue.drugs)
+        if i != drug and abs(d.mass_g - mass) <= band + mass_spread * (d.mass_g + mass)
+    ]
 
 
 def _tilt_deg(pick: PickState, poses: BoxPoses, slot: int) -> float:
@@ -96,9 +101,10 @@ def verify(
     crit = pick.criteria
     requested = pick.target_drug
     mass = weight_n / pick.gravity * 1000.0 + float(rng.normal(0.0, crit.load_cell_noise_g))
-    if abs(mass - pick.catalogue[requested].mass_g) > crit.mass_tolerance_g:
+    expected = pick.catalogue[requested].mass_g
+    if abs(mass - expected) > crit.mass_tolerance_g + pick.mass_spread * expected:
         return InterlockReading(mass, "weight_mismatch")
-    if not ambiguous_drugs(pick.catalogue, crit, requested):
+    if not ambiguous_drugs(pick.catalogue, crit, requested, pick.mass_spread):
         return InterlockReading(mass, "passed")
     drug = read_code(pick, poses, sealed_body)
     if drug < 0:

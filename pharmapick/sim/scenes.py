@@ -151,9 +151,15 @@ def rects_overlap(a, b, gap: float = 0.0) -> bool:
 
 
 def sample_placement(
-    cfg: SceneConfig, catalogue: Catalogue, rng: np.random.Generator, table_z: float, max_tries: int = 200
+    cfg: SceneConfig,
+    catalogue: Catalogue,
+    rng: np.random.Generator,
+    table_z: float,
+    max_tries: int = 200,
+    size_delta: np.ndarray | None = None,
 ) -> Placement:
-    """Sample drugs and box poses for one episode."""
+    """Sample drugs and box poses for one episode (``size_delta`` [n_boxes, 3] m: each pack's size differs from its
+    SKU's by this much, drawn by the caller from its own generator so ``rng``'s draws stay the same)."""
     pool = catalogue.indices(cfg.drugs)
     if cfg.identical:
         drugs = [int(rng.choice(pool))] * cfg.n_boxes
@@ -162,6 +168,8 @@ def sample_placement(
     else:
         drugs = [int(d) for d in rng.choice(pool, size=cfg.n_boxes, replace=True)]
     sizes = np.array([catalogue[d].size_m for d in drugs])
+    if size_delta is not None:
+        sizes = sizes + size_delta
     if cfg.layout == "clutter":
         pos, yaws, stacked = _clutter(cfg, sizes, rng, table_z)
     else:

@@ -28,6 +28,15 @@ from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.executor import GraspExecutor
 from pharmapick.sim.models import DrugBox  # also registers the suction gripper with robosuite
+from pharmapick.sim.randomization import (
+    CellDraw,
+    LabelArt,
+    PickDraw,
+    RandomizationConfig,
+    Randomizer,
+    label_art,
+    neutral_summary,
+)
 from pharmapick.sim.robots import RobotSpec, make_robot  # registers the gantry with robosuite
 from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement, uncovered_target
 from pharmapick.sim.state import PickState, TableGeometry
@@ -38,10 +47,14 @@ SEGMENTATION_MODES = ("geometric", "render", "none")
 CAMERA_SIDE_PX = (16, 2048)
 """The overhead camera's width and height may each lie in this range (pixels): the one declaration the config
 schema (``env.camera_width``, ``env.camera_height``) and the task read."""
-_STREAMS = {"interlock": 1}
-"""Per-episode random streams of the task besides the scene's (see :meth:`PharmacyPick.episode_generator`)."""
+_STREAMS = {"interlock": 1, "randomization": 2, "cell": 3}
+"""Per-episode random streams of the task besides the scene's (see :meth:`PharmacyPick.episode_generator`); ``cell``
+is drawn once per seed (:meth:`PharmacyPick.cell_generator`)."""
 TOP_FACE_TOL_M = 0.004
 """A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
+
+
+_LOG = logging.getLogger("pharmapick.calibration")
 
 
 @contextlib.contextmanager
@@ -79,6 +92,7 @@ class PharmacyPick(ManipulationEnv):
         table_full_size=(0.8, 0.8, 0.05),
         table_offset=(0.0, 0.0, 0.8),
         seed: int | None = None,
+        randomization: RandomizationConfig | dict | None = None,
         gripper_types="SuctionGripper",
         controller_configs=None,
         control_freq: int = 20,
@@ -107,6 +121,16 @@ class PharmacyPick(ManipulationEnv):
         # Panda's OSC (then at 250 Hz) are stable, and the oracle success rate stays at 100% for both robots.
         self.physics_timestep = physics_timestep
         self.table_rgba = tuple(table_rgba)
+        self.randomization = RandomizationConfig.from_any(randomization)
+        self.randomizer = Randomizer(self.randomization) if self.randomization.active else None
+        """None for the clean cell: nothing is drawn or written and the task is exactly the unrandomized one."""
+        self.cell: CellDraw | None = None
+        self.pick_draw: PickDraw | None = None
+        self._cell_seed: int | None = None
+        self._calibrations: dict = {}
+        self._rig = None
+        self.calibration = None
+        """The calibration perception was last told (``calibration`` other than truth), with its error."""
         self.reseed(seed)
         self.camera: OverheadCamera | None = None
         self._last_capture: dict | None = None
@@ -148,7 +172,13 @@ class PharmacyPick(ManipulationEnv):
         )
         # Slots are compiled at the catalogue's envelope size: MuJoCo's per-body collision bounding volumes
         # (bvh_aabb) are computed at compile time, so they must cover every drug a slot is later dressed as.
-        big = np.max([d.size_mm for d in self.catalogue.drugs], axis=0)
+        big = np.max([d.size_mm for d in self.catalogue.drugs], axis=0) + 2 * self.randomization.pack_size_mm
+        for k in range(self.randomization.extra_lights[1]):  # lamps a cell may have; each cell switches some on
+            arena.worldbody.append(
+                new_element(
+                    "light", name=f"extra_light{k}", pos="0 0 2", dir="0 0 -1", directional="false", active="false"
+                )
+            )
         envelope = replace(self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0)
         self.boxes = [DrugBox(f"box{i}", envelope) for i in range(self.scene.n_boxes)]
         self.model = ManipulationTask(
@@ -205,6 +235,12 @@ class PharmacyPick(ManipulationEnv):
         for i, b in enumerate(self.box_body):
             self.geom_slot[:-1][m.geom_bodyid == b] = i + 1
         self.table_geoms = set(np.flatnonzero(m.geom_bodyid == self.sim.model.body_name2id("table")))
+        self.n_main_lights = m.nlight - self.randomization.extra_lights[1]
+        if self.randomizer is not None:
+            suction = [i for i in range(m.nu) if m.actuator(i).name.endswith("suction")]
+            cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
+            self.randomizer.remember(m, cam, gid("table_visual"), suction[0])
+            self._cell_seed = None  # a new model: write the cell into it again
 
     # ----------------------------------------------------------------------------------------- reset
     def reseed(self, seed: int | None) -> None:
@@ -216,24 +252,30 @@ class PharmacyPick(ManipulationEnv):
         self.base_seed = int(np.random.SeedSequence(seed).entropy % (2**63)) if seed is None else int(seed)
         self.episode_index = 0
 
-    def dress_slot(self, slot: int, drug: DrugSpec) -> None:
-        """Write `drug`'s size, mass, inertia and colours into box slot `slot` of the compiled model."""
+    def dress_slot(
+        self, slot: int, drug: DrugSpec, size_m=None, mass_kg: float | None = None, art: LabelArt | None = None
+    ) -> None:
+        """Write `drug`'s size, mass, inertia and colours into box slot `slot` of the compiled model (``size_m``,
+        ``mass_kg``, ``art``: this pack's own where it differs from its SKU's, see sim/randomization.py)."""
         m = self._mj_model
-        hx, hy, hz = (np.asarray(drug.size_m) / 2.0).tolist()
+        art = art or LabelArt()
+        hx, hy, hz = (np.asarray(drug.size_m if size_m is None else size_m) / 2.0).tolist()
         g = self.box_geoms[slot]
         for k in ("col", "vis"):
             m.geom_size[g[k]] = (hx, hy, hz)
             m.geom_rbound[g[k]] = float(np.sqrt(hx * hx + hy * hy + hz * hz))
             m.geom_aabb[g[k]] = (0.0, 0.0, 0.0, hx, hy, hz)
-        m.geom_rgba[g["vis"]] = (*drug.color, 1.0)
-        m.geom_pos[g["label"]] = (0.0, 0.0, hz)
-        m.geom_size[g["label"]] = (0.80 * hx, 0.70 * hy, 0.00025)
-        m.geom_rgba[g["label"]] = (*drug.label_color, 1.0)
-        m.geom_pos[g["stripe"]] = (0.0, 0.84 * hy, hz)
-        m.geom_size[g["stripe"]] = (0.85 * hx, 0.07 * hy, 0.0003)
-        m.geom_rgba[g["stripe"]] = (*drug.stripe_color, 1.0)
+        m.geom_rgba[g["vis"]] = (*(art.box_rgb or drug.color), 1.0)
+        (fx, fy), (ox, oy) = art.label_frac, art.label_offset
+        m.geom_pos[g["label"]] = (ox * hx, oy * hy, hz)
+        m.geom_size[g["label"]] = (fx * hx, fy * hy, 0.00025)
+        m.geom_rgba[g["label"]] = (*(art.label_rgb or drug.label_color), 1.0)
+        sx, sy = art.stripe_frac
+        m.geom_pos[g["stripe"]] = (0.0, art.stripe_y * hy, hz)
+        m.geom_size[g["stripe"]] = (sx * hx, sy * hy, 0.0003)
+        m.geom_rgba[g["stripe"]] = (*(art.stripe_rgb or drug.stripe_color), 1.0)
         b = self.box_body[slot]
-        mass = drug.mass_kg
+        mass = drug.mass_kg if mass_kg is None else float(mass_kg)
         lx, ly, lz = 2 * hx, 2 * hy, 2 * hz
         m.body_mass[b] = mass
         m.body_inertia[b] = (
@@ -252,15 +294,22 @@ class PharmacyPick(ManipulationEnv):
         self.current_episode = self.episode_index
         rng = np.random.default_rng([self.base_seed, self.episode_index])
         self.episode_index += 1
-        placement = sample_placement(self.scene, self.catalogue, rng, self.table_z)
-        changed = placement.drugs != self.slot_drugs or not getattr(self, "_dressed", False)
-        if changed:
+        draw = self._draw_randomization()
+        size_delta = None if draw is None else draw.size_delta
+        placement = sample_placement(self.scene, self.catalogue, rng, self.table_z, size_delta=size_delta)
+        sizes = np.array([self.catalogue[k].size_m for k in placement.drugs])
+        if draw is not None:
+            sizes = sizes + draw.size_delta
+            self._dress_randomized(placement.drugs, sizes, draw)
+            mujoco.mj_setConst(m, d)
+            self._dressed = True
+        elif placement.drugs != self.slot_drugs or not getattr(self, "_dressed", False):
             for i, drug in enumerate(placement.drugs):
                 self.dress_slot(i, self.catalogue[drug])
             mujoco.mj_setConst(m, d)
             self._dressed = True
         self.pick.slot_drugs = list(placement.drugs)
-        self._slot_sizes = np.array([self.catalogue[k].size_m for k in self.slot_drugs])
+        self._slot_sizes = sizes
         self.pick.target_slot = placement.target_slot
         for i in range(self.scene.n_boxes):
             a = self.box_qpos[i]
@@ -274,6 +323,53 @@ class PharmacyPick(ManipulationEnv):
             # A request for a pack that a neighbour slid onto while settling goes to one nothing lies on.
             target = uncovered_target(self.target_slot, self.rest_pos, self._slot_sizes, self.box_yaws(), rng)
             self.pick.target_slot = target
+
+    def cell_generator(self) -> np.random.Generator:
+        """The generator of this seed's cell (the camera's mounting, the light fixtures, the table): fixed per seed."""
+        return np.random.default_rng([self.base_seed, _STREAMS["cell"]])
+
+    def _draw_randomization(self) -> PickDraw | None:
+        """This episode's draws (the cell's first when the seed changed), written into the model; None: clean cell."""
+        rz = self.randomizer
+        if rz is None:
+            self.pick_draw = None
+            return None
+        m = self._mj_model
+        if self._cell_seed != self.base_seed:
+            self.cell = rz.draw_cell(self.cell_generator())
+            rz.apply_cell(m, self.cell, self.n_main_lights)
+            self._cell_seed = self.base_seed
+        draw = rz.draw_pick(self.episode_generator("randomization"), self.scene.n_boxes, self.cell)
+        rz.apply_pick(m, self.cell, draw, self.n_main_lights)
+        self.pick.mass_spread = self.randomization.pack_mass
+        self.pick_draw = draw
+        return draw
+
+    def _dress_randomized(self, drugs: list[int], sizes: np.ndarray, draw: PickDraw) -> None:
+        m = self._mj_model
+        for i, k in enumerate(drugs):
+            drug = self.catalogue[k]
+            art = label_art(
+                drug.name,
+                *(tuple(c) for c in (drug.color, drug.label_color, drug.stripe_color)),
+                int(draw.label_variant[i]),
+            )
+            self.dress_slot(i, drug, size_m=sizes[i], mass_kg=drug.mass_kg * draw.mass_scale[i], art=art)
+            g = self.box_geoms[i]["col"]
+            if not hasattr(self, "_base_friction"):
+                self._base_friction = m.geom_friction[g].copy()
+            m.geom_friction[g] = self._base_friction * np.array([draw.friction_scale[i], 1.0, 1.0])
+        draw.summary["target_label_variant"] = float(draw.label_variant[self.pick.target_slot])
+
+    def suction_gain(self) -> float:
+        """The cup's holding force at full suction this pick (N): the criteria's, times this pick's seal quality."""
+        gain = self.criteria.suction_gain
+        return gain * self.pick_draw.seal if self.pick_draw is not None else gain
+
+    def randomization_summary(self) -> dict[str, float]:
+        """This episode's draws in :data:`~pharmapick.sim.randomization.DRAW_FIELDS` (the clean cell's values for
+        ``none``)."""
+        return dict(self.pick_draw.summary) if self.pick_draw is not None else neutral_summary()
 
     def settle(self, steps: int) -> None:
         """Let the boxes come to rest for `steps` physics steps and take their poses as the episode's resting ones
@@ -351,7 +447,12 @@ class PharmacyPick(ManipulationEnv):
 
     # ----------------------------------------------------------------------------------------- sensing
     def capture(self) -> dict:
-        """The overhead picture: rgb, depth (m), segmentation (slot + 1, 0 = background), K, T_world_cam."""
+        """The overhead picture: rgb, depth (m, 0 = invalid), segmentation (slot + 1, 0 = background), and the
+        intrinsics K and extrinsics T_world_cam that perception is told (see :meth:`told_camera`).
+
+        Under randomization rgb and depth are what the camera's sensors give (:meth:`Randomizer.sense`); the
+        segmentation and :meth:`target_occluded` read the clean render and the true camera.
+        """
         if self.camera is None:
             self.camera = OverheadCamera(self._mj_model, "overhead", self.cam_w, self.cam_h)
         d = self.mj_data
@@ -365,7 +466,52 @@ class PharmacyPick(ManipulationEnv):
         else:
             seg = np.zeros(depth.shape, np.int64)
         self._last_capture = {"rgb": rgb, "depth": depth, "segmentation": seg, "intrinsics": K, "extrinsics": T}
-        return dict(self._last_capture)
+        out = dict(self._last_capture)
+        if self.randomizer is not None and self.pick_draw is not None:
+            out["rgb"], out["depth"] = self.randomizer.sense(rgb, depth, self.pick_draw)
+        out["intrinsics"], out["extrinsics"] = self.told_camera(K, T)
+        return out
+
+    def told_camera(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The camera (K, T_world_cam) perception is told: the true one (``calibration: truth``), this cell's
+        calibration (``estimate``: run once per cell, :func:`~pharmapick.sim.calibration.calibrate_cell`) or a
+        calibration file's."""
+        mode = self.randomization.calibration
+        if mode == "truth":
+            return K, T
+        key = self.base_seed if mode == "estimate" else mode
+        if key not in self._calibrations:
+            from pharmapick.sim.calibration import Calibration, CalibrationRig
+
+            if mode == "estimate":
+                if self._rig is None:
+                    self._rig = CalibrationRig(self)
+                fixture = self.cell.fixture if self.cell is not None else np.zeros(3)
+                sensor = None
+                if self.randomizer is not None and self.pick_draw is not None:
+                    draw = self.pick_draw
+                    sensor = lambda rgb: self.randomizer.sense_rgb(rgb, draw)  # noqa: E731
+                calib = self._rig.calibrate(fixture, sensor)
+            else:
+                calib = Calibration.load(mode)
+            if len(self._calibrations) > 1024:
+                self._calibrations.clear()
+            self._calibrations[key] = calib
+            if calib.error:
+                e = calib.error
+                _LOG.info(
+                    "calibrated cell %d: %d views, %d corners, reprojection %.3f px; error %.2f mm, %.3f deg, focal %.2f%%",  # noqa: E501
+                    self.base_seed,
+                    calib.views,
+                    calib.corners,
+                    calib.reprojection_px,
+                    e["position_mm"],
+                    e["rotation_deg"],
+                    e["focal_pct"],
+                )
+        calib = self._calibrations[key]
+        self.calibration = calib
+        return calib.intrinsics_for(self.cam_w, self.cam_h), calib.T_world_cam.copy()
 
     def target_occluded(self) -> bool:
         """True when, in the last picture, no box of the requested drug shows a spot of its top face where the
@@ -495,6 +641,9 @@ class PharmacyPick(ManipulationEnv):
         return self.reward() > 0
 
     def close(self):
+        if self._rig is not None:
+            self._rig.close()
+            self._rig = None
         if self.camera is not None:
             self.camera.close()
             self.camera = None

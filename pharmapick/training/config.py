@@ -4,7 +4,8 @@ Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg 
 algorithm's own config dataclass is stored as the ConfigStore node ``schema/algo/<name>``, see
 :mod:`pharmapick.agents.algos`), ``env`` (the scene),
 ``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param; package ``algo.noise``),
-``detector`` (oracle | depth | learned; package ``perception.detector``), ``logger`` (csv | tensorboard | wandb) and
+``detector`` (oracle | depth | learned; package ``perception.detector``), ``randomization`` (none | standard |
+shifted; package ``env.randomization``), ``logger`` (csv | tensorboard | wandb) and
 ``experiment`` (e.g. paper). Every field is documented where it is declared; the agent, scene,
 grasp-criteria and perception fields reuse the library dataclasses, so a config value means exactly what the
 code does with it. Each field also declares what it allows, once, where it is declared
@@ -27,6 +28,7 @@ from pharmapick.envs.stack import PerceptionConfig
 from pharmapick.recording.writer import MODES as RECORDER_MODES
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.outcomes import GraspCriteria
+from pharmapick.sim.randomization import RandomizationConfig
 from pharmapick.sim.robots import ROBOTS
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.task import CAMERA_SIDE_PX, SEGMENTATION_MODES
@@ -58,6 +60,9 @@ class EnvConfig:
     """Overhead camera height (pixels)."""
     segmentation: str = setting("geometric", choices=SEGMENTATION_MODES)
     """Instance segmentation for the oracle detector and metrics: geometric | render | none."""
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    """Domain randomization of the cell and what perception is told of the camera (group ``randomization``: none |
+    standard | shifted)."""
 
     def constraints(self) -> Iterator[Violation]:
         """The catalogue is valid and holds what the scene asks for."""
@@ -232,6 +237,24 @@ class TrainConfig:
             yield Violation("collector.backend", c.backend, "needs Ray: pip install -e '.[ray]'")
         if p.detector.name == "oracle" and e.segmentation == "none":
             yield Violation("env.segmentation", e.segmentation, "the oracle detector needs geometric or render")
+
+
+RANDOMIZATION_PRESETS: tuple[str, ...] = ("none", "standard", "shifted")
+"""The options of the ``randomization`` group (``conf/randomization/<name>.yaml``)."""
+
+
+def randomization_preset(name: str) -> RandomizationConfig:
+    """The ``randomization`` group's option ``name`` as a config (read from ``conf/randomization/``)."""
+    from omegaconf import OmegaConf
+
+    from pharmapick.resources import config_dir
+
+    if name not in RANDOMIZATION_PRESETS:
+        raise ValueError(f"unknown randomization {name!r}; valid: {', '.join(RANDOMIZATION_PRESETS)}")
+    node = OmegaConf.merge(
+        OmegaConf.structured(RandomizationConfig), OmegaConf.load(config_dir() / "randomization" / f"{name}.yaml")
+    )
+    return RandomizationConfig.from_any(OmegaConf.to_container(node))
 
 
 def register_configs() -> None:

@@ -34,6 +34,7 @@ def make_pick_env(
         camera_width=e.camera_width,
         camera_height=e.camera_height,
         segmentation=e.segmentation,
+        randomization=asdict(e.randomization),
         **asdict(e.criteria),
     )
     pcfg = copy.deepcopy(cfg.perception)

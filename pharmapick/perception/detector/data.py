@@ -98,13 +98,27 @@ class LabelledFrame:
     target: int
 
 
-def labelled_frames(scene: str, seed: int, count: int) -> Iterator[LabelledFrame]:
-    """``count`` episodes of ``scene`` under ``seed`` (train.py's scenes for that seed), each with its labels."""
-    from pharmapick.envs import make_env
+def labelled_frames(
+    scene: str, seed: int, count: int, randomization: str = "none", cell_every: int = 0
+) -> Iterator[LabelledFrame]:
+    """``count`` episodes of ``scene`` under ``seed`` (train.py's scenes for that seed), each with its labels.
 
-    env = make_env(scene, "gantry", seed=seed)
+    ``randomization``: a ``conf/randomization`` preset; the labels always project through the true camera (the data
+    set is told the truth, so its labels are exact). ``cell_every`` > 0: a new cell (camera mounting, lights, table)
+    every this many images, cell c seeded ``named_seed(seed, "randomization", c)``; 0: one cell, episodes of ``seed``.
+    """
+    from dataclasses import replace
+
+    from pharmapick.envs import make_env
+    from pharmapick.seeding import named_seed
+    from pharmapick.training.config import randomization_preset
+
+    rand = replace(randomization_preset(randomization), calibration="truth")
+    env = make_env(scene, "gantry", seed=seed, randomization=rand)
     try:
-        for _ in range(count):
+        for i in range(count):
+            if cell_every and i % cell_every == 0:
+                env.set_seed(named_seed(seed, "randomization", i // cell_every))
             td = env.reset()
             obs = {k: v.numpy() for k, v in td.items() if k != "outcome"}
             frame = Frame.from_mapping(obs)
@@ -123,8 +137,10 @@ def labelled_frames(scene: str, seed: int, count: int) -> Iterator[LabelledFrame
         env.close()
 
 
-def render_scene(scene: str, seed: int, count: int, progress: bool = True) -> dict[str, np.ndarray]:
-    """The arrays of ``OUT/<scene>.npz`` (module doc) for ``count`` episodes."""
+def render_scene(
+    scene: str, seed: int, count: int, progress: bool = True, randomization: str = "none", cell_every: int = 0
+) -> dict[str, np.ndarray]:
+    """The arrays of ``OUT/<scene>.npz`` (module doc) for ``count`` episodes (see :func:`labelled_frames`)."""
     from tqdm import tqdm
 
     x = np.zeros((count, 4, 128, 128), np.uint8)
@@ -133,7 +149,7 @@ def render_scene(scene: str, seed: int, count: int, progress: bool = True) -> di
     drugs = np.full((count, MAX_PACKS), -1, np.int16)
     vis = np.zeros((count, MAX_PACKS), np.int32)
     target = np.zeros(count, np.int16)
-    it = labelled_frames(scene, seed, count)
+    it = labelled_frames(scene, seed, count, randomization, cell_every)
     for i, lf in enumerate(tqdm(it, total=count, desc=f"{scene} seed {seed}", disable=not progress)):
         f = lf.frame
         x[i] = net_input(f.rgb, f.depth, f.table_depth())
@@ -168,6 +184,18 @@ def main(argv: list[str] | None = None) -> int:
         default=1000,
         help="scene k is rendered with seed + k (default 1000)",
     )
+    parser.add_argument(
+        "--randomization",
+        choices=("none", "standard", "shifted"),
+        default="none",
+        help="domain randomization of the renders (conf/randomization/; default %(default)s)",
+    )
+    parser.add_argument(
+        "--cell-every",
+        type=checked(int, Allowed(ge=0)),
+        default=0,
+        help="a new cell (camera mounting, lights, table) every this many images (0: one cell; default %(default)s)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
@@ -186,11 +214,13 @@ def main(argv: list[str] | None = None) -> int:
     for k, (scene, count) in enumerate(zip(args.scenes, counts, strict=True)):
         seed = args.seed + k
         t0 = time.perf_counter()
-        arrays = render_scene(scene, seed, count, progress=not args.quiet)
+        arrays = render_scene(scene, seed, count, not args.quiet, args.randomization, args.cell_every)
         np.savez_compressed(out / f"{scene}.npz", **arrays)
         visible = int((arrays["visible_px"] >= MIN_VISIBLE_PX).sum())
         meta["scenes"][scene] = {
             "seed": seed,
+            "randomization": args.randomization,
+            "cell_every": args.cell_every,
             "images": count,
             "visible_packs": visible,
             "seconds": round(time.perf_counter() - t0, 1),

@@ -1,0 +1,273 @@
+"""Camera calibration of a cell with a ChArUco board, as an installer does it: the camera pose perception uses is
+estimated, not handed over.
+
+:func:`calibrate_cell` renders a ChArUco board (OpenCV's aruco module makes the board image; MuJoCo renders it as a
+textured plate) through the cell's own camera, at several poses a fixture or the robot holds it in: flat on the
+table at the fixture, then tilted and raised. It then
+
+1. detects the board's corners (``cv2.aruco.CharucoDetector``) in every view;
+2. estimates the focal length with ``cv2.calibrateCamera`` on the planar views (principal point fixed at the image
+   centre, no lens distortion: the simulated camera is an ideal pinhole, and neither is randomized);
+3. estimates T_world_cam with ``cv2.solvePnP`` on every detected corner at once, in world coordinates (the board
+   poses the fixture gives);
+4. reports the reprojection error and the error against the simulator's true camera (mm, degrees, focal %).
+
+The board truly lies ``fixture`` (m) away from where the fixture says (``calibration_fixture_mm``): that and corner
+detection on a noisy render are the calibration's error. The calibration renders at 2x the working resolution (a
+real camera's full-resolution stream) in a separate small model (table, board, the cell's lights and camera), so the
+task's compiled model is never touched.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import mujoco
+import numpy as np
+
+from pharmapick.sim.camera import OverheadCamera
+
+__all__ = ["BOARD", "Calibration", "CalibrationRig", "calibrate_cell", "rotation_error_deg"]
+
+BOARD = {"squares": (9, 7), "square_m": 0.03, "marker_m": 0.022, "dictionary": "DICT_4X4_50"}
+"""The ChArUco board: 9 x 7 squares of 30 mm (0.27 x 0.21 m), 22 mm markers."""
+_VIEWS = (  # board pose per view: (x, y, z above the table, roll, pitch, yaw) in m and degrees
+    (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    (0.02, 0.0, 0.06, 18.0, 0.0, 5.0),
+    (-0.02, 0.0, 0.06, -18.0, 0.0, -5.0),
+    (0.0, 0.02, 0.06, 0.0, 18.0, 10.0),
+    (0.0, -0.02, 0.06, 0.0, -18.0, -10.0),
+    (0.0, 0.0, 0.10, 10.0, 10.0, 30.0),
+)
+SCALE = 2
+"""The calibration renders at this multiple of the working resolution."""
+
+
+def _board() -> cv2.aruco.CharucoBoard:
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, BOARD["dictionary"]))
+    return cv2.aruco.CharucoBoard(BOARD["squares"], BOARD["square_m"], BOARD["marker_m"], d)
+
+
+def rotation_error_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Angle (degrees) of the rotation between two rotation matrices."""
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+@dataclass
+class Calibration:
+    """A camera calibration: the intrinsics at the calibrated resolution and T_world_cam (OpenCV camera frame)."""
+
+    K: np.ndarray
+    width: int
+    height: int
+    T_world_cam: np.ndarray
+    reprojection_px: float = 0.0
+    views: int = 0
+    corners: int = 0
+    error: dict = field(default_factory=dict)
+    """Against the simulator's truth: position_mm, rotation_deg, focal_pct (absent for a loaded file)."""
+
+    def intrinsics_for(self, width: int, height: int) -> np.ndarray:
+        """K at another resolution of the same sensor (pixel centres at integers, as OpenCV)."""
+        sx, sy = width / self.width, height / self.height
+        K = np.array(self.K, dtype=float)
+        return np.array(
+            [
+                [K[0, 0] * sx, 0.0, (K[0, 2] + 0.5) * sx - 0.5],
+                [0.0, K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5],
+                [0, 0, 1.0],
+            ]
+        )
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["K"] = np.asarray(self.K).tolist()
+        d["T_world_cam"] = np.asarray(self.T_world_cam).tolist()
+        return d
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the calibration JSON whole (a temporary file renamed into place)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Calibration:
+        """Read a calibration JSON; a missing or malformed file is a one-line ValueError."""
+        try:
+            d = json.loads(Path(path).read_text())
+            K = np.asarray(d["K"], dtype=float).reshape(3, 3)
+            T = np.asarray(d["T_world_cam"], dtype=float).reshape(4, 4)
+            w, h = int(d["width"]), int(d["height"])
+        except FileNotFoundError:
+            raise ValueError(f"calibration file {path} not found (write one: python -m pharmapick.calibrate)") from None
+        except (ValueError, KeyError, TypeError) as err:
+            raise ValueError(
+                f"calibration file {path} is not a calibration JSON ({type(err).__name__}: {err})"
+            ) from None
+        if not (np.isfinite(K).all() and np.isfinite(T).all() and K[0, 0] > 0 and w > 0 and h > 0):
+            raise ValueError(f"calibration file {path}: K, T_world_cam, width and height must be finite and positive")
+        return cls(K, w, h, T, float(d.get("reprojection_px", 0.0)), int(d.get("views", 0)), int(d.get("corners", 0)))
+
+
+def _model_xml(texture: str, table_pos, table_half, table_rgba, cam_pos, cam_quat, fovy, W, H) -> str:
+    bx, by = BOARD["squares"][0] * BOARD["square_m"] / 2, BOARD["squares"][1] * BOARD["square_m"] / 2
+    v = " ".join
+    return f"""
+<mujoco>
+  <visual><global offwidth="{W}" offheight="{H}"/><quality offsamples="0"/></visual>
+  <asset>
+    <texture name="board" type="2d" file="{texture}"/>
+    <material name="board" texture="board" specular="0" shininess="0"/>
+  </asset>
+  <worldbody>
+    <light name="main" directional="true" pos="1 1 1.5" dir="-0.19245 -0.19245 -0.96225"/>
+    <camera name="overhead" pos="{v(map(str, cam_pos))}" quat="{v(map(str, cam_quat))}" fovy="{fovy}"/>
+    <geom name="table" type="box" pos="{v(map(str, table_pos))}" size="{v(map(str, table_half))}"
+          rgba="{v(map(str, table_rgba))}" group="1"/>
+    <body name="board" mocap="true">
+      <geom name="board" type="plane" size="{bx} {by} 0.001" material="board" group="1"/>
+    </body>
+  </worldbody>
+</mujoco>"""
+
+
+def _quat_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_euler2Quat(q, np.radians([roll, pitch, yaw]), "xyz")
+    return q
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    return R.reshape(3, 3)
+
+
+def _board_to_plate(obj: np.ndarray) -> np.ndarray:
+    """Board coordinates (OpenCV: origin at the board image's top-left, x right, y down) -> the plate geom's frame
+    (centre origin, x right, y up as MuJoCo maps a 2-d texture onto a plane)."""
+    bx, by = BOARD["squares"][0] * BOARD["square_m"] / 2, BOARD["squares"][1] * BOARD["square_m"] / 2
+    p = np.asarray(obj, dtype=float).reshape(-1, 3)
+    return np.stack([p[:, 0] - bx, by - p[:, 1], np.zeros(len(p))], axis=1)
+
+
+class CalibrationRig:
+    """The calibration scene of one task (table, board on a mocap body, a camera and a light), built once; each
+    :meth:`calibrate` points its camera and light as the cell's and renders the views (~0.15 s a cell)."""
+
+    def __init__(self, task):
+        self.task = task
+        self.W, self.H = task.cam_w * SCALE, task.cam_h * SCALE
+        self.board = _board()
+        sq = BOARD["squares"]
+        img = self.board.generateImage((sq[0] * 80, sq[1] * 80), marginSize=0, borderBits=1)
+        table = task.table
+        half = (table.full_size[0] / 2, table.full_size[1] / 2, table.full_size[2] / 2)
+        table_pos = (table.offset[0], table.offset[1], table.top_z - half[2])
+        with tempfile.TemporaryDirectory(prefix="pharmapick_calib_") as tmp:
+            tex = os.path.join(tmp, "board.png")
+            cv2.imwrite(tex, cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
+            xml = _model_xml(
+                tex, table_pos, half, (0.3, 0.32, 0.35, 1.0), (0, 0, 1.5), (1, 0, 0, 0), 35.0, self.W, self.H
+            )
+            self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.camera = OverheadCamera(self.model, "overhead", self.W, self.H)
+        self.detector = cv2.aruco.CharucoDetector(self.board)
+
+    def close(self) -> None:
+        self.camera.close()
+
+    def calibrate(self, fixture: np.ndarray | None = None, sensor=None) -> Calibration:
+        """Calibrate the task's camera as it is mounted in its cell now (the cell's mounting error and field of
+        view; no pick's vibration). ``fixture``: the board's true offset (m) from where its fixture says;
+        ``sensor``: a function (rgb) -> rgb applied to each render (the camera's noise)."""
+        task, cm, cd = self.task, self.model, self.data
+        m = task.mj_model
+        cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
+        rz = task.randomizer
+        if rz is not None and rz.remembered:
+            cam_pos, cam_quat = rz.mounted_camera(task.cell)
+        else:
+            cam_pos, cam_quat = m.cam_pos[cam].copy(), m.cam_quat[cam].copy()
+        cm.cam_pos[0], cm.cam_quat[0], cm.cam_fovy[0] = cam_pos, cam_quat, m.cam_fovy[cam]
+        cm.light_dir[0] = m.light_dir[0]
+        cm.light_diffuse[0] = m.light_diffuse[0]
+        cm.light_specular[0] = 0.0
+        cm.vis.headlight.ambient[:] = m.vis.headlight.ambient
+        cm.vis.headlight.diffuse[:] = m.vis.headlight.diffuse
+        cm.vis.headlight.specular[:] = 0.0
+        fixture = np.zeros(3) if fixture is None else np.asarray(fixture, dtype=float)
+        table = task.table
+        obj_pts, img_pts, world_pts = [], [], []
+        for x, y, z, roll, pitch, yaw in _VIEWS:
+            q = _quat_rpy(roll, pitch, yaw)
+            nominal = np.array([table.offset[0] + x, table.offset[1] + y, table.top_z + z + 0.0005])
+            cd.mocap_pos[0] = nominal + fixture
+            cd.mocap_quat[0] = q
+            mujoco.mj_forward(cm, cd)
+            rgb, _, _ = self.camera.render(cd, segmentation=False)
+            if sensor is not None:
+                rgb = sensor(rgb)
+            corners, ids, _, _ = self.detector.detectBoard(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+            if ids is None or len(ids) < 6:
+                continue
+            obj, im = self.board.matchImagePoints(corners, ids)
+            plate = _board_to_plate(obj)
+            obj_pts.append(plate.astype(np.float32))
+            img_pts.append(im.reshape(-1, 2).astype(np.float32))
+            world_pts.append(plate @ _rot(q).T + nominal)
+        truth_K, truth_T = self.camera.intrinsics, self.camera.extrinsics(cd)
+        return _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, self.W, self.H)
+
+
+def calibrate_cell(task, fixture: np.ndarray | None = None, sensor=None) -> Calibration:
+    """One calibration of ``task``'s cell with a rig built for it and closed again (see :class:`CalibrationRig`)."""
+    rig = CalibrationRig(task)
+    try:
+        return rig.calibrate(fixture, sensor)
+    finally:
+        rig.close()
+
+
+def _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, W, H) -> Calibration:
+    if len(obj_pts) < 3:
+        raise RuntimeError(f"calibration: the board was found in {len(obj_pts)} of {len(_VIEWS)} views (need 3)")
+    K0 = truth_K.copy()
+    K0[0, 0] = K0[1, 1] = 0.5 * H / np.tan(np.radians(35.0) / 2)  # the nominal lens: the datasheet's focal length
+    flags = (
+        cv2.CALIB_USE_INTRINSIC_GUESS
+        | cv2.CALIB_FIX_PRINCIPAL_POINT
+        | cv2.CALIB_FIX_ASPECT_RATIO
+        | cv2.CALIB_ZERO_TANGENT_DIST
+        | cv2.CALIB_FIX_K1
+        | cv2.CALIB_FIX_K2
+        | cv2.CALIB_FIX_K3
+    )
+    _, K, _, _, _ = cv2.calibrateCamera(obj_pts, img_pts, (W, H), K0, np.zeros(5), flags=flags)
+    wp = np.concatenate(world_pts).astype(np.float64)
+    ip = np.concatenate(img_pts).astype(np.float64)
+    ok, rvec, tvec = cv2.solvePnP(wp, ip, K, None, flags=cv2.SOLVEPNP_SQPNP)
+    ok, rvec, tvec = cv2.solvePnP(wp, ip, K, None, rvec, tvec, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    proj, _ = cv2.projectPoints(wp, rvec, tvec, K, None)
+    reproj = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - ip) ** 2, axis=1))))
+    R_cw, _ = cv2.Rodrigues(rvec)
+    T = np.eye(4)
+    T[:3, :3] = R_cw.T
+    T[:3, 3] = (-R_cw.T @ tvec).ravel()
+    error = {
+        "position_mm": float(np.linalg.norm(T[:3, 3] - truth_T[:3, 3]) * 1000),
+        "rotation_deg": rotation_error_deg(T[:3, :3], truth_T[:3, :3]),
+        "focal_pct": float(abs(K[0, 0] / truth_K[0, 0] - 1) * 100),
+    }
+    return Calibration(K, W, H, T, reproj, len(obj_pts), len(ip), error)
