@@ -3,7 +3,9 @@
 PATH is an ``episodes.mcap`` or a run directory (all its ``episodes*.mcap``, in name order). Files from killed
 runs are read up to their last complete chunk. ``--where FIELD=VALUE[,VALUE...]`` keeps only the episodes whose
 FIELD is one of the values (``reason``, ``drug``, ``phase``, ``scene``, ``interlock``, ``success``, ``mispick``;
-repeat it to require several): the summary, the plot and the frames are then of those episodes alone, e.g.
+repeat it to require several), and ``--where FIELD<NUMBER`` (``<=``, ``>``, ``>=``, ``=``) compares a number: a
+randomization draw (``light_scale<0.7``, ``camera_tilt_deg>1``; :data:`~pharmapick.sim.randomization.DRAW_FIELDS`)
+or a measurement (``tilt_deg>5``). The summary, the plot and the frames are then of those episodes alone, e.g.
 ``--frames DIR --where reason=wrong_drug`` draws the dispensed mis-picks. A missing path, a file that is not MCAP,
 one cut inside its header, or a ``--where`` that is not FIELD=VALUE or names an unknown field is a one-line error
 on stderr and exit status 2; a filter that matches no episode is one line on stderr and exit status 1.
@@ -13,15 +15,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import re
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from pharmapick.analysis.plots import plot_learning_curve, write_frames
 from pharmapick.analysis.summary import format_summary, summarize
 from pharmapick.recording.reader import EpisodeRecord, McapReadError, read_episodes, read_log
+from pharmapick.sim.randomization import DRAW_FIELDS
 from pharmapick.validation import Allowed, OneLineParser, checked, path_type
 
 WHERE_FIELDS: dict[str, Callable[[EpisodeRecord], str]] = {
@@ -33,28 +39,80 @@ WHERE_FIELDS: dict[str, Callable[[EpisodeRecord], str]] = {
     "success": lambda ep: str(ep.success).lower(),
     "mispick": lambda ep: str(ep.mispick).lower(),
 }
-"""What ``--where`` can filter on: field name -> the episode's value as text."""
+"""What ``--where FIELD=VALUE`` can filter on: field name -> the episode's value as text."""
+NUMERIC_FIELDS: dict[str, Callable[[EpisodeRecord], float | None]] = {
+    **{name: (lambda ep, n=name: ep.randomization.get(n)) for name in DRAW_FIELDS},
+    **{name: (lambda ep, n=name: ep.outcome.get(n)) for name in ("lift_height", "tilt_deg", "force", "held_mass_g")},
+}
+"""What ``--where FIELD<VALUE`` (and ``<=``, ``>``, ``>=``, ``=``) can compare: the attempt's randomization draws
+(``/sim/randomization``) and its outcome's measurements; an episode without the value never matches."""
+_COMPARE: dict[str, Callable[[float, float], bool]] = {
+    "<=": lambda a, b: a <= b,
+    ">=": lambda a, b: a >= b,
+    "<": lambda a, b: a < b,
+    ">": lambda a, b: a > b,
+    "=": lambda a, b: a == b,
+}
 
 
-def where_filter(text: str) -> tuple[str, frozenset[str]]:
-    """An argparse ``type``: ``FIELD=VALUE[,VALUE...]`` -> (field, accepted values)."""
-    field, sep, values = text.partition("=")
-    field = field.strip()
-    accepted = frozenset(v.strip() for v in values.split(",") if v.strip())
-    if not sep or not field or not accepted:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected FIELD=VALUE[,VALUE...], e.g. reason=wrong_drug")
-    if field not in WHERE_FIELDS:
-        raise argparse.ArgumentTypeError(f"{text!r}: unknown field {field!r}; valid: {', '.join(WHERE_FIELDS)}")
-    return field, accepted
+class Where(NamedTuple):
+    """One ``--where`` filter: a field, an operator (``=`` for text fields) and the accepted values or the bound."""
+
+    field: str
+    op: str
+    values: frozenset[str]
+    bound: float = 0.0
+
+    def __str__(self) -> str:
+        return f"{self.field}{self.op}{','.join(sorted(self.values))}"
+
+    def passes(self, ep: EpisodeRecord) -> bool:
+        if self.field in WHERE_FIELDS:
+            return WHERE_FIELDS[self.field](ep) in self.values
+        value = NUMERIC_FIELDS[self.field](ep)
+        return value is not None and _COMPARE[self.op](float(value), self.bound)
 
 
-def matches(ep: EpisodeRecord, filters: Iterable[tuple[str, frozenset[str]]]) -> bool:
+def where_filter(text: str) -> Where:
+    """An argparse ``type``: ``FIELD=VALUE[,VALUE...]`` for a text field, ``FIELD<NUMBER`` (``<=``, ``>``, ``>=``,
+    ``=``) for a numeric one."""
+    match = re.fullmatch(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>|=)(.*)", text)
+    valid = ", ".join([*WHERE_FIELDS, *NUMERIC_FIELDS])
+    if match is None or not match.group(3).strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected FIELD=VALUE[,VALUE...] or FIELD<NUMBER, e.g. reason=wrong_drug or light_scale<0.7"
+        )
+    field, op, rest = match.group(1), match.group(2), match.group(3).strip()
+    if field in WHERE_FIELDS:
+        accepted = frozenset(v.strip() for v in rest.split(",") if v.strip())
+        if op != "=" or not accepted:
+            raise argparse.ArgumentTypeError(f"{text!r}: {field} is text: FIELD=VALUE[,VALUE...]")
+        return Where(field, op, accepted)
+    if field not in NUMERIC_FIELDS:
+        raise argparse.ArgumentTypeError(f"{text!r}: unknown field {field!r}; valid: {valid}")
+    try:
+        bound = float(rest)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: {field} is a number: {field}{op}NUMBER") from None
+    if not math.isfinite(bound):
+        raise argparse.ArgumentTypeError(f"{text!r}: the bound must be a finite number")
+    return Where(field, op, frozenset([rest]), bound)
+
+
+def matches(ep: EpisodeRecord, filters: Iterable[Where]) -> bool:
     """Whether an episode passes every ``--where`` filter."""
-    return all(WHERE_FIELDS[field](ep) in accepted for field, accepted in filters)
+    return all(f.passes(ep) for f in filters)
 
 
-def _describe(filters: Sequence[tuple[str, frozenset[str]]]) -> str:
-    return " ".join(f"{field}={','.join(sorted(values))}" for field, values in filters)
+def _describe(filters: Sequence[Where]) -> str:
+    return " ".join(str(f) for f in filters)
+
+
+def _present(f: Where, episodes: Sequence[EpisodeRecord]) -> str:
+    if f.field in WHERE_FIELDS:
+        return ", ".join(sorted({WHERE_FIELDS[f.field](ep) for ep in episodes})) or "none"
+    values = [v for ep in episodes if (v := NUMERIC_FIELDS[f.field](ep)) is not None]
+    return f"{min(values):g} to {max(values):g}" if values else "none"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -72,7 +130,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-frames", type=count, default=20, metavar="N", help=frames)
     window = "rolling success window in episodes (default %(default)s)"
     parser.add_argument("--window", type=count, default=50, metavar="N", help=window)
-    where = f"keep only episodes whose FIELD is one of the VALUEs (repeatable; fields: {', '.join(WHERE_FIELDS)})"
+    where = (
+        f"keep only episodes whose FIELD is one of the VALUEs (repeatable; fields: {', '.join(WHERE_FIELDS)}), or "
+        f"whose number FIELD<NUMBER (also <=, >, >=, =; fields: {', '.join(NUMERIC_FIELDS)})"
+    )
     parser.add_argument(
         "--where", type=where_filter, action="append", default=[], metavar="FIELD=VALUE[,VALUE]", help=where
     )
@@ -97,8 +158,7 @@ def run(args: argparse.Namespace) -> int:
         every = log.episodes
         log.episodes = [ep for ep in every if matches(ep, filters)]
         if not log.episodes:
-            seen = {f: sorted({WHERE_FIELDS[f](ep) for ep in every}) for f, _ in filters}
-            present = "; ".join(f"{f} values here: {', '.join(v) or 'none'}" for f, v in seen.items())
+            present = "; ".join(f"{f.field} values here: {_present(f, every)}" for f in filters)
             where = _describe(filters)
             print(f"no episode matches --where {where} ({len(every)} episodes read; {present})", file=sys.stderr)
             return 1

@@ -60,6 +60,8 @@ class EpisodeRecord:
     rgb_format: str = ""
     depth: np.ndarray | None = field(default=None, repr=False)
     annotations: Any = field(default=None, repr=False)
+    randomization: dict[str, float] = field(default_factory=dict)
+    """The attempt's domain-randomization draws (``/sim/randomization``; empty in logs written before it existed)."""
 
     @property
     def success(self) -> bool:
@@ -254,6 +256,7 @@ def _iter_log(log: McapLog, images: bool) -> Iterator[EpisodeRecord]:
                 rgb_format=rgb.format if rgb is not None else "",
                 depth=_depth_array(depth) if depth is not None else None,
                 annotations=parts.get(topics.ANNOTATIONS_TOPIC),
+                randomization=dict((parts.get(topics.RANDOMIZATION_TOPIC) or {}).get("values", {})),
             )
             if not _superseded(record, cutoff):
                 yield record

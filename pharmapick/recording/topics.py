@@ -20,6 +20,7 @@ ANNOTATIONS_TOPIC = "/perception/annotations"
 GRASP_TOPIC = "/grasp"
 OUTCOME_TOPIC = "/outcome"
 METRICS_TOPIC = "/train/metrics"
+RANDOMIZATION_TOPIC = "/sim/randomization"
 
 #: Name of the MCAP metadata record that holds the resolved config, package versions and seed.
 METADATA_NAME = "pharmapick"
@@ -83,6 +84,18 @@ OUTCOME_SCHEMA: dict[str, Any] = {
     "required": ["episode", "step", "phase", "success"],
 }
 
+RANDOMIZATION_SCHEMA: dict[str, Any] = {
+    "title": "pharmapick.Randomization",
+    "description": "The domain-randomization draws of one attempt (pharmapick.sim.randomization.DRAW_FIELDS; the clean "
+    "cell's neutral values under randomization=none).",
+    "type": "object",
+    "properties": {
+        **_EPISODE_FIELDS,
+        "values": {"type": "object", "additionalProperties": _NUMBER},
+    },
+    "required": ["episode", "step", "phase", "values"],
+}
+
 METRICS_SCHEMA: dict[str, Any] = {
     "title": "pharmapick.TrainMetrics",
     "description": "Scalar training/evaluation metrics (train/..., eval/..., time/...) at one step.",
@@ -99,6 +112,7 @@ JSON_TOPICS: dict[str, dict[str, Any]] = {
     GRASP_TOPIC: GRASP_SCHEMA,
     OUTCOME_TOPIC: OUTCOME_SCHEMA,
     METRICS_TOPIC: METRICS_SCHEMA,
+    RANDOMIZATION_TOPIC: RANDOMIZATION_SCHEMA,
 }
 
 #: Every topic and the schema name a viewer sees for it.

@@ -227,8 +227,10 @@ class EpisodeRecorder:
         chosen: int,
         grasp: Mapping[str, Any],
         outcome: Mapping[str, Any],
+        randomization: Mapping[str, float] | None = None,
     ) -> bool:
-        """Write one grasp attempt (RGB HxWx3 uint8, depth HxW metres); False when the mode skips it."""
+        """Write one grasp attempt (RGB HxWx3 uint8, depth HxW metres; ``randomization``: the attempt's draws, to
+        ``/sim/randomization``); False when the mode skips it."""
         self._check_open()
         if phase not in ("train", "eval"):
             raise ValueError(f"phase {phase!r} is not one of train, eval")
@@ -249,6 +251,7 @@ class EpisodeRecorder:
             int(chosen),
             _json_bytes({**ids, **grasp}),
             _json_bytes({**ids, **outcome}),
+            None if randomization is None else _json_bytes({**ids, "values": dict(randomization)}),
         )
         self._submit(self._write_episode, job)
         return True
@@ -337,6 +340,7 @@ class EpisodeRecorder:
         chosen: int,
         grasp: bytes,
         outcome: bytes,
+        randomization: bytes | None = None,
     ) -> None:
         stamp = Timestamp(seconds=t // 1_000_000_000, nanos=t % 1_000_000_000)
         ext = ".jpg" if self.image_format == "jpeg" else ".png"
@@ -362,6 +366,8 @@ class EpisodeRecorder:
         ann = build_annotations(stamp, detections, candidates, chosen, episode)
         self._write(topics.ANNOTATIONS_TOPIC, ann.SerializeToString(), t, episode)
         self._write(topics.GRASP_TOPIC, grasp, t, episode)
+        if randomization is not None:
+            self._write(topics.RANDOMIZATION_TOPIC, randomization, t, episode)
         # /outcome is written last: a reader counts an episode as complete once it has read it.
         self._write(topics.OUTCOME_TOPIC, outcome, t, episode)
         self.episodes_written += 1

@@ -452,14 +452,15 @@ class Randomizer:
     # ------------------------------------------------------------------------------------------ the sensor
     def _noise(self, rng: np.random.Generator, n: int, kind: str) -> np.ndarray:
         """``n`` float32 draws (``normal``: standard normal, ``uniform``: [0, 1)) as a slice of a fixed bank at an
-        offset drawn from ``rng``: ~20x cheaper than fresh draws per pixel, and as reproducible."""
+        offset drawn from ``rng``: ~20x cheaper than fresh draws per pixel, and as reproducible (one bank per size,
+        seeded by (kind, size), so what one image size draws never depends on which sizes came before)."""
         banks = self.__dict__.setdefault("_banks", {})
-        bank = banks.get(kind)
-        if bank is None or len(bank) < 2 * n:
-            gen = np.random.default_rng([7, len(kind)])
+        bank = banks.get((kind, n))
+        if bank is None:
+            gen = np.random.default_rng([7, len(kind), n])
             size = max(1 << 20, 2 * n)
             bank = gen.standard_normal(size, dtype=np.float32) if kind == "normal" else gen.random(size, np.float32)
-            banks[kind] = bank
+            banks[(kind, n)] = bank
         start = int(rng.integers(len(bank) - n))
         return bank[start : start + n]
 
@@ -479,14 +480,14 @@ class Randomizer:
         return img
 
     def _level_noise(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """The RGB noise bank in whole levels as its positive and negative parts (uint8, for saturating adds)."""
-        bank = self.__dict__.get("_levels")
-        if bank is None or len(bank[0]) < 2 * n:
-            gen = np.random.default_rng([7, 1])
+        """The RGB noise bank of images of ``n`` values in whole levels, as its positive and negative parts (uint8,
+        for saturating adds); one per size, as :meth:`_noise`."""
+        banks = self.__dict__.setdefault("_levels", {})
+        if n not in banks:
+            gen = np.random.default_rng([7, 1, n])
             noise = np.rint(gen.standard_normal(max(1 << 20, 2 * n)) * self.cfg.rgb_noise)
-            bank = (np.clip(noise, 0, 255).astype(np.uint8), np.clip(-noise, 0, 255).astype(np.uint8))
-            self._levels = bank
-        return bank
+            banks[n] = (np.clip(noise, 0, 255).astype(np.uint8), np.clip(-noise, 0, 255).astype(np.uint8))
+        return banks[n]
 
     def sense(self, rgb: np.ndarray, depth: np.ndarray, pick: PickDraw) -> tuple[np.ndarray, np.ndarray]:
         """The camera's picture and depth map as its sensors give them: (rgb uint8, depth float32 m, 0 = invalid)."""

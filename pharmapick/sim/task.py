@@ -23,6 +23,7 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import new_element
 
+from pharmapick.sim.calibration import Calibration, CalibrationRig
 from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.criteria import GraspCriteria
@@ -481,8 +482,6 @@ class PharmacyPick(ManipulationEnv):
             return K, T
         key = self.base_seed if mode == "estimate" else mode
         if key not in self._calibrations:
-            from pharmapick.sim.calibration import Calibration, CalibrationRig
-
             if mode == "estimate":
                 if self._rig is None:
                     self._rig = CalibrationRig(self)

@@ -10,6 +10,7 @@ from tensordict import TensorDictBase
 
 from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASONS
+from pharmapick.sim.randomization import DRAW_FIELDS
 
 TRAIN_REASONS = tuple(r for r in REASONS if r != "success")
 """The outcome reasons logged as ``train/reason_<name>`` (the share of a batch's attempts): every failure reason
@@ -114,8 +115,16 @@ def record_steps(
             chosen=grasp["candidate_index"],
             grasp=grasp,
             outcome=outcome,
+            randomization=_draws(td),
         )
     return written
+
+
+def _draws(td: TensorDictBase) -> dict[str, float] | None:
+    """The attempt's randomization draws by name (None when the observation has none)."""
+    if "randomization" not in td.keys():
+        return None
+    return dict(zip(DRAW_FIELDS, (round(float(v), 6) for v in td["randomization"].tolist()), strict=True))
 
 
 def eval_recorder(recorder, *, step: int, catalogue, scene: str) -> Callable[[int, TensorDictBase], None] | None:

@@ -31,6 +31,7 @@ from pharmapick.perception.detector.model import (
     DrugSegNet,
     LearnedDetector,
     cell_centres,
+    load_detector_net,
     save_detector_net,
 )
 from pharmapick.sim.catalogue import Catalogue
@@ -215,6 +216,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", default="outputs/train_detector", help="checkpoint folder")
     parser.add_argument("--weights", default="outputs/train_detector/learned_detector.pt", help="final weights")
     parser.add_argument("--resume", action="store_true", help="continue WORK/checkpoint.pt")
+    parser.add_argument(
+        "--init", default=None, help="start from these weights (fine-tuning; their widths replace --widths)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
@@ -227,7 +231,14 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    net = DrugSegNet(DetectorNetConfig(n_drugs=len(Catalogue()), widths=tuple(args.widths)))
+    if args.init is not None:
+        try:
+            net = load_detector_net(args.init).train()
+        except FileNotFoundError as err:
+            print(f"error: --init: {err}", file=sys.stderr)
+            return 2
+    else:
+        net = DrugSegNet(DetectorNetConfig(n_drugs=len(Catalogue()), widths=tuple(args.widths)))
     t0 = time.perf_counter()
     history = train(
         net,
@@ -243,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     seconds = time.perf_counter() - t0
     provenance = {
         "command": "python -m pharmapick.perception.detector.train " + " ".join(sys.argv[1:] if argv is None else argv),
+        "init": args.init,
         "train_data": data.meta,
         "val_data": val.meta if val is not None else None,
         "images": len(data),
