@@ -28,7 +28,7 @@ from omegaconf import OmegaConf
 from pharmapick.resources import config_dir
 from pharmapick.validation import require_valid, setting
 
-GROUPS = ("algo", "env", "robot", "noise", "detector", "logger")
+GROUPS = ("algo", "env", "robot", "noise", "detector", "randomization", "logger")
 
 
 @dataclass
@@ -102,6 +102,11 @@ def build_config(meta: dict, overrides: list[str]):
                 valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.yaml")))
                 raise ValueError(f"{key}={value}: unknown option; valid: {valid}")
             node = OmegaConf.create(yaml.safe_load(path.read_text()) or {})
+            if key == "randomization":  # a preset replaces the ranges whole: none of the training's stay behind
+                from pharmapick.sim.randomization import RandomizationConfig
+
+                cfg.env.randomization = OmegaConf.merge(OmegaConf.structured(RandomizationConfig), node)
+                continue
             if key == "env":  # a scene file replaces the scene and catalogue (no stale fields from training)
                 from pharmapick.sim.scenes import SceneConfig
 

@@ -21,7 +21,7 @@ import torch
 from pharmapick.envs.stack import DetectorConfig
 from pharmapick.perception.detector.data import DATA_SCENES
 from pharmapick.sim.scenes import SceneConfig
-from pharmapick.training.config import TrainConfig
+from pharmapick.training.config import RANDOMIZATION_PRESETS, TrainConfig
 from pharmapick.validation import Allowed, checked, option
 
 __all__ = ["add_arguments", "check", "run"]
@@ -34,6 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--warmup", type=checked(int, Allowed(ge=0)), default=10, help="untimed images first")
     parser.add_argument("--weights", **option(DetectorConfig, "weights", type=checked(str, Allowed(path="file"))))
     parser.add_argument("--seed", **option(TrainConfig, "seed"))
+    parser.add_argument(
+        "--randomization",
+        choices=RANDOMIZATION_PRESETS,
+        default="none",
+        help="domain randomization of the renders (default %(default)s; the shipped weights trained on standard)",
+    )
+    cells = "a new cell every this many images (default: 50 under randomization, else 0: one cell)"
+    parser.add_argument("--cell-every", type=checked(int, Allowed(ge=0)), default=None, help=cells)
 
 
 def check(args: argparse.Namespace) -> str | None:
@@ -52,7 +60,10 @@ def run(args: argparse.Namespace) -> dict:
     cv2.setNumThreads(1)
     detector = LearnedDetector(load_detector_net(args.weights))
     frames, labels = [], []
-    for lf in labelled_frames(args.scene, args.seed, args.warmup + args.images):
+    randomization = getattr(args, "randomization", "none")
+    cell_every = getattr(args, "cell_every", None)
+    cell_every = (0 if randomization == "none" else 50) if cell_every is None else cell_every
+    for lf in labelled_frames(args.scene, args.seed, args.warmup + args.images, randomization, cell_every):
         f = lf.frame  # what the detector may use (no segmentation): rgb, depth and the camera
         frames.append(Frame(rgb=f.rgb, depth=f.depth, K=f.K, T_world_cam=f.T_world_cam, table_height=f.table_height))
         labels.append((lf.boxes, lf.drugs, lf.visible_px, lf.target))
@@ -73,6 +84,8 @@ def run(args: argparse.Namespace) -> dict:
         "p95_ms": float(np.percentile(ms, 95)),
         "threads": torch.get_num_threads(),
         "scene": args.scene,
+        "randomization": randomization,
+        "cell_every": cell_every,
         "seed": args.seed,
         "weights": args.weights or "default",
     }

@@ -9,6 +9,7 @@ decorated with :func:`register_detector`).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, fields
 
@@ -91,6 +92,11 @@ def drug_descriptors(catalogue: Catalogue, gain: float = LABEL_GAIN) -> list[Dru
     ]
 
 
+DEPTH_DETECTOR_LAYOUTS = ("scatter",)
+"""The scene layouts the depth detector is for: it segments packs by their height above the table and colour, so
+touching packs (``clutter``) merge (success 0.02 there, 165 of 200 perception_failed)."""
+_LOG = logging.getLogger("pharmapick.perception")
+
 Detector = Callable[[Frame], list]
 """What ``CandidateRegions`` calls: ``detector(frame) -> list of detections`` (boxes with a drug and a confidence)."""
 DetectorBuilder = Callable[[DetectorConfig, Catalogue, int | None], Detector]
@@ -155,6 +161,14 @@ def make_perception_env(
     base = base_env if base_env is not None else make_env(scene, robot, seed=seed, **env_overrides)
     det_seed, sel_seed = stack_seeds(seed)
     detector = make_detector(cfg.detector, base.catalogue, seed=det_seed)
+    layout = base.task.scene.layout
+    if cfg.detector.name == "depth" and layout not in DEPTH_DETECTOR_LAYOUTS:
+        _LOG.warning(
+            "detector=depth is for separated packs (scene layouts: %s); on %r it finds ~2%% of touching packs "
+            "(docs/detector.md): use detector=learned",
+            ", ".join(DEPTH_DETECTOR_LAYOUTS),
+            layout,
+        )
     regions = CandidateRegions(
         detector,
         spacing_px=cfg.spacing_px,

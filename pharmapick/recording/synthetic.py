@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from pharmapick.recording.writer import EpisodeRecorder
+from pharmapick.sim.randomization import neutral_summary
 
 DRUGS = ("aspirin", "ibuprofen", "paracetamol")
 SCENES = ("multi_drug", "single_drug")
@@ -92,6 +93,8 @@ def synthetic_episode(
             "drug": DRUGS[episode % 2],
             "scene": SCENES[episode % len(SCENES)],
         },
+        # No draw from rng: the episodes' other values stay what they were before this topic existed.
+        "randomization": {**neutral_summary(), "light_scale": 0.5 + (episode % 10) / 10, "exposure": 1.0},
     }
 
 

@@ -159,3 +159,22 @@ def test_where_bad_syntax_is_a_one_line_error(run_dir, capsys) -> None:
         assert main([str(directory), "--where", bad]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("error: argument --where:")
+
+
+def test_where_compares_randomization_draws_and_measurements(run_dir, capsys) -> None:
+    directory, _ = run_dir
+    log = read_log(directory, images=False)
+    assert {round(ep.randomization["light_scale"], 6) for ep in log.episodes} == {0.5 + k / 10 for k in range(10)}
+    dim = _replay_json(capsys, str(directory), "--where", "light_scale<0.7")
+    bright = _replay_json(capsys, str(directory), "--where", "light_scale>=0.7")
+    assert dim["episodes"] == N // 5 and dim["episodes"] + bright["episodes"] == N and dim["where"] == "light_scale<0.7"
+    both = _replay_json(capsys, str(directory), "--where", "light_scale<=0.6", "--where", "lift_height>0.01")
+    assert both["episodes"] == sum(
+        ep.randomization["light_scale"] <= 0.6 and ep.outcome["lift_height"] > 0.01 for ep in log.episodes
+    )
+    assert main([str(directory), "--where", "light_scale<0.1"]) == 1
+    assert "light_scale values here: 0.5 to 1.4" in capsys.readouterr().err
+    for bad in ("light_scale<dark", "light_scale=~1", "reason<3", "glare>1"):
+        assert main([str(directory), "--where", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("error: argument --where:")

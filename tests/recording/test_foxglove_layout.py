@@ -12,6 +12,7 @@ from pharmapick.recording.topics import (
     JSON_TOPICS,
     METRICS_TOPIC,
     OUTCOME_TOPIC,
+    RANDOMIZATION_TOPIC,
     RGB_TOPIC,
 )
 
@@ -56,7 +57,7 @@ def test_every_topic_the_layout_names_is_recorded_and_every_recorded_topic_is_sh
     assert set(images) == {RGB_TOPIC, DEPTH_TOPIC}
     assert set(images[RGB_TOPIC]["annotations"]) == {ANNOTATIONS_TOPIC}  # detections, candidates, chosen grasp
     raw = {cfg["topicPath"] for cfg in _panels("RawMessages").values()}
-    assert raw == {GRASP_TOPIC, OUTCOME_TOPIC}
+    assert raw == {GRASP_TOPIC, OUTCOME_TOPIC, RANDOMIZATION_TOPIC}
     plotted = {topic for topic, _ in _plot_paths()}
     assert plotted == {METRICS_TOPIC}
     named = set(images) | set(images[RGB_TOPIC]["annotations"]) | raw | plotted

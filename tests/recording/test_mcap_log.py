@@ -34,6 +34,7 @@ EXPECTED_SCHEMAS = {
     "/grasp": ("pharmapick.Grasp", "jsonschema", "json"),
     "/outcome": ("pharmapick.Outcome", "jsonschema", "json"),
     "/train/metrics": ("pharmapick.TrainMetrics", "jsonschema", "json"),
+    "/sim/randomization": ("pharmapick.Randomization", "jsonschema", "json"),
 }
 
 
