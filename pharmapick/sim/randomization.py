@@ -65,6 +65,11 @@ class RandomizationConfig:
     """truth | estimate | PATH of a calibration JSON (``python -m pharmapick.calibrate``)."""
     calibration_fixture_mm: float = setting(0.0, ge=0, le=10)
     """estimate: how far (+-, mm, per axis) the calibration board really lies from where its fixture says."""
+    calibration_error_mm: float = setting(0.0, ge=0, le=100)
+    """A miscalibration: the camera position perception is told is this far (mm) from the calibration's, in a
+    direction drawn per cell (an evaluation knob for the robustness table; 0 in every preset)."""
+    calibration_error_deg: float = setting(0.0, ge=0, le=10)
+    """A miscalibration: the told camera rotation is off by this angle (degrees) about an axis drawn per cell."""
     # ---- per cell
     camera_mount_mm: float = setting(0.0, ge=0, le=50)
     """Camera mounting error per axis, +- mm (fixed per cell)."""
@@ -274,6 +279,8 @@ class CellDraw:
     extra_lights: list[tuple[np.ndarray, float]]  # (position, intensity) of each extra lamp
     table_rgb: np.ndarray
     fixture: np.ndarray  # the calibration board's true offset from its fixture (m)
+    told_offset: np.ndarray  # the miscalibration's position error (m, world)
+    told_rotation: np.ndarray  # the miscalibration's rotation vector (rad, camera frame)
 
 
 @dataclass
@@ -337,7 +344,23 @@ class Randomizer:
         shade = _uniform(rng, c.table_shade)
         tint = rng.uniform(-1, 1, 3) * c.table_tint
         fixture = rng.uniform(-1, 1, 3) * np.array([1.0, 1.0, 0.0]) * c.calibration_fixture_mm / 1000.0
-        return CellDraw(cam_pos, cam_rot, fovy, d / np.linalg.norm(d), extra, shade + tint, fixture)
+        way, axis = rng.normal(size=3), rng.normal(size=3)
+        told_offset = way / np.linalg.norm(way) * c.calibration_error_mm / 1000.0
+        told_rotation = axis / np.linalg.norm(axis) * np.deg2rad(c.calibration_error_deg)
+        return CellDraw(
+            cam_pos, cam_rot, fovy, d / np.linalg.norm(d), extra, shade + tint, fixture, told_offset, told_rotation
+        )
+
+    def miscalibrate(self, T: np.ndarray, cell: CellDraw) -> np.ndarray:
+        """T_world_cam as a miscalibration of ``calibration_error_mm/deg`` tells it (T itself when both are 0)."""
+        if not (self.cfg.calibration_error_mm or self.cfg.calibration_error_deg):
+            return T
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, rotvec_quat(cell.told_rotation))
+        out = T.copy()
+        out[:3, :3] = T[:3, :3] @ R.reshape(3, 3)
+        out[:3, 3] = T[:3, 3] + cell.told_offset
+        return out
 
     def draw_pick(self, rng: np.random.Generator, n_boxes: int, cell: CellDraw) -> PickDraw:
         c = self.cfg

@@ -477,6 +477,12 @@ class PharmacyPick(ManipulationEnv):
         """The camera (K, T_world_cam) perception is told: the true one (``calibration: truth``), this cell's
         calibration (``estimate``: run once per cell, :func:`~pharmapick.sim.calibration.calibrate_cell`) or a
         calibration file's."""
+        K, T = self._calibrated(K, T)
+        if self.randomizer is not None and self.cell is not None:
+            T = self.randomizer.miscalibrate(T, self.cell)
+        return K, T
+
+    def _calibrated(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mode = self.randomization.calibration
         if mode == "truth":
             return K, T

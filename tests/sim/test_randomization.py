@@ -185,3 +185,14 @@ def test_calibration_recovers_a_known_pose_within_its_stated_error(tmp_path):
         Calibration.load(tmp_path / "bad.json")
     with pytest.raises(ValueError, match="not found"):
         Calibration.load(tmp_path / "missing.json")
+
+
+def test_a_miscalibration_moves_only_the_pose_perception_is_told():
+    clean, wrong = _task(10), _task(10, calibration_error_mm=10.0, calibration_error_deg=1.0)
+    try:
+        (c, *_), (w, *_) = _episodes(clean, 1)[0], _episodes(wrong, 1)[0]
+    finally:
+        clean.close(), wrong.close()
+    assert np.array_equal(c["rgb"], w["rgb"]) and np.array_equal(c["depth"], w["depth"])
+    assert np.linalg.norm(w["extrinsics"][:3, 3] - c["extrinsics"][:3, 3]) == pytest.approx(0.010)
+    assert rotation_error_deg(w["extrinsics"][:3, :3], c["extrinsics"][:3, :3]) == pytest.approx(1.0)
