@@ -1,5 +1,7 @@
 # pharmapick training configuration. Compose with groups, e.g.
-#   python train.py algo=self_ddpg env=multi_drug robot=gantry noise=default detector=oracle randomization=none logger=csv
+#   python train.py algo=self_ddpg env=multi_drug robot=gantry noise=default detector=learned randomization=standard logger=csv
+# (the defaults: the image-only pipeline on a randomized, calibrated cell; detector=oracle randomization=none is the
+# clean cell of the paper's reproduction, experiment=paper)
 # The typed schema (every field documented) is pharmapick/training/config.py.
 defaults:
   - train_schema
@@ -7,8 +9,8 @@ defaults:
   - env: multi_drug
   - robot: gantry
   - noise: default
-  - detector: oracle
-  - randomization: none
+  - detector: learned
+  - randomization: standard
   - logger: csv
   - experiment: null
   - _self_

@@ -201,11 +201,14 @@ class CalibrationRig:
         else:
             cam_pos, cam_quat = m.cam_pos[cam].copy(), m.cam_quat[cam].copy()
         cm.cam_pos[0], cm.cam_quat[0], cm.cam_fovy[0] = cam_pos, cam_quat, m.cam_fovy[cam]
+        # The cell's fixtures at their nominal levels (an installer's lighting, not one pick's): a calibration
+        # depends on the cell alone, so a resumed run is told what an uninterrupted one was.
+        lights = rz.nominal_lights() if rz is not None and rz.remembered else None
+        if lights is None:
+            lights = (m.light_diffuse[0].copy(), m.vis.headlight.ambient.copy(), m.vis.headlight.diffuse.copy())
         cm.light_dir[0] = m.light_dir[0]
-        cm.light_diffuse[0] = m.light_diffuse[0]
+        cm.light_diffuse[0], cm.vis.headlight.ambient[:], cm.vis.headlight.diffuse[:] = lights
         cm.light_specular[0] = 0.0
-        cm.vis.headlight.ambient[:] = m.vis.headlight.ambient
-        cm.vis.headlight.diffuse[:] = m.vis.headlight.diffuse
         cm.vis.headlight.specular[:] = 0.0
         fixture = np.zeros(3) if fixture is None else np.asarray(fixture, dtype=float)
         table = task.table

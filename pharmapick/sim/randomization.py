@@ -430,6 +430,11 @@ class Randomizer:
     def remembered(self) -> bool:
         return self._base is not None
 
+    def nominal_lights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(main light diffuse, head light ambient, head light diffuse) as compiled: no pick's level or colour."""
+        b = self._base
+        return b["light_diffuse"][0].copy(), b["head_ambient"].copy(), b["head_diffuse"].copy()
+
     def mounted_camera(self, cell: CellDraw | None) -> tuple[np.ndarray, np.ndarray]:
         """(position, quaternion) of the camera as mounted in ``cell``: its mounting error, no pick's vibration."""
         b = self._base

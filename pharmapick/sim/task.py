@@ -494,8 +494,10 @@ class PharmacyPick(ManipulationEnv):
                 fixture = self.cell.fixture if self.cell is not None else np.zeros(3)
                 sensor = None
                 if self.randomizer is not None and self.pick_draw is not None:
-                    draw = self.pick_draw
-                    sensor = lambda rgb: self.randomizer.sense_rgb(rgb, draw)  # noqa: E731
+                    # The camera's noise on the calibration views, from the cell's stream (no pick's exposure).
+                    rng = np.random.default_rng([self.base_seed, _STREAMS["cell"], 1])
+                    draw = replace(self.pick_draw, exposure=1.0, white_balance=np.ones(3))
+                    sensor = lambda rgb: self.randomizer.sense_rgb(rgb, draw, rng)  # noqa: E731
                 calib = self._rig.calibrate(fixture, sensor)
             else:
                 calib = Calibration.load(mode)

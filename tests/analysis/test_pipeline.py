@@ -157,7 +157,12 @@ def test_diagnose_tells_policy_from_action_space_bound(sweep):
 
 def test_evaluate_held_out_scene_and_bad_input(sweep, tmp_path):
     proc = _module(
-        "pharmapick.evaluate", f"checkpoint={sweep / 's0'}", "episodes=2", "env=multi_drug_heldout", f"out={tmp_path}"
+        "pharmapick.evaluate",
+        f"checkpoint={sweep / 's0'}",
+        "episodes=2",
+        "env=multi_drug_heldout",
+        "detector=oracle",
+        f"out={tmp_path}",
     )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.strip().splitlines()[-1])["scene"] == "multi_drug_heldout"

@@ -102,6 +102,24 @@ def _transform(x, cells, boxes, k: int):
     return x.contiguous(), cells.contiguous(), boxes
 
 
+PHOTOMETRIC = {"gain": (0.55, 1.6), "channel": 0.1, "noise": 4.0}
+"""``--photometric``: each image's RGB times a gain drawn in ``gain`` and per channel within +-``channel``, plus
+Gaussian noise of ``noise`` levels: brightness, white balance and sensor noise wider than any randomization preset,
+as augmentation (the renders themselves stay as rendered)."""
+
+
+def _photometric(x: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+    """The batch ``x`` (uint8 [B, 4, H, W]) with :data:`PHOTOMETRIC` applied to its RGB channels."""
+    b = x.shape[0]
+    lo, hi = PHOTOMETRIC["gain"]
+    gain = lo + (hi - lo) * torch.rand(b, 1, 1, 1, generator=gen)
+    gain = gain * (1 + PHOTOMETRIC["channel"] * (2 * torch.rand(b, 3, 1, 1, generator=gen) - 1))
+    rgb = x[:, :3].float() * gain + PHOTOMETRIC["noise"] * torch.randn(x[:, :3].shape, generator=gen)
+    out = x.clone()
+    out[:, :3] = rgb.round().clamp(0, 255).to(torch.uint8)
+    return out
+
+
 def batch_targets(cells: torch.Tensor, boxes: torch.Tensor, drugs: torch.Tensor) -> dict[str, torch.Tensor]:
     """Per-cell targets from the cell map [B, h, w] (slot + 1), boxes [B, M, 5] and drugs [B, M]."""
     B, h, w = cells.shape
@@ -150,8 +168,10 @@ def train(
     work: Path | None = None,
     resume: bool = False,
     progress: bool = True,
+    photometric: bool = False,
 ) -> list[dict]:
-    """Train ``net`` in place; returns per-epoch mean losses. Checkpoints to ``work/checkpoint.pt`` each epoch."""
+    """Train ``net`` in place; returns per-epoch mean losses. Checkpoints to ``work/checkpoint.pt`` each epoch.
+    ``photometric``: augment each batch's colours (:data:`PHOTOMETRIC`)."""
     from tqdm import tqdm
 
     gen = torch.Generator().manual_seed(seed)
@@ -176,6 +196,8 @@ def train(
             idx = order[step * batch_size : (step + 1) * batch_size]
             k = int(torch.randint(8, (1,), generator=gen))
             x, cells, boxes = _transform(data.x[idx], data.cells[idx], data.boxes[idx], k)
+            if photometric:
+                x = _photometric(x, gen)
             losses = detector_loss(net, net(x), batch_targets(cells, boxes, data.drugs[idx]))
             opt.zero_grad(set_to_none=True)
             losses["loss"].backward()
@@ -219,6 +241,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--init", default=None, help="start from these weights (fine-tuning; their widths replace --widths)"
     )
+    parser.add_argument(
+        "--photometric", action="store_true", help="augment brightness, white balance and noise (PHOTOMETRIC)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
@@ -250,11 +275,13 @@ def main(argv: list[str] | None = None) -> int:
         work=Path(args.work),
         resume=args.resume,
         progress=not args.quiet,
+        photometric=args.photometric,
     )
     seconds = time.perf_counter() - t0
     provenance = {
         "command": "python -m pharmapick.perception.detector.train " + " ".join(sys.argv[1:] if argv is None else argv),
         "init": args.init,
+        "photometric": PHOTOMETRIC if args.photometric else None,
         "train_data": data.meta,
         "val_data": val.meta if val is not None else None,
         "images": len(data),
