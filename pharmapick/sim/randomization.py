@@ -191,11 +191,14 @@ DRAW_FIELDS: tuple[str, ...] = (
     "depth_invalid",
     "seal",
     "target_label_variant",
+    "told_error_mm",
+    "told_error_deg",
 )
 """The per-episode summary of the draws, in this order: the ``randomization`` observation vector, the MCAP topic
 ``/sim/randomization`` and ``replay --where`` (e.g. ``light_scale<0.7``). camera_offset_mm / camera_tilt_deg: the
 camera's distance and angle from where it was designed to sit (mount + vibration); depth_sigma_mm: the axial noise at
-0.7 m; depth_invalid: the share of invalid depth pixels."""
+0.7 m; depth_invalid: the share of invalid depth pixels; told_error_mm / told_error_deg: how far the camera pose
+perception was told is from the true one this pick (calibration error, miscalibration and vibration together)."""
 
 
 def neutral_summary() -> dict[str, float]:

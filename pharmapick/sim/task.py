@@ -23,7 +23,7 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import new_element
 
-from pharmapick.sim.calibration import Calibration, CalibrationRig
+from pharmapick.sim.calibration import Calibration, CalibrationRig, rotation_error_deg
 from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.criteria import GraspCriteria
@@ -370,7 +370,9 @@ class PharmacyPick(ManipulationEnv):
     def randomization_summary(self) -> dict[str, float]:
         """This episode's draws in :data:`~pharmapick.sim.randomization.DRAW_FIELDS` (the clean cell's values for
         ``none``)."""
-        return dict(self.pick_draw.summary) if self.pick_draw is not None else neutral_summary()
+        out = dict(self.pick_draw.summary) if self.pick_draw is not None else neutral_summary()
+        out["told_error_mm"], out["told_error_deg"] = getattr(self, "_told_error", (0.0, 0.0))
+        return out
 
     def settle(self, steps: int) -> None:
         """Let the boxes come to rest for `steps` physics steps and take their poses as the episode's resting ones
@@ -471,6 +473,11 @@ class PharmacyPick(ManipulationEnv):
         if self.randomizer is not None and self.pick_draw is not None:
             out["rgb"], out["depth"] = self.randomizer.sense(rgb, depth, self.pick_draw)
         out["intrinsics"], out["extrinsics"] = self.told_camera(K, T)
+        told = out["extrinsics"]
+        self._told_error = (
+            float(np.linalg.norm(told[:3, 3] - T[:3, 3]) * 1000.0),
+            rotation_error_deg(told[:3, :3], T[:3, :3]),
+        )
         return out
 
     def told_camera(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -25,6 +25,7 @@ from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.grasp_metrics import cornell_success, suction_point_success, world_top_face_rect
 from pharmapick.sim.outcomes import REASONS
+from pharmapick.sim.randomization import DRAW_FIELDS
 from pharmapick.training.eval_workers import EvalWorkers, run_episode
 
 
@@ -81,6 +82,8 @@ class EvalResult:
     reasons: dict[str, int] = field(default_factory=dict)
     per_drug: dict[str, dict[str, int]] = field(default_factory=dict)
     """Requested drug -> {"episodes", "successes", "mispicks", "dispensed_mispicks"}."""
+    told_error: tuple[float, float] = (0.0, 0.0)
+    """Mean over the attempts of how far the camera pose perception was told was from the truth (mm, degrees)."""
 
     @property
     def dispensed_mispicks(self) -> int:
@@ -105,6 +108,8 @@ class EvalResult:
             "eval/success_rate": self.successes / n,
             "eval/success_ci95_low": lo,
             "eval/success_ci95_high": hi,
+            "eval/told_camera_error_mm": self.told_error[0],
+            "eval/told_camera_error_deg": self.told_error[1],
             "eval/mispicks": float(self.mispicks),
             "eval/mispick_rate": self.mispicks / n,
             "eval/dispensed_mispicks": float(self.dispensed_mispicks),
@@ -137,6 +142,8 @@ def evaluate(
     the attempts run in those processes (on the weights of the agent they serve; ``policy`` is not used) and arrive
     here in episode order: the same result."""
     successes = mispicks = cornell = suction = 0
+    told_mm = told_deg = 0.0
+    told_at = (DRAW_FIELDS.index("told_error_mm"), DRAW_FIELDS.index("told_error_deg"))
     reasons: dict[str, int] = {}
     per_drug: dict[str, dict[str, int]] = {}
     names = [d.name for d in env.base_env.catalogue.drugs]
@@ -159,6 +166,10 @@ def evaluate(
             row["successes"] += bool(out["success"])
             row["mispicks"] += bool(out["mispick"])
             row["dispensed_mispicks"] += reason == "wrong_drug"
+            if "randomization" in td.keys():
+                draws = td["randomization"].reshape(-1)
+                told_mm += float(draws[told_at[0]])
+                told_deg += float(draws[told_at[1]])
             g = grasp_metrics(td)
             cornell += g["cornell"]
             suction += g["suction_point"]
@@ -166,4 +177,5 @@ def evaluate(
                 on_episode(i, td)
     seconds = time.perf_counter() - t0
     per_drug = dict(sorted(per_drug.items()))
-    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug)
+    told = (told_mm / max(episodes, 1), told_deg / max(episodes, 1))
+    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug, told)
