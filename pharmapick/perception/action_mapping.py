@@ -110,8 +110,14 @@ def pixel_to_action(uv: np.ndarray, box: np.ndarray) -> np.ndarray:
     return np.stack([(c * du + s * dv) / (b[..., 2] / 2), (-s * du + c * dv) / (b[..., 3] / 2)], axis=-1)
 
 
+HOLE_FILL_RADII_PX = (2, 4)
+"""Where the nearest pixel's depth is invalid (a depth camera's dropout: 0 or non-finite), :func:`sample_depth` takes
+the median of the valid depths within this many pixels (the smaller window first), as a real pipeline fills holes."""
+
+
 def sample_depth(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Z-depth at the nearest pixel (clamped to the image) of ``uv [..., 2]``; invalid depth -> nan."""
+    """Z-depth at the nearest pixel (clamped to the image) of ``uv [..., 2]``; where that pixel is invalid, the median
+    of the valid ones around it (:data:`HOLE_FILL_RADII_PX`); none valid there, or ``uv`` not finite -> nan."""
     d = as_depth_2d(depth)
     p = np.asarray(uv, dtype=np.float64)
     finite = np.isfinite(p).all(axis=-1)
@@ -119,7 +125,19 @@ def sample_depth(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
     u = np.clip(np.rint(p[..., 0]), 0, d.shape[1] - 1).astype(np.intp)
     v = np.clip(np.rint(p[..., 1]), 0, d.shape[0] - 1).astype(np.intp)
     z = d[v, u].astype(np.float64)
-    return np.where(finite & np.isfinite(z) & (z > 0), z, np.nan)
+    ok = np.isfinite(z) & (z > 0)
+    holes = np.flatnonzero(finite & ~ok)  # rare: only a dropout under the pixel takes this path
+    if holes.size:
+        zf, okf, uf, vf = z.reshape(-1), ok.reshape(-1), u.reshape(-1), v.reshape(-1)
+        for i in holes:
+            for r in HOLE_FILL_RADII_PX:
+                win = d[max(vf[i] - r, 0) : vf[i] + r + 1, max(uf[i] - r, 0) : uf[i] + r + 1]
+                good = win[np.isfinite(win) & (win > 0)]
+                if good.size:
+                    zf[i], okf[i] = float(np.median(good)), True
+                    break
+        z, ok = zf.reshape(z.shape), okf.reshape(ok.shape)
+    return np.where(finite & ok, z, np.nan)
 
 
 def snap_to_face(uv: np.ndarray, face: np.ndarray, margin_px: float) -> np.ndarray:

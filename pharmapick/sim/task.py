@@ -513,7 +513,9 @@ class PharmacyPick(ManipulationEnv):
             self._calibrations[key] = calib
             if calib.error:
                 e = calib.error
-                _LOG.info(
+                first = len(self._calibrations) == 1  # the task's own cell at INFO; an evaluation's many at DEBUG
+                _LOG.log(
+                    logging.INFO if first else logging.DEBUG,
                     "calibrated cell %d: %d views, %d corners, reprojection %.3f px; error %.2f mm, %.3f deg, focal %.2f%%",  # noqa: E501
                     self.base_seed,
                     calib.views,
