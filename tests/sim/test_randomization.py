@@ -196,3 +196,19 @@ def test_a_miscalibration_moves_only_the_pose_perception_is_told():
     assert np.array_equal(c["rgb"], w["rgb"]) and np.array_equal(c["depth"], w["depth"])
     assert np.linalg.norm(w["extrinsics"][:3, 3] - c["extrinsics"][:3, 3]) == pytest.approx(0.010)
     assert rotation_error_deg(w["extrinsics"][:3, :3], c["extrinsics"][:3, :3]) == pytest.approx(1.0)
+
+
+def test_a_cells_calibration_depends_on_the_cell_alone(standard):
+    """What keeps a resume exact under calibration=estimate: a run resumed at episode 3 is told the camera an
+    uninterrupted one was (the calibration renders under the cell's nominal lights and its own noise stream)."""
+    a, b = _task(11, **vars(standard)), _task(11, **vars(standard))
+    try:
+        a.reseed(11)
+        told_a = [cap["extrinsics"] for cap, *_ in _episodes(a, 4)]
+        b.reseed(11)
+        b.episode_index = 3
+        ((cap_b, *_),) = _episodes(b, 1)
+    finally:
+        a.close(), b.close()
+    assert np.array_equal(told_a[3], cap_b["extrinsics"])
+    assert all(np.array_equal(told_a[0], t) for t in told_a)  # one calibration per cell: the same told pose each pick

@@ -27,6 +27,9 @@ TINY = [
     "perception.crop_size=32",
     "buffer.capacity=256",
     "recording.mode=all",
+    # The default randomization, told the true camera: no calibration per cell (~0.35 s per env and evaluation
+    # cell). The calibration's own tests are tests/sim/test_randomization.py and tests/analysis/test_robustness.py.
+    "env.randomization.calibration=truth",
 ]
 
 
