@@ -34,10 +34,10 @@ def main(argv: list[str] | None = None) -> int:
         cfg = compose_config(rest)
         require_valid(cfg)
     except (ConfigError, ValueError) as err:
-        print(f"error: {str(err).splitlines()[0]}", file=sys.stderr)
+        print(f"error: {(str(err).splitlines() or [type(err).__name__])[0]}", file=sys.stderr)
         return 2
     except Exception as err:  # noqa: BLE001 (Hydra's override and composition errors: one line)
-        print(f"error: {type(err).__name__}: {str(err).splitlines()[0]}", file=sys.stderr)
+        print(f"error: {type(err).__name__}: {(str(err).splitlines() or [''])[0]}", file=sys.stderr)
         return 2
     from pharmapick.envs.pick_env import make_env
     from pharmapick.seeding import run_streams

@@ -274,7 +274,9 @@ def main(argv: list[str] | None = None) -> int:
         },
         "mcap": str(mcap) if mcap else None,
     }
-    (out_dir / "result.json").write_text(json.dumps(report, indent=2))
+    tmp = out_dir / "result.json.tmp"  # whole or not at all: a reader never sees half a report
+    tmp.write_text(json.dumps(report, indent=2))
+    tmp.replace(out_dir / "result.json")
     print(json.dumps(report))
     return 0
 

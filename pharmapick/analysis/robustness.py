@@ -5,8 +5,9 @@ Every checkpoint is evaluated (:mod:`pharmapick.analysis.evaluate`, on the same 
 ``shifted`` extreme on top of it, then all of ``shifted`` at once. Writes ``OUT/<run>/<row>/result.json`` (the
 evaluation report, its episodes in ``episodes.mcap`` unless ``--no-mcap``), ``OUT/robustness.json`` and
 ``OUT/robustness.md`` (success with its Wilson 95% interval, wrong packs lifted, correct packs the interlock refused,
-per row and run). A row already in OUT is read, not run again (``--force`` reruns it), so an interrupted table
-resumes.
+per row and run). A row with its result.json in OUT is read, not run again (``--force`` reruns it); a row cut off
+before it has one runs again from scratch, so an interrupted table resumes. The factors with a +- range
+(``light_dir_rad``, ``camera_mount_*``) are drawn within it per cell, not set at its end.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ ROWS: dict[str, tuple[str, list[str]]] = {
     "brighter": ("lights at 150%, ambient 140%", ["light_scale=[1.5,1.5]", "ambient_scale=[1.4,1.4]"]),
     "underexposed": ("image 30% darker (exposure 0.7)", ["exposure=[0.7,0.7]"]),
     "lights_moved": (
-        "main light 0.5 rad off, 3 extra lamps, 3000 K",
+        "main light up to 0.5 rad off, 3 extra lamps, 3000 K",
         ["light_dir_rad=0.5", "extra_lights=[3,3]", "color_temp_k=[3000.0,3000.0]"],
     ),
     "unseen_label_art": ("label art variants 8-15 (never trained on)", ["label_variants=[8,15]"]),
@@ -42,7 +43,7 @@ ROWS: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "camera_mounted_off": (
-        "camera mounted 15 mm / 3 deg off, calibrated (estimate)",
+        "camera mounted up to 15 mm / 3 deg off, calibrated (estimate)",
         ["camera_mount_mm=15.0", "camera_mount_deg=3.0", "camera_fovy_deg=3.0", "calibration=estimate"],
     ),
     "pose_1cm_wrong": ("camera pose known 1 cm wrong", ["calibration_error_mm=10.0"]),
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             where = out / name / row
             done = where / "result.json"
             if args.force or not done.is_file():
-                if args.force and where.exists():
+                if where.exists():  # forced, or a row cut off before its result.json: its files go, it runs again
                     for f in where.iterdir():
                         f.unlink()
                 extra = ["recording.mode=off"] if args.no_mcap else []
@@ -143,7 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     report = {"episodes": args.episodes, "seed": args.seed, "runs": runs, "overrides": extra_for, "results": results}
     tmp.write_text(json.dumps(report))
     tmp.replace(out / "robustness.json")
-    (out / "robustness.md").write_text(table)
+    tmp_md = out / "robustness.md.tmp"
+    tmp_md.write_text(table)
+    tmp_md.replace(out / "robustness.md")
     print(table)
     return 0
 

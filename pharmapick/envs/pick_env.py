@@ -7,7 +7,8 @@ truth ``box_drug`` [N], ``box_pose`` [N, 7] (x, y, z, qw, qx, qy, qz), ``box_siz
 detector and the grasp metrics, ``episode`` [1] (the episode index that, with the seed, fixes the scene) and
 ``randomization`` [len(DRAW_FIELDS)] (this episode's domain-randomization draws,
 :data:`~pharmapick.sim.randomization.DRAW_FIELDS`).
-``intrinsics`` and ``extrinsics`` are what perception is told (the calibration's under ``calibration: estimate``).
+``intrinsics`` and ``extrinsics`` are what perception is told (the calibration's under ``calibration: estimate``);
+``true_intrinsics`` and ``true_extrinsics`` are the simulator's camera (ground truth, as ``box_pose``: for metrics).
 The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
 writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
 force, tilt, contact, the interlock's weighed mass and verdict code). A requested drug with no graspable visible top
@@ -98,6 +99,8 @@ class PharmacyPickEnv(EnvBase):
             segmentation=Bounded(0, n, (h, w, 1), dtype=torch.int64),
             intrinsics=Unbounded((3, 3), dtype=f32),
             extrinsics=Unbounded((4, 4), dtype=f32),
+            true_intrinsics=Unbounded((3, 3), dtype=f32),
+            true_extrinsics=Unbounded((4, 4), dtype=f32),
             table_height=Unbounded((1,), dtype=f32),
             target_slot=Bounded(0, n - 1, (1,), dtype=torch.int64),
             target_drug=Bounded(0, nd - 1, (1,), dtype=torch.int64),
@@ -145,6 +148,8 @@ class PharmacyPickEnv(EnvBase):
             segmentation=torch.from_numpy(cap["segmentation"]).unsqueeze(-1),
             intrinsics=torch.as_tensor(cap["intrinsics"], dtype=f32),
             extrinsics=torch.as_tensor(cap["extrinsics"], dtype=f32),
+            true_intrinsics=torch.as_tensor(cap["true_intrinsics"], dtype=f32),
+            true_extrinsics=torch.as_tensor(cap["true_extrinsics"], dtype=f32),
             table_height=torch.tensor([t.table_z], dtype=f32),
             target_slot=torch.tensor([t.target_slot]),
             target_drug=torch.tensor([t.target_drug]),

@@ -188,8 +188,9 @@ def action_to_grasp(
     uv = action_to_pixel(a, b)
     if face is not None and cfg.snap_to_face and face.any():
         d = as_depth_2d(depth)
-        z = float(np.median(d[face]))
-        uv = snap_to_face(uv, face, cfg.face_margin_m * float(K[0, 0]) / z)
+        seen = d[face & np.isfinite(d) & (d > 0)]  # a depth camera's dropouts read 0
+        if seen.size:
+            uv = snap_to_face(uv, face, cfg.face_margin_m * float(K[0, 0]) / float(np.median(seen)))
     z = sample_depth(depth, uv) + cfg.depth_offset_m + a[..., 2] * cfg.depth_range_m
     xyz = pixel_to_world(uv[..., 0], uv[..., 1], z, K, T_world_cam)
     w, h, theta = _footprint(a, b, cfg)

@@ -201,6 +201,10 @@ camera's distance and angle from where it was designed to sit (mount + vibration
 perception was told is from the true one this pick (calibration error, miscalibration and vibration together)."""
 
 
+_NOMINAL_LIGHT_DEG = float(np.degrees(np.arccos(0.96225045)))
+"""The clean cell's main light, degrees from straight down (robosuite's arena light)."""
+
+
 def neutral_summary() -> dict[str, float]:
     """The summary of the clean cell (what ``none`` logs)."""
     return {
@@ -209,6 +213,7 @@ def neutral_summary() -> dict[str, float]:
         "ambient_scale": 1.0,
         "color_temp_k": 6500.0,
         "fovy_deg": 35.0,
+        "light_dir_deg": _NOMINAL_LIGHT_DEG,
         "exposure": 1.0,
         "white_balance_red": 1.0,
         "white_balance_blue": 1.0,
@@ -332,7 +337,8 @@ class Randomizer:
         self._base: dict[str, np.ndarray] | None = None
 
     # ------------------------------------------------------------------------------------------ draws
-    def draw_cell(self, rng: np.random.Generator) -> CellDraw:
+    def draw_cell(self, rng: np.random.Generator, table_top_z: float = 0.8) -> CellDraw:
+        """The cell's fixed draws (extra lamps 0.6-1.2 m above the table top at ``table_top_z``)."""
         c = self.cfg
         cam_pos = rng.uniform(-1, 1, 3) * c.camera_mount_mm / 1000.0
         cam_rot = np.deg2rad(rng.uniform(-1, 1, 3) * c.camera_mount_deg)
@@ -341,7 +347,10 @@ class Randomizer:
         d = np.array([-0.19245009 + math.sin(tilt[0]), -0.19245009 + math.sin(tilt[1]), -0.96225045])
         n_extra = int(rng.integers(c.extra_lights[0], c.extra_lights[1] + 1))
         extra = [
-            (np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(0.6, 1.2)]), rng.uniform(0.1, 0.3))
+            (
+                np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), table_top_z + rng.uniform(0.6, 1.2)]),
+                rng.uniform(0.1, 0.3),
+            )
             for _ in range(n_extra)
         ]
         shade = _uniform(rng, c.table_shade)
@@ -400,7 +409,7 @@ class Randomizer:
             "camera_mount_deg": float(np.degrees(np.linalg.norm(cell.camera_rot))),
             "camera_offset_mm": float(np.linalg.norm(pos) * 1000),
             "camera_tilt_deg": float(np.degrees(np.linalg.norm(rot))),
-            "fovy_deg": 35.0 + cell.fovy_delta,
+            "fovy_deg": (self._base["cam_fovy"] if self._base else 35.0) + cell.fovy_delta,
             "exposure": exposure,
             "white_balance_red": float(wb[0]),
             "white_balance_blue": float(wb[2]),

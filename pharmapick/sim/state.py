@@ -62,10 +62,10 @@ class PickState:
     rest_up: np.ndarray = field(default_factory=lambda: _no_boxes(3))
     """Each box's z axis once the scene settled, [N, 3]: tilt is measured against it."""
     gravity: float = 9.81
+    """Magnitude of the model's gravity (m/s^2): the interlock turns the load cell's newtons into grams with it."""
     mass_spread: float = 0.0
     """How much (a fraction) a pack's mass may differ from its SKU's catalogue mass: the interlock's weight check
     widens by as much (domain randomization's ``pack_mass``; 0 for the clean cell)."""
-    """Magnitude of the model's gravity (m/s^2): the interlock turns the load cell's newtons into grams with it."""
 
     @property
     def target_drug(self) -> int:

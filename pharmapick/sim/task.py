@@ -48,9 +48,11 @@ SEGMENTATION_MODES = ("geometric", "render", "none")
 CAMERA_SIDE_PX = (16, 2048)
 """The overhead camera's width and height may each lie in this range (pixels): the one declaration the config
 schema (``env.camera_width``, ``env.camera_height``) and the task read."""
-_STREAMS = {"interlock": 1, "randomization": 2, "cell": 3}
-"""Per-episode random streams of the task besides the scene's (see :meth:`PharmacyPick.episode_generator`); ``cell``
-is drawn once per seed (:meth:`PharmacyPick.cell_generator`)."""
+_STREAMS = {"interlock": 1, "randomization": 2}
+"""Per-episode random streams of the task besides the scene's (see :meth:`PharmacyPick.episode_generator`)."""
+_CELL_KEY = 0xCE11
+"""The per-seed cell streams are ``[seed, _CELL_KEY, k]``: a scene's is ``[seed, episode]`` and an episode's streams
+``[seed, episode, purpose]``, so no episode index reaches them (numpy treats ``[s, 3]`` and ``[s, 3, 0]`` alike)."""
 TOP_FACE_TOL_M = 0.004
 """A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
 
@@ -327,7 +329,7 @@ class PharmacyPick(ManipulationEnv):
 
     def cell_generator(self) -> np.random.Generator:
         """The generator of this seed's cell (the camera's mounting, the light fixtures, the table): fixed per seed."""
-        return np.random.default_rng([self.base_seed, _STREAMS["cell"]])
+        return np.random.default_rng([self.base_seed, _CELL_KEY, 1])
 
     def _draw_randomization(self) -> PickDraw | None:
         """This episode's draws (the cell's first when the seed changed), written into the model; None: clean cell."""
@@ -337,7 +339,7 @@ class PharmacyPick(ManipulationEnv):
             return None
         m = self._mj_model
         if self._cell_seed != self.base_seed:
-            self.cell = rz.draw_cell(self.cell_generator())
+            self.cell = rz.draw_cell(self.cell_generator(), self.table_z)
             rz.apply_cell(m, self.cell, self.n_main_lights)
             self._cell_seed = self.base_seed
         draw = rz.draw_pick(self.episode_generator("randomization"), self.scene.n_boxes, self.cell)
@@ -360,7 +362,6 @@ class PharmacyPick(ManipulationEnv):
             if not hasattr(self, "_base_friction"):
                 self._base_friction = m.geom_friction[g].copy()
             m.geom_friction[g] = self._base_friction * np.array([draw.friction_scale[i], 1.0, 1.0])
-        draw.summary["target_label_variant"] = float(draw.label_variant[self.pick.target_slot])
 
     def suction_gain(self) -> float:
         """The cup's holding force at full suction this pick (N): the criteria's, times this pick's seal quality."""
@@ -371,6 +372,8 @@ class PharmacyPick(ManipulationEnv):
         """This episode's draws in :data:`~pharmapick.sim.randomization.DRAW_FIELDS` (the clean cell's values for
         ``none``)."""
         out = dict(self.pick_draw.summary) if self.pick_draw is not None else neutral_summary()
+        if self.pick_draw is not None:
+            out["target_label_variant"] = float(self.pick_draw.label_variant[self.pick.target_slot])
         out["told_error_mm"], out["told_error_deg"] = getattr(self, "_told_error", (0.0, 0.0))
         return out
 
@@ -450,8 +453,9 @@ class PharmacyPick(ManipulationEnv):
 
     # ----------------------------------------------------------------------------------------- sensing
     def capture(self) -> dict:
-        """The overhead picture: rgb, depth (m, 0 = invalid), segmentation (slot + 1, 0 = background), and the
-        intrinsics K and extrinsics T_world_cam that perception is told (see :meth:`told_camera`).
+        """The overhead picture: rgb, depth (m, 0 = invalid), segmentation (slot + 1, 0 = background), the
+        intrinsics K and extrinsics T_world_cam that perception is told (see :meth:`told_camera`), and the true ones
+        (``true_intrinsics``, ``true_extrinsics``: ground truth, for metrics).
 
         Under randomization rgb and depth are what the camera's sensors give (:meth:`Randomizer.sense`); the
         segmentation and :meth:`target_occluded` read the clean render and the true camera.
@@ -469,7 +473,7 @@ class PharmacyPick(ManipulationEnv):
         else:
             seg = np.zeros(depth.shape, np.int64)
         self._last_capture = {"rgb": rgb, "depth": depth, "segmentation": seg, "intrinsics": K, "extrinsics": T}
-        out = dict(self._last_capture)
+        out = dict(self._last_capture, true_intrinsics=K, true_extrinsics=T)
         if self.randomizer is not None and self.pick_draw is not None:
             out["rgb"], out["depth"] = self.randomizer.sense(rgb, depth, self.pick_draw)
         out["intrinsics"], out["extrinsics"] = self.told_camera(K, T)
@@ -502,7 +506,7 @@ class PharmacyPick(ManipulationEnv):
                 sensor = None
                 if self.randomizer is not None and self.pick_draw is not None:
                     # The camera's noise on the calibration views, from the cell's stream (no pick's exposure).
-                    rng = np.random.default_rng([self.base_seed, _STREAMS["cell"], 1])
+                    rng = np.random.default_rng([self.base_seed, _CELL_KEY, 2])
                     draw = replace(self.pick_draw, exposure=1.0, white_balance=np.ones(3))
                     sensor = lambda rgb: self.randomizer.sense_rgb(rgb, draw, rng)  # noqa: E731
                 calib = self._rig.calibrate(fixture, sensor)

@@ -48,7 +48,10 @@ def image_top_face_rect(td: TensorDictBase) -> np.ndarray:
     z = pose[2] + size[2] / 2
     c, s = np.cos(yaw), np.sin(yaw)
     corners = np.array([[x + c * a - s * b, y + s * a + c * b, z] for a in (-L / 2, L / 2) for b in (-W / 2, W / 2)])
-    uv, _ = world_to_pixel(corners, td["intrinsics"].double().numpy(), td["extrinsics"].double().numpy())
+    # Through the true camera: the face where it is in the picture, whatever camera perception was told.
+    K = td["true_intrinsics"] if "true_intrinsics" in td.keys() else td["intrinsics"]
+    T = td["true_extrinsics"] if "true_extrinsics" in td.keys() else td["extrinsics"]
+    uv, _ = world_to_pixel(corners, K.double().numpy(), T.double().numpy())
     (cx, cy), (w, h), ang = cv2.minAreaRect(uv.astype(np.float32))
     return np.array(canonical_box(cx, cy, w, h, np.deg2rad(ang)))  # w >= h, as detections are
 

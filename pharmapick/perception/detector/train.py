@@ -259,8 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.init is not None:
         try:
             net = load_detector_net(args.init).train()
-        except FileNotFoundError as err:
-            print(f"error: --init: {err}", file=sys.stderr)
+        except (FileNotFoundError, OSError, RuntimeError, KeyError, ValueError) as err:  # missing, unreadable, corrupt
+            print(f"error: --init: {' '.join(str(err).split()) or type(err).__name__}", file=sys.stderr)
             return 2
     else:
         net = DrugSegNet(DetectorNetConfig(n_drugs=len(Catalogue()), widths=tuple(args.widths)))
