@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import asdict, replace
+from dataclasses import replace
 
 from pharmapick.validation import ConfigError, require_valid
 
@@ -39,20 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # noqa: BLE001 (Hydra's override and composition errors: one line)
         print(f"error: {type(err).__name__}: {(str(err).splitlines() or [''])[0]}", file=sys.stderr)
         return 2
-    from pharmapick.envs.pick_env import make_env
     from pharmapick.seeding import run_streams
+    from pharmapick.training.factories import make_base_env
 
-    e = cfg.env
-    rand = replace(e.randomization, calibration="estimate")
-    env = make_env(
-        asdict(e.scene),
-        cfg.robot.name,
-        seed=run_streams(cfg.seed).env(0),
-        catalogue=e.catalogue,
-        camera_width=e.camera_width,
-        camera_height=e.camera_height,
-        randomization=asdict(rand),
-    )
+    cfg.env.randomization = replace(cfg.env.randomization, calibration="estimate")
+    env = make_base_env(cfg, run_streams(cfg.seed).env(0))
     try:
         env.reset()
         calib = env.task.calibration

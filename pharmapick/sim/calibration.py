@@ -1,7 +1,7 @@
 """Camera calibration of a cell with a ChArUco board, as an installer does it: the camera pose perception uses is
 estimated, not handed over.
 
-:func:`calibrate_cell` renders a ChArUco board (OpenCV's aruco module makes the board image; MuJoCo renders it as a
+:class:`CalibrationRig` renders a ChArUco board (OpenCV's aruco module makes the board image; MuJoCo renders it as a
 textured plate) through the cell's own camera, at several poses a fixture or the robot holds it in: flat on the
 table at the fixture, then tilted and raised. It then
 
@@ -32,7 +32,7 @@ import numpy as np
 
 from pharmapick.sim.camera import OverheadCamera
 
-__all__ = ["BOARD", "Calibration", "CalibrationRig", "calibrate_cell", "rotation_error_deg"]
+__all__ = ["BOARD", "Calibration", "CalibrationRig", "rotation_error_deg"]
 
 BOARD = {"squares": (9, 7), "square_m": 0.03, "marker_m": 0.022, "dictionary": "DICT_4X4_50"}
 """The ChArUco board: 9 x 7 squares of 30 mm (0.27 x 0.21 m), 22 mm markers."""
@@ -232,15 +232,6 @@ class CalibrationRig:
             world_pts.append(plate @ _rot(q).T + nominal)
         truth_K, truth_T = self.camera.intrinsics, self.camera.extrinsics(cd)
         return _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, self.W, self.H)
-
-
-def calibrate_cell(task, fixture: np.ndarray | None = None, sensor=None) -> Calibration:
-    """One calibration of ``task``'s cell with a rig built for it and closed again (see :class:`CalibrationRig`)."""
-    rig = CalibrationRig(task)
-    try:
-        return rig.calibrate(fixture, sensor)
-    finally:
-        rig.close()
 
 
 def _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, W, H) -> Calibration:

@@ -41,6 +41,7 @@ from pharmapick.validation import Violation, setting
 __all__ = [
     "DRAW_FIELDS",
     "CALIBRATION_MODES",
+    "PRESETS",
     "CellDraw",
     "LabelArt",
     "PickDraw",
@@ -50,6 +51,8 @@ __all__ = [
     "label_art",
 ]
 
+PRESETS: tuple[str, ...] = ("none", "standard", "shifted")
+"""The options of the ``randomization`` config group (``conf/randomization/<name>.yaml``)."""
 CALIBRATION_MODES = ("truth", "estimate")
 """What perception is told the camera pose is: ``truth`` (the simulator's, the paper's reproduction) or ``estimate``
 (a ChArUco calibration of the cell, :mod:`pharmapick.sim.calibration`); any other value is a calibration JSON path."""

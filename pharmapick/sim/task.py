@@ -486,7 +486,7 @@ class PharmacyPick(ManipulationEnv):
 
     def told_camera(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The camera (K, T_world_cam) perception is told: the true one (``calibration: truth``), this cell's
-        calibration (``estimate``: run once per cell, :func:`~pharmapick.sim.calibration.calibrate_cell`) or a
+        calibration (``estimate``: run once per cell, :class:`~pharmapick.sim.calibration.CalibrationRig`) or a
         calibration file's."""
         K, T = self._calibrated(K, T)
         if self.randomizer is not None and self.cell is not None:

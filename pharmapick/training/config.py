@@ -28,7 +28,7 @@ from pharmapick.envs.stack import PerceptionConfig
 from pharmapick.recording.writer import MODES as RECORDER_MODES
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.outcomes import GraspCriteria
-from pharmapick.sim.randomization import RandomizationConfig
+from pharmapick.sim.randomization import PRESETS, RandomizationConfig
 from pharmapick.sim.robots import ROBOTS
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.task import CAMERA_SIDE_PX, SEGMENTATION_MODES
@@ -239,8 +239,8 @@ class TrainConfig:
             yield Violation("env.segmentation", e.segmentation, "the oracle detector needs geometric or render")
 
 
-RANDOMIZATION_PRESETS: tuple[str, ...] = ("none", "standard", "shifted")
-"""The options of the ``randomization`` group (``conf/randomization/<name>.yaml``)."""
+RANDOMIZATION_PRESETS = PRESETS
+"""The options of the ``randomization`` group (:data:`pharmapick.sim.randomization.PRESETS`)."""
 
 
 def randomization_preset(name: str) -> RandomizationConfig:

@@ -21,12 +21,10 @@ from pharmapick.seeding import run_streams
 from pharmapick.training.config import TrainConfig
 
 
-def make_pick_env(
-    cfg: TrainConfig, seed: int, selection: str | None = None, evaluation: bool = False
-) -> TransformedEnv:
-    """Simulation + perception transforms for one training worker, or for evaluation (all candidates kept)."""
+def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
+    """The simulation alone (no perception) as ``cfg.env`` and ``cfg.robot`` describe it."""
     e = cfg.env
-    base = make_env(
+    return make_env(
         asdict(e.scene),
         cfg.robot.name,
         seed=seed,
@@ -37,6 +35,13 @@ def make_pick_env(
         randomization=asdict(e.randomization),
         **asdict(e.criteria),
     )
+
+
+def make_pick_env(
+    cfg: TrainConfig, seed: int, selection: str | None = None, evaluation: bool = False
+) -> TransformedEnv:
+    """Simulation + perception transforms for one training worker, or for evaluation (all candidates kept)."""
+    base = make_base_env(cfg, seed)
     pcfg = copy.deepcopy(cfg.perception)
     if selection is not None:
         pcfg.selection = selection

@@ -29,6 +29,7 @@ from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detector.metrics import MIN_VISIBLE_PX
 from pharmapick.perception.detector.model import STRIDE, net_input
 from pharmapick.perception.detectors import Frame, canonical_box
+from pharmapick.sim.randomization import PRESETS
 from pharmapick.validation import Allowed, OneLineParser, checked
 
 __all__ = ["DATA_SCENES", "LabelledFrame", "labelled_frames", "true_boxes", "visible_top_faces", "main"]
@@ -186,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--randomization",
-        choices=("none", "standard", "shifted"),
+        choices=PRESETS,
         default="none",
         help="domain randomization of the renders (conf/randomization/; default %(default)s)",
     )
