@@ -94,6 +94,10 @@ class Allowed:
     """A path of one of :data:`PATH_KINDS`."""
     suffix: str | None = None
     """A path: its file name ends in this (``.png``)."""
+    integer: bool = False
+    """A whole number (for a field whose type admits words too, see ``also``)."""
+    also: tuple = ()
+    """Words accepted besides the numbers the bounds allow (``collector.workers``: ``auto``)."""
 
     def options(self) -> tuple:
         """The valid values (the registry's, read now)."""
@@ -125,13 +129,15 @@ class Allowed:
         )
         if not ok:
             return f"must be {self.bounds()}"
+        if self.integer and not isinstance(x, int):
+            return "must be a whole number"
         if self.power_of_two and (not isinstance(x, int) or x < 1 or x & (x - 1)):
             return "must be a power of two (1, 2, 4, ...)"
         return None
 
     def problem(self, value: Any) -> str | None:
         """Why ``value`` is not allowed (None: it is)."""
-        if value is None:
+        if value is None or (self.also and isinstance(value, str) and value in self.also):
             return None
         if self.path is not None:
             if self.suffix is not None and not str(value).endswith(self.suffix):
@@ -141,6 +147,8 @@ class Allowed:
             opts = self.options()
             return None if value in opts else f"must be one of {', '.join(show(o) for o in opts)}"
         if isinstance(value, str):
+            if self.also:
+                return f"must be a number {self.bounds()} or {', '.join(self.also)}"
             return None if self.bounds() is None and not self.power_of_two else "must be a number"
         if isinstance(value, list | tuple):
             if self.length is not None and len(value) != self.length:
@@ -275,6 +283,9 @@ def option(cls: type, name: str, **kwargs: Any) -> dict:
     default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
     rule = allowed(field) or Allowed()
     out: dict[str, Any] = {"default": default, "type": checked(type(default), rule)}
+    if rule.also:  # a word, or a number: parse the number as one
+        number = checked(int if rule.integer else float, rule)
+        out["type"] = lambda text: text if text in rule.also else number(text)
     if rule.choices is not None:
         out["metavar"] = "{" + ",".join(str(o) for o in rule.options()) + "}"
     out = {**out, **kwargs}

@@ -87,7 +87,7 @@ BAD = [
     ("train", "buffer.capacity=0", "buffer.capacity=0: must be >= 1"),
     ("train", "env.camera_width=8", "env.camera_width=8: must be in [16, 2048]"),
     ("train", "env.camera_width=4096", "env.camera_width=4096: must be in [16, 2048]"),
-    ("train", "env.segmentation=fuzzy", "env.segmentation=fuzzy: must be one of geometric, render, none"),
+    ("train", "env.segmentation=fuzzy", "env.segmentation=fuzzy: must be one of auto, geometric, render, none"),
     ("train", "env.scene.n_boxes=0", "env.scene.n_boxes=0: must be >= 1"),
     ("train", "env.scene.layout=pile", "env.scene.layout=pile: must be one of scatter, clutter"),
     ("train", "env.scene.x_range=[0.1,-0.1]", "env.scene.x_range=[0.1,-0.1]: must be [low, high] with low <= high"),

@@ -11,6 +11,8 @@ trainer:
   eval_every: 1000
   eval_episodes: 100
   checkpoint_every: 2000
+collector:
+  workers: 1  # as those results were run (the default, auto, is one worker per core: other streams per run)
 recording:
   mode: every_n
   every: 50

@@ -1,4 +1,5 @@
-"""``python -m pharmapick.bench env|perception|detector|learner|collect|disk [--json] ...``: speed, accuracy, disk.
+"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk [--json] ...``: speed,
+accuracy, disk.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -15,10 +16,12 @@ from pharmapick.bench import disk as disk_bench
 from pharmapick.bench import env as env_bench
 from pharmapick.bench import learner as learner_bench
 from pharmapick.bench import perception as perception_bench
+from pharmapick.bench import physics as physics_bench
 from pharmapick.validation import OneLineParser
 
 BENCHES = {
     "env": env_bench,
+    "physics": physics_bench,
     "perception": perception_bench,
     "detector": detector_bench,
     "learner": learner_bench,

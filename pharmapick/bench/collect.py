@@ -16,6 +16,7 @@ train.py (``learner.time_updates``), so one run gives both sides of the balance:
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import platform
 from types import SimpleNamespace
@@ -23,6 +24,7 @@ from types import SimpleNamespace
 import torch
 
 from pharmapick.bench.learner import collect, time_updates
+from pharmapick.bench.parts import PartTimer
 from pharmapick.training.config import COLLECTOR_BACKENDS, TrainConfig, TrainerConfig
 from pharmapick.validation import Allowed, checked, option
 
@@ -54,6 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--updates", type=checked(int, Allowed(ge=1)), default=60, help="timed learner updates")
     parser.add_argument("--batch-size", **option(TrainerConfig, "batch_size"))
     parser.add_argument("--seed", **option(TrainConfig, "seed"))
+    parts = "also time each part of an attempt (physics, render, detection, ...) in one in-process worker"
+    parser.add_argument("--parts", action="store_true", help=parts)
     parser.add_argument("overrides", nargs="*", help="extra train.py overrides, e.g. env=clutter")
 
 
@@ -100,6 +104,7 @@ def run(args: argparse.Namespace) -> dict:
         base, agent, batches, SimpleNamespace(batch_size=args.batch_size, updates=args.updates, seed=args.seed)
     )
     t = base.trainer
+    parts = _parts(base, agent, args.attempts) if args.parts else None
     updates_per_s = 1000.0 / timing["update_ms"]
     return {
         "collect": rates,
@@ -110,4 +115,18 @@ def run(args: argparse.Namespace) -> dict:
         "learner_updates_per_s": round(updates_per_s, 1),
         "learner_attempts_per_s": round(updates_per_s * t.attempts_per_batch / t.updates_per_batch, 1),
         "machine": f"{platform.machine()} {os.cpu_count()} cores",
+        **({"parts_ms_per_attempt": parts} if parts else {}),
     }
+
+
+def _parts(cfg, agent, attempts: int) -> dict[str, float]:
+    """ms per attempt of each part (:mod:`pharmapick.bench.parts`) in one in-process worker, and that run's rate."""
+    cfg = copy.deepcopy(cfg)
+    cfg.collector.workers = 1
+    cfg.collector.backend = "mp"
+    timer = PartTimer()
+    with timer.patched({"policy": (agent.policy, "forward")}):
+        aps, _ = collect(cfg, agent, attempts, timer=timer)
+    out = timer.per_attempt_ms(timer.attempts, timer.wall_s)
+    out["attempts_per_s_timed"] = round(aps, 2)
+    return out

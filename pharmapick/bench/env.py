@@ -17,6 +17,7 @@ import time
 import mujoco
 
 from pharmapick.sim.scenes import SCENES, SceneConfig
+from pharmapick.sim.task import SEGMENTATION_MODES
 from pharmapick.training.config import RANDOMIZATION_PRESETS, EnvConfig, RobotConfig, TrainConfig, randomization_preset
 from pharmapick.validation import Allowed, checked, option
 
@@ -34,7 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", **option(EnvConfig, "camera_height"))
     parser.add_argument("--seed", **option(TrainConfig, "seed"))
     parser.add_argument(
-        "--segmentation", **option(EnvConfig, "segmentation", help="instance segmentation in every observation")
+        "--segmentation",
+        type=checked(str, Allowed(choices=SEGMENTATION_MODES)),
+        default="geometric",
+        metavar="{" + ",".join(SEGMENTATION_MODES) + "}",
+        help="instance segmentation in every observation (default %(default)s)",
     )
     parser.add_argument(
         "--randomization",

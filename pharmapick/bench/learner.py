@@ -84,9 +84,11 @@ def _median_ms(times: list[float]) -> float:
     return round(1000 * statistics.median(times), 3)
 
 
-def collect(cfg, agent, attempts: int) -> tuple[float, list]:
+def collect(cfg, agent, attempts: int, timer=None) -> tuple[float, list]:
     """Attempts/s of the collector alone (policy acting from the start; from the end of the second batch to the end
-    of the last, so worker start-up and shutdown are not counted) and the collected batches."""
+    of the last, so worker start-up and shutdown are not counted) and the collected batches. With a
+    :class:`~pharmapick.bench.parts.PartTimer`, its times are reset at the same point and its ``attempts`` and
+    ``wall_s`` set to the timed span."""
     from pharmapick.training.collection import make_collector
 
     cfg = copy.deepcopy(cfg)
@@ -100,12 +102,17 @@ def collect(cfg, agent, attempts: int) -> tuple[float, list]:
             batches.append(batch.reshape(-1))
             if i == 1:  # the first batches include worker start-up
                 t0, n = time.perf_counter(), 0
+                if timer is not None:
+                    timer.seconds = dict.fromkeys(timer.seconds, 0.0)
+                    timer.calls = dict.fromkeys(timer.calls, 0)
             elif t0 is not None:
                 n += batch.numel()
             collector.update_policy_weights_()
             t1 = time.perf_counter()  # the clock stops at the last batch: worker shutdown is not collection
     finally:
         collector.shutdown()
+    if timer is not None:
+        timer.attempts, timer.wall_s = n, t1 - t0
     return n / (t1 - t0), batches
 
 

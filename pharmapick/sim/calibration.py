@@ -219,7 +219,7 @@ class CalibrationRig:
             cd.mocap_pos[0] = nominal + fixture
             cd.mocap_quat[0] = q
             mujoco.mj_forward(cm, cd)
-            rgb, _, _ = self.camera.render(cd, segmentation=False)
+            rgb, _, _ = self.camera.render(cd, segmentation=False, depth=False)
             if sensor is not None:
                 rgb = sensor(rgb)
             corners, ids, _, _ = self.detector.detectBoard(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))

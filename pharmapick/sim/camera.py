@@ -93,16 +93,19 @@ class OverheadCamera:
         flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = int(segment)
         flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = int(segment)
 
-    def render(self, data: mujoco.MjData, segmentation: bool = True):
-        """Return (rgb uint8 HxWx3, depth float32 HxW metres, geom ids int32 HxW or None), top-left origin."""
+    def render(self, data: mujoco.MjData, segmentation: bool = True, depth: bool = True):
+        """Return (rgb uint8 HxWx3, depth float32 HxW metres or None, geom ids int32 HxW or None), top-left origin
+        (``depth=False``: the colour picture alone, which reads back about half the pixels' worth)."""
         self._gl.make_current()
         self._update(data, segment=False)
         mujoco.mjr_render(self._rect, self._scene, self._ctx)
-        mujoco.mjr_readPixels(self._rgb, self._depth, self._rect, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._ctx)
         rgb = np.flipud(self._rgb).copy()
-        extent = self.model.stat.extent
-        near, far = self.model.vis.map.znear * extent, self.model.vis.map.zfar * extent
-        depth = near / (1.0 - np.flipud(self._depth) * (1.0 - near / far))
+        metres = None
+        if depth:
+            extent = self.model.stat.extent
+            near, far = self.model.vis.map.znear * extent, self.model.vis.map.zfar * extent
+            metres = (near / (1.0 - np.flipud(self._depth) * (1.0 - near / far))).astype(np.float32)
         geom_ids = None
         if segmentation:
             self._update(data, segment=True)
@@ -117,7 +120,7 @@ class OverheadCamera:
                     lut[i] = g.objid
             segid = np.where((segid >= 0) & (segid < self._scene.ngeom), segid, self._scene.ngeom)
             geom_ids = lut[segid]
-        return rgb, depth.astype(np.float32), geom_ids
+        return rgb, metres, geom_ids
 
     @property
     def intrinsics(self) -> np.ndarray:
@@ -178,6 +181,7 @@ def geometric_segmentation(
     table_z: float,
     tol: float = 0.002,
     lateral_tol: float = 0.0003,
+    region: tuple[int, int, int, int] | None = None,
 ) -> np.ndarray:
     """Instance segmentation from the depth image and the boxes' true poses (slot + 1, 0 = background).
 
@@ -185,17 +189,25 @@ def geometric_segmentation(
     volume contains it (tight sideways, so a table point beside a box is not the box; loose along the box's
     height for depth quantisation). All boxes are tested at once on the few pixels above the table, so this
     costs a fraction of a second render pass; it matches the rendered segmentation except on boundary pixels
-    (mean IoU 0.99 per box on multi_drug and clutter).
+    (mean IoU 0.99 per box on multi_drug and clutter). ``region`` (v0, v1, u0, u1): segment only those rows and
+    columns (the rest stays 0), at a cost in proportion to its area.
     """
     H, W = depth.shape
     seg = np.zeros((H, W), dtype=np.int64)
     if len(box_pos) == 0:
         return seg
     rays = _pixel_rays(K, H, W).reshape(-1, 3)
-    # World height of the surface a pixel sees is depth * (world-z component of its ray) + camera height.
-    up = rays @ T_world_cam[2, :3].astype(np.float32)
     flat = depth.reshape(-1)
-    above = np.flatnonzero(flat * up > np.float32(table_z + 0.001 - T_world_cam[2, 3]))
+    floor = np.float32(table_z + 0.001 - T_world_cam[2, 3])
+    # World height of the surface a pixel sees is depth * (world-z component of its ray) + camera height.
+    if region is None:
+        up = rays @ T_world_cam[2, :3].astype(np.float32)
+        above = np.flatnonzero(flat * up > floor)
+    else:
+        v0, v1, u0, u1 = region
+        pixels = (np.arange(v0, v1)[:, None] * W + np.arange(u0, u1)[None, :]).ravel()
+        up = rays[pixels] @ T_world_cam[2, :3].astype(np.float32)
+        above = pixels[flat[pixels] * up > floor]
     if above.size == 0:
         return seg
     pts = rays[above] * flat[above, None]  # camera frame, float32

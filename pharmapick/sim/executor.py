@@ -163,6 +163,15 @@ class GraspExecutor:
             out.success = False
             out.reason = "mispick_caught" if out.mispick else "interlock_rejected"
 
+    def _tops_under(self, xy: np.ndarray) -> float:
+        """Highest box top within the cup's reach of `xy` (the table if none)."""
+        env = self.env
+        tops = env.box_tops()
+        pos = self.d.xpos[env.box_body][:, :2]
+        radius = np.linalg.norm(env.box_sizes()[:, :2], axis=1) / 2 + 0.02
+        near = np.linalg.norm(pos - xy, axis=1) < radius
+        return float(tops[near].max()) if near.any() else env.table_z
+
     def check_stable(self) -> None:
         """Raise :class:`PhysicsUnstable` when the last physics step went wrong."""
         d = self.d

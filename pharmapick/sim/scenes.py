@@ -47,6 +47,10 @@ class SceneConfig:
     """Clutter layout: fraction of boxes placed on top of another box."""
     target: str = setting("random", choices=TARGET_MODES)
     """Which box is requested: 'random' or 'first' (slot 0)."""
+    rest_speed: float = setting(0.0005, ge=0)
+    """The settle after placing the boxes stops at the first 10-step check at which every box is at rest: moving
+    slower than this (m/s), its rim too (angular speed x 5 cm). The settle is at most 10 physics steps in the scatter
+    layout and 150 in clutter. 0: always the whole settle (as before 2026-12-18)."""
 
     def fits(self, catalogue: Catalogue) -> Iterator[Violation]:
         """What this scene asks of ``catalogue`` that it lacks: unknown drugs, more distinct drugs than it holds."""

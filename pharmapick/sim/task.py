@@ -55,9 +55,29 @@ _CELL_KEY = 0xCE11
 ``[seed, episode, purpose]``, so no episode index reaches them (numpy treats ``[s, 3]`` and ``[s, 3, 0]`` alike)."""
 TOP_FACE_TOL_M = 0.004
 """A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
+_SETTLE_CHECK_STEPS = 10
+"""The settle checks whether the boxes are at rest every this many physics steps."""
+_REST_RIM_M = 0.05
+"""A box's angular speed counts as this rim's speed at rest checks (m: about a pack's half diagonal)."""
 
 
 _LOG = logging.getLogger("pharmapick.calibration")
+
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+
+
+def _image_regions(pos, rot, half, K, T, shape, pad: int = 2) -> np.ndarray:
+    """[N, 4] (v0, v1, u0, u1): the image rows and columns each box (centre ``pos`` [N, 3], rotation [N, 3, 3], half
+    size [N, 3]) projects into through camera (K, T_world_cam), ``pad`` pixels wider, clipped to the image."""
+    H, W = shape
+    corners = pos[:, None, :] + np.einsum("nij,nkj->nki", rot, _CORNERS[None] * half[:, None, :])
+    cam = (corners - T[:3, 3]) @ T[:3, :3]  # [N, 8, 3]
+    uv = cam[..., :2] / np.maximum(cam[..., 2:], 1e-6) * K[[0, 1], [0, 1]] + K[[0, 1], [2, 2]]
+    lo = np.floor(uv.min(1)).astype(int) - pad  # [N, 2] (u, v)
+    hi = np.ceil(uv.max(1)).astype(int) + pad + 1
+    return np.stack(
+        [np.maximum(lo[:, 1], 0), np.minimum(hi[:, 1], H), np.maximum(lo[:, 0], 0), np.minimum(hi[:, 0], W)], axis=1
+    )
 
 
 @contextlib.contextmanager
@@ -220,6 +240,7 @@ class PharmacyPick(ManipulationEnv):
         self.pick.gravity = float(np.linalg.norm(m.opt.gravity))
         self.box_qpos = [self.sim.model.get_joint_qpos_addr(b.joints[0])[0] for b in self.boxes]
         self.box_qvel = [self.sim.model.get_joint_qvel_addr(b.joints[0])[0] for b in self.boxes]
+        self._box_dofs = np.concatenate([np.arange(a, a + 6) for a in self.box_qvel])
 
         def gid(name):
             return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
@@ -378,17 +399,30 @@ class PharmacyPick(ManipulationEnv):
         return out
 
     def settle(self, steps: int) -> None:
-        """Let the boxes come to rest for `steps` physics steps and take their poses as the episode's resting ones
-        (what :func:`~pharmapick.sim.outcomes.judge` measures rise and tilt against)."""
+        """Let the boxes come to rest, for at most `steps` physics steps (checked every 10: see
+        :attr:`SceneConfig.rest_speed`), and take their poses as the episode's resting ones (what
+        :func:`~pharmapick.sim.outcomes.judge` measures rise and tilt against)."""
         m, d = self._mj_model, self.mj_data
         mujoco.mj_forward(m, d)
-        mujoco.mj_step(m, d, nstep=steps)
+        tol, done = self.scene.rest_speed, 0
+        while done < steps:
+            n = min(_SETTLE_CHECK_STEPS, steps - done)
+            mujoco.mj_step(m, d, nstep=n)
+            done += n
+            if tol > 0 and self._boxes_at_rest(tol):
+                break
+        self.settle_steps = done
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
         self.pick.rest_pos = d.xpos[self.box_body].copy()
         self.pick.rest_up = d.xmat[self.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
         self._warnings0 = self._warning_total()
         self._last_capture = None
+
+    def _boxes_at_rest(self, speed: float) -> bool:
+        """Every box slower than `speed` (m/s), and its rim (angular speed x :data:`_REST_RIM_M`) too."""
+        v = self.mj_data.qvel[self._box_dofs].reshape(-1, 6)
+        return bool(np.abs(v[:, :3]).max() < speed and np.abs(v[:, 3:]).max() * _REST_RIM_M < speed)
 
     def episode_generator(self, purpose: str) -> np.random.Generator:
         """A random generator for one purpose (``interlock``: the load cell's noise) in the current episode, from
@@ -543,16 +577,16 @@ class PharmacyPick(ManipulationEnv):
         cap = self._last_capture if self._last_capture is not None else self.capture()
         depth, K, T = cap["depth"], cap["intrinsics"], cap["extrinsics"]
         seg = cap["segmentation"]
-        if self.segmentation_mode == "none":
-            rot = self.mj_data.xmat[self.box_body].reshape(-1, 3, 3)
-            seg = geometric_segmentation(
-                depth, K, T, self.mj_data.xpos[self.box_body], rot, self._slot_sizes / 2, self.table_z
-            )
+        targets = np.flatnonzero(np.array(self.slot_drugs) == self.target_drug)
         height = surface_height(depth, K, T)
         tops = self.box_tops()
         pads = self.executor.cup.pad_span
-        for slot in np.flatnonzero(np.array(self.slot_drugs) == self.target_drug):
-            face = (seg == slot + 1) & (height > tops[slot] - TOP_FACE_TOL_M)
+        for slot in targets:
+            if self.segmentation_mode == "none":
+                face = self._segmented_face(slot, depth, K, T)
+            else:
+                face = seg == slot + 1
+            face &= height > tops[slot] - TOP_FACE_TOL_M
             if not face.any():
                 continue
             vs, us = np.nonzero(face)
@@ -563,6 +597,18 @@ class PharmacyPick(ManipulationEnv):
             if inside >= pads * K[0, 0] / z:
                 return False
         return True
+
+    def _segmented_face(self, slot: int, depth: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """The pixels in which box ``slot`` is what the camera sees ([H, W] bool), segmented geometrically only where
+        it projects and against only the boxes that project there (the ones that can cover it)."""
+        d = self.mj_data
+        pos, rot = d.xpos[self.box_body], d.xmat[self.box_body].reshape(-1, 3, 3)
+        regions = _image_regions(pos, rot, self._slot_sizes / 2, K, T, depth.shape)
+        v0, v1, u0, u1 = regions[slot]
+        near = np.flatnonzero((regions[:, 0] < v1) & (regions[:, 1] > v0) & (regions[:, 2] < u1) & (regions[:, 3] > u0))
+        sizes = self._slot_sizes[near] / 2
+        seg = geometric_segmentation(depth, K, T, pos[near], rot[near], sizes, self.table_z, region=(v0, v1, u0, u1))
+        return seg == int(np.flatnonzero(near == slot)[0]) + 1
 
     def box_tops(self) -> np.ndarray:
         """World z of each box's highest point, [N]."""

@@ -19,6 +19,7 @@ import importlib.util
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
@@ -58,8 +59,10 @@ class EnvConfig:
     """Overhead camera width (pixels; the paper uses 256x256)."""
     camera_height: int = setting(256, ge=CAMERA_SIDE_PX[0], le=CAMERA_SIDE_PX[1])
     """Overhead camera height (pixels)."""
-    segmentation: str = setting("geometric", choices=SEGMENTATION_MODES)
-    """Instance segmentation for the oracle detector and metrics: geometric | render | none."""
+    segmentation: str = setting("auto", choices=("auto", *SEGMENTATION_MODES))
+    """The observation's instance segmentation: geometric | render | none, or auto: geometric for the detector that
+    reads it (oracle), none otherwise (the task then segments only the requested packs' surroundings for its
+    occlusion check: ~1 ms less per attempt)."""
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     """Domain randomization of the cell and what perception is told of the camera (group ``randomization``: none |
     standard | shifted)."""
@@ -122,9 +125,11 @@ COLLECTOR_BACKENDS: tuple[str, ...] = ("mp", "ray")
 class CollectorConfig:
     """Data collection: where the env workers run (``backend``) and how many (``workers``)."""
 
-    workers: int = setting(1, ge=1)
-    """Environment workers. Each has its own env seed, and its own exploration-noise, torch and numpy streams from
-    (seed, worker index) (:mod:`pharmapick.seeding`); one mp worker runs in the training process."""
+    workers: Any = setting("auto", ge=1, integer=True, also=("auto",))
+    """Environment workers, or ``auto``: one per core this process may run on (:func:`worker_count`; the count is
+    logged and written to the run's config.yaml). Each has its own env seed, and its own exploration-noise, torch and
+    numpy streams from (seed, worker index) (:mod:`pharmapick.seeding`), so a run is reproduced with the same count;
+    one mp worker runs in the training process."""
     backend: str = setting("mp", choices=COLLECTOR_BACKENDS)
     """mp: processes on this machine (TorchRL ``MultiSyncCollector``; in-process for one worker); ray: one Ray actor
     per worker (TorchRL ``RayCollector``), on a local Ray started here or the cluster at ``ray_address``."""
@@ -139,6 +144,21 @@ class CollectorConfig:
     """Worker processes (workers >= 2) and Ray actors collect the next batch while the training process learns on
     this one, acting with the weights of one batch earlier (:mod:`pharmapick.training.collection`); false: they wait.
     In-process collection (one mp worker) never overlaps."""
+
+
+def segmentation_mode(cfg: TrainConfig) -> str:
+    """``env.segmentation`` as the task's mode: ``auto`` is geometric for the oracle detector, none otherwise."""
+    if cfg.env.segmentation != "auto":
+        return cfg.env.segmentation
+    return "geometric" if cfg.perception.detector.name == "oracle" else "none"
+
+
+def worker_count(collector: CollectorConfig) -> int:
+    """``collector.workers`` as a number: ``auto`` is one per core this process may run on (its CPU affinity)."""
+    if collector.workers == "auto":
+        cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)
+        return max(1, len(cores))
+    return int(collector.workers)
 
 
 @dataclass
@@ -225,11 +245,11 @@ class TrainConfig:
                 f"2^{len(self.algo.network.conv_channels)} conv pools",
             )
         c = self.collector
-        if c.backend == "ray" and t.attempts_per_batch % c.workers:
+        if c.backend == "ray" and t.attempts_per_batch % worker_count(c):
             yield Violation(
                 "trainer.attempts_per_batch",
                 t.attempts_per_batch,
-                f"must be a multiple of collector.workers ({c.workers}) with collector.backend=ray",
+                f"must be a multiple of collector.workers ({worker_count(c)}) with collector.backend=ray",
             )
         if c.ray_address is not None and c.backend != "ray":
             yield Violation("collector.ray_address", c.ray_address, "needs collector.backend=ray")

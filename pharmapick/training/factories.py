@@ -18,7 +18,7 @@ from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
 from pharmapick.seeding import run_streams
-from pharmapick.training.config import TrainConfig
+from pharmapick.training.config import TrainConfig, segmentation_mode
 
 
 def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
@@ -31,7 +31,7 @@ def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
         catalogue=e.catalogue,
         camera_width=e.camera_width,
         camera_height=e.camera_height,
-        segmentation=e.segmentation,
+        segmentation=segmentation_mode(cfg),
         randomization=asdict(e.randomization),
         **asdict(e.criteria),
     )

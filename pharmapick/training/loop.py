@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import random
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +28,7 @@ from tqdm import tqdm
 from pharmapick.agents import mean_metrics
 from pharmapick.seeding import run_streams
 from pharmapick.training.collection import make_batches
-from pharmapick.training.config import TrainConfig
+from pharmapick.training.config import TrainConfig, worker_count
 from pharmapick.training.episode_records import batch_stats, eval_recorder, record_steps
 from pharmapick.training.eval_workers import EvalWorkers
 from pharmapick.training.evaluation import evaluate
@@ -83,6 +83,9 @@ def train(
     run_dir = Path(run_dir)
     resume_from = preflight(cfg, run_dir)  # a missing package or cluster, a checkpoint that does not fit: no write
     dcfg = config if config is not None else OmegaConf.structured(cfg)
+    # ``auto`` becomes this machine's count (in config.yaml too: a run is reproduced with the same count)
+    cfg = replace(cfg, collector=replace(cfg.collector, workers=worker_count(cfg.collector)))
+    OmegaConf.update(dcfg, "collector.workers", cfg.collector.workers, force_add=True)
     info = write_provenance(run_dir, dcfg, list(overrides))
     with _process_state(cfg.trainer.threads):
         return _train(cfg, run_dir, dcfg, info, resume_from)

@@ -108,3 +108,52 @@ def test_collect_bench_reports_both_backends_and_the_learner(capsys):
 def test_collect_bench_rejects_a_bad_backend_list(capsys):
     assert main(["collect", "--backend", "mp,spark"]) == 2
     assert "mp,spark" in capsys.readouterr().err
+
+
+def test_part_timer_charges_each_part_its_own_time_only():
+    """A part called inside another is charged to itself: the parts add up to the wall time, none counted twice."""
+    import time
+    from types import SimpleNamespace
+
+    from pharmapick.bench.parts import PartTimer
+
+    ns = SimpleNamespace()
+    ns.inner = lambda: time.sleep(0.02)
+    ns.outer = lambda: [ns.inner() for _ in range(2)]
+    originals = (ns.inner, ns.outer)
+    timer = PartTimer()
+    with timer.patched({"outer": (ns, "outer"), "inner": (ns, "inner")}):
+        t = time.perf_counter()
+        ns.outer()
+        wall = time.perf_counter() - t
+    assert timer.calls["outer"] == 1 and timer.calls["inner"] == 2
+    assert timer.seconds["inner"] >= 0.04 and timer.seconds["outer"] < 0.01
+    assert sum(timer.seconds.values()) == pytest.approx(wall, abs=2e-3)
+    assert (ns.inner, ns.outer) == originals  # restored after the block
+    ms = timer.per_attempt_ms(2, wall)
+    assert ms["total"] == pytest.approx(ms["inner"] + ms["outer"] + ms["glue"], abs=1e-2)
+
+
+def test_physics_bench_compares_the_schedules_on_the_same_scenes(capsys):
+    out = _bench(capsys, ["physics", "--json", "--scenes", "6", "--scene", "clutter"])
+    assert out["scenes"] == 6 and 0.0 <= out["agreement"] <= 1.0
+    assert out["disagreements"] == len(out["listed"]) <= 6
+    assert sum(out["reference"]["reasons"].values()) == sum(out["now"]["reasons"].values()) == 6
+    # The reference settles clutter for its whole 150 steps; today's stops once the packs are at rest.
+    assert out["now"]["steps_per_attempt"] < out["reference"]["steps_per_attempt"]
+    assert out["steps_ratio"] < 1.0
+
+
+def test_collect_bench_times_each_part_of_an_attempt(capsys):
+    tiny = ["trainer.attempts_per_batch=4", "perception.crop_size=32", "env.randomization.calibration=truth"]
+    out = _bench(
+        capsys,
+        ["collect", "--json", "--workers", "1", "--backend", "mp", "--attempts", "8", "--updates", "2"]
+        + ["--parts", *tiny],
+    )
+    parts = out["parts_ms_per_attempt"]
+    for key in ("physics", "render", "detection", "candidates", "policy", "glue", "total"):
+        assert key in parts
+    assert parts["physics"] > 0 and parts["render"] > 0 and parts["detection"] > 0 and parts["policy"] > 0
+    named = sum(v for k, v in parts.items() if k not in ("total", "attempts_per_s_timed"))
+    assert named == pytest.approx(parts["total"], abs=0.05)

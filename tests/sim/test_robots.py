@@ -24,7 +24,7 @@ def test_each_robot_is_found_by_name_model_name_and_spec():
     assert make_robot("gantry") is gantry and make_robot("Gantry") is gantry and make_robot(panda) is panda
     assert gantry.executor is GantryExecutor and panda.executor is PandaExecutor
     assert gantry.controller is None and panda.controller is panda_controller_config
-    assert gantry.fast_reset and not panda.fast_reset
+    assert gantry.fast_reset and panda.fast_reset  # the Panda drives its joints as servos too (no OSC state)
     with pytest.raises(TypeError):
         ROBOTS["ur5"] = gantry  # the registry is read-only
 

@@ -133,18 +133,20 @@ def test_seeding_is_reproducible():
     assert outs[0] == outs[1]
 
 
-@pytest.mark.slow
 def test_panda_centred_grasp_succeeds():
+    """The Panda's joints track IK targets as servos (no OSC): it takes the fast reset, and the scripted grasp at the
+    top face's centre lifts the requested pack (``bench env --robot panda``: 1.00 on 300 attempts)."""
     env = robosuite.make("PharmacyPick", robots="Panda", scene="multi_drug", seed=0)
     try:
         wins = 0
-        for _ in range(3):
-            env.reset()
+        env.reset()
+        for _ in range(8):
+            env.fast_reset()
             cap = env.capture()
             # the arm is parked out of the overhead view: only table and boxes are visible
             assert set(np.unique(cap["segmentation"])) <= set(range(env.scene.n_boxes + 1))
             out = env.execute_grasp(top_centre_pose(env)[0])
             wins += out["success"]
-        assert wins >= 2
+        assert wins >= 7
     finally:
         env.close()

@@ -30,6 +30,8 @@ TINY = [
     # The default randomization, told the true camera: no calibration per cell (~0.35 s per env and evaluation
     # cell). The calibration's own tests are tests/sim/test_randomization.py and tests/analysis/test_robustness.py.
     "env.randomization.calibration=truth",
+    # One in-process worker (the default, auto, is one per core): the tests that need worker processes say so.
+    "collector.workers=1",
 ]
 
 

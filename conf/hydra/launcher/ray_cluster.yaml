@@ -18,6 +18,7 @@ ray:
       env_vars:
         MUJOCO_GL: egl
   remote:
-    # One job = the learner plus one in-process collection worker; with collector.backend=ray its worker actors
-    # reserve collector.ray_cpus_per_worker each on top.
+    # One job = the learner plus one in-process collection worker (pass collector.workers=1: the default, auto,
+    # is one worker per core of the node); with collector.backend=ray its worker actors reserve
+    # collector.ray_cpus_per_worker each on top.
     num_cpus: 1

@@ -193,15 +193,6 @@ class GantryExecutor(GraspExecutor):
         d.ctrl[self.act[2]] = z_goal + 0.05
         self._step(5 * self.chunk)
 
-    def _tops_under(self, xy: np.ndarray) -> float:
-        """Highest box top within the cup's reach of `xy` (the table if none)."""
-        env = self.env
-        tops = env.box_tops()
-        pos = self.d.xpos[env.box_body][:, :2]
-        radius = np.linalg.norm(env.box_sizes()[:, :2], axis=1) / 2 + 0.02
-        near = np.linalg.norm(pos - xy, axis=1) < radius
-        return float(tops[near].max()) if near.any() else env.table_z
-
 
 def _half_height(m, g: int) -> float:
     return float(m.geom_size[g][0] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE else m.geom_size[g][2])

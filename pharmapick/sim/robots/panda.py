@@ -1,9 +1,16 @@
-"""The Panda arm with the suction gripper, driven through robosuite's OSC controller (the paper's arm setting).
+"""The Panda arm with the suction gripper: joint position servos driven from inverse kinematics (the paper's arm).
 
-Every motion goes through ``env.step`` with an absolute OSC_POSE goal in the robot base frame, interpolated
-here at a bounded Cartesian speed so the operational-space controller never sees a step input. This is slow by
-design (robosuite runs the controller in Python at every 2 ms substep); the gantry is the fast default. The
-controller keeps internal state, so every episode takes robosuite's full reset.
+The arm's seven torque actuators are turned into position servos on the compiled model (stiffness ``kp``,
+critically damped on each joint's armature, the torque limits kept as force limits) and its links are gravity
+compensated, so its joints track targets written to ``ctrl`` between ``mj_step(nstep=N)`` chunks, at C speed, as the
+gantry's servos do. Each control chunk's target comes from damped least-squares IK of the cup's site (position and
+the cup axis pointing down at the requested yaw), warm-started from the last solution. The approach to the
+pre-grasp pose above everything is not simulated (the arm is placed there, as the gantry's carriage is): it cannot
+change the outcome. No robosuite controller runs during an attempt, so episodes take the task's fast reset.
+
+Before 2026-12-18 every motion went through robosuite's OSC_POSE controller (``env.step``, the controller in Python at
+every 4 ms substep, robosuite's full reset per episode): ~2.7 attempts/s. The OSC config is still what robosuite
+loads with the robot (:func:`panda_controller_config`); nothing steps it.
 """
 
 from __future__ import annotations
@@ -20,10 +27,13 @@ from pharmapick.sim.workspace import Workspace
 
 # Joint 1 turned by +90 degrees from robosuite's home pose: the arm waits beside the table, out of the view.
 PARK_QPOS = np.array([np.pi / 2, np.pi / 16.0, 0.0, -np.pi / 2.0 - np.pi / 3.0, 0.0, np.pi - 0.2, np.pi / 4])
+# A pose above the table centre, cup down: where IK starts when the arm comes out of its park.
+READY_QPOS = np.array([0.0, np.pi / 16.0, 0.0, -np.pi / 2.0 - np.pi / 3.0, 0.0, np.pi - 0.2, np.pi / 4])
 
 
 def panda_controller_config() -> dict:
-    """robosuite's default Panda OSC_POSE, switched to absolute goals in the base frame."""
+    """robosuite's default Panda OSC_POSE, switched to absolute goals in the base frame (loaded with the robot;
+    the executor drives the joints directly)."""
     cfg = load_composite_controller_config(robot="Panda")
     arm = cfg["body_parts"]["right"]
     arm.update(input_type="absolute", input_ref_frame="base", kp=300, damping_ratio=1.0, interpolation=None)
@@ -31,45 +41,83 @@ def panda_controller_config() -> dict:
 
 
 class PandaExecutor(GraspExecutor):
-    """Approach, descend, suction and lift with the Panda through OSC (env.step)."""
+    """Approach, descend, suction and lift with the Panda's joints tracking IK targets as position servos."""
 
-    travel_speed = 1.0  # m/s, Cartesian goal interpolation
-    descend_speed = 0.2
-    lift_speed = 0.25  # gentle, as the gantry: a fast OSC lift shakes off-centre boxes loose
-    clearance = 0.04  # pre-grasp height above the requested pose (m)
+    descend_speed = 0.2  # m/s
+    lift_speed = 0.25  # m/s: gentle, as the gantry's (a fast lift shakes off-centre boxes loose)
+    lift_accel = 2.0  # m/s^2
+    approach_clearance = 0.012  # the descent starts this far above the requested height (m)
     reach = 0.85  # comfortable reach from the shoulder (m)
     shoulder_height = 0.333  # shoulder joint above the base (m)
-    # The OSC arm sways after the lift: its load cell reads within 0.5 g after ~0.35 s (measured on 60 g and 110 g
-    # packs, 3 lifts each; the gantry's servos settle in 0.16 s).
+    chunk = 10  # physics steps between control updates
+    hold_chunks = 3
+    kp = (4000.0, 4000.0, 4000.0, 4000.0, 1500.0, 1500.0, 1500.0)  # servo stiffness per joint (N m / rad)
+    damping_ratio = 1.0  # of each servo, on its joint's armature (2 and 4 settle the load cell slower)
+    # The arm sways after the lift: its load cell reads within 0.1 g of the final weight after 0.33-0.39 s (12 lifts
+    # of 15-110 g packs; the gantry's servos settle in 0.16 s).
     weigh_settle_s = 0.4
     weigh_window_s = 0.1
+    ik_iterations = 30
+    ik_damping = 1e-3
+    ik_tolerance = 2e-5  # m (and rad) of residual pose error at which IK stops
 
     def __init__(self, env: PickTask, workspace: Workspace):
         super().__init__(env, workspace)
         robot = env.robots[0]
         self.robot = robot
         m = self.m
-        self.joint_qpos = [
-            m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in robot.robot_joints
-        ]
-        self.joint_dof = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in robot.robot_joints]
+        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in robot.robot_joints]
+        self.joint_qpos = np.array([m.jnt_qposadr[j] for j in jids])
+        self.joint_dof = np.array([m.jnt_dofadr[j] for j in jids])
+        self.joint_range = m.jnt_range[jids].copy()
         base = robot.robot_model.naming_prefix + "base"
         self.base_pos = env.sim.data.get_body_xpos(base).copy()
         self.base_rot = env.sim.data.get_body_xmat(base).copy()
         self.site = robot.eef_site_id["right"]
-        self.dt = env.control_timestep
+        self.act = self._servo_actuators(jids)
+        self._ik = mujoco.MjData(m)  # scratch data for IK: the live state stays untouched
+        self._q = READY_QPOS.copy()
+        self._held: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _servo_actuators(self, jids: list[int]) -> list[int]:
+        """Turn the arm's torque motors into position servos (critically damped on each joint's armature, the motor's
+        torque range as the force limit) and gravity-compensate the arm's links; returns the actuator ids."""
+        m = self.m
+        act = []
+        for k, j in enumerate(jids):
+            a = int(
+                np.flatnonzero((m.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT) & (m.actuator_trnid[:, 0] == j))[0]
+            )
+            kp = self.kp[k]
+            kv = 2.0 * self.damping_ratio * np.sqrt(kp * m.dof_armature[m.jnt_dofadr[j]])
+            if m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_AFFINE:
+                m.actuator_forcerange[a] = m.actuator_ctrlrange[a]
+                m.actuator_forcelimited[a] = 1
+            m.actuator_gaintype[a] = mujoco.mjtGain.mjGAIN_FIXED
+            m.actuator_gainprm[a, :3] = (kp, 0.0, 0.0)
+            m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_AFFINE
+            m.actuator_biasprm[a, :3] = (0.0, -kp, -kv)
+            m.actuator_ctrlrange[a] = m.jnt_range[j]
+            m.actuator_ctrllimited[a] = 1
+            act.append(a)
+        prefix = self.robot.robot_model.naming_prefix
+        for b in range(m.nbody):
+            if m.body(b).name.startswith(prefix + "link") or m.body(b).name == prefix + "right_hand":
+                m.body_gravcomp[b] = 1.0
+        return act
+
+    def _set_q(self, q: np.ndarray) -> None:
+        d = self.d
+        d.qpos[self.joint_qpos] = q
+        d.qvel[self.joint_dof] = 0.0
+        d.ctrl[self.act] = q
 
     def park(self) -> None:
-        """Beside the table (joint 1 at +90 degrees), suction off, controller goal reset to that pose."""
-        d = self.d
-        for k, a in enumerate(self.joint_qpos):
-            d.qpos[a] = PARK_QPOS[k]
-            d.qvel[self.joint_dof[k]] = 0.0
+        """Beside the table (joint 1 at +90 degrees), suction off, the servos holding that pose."""
+        self._set_q(PARK_QPOS)
+        self._q = READY_QPOS.copy()
         self.cup.command(0.0)
-        mujoco.mj_forward(self.m, d)
-        controller = self.robot.composite_controller.part_controllers["right"]
-        controller.update(force=True)
-        controller.reset_goal()
+        mujoco.mj_forward(self.m, self.d)
 
     def in_workspace(self, pose: np.ndarray) -> bool:
         """Over the table (see :class:`~pharmapick.sim.workspace.Workspace`) and within the arm's reach."""
@@ -79,78 +127,105 @@ class PandaExecutor(GraspExecutor):
         return bool(self.workspace.contains(self.env.table, pose) and reach < self.reach)
 
     # ------------------------------------------------------------------------------------------- motion
-    def _eef(self) -> np.ndarray:
+    @staticmethod
+    def cup_rotation(yaw: float) -> np.ndarray:
+        """World rotation of the cup's site: its axis pointing straight down, turned about world z by ``yaw``."""
+        yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2  # the cup footprint is symmetric under 180 degrees
+        return (Rotation.from_euler("z", yaw) * Rotation.from_euler("x", np.pi)).as_matrix()
+
+    def ik(self, target: np.ndarray, rot: np.ndarray, q0: np.ndarray | None = None) -> np.ndarray:
+        """Joint values putting the cup's site at ``target`` with rotation ``rot`` (damped least squares from
+        ``q0``, default the last solution), clipped to the joint ranges."""
+        m, d = self.m, self._ik
+        q = (self._q if q0 is None else q0).copy()
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        goal = Rotation.from_matrix(rot)
+        for _ in range(self.ik_iterations):
+            d.qpos[self.joint_qpos] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            err_p = target - d.site_xpos[self.site]
+            err_r = (goal * Rotation.from_matrix(d.site_xmat[self.site].reshape(3, 3)).inv()).as_rotvec()
+            err = np.concatenate([err_p, err_r])
+            if np.abs(err).max() < self.ik_tolerance:
+                break
+            mujoco.mj_jacSite(m, d, jp, jr, self.site)
+            J = np.vstack([jp[:, self.joint_dof], jr[:, self.joint_dof]])
+            q = q + J.T @ np.linalg.solve(J @ J.T + self.ik_damping * np.eye(6), err)
+            q = np.clip(q, self.joint_range[:, 0], self.joint_range[:, 1])
+        self._q = q
+        return q
+
+    def _site_pos(self) -> np.ndarray:
         return self.d.site_xpos[self.site].copy()
 
-    def _goal_rotvec(self, yaw: float) -> np.ndarray:
-        # Cup axis (site +z) pointing straight down, rotated about the world z axis by the requested yaw.
-        yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2
-        r_world = Rotation.from_euler("z", yaw) * Rotation.from_euler("x", np.pi)
-        r_base = Rotation.from_matrix(self.base_rot.T) * r_world
-        return r_base.as_rotvec()
-
-    def _send(self, target: np.ndarray, rotvec: np.ndarray, suction: float) -> None:
-        goal = self.base_rot.T @ (target - self.base_pos)
-        if suction > 0:  # the gripper action maps [-1, 1] onto the vacuum level [0, 1]
-            suction = 2 * self.cup.vacuum_level() - 1
-        self.env.step(np.concatenate([goal, rotvec, [suction]]))
+    def _step(self, n: int) -> None:
+        mujoco.mj_step(self.m, self.d, nstep=n)
         self.check_stable()
 
-    def _move(self, target: np.ndarray, rotvec: np.ndarray, speed: float, suction: float, stop_on_contact=False):
-        start = self._eef()
-        dist = np.linalg.norm(target - start)
-        n = max(1, int(np.ceil(dist / (speed * self.dt))))
-        for k in range(1, n + 1):
-            self._send(start + (target - start) * k / n, rotvec, suction)
-            if stop_on_contact and self.cup.touch() > self.cup.contact_force:
-                return True
-        return False
+    def _track(self, target: np.ndarray, rot: np.ndarray) -> None:
+        """One control chunk towards the cup pose (``target``, ``rot``)."""
+        self.d.ctrl[self.act] = self.ik(target, rot)
+        self._step(self.chunk)
 
     def _attempt(self, pose: np.ndarray) -> tuple[bool, float]:
         x, y, z, yaw = pose
-        cup = self.cup
-        rot = self._goal_rotvec(yaw)
-        pre = np.array([x, y, z + self.clearance])
-        self._move(pre, rot, self.travel_speed, -1.0)
-        for _ in range(12):  # settle at the pre-grasp pose until the cup is within 3 mm of it
-            self._send(pre, rot, -1.0)
-            if np.linalg.norm(self._eef() - pre) < 0.003:
+        m, d, cup = self.m, self.d, self.cup
+        dt = m.opt.timestep * self.chunk
+        rot = self.cup_rotation(yaw)
+        # Approach: the arm arrives with the cup just clear of the target height and of every box under it.
+        clear = max(z + self.approach_clearance, self._tops_under(pose[:2]) + 0.006)
+        self._set_q(self.ik(np.array([x, y, clear]), rot, READY_QPOS))
+        cup.command(0.0)
+        mujoco.mj_forward(m, d)
+        z_cmd, z_goal = clear, z - self.press_depth
+        contact = False
+        for _ in range(int((clear - z_goal) / (self.descend_speed * dt)) + 6):
+            z_cmd = max(z_goal, z_cmd - self.descend_speed * dt)
+            self._track(np.array([x, y, z_cmd]), rot)
+            if cup.touch() > cup.contact_force:
+                contact = True
                 break
-        # The controller tracks the grasp site; the pads' face is where contact happens.
-        bottom = np.array([x, y, z - self.press_depth])
-        contact = self._move(bottom, rot, self.descend_speed, -1.0, True)
-        for _ in range(8):  # the OSC lags its goal: wait for the cup to arrive (or touch)
-            if contact or self._eef()[2] < bottom[2] + 0.002:
-                break
-            self._send(bottom, rot, -1.0)
-            contact = cup.touch() > cup.contact_force
         contact = contact or cup.pads_touching()
-        here = self._eef()
-        for _ in range(2):
-            self._send(here - np.array([0, 0, 0.002]), rot, 1.0)
-        lift = here + np.array([0.0, 0.0, self.env.criteria.lift_height + 0.01])
-        self._move(lift, rot, self.lift_speed, 1.0)
-        self._held = (here, lift, rot)  # where the pack was picked and where it is held (put_back, _hold_step)
+        here = self._site_pos()
+        cup.command(cup.vacuum_level())
+        self._track(here - np.array([0.0, 0.0, 0.002]), rot)  # a light press while the vacuum builds
+        start = self._site_pos()
+        top = start[2] + self.env.criteria.lift_height
+        z_cmd, v, k = start[2], 0.0, 0
+        while z_cmd < top:  # trapezoidal velocity profile, as the gantry's
+            v = min(self.lift_speed, v + self.lift_accel * dt, np.sqrt(2 * self.lift_accel * (top - z_cmd)) + 1e-3)
+            z_cmd = min(top, z_cmd + v * dt)
+            if k % 2 == 0:  # re-check the seal every other chunk: a box that tips unseals and drops
+                cup.command(cup.vacuum_level())
+            self._track(np.array([start[0], start[1], z_cmd]), rot)
+            k += 1
+        self._held = (start, rot)
         forces = []
-        for _ in range(5):
-            self._send(lift, rot, 1.0)
+        for _ in range(self.hold_chunks):  # hold, reading the load cell
+            self._step(self.chunk)
             forces.append(cup.load())
+        cup.command(cup.vacuum_level())
         return contact, float(np.mean(forces[len(forces) // 2 :]))
 
     def _hold_step(self) -> float:
-        """One control step at the held pose, suction on."""
-        _, lift, rot = self._held
-        self._send(lift, rot, 1.0)
-        return self.dt
+        """One control chunk at the held pose, suction on."""
+        self._step(self.chunk)
+        return self.chunk * self.m.opt.timestep
 
     def put_back(self) -> None:
         """Lower back to where the pack was picked, release it and rise clear."""
-        here, _, rot = self._held
-        place = here + np.array([0.0, 0.0, 0.001])
-        self._move(place, rot, self.descend_speed, 1.0)
-        for _ in range(3):
-            self._send(place, rot, -1.0)
-        self._move(place + np.array([0.0, 0.0, 0.05]), rot, self.lift_speed, -1.0)
+        start, rot = self._held
+        dt = self.m.opt.timestep * self.chunk
+        z_cmd, z_goal = self._site_pos()[2], start[2] + 0.001
+        while z_cmd > z_goal:
+            z_cmd = max(z_goal, z_cmd - self.descend_speed * dt)
+            self._track(np.array([start[0], start[1], z_cmd]), rot)
+        self._step(2 * self.chunk)  # let the pack come to rest on its place before the vacuum goes
+        self.cup.command(0.0)
+        self._step(5 * self.chunk)
+        self._track(start + np.array([0.0, 0.0, 0.05]), rot)
+        self._step(4 * self.chunk)
 
 
 def _base_beside_table(robot_model: ManipulatorModel, table_z: float, table_length: float) -> tuple[float, ...]:
@@ -164,4 +239,5 @@ PANDA = RobotSpec(
     executor=PandaExecutor,
     base_xpos=_base_beside_table,
     controller=panda_controller_config,
+    fast_reset=True,
 )

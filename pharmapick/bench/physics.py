@@ -1,0 +1,128 @@
+"""Physics steps per attempt, and whether fewer of them change what happens: today's settings against the reference.
+
+``python -m pharmapick.bench physics --scene clutter --scenes 1000 --json`` runs the scripted grasp on the same
+fixed scenes twice in one process: once with the reference physics schedule (the one before 2026-12-18: the whole
+settle after placing the boxes) and once with today's (the settle stops when the boxes are at rest,
+:attr:`~pharmapick.sim.scenes.SceneConfig.rest_speed`). Scene ``i`` is episode ``i`` of the seed. Even scenes are
+grasped at the centre of the requested pack's top face; odd ones off it (x, y ~ N(0, 12 mm), z +-4 mm, yaw
++-0.5 rad, from the scene's own stream), so that failures (tilts, lost seals, interlock verdicts) are exercised too.
+It reports the outcome agreement, every disagreement (scene, reason before, reason now), physics steps (``mj_step``
+counts, the settle included) and ms per attempt of each schedule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from collections import Counter
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+
+from pharmapick.sim.scenes import SCENES, SceneConfig
+from pharmapick.training.config import RANDOMIZATION_PRESETS, RobotConfig, TrainConfig, randomization_preset
+from pharmapick.validation import Allowed, checked, option
+
+__all__ = ["REFERENCE", "add_arguments", "check", "run"]
+
+REFERENCE = {"rest_speed": 0.0}
+"""The physics schedule before 2026-12-18, as settings of today's code."""
+
+_OFFSET_SEED = 0x0FF5E7
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the physics benchmark's options."""
+    parser.add_argument("--robot", **option(RobotConfig, "name"))
+    parser.add_argument("--scene", **option(SceneConfig, "name", choices=tuple(SCENES)))
+    parser.add_argument("--scenes", type=checked(int, Allowed(ge=1)), default=1000, help="fixed scenes (%(default)s)")
+    parser.add_argument("--seed", **option(TrainConfig, "seed"))
+    parser.add_argument(
+        "--randomization", choices=RANDOMIZATION_PRESETS, default="standard", help="domain randomization (%(default)s)"
+    )
+    parser.add_argument(
+        "--rest-speed", **option(SceneConfig, "rest_speed", help="today's schedule with this rest speed (m/s)")
+    )
+    parser.add_argument("--show", type=checked(int, Allowed(ge=0)), default=20, help="disagreements listed")
+
+
+def check(args: argparse.Namespace) -> str | None:
+    """Rules between options (none: each option's own range is checked as it is parsed)."""
+    return None
+
+
+def grasp_pose(env, scene: int) -> np.ndarray:
+    """The scripted grasp of scene ``scene``: the top face's centre (even scenes) or a seeded offset from it (odd)."""
+    from pharmapick.sim.oracle import top_face_grasp
+
+    pose = top_face_grasp(env)[0]
+    if scene % 2:
+        rng = np.random.default_rng([_OFFSET_SEED, scene])
+        pose = pose + np.array([*rng.normal(0.0, 0.012, 2), rng.uniform(-0.004, 0.004), rng.uniform(-0.5, 0.5)])
+    return pose
+
+
+def _schedule(args: argparse.Namespace, settings: dict | None) -> dict:
+    import robosuite
+
+    import pharmapick.sim.task  # noqa: F401
+    from pharmapick.sim.robots import ROBOTS
+
+    scene = SCENES[args.scene]
+    if settings is not None and settings["rest_speed"] != scene.rest_speed:
+        scene = replace(scene, rest_speed=settings["rest_speed"])
+    env = robosuite.make(
+        "PharmacyPick",
+        robots=ROBOTS[args.robot],
+        scene=scene,
+        seed=args.seed,
+        randomization=randomization_preset(args.randomization),
+    )
+    steps = [0]
+    raw = mujoco.mj_step
+
+    def counted(m, d, nstep=1):
+        steps[0] += nstep
+        return raw(m, d, nstep=nstep)
+
+    reasons: list[str] = []
+    try:
+        mujoco.mj_step = counted
+        t0 = time.perf_counter()
+        for i in range(args.scenes):
+            env.episode_index = i
+            env.fast_reset()
+            reasons.append(env.execute_grasp(grasp_pose(env, i))["reason"])
+        seconds = time.perf_counter() - t0
+    finally:
+        mujoco.mj_step = raw
+        env.close()
+    return {
+        "reasons": reasons,
+        "steps_per_attempt": round(steps[0] / args.scenes, 1),
+        "ms_per_attempt": round(1000 * seconds / args.scenes, 2),
+    }
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run both schedules and return the agreement and their costs."""
+    before = _schedule(args, REFERENCE)
+    now = _schedule(args, {"rest_speed": args.rest_speed})
+    differ = [(i, a, b) for i, (a, b) in enumerate(zip(before["reasons"], now["reasons"], strict=True)) if a != b]
+    return {
+        "scene": args.scene,
+        "robot": args.robot,
+        "randomization": args.randomization,
+        "scenes": args.scenes,
+        "agreement": round(1 - len(differ) / args.scenes, 4),
+        "disagreements": len(differ),
+        "listed": [{"scene": i, "reference": a, "now": b} for i, a, b in differ[: args.show]],
+        "reference": {k: v for k, v in before.items() if k != "reasons"}
+        | {"reasons": dict(Counter(before["reasons"]))},
+        "now": {k: v for k, v in now.items() if k != "reasons"} | {"reasons": dict(Counter(now["reasons"]))},
+        "steps_ratio": round(now["steps_per_attempt"] / before["steps_per_attempt"], 3),
+        "machine": f"{platform.machine()} {os.cpu_count()} cores",
+    }

@@ -1,0 +1,100 @@
+"""The cheaper per-attempt work: the settle stops once the boxes are at rest, the occlusion check segments only where
+the requested packs are, a colour-only render; each keeps what it replaces (``python -m pharmapick.bench physics``
+measures the outcome agreement on 1,000 scenes per scene kind)."""
+
+from dataclasses import replace
+
+import numpy as np
+import robosuite
+
+import pharmapick.sim.task  # noqa: F401
+from pharmapick.sim.camera import geometric_segmentation
+from pharmapick.sim.scenes import SCENES
+from pharmapick.training.config import randomization_preset
+
+
+def _clutter(rest_speed: float, segmentation: str = "geometric"):
+    scene = replace(SCENES["clutter"], rest_speed=rest_speed)
+    return robosuite.make(
+        "PharmacyPick",
+        robots="Gantry",
+        scene=scene,
+        seed=0,
+        segmentation=segmentation,
+        randomization=randomization_preset("standard"),
+    )
+
+
+def test_the_clutter_settle_stops_at_rest_and_the_scatter_one_is_unchanged():
+    env = _clutter(0.0005)
+    whole = _clutter(0.0)
+    try:
+        steps, moved = [], []
+        for i in range(6):
+            for e in (env, whole):
+                e.episode_index = i
+                e.fast_reset()
+            steps.append(env.settle_steps)
+            assert whole.settle_steps == 150
+            # The same packs end where the whole settle leaves them, to well under a millimetre.
+            moved.append(np.abs(env.rest_pos - whole.rest_pos).max())
+        # Packs still creeping at 150 steps (a stacked one sliding off) get the whole settle; the others stop early.
+        assert all(10 <= s <= 150 for s in steps) and sum(s < 150 for s in steps) >= 2, steps
+        assert max(moved) < 2e-3, moved
+    finally:
+        env.close()
+        whole.close()
+
+
+def test_multi_drug_settles_its_ten_steps_whatever_the_rest_speed(gantry_multi):
+    gantry_multi.fast_reset()
+    assert gantry_multi.settle_steps == 10
+
+
+def test_the_occlusion_check_segments_the_requested_packs_as_the_full_segmentation_does():
+    full = _clutter(0.0005, "geometric")
+    lean = _clutter(0.0005, "none")
+    try:
+        for i in range(12):
+            for e in (full, lean):
+                e.episode_index = i
+                e.fast_reset()
+                e.capture()
+            assert full.target_occluded() == lean.target_occluded()
+            cap = lean._last_capture
+            d = lean.mj_data
+            pos, rot = d.xpos[lean.box_body], d.xmat[lean.box_body].reshape(-1, 3, 3)
+            seg = geometric_segmentation(
+                cap["depth"], cap["intrinsics"], cap["extrinsics"], pos, rot, lean._slot_sizes / 2, lean.table_z
+            )
+            for slot in np.flatnonzero(np.array(lean.slot_drugs) == lean.target_drug):
+                face = lean._segmented_face(slot, cap["depth"], cap["intrinsics"], cap["extrinsics"])
+                assert face.sum() > 0
+                np.testing.assert_array_equal(face, seg == slot + 1)
+    finally:
+        full.close()
+        lean.close()
+
+
+def test_a_region_of_the_geometric_segmentation_is_that_region_of_the_whole(gantry_multi):
+    env = gantry_multi
+    env.fast_reset()
+    cap = env.capture()
+    d = env.mj_data
+    args = (cap["depth"], cap["true_intrinsics"], cap["true_extrinsics"], d.xpos[env.box_body])
+    rest = (d.xmat[env.box_body].reshape(-1, 3, 3), env._slot_sizes / 2, env.table_z)
+    whole = geometric_segmentation(*args, *rest)
+    part = geometric_segmentation(*args, *rest, region=(60, 200, 40, 180))
+    assert whole[60:200, 40:180].any()
+    np.testing.assert_array_equal(part[60:200, 40:180], whole[60:200, 40:180])
+    assert not part[:60].any() and not part[:, :40].any() and not part[200:].any() and not part[:, 180:].any()
+
+
+def test_a_colour_only_render_is_the_same_picture(gantry_multi):
+    env = gantry_multi
+    env.fast_reset()
+    env.capture()
+    rgb, depth, _ = env.camera.render(env.mj_data, segmentation=False)
+    rgb_only, none, _ = env.camera.render(env.mj_data, segmentation=False, depth=False)
+    assert none is None and depth is not None
+    np.testing.assert_array_equal(rgb, rgb_only)

@@ -1,0 +1,55 @@
+"""``collector.workers=auto`` (the default): one worker per core the process may use, resolved once and written into
+the run's config.yaml; a number stays that number; anything else is a one-line error. ``env.segmentation=auto``:
+the oracle detector gets the geometric segmentation, the others none."""
+
+import os
+
+import pytest
+from train_helpers import TINY, train_in_process, with_override
+
+from pharmapick.training.config import CollectorConfig, compose_config, segmentation_mode, worker_count
+from pharmapick.validation import validate
+
+
+def test_auto_is_one_worker_per_core_this_process_may_use():
+    cores = len(os.sched_getaffinity(0))
+    assert CollectorConfig().workers == "auto"
+    assert worker_count(CollectorConfig()) == cores
+    assert worker_count(CollectorConfig(workers=3)) == 3
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        (0, "collector.workers=0: must be >= 1"),
+        (1.5, "collector.workers=1.5: must be a whole number"),
+        ("many", "collector.workers=many: must be a number >= 1 or auto"),
+    ],
+)
+def test_a_bad_worker_count_is_one_line(value, message):
+    problems = [str(v) for v in validate(CollectorConfig(workers=value), "collector")]
+    assert problems == [message]
+
+
+def test_the_composed_default_is_auto_and_the_paper_protocol_keeps_one_worker():
+    assert compose_config([]).collector.workers == "auto"
+    assert compose_config(["experiment=paper"]).collector.workers == 1
+    assert compose_config(["collector.workers=2"]).collector.workers == 2
+
+
+def test_auto_segmentation_follows_the_detector():
+    assert segmentation_mode(compose_config(["detector=oracle"])) == "geometric"
+    assert segmentation_mode(compose_config(["detector=learned"])) == "none"
+    assert segmentation_mode(compose_config(["detector=learned", "env.segmentation=render"])) == "render"
+
+
+def test_a_run_writes_the_resolved_count_into_its_config(tmp_path, monkeypatch):
+    """auto on a one-core affinity: one in-process worker, and config.yaml says 1, not auto."""
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    short = ["trainer.total_attempts=8", "trainer.eval_every=0", "trainer.checkpoint_every=0", "recording.mode=off"]
+    args = with_override(TINY, "collector.workers=auto")
+    for override in short:
+        args = with_override(args, override)
+    result = train_in_process(tmp_path / "run", args)
+    assert result.attempts == 8
+    assert "  workers: 1\n" in (tmp_path / "run" / "config.yaml").read_text()
