@@ -208,6 +208,16 @@ class PharmacyPick(ManipulationEnv):
             mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.boxes
         )
 
+    def _robot_prefixes(self):
+        """Name prefixes of the robots' bodies: each robot model's, its mount's and its grippers'."""
+        for r in self.robots:
+            yield r.robot_model.naming_prefix
+            base = r.robot_model.base  # its mount (the Panda's pedestal; the gantry's NullMount has no geoms)
+            if base is not None:
+                yield base.naming_prefix
+            for gripper in r.gripper.values():
+                yield gripper.naming_prefix
+
     def _setup_references(self):
         super()._setup_references()
         m = self.sim.model._model
@@ -220,9 +230,14 @@ class PharmacyPick(ManipulationEnv):
             self.model_timestep = self.physics_timestep
         # Only the table top shows in the overhead view: plain table material (textures are expensive in
         # software rendering) and floor, walls and legs moved out of the camera's geom group.
+        # The robot (arm or gantry, its mount and gripper) is parked out of the view at every capture: its meshes
+        # leave the camera's group too (drawing the Panda's cost ~10 ms a picture for no pixel).
+        robot_prefixes = tuple(self._robot_prefixes())
         for g in range(m.ngeom):
             name = m.geom(g).name
             if m.geom_group[g] == 1 and (name == "floor" or name.startswith(("wall_", "table_leg"))):
+                m.geom_group[g] = 2
+            if m.geom_group[g] == 1 and m.body(m.geom_bodyid[g]).name.startswith(robot_prefixes):
                 m.geom_group[g] = 2
             if name == "table_visual":
                 m.geom_matid[g] = -1

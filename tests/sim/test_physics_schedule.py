@@ -5,6 +5,7 @@ measures the outcome agreement on 1,000 scenes per scene kind)."""
 from dataclasses import replace
 
 import numpy as np
+import pytest
 import robosuite
 
 import pharmapick.sim.task  # noqa: F401
@@ -98,3 +99,23 @@ def test_a_colour_only_render_is_the_same_picture(gantry_multi):
     rgb_only, none, _ = env.camera.render(env.mj_data, segmentation=False, depth=False)
     assert none is None and depth is not None
     np.testing.assert_array_equal(rgb, rgb_only)
+
+
+@pytest.mark.parametrize("robot", ["Gantry", "Panda"])
+def test_the_camera_leaves_out_the_parked_robot_and_sees_the_same_picture(robot):
+    """The robot's meshes are out of the camera's geom group: parked out of view, drawing them changes no pixel."""
+    env = robosuite.make("PharmacyPick", robots=robot, scene="multi_drug", seed=0)
+    try:
+        m = env.mj_model
+        hidden = [
+            g for g in range(m.ngeom) if m.geom_group[g] == 2 and m.body(m.geom_bodyid[g]).name.startswith("robot0_")
+        ]
+        assert hidden
+        env.fast_reset()
+        lean = env.capture()
+        m.geom_group[hidden] = 1  # draw the robot again
+        full = env.capture()
+        np.testing.assert_array_equal(lean["rgb"], full["rgb"])
+        np.testing.assert_array_equal(lean["depth"], full["depth"])
+    finally:
+        env.close()

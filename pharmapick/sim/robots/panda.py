@@ -139,14 +139,15 @@ class PandaExecutor(GraspExecutor):
         m, d = self.m, self._ik
         q = (self._q if q0 is None else q0).copy()
         jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        goal = Rotation.from_matrix(rot)
         for _ in range(self.ik_iterations):
             d.qpos[self.joint_qpos] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
-            err_p = target - d.site_xpos[self.site]
-            err_r = (goal * Rotation.from_matrix(d.site_xmat[self.site].reshape(3, 3)).inv()).as_rotvec()
-            err = np.concatenate([err_p, err_r])
+            a, b = d.site_xmat[self.site].reshape(3, 3), rot
+            # Orientation error: half the sum over the axes of (current axis x goal axis), written out per component
+            # (exact direction, sin-scaled magnitude: enough for a warm-started solve).
+            turn = 0.5 * np.array([a[1] @ b[2] - a[2] @ b[1], a[2] @ b[0] - a[0] @ b[2], a[0] @ b[1] - a[1] @ b[0]])
+            err = np.concatenate([target - d.site_xpos[self.site], turn])
             if np.abs(err).max() < self.ik_tolerance:
                 break
             mujoco.mj_jacSite(m, d, jp, jr, self.site)
