@@ -95,19 +95,23 @@ def walk_boundary(mask: np.ndarray) -> np.ndarray | None:
 
 
 def _candidate_frames(dense: np.ndarray, spacing: int) -> tuple[np.ndarray, np.ndarray]:
-    """Boundary points [K, 2] every ``spacing`` samples and their inward unit normals [K, 2]."""
+    """Boundary points [K, 2] every ``spacing`` samples and their inward unit normals [K, 2].
+
+    Each normal is perpendicular to the least-squares line through the ``spacing`` boundary samples around its point
+    (the principal axis of their scatter, what ``cv2.fitLine`` with ``DIST_L2`` fits), all windows at once."""
     m = len(dense)
     k = max(int(np.floor((m - spacing / 2) / spacing)) + 1, 1)
     centres = np.arange(k) * spacing
     window = np.arange(spacing) - spacing // 2
-    normals = np.empty((k, 2))
-    for i, j in enumerate(centres):
-        pts = dense[(j + window) % m].astype(np.float32)
-        vx, vy = cv2.fitLine(pts, cv2.DIST_L2, 0, 0.01, 0.01)[:2, 0]
-        walk = dense[(j + 1) % m] - dense[(j - 1) % m]
-        if vx * walk[0] + vy * walk[1] < 0:
-            vx, vy = -vx, -vy
-        normals[i] = (-vy, vx)  # right-hand side of a clockwise walk in y-down coordinates = interior
+    pts = dense[(centres[:, None] + window[None, :]) % m]  # [K, spacing, 2]
+    d = pts - pts.mean(axis=1, keepdims=True)
+    sxx, syy, sxy = (d[..., 0] ** 2).sum(1), (d[..., 1] ** 2).sum(1), (d[..., 0] * d[..., 1]).sum(1)
+    angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # the scatter's principal axis
+    vx, vy = np.cos(angle), np.sin(angle)
+    walk = dense[(centres + 1) % m] - dense[(centres - 1) % m]
+    flip = np.where(vx * walk[:, 0] + vy * walk[:, 1] < 0, -1.0, 1.0)  # along the clockwise walk
+    # The right-hand side of a clockwise walk in y-down coordinates is the interior.
+    normals = np.stack([-vy * flip, vx * flip], axis=1)
     return dense[centres], normals
 
 
@@ -225,23 +229,29 @@ def extract_candidates(
     crops = np.empty((k, crop_size, crop_size, 4), np.float32)
     sc = side / crop_size
     half = crop_size / 2 - 0.5
-    for i in range(k):
-        c, s_ = np.cos(angles[i]) * sc, np.sin(angles[i]) * sc
-        tx = centres[i, 0] - x0 - (c - s_) * half
-        ty = centres[i, 1] - y0 - (s_ + c) * half
-        M = np.array([[c, -s_, tx], [s_, c, ty]])
-        crops[i] = cv2.warpAffine(
-            image4, M, (crop_size, crop_size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0
+    cos, sin = np.cos(angles) * sc, np.sin(angles) * sc
+    tx = centres[:, 0] - x0 - (cos - sin) * half
+    ty = centres[:, 1] - y0 - (sin + cos) * half
+    M = np.stack([np.stack([cos, -sin, tx], 1), np.stack([sin, cos, ty], 1)], 1)  # [K, 2, 3]
+    for i in range(k):  # each crop warped straight into its slot
+        cv2.warpAffine(
+            image4,
+            M[i],
+            (crop_size, crop_size),
+            dst=crops[i],
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderValue=0,
         )
     if pool > 1:
         crops = _max_pool(crops, pool)
     boxes = np.column_stack([centres + (x0, y0), np.full(k, side), np.full(k, side), angles])
+    out = np.empty((k, channels, out_size, out_size), np.float32)  # channels first, written once
+    out[:, :4] = crops.transpose(0, 3, 1, 2)
     if box_channels:
-        context = box_context(np.array([cx, cy, bw, bh, theta]), boxes)  # [K, 4]
-        crops = np.concatenate([crops, np.broadcast_to(context[:, None, None, :], (*crops.shape[:3], 4))], axis=-1)
+        out[:, 4:] = box_context(np.array([cx, cy, bw, bh, theta]), boxes)[:, :, None, None]  # [K, 4] broadcast
     dense += (x0, y0)
     return Candidates(
-        crops=np.ascontiguousarray(crops.transpose(0, 3, 1, 2)),
+        crops=out,
         boxes=boxes.astype(np.float32),
         points=(points + (x0, y0)).astype(np.float32),
         boundary=dense.astype(np.float32),

@@ -23,6 +23,7 @@ visible top face (:attr:`LearnedDetection.visible`).
 from __future__ import annotations
 
 import copy
+import functools
 import json
 from dataclasses import dataclass, field
 from importlib import resources
@@ -134,11 +135,14 @@ def net_input(rgb: np.ndarray, depth: np.ndarray, table_depth: np.ndarray) -> np
     return out
 
 
+@functools.lru_cache(maxsize=8)
 def cell_centres(rows: int, cols: int) -> np.ndarray:
-    """Camera-pixel (u, v) of every output cell's centre, [rows, cols, 2] float32."""
+    """Camera-pixel (u, v) of every output cell's centre, [rows, cols, 2] float32 (cached: read-only)."""
     half = (STRIDE - 1) / 2.0
     v, u = np.mgrid[0:rows, 0:cols].astype(np.float32) * STRIDE + half
-    return np.stack([u, v], axis=-1)
+    out = np.stack([u, v], axis=-1)
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)

@@ -128,7 +128,7 @@ def batch_targets(cells: torch.Tensor, boxes: torch.Tensor, drugs: torch.Tensor)
     b_idx = torch.arange(B).view(B, 1, 1).expand_as(cells)
     cls = torch.where(fg, drugs[b_idx, slot] + 1, torch.zeros_like(cells))
     box = boxes[b_idx, slot]  # [B, h, w, 5]
-    centres = torch.from_numpy(cell_centres(h, w))
+    centres = torch.from_numpy(cell_centres(h, w).copy())  # the cached array is read-only
     offset = (box[..., :2] - centres) / OFFSET_SCALE_PX
     log_size = torch.log(box[..., 2:4].clamp(min=1.0) / SIZE_SCALE_PX)
     angle = torch.stack([torch.cos(2 * box[..., 4]), torch.sin(2 * box[..., 4])], -1)
