@@ -18,7 +18,14 @@ from torchrl.envs import Compose, TransformedEnv
 
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.action_mapping import ActionMappingConfig
-from pharmapick.perception.detectors import DepthDetector, DrugDescriptor, Frame, OracleDetector, OracleErrorModel
+from pharmapick.perception.detectors import (
+    LEARNED_RUNTIMES,
+    DepthDetector,
+    DrugDescriptor,
+    Frame,
+    OracleDetector,
+    OracleErrorModel,
+)
 from pharmapick.perception.regions import crop_pool_problem
 from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
 from pharmapick.seeding import stack_seeds
@@ -36,6 +43,10 @@ class DetectorConfig(OracleErrorModel):
     weights: str | None = setting(None, path="file", suffix=".pt")
     """The learned detector's weights (a .pt with its .json beside it); null: the shipped default
     (pharmapick/perception/detector/weights/learned_detector.pt). Other detectors ignore it."""
+    runtime: str = setting("auto", choices=LEARNED_RUNTIMES)
+    """How the learned detector runs: auto (onnxruntime where the weights' ONNX export lies beside them, made by
+    python -m pharmapick.perception.detector.export; torch otherwise), torch, or onnxruntime (an error without the
+    export). The two give the same detections (outputs within 1e-5); onnxruntime is ~1 ms faster per image."""
 
     def error_model(self) -> OracleErrorModel:
         """The oracle's error model with these settings."""
@@ -136,9 +147,9 @@ def _depth(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Depth
 
 @register_detector("learned")
 def _learned(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Detector:
-    from pharmapick.perception.detector.model import LearnedDetector, load_detector_net  # imported only when chosen
+    from pharmapick.perception.detector.model import LearnedDetector  # imported only when chosen
 
-    return LearnedDetector(load_detector_net(cfg.weights), n_drugs=len(catalogue))
+    return LearnedDetector.from_weights(cfg.weights, n_drugs=len(catalogue), runtime=cfg.runtime)
 
 
 def make_perception_env(

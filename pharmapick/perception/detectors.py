@@ -37,6 +37,7 @@ from pharmapick.validation import setting
 
 __all__ = [
     "DETECTION_DIM",
+    "LEARNED_RUNTIMES",
     "DepthDetector",
     "Detection",
     "DrugDescriptor",
@@ -48,6 +49,11 @@ __all__ = [
 ]
 
 DETECTION_DIM = 8  # cx, cy, w, h, theta, drug, confidence, slot
+LEARNED_RUNTIMES = ("auto", "torch", "onnxruntime")
+"""How the learned detector (:mod:`pharmapick.perception.detector.model`) runs its network: ``torch`` (the fused
+channels-last network), ``onnxruntime`` (the ONNX export beside the weights, made by
+``python -m pharmapick.perception.detector.export``; ~1.3x faster on one thread) or ``auto`` (onnxruntime where an
+export of exactly these weights is there, torch otherwise)."""
 
 
 def canonical_box(cx: float, cy: float, w: float, h: float, theta: float) -> tuple[float, ...]:

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 import json
+import logging
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -36,7 +38,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from pharmapick.perception.depth import height_above_table
-from pharmapick.perception.detectors import Detection, Frame, canonical_box
+from pharmapick.perception.detectors import LEARNED_RUNTIMES, Detection, Frame, canonical_box
 
 __all__ = [
     "DEFAULT_WEIGHTS",
@@ -55,6 +57,7 @@ INPUT_DOWNSAMPLE = 2  # camera pixels per network input pixel side
 HEIGHT_SCALE_MM = 50.0  # input height channel: millimetres above the table / this
 OFFSET_SCALE_PX = 32.0  # offsets are predicted in units of this many camera pixels
 SIZE_SCALE_PX = 32.0  # log_size is log(side / this)
+_LOG = logging.getLogger("pharmapick.detector")
 DEFAULT_WEIGHTS = "learned_detector.pt"
 """File name of the shipped weights in ``pharmapick/perception/detector/weights/`` (provenance: the .json beside it)."""
 
@@ -252,6 +255,36 @@ def _weights_dir():
     return resources.files("pharmapick.perception.detector") / "weights"
 
 
+ONNX_SOURCE_KEY = "pharmapick.source_sha256"
+"""ONNX metadata key: the sha256 of the weights file the network was exported from."""
+
+
+def sha256_of(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def default_weights_path() -> Path:
+    """The shipped default weights as a file path (the package's data directory)."""
+    return Path(str(_weights_dir() / DEFAULT_WEIGHTS))
+
+
+def onnx_session(weights: str | Path, threads: int = 1):
+    """An onnxruntime session of the export beside ``weights`` (same name, ``.onnx``) when it was exported from
+    exactly these weights (its recorded sha256), else None."""
+    import onnxruntime as ort
+
+    path = Path(weights).with_suffix(".onnx")
+    if not path.is_file():
+        return None
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = max(1, int(threads))
+    options.log_severity_level = 3
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    source = session.get_modelmeta().custom_metadata_map.get(ONNX_SOURCE_KEY)
+    return session if source == sha256_of(weights) else None
+
+
 def save_detector_net(net: DrugSegNet, path: str | Path, provenance: dict | None = None) -> None:
     """Write the weights (a plain tensor state dict) and a JSON beside them: the net's shape and provenance."""
     path = Path(path)
@@ -287,10 +320,18 @@ class LearnedDetector:
     Needs the frame's RGB, depth and the table (K, extrinsics and table height, or a plane fitted to the depth).
     """
 
-    def __init__(self, net: DrugSegNet | None = None, n_drugs: int | None = None, fast: bool = True, **decode_kwargs):
+    def __init__(
+        self,
+        net: DrugSegNet | None = None,
+        n_drugs: int | None = None,
+        fast: bool = True,
+        session=None,
+        **decode_kwargs,
+    ):
         self.net = (net if net is not None else load_detector_net()).eval()
         self.fast = fast
-        self._fast_net = fused_for_inference(self.net) if fast else None
+        self.session = session  # an onnxruntime session of the same network (:func:`onnx_session`), or None
+        self._fast_net = fused_for_inference(self.net) if fast and session is None else None
         if n_drugs is not None and n_drugs != self.net.cfg.n_drugs:
             raise ValueError(
                 f"the detector's weights know {self.net.cfg.n_drugs} drugs but the catalogue has {n_drugs}; "
@@ -308,6 +349,25 @@ class LearnedDetector:
             self._table_key, self._table = key, frame.table_depth()
         return self._table
 
+    @classmethod
+    def from_weights(
+        cls, weights: str | Path | None = None, n_drugs: int | None = None, runtime: str = "auto"
+    ) -> LearnedDetector:
+        """The detector of ``weights`` (None: the shipped ones) on ``runtime`` (one of
+        :data:`~pharmapick.perception.detectors.LEARNED_RUNTIMES`)."""
+        if runtime not in LEARNED_RUNTIMES:
+            raise ValueError(f"runtime={runtime!r}: must be one of {', '.join(LEARNED_RUNTIMES)}")
+        path = Path(weights) if weights is not None else default_weights_path()
+        net = load_detector_net(path)
+        session = onnx_session(path, torch.get_num_threads()) if runtime != "torch" else None
+        if session is None and runtime == "onnxruntime":
+            raise FileNotFoundError(
+                f"no ONNX export of {str(path)!r} beside it; python -m pharmapick.perception.detector.export {path}"
+            )
+        if session is None and runtime == "auto":
+            _LOG.info("learned detector on torch: no ONNX export of %s beside it", path)
+        return cls(net, n_drugs=n_drugs, session=session)
+
     def _forward(self, x: torch.Tensor) -> torch.Tensor:
         """The network's output (``fast``: :func:`fused_for_inference`'s copy, channels-last input)."""
         if self._fast_net is None:
@@ -316,8 +376,11 @@ class LearnedDetector:
 
     def detect_input(self, x: np.ndarray) -> list[LearnedDetection]:
         """Detect from a :func:`net_input` array [4, h, w]."""
-        with torch.inference_mode():
-            out = self._forward(torch.from_numpy(x)[None])
+        if self.session is not None:
+            out = torch.from_numpy(self.session.run(None, {"x": np.ascontiguousarray(x)[None]})[0])
+        else:
+            with torch.inference_mode():
+                out = self._forward(torch.from_numpy(x)[None])
         parts = [p[0].numpy() for p in self.net.split(out)]
         return decode(*parts, **self.decode_kwargs)
 
