@@ -295,6 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     save_detector_net(net, args.weights, provenance)
     keys = ("images", "epochs", "train_seconds", "val")
     print(json.dumps({k: provenance.get(k) for k in keys}))
+    # A stale export beside the weights is ignored (its sha256 no longer matches): the detector runs on torch.
+    print(f"for onnxruntime: python -m pharmapick.perception.detector.export {args.weights}", file=sys.stderr)
     return 0
 
 
