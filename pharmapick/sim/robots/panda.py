@@ -53,9 +53,10 @@ class PandaExecutor(GraspExecutor):
     hold_chunks = 3
     kp = (4000.0, 4000.0, 4000.0, 4000.0, 1500.0, 1500.0, 1500.0)  # servo stiffness per joint (N m / rad)
     damping_ratio = 1.0  # of each servo, on its joint's armature (2 and 4 settle the load cell slower)
-    # The arm sways after the lift: its load cell reads within 0.1 g of the final weight after 0.33-0.39 s (12 lifts
-    # of 15-110 g packs; the gantry's servos settle in 0.16 s).
-    weigh_settle_s = 0.4
+    # The arm sways after the lift: its load cell reads within 0.1 g of the final weight 0.33-0.39 s after the lift
+    # ends (12 lifts of 15-110 g packs; the gantry's 0.28-0.30 s). After the judged hold (3 chunks, 0.12 s) this
+    # settle puts the readings 0.40-0.50 s after the lift.
+    weigh_settle_s = 0.28
     weigh_window_s = 0.1
     ik_iterations = 30
     ik_damping = 1e-3
