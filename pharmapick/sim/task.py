@@ -620,6 +620,8 @@ class PharmacyPick(ManipulationEnv):
         pos, rot = d.xpos[self.box_body], d.xmat[self.box_body].reshape(-1, 3, 3)
         regions = _image_regions(pos, rot, self._slot_sizes / 2, K, T, depth.shape)
         v0, v1, u0, u1 = regions[slot]
+        if v1 <= v0 or u1 <= u0:  # the box projects outside the picture: none of it is seen
+            return np.zeros(depth.shape, bool)
         near = np.flatnonzero((regions[:, 0] < v1) & (regions[:, 1] > v0) & (regions[:, 2] < u1) & (regions[:, 3] > u0))
         sizes = self._slot_sizes[near] / 2
         seg = geometric_segmentation(depth, K, T, pos[near], rot[near], sizes, self.table_z, region=(v0, v1, u0, u1))

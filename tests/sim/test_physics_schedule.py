@@ -119,3 +119,18 @@ def test_the_camera_leaves_out_the_parked_robot_and_sees_the_same_picture(robot)
         np.testing.assert_array_equal(lean["depth"], full["depth"])
     finally:
         env.close()
+
+
+def test_a_pack_outside_the_picture_has_no_visible_face(gantry_multi):
+    env = gantry_multi
+    env.fast_reset()
+    cap = env.capture()
+    d, slot = env.mj_data, env.target_slot
+    b = env.box_body[slot]
+    kept = d.xpos[b].copy()
+    try:
+        d.xpos[b, :2] += 5.0  # far beyond the table and the camera's view
+        face = env._segmented_face(slot, cap["depth"], cap["true_intrinsics"], cap["true_extrinsics"])
+        assert face.shape == cap["depth"].shape and not face.any()
+    finally:
+        d.xpos[b] = kept
