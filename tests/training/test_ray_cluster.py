@@ -58,7 +58,7 @@ def cluster():
 def test_collection_joins_an_existing_cluster(tmp_path, tiny, cluster):
     run_dir = tmp_path / "joined"
     args = ["collector.backend=ray", "collector.workers=2", f"collector.ray_address={cluster}"]
-    run_cli([*args, f"hydra.run.dir={run_dir}", *tiny])  # its own process: Ray joins a cluster once per process
+    run_cli([*tiny, *args, f"hydra.run.dir={run_dir}"])  # its own process: Ray joins a cluster once per process
     assert load_checkpoint(run_dir)[1]["step"] == 32
 
 

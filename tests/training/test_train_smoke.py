@@ -204,7 +204,8 @@ def test_two_worker_runs_are_reproducible_on_both_backends(tmp_path, tiny):
     runs = {}
     for name, backend in [("mp", "mp"), ("mp_again", "mp"), ("ray", "ray")]:
         run_dir = tmp_path / name
-        train_in_process(run_dir, [f"collector.backend={backend}", "collector.workers=2", *tiny])
+        # after tiny, whose one-worker default this test overrides
+        train_in_process(run_dir, [*tiny, f"collector.backend={backend}", "collector.workers=2"])
         assert load_checkpoint(run_dir)[1]["step"] == 32
         runs[name] = {k: _scalar(run_dir, k) for k in LEARNED}
     assert [s for s, _ in runs["mp"]["train/success_rate"]] == [8, 16, 24, 32]
