@@ -137,7 +137,12 @@ class Allowed:
 
     def problem(self, value: Any) -> str | None:
         """Why ``value`` is not allowed (None: it is)."""
-        if value is None or (self.also and isinstance(value, str) and value in self.also):
+        if self.also:  # a number or one of these words, nothing else (the field's type admits anything)
+            if isinstance(value, str) and value in self.also:
+                return None
+            if value is None or isinstance(value, bool) or not isinstance(value, int | float | str):
+                return f"must be a number {self.bounds()} or {', '.join(self.also)}"
+        if value is None:
             return None
         if self.path is not None:
             if self.suffix is not None and not str(value).endswith(self.suffix):
@@ -271,6 +276,28 @@ def checked(kind: type, rule: Allowed) -> Callable[[str], Any]:
     return parse
 
 
+def _word_or_number(rule: Allowed) -> Callable[[str], Any]:
+    """An argparse ``type`` for a field taking a number or one of ``rule.also`` (``collector.workers``: ``auto``)."""
+    kind = int if rule.integer else float
+
+    def parse(text: str) -> Any:
+        if text in rule.also:
+            return text
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text}: must be a number {rule.bounds()} or {', '.join(rule.also)}"
+            ) from None
+        problem = rule.problem(value)
+        if problem is not None:
+            raise argparse.ArgumentTypeError(f"{text}: {problem}")
+        return value
+
+    parse.__name__ = "number or " + " or ".join(rule.also)
+    return parse
+
+
 def path_type(kind: str, suffix: str | None = None) -> Callable[[str], Path]:
     """An argparse ``type`` for a path of ``kind`` (one of :data:`PATH_KINDS`), ending in ``suffix`` if given."""
     return checked(Path, Allowed(path=kind, suffix=suffix))
@@ -284,8 +311,7 @@ def option(cls: type, name: str, **kwargs: Any) -> dict:
     rule = allowed(field) or Allowed()
     out: dict[str, Any] = {"default": default, "type": checked(type(default), rule)}
     if rule.also:  # a word, or a number: parse the number as one
-        number = checked(int if rule.integer else float, rule)
-        out["type"] = lambda text: text if text in rule.also else number(text)
+        out["type"] = _word_or_number(rule)
     if rule.choices is not None:
         out["metavar"] = "{" + ",".join(str(o) for o in rule.options()) + "}"
     out = {**out, **kwargs}

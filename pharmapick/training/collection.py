@@ -140,7 +140,7 @@ def worker_env_factories(cfg: TrainConfig, resume_attempts: int = 0, env_seeds: 
     """One env factory per collection worker: worker i gets env seed ``env_seeds[i]`` (default: the run's ``env``
     stream i, :func:`pharmapick.seeding.run_streams`), its own noise/torch/numpy streams
     (:func:`pharmapick.seeding.enter_worker`), and continues the episode sequence of a resumed run."""
-    n = worker_count(cfg.collector)
+    n = worker_count(cfg)
     env_seeds = [run_streams(cfg.seed).env(i) for i in range(n)] if env_seeds is None else env_seeds
     return [partial(_env_factory, cfg, s, resume_attempts // n, i) for i, s in enumerate(env_seeds)]
 
@@ -172,7 +172,7 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
             return make_ray_collector(fns, policy, **ray_options, **kwargs)
         except RayUnavailable as err:
             raise BackendUnavailable(str(err)) from None
-    if worker_count(c) == 1 and env_seeds is None:
+    if worker_count(cfg) == 1 and env_seeds is None:
         # In-process: the training process's own streams, exactly as a run without workers draws them.
         env_fn = partial(_env_factory, cfg, run_streams(cfg.seed).env(0), resume_attempts)
         return Collector(env_fn, policy, **kwargs, **postproc)
@@ -186,7 +186,7 @@ def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0) -> Collecte
     """The collector of :func:`make_collector` and the batches the training loop learns from: overlapped with
     learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring)."""
     c = cfg.collector
-    overlapped = c.overlap and (c.backend == "ray" or worker_count(c) > 1)
+    overlapped = c.overlap and (c.backend == "ray" or worker_count(cfg) > 1)
     behaviour = behaviour_policy(policy) if overlapped else None
     collector = make_collector(cfg, behaviour if overlapped else policy, resume_attempts)
     return CollectedBatches(collector, policy, behaviour)

@@ -126,10 +126,11 @@ class CollectorConfig:
     """Data collection: where the env workers run (``backend``) and how many (``workers``)."""
 
     workers: Any = setting("auto", ge=1, integer=True, also=("auto",))
-    """Environment workers, or ``auto``: one per core this process may run on (:func:`worker_count`; the count is
-    logged and written to the run's config.yaml). Each has its own env seed, and its own exploration-noise, torch and
-    numpy streams from (seed, worker index) (:mod:`pharmapick.seeding`), so a run is reproduced with the same count;
-    one mp worker runs in the training process."""
+    """Environment workers, or ``auto``: one per usable core, at most 8, and a divisor of ``trainer.attempts_per_batch``
+    (:func:`worker_count`; written to the run's config.yaml as a number, and a resumed run keeps its checkpoint's).
+    Each has its own env seed, and its own exploration-noise, torch and numpy streams from (seed, worker index)
+    (:mod:`pharmapick.seeding`), so a run is reproduced with the same count; one mp worker runs in the training
+    process. With a Ray cluster (``ray_address``) set the count: auto counts this machine's cores."""
     backend: str = setting("mp", choices=COLLECTOR_BACKENDS)
     """mp: processes on this machine (TorchRL ``MultiSyncCollector``; in-process for one worker); ray: one Ray actor
     per worker (TorchRL ``RayCollector``), on a local Ray started here or the cluster at ``ray_address``."""
@@ -153,12 +154,32 @@ def segmentation_mode(cfg: TrainConfig) -> str:
     return "geometric" if cfg.perception.detector.name == "oracle" else "none"
 
 
-def worker_count(collector: CollectorConfig) -> int:
-    """``collector.workers`` as a number: ``auto`` is one per core this process may run on (its CPU affinity)."""
-    if collector.workers == "auto":
-        cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)
-        return max(1, len(cores))
-    return int(collector.workers)
+AUTO_WORKERS_MAX = 8
+"""``collector.workers=auto`` starts at most this many workers (past ~8 the learner is the limit: docs/scaling.md)."""
+
+
+def usable_cores() -> int:
+    """Cores this process may use: its CPU affinity (what SLURM and ``taskset`` set), lowered to a cgroup v2 CPU quota
+    where one is set (``docker --cpus``, Kubernetes limits), rounded down, at least 1."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        quota, period = open("/sys/fs/cgroup/cpu.max").read().split()[:2]
+        if quota != "max":
+            cores = min(cores, max(1, int(quota) // int(period)))
+    except (OSError, ValueError):
+        pass
+    return max(1, cores)
+
+
+def worker_count(cfg: TrainConfig) -> int:
+    """``collector.workers`` as a number. ``auto``: the most workers, up to :func:`usable_cores` and
+    :data:`AUTO_WORKERS_MAX`, that divide ``trainer.attempts_per_batch`` (each worker collects an equal share of a
+    batch, so the batch and the update-to-data ratio stay what the config says on every machine)."""
+    workers = cfg.collector.workers
+    if workers != "auto":
+        return int(workers)
+    most = min(usable_cores(), AUTO_WORKERS_MAX)
+    return max(n for n in range(1, most + 1) if cfg.trainer.attempts_per_batch % n == 0)
 
 
 @dataclass
@@ -245,11 +266,11 @@ class TrainConfig:
                 f"2^{len(self.algo.network.conv_channels)} conv pools",
             )
         c = self.collector
-        if c.backend == "ray" and t.attempts_per_batch % worker_count(c):
+        if c.workers != "auto" and c.backend == "ray" and t.attempts_per_batch % c.workers:
             yield Violation(
                 "trainer.attempts_per_batch",
                 t.attempts_per_batch,
-                f"must be a multiple of collector.workers ({worker_count(c)}) with collector.backend=ray",
+                f"must be a multiple of collector.workers ({c.workers}) with collector.backend=ray",
             )
         if c.ray_address is not None and c.backend != "ray":
             yield Violation("collector.ray_address", c.ray_address, "needs collector.backend=ray")

@@ -15,6 +15,7 @@ The loop is the paper's Table 1 (self-learning DDPG with detection constraints),
 from __future__ import annotations
 
 import contextlib
+import copy
 import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -27,6 +28,7 @@ from tqdm import tqdm
 
 from pharmapick.agents import mean_metrics
 from pharmapick.seeding import run_streams
+from pharmapick.training import checkpoint as ckpt
 from pharmapick.training.collection import make_batches
 from pharmapick.training.config import TrainConfig, worker_count
 from pharmapick.training.episode_records import batch_stats, eval_recorder, record_steps
@@ -82,13 +84,21 @@ def train(
     require_valid(cfg)  # the one check of the composed config (a ConfigError names the key); builders trust it
     run_dir = Path(run_dir)
     resume_from = preflight(cfg, run_dir)  # a missing package or cluster, a checkpoint that does not fit: no write
-    dcfg = config if config is not None else OmegaConf.structured(cfg)
-    # ``auto`` becomes this machine's count (in config.yaml too: a run is reproduced with the same count)
-    cfg = replace(cfg, collector=replace(cfg.collector, workers=worker_count(cfg.collector)))
+    dcfg = copy.deepcopy(config) if config is not None else OmegaConf.structured(cfg)
+    # ``auto`` becomes a count (in config.yaml too): the checkpoint's when resuming, else this machine's
+    workers = _resumed_workers(resume_from) if cfg.collector.workers == "auto" and resume_from else None
+    cfg = replace(cfg, collector=replace(cfg.collector, workers=workers or worker_count(cfg)))
     OmegaConf.update(dcfg, "collector.workers", cfg.collector.workers, force_add=True)
     info = write_provenance(run_dir, dcfg, list(overrides))
     with _process_state(cfg.trainer.threads):
         return _train(cfg, run_dir, dcfg, info, resume_from)
+
+
+def _resumed_workers(checkpoint: Path) -> int | None:
+    """The worker count the checkpoint's run collected with (a number since ``auto`` resolves at the start; None for
+    a checkpoint that does not record one): a resumed ``auto`` run keeps its streams whatever machine it moved to."""
+    workers = ckpt.read_meta(checkpoint).get("config", {}).get("collector", {}).get("workers")
+    return workers if isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1 else None
 
 
 def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume_from: Path | None) -> TrainResult:
