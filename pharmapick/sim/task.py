@@ -179,6 +179,10 @@ class PharmacyPick(ManipulationEnv):
         super()._load_model()
         robot_model = self.robots[0].robot_model
         robot_model.set_base_xpos(self.robot_spec.base_xpos(robot_model, self.table_z, self.table.full_size[0]))
+        compensated = {robot_model.naming_prefix + name for name in self.robot_spec.gravity_compensated}
+        for body in robot_model.worldbody.iter("body"):
+            if body.get("name") in compensated:
+                body.set("gravcomp", "1")
         for gripper in robot_model.grippers.values():
             if hasattr(gripper, "set_suction_gain"):
                 gripper.set_suction_gain(self.criteria.suction_gain)

@@ -44,3 +44,21 @@ def test_workspace_bounds_in_metres(gantry_single):
     # the gantry adds its joint ranges: x, y within +-0.40 m of its base, and the same table box here
     assert env.executor.in_workspace(np.array([0.38, 0.38, 0.80, 0.0]))
     assert not env.executor.in_workspace(np.array([0.39, 0.0, 0.80, 0.0]))
+
+
+def test_the_pandas_links_are_gravity_compensated_and_its_cup_is_not():
+    """Compiled with gravcomp (set after compiling, MuJoCo would ignore it): the servos hold the arm without sag,
+    and the gripper keeps its weight, which the wrist load cell tares."""
+    import mujoco
+    import robosuite
+
+    env = robosuite.make("PharmacyPick", robots="Panda", scene="single_drug", seed=0)
+    try:
+        m, d = env.mj_model, env.mj_data
+        names = {m.body(b).name for b in range(m.nbody) if m.body_gravcomp[b] > 0}
+        assert m.ngravcomp == 8 and names == {*(f"robot0_link{k}" for k in range(1, 8)), "robot0_right_hand"}
+        env.fast_reset()
+        mujoco.mj_step(m, d, nstep=5)
+        assert abs(d.qfrc_gravcomp[env.executor.joint_dof[1]]) > 1.0  # the shoulder carries the arm's weight
+    finally:
+        env.close()

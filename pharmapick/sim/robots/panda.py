@@ -82,7 +82,8 @@ class PandaExecutor(GraspExecutor):
 
     def _servo_actuators(self, jids: list[int]) -> list[int]:
         """Turn the arm's torque motors into position servos (critically damped on each joint's armature, the motor's
-        torque range as the force limit) and gravity-compensate the arm's links; returns the actuator ids."""
+        torque range as the force limit); returns the actuator ids. (The links are gravity compensated in the
+        compiled model: :attr:`RobotSpec.gravity_compensated`.)"""
         m = self.m
         act = []
         for k, j in enumerate(jids):
@@ -101,10 +102,6 @@ class PandaExecutor(GraspExecutor):
             m.actuator_ctrlrange[a] = m.jnt_range[j]
             m.actuator_ctrllimited[a] = 1
             act.append(a)
-        prefix = self.robot.robot_model.naming_prefix
-        for b in range(m.nbody):
-            if m.body(b).name.startswith(prefix + "link") or m.body(b).name == prefix + "right_hand":
-                m.body_gravcomp[b] = 1.0
         return act
 
     def _set_q(self, q: np.ndarray) -> None:
@@ -242,4 +239,5 @@ PANDA = RobotSpec(
     base_xpos=_base_beside_table,
     controller=panda_controller_config,
     fast_reset=True,
+    gravity_compensated=(*(f"link{k}" for k in range(1, 8)), "right_hand"),
 )

@@ -32,6 +32,10 @@ class RobotSpec:
     """The robot keeps no robosuite controller state, so an episode may start with ``PharmacyPick.fast_reset``."""
     workspace: Workspace = field(default_factory=Workspace)
     """Where a grasp pose may lie over the table (the executor adds the robot's own reach)."""
+    gravity_compensated: tuple[str, ...] = ()
+    """Bodies of the robot model (names without its prefix) compiled with ``gravcomp="1"``: MuJoCo counts
+    gravity-compensated bodies when it compiles, so setting ``body_gravcomp`` afterwards does nothing. Not the
+    gripper's: the wrist load cell weighs the cup."""
 
     def make_executor(self, task: PickTask) -> GraspExecutor:
         """This robot's grasp executor on `task`."""
