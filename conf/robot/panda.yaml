@@ -1,1 +1,1 @@
-name: panda  # robosuite Panda with the suction gripper, OSC control (~5 attempts/s)
+name: panda  # robosuite's Panda with the suction gripper, its joints as IK-driven position servos (~25 attempts/s)

@@ -140,8 +140,8 @@ class PharmacyPick(ManipulationEnv):
         if segmentation not in SEGMENTATION_MODES:
             raise ValueError(f"unknown segmentation {segmentation!r}; valid: {', '.join(SEGMENTATION_MODES)}")
         self.segmentation_mode = segmentation
-        # 4 ms (robosuite's default is 2 ms): the gantry servos, the suction contacts (implicitfast) and the
-        # Panda's OSC (then at 250 Hz) are stable, and the oracle success rate stays at 100% for both robots.
+        # 4 ms (robosuite's default is 2 ms): the robots' servos and the suction contacts (implicitfast) are
+        # stable, and the oracle success rate stays at 100% for both robots.
         self.physics_timestep = physics_timestep
         self.table_rgba = tuple(table_rgba)
         self.randomization = RandomizationConfig.from_any(randomization)
@@ -456,8 +456,8 @@ class PharmacyPick(ManipulationEnv):
     def fast_reset(self) -> None:
         """A new episode without robosuite's robot/controller/observable bookkeeping (~10x cheaper).
 
-        Valid for robots whose spec allows it (the gantry: driven by writing actuator targets, it never runs
-        robosuite's controllers); others (the Panda's OSC keeps internal state) take the full ``reset``. robosuite's
+        Valid for robots whose spec allows it (both robots today: driven by writing actuator targets, they never run
+        robosuite's controllers, which keep internal state); others take the full ``reset``. robosuite's
         observation dict is not refreshed here: read the scene through ``capture`` and ``box_state``.
         """
         if not self.robot_spec.fast_reset or not getattr(self, "_dressed", False):

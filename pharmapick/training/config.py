@@ -82,7 +82,8 @@ class RobotConfig:
     """The picking robot (group ``robot``)."""
 
     name: str = setting("gantry", choices=lambda: tuple(ROBOTS))
-    """gantry (Cartesian x/y/z/yaw suction picker, fast) | panda (robosuite Panda + OSC, the paper's arm)."""
+    """gantry (Cartesian x/y/z/yaw suction picker, the fastest) | panda (robosuite's Panda, its joints as
+    IK-driven servos: the paper's arm)."""
 
 
 @dataclass

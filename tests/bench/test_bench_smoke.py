@@ -128,7 +128,7 @@ def test_part_timer_charges_each_part_its_own_time_only():
         wall = time.perf_counter() - t
     assert timer.calls["outer"] == 1 and timer.calls["inner"] == 2
     assert timer.seconds["inner"] >= 0.04 and timer.seconds["outer"] < 0.01
-    assert sum(timer.seconds.values()) == pytest.approx(wall, abs=2e-3)
+    assert sum(timer.seconds.values()) == pytest.approx(wall, abs=1e-2)  # the block's own code aside
     assert (ns.inner, ns.outer) == originals  # restored after the block
     ms = timer.per_attempt_ms(2, wall)
     assert ms["total"] == pytest.approx(ms["inner"] + ms["outer"] + ms["glue"], abs=1e-2)

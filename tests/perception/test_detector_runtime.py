@@ -54,6 +54,8 @@ def test_an_export_of_other_weights_is_not_used(tmp_path):
         LearnedDetector.from_weights(weights, runtime="onnxruntime")
     with pytest.raises(ValueError, match="runtime='tpu': must be one of auto, torch, onnxruntime"):
         LearnedDetector.from_weights(weights, runtime="tpu")
+    weights.with_suffix(".onnx").write_bytes(b"not an onnx file")  # a corrupt export: auto runs torch
+    assert LearnedDetector.from_weights(weights).session is None
 
 
 @pytest.mark.slow

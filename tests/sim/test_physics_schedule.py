@@ -47,9 +47,15 @@ def test_the_clutter_settle_stops_at_rest_and_the_scatter_one_is_unchanged():
         whole.close()
 
 
-def test_multi_drug_settles_its_ten_steps_whatever_the_rest_speed(gantry_multi):
-    gantry_multi.fast_reset()
-    assert gantry_multi.settle_steps == 10
+@pytest.mark.parametrize("rest_speed", [0.0, 0.0005, 1.0])
+def test_multi_drug_settles_its_ten_steps_whatever_the_rest_speed(gantry_multi, rest_speed):
+    kept = gantry_multi.scene.rest_speed
+    try:
+        gantry_multi.scene.rest_speed = rest_speed  # even packs "at rest" at once get the first 10-step check
+        gantry_multi.fast_reset()
+        assert gantry_multi.settle_steps == 10
+    finally:
+        gantry_multi.scene.rest_speed = kept
 
 
 def test_the_occlusion_check_segments_the_requested_packs_as_the_full_segmentation_does():

@@ -1,7 +1,7 @@
 # Hydra sweeps on a Ray cluster through hydra-ray-launcher (the ".[ray]" extra), one Ray task per job:
 #   ray get-auth-token --generate                      # on the head: ~/.ray/auth_token; copy it to every node and client
 #   RAY_AUTH_MODE=token ray start --head --port=6379   # on the head node; `ray start --address=HEAD:6379` on the others
-#   RAY_AUTH_MODE=token python train.py -m hydra/launcher=ray_cluster hydra.launcher.ray.init.address=HEAD:6379 algo=ddpg,td3 seed=0,1,2
+#   RAY_AUTH_MODE=token python train.py -m hydra/launcher=ray_cluster hydra.launcher.ray.init.address=HEAD:6379 collector.workers=1 algo=ddpg,td3 seed=0,1,2
 # Ray's token authentication: `ray start` runs without it where no token exists, so make one first; clients need
 # RAY_AUTH_MODE=token and the token (~/.ray/auth_token or RAY_AUTH_TOKEN). Every node needs the same pharmapick
 # install. Run directories are written on the node that runs the job, under

@@ -271,7 +271,7 @@ def default_weights_path() -> Path:
 
 def onnx_session(weights: str | Path, threads: int = 1):
     """An onnxruntime session of the export beside ``weights`` (same name, ``.onnx``) when it was exported from
-    exactly these weights (its recorded sha256), else None."""
+    exactly these weights (its recorded sha256), else None (also for an export onnxruntime cannot read: logged)."""
     import onnxruntime as ort
 
     path = Path(weights).with_suffix(".onnx")
@@ -280,7 +280,11 @@ def onnx_session(weights: str | Path, threads: int = 1):
     options = ort.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = max(1, int(threads))
     options.log_severity_level = 3
-    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    try:
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    except Exception as err:  # noqa: BLE001 - onnxruntime raises its own classes: an unreadable export is not used
+        _LOG.warning("ignoring the ONNX export %s: %s", path, " ".join(str(err).split())[:200])
+        return None
     source = session.get_modelmeta().custom_metadata_map.get(ONNX_SOURCE_KEY)
     return session if source == sha256_of(weights) else None
 
