@@ -11,6 +11,7 @@ lives in its own module under :mod:`pharmapick.sim.robots`.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any, Protocol
 
 import mujoco
@@ -69,6 +70,25 @@ class PickTask(Protocol):
     def suction_gain(self) -> float: ...
 
 
+def descent(z_start: float, z_goal: float, speed: float, dt: float) -> Iterator[float]:
+    """The cup's commanded height at each control chunk of a descent from ``z_start`` to ``z_goal`` at ``speed``
+    (a few chunks more at the goal, for the servo to arrive): the caller stops at contact."""
+    z = z_start
+    for _ in range(int((z_start - z_goal) / (speed * dt)) + 6):
+        z = max(z_goal, z - speed * dt)
+        yield z
+
+
+def lift_profile(z0: float, top: float, speed: float, accel: float, dt: float) -> Iterator[float]:
+    """The cup's commanded height at each control chunk of a lift from ``z0`` to ``top``: a trapezoidal velocity
+    profile (accelerate, cruise at ``speed``, decelerate), since a jerk-free lift does not tear the box off."""
+    z, v = z0, 0.0
+    while z < top:
+        v = min(speed, v + accel * dt, np.sqrt(2 * accel * (top - z)) + 1e-3)
+        z = min(top, z + v * dt)
+        yield z
+
+
 class PhysicsUnstable(Exception):
     """The simulation blew up during an attempt (non-finite accelerations, MuJoCo warnings, runaway speeds)."""
 
@@ -77,6 +97,8 @@ class GraspExecutor:
     """One suction-pick attempt of a robot; subclasses implement :meth:`park`, :meth:`_attempt` and the reach."""
 
     press_depth = 0.006  # how far below the requested contact height the cup is pushed (m)
+    chunk = 10  # physics steps between control updates
+    hold_chunks = 3  # control chunks held after the lift, the load cell read (the outcome's force)
     max_speed = 500.0  # any joint speed above this is a blow-up (rad/s or m/s)
     # The load cell settles within ~0.15 s of the lift (an exponential approach, 0.1 g left after 0.16 s,
     # measured on every catalogue drug); it is then read over a short window.
@@ -101,9 +123,25 @@ class GraspExecutor:
         """Approach, descend, suction on, lift, hold; returns (cup touched something, force after the lift)."""
         raise NotImplementedError
 
+    def _step(self, n: int) -> None:
+        """``n`` physics steps at the commanded controls, then the physics watchdog."""
+        mujoco.mj_step(self.m, self.d, nstep=n)
+        self.check_stable()
+
     def _hold_step(self) -> float:
-        """Hold the lifted pose, suction on, for one control period; returns its length (s)."""
-        raise NotImplementedError
+        """Hold the commanded pose, suction on, for one control chunk; returns its length (s)."""
+        self._step(self.chunk)
+        return self.chunk * self.m.opt.timestep
+
+    def _judged_hold(self) -> float:
+        """After the lift: hold ``hold_chunks`` chunks reading the load cell, renew the suction; the force the
+        outcome is judged on (the mean of the later half of the readings)."""
+        forces = []
+        for _ in range(self.hold_chunks):
+            self._step(self.chunk)
+            forces.append(self.cup.load())
+        self.cup.command(self.cup.vacuum_level())
+        return float(np.mean(forces[len(forces) // 2 :]))
 
     def put_back(self) -> None:
         """Lower what the cup holds back to where it was picked, release it and move clear."""

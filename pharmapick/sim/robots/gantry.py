@@ -15,7 +15,7 @@ import numpy as np
 from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
 from robosuite.robots import register_robot_class
 
-from pharmapick.sim.executor import GraspExecutor, PickTask
+from pharmapick.sim.executor import GraspExecutor, PickTask, descent, lift_profile
 from pharmapick.sim.models import ASSETS
 from pharmapick.sim.robots.spec import RobotSpec
 from pharmapick.sim.workspace import Workspace
@@ -75,8 +75,6 @@ class GantryExecutor(GraspExecutor):
     lift_speed = 0.5  # m/s (a gentle lift: a fast one shakes off-centre boxes loose)
     lift_accel = 4.0  # m/s^2
     approach_clearance = 0.012  # the descent starts this far above the requested height (m)
-    hold_chunks = 3
-    chunk = 10  # physics steps between control updates
 
     def __init__(self, env: PickTask, workspace: Workspace):
         super().__init__(env, workspace)
@@ -113,10 +111,6 @@ class GantryExecutor(GraspExecutor):
         self._set_q(self.park_q)
         self.cup.command(0.0)
 
-    def _step(self, n: int) -> None:
-        mujoco.mj_step(self.m, self.d, nstep=n)
-        self.check_stable()
-
     def joint_targets(self, pose: np.ndarray) -> np.ndarray:
         """Joint values (x, y, z, yaw) that put the pad face at `pose`."""
         x, y, z, yaw = pose
@@ -140,10 +134,8 @@ class GantryExecutor(GraspExecutor):
         self._set_q(np.array([q[0], q[1], z_start, q[3]]))
         cup.command(0.0)
         mujoco.mj_forward(m, d)
-        z_cmd, z_goal = z_start, q[2] - self.press_depth
         contact = False
-        for _ in range(int((z_start - z_goal) / (self.descend_speed * dt)) + 6):
-            z_cmd = max(z_goal, z_cmd - self.descend_speed * dt)
+        for z_cmd in descent(z_start, q[2] - self.press_depth, self.descend_speed, dt):
             d.ctrl[self.act[2]] = z_cmd
             self._step(self.chunk)
             if cup.touch() > cup.contact_force:
@@ -155,28 +147,13 @@ class GantryExecutor(GraspExecutor):
         self._step(self.chunk)
         z0 = d.qpos[self.joint_qpos[2]]
         self._pick_z = float(z0)
-        z_top = z0 + self.env.criteria.lift_height
-        z_cmd, v = z0, 0.0
-        k = 0
-        while z_cmd < z_top:  # trapezoidal velocity profile: a jerk-free lift does not tear the box off
-            v = min(self.lift_speed, v + self.lift_accel * dt, np.sqrt(2 * self.lift_accel * (z_top - z_cmd)) + 1e-3)
-            z_cmd = min(z_top, z_cmd + v * dt)
+        lift = lift_profile(z0, z0 + self.env.criteria.lift_height, self.lift_speed, self.lift_accel, dt)
+        for k, z_cmd in enumerate(lift):
             d.ctrl[self.act[2]] = z_cmd
             if k % 2 == 0:  # re-check the seal every other chunk: a box that tips unseals and drops
                 cup.command(cup.vacuum_level())
             self._step(self.chunk)
-            k += 1
-        forces = []
-        for _ in range(self.hold_chunks):  # hold, reading the load cell
-            self._step(self.chunk)
-            forces.append(cup.load())
-        cup.command(cup.vacuum_level())
-        return contact, float(np.mean(forces[len(forces) // 2 :]))
-
-    def _hold_step(self) -> float:
-        """One control chunk at the commanded pose."""
-        self._step(self.chunk)
-        return self.chunk * self.m.opt.timestep
+        return contact, self._judged_hold()
 
     def put_back(self) -> None:
         """Lower back to the height the lift started from, release the pack onto its place and rise clear."""

@@ -21,7 +21,7 @@ from robosuite.controllers import load_composite_controller_config
 from robosuite.models.robots.manipulators.manipulator_model import ManipulatorModel
 from scipy.spatial.transform import Rotation
 
-from pharmapick.sim.executor import GraspExecutor, PickTask
+from pharmapick.sim.executor import GraspExecutor, PickTask, descent, lift_profile
 from pharmapick.sim.robots.spec import RobotSpec
 from pharmapick.sim.workspace import Workspace
 
@@ -49,8 +49,6 @@ class PandaExecutor(GraspExecutor):
     approach_clearance = 0.012  # the descent starts this far above the requested height (m)
     reach = 0.85  # comfortable reach from the shoulder (m)
     shoulder_height = 0.333  # shoulder joint above the base (m)
-    chunk = 10  # physics steps between control updates
-    hold_chunks = 3
     kp = (4000.0, 4000.0, 4000.0, 4000.0, 1500.0, 1500.0, 1500.0)  # servo stiffness per joint (N m / rad)
     damping_ratio = 1.0  # of each servo, on its joint's armature (2 and 4 settle the load cell slower)
     # The arm sways after the lift: its load cell reads within 0.1 g of the final weight 0.33-0.39 s after the lift
@@ -158,10 +156,6 @@ class PandaExecutor(GraspExecutor):
     def _site_pos(self) -> np.ndarray:
         return self.d.site_xpos[self.site].copy()
 
-    def _step(self, n: int) -> None:
-        mujoco.mj_step(self.m, self.d, nstep=n)
-        self.check_stable()
-
     def _track(self, target: np.ndarray, rot: np.ndarray) -> None:
         """One control chunk towards the cup pose (``target``, ``rot``)."""
         self.d.ctrl[self.act] = self.ik(target, rot)
@@ -177,10 +171,8 @@ class PandaExecutor(GraspExecutor):
         self._set_q(self.ik(np.array([x, y, clear]), rot, READY_QPOS))
         cup.command(0.0)
         mujoco.mj_forward(m, d)
-        z_cmd, z_goal = clear, z - self.press_depth
         contact = False
-        for _ in range(int((clear - z_goal) / (self.descend_speed * dt)) + 6):
-            z_cmd = max(z_goal, z_cmd - self.descend_speed * dt)
+        for z_cmd in descent(clear, z - self.press_depth, self.descend_speed, dt):
             self._track(np.array([x, y, z_cmd]), rot)
             if cup.touch() > cup.contact_force:
                 contact = True
@@ -190,27 +182,13 @@ class PandaExecutor(GraspExecutor):
         cup.command(cup.vacuum_level())
         self._track(here - np.array([0.0, 0.0, 0.002]), rot)  # a light press while the vacuum builds
         start = self._site_pos()
-        top = start[2] + self.env.criteria.lift_height
-        z_cmd, v, k = start[2], 0.0, 0
-        while z_cmd < top:  # trapezoidal velocity profile, as the gantry's
-            v = min(self.lift_speed, v + self.lift_accel * dt, np.sqrt(2 * self.lift_accel * (top - z_cmd)) + 1e-3)
-            z_cmd = min(top, z_cmd + v * dt)
+        lift = lift_profile(start[2], start[2] + self.env.criteria.lift_height, self.lift_speed, self.lift_accel, dt)
+        for k, z_cmd in enumerate(lift):  # the gantry's profile
             if k % 2 == 0:  # re-check the seal every other chunk: a box that tips unseals and drops
                 cup.command(cup.vacuum_level())
             self._track(np.array([start[0], start[1], z_cmd]), rot)
-            k += 1
         self._held = (start, rot)
-        forces = []
-        for _ in range(self.hold_chunks):  # hold, reading the load cell
-            self._step(self.chunk)
-            forces.append(cup.load())
-        cup.command(cup.vacuum_level())
-        return contact, float(np.mean(forces[len(forces) // 2 :]))
-
-    def _hold_step(self) -> float:
-        """One control chunk at the held pose, suction on."""
-        self._step(self.chunk)
-        return self.chunk * self.m.opt.timestep
+        return contact, self._judged_hold()
 
     def put_back(self) -> None:
         """Lower back to where the pack was picked, release it and rise clear."""
