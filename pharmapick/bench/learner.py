@@ -103,8 +103,7 @@ def collect(cfg, agent, attempts: int, timer=None) -> tuple[float, list]:
             if i == 1:  # the first batches include worker start-up
                 t0, n = time.perf_counter(), 0
                 if timer is not None:
-                    timer.seconds = dict.fromkeys(timer.seconds, 0.0)
-                    timer.calls = dict.fromkeys(timer.calls, 0)
+                    timer.reset()
             elif t0 is not None:
                 n += batch.numel()
             collector.update_policy_weights_()

@@ -50,7 +50,14 @@ class PartTimer:
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
         self.calls: dict[str, int] = {}
+        self.attempts = 0  # the attempts and wall time of the span being timed (set by whoever times it)
+        self.wall_s = 0.0
         self._stack: list[float] = []  # time spent in children of each open call
+
+    def reset(self) -> None:
+        """Forget what was timed so far (e.g. the start-up batches); the wrapped functions stay wrapped."""
+        self.seconds = dict.fromkeys(self.seconds, 0.0)
+        self.calls = dict.fromkeys(self.calls, 0)
 
     def wrap(self, part: str, fn: Callable) -> Callable:
         """``fn`` with its exclusive time charged to ``part``."""
@@ -80,13 +87,9 @@ class PartTimer:
         targets += [(part, owner, attr) for part, (owner, attr) in (extra or {}).items()]
         try:
             for part, owner, attr in targets:
-                fn = getattr(owner, attr)
-                if isinstance(owner, type):  # a method: set on the class, so every instance is timed
-                    undo.append((owner, attr, owner.__dict__.get(attr, _ABSENT)))
-                    setattr(owner, attr, _method(self, part, fn))
-                else:
-                    undo.append((owner, attr, owner.__dict__.get(attr, _ABSENT) if hasattr(owner, "__dict__") else fn))
-                    setattr(owner, attr, self.wrap(part, fn))
+                # On a class the wrapper is a plain function, so it binds like the method it replaces.
+                undo.append((owner, attr, vars(owner).get(attr, _ABSENT)))
+                setattr(owner, attr, self.wrap(part, getattr(owner, attr)))
             yield self
         finally:
             for owner, attr, original in reversed(undo):
@@ -101,15 +104,6 @@ class PartTimer:
         out["glue"] = round(1000 * (wall_s - sum(self.seconds.values())) / attempts, 3)
         out["total"] = round(1000 * wall_s / attempts, 3)
         return out
-
-
-def _method(timer: PartTimer, part: str, fn: Callable) -> Callable:
-    timed = timer.wrap(part, fn)
-
-    def method(self, *args, **kwargs):
-        return timed(self, *args, **kwargs)
-
-    return method
 
 
 def _resolve(path: str) -> tuple[object, str]:

@@ -27,18 +27,14 @@ from pharmapick.perception.detector.model import (
     default_weights_path,
     fused_for_inference,
     load_detector_net,
+    onnx_beside,
     sha256_of,
 )
 from pharmapick.validation import OneLineParser, path_type
 
-__all__ = ["export_onnx", "main", "onnx_beside"]
+__all__ = ["export_onnx", "main"]
 
 PARITY_TOLERANCE = 1e-3
-
-
-def onnx_beside(weights: str | Path) -> Path:
-    """Where the export of ``weights`` lives: the same name with ``.onnx``."""
-    return Path(weights).with_suffix(".onnx")
 
 
 def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:

@@ -264,6 +264,11 @@ def sha256_of(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def onnx_beside(weights: str | Path) -> Path:
+    """Where the ONNX export of ``weights`` lives: the same name with ``.onnx``."""
+    return Path(weights).with_suffix(".onnx")
+
+
 def default_weights_path() -> Path:
     """The shipped default weights as a file path (the package's data directory)."""
     return Path(str(_weights_dir() / DEFAULT_WEIGHTS))
@@ -274,7 +279,7 @@ def onnx_session(weights: str | Path, threads: int = 1):
     exactly these weights (its recorded sha256), else None (also for an export onnxruntime cannot read: logged)."""
     import onnxruntime as ort
 
-    path = Path(weights).with_suffix(".onnx")
+    path = onnx_beside(weights)
     if not path.is_file():
         return None
     options = ort.SessionOptions()
