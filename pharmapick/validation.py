@@ -140,7 +140,7 @@ class Allowed:
         if self.also:  # a number or one of these words, nothing else (the field's type admits anything)
             if isinstance(value, str) and value in self.also:
                 return None
-            if value is None or isinstance(value, bool) or not isinstance(value, int | float | str):
+            if value is None or isinstance(value, bool | str) or not isinstance(value, int | float):
                 return f"must be a number {self.bounds()} or {', '.join(self.also)}"
         if value is None:
             return None
@@ -152,8 +152,6 @@ class Allowed:
             opts = self.options()
             return None if value in opts else f"must be one of {', '.join(show(o) for o in opts)}"
         if isinstance(value, str):
-            if self.also:
-                return f"must be a number {self.bounds()} or {', '.join(self.also)}"
             return None if self.bounds() is None and not self.power_of_two else "must be a number"
         if isinstance(value, list | tuple):
             if self.length is not None and len(value) != self.length:
@@ -259,42 +257,23 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def checked(kind: type, rule: Allowed) -> Callable[[str], Any]:
-    """An argparse ``type``: parse the text as ``kind`` and check it against ``rule``."""
+    """An argparse ``type``: parse the text as ``kind`` and check it against ``rule`` (text that is not a ``kind``
+    may still be one of ``rule.also``'s words)."""
 
     def parse(text: str) -> Any:
         try:
             value = kind(text)
         except ValueError:
-            article = "an" if kind is int else "a"
-            raise argparse.ArgumentTypeError(f"{text!r} is not {article} {kind.__name__}") from None
+            if not rule.also:
+                article = "an" if kind is int else "a"
+                raise argparse.ArgumentTypeError(f"{text!r} is not {article} {kind.__name__}") from None
+            value = text  # one of the rule's words, or what it says it allows
         problem = rule.problem(value)
         if problem is not None:
             raise argparse.ArgumentTypeError(f"{text}: {problem}")
         return value
 
     parse.__name__ = kind.__name__
-    return parse
-
-
-def _word_or_number(rule: Allowed) -> Callable[[str], Any]:
-    """An argparse ``type`` for a field taking a number or one of ``rule.also`` (``collector.workers``: ``auto``)."""
-    kind = int if rule.integer else float
-
-    def parse(text: str) -> Any:
-        if text in rule.also:
-            return text
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{text}: must be a number {rule.bounds()} or {', '.join(rule.also)}"
-            ) from None
-        problem = rule.problem(value)
-        if problem is not None:
-            raise argparse.ArgumentTypeError(f"{text}: {problem}")
-        return value
-
-    parse.__name__ = "number or " + " or ".join(rule.also)
     return parse
 
 
@@ -309,9 +288,8 @@ def option(cls: type, name: str, **kwargs: Any) -> dict:
     field = {f.name: f for f in dataclasses.fields(cls)}[name]
     default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
     rule = allowed(field) or Allowed()
-    out: dict[str, Any] = {"default": default, "type": checked(type(default), rule)}
-    if rule.also:  # a word, or a number: parse the number as one
-        out["type"] = _word_or_number(rule)
+    kind = (int if rule.integer else float) if rule.also else type(default)  # a word or a number: parse a number
+    out: dict[str, Any] = {"default": default, "type": checked(kind, rule)}
     if rule.choices is not None:
         out["metavar"] = "{" + ",".join(str(o) for o in rule.options()) + "}"
     out = {**out, **kwargs}
