@@ -16,6 +16,7 @@ import time
 
 import mujoco
 
+from pharmapick.bench.parts import Timed
 from pharmapick.sim.scenes import SCENES, SceneConfig
 from pharmapick.sim.task import SEGMENTATION_MODES
 from pharmapick.training.config import RANDOMIZATION_PRESETS, EnvConfig, RobotConfig, TrainConfig, randomization_preset
@@ -55,21 +56,6 @@ def check(args: argparse.Namespace) -> str | None:
     return None
 
 
-class _Timed:
-    """Wraps a callable and accumulates its wall time and a count (steps or frames)."""
-
-    def __init__(self, fn, count=lambda *a, **k: 1):
-        self.fn, self.count_of = fn, count
-        self.seconds, self.count = 0.0, 0
-
-    def __call__(self, *args, **kwargs):
-        t = time.perf_counter()
-        out = self.fn(*args, **kwargs)
-        self.seconds += time.perf_counter() - t
-        self.count += self.count_of(*args, **kwargs)
-        return out
-
-
 def run(args: argparse.Namespace) -> dict:
     """Run the benchmark and return its figures (with ``--randomization`` other than none: that run's, plus the
     clean cell's timed in the same process as ``none`` and ``randomization_cost_ratio``)."""
@@ -107,11 +93,11 @@ def _run(args: argparse.Namespace, randomization: str) -> dict:
             env.capture()
             env.execute_grasp(top_face_grasp(env)[0])
         raw = (mujoco.mj_step, mujoco.mj_forward, mujoco.mj_step1, mujoco.mj_step2)
-        step = _Timed(raw[0], count=lambda m, d, nstep=1: nstep)
-        forward = _Timed(raw[1])  # forward dynamics is physics too (placement, teleports)
-        step1 = _Timed(raw[2], count=lambda *a: 0)  # robosuite's env.step (Panda) splits each step in two
-        step2 = _Timed(raw[3])
-        render = _Timed(OverheadCamera.render)
+        step = Timed(raw[0], count=lambda m, d, nstep=1: nstep)
+        forward = Timed(raw[1])  # forward dynamics is physics too (placement, teleports)
+        step1 = Timed(raw[2], count=lambda *a: 0)  # robosuite's env.step (Panda) splits each step in two
+        step2 = Timed(raw[3])
+        render = Timed(OverheadCamera.render)
         mujoco.mj_step, mujoco.mj_forward, mujoco.mj_step1, mujoco.mj_step2 = step, forward, step1, step2
         OverheadCamera.render = lambda self, *a, **k: render(self, *a, **k)
         reasons: dict[str, int] = {}

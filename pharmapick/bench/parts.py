@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-__all__ = ["PARTS", "PartTimer"]
+__all__ = ["PARTS", "PartTimer", "Timed"]
 
 _ABSENT = object()
 
@@ -103,6 +103,21 @@ class PartTimer:
         out = {part: round(1000 * s / attempts, 3) for part, s in self.seconds.items()}
         out["glue"] = round(1000 * (wall_s - sum(self.seconds.values())) / attempts, 3)
         out["total"] = round(1000 * wall_s / attempts, 3)
+        return out
+
+
+class Timed:
+    """Wraps a callable and accumulates its wall time and a count (steps or frames: ``count`` of its arguments)."""
+
+    def __init__(self, fn, count=lambda *a, **k: 1):
+        self.fn, self.count_of = fn, count
+        self.seconds, self.count = 0.0, 0
+
+    def __call__(self, *args, **kwargs):
+        t = time.perf_counter()
+        out = self.fn(*args, **kwargs)
+        self.seconds += time.perf_counter() - t
+        self.count += self.count_of(*args, **kwargs)
         return out
 
 

@@ -22,14 +22,15 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 
+from pharmapick.bench.parts import Timed
 from pharmapick.sim.scenes import SCENES, SceneConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, RobotConfig, TrainConfig, randomization_preset
 from pharmapick.validation import Allowed, checked, option
 
-__all__ = ["REFERENCE", "add_arguments", "check", "run"]
+__all__ = ["REFERENCE_REST_SPEED", "add_arguments", "check", "run"]
 
-REFERENCE = {"rest_speed": 0.0}
-"""The physics schedule before 2026-12-18, as settings of today's code."""
+REFERENCE_REST_SPEED = 0.0
+"""The physics schedule before 2026-12-18 as a setting of today's code: the whole settle, always."""
 
 _OFFSET_SEED = 0x0FF5E7
 
@@ -65,32 +66,24 @@ def grasp_pose(env, scene: int) -> np.ndarray:
     return pose
 
 
-def _schedule(args: argparse.Namespace, settings: dict | None) -> dict:
+def _schedule(args: argparse.Namespace, rest_speed: float) -> dict:
     import robosuite
 
     import pharmapick.sim.task  # noqa: F401
     from pharmapick.sim.robots import ROBOTS
 
-    scene = SCENES[args.scene]
-    if settings is not None and settings["rest_speed"] != scene.rest_speed:
-        scene = replace(scene, rest_speed=settings["rest_speed"])
     env = robosuite.make(
         "PharmacyPick",
         robots=ROBOTS[args.robot],
-        scene=scene,
+        scene=replace(SCENES[args.scene], rest_speed=rest_speed),
         seed=args.seed,
         randomization=randomization_preset(args.randomization),
     )
-    steps = [0]
     raw = mujoco.mj_step
-
-    def counted(m, d, nstep=1):
-        steps[0] += nstep
-        return raw(m, d, nstep=nstep)
-
+    steps = Timed(raw, count=lambda m, d, nstep=1: nstep)
     reasons: list[str] = []
     try:
-        mujoco.mj_step = counted
+        mujoco.mj_step = steps
         t0 = time.perf_counter()
         for i in range(args.scenes):
             env.episode_index = i
@@ -102,15 +95,15 @@ def _schedule(args: argparse.Namespace, settings: dict | None) -> dict:
         env.close()
     return {
         "reasons": reasons,
-        "steps_per_attempt": round(steps[0] / args.scenes, 1),
+        "steps_per_attempt": round(steps.count / args.scenes, 1),
         "ms_per_attempt": round(1000 * seconds / args.scenes, 2),
     }
 
 
 def run(args: argparse.Namespace) -> dict:
     """Run both schedules and return the agreement and their costs."""
-    before = _schedule(args, REFERENCE)
-    now = _schedule(args, {"rest_speed": args.rest_speed})
+    before = _schedule(args, REFERENCE_REST_SPEED)
+    now = _schedule(args, args.rest_speed)
     differ = [(i, a, b) for i, (a, b) in enumerate(zip(before["reasons"], now["reasons"], strict=True)) if a != b]
     return {
         "scene": args.scene,
