@@ -7,6 +7,7 @@ defaults:
   - train_schema
   - algo: self_ddpg
   - env: multi_drug
+  - catalogue: paper
   - robot: gantry
   - noise: default
   - detector: learned

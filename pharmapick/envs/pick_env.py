@@ -45,6 +45,8 @@ ENV_OPTIONS = (
     "table_rgba",
     "control_freq",
     "randomization",
+    "codes",
+    "today",
 )
 
 

@@ -52,7 +52,7 @@ _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 class OverheadCamera:
     """Renders RGB, depth and instance segmentation from one fixed camera of a compiled model."""
 
-    def __init__(self, model: mujoco.MjModel, camera: str, width: int = 256, height: int = 256):
+    def __init__(self, model: mujoco.MjModel, camera: str, width: int = 256, height: int = 256, window_max: int = 0):
         self.model = model
         self.width, self.height = int(width), int(height)
         self.cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
@@ -60,8 +60,10 @@ class OverheadCamera:
             raise ValueError(f"camera {camera!r} not in the model")
         # No multisampling: 4x MSAA quadruples the fill cost in software rendering for a barely visible gain.
         model.vis.quality.offsamples = 0
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
-        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        # window_max: the largest picture render_view may draw (its offscreen buffer is made that big).
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width, window_max)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height, window_max)
+        self.window_max = max(self.width, self.height, window_max)
         self._gl = _gl_context(self.width, self.height)
         self._gl.make_current()
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
@@ -121,6 +123,45 @@ class OverheadCamera:
             segid = np.where((segid >= 0) & (segid < self._scene.ngeom), segid, self._scene.ngeom)
             geom_ids = lut[segid]
         return rgb, metres, geom_ids
+
+    def upload_texture(self, texture: int) -> None:
+        """Send texture ``texture``'s data (written into the model after this context was made) to the GPU."""
+        self._gl.make_current()
+        mujoco.mjr_uploadTexture(self.model, self._ctx, texture)
+
+    def render_view(
+        self, data: mujoco.MjData, camera: int, width: int, height: int, only_body: int | None = None
+    ) -> np.ndarray:
+        """The colour picture (uint8 [height, width, 3], top-left origin) of model camera ``camera`` as its model
+        settings stand (pose, field of view or sensor intrinsics: the caller sets them and runs ``mj_camlight``);
+        ``only_body``: draw that body's geoms alone (a scanner looking at one pack against an empty background)."""
+        if width > self.window_max or height > self.window_max:
+            raise ValueError(f"a {width}x{height} view exceeds this camera's {self.window_max} px buffer")
+        self._gl.make_current()
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        cam.fixedcamid = int(camera)
+        mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        flags = self._scene.flags
+        for flag in (
+            mujoco.mjtRndFlag.mjRND_SHADOW,
+            mujoco.mjtRndFlag.mjRND_REFLECTION,
+            mujoco.mjtRndFlag.mjRND_SKYBOX,
+        ):
+            flags[flag] = 0
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 0
+        flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 0
+        if only_body is not None:
+            body = self.model.geom_bodyid
+            for i in range(self._scene.ngeom):
+                g = self._scene.geoms[i]
+                if g.objtype != mujoco.mjtObj.mjOBJ_GEOM or body[g.objid] != only_body:
+                    g.rgba[3] = 0.0  # not drawn (fully transparent)
+        rect = mujoco.MjrRect(0, 0, int(width), int(height))
+        mujoco.mjr_render(rect, self._scene, self._ctx)
+        rgb = np.zeros((int(height), int(width), 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(rgb, None, rect, self._ctx)
+        return np.flipud(rgb).copy()
 
     @property
     def intrinsics(self) -> np.ndarray:

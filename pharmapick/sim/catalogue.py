@@ -7,8 +7,12 @@ top face (and a stripe along it), so the overhead RGB image has edges inside a b
 
 from __future__ import annotations
 
+import datetime as _dt
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+
+from pharmapick.gs1 import gtin_problem
 
 # Physical plausibility limits for a boxed medicine a suction picker handles (mm, g).
 MIN_SIDE_MM = 10.0
@@ -17,8 +21,17 @@ MAX_MASS_G = 5000.0
 
 
 @dataclass(frozen=True)
+class Lot:
+    """One stock lot of a SKU: its batch code and expiry date (ISO ``YYYY-MM-DD``), as printed in the pack's code."""
+
+    batch: str
+    expiry: str
+
+
+@dataclass(frozen=True)
 class DrugSpec:
-    """One boxed drug: name, box size (length >= width, height) in mm, mass in g, label colours (RGB 0-1)."""
+    """One boxed drug (a SKU): name, box size (length >= width, height) in mm, mass in g, label colours (RGB 0-1),
+    and where it carries a GS1 DataMatrix its GTIN and the lots in stock (``gtin`` empty: no code printed)."""
 
     name: str
     size_mm: tuple[float, float, float]
@@ -26,6 +39,8 @@ class DrugSpec:
     color: tuple[float, float, float]
     label_color: tuple[float, float, float]
     stripe_color: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    gtin: str = ""
+    lots: tuple[Lot, ...] = ()
 
     @property
     def size_m(self) -> tuple[float, float, float]:
@@ -55,6 +70,35 @@ class DrugSpec:
         for c in (*self.color, *self.label_color, *self.stripe_color):
             if not 0.0 <= float(c) <= 1.0:
                 raise ValueError(f"drug {self.name!r}: colour components must be in [0, 1]")
+        if self.gtin:
+            problem = gtin_problem(self.gtin)
+            if problem:
+                raise ValueError(f"drug {self.name!r}: {problem}")
+            if not self.lots:
+                raise ValueError(f"drug {self.name!r}: a drug with a GTIN needs at least one lot (batch, expiry)")
+        elif self.lots:
+            raise ValueError(f"drug {self.name!r}: lots need a GTIN to be printed with")
+        batches = [lot.batch for lot in self.lots]
+        if len(set(batches)) != len(batches):
+            raise ValueError(
+                f"drug {self.name!r}: duplicate batch codes {sorted({b for b in batches if batches.count(b) > 1})}"
+            )
+        for lot in self.lots:
+            if (
+                not (1 <= len(lot.batch) <= 20)
+                or not lot.batch.isascii()
+                or not lot.batch.isprintable()
+                or " " in lot.batch
+            ):
+                raise ValueError(
+                    f"drug {self.name!r}: batch {lot.batch!r} must be 1-20 printable characters, no spaces"
+                )
+            try:
+                _dt.date.fromisoformat(lot.expiry)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"drug {self.name!r}: lot {lot.batch!r} expiry {lot.expiry!r} is not YYYY-MM-DD"
+                ) from None
 
 
 DEFAULT_CATALOGUE: tuple[DrugSpec, ...] = (
@@ -81,11 +125,20 @@ class Catalogue:
         names = [d.name for d in self.drugs]
         if not names:
             raise ValueError("the drug catalogue is empty")
-        dupes = sorted({n for n in names if names.count(n) > 1})
+        dupes = sorted(n for n, k in Counter(names).items() if k > 1)
         if dupes:
             raise ValueError(f"duplicate drug names in the catalogue: {dupes}")
+        owner: dict[str, str] = {}
         for d in self.drugs:
             d.validate()
+            if d.gtin:
+                first = owner.setdefault(d.gtin.zfill(14), d.name)
+                if first != d.name:
+                    raise ValueError(
+                        f"drug {d.name!r}: GTIN {d.gtin} already belongs to drug {first!r} (a GTIN names one SKU)"
+                    )
+        self._index = {n: i for i, n in enumerate(names)}
+        self._by_gtin = {d.gtin.zfill(14): i for i, d in enumerate(self.drugs) if d.gtin}
 
     def __len__(self) -> int:
         return len(self.drugs)
@@ -101,9 +154,19 @@ class Catalogue:
     def index(self, name: str) -> int:
         """Catalogue index of `name`; an unknown name is a ValueError listing the valid names."""
         try:
-            return self.names.index(name)
-        except ValueError:
-            raise ValueError(f"unknown drug {name!r}; valid drugs: {', '.join(self.names)}") from None
+            return self._index[name]
+        except KeyError:
+            shown = self.names if len(self) <= 30 else [*self.names[:30], f"... ({len(self)} in all)"]
+            raise ValueError(f"unknown drug {name!r}; valid drugs: {', '.join(shown)}") from None
+
+    def by_gtin(self, gtin: str) -> int | None:
+        """Catalogue index of the drug with this GTIN (any of its 8-14 digit forms), or None."""
+        return self._by_gtin.get(str(gtin).zfill(14))
+
+    @property
+    def coded(self) -> bool:
+        """Every drug carries a GTIN and lots: packs can be printed with, and identified by, their DataMatrix."""
+        return all(d.gtin for d in self.drugs)
 
     def indices(self, names: Iterable[str] | None) -> list[int]:
         """Indices for `names` (all drugs when None)."""
@@ -119,7 +182,7 @@ class Catalogue:
         drugs = []
         for e in entries:
             e = dict(e)
-            unknown = set(e) - {"name", "size_mm", "mass_g", "color", "label_color", "stripe_color"}
+            unknown = set(e) - {"name", "size_mm", "mass_g", "color", "label_color", "stripe_color", "gtin", "lots"}
             if unknown:
                 raise ValueError(f"drug entry {e.get('name')!r}: unknown fields {sorted(unknown)}")
             try:
@@ -131,8 +194,12 @@ class Catalogue:
                         color=tuple(float(c) for c in e["color"]),
                         label_color=tuple(float(c) for c in e["label_color"]),
                         stripe_color=tuple(float(c) for c in e.get("stripe_color", (0.1, 0.1, 0.1))),
+                        gtin=str(e.get("gtin") or ""),
+                        lots=tuple(Lot(str(lot["batch"]), str(lot["expiry"])) for lot in e.get("lots") or ()),
                     )
                 )
             except KeyError as err:
                 raise ValueError(f"drug entry {e.get('name')!r} is missing field {err}") from None
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"drug entry {e.get('name')!r}: {err}") from None
         return cls(tuple(drugs))

@@ -15,7 +15,7 @@ import numpy as np
 from robosuite.models.grippers import register_gripper
 from robosuite.models.grippers.gripper_model import GripperModel
 from robosuite.models.objects import BoxObject
-from robosuite.utils.mjcf_utils import array_to_string
+from robosuite.utils.mjcf_utils import CustomMaterial, array_to_string
 
 from pharmapick.sim.catalogue import DrugSpec
 
@@ -69,11 +69,23 @@ class SuctionGripper(GripperModel):
         return {"force_ee": "force_ee", "torque_ee": "torque_ee", "touch": "suction_touch"}
 
 
-class DrugBox(BoxObject):
-    """A medicine box: a free box with the drug's mass, plus a printed label panel and stripe on its top face."""
+CODE_TEXTURE_PX = 176
+"""Side of each box's code texture (texels, square: MuJoCo maps a square texture whole onto a square face). The
+pack's GS1 DataMatrix with a 4-module quiet zone is drawn into it at whole texels per module, centred on white: a
+square symbol (22 x 22 modules) at 5 texels per module, a rectangular one (16 x 36) at 4."""
+CODE_MODULE_M = 0.00055
+"""Printed size of one DataMatrix module (m): a 24 x 24 symbol with its quiet zone is 13 mm square (smaller where a
+pack's face is smaller), an 18 x 38 one 10 x 21 mm."""
 
-    def __init__(self, name: str, drug: DrugSpec, friction=(1.0, 0.005, 0.0001)):
+
+class DrugBox(BoxObject):
+    """A medicine box: a free box with the drug's mass, plus a printed label panel and stripe on its top face, and
+    with ``codes`` its GS1 DataMatrix printed on the top and the bottom face (one texture per box, written at each
+    reset: :meth:`pharmapick.sim.task.PharmacyPick.print_codes`)."""
+
+    def __init__(self, name: str, drug: DrugSpec, friction=(1.0, 0.005, 0.0001), codes: bool = False):
         self.drug = drug
+        self.codes = codes
         half = np.asarray(drug.size_m, dtype=float) / 2.0
         volume = float(np.prod(2 * half))
         super().__init__(
@@ -86,6 +98,17 @@ class DrugBox(BoxObject):
             obj_type="all",
             duplicate_collision_geoms=True,
         )
+        if codes:
+            px = str(CODE_TEXTURE_PX)
+            self.append_material(
+                CustomMaterial(
+                    texture=None,  # a blank built-in texture, written at each reset (no file)
+                    tex_name="code",
+                    mat_name="code",
+                    tex_attrib={"type": "2d", "builtin": "flat", "rgb1": "1 1 1", "width": px, "height": px},
+                    mat_attrib={"texrepeat": "1 1", "specular": "0.05", "shininess": "0.1"},
+                )
+            )
 
     def _get_object_subtree(self):
         obj = super()._get_object_subtree()
@@ -111,4 +134,9 @@ class DrugBox(BoxObject):
         )
         obj.append(ET.Element("geom", attrib=label))
         obj.append(ET.Element("geom", attrib=stripe))
+        if self.codes:  # placed and sized per pack at reset; the bottom one turned over so it reads from below
+            for name, quat in (("code_top", "1 0 0 0"), ("code_bottom", "0 1 0 0")):
+                code = dict(label, name=name, material="code", rgba="1 1 1 1", quat=quat)
+                code["size"] = array_to_string([24 * CODE_MODULE_M / 2, 24 * CODE_MODULE_M / 2, 0.0004])
+                obj.append(ET.Element("geom", attrib=code))
         return obj

@@ -66,6 +66,15 @@ class PickState:
     mass_spread: float = 0.0
     """How much (a fraction) a pack's mass may differ from its SKU's catalogue mass: the interlock's weight check
     widens by as much (domain randomization's ``pack_mass``; 0 for the clean cell)."""
+    slot_lots: list[int] = field(default_factory=list)
+    """With printed codes: the index (in its drug's ``lots``) of each slot's stock lot, [N]; empty otherwise."""
+    slot_serials: list[str] = field(default_factory=list)
+    """With printed codes: each slot's pack serial number (GS1 AI 21), [N]; empty otherwise."""
+    today: str = ""
+    """The dispensing date (ISO): a pack whose lot expires before it is expired and may not be dispensed."""
+    dispensed: set[str] = field(default_factory=set)
+    """Serials dispensed so far by this cell (decommissioned, as the EU's verification system records them): a
+    serial is dispensed once."""
 
     @property
     def target_drug(self) -> int:

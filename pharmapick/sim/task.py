@@ -23,12 +23,13 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import new_element
 
+from pharmapick.gs1 import PackCode, datamatrix, read_codes
 from pharmapick.sim.calibration import Calibration, CalibrationRig, rotation_error_deg
 from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
 from pharmapick.sim.catalogue import Catalogue, DrugSpec
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.executor import GraspExecutor
-from pharmapick.sim.models import DrugBox  # also registers the suction gripper with robosuite
+from pharmapick.sim.models import CODE_MODULE_M, CODE_TEXTURE_PX, DrugBox  # also registers the suction gripper
 from pharmapick.sim.randomization import (
     CellDraw,
     LabelArt,
@@ -48,7 +49,7 @@ SEGMENTATION_MODES = ("geometric", "render", "none")
 CAMERA_SIDE_PX = (16, 2048)
 """The overhead camera's width and height may each lie in this range (pixels): the one declaration the config
 schema (``env.camera_width``, ``env.camera_height``) and the task read."""
-_STREAMS = {"interlock": 1, "randomization": 2}
+_STREAMS = {"interlock": 1, "randomization": 2, "stock": 3, "code_sensor": 4}
 """Per-episode random streams of the task besides the scene's (see :meth:`PharmacyPick.episode_generator`)."""
 _CELL_KEY = 0xCE11
 """The per-seed cell streams are ``[seed, _CELL_KEY, k]``: a scene's is ``[seed, episode]`` and an episode's streams
@@ -61,6 +62,20 @@ _REST_RIM_M = 0.05
 """A box's angular speed counts as this rim's speed at rest checks (m: about a pack's half diagonal)."""
 
 
+CODE_SCALE = 8
+"""With printed codes, the overhead camera's sensor has this many times the picture's pixels per side (2048 x 2048
+for the 256 x 256 picture perception detects on, ~0.21 mm per pixel over the table): perception detects on the
+picture and reads codes from windows of the full sensor (:meth:`PharmacyPick.code_view`), as industrial cameras
+read out a region of interest."""
+CODE_WINDOW_MAX = 1024
+"""The largest code-camera window one read renders (pixels per side)."""
+SCANNER_PX = 896
+"""Side of the interlock scanner's picture (pixels) of the held pack's bottom face."""
+SCANNER_GAP_M = 0.09
+"""How far below the held pack's bottom face the interlock's scanner looks up from (m)."""
+_SERIAL_DIGITS = np.array(list("0123456789"))
+"""Serials are 12 random digits (as many manufacturers issue them): with them every generated pack's code is a 22 x 22
+symbol, the square format GS1 Healthcare recommends."""
 _LOG = logging.getLogger("pharmapick.calibration")
 
 _CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
@@ -116,6 +131,8 @@ class PharmacyPick(ManipulationEnv):
         table_offset=(0.0, 0.0, 0.8),
         seed: int | None = None,
         randomization: RandomizationConfig | dict | None = None,
+        codes: bool | str = "auto",
+        today: str = "2026-12-18",
         gripper_types="SuctionGripper",
         controller_configs=None,
         control_freq: int = 20,
@@ -129,8 +146,15 @@ class PharmacyPick(ManipulationEnv):
         criteria = criteria or GraspCriteria()
         criteria.validate()
         table = TableGeometry(np.array(table_offset, dtype=float), table_full_size)
-        self.pick = PickState(criteria, catalogue, table, slot_drugs=[0] * self.scene.n_boxes)
+        self.pick = PickState(criteria, catalogue, table, slot_drugs=[0] * self.scene.n_boxes, today=str(today))
         """The episode's pick as the last reset set it up (what the executor's judge and interlock read)."""
+        if codes not in ("auto", True, False):
+            raise ValueError(f"codes must be auto, true or false, got {codes!r}")
+        self.codes = catalogue.coded if codes == "auto" else bool(codes)
+        """Each pack carries its GS1 DataMatrix (GTIN, expiry, batch, serial) on its top and bottom faces: on when
+        every drug of the catalogue has a GTIN and lots (``catalogue=generated``)."""
+        if self.codes and not catalogue.coded:
+            raise ValueError("codes=true needs a catalogue whose drugs all have a GTIN and lots (catalogue=generated)")
         self.cam_w, self.cam_h = int(camera_width), int(camera_height)
         lo, hi = CAMERA_SIDE_PX
         if not (lo <= self.cam_w <= hi and lo <= self.cam_h <= hi):
@@ -207,7 +231,21 @@ class PharmacyPick(ManipulationEnv):
                 )
             )
         envelope = replace(self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0)
-        self.boxes = [DrugBox(f"box{i}", envelope) for i in range(self.scene.n_boxes)]
+        self.boxes = [DrugBox(f"box{i}", envelope, codes=self.codes) for i in range(self.scene.n_boxes)]
+        if self.codes:  # the full-resolution sensor read by windows, and the interlock's scanner (placed per read)
+            for name in ("overhead_hires", "scanner"):
+                arena.worldbody.append(
+                    new_element(
+                        "camera",
+                        name=name,
+                        pos="0 0 1",
+                        quat="1 0 0 0",
+                        resolution="64 64",
+                        sensorsize="0.01 0.01",
+                        focal="0.01 0.01",
+                        principal="0 0",
+                    )
+                )
         self.model = ManipulationTask(
             mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.boxes
         )
@@ -273,6 +311,17 @@ class PharmacyPick(ManipulationEnv):
             }
             for b in self.boxes
         ]
+        if self.codes:
+            for b, geoms in zip(self.boxes, self.box_geoms, strict=True):
+                geoms["code_top"] = gid(f"{b.naming_prefix}code_top")
+                geoms["code_bottom"] = gid(f"{b.naming_prefix}code_bottom")
+            self.code_textures = [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, f"{b.naming_prefix}code") for b in self.boxes
+            ]
+            self._code_cams = {
+                name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name)
+                for name in ("overhead", "overhead_hires", "scanner")
+            }
         # geom id -> slot + 1 (0 = not a box) for instance segmentation.
         self.geom_slot = np.zeros(m.ngeom + 1, dtype=np.int64)
         for i, b in enumerate(self.box_body):
@@ -353,6 +402,9 @@ class PharmacyPick(ManipulationEnv):
             self._dressed = True
         self.pick.slot_drugs = list(placement.drugs)
         self._slot_sizes = sizes
+        if self.codes:
+            self._draw_stock()
+            self.print_codes()
         self.pick.target_slot = placement.target_slot
         for i in range(self.scene.n_boxes):
             a = self.box_qpos[i]
@@ -513,10 +565,8 @@ class PharmacyPick(ManipulationEnv):
         Under randomization rgb and depth are what the camera's sensors give (:meth:`Randomizer.sense`); the
         segmentation and :meth:`target_occluded` read the clean render and the true camera.
         """
-        if self.camera is None:
-            self.camera = OverheadCamera(self._mj_model, "overhead", self.cam_w, self.cam_h)
         d = self.mj_data
-        rgb, depth, geom_ids = self.camera.render(d, self.segmentation_mode == "render")
+        rgb, depth, geom_ids = self._ensure_camera().render(d, self.segmentation_mode == "render")
         K, T = self.camera.intrinsics, self.camera.extrinsics(d)
         if self.segmentation_mode == "render":
             seg = self.geom_slot[geom_ids]
@@ -630,6 +680,105 @@ class PharmacyPick(ManipulationEnv):
         sizes = self._slot_sizes[near] / 2
         seg = geometric_segmentation(depth, K, T, pos[near], rot[near], sizes, self.table_z, region=(v0, v1, u0, u1))
         return seg == int(np.flatnonzero(near == slot)[0]) + 1
+
+    # ----------------------------------------------------------------------------------------- stock and codes
+    def _draw_stock(self) -> None:
+        """Each slot's stock lot (one of its drug's lots, uniformly) and serial, from the episode's stock stream."""
+        rng = self.episode_generator("stock")
+        lots = [int(rng.integers(len(self.catalogue[k].lots))) for k in self.pick.slot_drugs]
+        serials = ["".join(rng.choice(_SERIAL_DIGITS, 12)) for _ in self.pick.slot_drugs]
+        self.pick.slot_lots, self.pick.slot_serials = lots, serials
+        self._code_reads = 0
+
+    def pack_code(self, slot: int) -> PackCode | None:
+        """What slot ``slot``'s printed code says (ground truth: what was printed), or None without codes."""
+        if not self.codes:
+            return None
+        drug = self.catalogue[self.pick.slot_drugs[slot]]
+        lot = drug.lots[self.pick.slot_lots[slot]]
+        return PackCode(drug.gtin.zfill(14), lot.expiry, lot.batch, self.pick.slot_serials[slot])
+
+    def print_codes(self) -> None:
+        """Print each slot's GS1 DataMatrix: the symbol, with a 4-module quiet zone, into the slot's code texture
+        (whole texels per module, centred on white), and the square code patches on its top and bottom faces sized
+        to it (:data:`CODE_MODULE_M` per module, smaller where the face is small) near the face's +x end. The
+        textures go to the cameras made so far."""
+        m, px = self._mj_model, CODE_TEXTURE_PX
+        for slot, tex in enumerate(self.code_textures):
+            symbol = np.pad(datamatrix(self.pack_code(slot)), 3, constant_values=255)  # quiet zone: 4 modules
+            k = px // max(symbol.shape)
+            image = np.full((px, px), 255, np.uint8)
+            r0, c0 = (px - k * symbol.shape[0]) // 2, (px - k * symbol.shape[1]) // 2
+            image[r0 : r0 + k * symbol.shape[0], c0 : c0 + k * symbol.shape[1]] = np.kron(
+                symbol, np.ones((k, k), np.uint8)
+            )
+            adr, n = m.tex_adr[tex], m.tex_nchannel[tex]
+            m.tex_data[adr : adr + px * px * n] = np.repeat(image[::-1].reshape(-1), n)
+            hx, hy, hz = self._slot_sizes[slot] / 2
+            half = min(px / k * CODE_MODULE_M / 2, 0.9 * hx, 0.84 * hy)
+            x = max(0.0, hx - half - min(0.004, 0.1 * hx))
+            g = self.box_geoms[slot]
+            for key, z in (("code_top", hz), ("code_bottom", -hz)):
+                m.geom_pos[g[key]] = (x, 0.0, z)
+                m.geom_size[g[key]] = (half, half, 0.0004)
+                m.geom_rbound[g[key]] = float(np.sqrt(2) * half)
+            if self.camera is not None:
+                self.camera.upload_texture(tex)
+
+    def _ensure_camera(self) -> OverheadCamera:
+        if self.camera is None:
+            window = CODE_WINDOW_MAX if self.codes else 0
+            self.camera = OverheadCamera(self._mj_model, "overhead", self.cam_w, self.cam_h, window_max=window)
+        return self.camera
+
+    def code_view(self, u0: int, v0: int, width: int, height: int) -> np.ndarray:
+        """The window ``width`` x ``height`` whose top-left pixel is (u0, v0) of the overhead camera's full sensor
+        (:data:`CODE_SCALE` times the picture's pixels per side), as the sensor gives it (uint8 RGB): the overhead
+        camera's pose and field of view, this pick's exposure and noise."""
+        if not self.codes:
+            raise ValueError("this cell prints no codes (catalogue=generated prints them)")
+        width, height = int(min(width, CODE_WINDOW_MAX)), int(min(height, CODE_WINDOW_MAX))
+        m, d, cams = self._mj_model, self.mj_data, self._code_cams
+        over, hires = cams["overhead"], cams["overhead_hires"]
+        W, H = self.cam_w * CODE_SCALE, self.cam_h * CODE_SCALE
+        pitch = 1e-5  # any pixel pitch: MuJoCo's intrinsics are lengths on the sensor
+        focal = 0.5 * H / np.tan(np.deg2rad(m.cam_fovy[over]) / 2) * pitch
+        m.cam_pos[hires], m.cam_quat[hires] = m.cam_pos[over], m.cam_quat[over]
+        m.cam_resolution[hires] = (width, height)
+        m.cam_sensorsize[hires] = (width * pitch, height * pitch)
+        cu, cv = u0 + (width - 1) / 2 - (W - 1) / 2, v0 + (height - 1) / 2 - (H - 1) / 2
+        m.cam_intrinsic[hires] = (focal, focal, cu * pitch, -cv * pitch)
+        mujoco.mj_camlight(m, d)
+        rgb = self._ensure_camera().render_view(d, hires, width, height)
+        if self.randomizer is not None and self.pick_draw is not None:
+            self._code_reads = getattr(self, "_code_reads", 0) + 1
+            rng = np.random.default_rng(
+                [self.base_seed, self.current_episode, _STREAMS["code_sensor"], self._code_reads]
+            )
+            rgb = self.randomizer.sense_rgb(rgb, self.pick_draw, rng)
+        return rgb
+
+    def scan_held(self, slot: int) -> PackCode | None:
+        """The interlock's scanner: a picture of box ``slot``'s bottom face from :data:`SCANNER_GAP_M` below it,
+        looking up, the pack alone in view (it is carried over the scanner), decoded; None when no code reads."""
+        m, d = self._mj_model, self.mj_data
+        cam = self._code_cams["scanner"]
+        body = self.box_body[slot]
+        R = d.xmat[body].reshape(3, 3)
+        hx, hy, hz = self._slot_sizes[slot] / 2
+        m.cam_pos[cam] = d.xpos[body] - np.array([0.0, 0.0, abs(R[2, 2]) * hz + SCANNER_GAP_M])
+        m.cam_quat[cam] = (0.0, 1.0, 0.0, 0.0)  # looking up (+z), image x along world x
+        reach = float(np.hypot(hx, hy)) + 0.01
+        pitch = 1e-5
+        focal = 0.5 * SCANNER_PX / (reach / SCANNER_GAP_M) * pitch
+        m.cam_resolution[cam] = (SCANNER_PX, SCANNER_PX)
+        m.cam_sensorsize[cam] = (SCANNER_PX * pitch, SCANNER_PX * pitch)
+        m.cam_intrinsic[cam] = (focal, focal, 0.0, 0.0)
+        mujoco.mj_camlight(m, d)
+        rgb = self._ensure_camera().render_view(d, cam, SCANNER_PX, SCANNER_PX, only_body=int(body))
+        self.last_scan = rgb
+        codes = read_codes(rgb.mean(axis=2).astype(np.uint8))
+        return codes[0] if codes else None
 
     def box_tops(self) -> np.ndarray:
         """World z of each box's highest point, [N]."""

@@ -33,6 +33,7 @@ from pharmapick.sim.outcomes import GraspCriteria
 from pharmapick.sim.randomization import PRESETS, RandomizationConfig
 from pharmapick.sim.robots import ROBOTS
 from pharmapick.sim.scenes import SceneConfig
+from pharmapick.sim.stock import CatalogueConfig, make_catalogue
 from pharmapick.sim.task import CAMERA_SIDE_PX, SEGMENTATION_MODES
 from pharmapick.validation import Violation, setting
 
@@ -69,13 +70,13 @@ class EnvConfig:
     standard | shifted)."""
 
     def constraints(self) -> Iterator[Violation]:
-        """The catalogue is valid and holds what the scene asks for."""
+        """An explicit catalogue list is valid (what the scene asks of the run's catalogue: TrainConfig's check)."""
+        if self.catalogue is None:
+            return
         try:
-            catalogue = Catalogue.from_config(self.catalogue)
+            Catalogue.from_config(self.catalogue)
         except ValueError as err:
             yield Violation("catalogue", f"<{len(self.catalogue or [])} drugs>", str(err))
-            return
-        yield from (v.under("scene") for v in self.scene.fits(catalogue))
 
 
 @dataclass
@@ -235,6 +236,8 @@ class TrainConfig:
     algo: AlgoConfig = field(default_factory=AlgoConfig)
     """The algorithm (group ``algo``): typed by the chosen algorithm's config dataclass (``schema/algo/<name>``)."""
     env: EnvConfig = field(default_factory=EnvConfig)
+    catalogue: CatalogueConfig = field(default_factory=CatalogueConfig)
+    """Which drugs exist (group ``catalogue``: paper | generated); a scene's ``env.catalogue`` list replaces it."""
     robot: RobotConfig = field(default_factory=RobotConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     """Candidate regions and action mapping; the ``detector`` group fills ``perception.detector``."""
@@ -280,6 +283,23 @@ class TrainConfig:
             yield Violation("collector.backend", c.backend, "needs Ray: pip install -e '.[ray]'")
         if p.detector.name == "oracle" and e.segmentation == "none":
             yield Violation("env.segmentation", e.segmentation, "the oracle detector needs geometric or render")
+        yield from self._catalogue_fits()
+
+    def _catalogue_fits(self) -> Iterator[Violation]:
+        """The run's catalogue (:func:`run_catalogue`) builds and holds what the scene asks for."""
+        if self.env.catalogue is not None and any(True for _ in self.env.constraints()):
+            return  # the explicit list's own problem is reported under env.catalogue
+        try:
+            catalogue = run_catalogue(self)
+        except ValueError as err:
+            yield Violation("catalogue", self.catalogue.source, str(err))
+            return
+        yield from (v.under("env.scene") for v in self.env.scene.fits(catalogue))
+
+
+def run_catalogue(cfg: TrainConfig) -> Catalogue:
+    """The drugs the run's scenes are drawn from: the scene's explicit ``env.catalogue`` list, else ``catalogue``."""
+    return make_catalogue(cfg.catalogue, cfg.env.catalogue)
 
 
 RANDOMIZATION_PRESETS = PRESETS

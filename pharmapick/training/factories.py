@@ -18,7 +18,7 @@ from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
 from pharmapick.seeding import run_streams
-from pharmapick.training.config import TrainConfig, segmentation_mode
+from pharmapick.training.config import TrainConfig, run_catalogue, segmentation_mode
 
 
 def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
@@ -28,7 +28,7 @@ def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
         asdict(e.scene),
         cfg.robot.name,
         seed=seed,
-        catalogue=e.catalogue,
+        catalogue=run_catalogue(cfg),
         camera_width=e.camera_width,
         camera_height=e.camera_height,
         segmentation=segmentation_mode(cfg),
