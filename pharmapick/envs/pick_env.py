@@ -122,6 +122,10 @@ class PharmacyPickEnv(EnvBase):
                 tilt_deg=Unbounded((1,), dtype=f32),
                 held_mass_g=Unbounded((1,), dtype=f32),
                 interlock=Bounded(-1, len(VERDICTS) - 1, (1,), dtype=torch.int64),
+                fefo=Bounded(-1, 1, (1,), dtype=torch.int64),
+                lot=Unbounded((1,), dtype=torch.int64),
+                serial=Unbounded((1,), dtype=torch.int64),
+                expired=Binary(1, shape=(1,), dtype=torch.bool),
             ),
         )
         lo, hi = self.workspace_bounds()
@@ -179,6 +183,10 @@ class PharmacyPickEnv(EnvBase):
             tilt_deg=torch.tensor([float(out.get("tilt_deg", 0.0))], dtype=f32),
             held_mass_g=torch.tensor([float(out.get("held_mass_g", 0.0))], dtype=f32),
             interlock=torch.tensor([VERDICTS.index(out["interlock"]) if out.get("interlock") else -1]),
+            fefo=torch.tensor([int(out.get("fefo", -1))]),
+            lot=torch.tensor([int(out.get("lot", -1))]),
+            serial=torch.tensor([int(out.get("serial", -1))]),
+            expired=torch.tensor([bool(out.get("expired", False))]),
             batch_size=[],
         )
 
@@ -194,14 +202,25 @@ class PharmacyPickEnv(EnvBase):
     def _step(self, tensordict: TensorDict) -> TensorDict:
         pose = tensordict["action"].detach().cpu().double().numpy().reshape(-1)
         perceived = tensordict.get("perception_ok", None)
-        if self.task.target_occluded():
+        pickable = self.task.pickable_slots(first=not self.task.codes)
+        if not pickable:
             # Nothing of the requested drug the cup can seal on is in view: no motion, not a grasp failure.
             out = {"success": False, "reason": "target_occluded", "mispick": False, "pose": pose.tolist()}
         elif perceived is not None and not bool(perceived.all()):
-            # Perception found no candidate for the requested drug: nothing sensible to grasp, a failed episode.
-            out = {"success": False, "reason": "perception_failed", "mispick": False, "pose": pose.tolist()}
+            # Perception found no candidate for the requested drug (or, reading codes, none unexpired): nothing
+            # sensible to grasp, a failed episode with perception's reason.
+            code = tensordict.get("perception_outcome", None)
+            reason = REASONS[int(code.reshape(-1)[0])] if code is not None else "perception_failed"
+            out = {"success": False, "reason": reason, "mispick": False, "pose": pose.tolist()}
         else:
             out = self.task.execute_grasp(pose)
+        if self.task.codes:
+            lifted = int(out.get("lifted_slot", -1))
+            out["fefo"] = self.task.fefo_verdict(lifted, pickable) if out.get("success") else -1
+            code = self.task.pack_code(lifted) if lifted >= 0 else None
+            out["lot"] = self.task.pick.slot_lots[lifted] if code is not None else -1
+            out["serial"] = int(code.serial) if code is not None else -1
+            out["expired"] = bool(code is not None and out.get("success") and code.expired(self.task.pick.today))
         nxt = self._observation() if self.render_terminal else self._last_obs.clone()
         nxt["outcome"] = self._outcome_td(out)
         nxt["reward"] = torch.tensor([1.0 if out["success"] else -1.0], dtype=torch.float32)

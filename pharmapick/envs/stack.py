@@ -18,6 +18,7 @@ from torchrl.envs import Compose, TransformedEnv
 
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.action_mapping import ActionMappingConfig
+from pharmapick.perception.codes import CodeIdentifier
 from pharmapick.perception.detectors import (
     LEARNED_RUNTIMES,
     DepthDetector,
@@ -30,6 +31,7 @@ from pharmapick.perception.regions import crop_pool_problem
 from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
 from pharmapick.seeding import stack_seeds
 from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.task import CODE_SCALE
 from pharmapick.validation import Violation, setting
 
 
@@ -192,5 +194,9 @@ def make_perception_env(
         with_candidates=with_candidates,
         with_image=with_image,
     )
+    identify = None
+    if base.task.codes:  # identity from each pack's printed code, read from windows of the full sensor
+        identify = CodeIdentifier(base.task.code_view, CODE_SCALE, base.catalogue, base.task.pick.today)
+    regions.identify = identify
     mapping = GraspActionMapping(cfg.action_mapping())
     return TransformedEnv(base, Compose(regions, mapping))

@@ -32,6 +32,7 @@ from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_
 from pharmapick.perception.depth import height_above_table, valid_depth
 from pharmapick.perception.detectors import DETECTION_DIM, Detection, Frame
 from pharmapick.perception.regions import crop_channels, crop_pool_problem, extract_candidates
+from pharmapick.sim.outcomes import REASON_CODE, REASONS
 
 __all__ = ["CandidateRegions", "GraspActionMapping", "PerceptionStatus"]
 
@@ -50,6 +51,12 @@ class PerceptionStatus(IntEnum):
     NO_DETECTIONS = 2  # no drug box found at all
     TARGET_NOT_DETECTED = 3  # boxes found, none believed to hold the requested drug
     NO_CANDIDATES = 4  # target found but no boundary / candidates inside its detection
+    CODE_UNREAD = 5  # identity by code: no pack's code read as the requested drug
+    EXPIRED_ONLY = 6  # identity by code: every pack of the requested drug read is expired
+
+
+_STATUS_OUTCOME = {PerceptionStatus.CODE_UNREAD: "code_unread", PerceptionStatus.EXPIRED_ONLY: "expired_rejected"}
+"""The episode's outcome reason when perception stops it for this status (``perception_failed`` otherwise)."""
 
 
 def _np(x: torch.Tensor) -> np.ndarray:
@@ -103,6 +110,7 @@ class CandidateRegions(Transform):
         with_image: bool = True,
         with_candidates: bool = True,
         candidate_kwargs: dict | None = None,
+        identify: Callable[[Frame, list[Detection], int], tuple[Detection | None, int]] | None = None,
     ):
         if selection not in SELECTIONS:
             raise ValueError(f"selection must be {' or '.join(map(repr, SELECTIONS))}, got {selection!r}")
@@ -118,6 +126,9 @@ class CandidateRegions(Transform):
         # Training with a random candidate never reads the other crops: leaving them out saves ~2 MB a step.
         self.with_candidates = with_candidates
         self.candidate_kwargs = dict(candidate_kwargs or {})
+        self.identify = identify
+        """Chooses the target detection by the packs' codes (:class:`~pharmapick.perception.codes.CodeIdentifier`);
+        None: by the detections' drug."""
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self._table_cache: tuple[bytes, np.ndarray] | None = None
@@ -142,6 +153,7 @@ class CandidateRegions(Transform):
             target_face=((height, width), np.bool_, 2),
             perception_ok=((1,), np.bool_, 2),
             perception_reason=((1,), np.int64, len(PerceptionStatus)),
+            perception_outcome=((1,), np.int64, len(REASONS)),
         )
         if self.with_image:
             layout["image"] = ((4, height, width), np.float32, None)
@@ -181,6 +193,7 @@ class CandidateRegions(Transform):
         H, W = frame.depth.shape
         out = {key: np.zeros(shape, dtype) for key, (shape, dtype, _) in self.outputs(H, W).items()}
         out["perception_reason"][0] = PerceptionStatus.NO_DEPTH
+        out["perception_outcome"][0] = REASON_CODE["perception_failed"]
         table = self._table(frame) if not skip and valid_depth(frame.depth).any() else None
         if self.with_image:
             img = out["image"]
@@ -193,11 +206,16 @@ class CandidateRegions(Transform):
         for i, d in enumerate(dets):
             out["detections"][i] = d.to_array()
         out["detection_mask"][: len(dets)] = True
-        slot = int(np.ravel(obs["target_slot"])[0]) if "target_slot" in obs else None
-        target = _choose_target(dets, int(np.ravel(obs["target_drug"])[0]), slot)
+        drug = int(np.ravel(obs["target_drug"])[0])
+        if self.identify is not None:
+            target, status = self.identify(frame, dets, drug) if dets else (None, PerceptionStatus.NO_DETECTIONS)
+        else:
+            slot = int(np.ravel(obs["target_slot"])[0]) if "target_slot" in obs else None
+            target = _choose_target(dets, drug, slot)
+            status = PerceptionStatus.TARGET_NOT_DETECTED if dets else PerceptionStatus.NO_DETECTIONS
         if target is None:
-            reason = PerceptionStatus.TARGET_NOT_DETECTED if dets else PerceptionStatus.NO_DETECTIONS
-            out["perception_reason"][0] = reason
+            out["perception_reason"][0] = status
+            out["perception_outcome"][0] = REASON_CODE[_STATUS_OUTCOME.get(status, "perception_failed")]
             return out
         out["target_box"][:] = target.box
         face = visible_face(frame, target)

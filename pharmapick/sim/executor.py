@@ -33,6 +33,8 @@ class PickTask(Protocol):
     sim: Any
     robots: list
     control_timestep: float
+    codes: bool
+    """Packs carry printed GS1 codes: the interlock scans each lifted one (:meth:`scan_held`)."""
 
     @property
     def mj_model(self) -> mujoco.MjModel: ...
@@ -68,6 +70,8 @@ class PickTask(Protocol):
     def episode_generator(self, purpose: str) -> np.random.Generator: ...
 
     def suction_gain(self) -> float: ...
+
+    def scan_held(self, slot: int) -> Any: ...
 
 
 def descent(z_start: float, z_goal: float, speed: float, dt: float) -> Iterator[float]:
@@ -194,12 +198,16 @@ class GraspExecutor:
         pick = self.env.pick
         _, sealed_body = self.cup.seal()
         poses = read_box_poses(self.d, pick.box_body)
-        reading = verify(pick, weight, sealed_body, poses, self.env.episode_generator("interlock"))
+        scan = self.env.scan_held if self.env.codes else None
+        reading = verify(pick, weight, sealed_body, poses, self.env.episode_generator("interlock"), scan)
         out.held_mass_g, out.interlock = reading.mass_g, reading.verdict
         if not reading.accepted:
             self.put_back()
             out.success = False
-            out.reason = "mispick_caught" if out.mispick else "interlock_rejected"
+            if out.mispick:
+                out.reason = "mispick_caught"
+            else:
+                out.reason = "expired_rejected" if reading.verdict == "expired" else "interlock_rejected"
 
     def _tops_under(self, xy: np.ndarray) -> float:
         """Highest box top within the cup's reach of `xy` (the table if none)."""

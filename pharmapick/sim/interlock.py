@@ -26,15 +26,17 @@ the load cell's reading, the body the cup's pads are sealed on and the boxes' po
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from pharmapick.gs1 import PackCode
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.state import BoxPoses, PickState
 
-VERDICTS = ("passed", "weight_mismatch", "code_mismatch", "no_read")
+VERDICTS = ("passed", "weight_mismatch", "code_mismatch", "no_read", "expired", "serial_reused")
 """What the interlock can conclude; only ``passed`` lets the pack be dispensed."""
 NOISE_SIGMAS = 4.0
 """A wrong drug counts as indistinguishable by weight when its mass is within the tolerance plus this many noise
@@ -90,13 +92,36 @@ def read_code(pick: PickState, poses: BoxPoses, sealed_body: int) -> int:
     return int(pick.slot_drugs[slot])
 
 
+def scan_verdict(pick: PickState, code: PackCode | None) -> str:
+    """The verdict on a lifted pack from its GS1 code as the scanner decoded it (printed codes): ``no_read``,
+    ``code_mismatch`` (another GTIN), ``expired`` (expiry before ``pick.today``), ``serial_reused`` (a serial this
+    cell dispensed before) or ``passed``."""
+    if code is None:
+        return "no_read"
+    if code.gtin != pick.catalogue[pick.target_drug].gtin.zfill(14):
+        return "code_mismatch"
+    if code.expired(pick.today):
+        return "expired"
+    if code.serial in pick.dispensed:
+        return "serial_reused"
+    return "passed"
+
+
 def verify(
-    pick: PickState, weight_n: float, sealed_body: int, poses: BoxPoses, rng: np.random.Generator
+    pick: PickState,
+    weight_n: float,
+    sealed_body: int,
+    poses: BoxPoses,
+    rng: np.random.Generator,
+    scan: Callable[[int], PackCode | None] | None = None,
 ) -> InterlockReading:
     """Check a lifted pack weighing ``weight_n`` (N, from the load cell) against the requested drug.
 
     ``sealed_body``: the body the cup's pads are sealed on (-1: none) and ``poses`` the boxes' poses, for the code
-    reader; ``rng``: the episode's interlock stream (one reading-noise draw).
+    reader; ``rng``: the episode's interlock stream (one reading-noise draw). ``scan``: with printed codes, the
+    scanner (slot -> the code it decodes from the pack's bottom face, or None); then the code decides identity,
+    expiry and the serial on every pack that passes the weight check (:func:`scan_verdict`), and a passed pack's
+    serial is recorded as dispensed.
     """
     crit = pick.criteria
     requested = pick.target_drug
@@ -104,6 +129,14 @@ def verify(
     expected = pick.catalogue[requested].mass_g
     if abs(mass - expected) > crit.mass_tolerance_g + pick.mass_spread * expected:
         return InterlockReading(mass, "weight_mismatch")
+    if scan is not None:
+        slots = np.flatnonzero(pick.box_body == sealed_body)
+        code = scan(int(slots[0])) if sealed_body >= 0 and slots.size else None
+        verdict = scan_verdict(pick, code)
+        drug = pick.catalogue.by_gtin(code.gtin) if code is not None else None
+        if verdict == "passed":
+            pick.dispensed.add(code.serial)
+        return InterlockReading(mass, verdict, scanned=True, scanned_drug=-1 if drug is None else drug)
     if not ambiguous_drugs(pick.catalogue, crit, requested, pick.mass_spread):
         return InterlockReading(mass, "passed")
     drug = read_code(pick, poses, sealed_body)

@@ -46,6 +46,8 @@ REASONS = (
     "mispick_caught",
     "interlock_rejected",
     "target_occluded",
+    "expired_rejected",
+    "code_unread",
 )
 """Outcome reasons, in code order (new ones are appended: a code keeps its meaning in older logs).
 
@@ -53,7 +55,10 @@ REASONS = (
 caught it and put it back (a near-miss); ``interlock_rejected``: the requested drug was lifted but the interlock did
 not confirm it (a neighbour dragged along that rose less than ``min_lift``, or a false alarm; put back);
 ``target_occluded``: no pack of the requested drug shows a spot of its top face where the cup fits, so nothing was
-attempted; ``perception_failed``: perception found no candidate for it."""
+attempted; ``perception_failed``: perception found no candidate for it. With printed codes (``catalogue=generated``):
+``expired_rejected``: the only packs of the requested drug read, or the lifted one as the interlock's scanner read
+it, are expired (put back: an expired pack is never dispensed); ``code_unread``: no pack's code read as the
+requested drug, so nothing was attempted (a code is never guessed)."""
 MISPICK_REASONS = ("wrong_drug", "mispick_caught")
 """The reasons of an attempt that lifted a wrong pack (``GraspOutcome.mispick``): dispensed, caught."""
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}

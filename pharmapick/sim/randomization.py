@@ -54,6 +54,9 @@ __all__ = [
 PRESETS: tuple[str, ...] = ("none", "standard", "shifted")
 """The options of the ``randomization`` config group (``conf/randomization/<name>.yaml``)."""
 CALIBRATION_MODES = ("truth", "estimate")
+WINDOW_NOISE_VALUES = 1 << 23
+"""Values in the RGB noise bank that windows of the full sensor (printed codes' reads) share: twice the largest
+window's (1024 x 1024 x 3)."""
 """What perception is told the camera pose is: ``truth`` (the simulator's, the paper's reproduction) or ``estimate``
 (a ChArUco calibration of the cell, :mod:`pharmapick.sim.calibration`); any other value is a calibration JSON path."""
 
@@ -507,16 +510,19 @@ class Randomizer:
         start = int(rng.integers(len(bank) - n))
         return bank[start : start + n]
 
-    def sense_rgb(self, rgb: np.ndarray, pick: PickDraw, rng: np.random.Generator | None = None) -> np.ndarray:
+    def sense_rgb(
+        self, rgb: np.ndarray, pick: PickDraw, rng: np.random.Generator | None = None, window: bool = False
+    ) -> np.ndarray:
         """The picture as the camera's RGB sensor gives it: exposure and white balance (a gain per channel, rounded
-        and saturated at 255), then Gaussian noise rounded to whole levels (saturating at 0 and 255)."""
+        and saturated at 255), then Gaussian noise rounded to whole levels (saturating at 0 and 255). ``window``: a
+        window of the full sensor (any size): its noise comes from one bank shared by all window sizes."""
         rng = rng if rng is not None else np.random.default_rng(pick.sensor_seed)
         gain = pick.exposure * pick.white_balance
         levels = np.arange(256, dtype=np.float64)
         lut = np.stack([np.clip(np.rint(levels * g), 0, 255) for g in gain], axis=-1).astype(np.uint8)
         img = cv2.LUT(np.ascontiguousarray(rgb), lut.reshape(256, 1, 3))
         if self.cfg.rgb_noise > 0:
-            up, down = self._level_noise(img.size)
+            up, down = self._level_noise(WINDOW_NOISE_VALUES // 2 if window else img.size)
             start = int(rng.integers(len(up) - img.size))
             img = cv2.add(img, up[start : start + img.size].reshape(img.shape))
             img = cv2.subtract(img, down[start : start + img.size].reshape(img.shape))

@@ -69,8 +69,10 @@ picture and reads codes from windows of the full sensor (:meth:`PharmacyPick.cod
 read out a region of interest."""
 CODE_WINDOW_MAX = 1024
 """The largest code-camera window one read renders (pixels per side)."""
-SCANNER_PX = 896
-"""Side of the interlock scanner's picture (pixels) of the held pack's bottom face."""
+SCANNER_PITCH_M = 0.00022
+"""The interlock scanner's pixel pitch on the held pack's bottom face (m): ~2.5 pixels per code module."""
+SCANNER_PX_MAX = 896
+"""The largest side of the scanner's picture (pixels)."""
 SCANNER_GAP_M = 0.09
 """How far below the held pack's bottom face the interlock's scanner looks up from (m)."""
 _SERIAL_DIGITS = np.array(list("0123456789"))
@@ -643,6 +645,11 @@ class PharmacyPick(ManipulationEnv):
         Judged from the rendered (or geometric) segmentation and the true box tops, so every detector gets the same
         verdict; a spot fits when the top-face pixels around it reach the cup's pad circle in every direction.
         """
+        return not self.pickable_slots(first=True)
+
+    def pickable_slots(self, first: bool = False) -> list[int]:
+        """The slots of the requested drug whose top face, in the last picture, shows a spot where the cup's five pads
+        all land (``first``: stop at the first one). See :meth:`target_occluded`."""
         cap = self._last_capture if self._last_capture is not None else self.capture()
         depth, K, T = cap["depth"], cap["intrinsics"], cap["extrinsics"]
         seg = cap["segmentation"]
@@ -650,6 +657,7 @@ class PharmacyPick(ManipulationEnv):
         height = surface_height(depth, K, T)
         tops = self.box_tops()
         pads = self.executor.cup.pad_span
+        found = []
         for slot in targets:
             if self.segmentation_mode == "none":
                 face = self._segmented_face(slot, depth, K, T)
@@ -664,8 +672,23 @@ class PharmacyPick(ManipulationEnv):
             inside = float(cv2.distanceTransform(patch, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).max())
             z = float(np.median(depth[face]))
             if inside >= pads * K[0, 0] / z:
-                return False
-        return True
+                found.append(int(slot))
+                if first:
+                    break
+        return found
+
+    def fefo_verdict(self, lifted_slot: int, pickable: list[int]) -> int:
+        """Whether picking ``lifted_slot`` kept first-expiry-first-out among the ``pickable`` packs of the requested
+        drug (:meth:`pickable_slots` before the attempt) that are not expired: 1 kept, 0 broken (an unexpired pack
+        of an earlier expiry could have been picked), -1 it does not apply (no codes, another slot, or one expiry)."""
+        if not self.codes or lifted_slot not in pickable:
+            return -1
+        today = self.pick.today
+        expiry = {s: self.pack_code(s).expiry for s in pickable}
+        fresh = sorted({e for e in expiry.values() if e >= today})
+        if len(fresh) < 2:
+            return -1
+        return int(expiry[lifted_slot] == fresh[0])
 
     def _segmented_face(self, slot: int, depth: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.ndarray:
         """The pixels in which box ``slot`` is what the camera sees ([H, W] bool), segmented geometrically only where
@@ -755,7 +778,7 @@ class PharmacyPick(ManipulationEnv):
             rng = np.random.default_rng(
                 [self.base_seed, self.current_episode, _STREAMS["code_sensor"], self._code_reads]
             )
-            rgb = self.randomizer.sense_rgb(rgb, self.pick_draw, rng)
+            rgb = self.randomizer.sense_rgb(rgb, self.pick_draw, rng, window=True)
         return rgb
 
     def scan_held(self, slot: int) -> PackCode | None:
@@ -769,13 +792,14 @@ class PharmacyPick(ManipulationEnv):
         m.cam_pos[cam] = d.xpos[body] - np.array([0.0, 0.0, abs(R[2, 2]) * hz + SCANNER_GAP_M])
         m.cam_quat[cam] = (0.0, 1.0, 0.0, 0.0)  # looking up (+z), image x along world x
         reach = float(np.hypot(hx, hy)) + 0.01
+        px = int(min(SCANNER_PX_MAX, np.ceil(2 * reach / SCANNER_PITCH_M)))
         pitch = 1e-5
-        focal = 0.5 * SCANNER_PX / (reach / SCANNER_GAP_M) * pitch
-        m.cam_resolution[cam] = (SCANNER_PX, SCANNER_PX)
-        m.cam_sensorsize[cam] = (SCANNER_PX * pitch, SCANNER_PX * pitch)
+        focal = 0.5 * px / (reach / SCANNER_GAP_M) * pitch
+        m.cam_resolution[cam] = (px, px)
+        m.cam_sensorsize[cam] = (px * pitch, px * pitch)
         m.cam_intrinsic[cam] = (focal, focal, 0.0, 0.0)
         mujoco.mj_camlight(m, d)
-        rgb = self._ensure_camera().render_view(d, cam, SCANNER_PX, SCANNER_PX, only_body=int(body))
+        rgb = self._ensure_camera().render_view(d, cam, px, px, only_body=int(body))
         self.last_scan = rgb
         codes = read_codes(rgb.mean(axis=2).astype(np.uint8))
         return codes[0] if codes else None

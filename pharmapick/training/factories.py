@@ -29,6 +29,7 @@ def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
         cfg.robot.name,
         seed=seed,
         catalogue=run_catalogue(cfg),
+        today=cfg.catalogue.today,
         camera_width=e.camera_width,
         camera_height=e.camera_height,
         segmentation=segmentation_mode(cfg),

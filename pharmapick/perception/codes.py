@@ -1,0 +1,112 @@
+"""Identity from the pack's own code: read each detected pack's GS1 DataMatrix and choose the requested pack by FEFO.
+
+The detector says where packs are; what they are comes from their printed code, read from a window of the overhead
+camera's full-resolution sensor around each detection (the camera hands out windows, as industrial cameras read out
+a region of interest: :meth:`pharmapick.sim.task.PharmacyPick.code_view`). So a SKU the detector never saw is found
+like any other, and the detector's class, where it has one, is not used.
+
+:class:`CodeIdentifier` is what :class:`~pharmapick.perception.transforms.CandidateRegions` calls to choose the target
+detection: among the packs whose code reads as the requested GTIN, the one of the earliest expiry that is not expired
+on ``today`` (first expiry, first out); the status says why none was chosen (no code read as the requested drug, or
+only expired packs of it). A code that does not decode identifies nothing: it is never guessed from the picture.
+Packs whose measured footprint is far larger than the requested SKU's (master data, as pharmacies measure packs at
+intake) are not read, which saves windows in dense scenes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pharmapick.gs1 import PackCode, read_codes
+from pharmapick.perception.detectors import Detection, Frame
+from pharmapick.sim.catalogue import Catalogue
+
+__all__ = ["CodeIdentifier", "CodeRead", "IdentityStatus"]
+
+View = Callable[[int, int, int, int], np.ndarray]
+"""``view(u0, v0, width, height) -> uint8 RGB``: a window of the full sensor (top-left pixel, size)."""
+
+
+class IdentityStatus:
+    """Why the code step chose what it chose (values of :class:`~pharmapick.perception.transforms.PerceptionStatus`)."""
+
+    OK = 0
+    CODE_UNREAD = 5
+    EXPIRED_ONLY = 6
+
+
+@dataclass(frozen=True)
+class CodeRead:
+    """One detection's read: its index in the detections and the code (None: nothing decoded)."""
+
+    index: int
+    code: PackCode | None
+
+
+class CodeIdentifier:
+    """Choose the requested pack among detections by reading their codes (see the module docstring)."""
+
+    def __init__(
+        self,
+        view: View,
+        scale: int,
+        catalogue: Catalogue,
+        today: str,
+        margin_px: float = 2.0,
+        size_slack: float = 0.3,
+        max_reads: int = 12,
+    ):
+        self.view, self.scale, self.catalogue, self.today = view, int(scale), catalogue, str(today)
+        self.margin_px, self.size_slack, self.max_reads = float(margin_px), float(size_slack), int(max_reads)
+        self.last_reads: list[CodeRead] = []
+
+    def window(self, det: Detection, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+        """(u0, v0, width, height) on the full sensor of the detection's box, ``margin_px`` picture pixels wider."""
+        corners = cv2.boxPoints(((det.cx, det.cy), (det.w, det.h), float(np.degrees(det.theta))))
+        lo = np.clip(corners.min(0) - self.margin_px, 0, [shape[1], shape[0]])
+        hi = np.clip(corners.max(0) + self.margin_px, 0, [shape[1], shape[0]])
+        s = self.scale
+        u0, v0 = int(np.floor((lo[0] + 0.5) * s)), int(np.floor((lo[1] + 0.5) * s))
+        u1, v1 = int(np.ceil((hi[0] + 0.5) * s)), int(np.ceil((hi[1] + 0.5) * s))
+        return u0, v0, max(1, u1 - u0), max(1, v1 - v0)
+
+    def read(self, det: Detection, shape: tuple[int, int]) -> PackCode | None:
+        """The code the detection's window decodes to (the first valid GS1 pack code), or None."""
+        rgb = self.view(*self.window(det, shape))
+        codes = read_codes(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        return codes[0] if codes else None
+
+    def _plausible(self, det: Detection, frame: Frame, drug: int) -> bool:
+        """The detection is not far bigger than the requested SKU (its footprint at the depth under its centre)."""
+        if frame.K is None:
+            return True
+        H, W = frame.depth.shape[:2]
+        u, v = int(np.clip(round(det.cx), 0, W - 1)), int(np.clip(round(det.cy), 0, H - 1))
+        z = float(frame.depth[v, u])
+        if not np.isfinite(z) or z <= 0:
+            return True
+        f = float(frame.K[0, 0])
+        long_m, short_m = max(det.w, det.h) * z / f, min(det.w, det.h) * z / f
+        length, width = self.catalogue[drug].size_m[:2]
+        slack = 1.0 + self.size_slack
+        return long_m <= length * slack + 0.01 and short_m <= width * slack + 0.01
+
+    def __call__(self, frame: Frame, dets: list[Detection], drug: int) -> tuple[Detection | None, int]:
+        """(the detection to pick, status): FEFO among the packs whose code reads as ``drug``'s GTIN."""
+        gtin = self.catalogue[drug].gtin.zfill(14)
+        shape = frame.depth.shape[:2]
+        order = [i for i, d in enumerate(dets) if self._plausible(d, frame, drug)]
+        reads = [CodeRead(i, self.read(dets[i], shape)) for i in order[: self.max_reads]]
+        self.last_reads = reads
+        mine = [r for r in reads if r.code is not None and r.code.gtin == gtin]
+        fresh = [r for r in mine if not r.code.expired(self.today)]
+        if fresh:
+            best = min(fresh, key=lambda r: (r.code.expiry, r.index))
+            return dets[best.index], IdentityStatus.OK
+        if mine:
+            return None, IdentityStatus.EXPIRED_ONLY
+        return None, IdentityStatus.CODE_UNREAD
