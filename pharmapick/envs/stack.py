@@ -31,7 +31,6 @@ from pharmapick.perception.regions import crop_pool_problem
 from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
 from pharmapick.seeding import stack_seeds
 from pharmapick.sim.catalogue import Catalogue
-from pharmapick.sim.task import CODE_SCALE
 from pharmapick.validation import Violation, setting
 
 
@@ -196,7 +195,7 @@ def make_perception_env(
     )
     identify = None
     if base.task.codes:  # identity from each pack's printed code, read from windows of the full sensor
-        identify = CodeIdentifier(base.task.code_view, CODE_SCALE, base.catalogue, base.task.pick.today)
+        identify = CodeIdentifier(base.task.code_view, base.task.code_scale, base.catalogue, base.task.pick.today)
     regions.identify = identify
     mapping = GraspActionMapping(cfg.action_mapping())
     return TransformedEnv(base, Compose(regions, mapping))

@@ -15,7 +15,11 @@ import numpy as np
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.validation import Violation, first_violation, setting
 
-LAYOUTS = ("scatter", "clutter")
+LAYOUTS = ("scatter", "clutter", "tote")
+STACKED_LAYOUTS = ("clutter", "tote")
+"""Layouts where packs lie on others: the request goes to an uncovered one and the scene settles longer."""
+TOTE_WALL_M = (0.008, 0.10)
+"""The tote's wall thickness and height (m)."""
 TARGET_MODES = ("random", "first")
 
 
@@ -34,7 +38,8 @@ class SceneConfig:
     """All boxes the same drug (identical_pair). In every scene any box of the requested drug counts as the requested
     one (:func:`pharmapick.sim.outcomes.judge`)."""
     layout: str = setting("scatter", choices=LAYOUTS)
-    """'scatter': separated boxes; 'clutter': packed, touching, some stacked."""
+    """'scatter': separated boxes; 'clutter': packed, touching, some stacked; 'tote': a walled tote (``tote_size``)
+    filled at random, packs touching and stacked up to ``max_layers`` deep, several packs of each of a few SKUs."""
     x_range: tuple[float, float] = setting((-0.12, 0.12), length=2, ordered=True)
     """Box centre x range relative to the table centre, metres."""
     y_range: tuple[float, float] = setting((-0.12, 0.12), length=2, ordered=True)
@@ -45,6 +50,12 @@ class SceneConfig:
     """Minimum clearance between boxes in the scatter layout, metres."""
     stack_fraction: float = setting(0.25, ge=0, le=1)
     """Clutter layout: fraction of boxes placed on top of another box."""
+    tote_size: tuple[float, float] = setting((0.60, 0.40), length=2)
+    """tote: outer length and width (m), centred on the table (an AutoStore-class 600 x 400 mm bin)."""
+    max_layers: int = setting(3, ge=1)
+    """tote: packs lie up to this many deep."""
+    skus_per_tote: int = setting(8, ge=1)
+    """tote: the packs are drawn from this many SKUs (several packs of each, from their lots)."""
     target: str = setting("random", choices=TARGET_MODES)
     """Which box is requested: 'random' or 'first' (slot 0)."""
     rest_speed: float = setting(0.0005, ge=0)
@@ -88,6 +99,7 @@ SCENES: dict[str, SceneConfig] = {
         x_range=(-0.13, 0.13),
         y_range=(-0.13, 0.13),
     ),
+    "tote": SceneConfig(name="tote", n_boxes=24, layout="tote", distinct=False, x_range=(0.0, 0.0), y_range=(0.0, 0.0)),
 }
 
 
@@ -165,7 +177,10 @@ def sample_placement(
     """Sample drugs and box poses for one episode (``size_delta`` [n_boxes, 3] m: each pack's size differs from its
     SKU's by this much, drawn by the caller from its own generator so ``rng``'s draws stay the same)."""
     pool = catalogue.indices(cfg.drugs)
-    if cfg.identical:
+    if cfg.layout == "tote":
+        skus = rng.choice(pool, size=min(cfg.skus_per_tote, len(pool)), replace=False)
+        drugs = [int(d) for d in rng.choice(skus, size=cfg.n_boxes, replace=True)]
+    elif cfg.identical:
         drugs = [int(rng.choice(pool))] * cfg.n_boxes
     elif cfg.distinct:
         drugs = [int(d) for d in rng.choice(pool, size=cfg.n_boxes, replace=False)]
@@ -176,11 +191,13 @@ def sample_placement(
         sizes = sizes + size_delta
     if cfg.layout == "clutter":
         pos, yaws, stacked = _clutter(cfg, sizes, rng, table_z)
+    elif cfg.layout == "tote":
+        pos, yaws, stacked = _tote(cfg, sizes, rng, table_z)
     else:
         pos, yaws = _scatter(cfg, sizes, rng, table_z, max_tries)
         stacked = [False] * cfg.n_boxes
     target = 0 if cfg.target == "first" else int(rng.integers(cfg.n_boxes))
-    if cfg.layout == "clutter" and cfg.target == "random":
+    if cfg.layout in STACKED_LAYOUTS and cfg.target == "random":
         # A requested box buried under another cannot be picked first; request a visible one.
         free = uncovered_slots(pos, sizes, yaws)
         target = int(rng.choice(free)) if free else target
@@ -262,6 +279,62 @@ def _clutter(cfg, sizes, rng, table_z):
     centre = np.array([np.mean(cfg.x_range), np.mean(cfg.y_range)])
     shift = centre - pos[floor, :2].mean(axis=0)
     pos[:, :2] += shift
+    return pos, yaws, stacked
+
+
+def _tote(cfg, sizes, rng, table_z, restarts: int = 30):
+    """:func:`_tote_layout`, drawn again (same generator) while a pack finds no place."""
+    for _ in range(restarts):
+        layout = _tote_layout(cfg, sizes, rng, table_z)
+        if layout is not None:
+            return layout
+    raise ValueError(
+        f"scene {cfg.name!r}: {len(sizes)} packs find no place in the {cfg.tote_size[0]}x{cfg.tote_size[1]} m tote "
+        f"at most {cfg.max_layers} deep ({restarts} layouts tried); use fewer packs or a bigger tote"
+    )
+
+
+def _tote_layout(cfg, sizes, rng, table_z, tries: int = 200):
+    """Fill the tote big packs first: each pack at a random pose on the floor where it overlaps none, else (or with
+    probability rising with the floor's fill) on top of the packs under a random spot, up to ``max_layers`` deep;
+    a pack lies 0.5 mm above the highest top under it, so the settle only closes the gaps."""
+    n = len(sizes)
+    wall = TOTE_WALL_M[0]
+    ix, iy = cfg.tote_size[0] / 2 - wall, cfg.tote_size[1] / 2 - wall
+    pos, yaws = np.zeros((n, 3)), np.zeros(n)
+    layer = np.zeros(n, dtype=int)
+    polys: list = [None] * n
+    stacked = [False] * n
+    placed: list[int] = []
+    for i in np.argsort(-sizes[:, 0] * sizes[:, 1]):
+        hx, hy, hz = sizes[i] / 2
+        best = None
+        for attempt in range(tries):
+            yaw = rng.uniform(-np.pi, np.pi)
+            ex = abs(np.cos(yaw)) * hx + abs(np.sin(yaw)) * hy  # half extents of the rotated footprint
+            ey = abs(np.sin(yaw)) * hx + abs(np.cos(yaw)) * hy
+            if ex >= ix or ey >= iy:
+                continue
+            x, y = rng.uniform(-ix + ex, ix - ex), rng.uniform(-iy + ey, iy - ey)
+            poly = _corners(x, y, hx, hy, yaw)
+            under = [j for j in placed if rects_overlap(poly, polys[j])]
+            depth = 1 + max((layer[j] for j in under), default=0)
+            top = max((pos[j, 2] + sizes[j, 2] / 2 for j in under), default=table_z)
+            if best is None or (depth, top) < (best[4], best[5]):
+                best = (x, y, yaw, poly, depth, top)  # the shallowest spot drawn so far
+            if not under or (depth <= cfg.max_layers and attempt >= tries // 10):
+                break  # a free spot on the floor, or after some draws a stack shallow enough
+        if best is not None and best[4] > cfg.max_layers:
+            best = None
+        if best is None:
+            return None  # this pack finds no place: the caller draws the layout again
+        x, y, yaw, poly, depth, top = best
+        pos[i] = (x, y, top + hz + 0.0005)
+        yaws[i], polys[i], layer[i] = yaw, poly, depth
+        stacked[i] = depth > 1
+        placed.append(int(i))
+    centre = np.array([np.mean(cfg.x_range), np.mean(cfg.y_range)])
+    pos[:, :2] += centre
     return pos, yaws, stacked
 
 

@@ -40,7 +40,14 @@ from pharmapick.sim.randomization import (
     neutral_summary,
 )
 from pharmapick.sim.robots import RobotSpec, make_robot  # registers the gantry with robosuite
-from pharmapick.sim.scenes import SceneConfig, make_scene, sample_placement, uncovered_target
+from pharmapick.sim.scenes import (
+    STACKED_LAYOUTS,
+    TOTE_WALL_M,
+    SceneConfig,
+    make_scene,
+    sample_placement,
+    uncovered_target,
+)
 from pharmapick.sim.state import PickState, TableGeometry
 
 # Instance segmentation: a second render pass with segment colours ("render"), or from depth + true box poses
@@ -62,11 +69,11 @@ _REST_RIM_M = 0.05
 """A box's angular speed counts as this rim's speed at rest checks (m: about a pack's half diagonal)."""
 
 
-CODE_SCALE = 8
-"""With printed codes, the overhead camera's sensor has this many times the picture's pixels per side (2048 x 2048
-for the 256 x 256 picture perception detects on, ~0.21 mm per pixel over the table): perception detects on the
-picture and reads codes from windows of the full sensor (:meth:`PharmacyPick.code_view`), as industrial cameras
-read out a region of interest."""
+CODE_PITCH_M = 0.00021
+"""With printed codes, the overhead camera's full sensor resolves at least this on the table (m per pixel): its side
+is :attr:`PharmacyPick.code_scale` times the picture's (8: 2048 x 2048 for the 256 x 256 picture of the default
+cell; 12 for the tote's wider view). Perception detects on the picture and reads codes from windows of the full
+sensor (:meth:`PharmacyPick.code_view`), as industrial cameras read out a region of interest."""
 CODE_WINDOW_MAX = 1024
 """The largest code-camera window one read renders (pixels per side)."""
 SCANNER_PITCH_M = 0.00022
@@ -233,6 +240,8 @@ class PharmacyPick(ManipulationEnv):
                 )
             )
         envelope = replace(self.catalogue[0], name="envelope", size_mm=tuple(float(v) for v in big), mass_g=100.0)
+        if self.scene.layout == "tote":
+            self._add_tote(arena)
         self.boxes = [DrugBox(f"box{i}", envelope, codes=self.codes) for i in range(self.scene.n_boxes)]
         if self.codes:  # the full-resolution sensor read by windows, and the interlock's scanner (placed per read)
             for name in ("overhead_hires", "scanner"):
@@ -251,6 +260,32 @@ class PharmacyPick(ManipulationEnv):
         self.model = ManipulationTask(
             mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.boxes
         )
+
+    def _add_tote(self, arena) -> None:
+        """The tote's four walls (static boxes on the table, around the scene's centre)."""
+        (lx, ly), (t, h) = self.scene.tote_size, TOTE_WALL_M
+        cx = self.table.offset[0] + float(np.mean(self.scene.x_range))
+        cy = self.table.offset[1] + float(np.mean(self.scene.y_range))
+        z = self.table_z + h / 2
+        walls = {
+            "tote_wall_xp": ((cx + lx / 2 - t / 2, cy), (t / 2, ly / 2)),
+            "tote_wall_xn": ((cx - lx / 2 + t / 2, cy), (t / 2, ly / 2)),
+            "tote_wall_yp": ((cx, cy + ly / 2 - t / 2), (lx / 2, t / 2)),
+            "tote_wall_yn": ((cx, cy - ly / 2 + t / 2), (lx / 2, t / 2)),
+        }
+        for name, ((x, y), (hx, hy)) in walls.items():
+            arena.worldbody.append(
+                new_element(
+                    "geom",
+                    name=name,
+                    type="box",
+                    pos=f"{x} {y} {z}",
+                    size=f"{hx} {hy} {h / 2}",
+                    rgba="0.55 0.6 0.68 1",
+                    friction="0.6 0.005 0.0001",
+                    group="1",
+                )
+            )
 
     def _robot_prefixes(self):
         """Name prefixes of the robots' bodies: each robot model's, its mount's and its grippers'."""
@@ -415,8 +450,8 @@ class PharmacyPick(ManipulationEnv):
             d.qpos[a + 3 : a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
             d.qvel[self.box_qvel[i] : self.box_qvel[i] + 6] = 0.0
         self.park_robot()
-        self.settle(150 if self.scene.layout == "clutter" else 10)
-        if self.scene.layout == "clutter" and self.scene.target == "random":
+        self.settle(150 if self.scene.layout in STACKED_LAYOUTS else 10)
+        if self.scene.layout in STACKED_LAYOUTS and self.scene.target == "random":
             # A request for a pack that a neighbour slid onto while settling goes to one nothing lies on.
             target = uncovered_target(self.target_slot, self.rest_pos, self._slot_sizes, self.box_yaws(), rng)
             self.pick.target_slot = target
@@ -748,6 +783,12 @@ class PharmacyPick(ManipulationEnv):
             if self.camera is not None:
                 self.camera.upload_texture(tex)
 
+    @property
+    def code_scale(self) -> int:
+        """The full sensor's pixels per picture pixel (per side): enough for :data:`CODE_PITCH_M` on the table."""
+        view = 2 * self.cam_above * np.tan(np.deg2rad(self.cam_fovy) / 2)  # the table's width in the picture (m)
+        return int(np.ceil(view / self.cam_h / CODE_PITCH_M))
+
     def _ensure_camera(self) -> OverheadCamera:
         if self.camera is None:
             window = CODE_WINDOW_MAX if self.codes else 0
@@ -756,14 +797,14 @@ class PharmacyPick(ManipulationEnv):
 
     def code_view(self, u0: int, v0: int, width: int, height: int) -> np.ndarray:
         """The window ``width`` x ``height`` whose top-left pixel is (u0, v0) of the overhead camera's full sensor
-        (:data:`CODE_SCALE` times the picture's pixels per side), as the sensor gives it (uint8 RGB): the overhead
+        (:attr:`code_scale` times the picture's pixels per side), as the sensor gives it (uint8 RGB): the overhead
         camera's pose and field of view, this pick's exposure and noise."""
         if not self.codes:
             raise ValueError("this cell prints no codes (catalogue=generated prints them)")
         width, height = int(min(width, CODE_WINDOW_MAX)), int(min(height, CODE_WINDOW_MAX))
         m, d, cams = self._mj_model, self.mj_data, self._code_cams
         over, hires = cams["overhead"], cams["overhead_hires"]
-        W, H = self.cam_w * CODE_SCALE, self.cam_h * CODE_SCALE
+        W, H = self.cam_w * self.code_scale, self.cam_h * self.code_scale
         pitch = 1e-5  # any pixel pitch: MuJoCo's intrinsics are lengths on the sensor
         focal = 0.5 * H / np.tan(np.deg2rad(m.cam_fovy[over]) / 2) * pitch
         m.cam_pos[hires], m.cam_quat[hires] = m.cam_pos[over], m.cam_quat[over]

@@ -61,6 +61,9 @@ class EnvConfig:
     """Overhead camera width (pixels; the paper uses 256x256)."""
     camera_height: int = setting(256, ge=CAMERA_SIDE_PX[0], le=CAMERA_SIDE_PX[1])
     """Overhead camera height (pixels)."""
+    camera_above_table: float = setting(0.70, ge=0.3, le=2.5)
+    """The overhead camera's height above the table (m): 0.70 sees ~0.44 m of it (fovy 35 degrees); the tote scene
+    uses 1.05 to see its 0.60 x 0.40 m."""
     segmentation: str = setting("auto", choices=("auto", *SEGMENTATION_MODES))
     """The observation's instance segmentation: geometric | render | none, or auto: geometric for the detector that
     reads it (oracle), none otherwise (the task then segments only the requested packs' surroundings for its

@@ -32,6 +32,7 @@ def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
         today=cfg.catalogue.today,
         camera_width=e.camera_width,
         camera_height=e.camera_height,
+        camera_height_above_table=e.camera_above_table,
         segmentation=segmentation_mode(cfg),
         randomization=asdict(e.randomization),
         **asdict(e.criteria),
