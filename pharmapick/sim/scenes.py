@@ -178,9 +178,8 @@ def sample_placement(
     SKU's by this much, drawn by the caller from its own generator so ``rng``'s draws stay the same)."""
     pool = catalogue.indices(cfg.drugs)
     if cfg.layout == "tote":
-        skus = rng.choice(pool, size=min(cfg.skus_per_tote, len(pool)), replace=False)
-        drugs = [int(d) for d in rng.choice(skus, size=cfg.n_boxes, replace=True)]
-    elif cfg.identical:
+        return _tote_placement(cfg, catalogue, pool, rng, table_z, size_delta)
+    if cfg.identical:
         drugs = [int(rng.choice(pool))] * cfg.n_boxes
     elif cfg.distinct:
         drugs = [int(d) for d in rng.choice(pool, size=cfg.n_boxes, replace=False)]
@@ -191,8 +190,6 @@ def sample_placement(
         sizes = sizes + size_delta
     if cfg.layout == "clutter":
         pos, yaws, stacked = _clutter(cfg, sizes, rng, table_z)
-    elif cfg.layout == "tote":
-        pos, yaws, stacked = _tote(cfg, sizes, rng, table_z)
     else:
         pos, yaws = _scatter(cfg, sizes, rng, table_z, max_tries)
         stacked = [False] * cfg.n_boxes
@@ -282,15 +279,29 @@ def _clutter(cfg, sizes, rng, table_z):
     return pos, yaws, stacked
 
 
-def _tote(cfg, sizes, rng, table_z, restarts: int = 30):
-    """:func:`_tote_layout`, drawn again (same generator) while a pack finds no place."""
-    for _ in range(restarts):
-        layout = _tote_layout(cfg, sizes, rng, table_z)
-        if layout is not None:
-            return layout
+def _tote_placement(cfg, catalogue, pool, rng, table_z, size_delta, draws: int = 10, restarts: int = 8) -> Placement:
+    """A tote's SKUs (``skus_per_tote`` of the pool), its packs (each one of them) and their layout
+    (:func:`_tote_layout`); the layout is drawn again while a pack finds no place, and after ``restarts`` layouts
+    the packs too (a tote of big packs may not hold ``n_boxes`` of them three deep)."""
+    for _ in range(draws):
+        skus = rng.choice(pool, size=min(cfg.skus_per_tote, len(pool)), replace=False)
+        drugs = [int(d) for d in rng.choice(skus, size=cfg.n_boxes, replace=True)]
+        sizes = np.array([catalogue[d].size_m for d in drugs])
+        if size_delta is not None:
+            sizes = sizes + size_delta
+        for _ in range(restarts):
+            layout = _tote_layout(cfg, sizes, rng, table_z)
+            if layout is not None:
+                pos, yaws, stacked = layout
+                target = 0 if cfg.target == "first" else int(rng.integers(cfg.n_boxes))
+                if cfg.target == "random":
+                    free = uncovered_slots(pos, sizes, yaws)
+                    target = int(rng.choice(free)) if free else target
+                return Placement(drugs=drugs, positions=pos, yaws=yaws, target_slot=target, stacked=stacked)
     raise ValueError(
-        f"scene {cfg.name!r}: {len(sizes)} packs find no place in the {cfg.tote_size[0]}x{cfg.tote_size[1]} m tote "
-        f"at most {cfg.max_layers} deep ({restarts} layouts tried); use fewer packs or a bigger tote"
+        f"scene {cfg.name!r}: {cfg.n_boxes} packs find no place in the {cfg.tote_size[0]}x{cfg.tote_size[1]} m tote "
+        f"at most {cfg.max_layers} deep ({draws} draws of packs, {restarts} layouts each); use fewer packs or a "
+        "bigger tote"
     )
 
 
