@@ -9,8 +9,8 @@ like any other, and the detector's class, where it has one, is not used.
 detection: among the packs whose code reads as the requested GTIN, the one of the earliest expiry that is not expired
 on ``today`` (first expiry, first out); the status says why none was chosen (no code read as the requested drug, or
 only expired packs of it). A code that does not decode identifies nothing: it is never guessed from the picture.
-Packs whose measured footprint is far larger than the requested SKU's (master data, as pharmacies measure packs at
-intake) are not read, which saves windows in dense scenes.
+Packs whose measured footprint is far larger or smaller than the requested SKU's (master data, as pharmacies measure
+packs at intake; smaller allows for a partly covered face) are not read, which saves windows in dense scenes.
 """
 
 from __future__ import annotations
@@ -92,8 +92,10 @@ class CodeIdentifier:
         f = float(frame.K[0, 0])
         long_m, short_m = max(det.w, det.h) * z / f, min(det.w, det.h) * z / f
         length, width = self.catalogue[drug].size_m[:2]
-        slack = 1.0 + self.size_slack
-        return long_m <= length * slack + 0.01 and short_m <= width * slack + 0.01
+        big, small = 1.0 + self.size_slack, 1.0 - 2 * self.size_slack  # a face shows partly: allow much smaller
+        too_big = long_m > length * big + 0.01 or short_m > width * big + 0.01
+        too_small = long_m < length * small - 0.01 or short_m < width * small - 0.01
+        return not (too_big or too_small)
 
     def __call__(self, frame: Frame, dets: list[Detection], drug: int) -> tuple[Detection | None, int]:
         """(the detection to pick, status): FEFO among the packs whose code reads as ``drug``'s GTIN."""

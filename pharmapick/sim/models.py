@@ -69,10 +69,10 @@ class SuctionGripper(GripperModel):
         return {"force_ee": "force_ee", "torque_ee": "torque_ee", "touch": "suction_touch"}
 
 
-CODE_TEXTURE_PX = 176
+CODE_TEXTURE_PX = 120
 """Side of each box's code texture (texels, square: MuJoCo maps a square texture whole onto a square face). The
 pack's GS1 DataMatrix with a 4-module quiet zone is drawn into it at whole texels per module, centred on white: a
-square symbol (22 x 22 modules) at 5 texels per module, a rectangular one (16 x 36) at 4."""
+square symbol (22 x 22 modules) at 4 texels per module, a rectangular one (16 x 36) at 2."""
 CODE_MODULE_M = 0.00055
 """Printed size of one DataMatrix module (m): a 24 x 24 symbol with its quiet zone is 13 mm square (smaller where a
 pack's face is smaller), an 18 x 38 one 10 x 21 mm."""

@@ -279,6 +279,24 @@ def _clutter(cfg, sizes, rng, table_z):
     return pos, yaws, stacked
 
 
+def _overlapping(a: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """Which of the rectangles ``others`` [k, 4, 2] overlap rectangle ``a`` [4, 2] (corners in order): the
+    separating-axis test of :func:`rects_overlap` on all of them at once (touching edges do not overlap)."""
+    if len(others) == 0:
+        return np.zeros(0, bool)
+
+    def normals(r):  # the two edge normals of each rectangle, [..., 2, 2]
+        e = np.stack([r[..., 1, :] - r[..., 0, :], r[..., 2, :] - r[..., 1, :]], axis=-2)
+        return np.stack([-e[..., 1], e[..., 0]], axis=-1)
+
+    na, nb = normals(a), normals(others)  # [2, 2], [k, 2, 2]
+    pa, pb = a @ na.T, others @ na.T  # on a's axes: [4, 2], [k, 4, 2]
+    apart = (pa.max(0) <= pb.min(1)) | (pb.max(1) <= pa.min(0))
+    qa, qb = np.einsum("pi,kai->kpa", a, nb), np.einsum("kpi,kai->kpa", others, nb)  # on the others' axes
+    apart |= (qa.max(1) <= qb.min(1)) | (qb.max(1) <= qa.min(1))
+    return ~apart.any(axis=1)
+
+
 def _tote_placement(cfg, catalogue, pool, rng, table_z, size_delta, draws: int = 10, restarts: int = 8) -> Placement:
     """A tote's SKUs (``skus_per_tote`` of the pool), its packs (each one of them) and their layout
     (:func:`_tote_layout`); the layout is drawn again while a pack finds no place, and after ``restarts`` layouts
@@ -314,7 +332,8 @@ def _tote_layout(cfg, sizes, rng, table_z, tries: int = 200):
     ix, iy = cfg.tote_size[0] / 2 - wall, cfg.tote_size[1] / 2 - wall
     pos, yaws = np.zeros((n, 3)), np.zeros(n)
     layer = np.zeros(n, dtype=int)
-    polys: list = [None] * n
+    radius = np.hypot(sizes[:, 0], sizes[:, 1]) / 2  # bounding circles: only packs whose circles meet are tested
+    polys = np.zeros((n, 4, 2))
     stacked = [False] * n
     placed: list[int] = []
     for i in np.argsort(-sizes[:, 0] * sizes[:, 1]):
@@ -327,13 +346,15 @@ def _tote_layout(cfg, sizes, rng, table_z, tries: int = 200):
             if ex >= ix or ey >= iy:
                 continue
             x, y = rng.uniform(-ix + ex, ix - ex), rng.uniform(-iy + ey, iy - ey)
-            poly = _corners(x, y, hx, hy, yaw)
-            under = [j for j in placed if rects_overlap(poly, polys[j])]
+            poly = np.array(_corners(x, y, hx, hy, yaw))
+            idx = np.asarray(placed, dtype=int)
+            near = idx[(pos[idx, 0] - x) ** 2 + (pos[idx, 1] - y) ** 2 < (radius[idx] + radius[i]) ** 2]
+            under = near[_overlapping(poly, polys[near])].tolist()
             depth = 1 + max((layer[j] for j in under), default=0)
             top = max((pos[j, 2] + sizes[j, 2] / 2 for j in under), default=table_z)
             if best is None or (depth, top) < (best[4], best[5]):
                 best = (x, y, yaw, poly, depth, top)  # the shallowest spot drawn so far
-            if not under or (depth <= cfg.max_layers and attempt >= tries // 10):
+            if not under or (depth <= cfg.max_layers and attempt >= 8):
                 break  # a free spot on the floor, or after some draws a stack shallow enough
         if best is not None and best[4] > cfg.max_layers:
             best = None
