@@ -27,8 +27,9 @@ from pharmapick.sim.catalogue import Catalogue
 
 __all__ = ["CodeIdentifier", "CodeRead", "IdentityStatus"]
 
-View = Callable[[int, int, int, int], np.ndarray]
-"""``view(u0, v0, width, height) -> uint8 RGB``: a window of the full sensor (top-left pixel, size)."""
+View = Callable[[int, int, int, int, int], np.ndarray]
+"""``view(u0, v0, width, height, binning) -> uint8 RGB``: a window of the full sensor read at 1/binning of its
+resolution (top-left pixel and size in binned pixels)."""
 
 
 class IdentityStatus:
@@ -59,9 +60,18 @@ class CodeIdentifier:
         margin_px: float = 2.0,
         size_slack: float = 0.3,
         max_reads: int = 12,
+        code_side_m: float = 0.016,
     ):
         self.view, self.scale, self.catalogue, self.today = view, int(scale), catalogue, str(today)
         self.margin_px, self.size_slack, self.max_reads = float(margin_px), float(size_slack), int(max_reads)
+        self.locate_factor = 3
+        """The locating pass reads the window at 1/this of the full resolution."""
+        self.code_side_m = float(code_side_m)
+        """The largest printed code expected (m, quiet zone included: GS1 modules of at most ~0.55 mm)."""
+        self.code_px = 64
+        """A code's side on the full sensor (pixels; set per frame from its depth): the locating pass's square."""
+        self.spots = 2
+        """Located spots tried per pack, best first."""
         self.last_reads: list[CodeRead] = []
 
     def window(self, det: Detection, shape: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -75,10 +85,37 @@ class CodeIdentifier:
         return u0, v0, max(1, u1 - u0), max(1, v1 - v0)
 
     def read(self, det: Detection, shape: tuple[int, int]) -> PackCode | None:
-        """The code the detection's window decodes to (the first valid GS1 pack code), or None."""
-        rgb = self.view(*self.window(det, shape))
-        codes = read_codes(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
-        return codes[0] if codes else None
+        """The code the detection's window decodes to (the first valid GS1 pack code), or None.
+
+        Two passes, as code readers locate before they decode: the window at 1/:attr:`locate_factor` of the full
+        resolution shows where code-like texture is (dense edges in both directions over a code-sized square); each
+        of the best :attr:`spots` spots is then read from a small full-resolution window around it."""
+        u0, v0, w, h = self.window(det, shape)
+        f = self.locate_factor
+        coarse = self.view(u0 // f, v0 // f, max(1, -(-w // f)), max(1, -(-h // f)), f)
+        for cu, cv in self._code_spots(cv2.cvtColor(coarse, cv2.COLOR_RGB2GRAY)):
+            side = int(round(1.8 * self.code_px))
+            fine = self.view(u0 - u0 % f + cu * f - side // 2, v0 - v0 % f + cv * f - side // 2, side, side, 1)
+            codes = read_codes(cv2.cvtColor(fine, cv2.COLOR_RGB2GRAY))
+            if codes:
+                return codes[0]
+        return None
+
+    def _code_spots(self, gray: np.ndarray) -> list[tuple[int, int]]:
+        """Up to :attr:`spots` centres (coarse pixels) of code-sized squares of dense edges, best first."""
+        g = gray.astype(np.float32)
+        gx, gy = np.abs(cv2.Sobel(g, cv2.CV_32F, 1, 0)), np.abs(cv2.Sobel(g, cv2.CV_32F, 0, 1))
+        k = max(3, int(self.code_px // self.locate_factor))
+        # both directions: a straight label edge is strong in one only
+        energy = cv2.boxFilter(np.minimum(gx, gy), -1, (k, k), normalize=True)
+        spots = []
+        for _ in range(self.spots):
+            v, u = np.unravel_index(int(np.argmax(energy)), energy.shape)
+            if energy[v, u] <= 1.0:
+                break
+            spots.append((int(u), int(v)))
+            energy[max(0, v - k) : v + k + 1, max(0, u - k) : u + k + 1] = 0.0
+        return spots
 
     def _plausible(self, det: Detection, frame: Frame, drug: int) -> bool:
         """The detection is not far bigger than the requested SKU (its footprint at the depth under its centre)."""
@@ -101,6 +138,10 @@ class CodeIdentifier:
         """(the detection to pick, status): FEFO among the packs whose code reads as ``drug``'s GTIN."""
         gtin = self.catalogue[drug].gtin.zfill(14)
         shape = frame.depth.shape[:2]
+        if frame.K is not None:  # the code's size on the full sensor, at the scene's median depth
+            z = frame.depth[np.isfinite(frame.depth) & (frame.depth > 0)]
+            if z.size:
+                self.code_px = int(np.ceil(self.code_side_m * float(frame.K[0, 0]) * self.scale / float(np.median(z))))
         order = [i for i, d in enumerate(dets) if self._plausible(d, frame, drug)]
         reads = [CodeRead(i, self.read(dets[i], shape)) for i in order[: self.max_reads]]
         self.last_reads = reads

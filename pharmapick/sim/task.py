@@ -795,16 +795,18 @@ class PharmacyPick(ManipulationEnv):
             self.camera = OverheadCamera(self._mj_model, "overhead", self.cam_w, self.cam_h, window_max=window)
         return self.camera
 
-    def code_view(self, u0: int, v0: int, width: int, height: int) -> np.ndarray:
+    def code_view(self, u0: int, v0: int, width: int, height: int, binning: int = 1) -> np.ndarray:
         """The window ``width`` x ``height`` whose top-left pixel is (u0, v0) of the overhead camera's full sensor
-        (:attr:`code_scale` times the picture's pixels per side), as the sensor gives it (uint8 RGB): the overhead
-        camera's pose and field of view, this pick's exposure and noise."""
+        (:attr:`code_scale` times the picture's pixels per side), read at 1/``binning`` of its resolution (the
+        window and its corner then in binned pixels), as the sensor gives it (uint8 RGB): the overhead camera's pose
+        and field of view, this pick's exposure and noise."""
         if not self.codes:
             raise ValueError("this cell prints no codes (catalogue=generated prints them)")
         width, height = int(min(width, CODE_WINDOW_MAX)), int(min(height, CODE_WINDOW_MAX))
         m, d, cams = self._mj_model, self.mj_data, self._code_cams
         over, hires = cams["overhead"], cams["overhead_hires"]
-        W, H = self.cam_w * self.code_scale, self.cam_h * self.code_scale
+        scale = self.code_scale / max(1, int(binning))
+        W, H = self.cam_w * scale, self.cam_h * scale
         pitch = 1e-5  # any pixel pitch: MuJoCo's intrinsics are lengths on the sensor
         focal = 0.5 * H / np.tan(np.deg2rad(m.cam_fovy[over]) / 2) * pitch
         m.cam_pos[hires], m.cam_quat[hires] = m.cam_pos[over], m.cam_quat[over]
