@@ -34,8 +34,8 @@ from pharmapick.validation import Allowed, OneLineParser, checked
 
 __all__ = ["DATA_SCENES", "LabelledFrame", "labelled_frames", "true_boxes", "visible_top_faces", "main"]
 
-DATA_SCENES = ("clutter", "multi_drug", "identical_pair")
-MAX_PACKS = 9  # the most packs any of DATA_SCENES holds
+DATA_SCENES = ("clutter", "multi_drug", "identical_pair", "tote")
+MAX_PACKS = 9  # the most packs the paper catalogue's scenes hold (a tote's files hold its own count)
 
 
 def _rotations(quat: np.ndarray) -> np.ndarray:
@@ -99,8 +99,18 @@ class LabelledFrame:
     target: int
 
 
+def _scene_env(scene: str, seed: int, randomization: str, catalogue: str):
+    """The env train.py builds for ``env=scene catalogue=catalogue`` (its camera too: the tote's is higher), with
+    the segmentation the labels need and perception told the true camera."""
+    from pharmapick.training.config import compose_config
+    from pharmapick.training.factories import make_base_env
+
+    overrides = [f"env={scene}", f"catalogue={catalogue}", f"randomization={randomization}", "detector=oracle"]
+    return make_base_env(compose_config([*overrides, "env.randomization.calibration=truth"]), seed)
+
+
 def labelled_frames(
-    scene: str, seed: int, count: int, randomization: str = "none", cell_every: int = 0
+    scene: str, seed: int, count: int, randomization: str = "none", cell_every: int = 0, catalogue: str = "paper"
 ) -> Iterator[LabelledFrame]:
     """``count`` episodes of ``scene`` under ``seed`` (train.py's scenes for that seed), each with its labels.
 
@@ -114,8 +124,11 @@ def labelled_frames(
     from pharmapick.seeding import named_seed
     from pharmapick.training.config import randomization_preset
 
-    rand = replace(randomization_preset(randomization), calibration="truth")
-    env = make_env(scene, "gantry", seed=seed, randomization=rand)
+    if catalogue == "paper" and scene != "tote":  # as the shipped weights' data were rendered
+        rand = replace(randomization_preset(randomization), calibration="truth")
+        env = make_env(scene, "gantry", seed=seed, randomization=rand)
+    else:
+        env = _scene_env(scene, seed, randomization, catalogue)
     try:
         for i in range(count):
             if cell_every and i % cell_every == 0:
@@ -139,18 +152,25 @@ def labelled_frames(
 
 
 def render_scene(
-    scene: str, seed: int, count: int, progress: bool = True, randomization: str = "none", cell_every: int = 0
+    scene: str,
+    seed: int,
+    count: int,
+    progress: bool = True,
+    randomization: str = "none",
+    cell_every: int = 0,
+    catalogue: str = "paper",
 ) -> dict[str, np.ndarray]:
     """The arrays of ``OUT/<scene>.npz`` (module doc) for ``count`` episodes (see :func:`labelled_frames`)."""
     from tqdm import tqdm
 
     x = np.zeros((count, 4, 128, 128), np.uint8)
     cells = np.zeros((count, 64, 64), np.uint8)
-    boxes = np.zeros((count, MAX_PACKS, 5), np.float32)
-    drugs = np.full((count, MAX_PACKS), -1, np.int16)
-    vis = np.zeros((count, MAX_PACKS), np.int32)
+    packs = 40 if scene == "tote" else MAX_PACKS
+    boxes = np.zeros((count, packs, 5), np.float32)
+    drugs = np.full((count, packs), -1, np.int16)
+    vis = np.zeros((count, packs), np.int32)
     target = np.zeros(count, np.int16)
-    it = labelled_frames(scene, seed, count, randomization, cell_every)
+    it = labelled_frames(scene, seed, count, randomization, cell_every, catalogue)
     for i, lf in enumerate(tqdm(it, total=count, desc=f"{scene} seed {seed}", disable=not progress)):
         f = lf.frame
         x[i] = net_input(f.rgb, f.depth, f.table_depth())
@@ -197,6 +217,12 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="a new cell (camera mounting, lights, table) every this many images (0: one cell; default %(default)s)",
     )
+    parser.add_argument(
+        "--catalogue",
+        choices=("paper", "generated"),
+        default="paper",
+        help="the catalogue group's option the scenes draw from (generated: its train split; default %(default)s)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
@@ -215,13 +241,14 @@ def main(argv: list[str] | None = None) -> int:
     for k, (scene, count) in enumerate(zip(args.scenes, counts, strict=True)):
         seed = args.seed + k
         t0 = time.perf_counter()
-        arrays = render_scene(scene, seed, count, not args.quiet, args.randomization, args.cell_every)
+        arrays = render_scene(scene, seed, count, not args.quiet, args.randomization, args.cell_every, args.catalogue)
         np.savez_compressed(out / f"{scene}.npz", **arrays)
         visible = int((arrays["visible_px"] >= MIN_VISIBLE_PX).sum())
         meta["scenes"][scene] = {
             "seed": seed,
             "randomization": args.randomization,
             "cell_every": args.cell_every,
+            "catalogue": args.catalogue,
             "images": count,
             "visible_packs": visible,
             "seconds": round(time.perf_counter() - t0, 1),
