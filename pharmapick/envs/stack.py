@@ -148,9 +148,18 @@ def _depth(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Depth
 
 @register_detector("learned")
 def _learned(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Detector:
-    from pharmapick.perception.detector.model import LearnedDetector  # imported only when chosen
+    from pharmapick.perception.detector.model import LearnedDetector, agnostic_weights_path  # only when chosen
 
-    return LearnedDetector.from_weights(cfg.weights, n_drugs=len(catalogue), runtime=cfg.runtime)
+    weights = cfg.weights
+    if weights is None and catalogue.coded:  # packs carry codes: the class-agnostic detector finds them
+        weights = str(agnostic_weights_path())
+    detector = LearnedDetector.from_weights(weights, n_drugs=len(catalogue), runtime=cfg.runtime)
+    if detector.agnostic and not catalogue.coded:
+        raise ValueError(
+            f"perception.detector.weights={weights}: class-agnostic weights name no drug; they need packs with printed "
+            "codes (catalogue=generated)"
+        )
+    return detector
 
 
 def make_perception_env(

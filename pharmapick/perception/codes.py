@@ -89,7 +89,8 @@ class CodeIdentifier:
 
         Two passes, as code readers locate before they decode: the window at 1/:attr:`locate_factor` of the full
         resolution shows where code-like texture is (dense edges in both directions over a code-sized square); each
-        of the best :attr:`spots` spots is then read from a small full-resolution window around it."""
+        of the best :attr:`spots` spots is then read from a small full-resolution window around it. When none
+        decodes, the whole window is read at full resolution."""
         u0, v0, w, h = self.window(det, shape)
         f = self.locate_factor
         coarse = self.view(u0 // f, v0 // f, max(1, -(-w // f)), max(1, -(-h // f)), f)
@@ -99,7 +100,9 @@ class CodeIdentifier:
             codes = read_codes(cv2.cvtColor(fine, cv2.COLOR_RGB2GRAY))
             if codes:
                 return codes[0]
-        return None
+        # Nothing located decoded: read the whole window at full resolution once (slower, rarely needed).
+        codes = read_codes(cv2.cvtColor(self.view(u0, v0, w, h, 1), cv2.COLOR_RGB2GRAY))
+        return codes[0] if codes else None
 
     def _code_spots(self, gray: np.ndarray) -> list[tuple[int, int]]:
         """Up to :attr:`spots` centres (coarse pixels) of code-sized squares of dense edges, best first."""

@@ -69,10 +69,12 @@ class SuctionGripper(GripperModel):
         return {"force_ee": "force_ee", "torque_ee": "torque_ee", "touch": "suction_touch"}
 
 
-CODE_TEXTURE_PX = 120
-"""Side of each box's code texture (texels, square: MuJoCo maps a square texture whole onto a square face). The
-pack's GS1 DataMatrix with a 4-module quiet zone is drawn into it at whole texels per module, centred on white: a
-square symbol (22 x 22 modules) at 4 texels per module, a rectangular one (16 x 36) at 2."""
+CODE_TEXTURE_PX = (120, 120)
+"""Width and height of each box's code texture (texels; MuJoCo maps a 2-d texture whole onto each face of the code
+patch). The pack's GS1 DataMatrix with a 4-module quiet zone is drawn to fill it, on a patch of the symbol's shape:
+a square symbol (22 x 22 modules, 30 with the quiet zone: every generated pack's) at 4 texels per module. A
+rectangular symbol (zxing-cpp chooses one for some short contents, e.g. an 8 x 64) is stretched and reads poorly
+(GS1 Healthcare recommends the square format)."""
 CODE_MODULE_M = 0.00055
 """Printed size of one DataMatrix module (m): a 24 x 24 symbol with its quiet zone is 13 mm square (smaller where a
 pack's face is smaller), an 18 x 38 one 10 x 21 mm."""
@@ -99,13 +101,13 @@ class DrugBox(BoxObject):
             duplicate_collision_geoms=True,
         )
         if codes:
-            px = str(CODE_TEXTURE_PX)
+            w, h = (str(v) for v in CODE_TEXTURE_PX)
             self.append_material(
                 CustomMaterial(
                     texture=None,  # a blank built-in texture, written at each reset (no file)
                     tex_name="code",
                     mat_name="code",
-                    tex_attrib={"type": "2d", "builtin": "flat", "rgb1": "1 1 1", "width": px, "height": px},
+                    tex_attrib={"type": "2d", "builtin": "flat", "rgb1": "1 1 1", "width": w, "height": h},
                     mat_attrib={"texrepeat": "1 1", "specular": "0.05", "shininess": "0.1"},
                 )
             )

@@ -757,29 +757,26 @@ class PharmacyPick(ManipulationEnv):
         return PackCode(drug.gtin.zfill(14), lot.expiry, lot.batch, self.pick.slot_serials[slot])
 
     def print_codes(self) -> None:
-        """Print each slot's GS1 DataMatrix: the symbol, with a 4-module quiet zone, into the slot's code texture
-        (whole texels per module, centred on white), and the square code patches on its top and bottom faces sized
-        to it (:data:`CODE_MODULE_M` per module, smaller where the face is small) near the face's +x end. The
-        textures go to the cameras made so far."""
-        m, px = self._mj_model, CODE_TEXTURE_PX
+        """Print each slot's GS1 DataMatrix: the symbol, with a 4-module quiet zone, drawn to fill the slot's
+        code texture, and the code patches on its top and bottom faces shaped like the symbol (square, or oblong for
+        a rectangular one; :data:`CODE_MODULE_M` per module, smaller where the face is small), near the face's +x
+        end. The textures go to the cameras made so far."""
+        m, (w, h) = self._mj_model, CODE_TEXTURE_PX
         for slot, tex in enumerate(self.code_textures):
             symbol = np.pad(datamatrix(self.pack_code(slot)), 3, constant_values=255)  # quiet zone: 4 modules
-            k = px // max(symbol.shape)
-            image = np.full((px, px), 255, np.uint8)
-            r0, c0 = (px - k * symbol.shape[0]) // 2, (px - k * symbol.shape[1]) // 2
-            image[r0 : r0 + k * symbol.shape[0], c0 : c0 + k * symbol.shape[1]] = np.kron(
-                symbol, np.ones((k, k), np.uint8)
-            )
+            image = cv2.resize(symbol, (w, h), interpolation=cv2.INTER_NEAREST)  # it maps whole onto the patch
             adr, n = m.tex_adr[tex], m.tex_nchannel[tex]
-            m.tex_data[adr : adr + px * px * n] = np.repeat(image[::-1].reshape(-1), n)
+            m.tex_data[adr : adr + w * h * n] = np.repeat(image[::-1].reshape(-1), n)
             hx, hy, hz = self._slot_sizes[slot] / 2
-            half = min(px / k * CODE_MODULE_M / 2, 0.9 * hx, 0.84 * hy)
-            x = max(0.0, hx - half - min(0.004, 0.1 * hx))
+            half_x, half_y = symbol.shape[1] * CODE_MODULE_M / 2, symbol.shape[0] * CODE_MODULE_M / 2
+            fit = min(1.0, 0.9 * hx / half_x, 0.84 * hy / half_y)
+            half_x, half_y = half_x * fit, half_y * fit
+            x = max(0.0, hx - half_x - min(0.004, 0.1 * hx))
             g = self.box_geoms[slot]
             for key, z in (("code_top", hz), ("code_bottom", -hz)):
                 m.geom_pos[g[key]] = (x, 0.0, z)
-                m.geom_size[g[key]] = (half, half, 0.0004)
-                m.geom_rbound[g[key]] = float(np.sqrt(2) * half)
+                m.geom_size[g[key]] = (half_x, half_y, 0.0004)
+                m.geom_rbound[g[key]] = float(np.hypot(half_x, half_y))
             if self.camera is not None:
                 self.camera.upload_texture(tex)
 

@@ -59,6 +59,8 @@ OFFSET_SCALE_PX = 32.0  # offsets are predicted in units of this many camera pix
 SIZE_SCALE_PX = 32.0  # log_size is log(side / this)
 _LOG = logging.getLogger("pharmapick.detector")
 DEFAULT_WEIGHTS = "learned_detector.pt"
+AGNOSTIC_WEIGHTS = "learned_detector_agnostic.pt"
+"""The class-agnostic weights (one class for every pack), the default where packs carry codes (catalogue=generated)."""
 """File name of the shipped weights in ``pharmapick/perception/detector/weights/`` (provenance: the .json beside it)."""
 
 
@@ -274,6 +276,11 @@ def default_weights_path() -> Path:
     return Path(str(_weights_dir() / DEFAULT_WEIGHTS))
 
 
+def agnostic_weights_path() -> Path:
+    """The shipped class-agnostic weights as a file path."""
+    return Path(str(_weights_dir() / AGNOSTIC_WEIGHTS))
+
+
 def onnx_session(weights: str | Path, threads: int = 1):
     """An onnxruntime session of the export beside ``weights`` (same name, ``.onnx``) when it was exported from
     exactly these weights (its recorded sha256), else None (also for an export onnxruntime cannot read: logged)."""
@@ -341,7 +348,9 @@ class LearnedDetector:
         self.fast = fast
         self.session = session  # an onnxruntime session of the same network (:func:`onnx_session`), or None
         self._fast_net = fused_for_inference(self.net) if fast and session is None else None
-        if n_drugs is not None and n_drugs != self.net.cfg.n_drugs:
+        self.agnostic = self.net.cfg.n_drugs == 1
+        """One class for every pack (identity from the pack's code): any catalogue's packs, detections of drug 0."""
+        if n_drugs is not None and n_drugs != self.net.cfg.n_drugs and not self.agnostic:
             raise ValueError(
                 f"the detector's weights know {self.net.cfg.n_drugs} drugs but the catalogue has {n_drugs}; "
                 "train weights for this catalogue (python -m pharmapick.perception.detector.train)"

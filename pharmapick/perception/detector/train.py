@@ -61,7 +61,18 @@ class DetectorData:
                 with np.load(f) as z:
                     for k in ("x", "cells", "boxes", "drugs", "visible_px", "target"):
                         parts.setdefault(k, []).append(z[k][:limit])
+        packs = max(a.shape[1] for a in parts["boxes"])  # a tote's files hold more packs per frame: pad the rest
+        for key, fill in (("boxes", 0), ("drugs", -1), ("visible_px", 0)):
+            parts[key] = [
+                np.concatenate([a, np.full((len(a), packs - a.shape[1], *a.shape[2:]), fill, a.dtype)], 1)
+                for a in parts[key]
+            ]
         self._set({k: np.concatenate(v) for k, v in parts.items()})
+
+    def agnostic(self) -> DetectorData:
+        """The same frames with every pack of one class (0): labels for a class-agnostic detector."""
+        self.drugs = torch.where(self.drugs >= 0, torch.zeros_like(self.drugs), self.drugs)
+        return self
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], meta: dict | None = None) -> DetectorData:
@@ -143,6 +154,19 @@ def detector_loss(net: DrugSegNet, out: torch.Tensor, targets: dict[str, torch.T
     pred = torch.cat([offset, log_size, angle], 1).permute(0, 2, 3, 1)[fg]
     reg = F.smooth_l1_loss(pred, targets["reg"][fg], beta=0.1) if fg.any() else out.sum() * 0
     return {"loss": ce + reg, "ce": ce, "reg": reg}
+
+
+def agnostic_net(net: DrugSegNet) -> DrugSegNet:
+    """A one-class copy of a per-drug network: the same layers, its class head's background logit kept and its drug
+    logits averaged into the one pack logit (a start for fine-tuning a class-agnostic detector)."""
+    out = DrugSegNet(DetectorNetConfig(n_drugs=1, widths=net.cfg.widths))
+    state = {k: v for k, v in net.state_dict().items() if not k.startswith("head.")}
+    n = 1 + net.cfg.n_drugs
+    w, b = net.head.weight.data, net.head.bias.data
+    out.load_state_dict(state, strict=False)
+    out.head.weight.data = torch.cat([w[:1], w[1:n].mean(0, keepdim=True), w[n:]])
+    out.head.bias.data = torch.cat([b[:1], b[1:n].mean(0, keepdim=True) + math.log(net.cfg.n_drugs), b[n:]])
+    return out.train()
 
 
 def evaluate(net: DrugSegNet, data: DetectorData, limit: int | None = None) -> dict:
@@ -244,6 +268,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--photometric", action="store_true", help="augment brightness, white balance and noise (PHOTOMETRIC)"
     )
+    parser.add_argument(
+        "--agnostic",
+        action="store_true",
+        help="one class for every pack (a class-agnostic detector: identity from the pack's code); with --init of "
+        "per-drug weights the class head starts from their background and mean drug logits",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
@@ -263,7 +293,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: --init: {' '.join(str(err).split()) or type(err).__name__}", file=sys.stderr)
             return 2
     else:
-        net = DrugSegNet(DetectorNetConfig(n_drugs=len(Catalogue()), widths=tuple(args.widths)))
+        net = DrugSegNet(DetectorNetConfig(n_drugs=1 if args.agnostic else len(Catalogue()), widths=tuple(args.widths)))
+    if args.agnostic:
+        data.agnostic()
+        if val is not None:
+            val.agnostic()
+        if net.cfg.n_drugs != 1:
+            net = agnostic_net(net)
     t0 = time.perf_counter()
     history = train(
         net,
@@ -280,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     seconds = time.perf_counter() - t0
     provenance = {
         "command": "python -m pharmapick.perception.detector.train " + " ".join(sys.argv[1:] if argv is None else argv),
+        "agnostic": bool(args.agnostic),
         "init": args.init,
         "photometric": PHOTOMETRIC if args.photometric else None,
         "train_data": data.meta,
