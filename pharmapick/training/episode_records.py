@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from tensordict import TensorDictBase
@@ -139,3 +141,65 @@ def eval_recorder(recorder, *, step: int, catalogue, scene: str) -> Callable[[in
         )
 
     return record
+
+
+AUDIT_FILE = "audit.jsonl"
+"""The run's dispensing audit (printed codes): one JSON line per dispensed pack."""
+
+
+def dispense_records(steps: TensorDictBase, catalogue, *, phase: str, first_episode: int, step: int) -> list[dict]:
+    """One audit record per attempt of ``steps`` (flat [N]) that dispensed a pack with a printed code: its GTIN,
+    batch, expiry and serial, the FEFO verdict (1 kept, 0 broken, -1 not applicable) and whether it had expired."""
+    out = steps["next", "outcome"]
+    if "serial" not in out.keys():
+        return []
+    records = []
+    for i in np.flatnonzero(out["success"].reshape(-1).numpy()):
+        serial, lot = int(out["serial"][i]), int(out["lot"][i])
+        if serial < 0:
+            continue
+        drug = catalogue[int(steps["target_drug"][i])]
+        records.append(
+            {
+                "phase": phase,
+                "step": step,
+                "episode": first_episode + int(i),
+                "drug": drug.name,
+                "gtin": drug.gtin.zfill(14),
+                "batch": drug.lots[lot].batch,
+                "expiry": drug.lots[lot].expiry,
+                "serial": f"{serial:012d}",
+                "fefo": int(out["fefo"][i]),
+                "expired": bool(out["expired"][i]),
+            }
+        )
+    return records
+
+
+class AuditLog:
+    """``RUN/audit.jsonl``, appended per batch and flushed; a resumed run first drops what came after its
+    checkpoint (records of episodes >= the resumed attempts), so every dispense is there once."""
+
+    def __init__(self, run_dir: Path, resume_attempts: int = 0):
+        self.path = Path(run_dir) / AUDIT_FILE
+        if self.path.exists() and resume_attempts >= 0:
+            kept = [line for line in self.path.read_text().splitlines() if _episode(line) < resume_attempts]
+            tmp = self.path.with_suffix(".jsonl.tmp")
+            tmp.write_text("".join(line + "\n" for line in kept))
+            tmp.replace(self.path)
+        self.dispensed = 0
+
+    def write(self, records: list[dict]) -> None:
+        """Append the records (one line each) and flush them."""
+        if not records:
+            return
+        with self.path.open("a") as f:
+            f.writelines(json.dumps(r) + "\n" for r in records)
+        self.dispensed += len(records)
+
+
+def _episode(line: str) -> int:
+    try:
+        return int(json.loads(line)["episode"])
+    except (ValueError, KeyError, TypeError):
+        return 1 << 62  # a torn last line (kill -9 mid-write) goes

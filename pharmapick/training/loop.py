@@ -31,7 +31,7 @@ from pharmapick.seeding import run_streams
 from pharmapick.training import checkpoint as ckpt
 from pharmapick.training.collection import make_batches
 from pharmapick.training.config import TrainConfig, worker_count
-from pharmapick.training.episode_records import batch_stats, eval_recorder, record_steps
+from pharmapick.training.episode_records import AuditLog, batch_stats, dispense_records, eval_recorder, record_steps
 from pharmapick.training.eval_workers import EvalWorkers
 from pharmapick.training.evaluation import evaluate
 from pharmapick.training.factories import make_eval_policy, make_pick_env, make_training_agent
@@ -136,6 +136,7 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
             cleanup.callback(eval_workers.close)
             eval_workers.wait_ready()  # a worker that cannot start fails the run now, not at its first evaluation
         catalogue = eval_env.base_env.catalogue
+        audit = AuditLog(run_dir, counters.attempts) if catalogue.coded else None  # printed codes: every dispense
         monitor = RunMonitor(t, counters)  # cadence, timing and the progress bar
         cleanup.callback(monitor.close)
         last_eval: dict[str, float] = {}
@@ -150,6 +151,9 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
             first_episode = monitor.collected(flat.shape[0])
             buffer.extend(replay_record(flat))  # store (s, a, r, s') in the experience pool
             metrics = batch_stats(flat)
+            if audit is not None:
+                step = counters.attempts
+                audit.write(dispense_records(flat, catalogue, phase="train", first_episode=first_episode, step=step))
             if monitor.learning(len(buffer)):
                 steps = []
                 for _ in range(t.updates_per_batch):

@@ -17,7 +17,13 @@ REASON_COUNTS = {"success": 90, "wrong_drug": 1, "mispick_caught": 4, "target_oc
 
 def test_new_reasons_are_appended_so_old_codes_keep_their_meaning():
     assert REASONS[:11][-1] == "perception_failed" and REASON_CODE["wrong_drug"] == 6
-    assert REASONS[11:] == ("mispick_caught", "interlock_rejected", "target_occluded")
+    assert REASONS[11:] == (
+        "mispick_caught",
+        "interlock_rejected",
+        "target_occluded",
+        "expired_rejected",
+        "code_unread",
+    )
     assert set(MISPICK_REASONS) == {"wrong_drug", "mispick_caught"}
     assert set(REASONS[11:]) <= set(TRAIN_REASONS)  # logged as train/reason_...
 
