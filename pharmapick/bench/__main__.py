@@ -1,5 +1,5 @@
-"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk [--json] ...``: speed,
-accuracy, disk.
+"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes [--json] ...``: speed,
+accuracy, disk, printed-code reads.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import sys
 
+from pharmapick.bench import codes as codes_bench
 from pharmapick.bench import collect as collect_bench
 from pharmapick.bench import detector as detector_bench
 from pharmapick.bench import disk as disk_bench
@@ -27,6 +28,7 @@ BENCHES = {
     "learner": learner_bench,
     "collect": collect_bench,
     "disk": disk_bench,
+    "codes": codes_bench,
 }
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from pharmapick.envs.stack import DetectorConfig
-from pharmapick.perception.detector.data import DATA_SCENES
+from pharmapick.perception.detector.data import CATALOGUES, DATA_SCENES
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, TrainConfig
 from pharmapick.validation import Allowed, checked, option
@@ -39,6 +39,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=RANDOMIZATION_PRESETS,
         default="none",
         help="domain randomization of the renders (default %(default)s; the shipped weights trained on standard)",
+    )
+    parser.add_argument(
+        "--catalogue",
+        choices=CATALOGUES,
+        default="paper",
+        help="the packs' catalogue (generated: its train split; heldout: SKUs no detector trained on; default "
+        "%(default)s); with class-agnostic weights a pack counts as found without its drug",
     )
     cells = "a new cell every this many images (default: 50 under randomization, else 0: one cell)"
     parser.add_argument("--cell-every", type=checked(int, Allowed(ge=0)), default=None, help=cells)
@@ -63,10 +70,18 @@ def run(args: argparse.Namespace) -> dict:
     randomization = getattr(args, "randomization", "none")
     cell_every = getattr(args, "cell_every", None)
     cell_every = (0 if randomization == "none" else 50) if cell_every is None else cell_every
-    for lf in labelled_frames(args.scene, args.seed, args.warmup + args.images, randomization, cell_every):
+    catalogue = getattr(args, "catalogue", "paper")
+    if args.weights is None and catalogue != "paper":  # packs with codes: the class-agnostic weights are the default
+        from pharmapick.perception.detector.model import agnostic_weights_path
+
+        args.weights = str(agnostic_weights_path())
+        detector = LearnedDetector(load_detector_net(args.weights))
+    frames_of = labelled_frames(args.scene, args.seed, args.warmup + args.images, randomization, cell_every, catalogue)
+    for lf in frames_of:
         f = lf.frame  # what the detector may use (no segmentation): rgb, depth and the camera
         frames.append(Frame(rgb=f.rgb, depth=f.depth, K=f.K, T_world_cam=f.T_world_cam, table_height=f.table_height))
-        labels.append((lf.boxes, lf.drugs, lf.visible_px, lf.target))
+        drugs = np.where(lf.drugs >= 0, 0, -1) if detector.agnostic else lf.drugs  # one class: any pack
+        labels.append((lf.boxes, drugs, lf.visible_px, lf.target))
     for frame in frames[: args.warmup]:
         detector(frame)
     score = DetectionScore()
@@ -87,5 +102,6 @@ def run(args: argparse.Namespace) -> dict:
         "randomization": randomization,
         "cell_every": cell_every,
         "seed": args.seed,
+        "catalogue": catalogue,
         "weights": args.weights or "default",
     }

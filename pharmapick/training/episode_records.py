@@ -106,6 +106,16 @@ def record_steps(
             "drug": names[drug] if 0 <= drug < len(names) else "unknown",
             "scene": scene,
         }
+        if "serial" in out.keys() and int(out["serial"]) >= 0:  # printed codes: the pack's identity as printed
+            sku, lot = catalogue[drug], int(out["lot"])
+            outcome["pack"] = {
+                "gtin": sku.gtin.zfill(14),
+                "batch": sku.lots[lot].batch,
+                "expiry": sku.lots[lot].expiry,
+                "serial": f"{int(out['serial']):012d}",
+                "fefo": int(out["fefo"]),
+                "expired": bool(out["expired"]),
+            }
         written += recorder.record_episode(
             episode=ep,
             step=step,

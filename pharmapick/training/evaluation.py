@@ -87,6 +87,9 @@ class EvalResult:
     """Requested drug -> {"episodes", "successes", "mispicks", "dispensed_mispicks"}."""
     told_error: tuple[float, float] = (0.0, 0.0)
     """Mean over the attempts of how far the camera pose perception was told was from the truth (mm, degrees)."""
+    stock: dict[str, int] = field(default_factory=dict)
+    """Printed codes: ``fefo_kept`` and ``fefo_applicable`` (dispenses where packs of two unexpired expiries of the
+    requested drug were pickable, and how many took the earlier), ``expired_dispensed`` (must be 0)."""
 
     @property
     def dispensed_mispicks(self) -> int:
@@ -126,6 +129,10 @@ class EvalResult:
         }
         for r, c in self.reasons.items():
             out[f"eval/reason_{r}"] = c / n
+        if self.stock:
+            out["eval/expired_dispensed"] = float(self.stock.get("expired_dispensed", 0))
+            out["eval/fefo_applicable"] = float(self.stock.get("fefo_applicable", 0))
+            out["eval/fefo_rate"] = self.stock.get("fefo_kept", 0) / max(self.stock.get("fefo_applicable", 0), 1)
         return out
 
 
@@ -149,6 +156,7 @@ def evaluate(
     told_at = (DRAW_FIELDS.index("told_error_mm"), DRAW_FIELDS.index("told_error_deg"))
     reasons: dict[str, int] = {}
     per_drug: dict[str, dict[str, int]] = {}
+    stock: dict[str, int] = {}
     names = [d.name for d in env.base_env.catalogue.drugs]
     if workers is not None:
         workers.wait_ready()  # their start-up is not evaluation time
@@ -169,6 +177,11 @@ def evaluate(
             row["successes"] += bool(out["success"])
             row["mispicks"] += bool(out["mispick"])
             row["dispensed_mispicks"] += reason == "wrong_drug"
+            if "fefo" in out.keys():
+                fefo = int(out["fefo"])
+                stock["fefo_applicable"] = stock.get("fefo_applicable", 0) + (fefo >= 0)
+                stock["fefo_kept"] = stock.get("fefo_kept", 0) + (fefo == 1)
+                stock["expired_dispensed"] = stock.get("expired_dispensed", 0) + bool(out["expired"])
             if "randomization" in td.keys():
                 draws = td["randomization"].reshape(-1)
                 told_mm += float(draws[told_at[0]])
@@ -181,4 +194,4 @@ def evaluate(
     seconds = time.perf_counter() - t0
     per_drug = dict(sorted(per_drug.items()))
     told = (told_mm / max(episodes, 1), told_deg / max(episodes, 1))
-    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug, told)
+    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug, told, stock)

@@ -35,6 +35,8 @@ from pharmapick.validation import Allowed, OneLineParser, checked
 __all__ = ["DATA_SCENES", "LabelledFrame", "labelled_frames", "true_boxes", "visible_top_faces", "main"]
 
 DATA_SCENES = ("clutter", "multi_drug", "identical_pair", "tote")
+CATALOGUES = ("paper", "generated", "heldout")
+"""The catalogues data and benchmarks draw from: the paper's, the generated one's train split or its held-out SKUs."""
 MAX_PACKS = 9  # the most packs the paper catalogue's scenes hold (a tote's files hold its own count)
 
 
@@ -101,11 +103,14 @@ class LabelledFrame:
 
 def _scene_env(scene: str, seed: int, randomization: str, catalogue: str):
     """The env train.py builds for ``env=scene catalogue=catalogue`` (its camera too: the tote's is higher), with
-    the segmentation the labels need and perception told the true camera."""
+    the segmentation the labels need and perception told the true camera; ``heldout``: the generated catalogue's
+    held-out SKUs."""
     from pharmapick.training.config import compose_config
     from pharmapick.training.factories import make_base_env
 
-    overrides = [f"env={scene}", f"catalogue={catalogue}", f"randomization={randomization}", "detector=oracle"]
+    split = ["catalogue.split=heldout"] if catalogue == "heldout" else []  # heldout: the generated held-out SKUs
+    group = "generated" if catalogue == "heldout" else catalogue
+    overrides = [f"env={scene}", f"catalogue={group}", *split, f"randomization={randomization}", "detector=oracle"]
     return make_base_env(compose_config([*overrides, "env.randomization.calibration=truth"]), seed)
 
 
@@ -219,9 +224,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--catalogue",
-        choices=("paper", "generated"),
+        choices=CATALOGUES,
         default="paper",
-        help="the catalogue group's option the scenes draw from (generated: its train split; default %(default)s)",
+        help="the catalogue the scenes draw from (generated: its train split; heldout: its held-out SKUs; default "
+        "%(default)s)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_or_status(argv)
