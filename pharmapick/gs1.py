@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PackCode", "check_digit", "datamatrix", "gtin_problem", "make_gtin", "read_codes"]
+__all__ = ["PackCode", "check_digit", "datamatrix", "gtin_problem", "make_gtin", "read_codes", "read_codes_at"]
 
 _AI = re.compile(r"\((\d{2})\)([^()]*)")
 _BATCH = re.compile(r"^[!-~]{1,20}$")
@@ -121,6 +121,11 @@ def datamatrix(code: PackCode) -> np.ndarray:
 def read_codes(gray: np.ndarray) -> list[PackCode]:
     """The GS1 DataMatrix codes zxing-cpp decodes in an 8-bit grey image, in reading order; symbols that decode
     but are not a valid pack code are left out (they identify nothing)."""
+    return [code for code, _ in read_codes_at(gray)]
+
+
+def read_codes_at(gray: np.ndarray) -> list[tuple[PackCode, tuple[float, float]]]:
+    """:func:`read_codes` with each symbol's centre in the image (x, y pixels): where the code is printed."""
     zx = _zxing()
     image = np.ascontiguousarray(gray, dtype=np.uint8)
     out = []
@@ -131,7 +136,10 @@ def read_codes(gray: np.ndarray) -> list[PackCode]:
         if not symbol.valid or symbol.content_type != zx.ContentType.GS1:
             continue
         try:
-            out.append(PackCode.parse(symbol.text))
+            code = PackCode.parse(symbol.text)
         except ValueError:
             continue
+        corners = [symbol.position.top_left, symbol.position.top_right, symbol.position.bottom_right]
+        corners.append(symbol.position.bottom_left)
+        out.append((code, (sum(c.x for c in corners) / 4.0, sum(c.y for c in corners) / 4.0)))
     return out

@@ -32,6 +32,7 @@ FREE_TEXT = {"algo.name", "algo.variant", "env.scene.name", "logger.project", "a
 FREE_TEXT |= {"collector.ray_address"}  # host:port or auto: cli.preflight probes the cluster
 FREE_TEXT |= {"env.randomization.name"}  # a label: the preset it came from
 FREE_TEXT |= {"env.randomization.calibration"}  # truth | estimate | a .json path: RandomizationConfig.constraints
+FREE_TEXT |= {"catalogue.today"}  # an ISO date: CatalogueConfig.constraints
 
 
 @pytest.mark.parametrize(
@@ -145,7 +146,7 @@ def test_library_checks_read_the_same_declarations():
 
     with pytest.raises(ValueError, match=r"^scene 'x': n_boxes=11: must be <= 10, the distinct drugs available"):
         SceneConfig(name="x", n_boxes=11).validate(Catalogue())
-    with pytest.raises(ValueError, match=r"^scene 'x': layout=pile: must be one of scatter, clutter$"):
+    with pytest.raises(ValueError, match=r"^scene 'x': layout=pile: must be one of scatter, clutter, tote$"):
         SceneConfig(name="x", layout="pile").validate(Catalogue())
 
 

@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> dict:
                     continue
                 truth = task.pack_code(det.slot)
                 t0 = time.perf_counter()
-                code = ident.read(det, shape)
+                code = ident.read(det, shape, seg == det.slot + 1)
                 read_s += time.perf_counter() - t0
                 reads += 1
                 right += code == truth

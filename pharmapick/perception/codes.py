@@ -21,8 +21,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pharmapick.gs1 import PackCode, read_codes
+from pharmapick.gs1 import PackCode, read_codes_at
 from pharmapick.perception.detectors import Detection, Frame
+from pharmapick.perception.transforms import visible_face
 from pharmapick.sim.catalogue import Catalogue
 
 __all__ = ["CodeIdentifier", "CodeRead", "IdentityStatus"]
@@ -84,8 +85,10 @@ class CodeIdentifier:
         u1, v1 = int(np.ceil((hi[0] + 0.5) * s)), int(np.ceil((hi[1] + 0.5) * s))
         return u0, v0, max(1, u1 - u0), max(1, v1 - v0)
 
-    def read(self, det: Detection, shape: tuple[int, int]) -> PackCode | None:
-        """The code the detection's window decodes to (the first valid GS1 pack code), or None.
+    def read(self, det: Detection, shape: tuple[int, int], face: np.ndarray | None = None) -> PackCode | None:
+        """The code printed on the detected pack (the first valid GS1 pack code whose centre lies on the pack's
+        visible face ``face`` [H, W] bool, or inside the detection's box without one: a neighbour's code in the same
+        window is not this pack's), or None.
 
         Two passes, as code readers locate before they decode: the window at 1/:attr:`locate_factor` of the full
         resolution shows where code-like texture is (dense edges in both directions over a code-sized square); each
@@ -93,16 +96,30 @@ class CodeIdentifier:
         decodes, the whole window is read at full resolution."""
         u0, v0, w, h = self.window(det, shape)
         f = self.locate_factor
+        box = cv2.boxPoints(((det.cx, det.cy), (det.w, det.h), float(np.degrees(det.theta)))).astype(np.float32)
         coarse = self.view(u0 // f, v0 // f, max(1, -(-w // f)), max(1, -(-h // f)), f)
         for cu, cv in self._code_spots(cv2.cvtColor(coarse, cv2.COLOR_RGB2GRAY)):
             side = int(round(1.8 * self.code_px))
-            fine = self.view(u0 - u0 % f + cu * f - side // 2, v0 - v0 % f + cv * f - side // 2, side, side, 1)
-            codes = read_codes(cv2.cvtColor(fine, cv2.COLOR_RGB2GRAY))
-            if codes:
-                return codes[0]
+            fu, fv = u0 - u0 % f + cu * f - side // 2, v0 - v0 % f + cv * f - side // 2
+            code = self._own(self.view(fu, fv, side, side, 1), fu, fv, box, face)
+            if code is not None:
+                return code
         # Nothing located decoded: read the whole window at full resolution once (slower, rarely needed).
-        codes = read_codes(cv2.cvtColor(self.view(u0, v0, w, h, 1), cv2.COLOR_RGB2GRAY))
-        return codes[0] if codes else None
+        return self._own(self.view(u0, v0, w, h, 1), u0, v0, box, face)
+
+    def _own(self, rgb: np.ndarray, u0: int, v0: int, box: np.ndarray, face: np.ndarray | None) -> PackCode | None:
+        """The first code decoded in a full-resolution window (top-left (u0, v0) on the sensor) whose centre lies on
+        ``face`` (or inside ``box`` without one; picture pixels), or None."""
+        for code, (x, y) in read_codes_at(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)):
+            u, v = (u0 + x + 0.5) / self.scale - 0.5, (v0 + y + 0.5) / self.scale - 0.5  # sensor -> picture pixels
+            if face is not None:
+                H, W = face.shape
+                iu, iv = int(round(u)), int(round(v))
+                if 0 <= iv < H and 0 <= iu < W and face[max(0, iv - 1) : iv + 2, max(0, iu - 1) : iu + 2].any():
+                    return code
+            elif cv2.pointPolygonTest(box, (float(u), float(v)), False) >= 0:
+                return code
+        return None
 
     def _code_spots(self, gray: np.ndarray) -> list[tuple[int, int]]:
         """Up to :attr:`spots` centres (coarse pixels) of code-sized squares of dense edges, best first."""
@@ -146,7 +163,7 @@ class CodeIdentifier:
             if z.size:
                 self.code_px = int(np.ceil(self.code_side_m * float(frame.K[0, 0]) * self.scale / float(np.median(z))))
         order = [i for i, d in enumerate(dets) if self._plausible(d, frame, drug)]
-        reads = [CodeRead(i, self.read(dets[i], shape)) for i in order[: self.max_reads]]
+        reads = [CodeRead(i, self.read(dets[i], shape, visible_face(frame, dets[i]))) for i in order[: self.max_reads]]
         self.last_reads = reads
         mine = [r for r in reads if r.code is not None and r.code.gtin == gtin]
         fresh = [r for r in mine if not r.code.expired(self.today)]
