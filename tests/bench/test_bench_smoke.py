@@ -157,3 +157,10 @@ def test_collect_bench_times_each_part_of_an_attempt(capsys):
     assert parts["physics"] > 0 and parts["render"] > 0 and parts["detection"] > 0 and parts["policy"] > 0
     named = sum(v for k, v in parts.items() if k not in ("total", "attempts_per_s_timed"))
     assert named == pytest.approx(parts["total"], abs=0.05)
+
+
+def test_codes_bench_reads_the_printed_codes(capsys):
+    out = _bench(capsys, ["codes", "--json", "--scene", "multi_drug", "--episodes", "2"])
+    assert out["packs_read"] == 8
+    assert out["misreads"] == 0 and out["scanner_misreads"] == 0  # a no-read may happen; a wrong code may not
+    assert out["read_rate"] >= 0.75 and out["scanner_rate"] >= 0.75

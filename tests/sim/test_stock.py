@@ -103,3 +103,20 @@ def test_tote_layouts_fill_the_tote_in_layers():
         skus.append(len(set(p.drugs)))
     assert 4 <= np.mean(stacked) <= 20  # packs on packs, not a single layer nor a heap
     assert max(skus) <= cfg.skus_per_tote and np.mean(skus) > 5  # several packs per SKU
+
+
+def test_the_catalogue_command_shows_and_checks(capsys, tmp_path):
+    from pharmapick.catalogue import main
+
+    assert main(["show", "catalogue=generated", "catalogue.split=heldout", "json=true"]) == 0
+    info = __import__("json").loads(capsys.readouterr().out)
+    assert info["skus"] == 400 and info["with_gtin"] == 400 and info["split"] == "heldout"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        '- {name: a, size_mm: [85, 45, 22], mass_g: 35, color: [0.8, 0.9, 0.9], label_color: [0.6, 0.1, 0.5], gtin: "4000000000014", lots: [{batch: A1, expiry: 2027-01-01}]}\n'
+    )
+    assert main(["check", str(bad)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("drug 'a': GTIN '4000000000014' has check digit 4, expected 3") and "\n" not in err
+    assert main(["check", str(tmp_path / "missing.yaml")]) == 1
+    assert main(["show", "catalogue.split=nope"]) == 2
