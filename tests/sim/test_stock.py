@@ -112,9 +112,8 @@ def test_the_catalogue_command_shows_and_checks(capsys, tmp_path):
     info = __import__("json").loads(capsys.readouterr().out)
     assert info["skus"] == 400 and info["with_gtin"] == 400 and info["split"] == "heldout"
     bad = tmp_path / "bad.yaml"
-    bad.write_text(
-        '- {name: a, size_mm: [85, 45, 22], mass_g: 35, color: [0.8, 0.9, 0.9], label_color: [0.6, 0.1, 0.5], gtin: "4000000000014", lots: [{batch: A1, expiry: 2027-01-01}]}\n'
-    )
+    entry = "{name: a, size_mm: [85, 45, 22], mass_g: 35, color: [0.8, 0.9, 0.9], label_color: [0.6, 0.1, 0.5], "
+    bad.write_text("- " + entry + 'gtin: "4000000000014", lots: [{batch: A1, expiry: 2027-01-01}]}\n')
     assert main(["check", str(bad)]) == 1
     err = capsys.readouterr().err.strip()
     assert err.endswith("drug 'a': GTIN '4000000000014' has check digit 4, expected 3") and "\n" not in err
