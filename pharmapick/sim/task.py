@@ -376,10 +376,13 @@ class PharmacyPick(ManipulationEnv):
         """Reseed the scene generator and restart the episode count.
 
         Episode e's scene (drugs, poses, target) is drawn from ``default_rng([seed, e])``: it depends only on
-        the seed and the episode index, so setting ``episode_index`` reproduces any episode (exact resume).
+        the seed and the episode index, so setting ``episode_index`` reproduces any episode (exact resume). A seed
+        is a cell with its own stock: the serials it dispensed (:attr:`PickState.dispensed`) start empty (an
+        evaluation seed's packs are the same packs each time it is evaluated, not copies of dispensed ones).
         """
         self.base_seed = int(np.random.SeedSequence(seed).entropy % (2**63)) if seed is None else int(seed)
         self.episode_index = 0
+        self.pick.dispensed.clear()
 
     def dress_slot(
         self, slot: int, drug: DrugSpec, size_m=None, mass_kg: float | None = None, art: LabelArt | None = None

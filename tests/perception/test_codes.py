@@ -169,3 +169,17 @@ def test_a_tote_renders_and_its_requested_pack_is_uncovered(n):
             assert task.target_slot in range(n)
     finally:
         env.close()
+
+
+def test_an_evaluation_seed_run_again_dispenses_its_packs_again():
+    """Each seed is a cell with its own stock: re-running an evaluation seed is the same packs, not copies."""
+    env = _env({"preset": "single_drug"}, catalogue=make_catalogue(CatalogueConfig(source="generated", split="train")))
+    try:
+        task = env.base_env.task
+        for _ in range(2):
+            env.set_seed(123)
+            env.reset()
+            out = task.execute_grasp(top_face_grasp(task, task.target_slot)[0])
+            assert out["success"] and out["interlock"] == "passed"
+    finally:
+        env.close()
