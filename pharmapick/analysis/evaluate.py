@@ -28,7 +28,7 @@ from omegaconf import OmegaConf
 from pharmapick.resources import config_dir
 from pharmapick.validation import require_valid, setting
 
-GROUPS = ("algo", "env", "robot", "noise", "detector", "randomization", "logger")
+GROUPS = ("algo", "env", "catalogue", "robot", "noise", "detector", "randomization", "logger")
 
 
 @dataclass
@@ -268,6 +268,16 @@ def main(argv: list[str] | None = None) -> int:
         "suction_point_accuracy": m["eval/suction_point_accuracy"],
         "attempts_per_s": m["time/eval_attempts_per_s"],
         "reasons": result.reasons,
+        **(
+            {  # printed codes: first expiry first out, and expired packs (never dispensed)
+                "catalogue": f"{cfg.catalogue.source}/{cfg.catalogue.split}",
+                "fefo_rate": m["eval/fefo_rate"],
+                "fefo_applicable": int(m["eval/fefo_applicable"]),
+                "expired_dispensed": int(m["eval/expired_dispensed"]),
+            }
+            if result.stock
+            else {}
+        ),
         "per_drug": {
             name: {**row, "success_rate": round(row["successes"] / row["episodes"], 4)}
             for name, row in result.per_drug.items()
