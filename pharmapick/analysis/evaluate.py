@@ -273,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
                 "catalogue": f"{cfg.catalogue.source}/{cfg.catalogue.split}",
                 "fefo_rate": m["eval/fefo_rate"],
                 "fefo_applicable": int(m["eval/fefo_applicable"]),
+                "fefo_code_hidden": int(m["eval/fefo_code_hidden"]),
                 "expired_dispensed": int(m["eval/expired_dispensed"]),
             }
             if result.stock

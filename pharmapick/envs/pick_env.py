@@ -122,7 +122,7 @@ class PharmacyPickEnv(EnvBase):
                 tilt_deg=Unbounded((1,), dtype=f32),
                 held_mass_g=Unbounded((1,), dtype=f32),
                 interlock=Bounded(-1, len(VERDICTS) - 1, (1,), dtype=torch.int64),
-                fefo=Bounded(-1, 1, (1,), dtype=torch.int64),
+                fefo=Bounded(-1, 2, (1,), dtype=torch.int64),
                 lot=Unbounded((1,), dtype=torch.int64),
                 serial=Unbounded((1,), dtype=torch.int64),
                 expired=Binary(1, shape=(1,), dtype=torch.bool),

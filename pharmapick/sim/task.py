@@ -696,6 +696,7 @@ class PharmacyPick(ManipulationEnv):
         tops = self.box_tops()
         pads = self.executor.cup.pad_span
         found = []
+        self._faces = {}  # the requested drug's visible top faces in this picture (FEFO's code visibility)
         for slot in targets:
             if self.segmentation_mode == "none":
                 face = self._segmented_face(slot, depth, K, T)
@@ -704,6 +705,7 @@ class PharmacyPick(ManipulationEnv):
             face &= height > tops[slot] - TOP_FACE_TOL_M
             if not face.any():
                 continue
+            self._faces[int(slot)] = face
             vs, us = np.nonzero(face)
             v0, v1, u0, u1 = vs.min(), vs.max() + 1, us.min(), us.max() + 1
             patch = np.pad(face[v0:v1, u0:u1].astype(np.uint8), 1)  # a border so the image edge counts as an edge
@@ -717,8 +719,9 @@ class PharmacyPick(ManipulationEnv):
 
     def fefo_verdict(self, lifted_slot: int, pickable: list[int]) -> int:
         """Whether picking ``lifted_slot`` kept first-expiry-first-out among the ``pickable`` packs of the requested
-        drug (:meth:`pickable_slots` before the attempt) that are not expired: 1 kept, 0 broken (an unexpired pack
-        of an earlier expiry could have been picked), -1 it does not apply (no codes, another slot, or one expiry)."""
+        drug (:meth:`pickable_slots` before the attempt) that are not expired: 1 kept; 0 broken, an unexpired pack
+        of an earlier expiry whose code showed could have been picked; 2 broken only by packs whose code did not
+        show (covered: no camera above could read it); -1 it does not apply (no codes, another slot, one expiry)."""
         if not self.codes or lifted_slot not in pickable:
             return -1
         today = self.pick.today
@@ -726,7 +729,34 @@ class PharmacyPick(ManipulationEnv):
         fresh = sorted({e for e in expiry.values() if e >= today})
         if len(fresh) < 2:
             return -1
-        return int(expiry[lifted_slot] == fresh[0])
+        mine = expiry[lifted_slot]
+        earlier = [s for s in pickable if today <= expiry[s] < mine]
+        if not earlier:
+            return 1
+        return 0 if any(self.code_shows(s) for s in earlier) else 2
+
+    def code_shows(self, slot: int, share: float = 0.95) -> bool:
+        """Whether at least ``share`` of slot's top code patch lies on its visible top face in the last picture (from
+        the patch's true pose; :meth:`pickable_slots` found the face)."""
+        face = getattr(self, "_faces", {}).get(int(slot))
+        cap = self._last_capture
+        if face is None or cap is None:
+            return False
+        d, m = self.mj_data, self._mj_model
+        g = self.box_geoms[slot]["code_top"]
+        hx, hy, _ = m.geom_size[g]
+        R = d.geom_xmat[g].reshape(3, 3)
+        corners = (
+            d.geom_xpos[g]
+            + np.array([[sx * hx, sy * hy, 0.0] for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]) @ R.T
+        )
+        K, T = cap["intrinsics"], cap["extrinsics"]
+        cam = (corners - T[:3, 3]) @ T[:3, :3]
+        uv = cam[:, :2] / cam[:, 2:] * K[[0, 1], [0, 1]] + K[[0, 1], [2, 2]]
+        patch = np.zeros(face.shape, np.uint8)
+        cv2.fillConvexPoly(patch, np.round(uv * 16).astype(np.int32), 1, cv2.LINE_8, shift=4)
+        area = int(patch.sum())
+        return area > 0 and int((patch.astype(bool) & face).sum()) >= share * area
 
     def _segmented_face(self, slot: int, depth: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.ndarray:
         """The pixels in which box ``slot`` is what the camera sees ([H, W] bool), segmented geometrically only where

@@ -89,7 +89,9 @@ class EvalResult:
     """Mean over the attempts of how far the camera pose perception was told was from the truth (mm, degrees)."""
     stock: dict[str, int] = field(default_factory=dict)
     """Printed codes: ``fefo_kept`` and ``fefo_applicable`` (dispenses where packs of two unexpired expiries of the
-    requested drug were pickable, and how many took the earlier), ``expired_dispensed`` (must be 0)."""
+    requested drug were pickable, their codes showing, and how many took the earliest), ``fefo_code_hidden``
+    (dispenses that missed an earlier expiry only because that pack's code was covered), ``expired_dispensed``
+    (must be 0)."""
 
     @property
     def dispensed_mispicks(self) -> int:
@@ -133,6 +135,7 @@ class EvalResult:
             out["eval/expired_dispensed"] = float(self.stock.get("expired_dispensed", 0))
             out["eval/fefo_applicable"] = float(self.stock.get("fefo_applicable", 0))
             out["eval/fefo_rate"] = self.stock.get("fefo_kept", 0) / max(self.stock.get("fefo_applicable", 0), 1)
+            out["eval/fefo_code_hidden"] = float(self.stock.get("fefo_code_hidden", 0))
         return out
 
 
@@ -179,8 +182,9 @@ def evaluate(
             row["dispensed_mispicks"] += reason == "wrong_drug"
             if "fefo" in out.keys():
                 fefo = int(out["fefo"])
-                stock["fefo_applicable"] = stock.get("fefo_applicable", 0) + (fefo >= 0)
+                stock["fefo_applicable"] = stock.get("fefo_applicable", 0) + (fefo in (0, 1))
                 stock["fefo_kept"] = stock.get("fefo_kept", 0) + (fefo == 1)
+                stock["fefo_code_hidden"] = stock.get("fefo_code_hidden", 0) + (fefo == 2)
                 stock["expired_dispensed"] = stock.get("expired_dispensed", 0) + bool(out["expired"])
             if "randomization" in td.keys():
                 draws = td["randomization"].reshape(-1)

@@ -17,7 +17,7 @@ def test_a_run_on_the_generated_stock_audits_every_dispense_once(tmp_path):
     assert records, "random grasps on two packs dispense some"
     for r in records:
         assert len(r["gtin"]) == 14 and len(r["serial"]) == 12 and r["batch"] and r["expiry"] >= "2026-12-18"
-        assert r["expired"] is False and r["fefo"] in (-1, 0, 1)
+        assert r["expired"] is False and r["fefo"] in (-1, 0, 1, 2)
     assert len({r["serial"] for r in records}) == len(records)  # a serial is dispensed once
     episodes = [r["episode"] for r in records]
     assert episodes == sorted(episodes) and max(episodes) < 32
