@@ -11,7 +11,9 @@ detector and the grasp metrics, ``episode`` [1] (the episode index that, with th
 ``true_intrinsics`` and ``true_extrinsics`` are the simulator's camera (ground truth, as ``box_pose``: for metrics).
 The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
 writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
-force, tilt, contact, the interlock's weighed mass and verdict code). A requested drug with no graspable visible top
+force, tilt, contact, the interlock's weighed mass and verdict code; with printed codes the lifted pack's ``lot``
+and ``serial``, whether it had ``expired`` and the ``fefo`` verdict
+(:meth:`~pharmapick.sim.task.PharmacyPick.fefo_verdict`); -1 otherwise). A requested drug with no graspable visible top
 face (:meth:`~pharmapick.sim.task.PharmacyPick.target_occluded`) ends the step as ``target_occluded`` before any
 motion, and one perception found no candidate for as ``perception_failed``. The episode then terminates; the
 terminal observation repeats the pre-grasp picture (nothing reads it when T = 1) unless ``render_terminal=True``.
@@ -203,6 +205,7 @@ class PharmacyPickEnv(EnvBase):
         pose = tensordict["action"].detach().cpu().double().numpy().reshape(-1)
         perceived = tensordict.get("perception_ok", None)
         pickable = self.task.pickable_slots(first=not self.task.codes)
+        shows = {slot: self.task.code_shows(slot) for slot in pickable} if self.task.codes else {}  # before moving
         if not pickable:
             # Nothing of the requested drug the cup can seal on is in view: no motion, not a grasp failure.
             out = {"success": False, "reason": "target_occluded", "mispick": False, "pose": pose.tolist()}
@@ -216,7 +219,7 @@ class PharmacyPickEnv(EnvBase):
             out = self.task.execute_grasp(pose)
         if self.task.codes:
             lifted = int(out.get("lifted_slot", -1))
-            out["fefo"] = self.task.fefo_verdict(lifted, pickable) if out.get("success") else -1
+            out["fefo"] = self.task.fefo_verdict(lifted, shows) if out.get("success") else -1
             code = self.task.pack_code(lifted) if lifted >= 0 else None
             out["lot"] = self.task.pick.slot_lots[lifted] if code is not None else -1
             out["serial"] = int(code.serial) if code is not None else -1

@@ -717,11 +717,13 @@ class PharmacyPick(ManipulationEnv):
                     break
         return found
 
-    def fefo_verdict(self, lifted_slot: int, pickable: list[int]) -> int:
-        """Whether picking ``lifted_slot`` kept first-expiry-first-out among the ``pickable`` packs of the requested
-        drug (:meth:`pickable_slots` before the attempt) that are not expired: 1 kept; 0 broken, an unexpired pack
-        of an earlier expiry whose code showed could have been picked; 2 broken only by packs whose code did not
-        show (covered: no camera above could read it); -1 it does not apply (no codes, another slot, one expiry)."""
+    def fefo_verdict(self, lifted_slot: int, shows: dict[int, bool]) -> int:
+        """Whether picking ``lifted_slot`` kept first-expiry-first-out among the pickable packs of the requested drug
+        that are not expired (``shows``: each pickable slot, :meth:`pickable_slots`, and whether its code showed,
+        :meth:`code_shows`, both before the attempt): 1 kept; 0 broken, an unexpired pack of an earlier expiry whose
+        code showed could have been picked; 2 broken only by packs whose code did not show (covered: no camera above
+        could read it); -1 it does not apply (no codes, another slot, one expiry)."""
+        pickable = list(shows)
         if not self.codes or lifted_slot not in pickable:
             return -1
         today = self.pick.today
@@ -733,11 +735,12 @@ class PharmacyPick(ManipulationEnv):
         earlier = [s for s in pickable if today <= expiry[s] < mine]
         if not earlier:
             return 1
-        return 0 if any(self.code_shows(s) for s in earlier) else 2
+        return 0 if any(shows[s] for s in earlier) else 2
 
     def code_shows(self, slot: int, share: float = 0.95) -> bool:
         """Whether at least ``share`` of slot's top code patch lies on its visible top face in the last picture (from
-        the patch's true pose; :meth:`pickable_slots` found the face)."""
+        the patch's true pose now: call it before the attempt moves anything; :meth:`pickable_slots` found the
+        face)."""
         face = getattr(self, "_faces", {}).get(int(slot))
         cap = self._last_capture
         if face is None or cap is None:
