@@ -60,7 +60,7 @@ class CodeIdentifier:
         today: str,
         margin_px: float = 2.0,
         size_slack: float = 0.3,
-        max_reads: int = 12,
+        max_reads: int = 24,
         code_side_m: float = 0.016,
     ):
         self.view, self.scale, self.catalogue, self.today = view, int(scale), catalogue, str(today)
@@ -162,7 +162,9 @@ class CodeIdentifier:
             z = frame.depth[np.isfinite(frame.depth) & (frame.depth > 0)]
             if z.size:
                 self.code_px = int(np.ceil(self.code_side_m * float(frame.K[0, 0]) * self.scale / float(np.median(z))))
-        order = [i for i, d in enumerate(dets) if self._plausible(d, frame, drug)]
+        order = sorted(
+            (i for i, d in enumerate(dets) if self._plausible(d, frame, drug)), key=lambda i: -dets[i].w * dets[i].h
+        )
         reads = [CodeRead(i, self.read(dets[i], shape, visible_face(frame, dets[i]))) for i in order[: self.max_reads]]
         self.last_reads = reads
         mine = [r for r in reads if r.code is not None and r.code.gtin == gtin]
