@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         **(
             {  # printed codes: first expiry first out, and expired packs (never dispensed)
                 "catalogue": f"{cfg.catalogue.source}/{cfg.catalogue.split}",
-                "fefo_rate": m["eval/fefo_rate"],
+                "fefo_rate": m.get("eval/fefo_rate"),
                 "fefo_applicable": int(m["eval/fefo_applicable"]),
                 "fefo_code_hidden": int(m["eval/fefo_code_hidden"]),
                 "expired_dispensed": int(m["eval/expired_dispensed"]),

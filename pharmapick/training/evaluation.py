@@ -134,7 +134,8 @@ class EvalResult:
         if self.stock:
             out["eval/expired_dispensed"] = float(self.stock.get("expired_dispensed", 0))
             out["eval/fefo_applicable"] = float(self.stock.get("fefo_applicable", 0))
-            out["eval/fefo_rate"] = self.stock.get("fefo_kept", 0) / max(self.stock.get("fefo_applicable", 0), 1)
+            if self.stock.get("fefo_applicable", 0):  # no rate where FEFO never applied (one pack per drug)
+                out["eval/fefo_rate"] = self.stock.get("fefo_kept", 0) / self.stock["fefo_applicable"]
             out["eval/fefo_code_hidden"] = float(self.stock.get("fefo_code_hidden", 0))
         return out
 
