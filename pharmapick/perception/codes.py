@@ -23,22 +23,14 @@ import numpy as np
 
 from pharmapick.gs1 import PackCode, read_codes_at
 from pharmapick.perception.detectors import Detection, Frame
-from pharmapick.perception.transforms import visible_face
+from pharmapick.perception.transforms import PerceptionStatus, visible_face
 from pharmapick.sim.catalogue import Catalogue
 
-__all__ = ["CodeIdentifier", "CodeRead", "IdentityStatus"]
+__all__ = ["CodeIdentifier", "CodeRead"]
 
 View = Callable[[int, int, int, int, int], np.ndarray]
 """``view(u0, v0, width, height, binning) -> uint8 RGB``: a window of the full sensor read at 1/binning of its
 resolution (top-left pixel and size in binned pixels)."""
-
-
-class IdentityStatus:
-    """Why the code step chose what it chose (values of :class:`~pharmapick.perception.transforms.PerceptionStatus`)."""
-
-    OK = 0
-    CODE_UNREAD = 5
-    EXPIRED_ONLY = 6
 
 
 @dataclass(frozen=True)
@@ -171,7 +163,7 @@ class CodeIdentifier:
         fresh = [r for r in mine if not r.code.expired(self.today)]
         if fresh:
             best = min(fresh, key=lambda r: (r.code.expiry, r.index))
-            return dets[best.index], IdentityStatus.OK
+            return dets[best.index], PerceptionStatus.OK
         if mine:
-            return None, IdentityStatus.EXPIRED_ONLY
-        return None, IdentityStatus.CODE_UNREAD
+            return None, PerceptionStatus.EXPIRED_ONLY
+        return None, PerceptionStatus.CODE_UNREAD

@@ -876,7 +876,6 @@ class PharmacyPick(ManipulationEnv):
         m.cam_intrinsic[cam] = (focal, focal, 0.0, 0.0)
         mujoco.mj_camlight(m, d)
         rgb = self._ensure_camera().render_view(d, cam, px, px, only_body=int(body))
-        self.last_scan = rgb
         codes = read_codes(rgb.mean(axis=2).astype(np.uint8))
         return codes[0] if codes else None
 
