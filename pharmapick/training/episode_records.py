@@ -106,16 +106,9 @@ def record_steps(
             "drug": names[drug] if 0 <= drug < len(names) else "unknown",
             "scene": scene,
         }
-        if "serial" in out.keys() and int(out["serial"]) >= 0:  # printed codes: the pack's identity as printed
-            sku, lot = catalogue[drug], int(out["lot"])
-            outcome["pack"] = {
-                "gtin": sku.gtin.zfill(14),
-                "batch": sku.lots[lot].batch,
-                "expiry": sku.lots[lot].expiry,
-                "serial": f"{int(out['serial']):012d}",
-                "fefo": int(out["fefo"]),
-                "expired": bool(out["expired"]),
-            }
+        pack = lifted_pack(td, catalogue)
+        if pack is not None:  # printed codes: the lifted pack's identity as printed
+            outcome["pack"] = pack
         written += recorder.record_episode(
             episode=ep,
             step=step,
@@ -165,25 +158,30 @@ def dispense_records(steps: TensorDictBase, catalogue, *, phase: str, first_epis
         return []
     records = []
     for i in np.flatnonzero(out["success"].reshape(-1).numpy()):
-        serial, lot = int(out["serial"][i]), int(out["lot"][i])
-        if serial < 0:
-            continue
-        drug = catalogue[int(steps["target_drug"][i])]
-        records.append(
-            {
-                "phase": phase,
-                "step": step,
-                "episode": first_episode + int(i),
-                "drug": drug.name,
-                "gtin": drug.gtin.zfill(14),
-                "batch": drug.lots[lot].batch,
-                "expiry": drug.lots[lot].expiry,
-                "serial": f"{serial:012d}",
-                "fefo": int(out["fefo"][i]),
-                "expired": bool(out["expired"][i]),
-            }
-        )
+        pack = lifted_pack(steps[int(i)], catalogue)
+        if pack is not None:
+            records.append({"phase": phase, "step": step, "episode": first_episode + int(i), **pack})
     return records
+
+
+def lifted_pack(td: TensorDictBase, catalogue) -> dict | None:
+    """The identity printed on the pack one attempt (unbatched) lifted: its drug (the lifted slot's, which is not the
+    requested one after a mis-pick), GTIN, batch, expiry and serial, the FEFO verdict and whether it had expired;
+    None when nothing was lifted or the packs carry no codes."""
+    out = td["next", "outcome"]
+    if "serial" not in out.keys() or int(out["serial"]) < 0 or int(out["lifted_slot"]) < 0:
+        return None
+    sku = catalogue[int(td["box_drug"].reshape(-1)[int(out["lifted_slot"])])]
+    lot = sku.lots[int(out["lot"])]
+    return {
+        "drug": sku.name,
+        "gtin": sku.gtin.zfill(14),
+        "batch": lot.batch,
+        "expiry": lot.expiry,
+        "serial": f"{int(out['serial']):012d}",
+        "fefo": int(out["fefo"]),
+        "expired": bool(out["expired"]),
+    }
 
 
 class AuditLog:
