@@ -67,9 +67,14 @@ class CodeIdentifier:
         """Located spots tried per pack, best first."""
         self.last_reads: list[CodeRead] = []
 
+    @staticmethod
+    def _corners(det: Detection) -> np.ndarray:
+        """The detection's rotated box as its 4 corners, float32 [4, 2] (picture pixels)."""
+        return cv2.boxPoints(((det.cx, det.cy), (det.w, det.h), float(np.degrees(det.theta)))).astype(np.float32)
+
     def window(self, det: Detection, shape: tuple[int, int]) -> tuple[int, int, int, int]:
         """(u0, v0, width, height) on the full sensor of the detection's box, ``margin_px`` picture pixels wider."""
-        corners = cv2.boxPoints(((det.cx, det.cy), (det.w, det.h), float(np.degrees(det.theta))))
+        corners = self._corners(det)
         lo = np.clip(corners.min(0) - self.margin_px, 0, [shape[1], shape[0]])
         hi = np.clip(corners.max(0) + self.margin_px, 0, [shape[1], shape[0]])
         s = self.scale
@@ -88,7 +93,7 @@ class CodeIdentifier:
         decodes, the whole window is read at full resolution."""
         u0, v0, w, h = self.window(det, shape)
         f = self.locate_factor
-        box = cv2.boxPoints(((det.cx, det.cy), (det.w, det.h), float(np.degrees(det.theta)))).astype(np.float32)
+        box = self._corners(det)
         coarse = self.view(u0 // f, v0 // f, max(1, -(-w // f)), max(1, -(-h // f)), f)
         for cu, cv in self._code_spots(cv2.cvtColor(coarse, cv2.COLOR_RGB2GRAY)):
             side = int(round(1.8 * self.code_px))
@@ -130,7 +135,8 @@ class CodeIdentifier:
         return spots
 
     def _plausible(self, det: Detection, frame: Frame, drug: int) -> bool:
-        """The detection is not far bigger than the requested SKU (its footprint at the depth under its centre)."""
+        """The detection's footprint (at the depth under its centre) is neither far bigger nor far smaller than the
+        requested SKU's (smaller within twice the slack: a partly covered face shows less)."""
         if frame.K is None:
             return True
         H, W = frame.depth.shape[:2]

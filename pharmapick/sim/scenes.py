@@ -193,12 +193,18 @@ def sample_placement(
     else:
         pos, yaws = _scatter(cfg, sizes, rng, table_z, max_tries)
         stacked = [False] * cfg.n_boxes
+    target = _requested_slot(cfg, pos, sizes, yaws, rng)
+    return Placement(drugs=drugs, positions=pos, yaws=yaws, target_slot=target, stacked=stacked)
+
+
+def _requested_slot(cfg: SceneConfig, pos, sizes, yaws, rng: np.random.Generator) -> int:
+    """The requested slot: 0 (``target=first``) or a random one; in the layouts where packs lie on others, a random
+    request goes to a pack nothing lies on (a buried one cannot be picked first)."""
     target = 0 if cfg.target == "first" else int(rng.integers(cfg.n_boxes))
     if cfg.layout in STACKED_LAYOUTS and cfg.target == "random":
-        # A requested box buried under another cannot be picked first; request a visible one.
         free = uncovered_slots(pos, sizes, yaws)
         target = int(rng.choice(free)) if free else target
-    return Placement(drugs=drugs, positions=pos, yaws=yaws, target_slot=target, stacked=stacked)
+    return target
 
 
 def _scatter(cfg, sizes, rng, table_z, max_tries, restarts: int = 50):
@@ -311,10 +317,7 @@ def _tote_placement(cfg, catalogue, pool, rng, table_z, size_delta, draws: int =
             layout = _tote_layout(cfg, sizes, rng, table_z)
             if layout is not None:
                 pos, yaws, stacked = layout
-                target = 0 if cfg.target == "first" else int(rng.integers(cfg.n_boxes))
-                if cfg.target == "random":
-                    free = uncovered_slots(pos, sizes, yaws)
-                    target = int(rng.choice(free)) if free else target
+                target = _requested_slot(cfg, pos, sizes, yaws, rng)
                 return Placement(drugs=drugs, positions=pos, yaws=yaws, target_slot=target, stacked=stacked)
     raise ValueError(
         f"scene {cfg.name!r}: {cfg.n_boxes} packs find no place in the {cfg.tote_size[0]}x{cfg.tote_size[1]} m tote "

@@ -850,7 +850,7 @@ class PharmacyPick(ManipulationEnv):
         mujoco.mj_camlight(m, d)
         rgb = self._ensure_camera().render_view(d, hires, width, height)
         if self.randomizer is not None and self.pick_draw is not None:
-            self._code_reads = getattr(self, "_code_reads", 0) + 1
+            self._code_reads += 1  # a fresh noise stream per window, from 0 at each reset (_draw_stock)
             rng = np.random.default_rng(
                 [self.base_seed, self.current_episode, _STREAMS["code_sensor"], self._code_reads]
             )
