@@ -11,6 +11,7 @@ and exit 2 too (with the traceback written into the run directory when it is not
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import hydra
@@ -30,8 +31,13 @@ def main(dcfg: DictConfig) -> float:
         from pharmapick.training.loop import train  # after the overrides are checked: the simulator's imports
 
         cfg = OmegaConf.to_object(dcfg)  # a TrainConfig
+        start = time.perf_counter()
+        result = train(cfg, run_dir, config=dcfg, overrides=list(hydra_cfg.overrides.task))
+        if cfg.benchmark.tier is not None:  # experiment=benchmark/<tier>: the last checkpoint on fresh scenes
+            from pharmapick.benchmark.protocol import fresh_evaluation
 
-        return train(cfg, run_dir, config=dcfg, overrides=list(hydra_cfg.overrides.task)).best_success
+            fresh_evaluation(cfg, run_dir, hydra_cfg.runtime.choices["algo"], time.perf_counter() - start)
+        return result.best_success
 
 
 if __name__ == "__main__":

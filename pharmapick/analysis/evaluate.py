@@ -254,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         "algo": cfg.algo.name,
         "scene": cfg.env.scene.name,
         "episodes": result.episodes,
+        "first_seed": first_seed,
         "success_rate": m["eval/success_rate"],
         "ci95": [m["eval/success_ci95_low"], m["eval/success_ci95_high"]],
         "mispicks": result.mispicks,

@@ -28,8 +28,9 @@ _RUN_DIRS = ("hydra.run.dir", "hydra.sweep.dir")
 
 
 def group_options(conf_dir: Path, group: str) -> list[str]:
-    """The options of config group `group` (its YAML files), sorted."""
-    return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
+    """The options of config group `group` (its YAML files, those in subfolders as ``sub/name``), sorted."""
+    root = conf_dir / group
+    return sorted(p.relative_to(root).with_suffix("").as_posix() for p in root.rglob("*.yaml"))
 
 
 def _override_args(argv: list[str]) -> list[str]:

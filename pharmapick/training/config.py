@@ -231,6 +231,24 @@ class CheckpointConfig:
 
 
 @dataclass
+class BenchmarkConfig:
+    """A benchmark tier's fixed protocol (``experiment=benchmark/<tier>``, :mod:`pharmapick.benchmark`): after
+    training, the final checkpoint is evaluated on ``fresh_episodes`` scenes from ``fresh_seed`` on, never used in
+    training nor in the periodic evaluations, into ``RUN/eval_fresh/result.json``. ``tier`` null: a plain run."""
+
+    tier: str | None = None
+    """The tier's name (set by its experiment file; null: not a benchmark run, no fresh evaluation)."""
+    fresh_episodes: int = setting(400, ge=1)
+    """Fresh evaluation attempts per run (400: a Wilson lower bound of ~0.98 at 1.00, ~0.93 at 0.95)."""
+    fresh_seed: int = setting(7_000_000, ge=0)
+    """First fresh evaluation seed (each tier its own range; training, periodic and fresh scenes never overlap)."""
+    fresh_split: str | None = setting(None, choices=("train", "heldout", "all"))
+    """The catalogue split the fresh evaluation draws from (null: the training run's; heldout: SKUs never seen)."""
+    threshold: float = setting(0.9, gt=0, le=1)
+    """The success a run's periodic evaluations must reach for the report's "attempts to threshold"."""
+
+
+@dataclass
 class TrainConfig:
     """Everything ``python train.py`` reads."""
 
@@ -250,6 +268,8 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
+    """The benchmark protocol (``experiment=benchmark/<tier>``); its defaults leave a run as it was."""
     resume: str | None = setting(None, path="exists")
     """A checkpoint (or a run directory: its checkpoints/last) to resume from; a run directory that
     already holds checkpoints/last is resumed automatically."""

@@ -1,0 +1,120 @@
+"""A benchmark tier's protocol: its config (``conf/experiment/benchmark/<tier>.yaml``), whether it can run here, and
+the fresh evaluation every run of it ends with.
+
+A tier fixes the scene, catalogue, sensing, detector, budget (``trainer.total_attempts``), the periodic evaluations
+and the fresh evaluation (``benchmark.fresh_episodes`` scenes from ``benchmark.fresh_seed`` on, optionally another
+catalogue split). Each run of a tier is a plain ``train.py`` job; when ``benchmark.tier`` is set, train.py calls
+:func:`fresh_evaluation` after training, so a launcher that runs the jobs elsewhere (joblib, Ray, SLURM) runs the
+evaluation there too. The run directory then holds ``eval_fresh/result.json`` (``python -m pharmapick.evaluate``'s
+report) and ``benchmark.json`` (the protocol, wall-clock times and throughput), written whole.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from pharmapick.resources import config_dir
+
+TIER_GROUP = "experiment/benchmark"
+
+
+def tier_names() -> list[str]:
+    """The tiers shipped in ``conf/experiment/benchmark/``, sorted."""
+    return sorted(p.stem for p in (config_dir() / TIER_GROUP).glob("*.yaml"))
+
+
+def tier_description(name: str) -> str:
+    """The tier file's leading comment, joined into one paragraph."""
+    lines = (config_dir() / TIER_GROUP / f"{name}.yaml").read_text().splitlines()
+    text = [ln.lstrip("# ").rstrip() for ln in lines if ln.startswith("#") and "@package" not in ln]
+    return " ".join(t for t in text if t)
+
+
+def compose_tier(name: str, overrides: list[str] = ()):
+    """The TrainConfig a run of tier ``name`` trains with (``overrides`` on top, e.g. ``algo=td3``)."""
+    from hydra import compose, initialize_config_dir
+
+    from pharmapick.training.config import register_configs
+
+    if name not in tier_names():
+        raise ValueError(f"unknown benchmark tier {name!r}; tiers: {', '.join(tier_names())}")
+    register_configs()
+    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+        dcfg = compose("config", overrides=[f"experiment=benchmark/{name}", *overrides])
+    return OmegaConf.to_object(dcfg)
+
+
+def tier_problem(name: str) -> str | None:
+    """Why tier ``name`` cannot run on this checkout, in one line (None: it can): its config must pass the same
+    checks as train.py's (the schema's ranges and files, such as the learned detector's weights; the packages and
+    services the run needs: :func:`~pharmapick.training.setup_checks.preflight`)."""
+    from pharmapick.training.setup_checks import preflight
+    from pharmapick.validation import require_valid
+
+    try:
+        cfg = compose_tier(name)
+        require_valid(cfg)
+        preflight(cfg)
+    except Exception as err:  # noqa: BLE001 -- whatever stops the tier is its one-line reason
+        return " ".join(str(err).split()) or type(err).__name__
+    return None
+
+
+def protocol(cfg) -> dict:
+    """What a tier fixes, as recorded beside each run and printed by ``benchmark tiers``."""
+    t = cfg.trainer
+    return {
+        **asdict(cfg.benchmark),
+        "scene": cfg.env.scene.name,
+        "catalogue": f"{cfg.catalogue.source}/{cfg.catalogue.split}",
+        "detector": cfg.perception.detector.name,
+        "randomization": cfg.env.randomization.name,
+        "box_channels": cfg.perception.box_channels,
+        "total_attempts": t.total_attempts,
+        "eval_every": t.eval_every,
+        "eval_episodes": t.eval_episodes,
+        "eval_seed": t.eval_seed,
+    }
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")  # whole or not at all
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)
+
+
+def fresh_evaluation(cfg, run_dir: str | Path, entry: str, train_wall_s: float) -> dict:
+    """Evaluate the run's final checkpoint on the tier's fresh scenes (``RUN/eval_fresh/result.json``) and write
+    ``RUN/benchmark.json``; returns the evaluation's report. A run whose fresh result is there already for the same
+    protocol (a finished job launched again) is not evaluated twice. ``entry``: the leaderboard's name for the run
+    (its ``algo`` option, e.g. ``self_ddpg_gaussian``)."""
+    from pharmapick.analysis.evaluate import main as evaluate_main
+
+    run_dir = Path(run_dir)
+    b = cfg.benchmark
+    out = run_dir / "eval_fresh"
+    result_path = out / "result.json"
+    done = json.loads(result_path.read_text()) if result_path.is_file() else None
+    if done is None or done.get("episodes") != b.fresh_episodes or done.get("first_seed") != b.fresh_seed:
+        if done is not None:  # another protocol's result: kept beside, never written over
+            result_path.replace(out / f"result.{time.strftime('%Y%m%d-%H%M%S')}.json")
+        argv = [f"checkpoint={run_dir}", f"episodes={b.fresh_episodes}", f"seed={b.fresh_seed}", f"out={out}"]
+        argv += ["recording.mode=off", *([f"catalogue.split={b.fresh_split}"] if b.fresh_split else [])]
+        start = time.perf_counter()
+        if evaluate_main(argv) != 0:
+            raise RuntimeError(f"the fresh evaluation of {run_dir} failed (its message is above)")
+        times = {"train_wall_s": round(train_wall_s, 1), "fresh_wall_s": round(time.perf_counter() - start, 1)}
+        done = json.loads(result_path.read_text())
+    else:
+        times = {}  # a finished job launched again: its first launch's times stand
+    path = run_dir / "benchmark.json"
+    record = json.loads(path.read_text()) if path.is_file() else {}
+    record.update({"tier": b.tier, "entry": entry, "seed": cfg.seed, "protocol": protocol(cfg), **times})
+    record["fresh_success_rate"] = done["success_rate"]
+    _write_json(path, record)
+    return done
