@@ -16,8 +16,6 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
 from pharmapick.resources import config_dir
 
 TIER_GROUP = "experiment/benchmark"
@@ -37,16 +35,11 @@ def tier_description(name: str) -> str:
 
 def compose_tier(name: str, overrides: list[str] = ()):
     """The TrainConfig a run of tier ``name`` trains with (``overrides`` on top, e.g. ``algo=td3``)."""
-    from hydra import compose, initialize_config_dir
-
-    from pharmapick.training.config import register_configs
+    from pharmapick.training.config import compose_config
 
     if name not in tier_names():
         raise ValueError(f"unknown benchmark tier {name!r}; tiers: {', '.join(tier_names())}")
-    register_configs()
-    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-        dcfg = compose("config", overrides=[f"experiment=benchmark/{name}", *overrides])
-    return OmegaConf.to_object(dcfg)
+    return compose_config([f"experiment=benchmark/{name}", *overrides])
 
 
 def tier_problem(name: str) -> str | None:

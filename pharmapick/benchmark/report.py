@@ -1,0 +1,412 @@
+"""The leaderboard: ``docs/benchmark.md`` and its PNGs from the committed results of each tier's runs.
+
+Inputs are what :func:`publish` copies out of a run directory (``runs/<tier>/<entry>_s<seed>/``: benchmark.json,
+eval_fresh/result.json, config.yaml, overrides.yaml, the ``eval`` and ``time`` scalars), so the report is
+regenerated from the repository alone. Per tier, for each entry (a ``conf/algo`` option: an algorithm or a variant):
+
+- the final fresh success over seeds: IQM with a 95% stratified-bootstrap interval (rliable's protocol, Agarwal et
+  al. 2021: resample the seeds of each tier, 2,000 resamples, percentile interval), the mean, each seed, the pooled
+  Wilson interval of all fresh episodes;
+- the probability that the first entry beats each other one (P(X > Y) over seed pairs, ties counting half, with its
+  stratified-bootstrap interval);
+- sample-efficiency curves (IQM of the periodic evaluations over seeds with bootstrap bands) and the attempts each
+  run took to reach the tier's threshold (first periodic evaluation at or above it);
+- per-drug success and failure reasons (pooled over seeds), mis-picks (dispensed and caught);
+- wall-clock and attempts/s per run.
+
+Runs of a tier whose recorded protocol differs from the others (another budget, other evaluation seeds) are listed
+and left out, never mixed in. An aggregate over tiers (IQM of every tier's seeds, stratified) covers the entries run
+on every tier that has runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from pharmapick.analysis.compare import iqm
+from pharmapick.benchmark.protocol import tier_description, tier_names
+from pharmapick.resources import config_dir
+
+RESAMPLES = 2000
+SCALAR_DIRS = ("eval", "time")
+MIN_SEEDS = 5
+"""Seeds an entry needs before the report ranks it against others."""
+
+
+# ----------------------------------------------------------------------------------------------------- publishing
+def publish(out_dir: Path, runs_root: Path) -> list[Path]:
+    """Copy every finished run under ``out_dir`` (one with benchmark.json and eval_fresh/result.json) to
+    ``runs_root/<tier>/<entry>_s<seed>`` (replacing an earlier copy whole); returns the copies."""
+    copied = []
+    for record_path in sorted(Path(out_dir).glob("**/benchmark.json")):
+        run = record_path.parent
+        if not (run / "eval_fresh" / "result.json").is_file():
+            continue
+        record = json.loads(record_path.read_text())
+        dest = Path(runs_root) / record["tier"] / f"{record['entry']}_s{record['seed']}"
+        tmp = dest.with_name(dest.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        (tmp / "eval_fresh").mkdir(parents=True)
+        for name in ("benchmark.json", "config.yaml", "overrides.yaml"):
+            if (run / name).is_file():
+                shutil.copy2(run / name, tmp / name)
+        result = json.loads((run / "eval_fresh" / "result.json").read_text())
+        result["checkpoint"] = Path(result["checkpoint"]).name  # this machine's path means nothing elsewhere
+        result.pop("mcap", None)
+        (tmp / "eval_fresh" / "result.json").write_text(json.dumps(result, indent=2))
+        for sub in SCALAR_DIRS:
+            for csv_path in run.glob(f"logs/**/scalars/{sub}/*.csv"):
+                target = tmp / "scalars" / sub / csv_path.name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(csv_path, target)
+        shutil.rmtree(dest, ignore_errors=True)
+        tmp.replace(dest)
+        copied.append(dest)
+    return copied
+
+
+# -------------------------------------------------------------------------------------------------------- loading
+def _scalar(run: Path, sub: str, name: str) -> dict[int, float]:
+    path = run / "scalars" / sub / f"{name}.csv"
+    if not path.is_file():
+        return {}
+    with open(path) as f:
+        return {int(row[0]): float(row[1]) for row in csv.reader(f) if len(row) == 2}
+
+
+def load_runs(runs_root: Path) -> dict[str, list[dict]]:
+    """Every published run, by tier: its entry, seed, protocol, fresh result, curve and times."""
+    tiers: dict[str, list[dict]] = defaultdict(list)
+    for record_path in sorted(Path(runs_root).glob("*/*/benchmark.json")):
+        run = record_path.parent
+        try:
+            record = json.loads(record_path.read_text())
+            fresh = json.loads((run / "eval_fresh" / "result.json").read_text())
+        except (OSError, ValueError) as err:
+            raise ValueError(f"{run} is not a readable benchmark run ({type(err).__name__}: {err})") from None
+        rates = [v for _, v in sorted(_scalar(run, "time", "run_attempts_per_s").items()) if v > 0]
+        tiers[record["tier"]].append(
+            {
+                "dir": run,
+                "entry": record["entry"],
+                "seed": int(record["seed"]),
+                "protocol": record["protocol"],
+                "fresh": fresh,
+                "curve": _scalar(run, "eval", "success_rate"),
+                "train_wall_s": record.get("train_wall_s"),
+                # the last launch that trained (a finished run launched again logs 0 attempts/s)
+                "attempts_per_s": rates[-1] if rates else None,
+            }
+        )
+    return dict(tiers)
+
+
+def _split_protocols(runs: list[dict]) -> tuple[list[dict], list[dict]]:
+    """The runs sharing the tier's most common protocol, and the others (left out of the tables)."""
+    key = [json.dumps(r["protocol"], sort_keys=True) for r in runs]
+    common = Counter(key).most_common(1)[0][0]
+    return [r for r, k in zip(runs, key, strict=True) if k == common], [
+        r for r, k in zip(runs, key, strict=True) if k != common
+    ]
+
+
+# ----------------------------------------------------------------------------------------------------- statistics
+def stratified_bootstrap(groups: list[np.ndarray], statistic, seed: int = 0) -> tuple[float, float]:
+    """95% percentile interval of ``statistic(concatenated resample)``, resampling each group's values (a tier's
+    seeds) with replacement within the group (rliable's stratified bootstrap)."""
+    groups = [np.asarray(g, dtype=float) for g in groups]
+    rng = np.random.default_rng(seed)
+    draws = np.empty(RESAMPLES)
+    for i in range(RESAMPLES):
+        draws[i] = statistic(np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups]))
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X > Y) over all pairs of one run of each (ties count half): the Mann-Whitney U statistic / (n m)."""
+    x, y = np.asarray(x, float)[:, None], np.asarray(y, float)[None, :]
+    return float(np.mean((x > y) + 0.5 * (x == y)))
+
+
+def poi_interval(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, float]:
+    """Stratified-bootstrap 95% interval of :func:`probability_of_improvement` (x's and y's seeds resampled apart)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    rng = np.random.default_rng(seed)
+    draws = [
+        probability_of_improvement(x[rng.integers(0, x.size, x.size)], y[rng.integers(0, y.size, y.size)])
+        for _ in range(RESAMPLES)
+    ]
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def wilson(successes: int, n: int) -> tuple[float, float]:
+    ci = stats.binomtest(successes, n).proportion_ci(method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def summarise_entry(runs: list[dict], threshold: float) -> dict:
+    """One entry's row on one tier."""
+    runs = sorted(runs, key=lambda r: r["seed"])
+    finals = np.array([r["fresh"]["success_rate"] for r in runs])
+    n = sum(r["fresh"]["episodes"] for r in runs)
+    k = sum(round(r["fresh"]["success_rate"] * r["fresh"]["episodes"]) for r in runs)
+    drugs: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    reasons: Counter = Counter()
+    for r in runs:
+        for name, row in r["fresh"].get("per_drug", {}).items():
+            drugs[name][0] += row["successes"]
+            drugs[name][1] += row["episodes"]
+        reasons.update({k_: v for k_, v in r["fresh"].get("reasons", {}).items() if k_ != "success"})
+    steps = sorted(set.intersection(*(set(r["curve"]) for r in runs))) if runs else []
+    curve = {s: np.array([r["curve"][s] for r in runs]) for s in steps}
+    to_threshold = [next((s for s in sorted(r["curve"]) if r["curve"][s] >= threshold), None) for r in runs]
+    reached = [s for s in to_threshold if s is not None]
+    return {
+        "seeds": [r["seed"] for r in runs],
+        "finals": finals,
+        "iqm": iqm(finals),
+        "iqm_ci": stratified_bootstrap([finals], iqm),
+        "mean": float(finals.mean()),
+        "pooled_wilson": wilson(k, n),
+        "episodes": n,
+        "mispicks": sum(r["fresh"].get("mispicks", 0) for r in runs),
+        "dispensed": sum(r["fresh"].get("dispensed_mispicks", 0) for r in runs),
+        "caught": sum(r["fresh"].get("caught_mispicks", 0) for r in runs),
+        "reasons": dict(reasons.most_common()),
+        "per_drug": {name: ks / ns for name, (ks, ns) in sorted(drugs.items())},
+        "curve": {s: (iqm(v), *stratified_bootstrap([v], iqm)) for s, v in curve.items()},
+        "to_threshold": to_threshold,
+        "median_to_threshold": float(np.median(reached)) if len(reached) == len(runs) else None,
+        "train_wall_s": [r["train_wall_s"] for r in runs],
+        "attempts_per_s": [r["attempts_per_s"] for r in runs],
+    }
+
+
+def summarise_tier(runs: list[dict]) -> dict:
+    """Every entry of one tier, best IQM first, with P(first > other) for each other entry."""
+    used, left_out = _split_protocols(runs)
+    proto = used[0]["protocol"]
+    by_entry: dict[str, list[dict]] = defaultdict(list)
+    for r in used:
+        by_entry[r["entry"]].append(r)
+    rows = {e: summarise_entry(rs, proto["threshold"]) for e, rs in by_entry.items()}
+    order = sorted(rows, key=lambda e: (-rows[e]["iqm"], -rows[e]["mean"], e))
+    best = order[0]
+    poi = {
+        e: (
+            probability_of_improvement(rows[best]["finals"], rows[e]["finals"]),
+            *poi_interval(rows[best]["finals"], rows[e]["finals"]),
+        )
+        for e in order[1:]
+    }
+    return {"protocol": proto, "rows": rows, "order": order, "poi": poi, "left_out": left_out}
+
+
+def aggregate(summaries: dict[str, dict]) -> dict[str, tuple[float, float, float]]:
+    """IQM over every tier's seeds (stratified bootstrap interval) for the entries run on every summarised tier."""
+    if len(summaries) < 2:
+        return {}
+    common = set.intersection(*(set(s["rows"]) for s in summaries.values()))
+    out = {}
+    for e in sorted(common):
+        groups = [s["rows"][e]["finals"] for s in summaries.values()]
+        out[e] = (iqm(np.concatenate(groups)), *stratified_bootstrap(groups, iqm))
+    return dict(sorted(out.items(), key=lambda kv: -kv[1][0]))
+
+
+# ----------------------------------------------------------------------------------------------------------- plots
+def plot_tier(name: str, summary: dict, out_dir: Path) -> tuple[Path, Path]:
+    """``<tier>_curves.png`` (IQM of the periodic evaluations with bootstrap bands) and ``<tier>_final.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    curves, final = out_dir / f"{name}_curves.png", out_dir / f"{name}_final.png"
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for e in summary["order"]:
+        c = summary["rows"][e]["curve"]
+        steps = sorted(c)
+        ax.plot(steps, [c[s][0] for s in steps], marker="o", ms=3, label=e)
+        ax.fill_between(steps, [c[s][1] for s in steps], [c[s][2] for s in steps], alpha=0.15)
+    ax.axhline(summary["protocol"]["threshold"], color="grey", lw=0.8, ls="--")
+    ax.set(xlabel="grasp attempts", ylabel="periodic evaluation success (IQM over seeds)", title=f"tier {name}")
+    ax.set_ylim(0, 1.02)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(curves, dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 0.5 + 0.45 * len(summary["order"])))
+    for i, e in enumerate(reversed(summary["order"])):
+        row = summary["rows"][e]
+        lo, hi = row["iqm_ci"]
+        ax.errorbar(row["iqm"], i, xerr=[[row["iqm"] - lo], [hi - row["iqm"]]], fmt="o", capsize=4)
+        ax.scatter(row["finals"], [i] * len(row["finals"]), s=8, color="grey", zorder=3)
+    ax.set_yticks(range(len(summary["order"])), list(reversed(summary["order"])))
+    ax.set(xlabel="fresh success: IQM, 95% stratified-bootstrap CI (grey: each seed)", title=f"tier {name}")
+    fig.tight_layout()
+    fig.savefig(final, dpi=110)
+    plt.close(fig)
+    return curves, final
+
+
+# -------------------------------------------------------------------------------------------------------- markdown
+def _entry_note(entry: str) -> str:
+    path = config_dir() / "algo" / f"{entry}.yaml"
+    if not path.is_file():
+        return ""
+    first = next((ln for ln in path.read_text().splitlines() if ln.startswith("#") and "@package" not in ln), "")
+    if not first.lower().startswith("# ablation:"):
+        return ""
+    return "ablation: " + first.split(":", 1)[1].split("(")[0].split(";")[0].strip()
+
+
+def _ci(lo_hi: tuple[float, float]) -> str:
+    return f"[{lo_hi[0]:.3f}, {lo_hi[1]:.3f}]"
+
+
+def _verdict(summary: dict) -> str:
+    """One computed sentence: is the leader's interval apart from every other entry's?"""
+    rows, order = summary["rows"], summary["order"]
+    best = order[0]
+    if len(order) < 2:
+        return f"Only {best} has runs."
+    few = [e for e in order if len(rows[e]["seeds"]) < MIN_SEEDS]
+    if few:
+        return f"Fewer than {MIN_SEEDS} seeds for {', '.join(few)}: no ranking is claimed."
+    lo = rows[best]["iqm_ci"][0]
+    apart = [e for e in order[1:] if rows[e]["iqm_ci"][1] < lo]
+    close = [e for e in order[1:] if e not in apart]
+    head = f"**{best}** leads (IQM {rows[best]['iqm']:.3f} {_ci(rows[best]['iqm_ci'])})"
+    if not close:
+        return f"{head}, its interval apart from every other entry's."
+    return f"{head}; its interval overlaps {', '.join(close)}" + (
+        f" and is apart from {', '.join(apart)}." if apart else ": no entry is ahead of all others."
+    )
+
+
+def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) -> list[str]:
+    p, rows, order = summary["protocol"], summary["rows"], summary["order"]
+    split = f", fresh split {p['fresh_split']}" if p.get("fresh_split") else ""
+    lines = [
+        f"## Tier `{name}`",
+        "",
+        tier_description(name) if name in tier_names() else "",
+        "",
+        f"Protocol: {p['scene']}, catalogue {p['catalogue']}, detector {p['detector']}, randomization "
+        f"{p['randomization']}, box context {p['box_channels']}; {p['total_attempts']:,} attempts per run, periodic "
+        f"evaluations every {p['eval_every']} attempts on {p['eval_episodes']} fixed scenes (from {p['eval_seed']:,}), "
+        f"final checkpoint on {p['fresh_episodes']} fresh scenes from {p['fresh_seed']:,}{split}; threshold "
+        f"{p['threshold']}.",
+        "",
+        _verdict(summary),
+        "",
+        "| entry | seeds | fresh success IQM | 95% CI (stratified bootstrap) | mean | per seed | pooled Wilson "
+        f"| P({order[0]} > entry) | attempts to {p['threshold']} (median; per seed) | mis-picks dispensed / caught |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in order:
+        r = rows[e]
+        note = _entry_note(e)
+        label = f"{e} ({note})" if note else e
+        poi = summary["poi"].get(e)
+        poi_s = f"{poi[0]:.2f} {_ci(poi[1:])}" if poi else "-"
+        per_seed = ", ".join(f"{v:.4g}" for v in r["finals"])
+        reach = "; ".join("never" if s is None else str(s) for s in r["to_threshold"])
+        med = "never (some seeds)" if r["median_to_threshold"] is None else f"{r['median_to_threshold']:.0f}"
+        lines.append(
+            f"| {label} | {len(r['seeds'])} | {r['iqm']:.4f} | {_ci(r['iqm_ci'])} | {r['mean']:.4f} | {per_seed} | "
+            f"{_ci(r['pooled_wilson'])} | {poi_s} | {med}; {reach} | {r['dispensed']} / {r['caught']} |"
+        )
+    rel = [q.relative_to(root).as_posix() for q in png]
+    lines += ["", f"![{name} curves]({rel[0]})", "", f"![{name} final]({rel[1]})", ""]
+    drugs = sorted({d for e in order for d in rows[e]["per_drug"]})
+    lines += ["Per drug (fresh success pooled over seeds):", ""]
+    lines += ["| entry | " + " | ".join(drugs) + " |", "|---|" + "---|" * len(drugs)]
+    for e in order:
+        lines.append(f"| {e} | " + " | ".join(f"{rows[e]['per_drug'].get(d, float('nan')):.2f}" for d in drugs) + " |")
+    lines += [
+        "",
+        "Failure reasons (fresh episodes pooled over seeds):",
+        "",
+        "| entry | episodes | failures |",
+        "|---|---|---|",
+    ]
+    for e in order:
+        fails = ", ".join(f"{k} {v}" for k, v in rows[e]["reasons"].items()) or "none"
+        lines.append(f"| {e} | {rows[e]['episodes']} | {fails} |")
+    lines += ["", "Runs (training wall-clock includes the periodic evaluations; attempts/s of the whole loop):", ""]
+    lines += ["| entry | seed | fresh success | training min | attempts/s |", "|---|---|---|---|---|"]
+    for e in order:
+        r = rows[e]
+        for s, f, w, a in zip(r["seeds"], r["finals"], r["train_wall_s"], r["attempts_per_s"], strict=True):
+            wall = "-" if w is None else f"{w / 60:.1f}"
+            rate = "-" if a is None else f"{a:.1f}"
+            lines.append(f"| {e} | {s} | {f:.4f} | {wall} | {rate} |")
+    if summary["left_out"]:
+        lines += [
+            "",
+            "Left out (another protocol than the tier's other runs): "
+            + ", ".join(str(r["dir"].name) for r in summary["left_out"])
+            + ".",
+        ]
+    return [*lines, ""]
+
+
+def write_report(runs_root: Path, out: Path) -> Path:
+    """Write ``out/benchmark.md`` and ``out/benchmark/<tier>_{curves,final}.png``; returns the markdown's path."""
+    runs = load_runs(runs_root)
+    if not runs:
+        raise ValueError(f"{runs_root} holds no published benchmark runs (python -m pharmapick.benchmark publish DIR)")
+    summaries = {t: summarise_tier(rs) for t, rs in sorted(runs.items())}
+    lines = [
+        "# Benchmark: tiers and leaderboard",
+        "",
+        "Generated by `python -m pharmapick.benchmark report` from the committed runs in "
+        f"`{runs_root.as_posix()}` (each run's fresh evaluation, periodic evaluations and times; no checkpoints). "
+        "Statistics after Agarwal et al. 2021 (rliable): IQM over seeds, 95% stratified-bootstrap intervals "
+        f"({RESAMPLES} resamples, percentile), probability of improvement. Runs: "
+        "`python -m pharmapick.benchmark run TIER --algos ddpg,td3,sac,self_ddpg --seeds 5`, then "
+        "`python -m pharmapick.benchmark publish outputs/benchmark`. A new algorithm enters by adding its module "
+        "(`pharmapick/agents/algos/`) and `conf/algo/<name>.yaml`, then running it on the tiers.",
+        "",
+        "| tier | status | entries x seeds |",
+        "|---|---|---|",
+    ]
+    for t in sorted(set(tier_names()) | set(summaries)):
+        if t in summaries:
+            s = summaries[t]
+            counts = ", ".join(f"{e} x {len(s['rows'][e]['seeds'])}" for e in s["order"])
+            lines.append(f"| {t} | {len(s['order'])} entries | {counts} |")
+        else:
+            lines.append(f"| {t} | no runs committed | `python -m pharmapick.benchmark run {t}` |")
+    agg = aggregate(summaries)
+    if agg:
+        lines += [
+            "",
+            f"Aggregate over the tiers with runs ({', '.join(summaries)}): IQM of all their fresh "
+            "success values, stratified-bootstrap 95% CI.",
+            "",
+            "| entry | IQM | 95% CI |",
+            "|---|---|---|",
+        ]
+        lines += [f"| {e} | {v[0]:.4f} | {_ci(v[1:])} |" for e, v in agg.items()]
+    lines.append("")
+    for t, s in summaries.items():
+        png = plot_tier(t, s, out / "benchmark")
+        lines += tier_markdown(t, s, png, out)
+    path = out / "benchmark.md"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("\n".join(lines))
+    tmp.replace(path)
+    return path

@@ -1,0 +1,198 @@
+"""The benchmark: tier protocols, the run command, the fresh evaluation after training, publishing and the report's
+statistics (on runs trained here and on results whose numbers are known)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from train_helpers import TINY, run_cli, train_in_process
+
+from pharmapick.analysis.compare import iqm
+from pharmapick.benchmark import __main__ as cli
+from pharmapick.benchmark import protocol, report
+from pharmapick.training.config import compose_config
+from pharmapick.validation import require_valid
+
+
+def test_every_tier_composes_valid_and_each_has_its_own_fresh_seeds():
+    seeds = {}
+    for name in protocol.tier_names():
+        cfg = protocol.compose_tier(name, ["algo=td3"])
+        require_valid(cfg)
+        assert cfg.benchmark.tier == name and cfg.collector.workers == 1
+        seeds[name] = cfg.benchmark.fresh_seed
+        # fresh scenes never overlap the periodic evaluation's
+        assert cfg.benchmark.fresh_seed >= cfg.trainer.eval_seed + cfg.trainer.eval_episodes
+    assert {"paper", "realistic", "small_packs", "tote_heldout"} <= set(seeds)
+    assert len(set(seeds.values())) == len(seeds)
+    paper = protocol.compose_tier("paper")
+    assert paper.perception.box_channels is False and paper.perception.detector.name == "oracle"
+    assert protocol.compose_tier("tote_heldout").benchmark.fresh_split == "heldout"
+    assert protocol.tier_problem("paper") is None
+
+
+def test_a_plain_run_is_not_a_benchmark_run():
+    assert compose_config([]).benchmark.tier is None
+
+
+def test_the_ablations_change_one_part_of_self_ddpg_each():
+    base = compose_config(["algo=self_ddpg"]).algo
+    gauss = compose_config(["algo=self_ddpg_gaussian"]).algo
+    joint = compose_config(["algo=self_ddpg_joint_encoder"]).algo
+    assert (base.name, base.noise.kind, base.actor_encoder_grad) == ("self_ddpg", None, False)  # None: adaptive_param
+    assert (gauss.name, gauss.variant, gauss.noise.kind, gauss.actor_encoder_grad) == (
+        "self_ddpg",
+        "gaussian",
+        "gaussian",
+        False,
+    )
+    assert (joint.variant, joint.noise.kind, joint.actor_encoder_grad) == ("joint_encoder", None, True)
+    assert compose_config(["algo=self_ddpg_gaussian", "noise=ou"]).algo.noise.kind == "ou"  # the command line wins
+    assert compose_config(["algo=ddpg", "noise=default"]).algo.noise.kind is None
+
+
+def test_run_builds_one_multirun_over_algorithms_and_seeds(capsys):
+    assert (
+        cli.main(["run", "paper", "--algos", "ddpg,self_ddpg", "--seeds", "3", "--first-seed", "2", "--dry-run"]) == 0
+    )
+    cmd = capsys.readouterr().out
+    for part in ("train.py -m", "experiment=benchmark/paper", "algo=ddpg,self_ddpg", "seed=2,3,4"):
+        assert part in cmd
+    assert "hydra/launcher=joblib" in cmd and "hydra.launcher.n_jobs=2" in cmd
+    assert "${hydra.runtime.choices.algo}_s${seed}" in cmd
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "nope"], "unknown benchmark tier 'nope'"),
+        (["run", "paper", "--algos", "dqn"], "unknown algorithm 'dqn'"),
+        (["run", "paper", "trainer.total_attempts=10"], "changes tier paper's fixed protocol"),
+        (["run", "paper", "env=clutter"], "changes tier paper's fixed protocol"),
+        (["run", "paper", "--seeds", "0"], "--seeds must be >= 1"),
+        (["run", "paper", "--launcher", "mpi"], "--launcher 'mpi'"),
+        (["report", "--runs", "/nonexistent/runs"], "holds no published benchmark runs"),
+    ],
+)
+def test_bad_benchmark_commands_are_one_line_errors(argv, message, capsys):
+    assert cli.main([*argv, *(["--dry-run"] if argv[0] == "run" else [])]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+def test_a_tier_run_ends_with_its_fresh_evaluation_and_publishes_without_checkpoints(tmp_path):
+    run = tmp_path / "out" / "small_packs" / "self_ddpg_s0"
+    args = ["experiment=benchmark/small_packs", *TINY, "benchmark.fresh_episodes=4"]
+    result = train_in_process(run, args)
+    cfg = compose_config(args)
+    fresh = protocol.fresh_evaluation(cfg, run, "self_ddpg", train_wall_s=12.5)
+    assert fresh["episodes"] == 4 and fresh["first_seed"] == 7_200_000 and fresh["scene"] == "small_packs"
+    record = json.loads((run / "benchmark.json").read_text())
+    assert record["tier"] == "small_packs" and record["entry"] == "self_ddpg" and record["train_wall_s"] == 12.5
+    assert record["protocol"]["total_attempts"] == 32 and record["protocol"]["fresh_seed"] == 7_200_000
+    assert record["fresh_success_rate"] == fresh["success_rate"] and result.attempts >= 32
+    stamp = (run / "eval_fresh" / "result.json").stat().st_mtime_ns
+    protocol.fresh_evaluation(cfg, run, "self_ddpg", train_wall_s=0.1)  # a finished job launched again
+    assert (run / "eval_fresh" / "result.json").stat().st_mtime_ns == stamp
+    assert json.loads((run / "benchmark.json").read_text())["train_wall_s"] == 12.5
+    # another protocol's fresh result is moved aside, not written over
+    protocol.fresh_evaluation(compose_config([*args, "benchmark.fresh_episodes=2"]), run, "self_ddpg", 1.0)
+    assert json.loads((run / "eval_fresh" / "result.json").read_text())["episodes"] == 2
+    assert len(list((run / "eval_fresh").glob("result.*.json"))) == 1
+
+    copies = report.publish(tmp_path / "out", tmp_path / "runs")
+    assert copies == [tmp_path / "runs" / "small_packs" / "self_ddpg_s0"]
+    files = {p.relative_to(copies[0]).as_posix() for p in copies[0].rglob("*") if p.is_file()}
+    assert {"benchmark.json", "config.yaml", "eval_fresh/result.json", "scalars/eval/success_rate.csv"} <= files
+    assert not any(f.startswith("checkpoints") or f.endswith(".mcap") for f in files)
+    loaded = report.load_runs(tmp_path / "runs")["small_packs"][0]
+    assert sorted(loaded["curve"]) == [16, 32] and loaded["fresh"]["episodes"] == 2
+
+
+def _fake_published(root, tier, entry, seed, rate, protocol_changes=None, curve=None):
+    """A published run whose numbers are chosen (the report's statistics are checked against them)."""
+    run = root / tier / f"{entry}_s{seed}"
+    (run / "eval_fresh").mkdir(parents=True)
+    (run / "scalars" / "eval").mkdir(parents=True)
+    proto = {"tier": tier, "threshold": 0.8, "total_attempts": 1000, "fresh_seed": 7_100_000, "fresh_episodes": 400}
+    proto |= {"scene": "multi_drug", "catalogue": "paper/train", "detector": "oracle", "randomization": "none"}
+    proto |= {"box_channels": False, "eval_every": 500, "eval_episodes": 50, "eval_seed": 1_000_000}
+    proto |= protocol_changes or {}
+    record = {"tier": tier, "entry": entry, "seed": seed, "protocol": proto, "train_wall_s": 60.0 + seed}
+    (run / "benchmark.json").write_text(json.dumps(record))
+    k = round(rate * 400)
+    fresh = {"episodes": 400, "success_rate": k / 400, "mispicks": 1, "dispensed_mispicks": 0, "caught_mispicks": 1}
+    fresh["reasons"] = {"success": k, "tilted": 400 - k}
+    fresh["per_drug"] = {"eye_drops_5ml": {"episodes": 400, "successes": k}}
+    (run / "eval_fresh" / "result.json").write_text(json.dumps(fresh))
+    rows = curve or {500: rate - 0.1, 1000: rate}
+    (run / "scalars" / "eval" / "success_rate.csv").write_text("".join(f"{s},{v}\n" for s, v in rows.items()))
+
+
+def test_the_report_ranks_entries_with_known_numbers(tmp_path):
+    runs = tmp_path / "runs"
+    strong, weak = [0.95, 0.96, 0.97, 0.98, 0.99], [0.80, 0.81, 0.82, 0.83, 0.90]
+    for seed, (s, w) in enumerate(zip(strong, weak, strict=True)):
+        _fake_published(runs, "paper", "td3", seed, s, curve={500: 0.85, 1000: s})
+        _fake_published(runs, "paper", "ddpg", seed, w, curve={500: 0.5, 1000: 0.79})
+    _fake_published(runs, "paper", "ddpg", 9, 0.1, protocol_changes={"total_attempts": 50})  # another budget
+    summary = report.summarise_tier(report.load_runs(runs)["paper"])
+    assert summary["order"] == ["td3", "ddpg"]
+    assert [r["dir"].name for r in summary["left_out"]] == ["ddpg_s9"]
+    td3, ddpg = summary["rows"]["td3"], summary["rows"]["ddpg"]
+    assert td3["iqm"] == pytest.approx(iqm(np.array(strong))) and ddpg["iqm"] == pytest.approx(iqm(np.array(weak)))
+    assert td3["iqm_ci"][0] <= td3["iqm"] <= td3["iqm_ci"][1]
+    assert td3["iqm_ci"][0] > ddpg["iqm_ci"][1]
+    assert summary["poi"]["ddpg"][0] == 1.0  # every td3 seed beats every ddpg seed
+    assert td3["to_threshold"] == [500] * 5 and ddpg["to_threshold"] == [None] * 5
+    assert td3["pooled_wilson"][0] < np.mean(strong) < td3["pooled_wilson"][1]
+    assert (ddpg["dispensed"], ddpg["caught"]) == (0, 5) and ddpg["reasons"]["tilted"] == sum(
+        400 - round(w * 400) for w in weak
+    )
+    path = report.write_report(runs, tmp_path / "docs")
+    text = path.read_text()
+    assert "**td3** leads" in text and "apart from every other entry's" in text
+    assert "ddpg_s9" in text  # listed as left out
+    assert (tmp_path / "docs" / "benchmark" / "paper_curves.png").stat().st_size > 1000
+    assert "| small_packs | no runs committed |" in text
+
+
+def test_probability_of_improvement_and_the_stratified_bootstrap():
+    assert report.probability_of_improvement([1, 2], [0, 0]) == 1.0
+    assert report.probability_of_improvement([1, 1], [1, 1]) == 0.5
+    assert report.probability_of_improvement([0, 2], [1, 1]) == 0.5
+    lo, hi = report.stratified_bootstrap([np.full(5, 0.7), np.full(5, 0.9)], np.mean)
+    assert lo == pytest.approx(0.8) and hi == pytest.approx(0.8)  # every resample of constant groups: the same
+    lo, hi = report.stratified_bootstrap([np.array([0.0, 1.0] * 3)], np.mean)
+    assert 0.0 < lo < 0.5 < hi < 1.0
+
+
+def test_fewer_than_five_seeds_claim_no_ranking(tmp_path):
+    for seed in range(2):
+        _fake_published(tmp_path, "paper", "td3", seed, 0.9)
+        _fake_published(tmp_path, "paper", "sac", seed, 0.5)
+    summary = report.summarise_tier(report.load_runs(tmp_path)["paper"])
+    assert "no ranking is claimed" in report._verdict(summary)
+
+
+@pytest.mark.slow
+def test_a_benchmark_multirun_on_joblib_trains_and_evaluates_each_job(tmp_path):
+    """train.py -m with a tier (what ``benchmark run`` launches), two jobs at once: each job ends with its fresh
+    evaluation and benchmark.json, named after its algo option."""
+    out = tmp_path / "sweep"
+    args = ["-m", "experiment=benchmark/paper", "algo=ddpg,self_ddpg_gaussian", "seed=0", *TINY]
+    args += [
+        "benchmark.fresh_episodes=3",
+        f"hydra.sweep.dir={out}",
+        "hydra.sweep.subdir=${hydra.runtime.choices.algo}_s${seed}",
+    ]
+    args += ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
+    run_cli(args)
+    for entry in ("ddpg", "self_ddpg_gaussian"):
+        record = json.loads((out / f"{entry}_s0" / "benchmark.json").read_text())
+        assert record["entry"] == entry and record["protocol"]["box_channels"] is False
+        assert json.loads((out / f"{entry}_s0" / "eval_fresh" / "result.json").read_text())["episodes"] == 3
+    shutil.rmtree(out)
