@@ -117,7 +117,12 @@ BAD = [
     ("train", "algo=sac algo.eval_networks=target", "eval_networks=target is not available for sac"),
     ("train", "algo.name=td3", "algo.name=td3: not the algorithm of a SelfDDPGConfig"),
     # train.py: groups, keys, types, sweeps, paths
-    ("train", "algo=ppo", "algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"),
+    (
+        "train",
+        "algo=ppo",
+        "algo=ppo: unknown option; valid: ddpg, redq, sac, self_ddpg, self_ddpg_gaussian, self_ddpg_joint_encoder, "
+        "self_ddpg_paper, td3",
+    ),
     ("train", "robot=ur5", "robot=ur5: unknown option; valid: gantry, panda"),
     ("train", "-m algo=ddpg,ppo", "algo=ppo: unknown option"),
     ("train", "-m trainer.batch_size=8,0", "trainer.batch_size=0: must be >= 1"),

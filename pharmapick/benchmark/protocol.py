@@ -17,13 +17,14 @@ from dataclasses import asdict
 from pathlib import Path
 
 from pharmapick.resources import config_dir
+from pharmapick.training.config import benchmark_tiers
 
 TIER_GROUP = "experiment/benchmark"
 
 
 def tier_names() -> list[str]:
     """The tiers shipped in ``conf/experiment/benchmark/``, sorted."""
-    return sorted(p.stem for p in (config_dir() / TIER_GROUP).glob("*.yaml"))
+    return list(benchmark_tiers())
 
 
 def tier_description(name: str) -> str:

@@ -230,13 +230,20 @@ class CheckpointConfig:
     """Keep this many step checkpoints (plus the best; ``last`` is the newest)."""
 
 
+def benchmark_tiers() -> tuple[str, ...]:
+    """The benchmark tiers shipped in ``conf/experiment/benchmark/`` (the values of ``benchmark.tier``), sorted."""
+    from pharmapick.resources import config_dir
+
+    return tuple(sorted(p.stem for p in (config_dir() / "experiment" / "benchmark").glob("*.yaml")))
+
+
 @dataclass
 class BenchmarkConfig:
     """A benchmark tier's fixed protocol (``experiment=benchmark/<tier>``, :mod:`pharmapick.benchmark`): after
     training, the final checkpoint is evaluated on ``fresh_episodes`` scenes from ``fresh_seed`` on, never used in
     training nor in the periodic evaluations, into ``RUN/eval_fresh/result.json``. ``tier`` null: a plain run."""
 
-    tier: str | None = None
+    tier: str | None = setting(None, choices=benchmark_tiers)
     """The tier's name (set by its experiment file; null: not a benchmark run, no fresh evaluation)."""
     fresh_episodes: int = setting(400, ge=1)
     """Fresh evaluation attempts per run (400: a Wilson lower bound of ~0.98 at 1.00, ~0.93 at 0.95)."""

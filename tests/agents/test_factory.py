@@ -47,7 +47,7 @@ def _params(agent):
 
 
 def test_unknown_algo_lists_valid_names():
-    with pytest.raises(ValueError, match=r"unknown algo 'ppo'; valid algos: ddpg, sac, self_ddpg, td3$"):
+    with pytest.raises(ValueError, match=r"unknown algo 'ppo'; valid algos: ddpg, redq, sac, self_ddpg, td3$"):
         make_agent("ppo", OBS, ACT)
 
 

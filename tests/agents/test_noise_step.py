@@ -65,6 +65,7 @@ def test_the_update_takes_one_noise_step_before_any_optimiser_step(algo, monkeyp
     for i in range(3):
         agent.update(_batch(seed=i))
     one = {"ddpg": ["critic", "actor"], "self_ddpg": ["critic", "actor"], "sac": ["critic", "actor", "alpha"]}
+    one["redq"] = one["sac"]
     if algo == "td3":  # the actor every policy_delay = 2 updates
         expected = ["noise", "critic", "actor", "noise", "critic", "noise", "critic", "actor"]
     else:
@@ -132,6 +133,7 @@ def test_the_algorithm_facts_live_on_the_config_classes():
     }
     assert facts == {
         "ddpg": ("gaussian", None, "target"),
+        "redq": ("none", ("none",), "online"),
         "sac": ("none", ("none",), "online"),
         "self_ddpg": ("adaptive_param", None, "target"),
         "td3": ("gaussian", None, "online"),
@@ -148,7 +150,9 @@ def test_the_algorithm_facts_live_on_the_config_classes():
     assert [str(v) for v in validate(DDPGConfig(name="td3"))] == [
         "name=td3: not the algorithm of a DDPGConfig; choose it with algo=td3"
     ]
-    assert [str(v) for v in validate(DDPGConfig(name="ppo"))] == ["name=ppo: must be one of ddpg, sac, self_ddpg, td3"]
+    assert [str(v) for v in validate(DDPGConfig(name="ppo"))] == [
+        "name=ppo: must be one of ddpg, redq, sac, self_ddpg, td3"
+    ]
 
 
 def test_an_agent_that_declares_a_fact_itself_is_refused():

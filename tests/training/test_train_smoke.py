@@ -23,7 +23,7 @@ def _scalar(run_dir: Path, name: str) -> list[tuple[int, float]]:
         return [(int(r[0]), float(r[1])) for r in csv.reader(f)]
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac", "self_ddpg"])
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac", "self_ddpg", "redq"])
 def test_tiny_run_per_algorithm(request, tmp_path, tiny, algo):
     if algo == "self_ddpg":  # the default algorithm: the session's shared tiny run
         run_dir, args = request.getfixturevalue("tiny_run"), tiny

@@ -1,4 +1,4 @@
-"""The algorithms, one module each (ddpg, self_ddpg, td3, sac), found and registered on import.
+"""The algorithms, one module each (ddpg, self_ddpg, td3, sac, redq), found and registered on import.
 
 Adding an algorithm is one module here (a config dataclass subclassing
 :class:`~pharmapick.agents.config.AlgoConfig`, with the algorithm's facts as class attributes: ``default_noise``,
