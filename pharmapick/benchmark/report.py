@@ -37,6 +37,8 @@ from pharmapick.resources import config_dir
 RESAMPLES = 2000
 SCALAR_DIRS = ("eval", "time")
 MIN_SEEDS = 5
+FOCUS = "self_ddpg"
+"""The paper's method: each tier's table of it against every other entry."""
 """Seeds an entry needs before the report ranks it against others."""
 
 
@@ -146,6 +148,37 @@ def poi_interval(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, fl
     ]
     lo, hi = np.percentile(draws, [2.5, 97.5])
     return float(lo), float(hi)
+
+
+def iqm_difference(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """IQM(x) - IQM(y) with its stratified-bootstrap 95% interval (x's and y's seeds resampled apart)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    rng = np.random.default_rng(seed)
+    draws = [
+        iqm(x[rng.integers(0, x.size, x.size)]) - iqm(y[rng.integers(0, y.size, y.size)]) for _ in range(RESAMPLES)
+    ]
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return iqm(x) - iqm(y), float(lo), float(hi)
+
+
+def focus_rows(summary: dict, focus: str = FOCUS) -> list[dict]:
+    """``focus`` (self_ddpg, the paper's method) against every other entry of a tier: the IQM difference and
+    P(focus > entry), each with its interval, and the verdict they give (ahead, behind, not separated)."""
+    rows = summary["rows"]
+    if focus not in rows:
+        return []
+    out = []
+    for e in summary["order"]:
+        if e == focus:
+            continue
+        diff = iqm_difference(rows[focus]["finals"], rows[e]["finals"])
+        poi = (
+            probability_of_improvement(rows[focus]["finals"], rows[e]["finals"]),
+            *poi_interval(rows[focus]["finals"], rows[e]["finals"]),
+        )
+        verdict = "ahead" if diff[1] > 0 else "behind" if diff[2] < 0 else "not separated"
+        out.append({"entry": e, "difference": diff, "poi": poi, "verdict": verdict})
+    return out
 
 
 def wilson(successes: int, n: int) -> tuple[float, float]:
@@ -328,6 +361,18 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
             f"| {label} | {len(r['seeds'])} | {r['iqm']:.4f} | {_ci(r['iqm_ci'])} | {r['mean']:.4f} | {per_seed} | "
             f"{_ci(r['pooled_wilson'])} | {poi_s} | {med}; {reach} | {r['dispensed']} / {r['caught']} |"
         )
+    focus = focus_rows(summary)
+    if focus:
+        lines += [
+            "",
+            f"{FOCUS} against each entry (IQM difference and P({FOCUS} > entry), stratified-bootstrap 95% "
+            "intervals; ahead / behind: the difference's interval excludes 0):",
+            "",
+        ]
+        lines += [f"| entry | IQM({FOCUS}) - IQM(entry) | P({FOCUS} > entry) | verdict |", "|---|---|---|---|"]
+        for f in focus:
+            d, p_ = f["difference"], f["poi"]
+            lines.append(f"| {f['entry']} | {d[0]:+.4f} {_ci(d[1:])} | {p_[0]:.2f} {_ci(p_[1:])} | {f['verdict']} |")
     rel = [q.relative_to(root).as_posix() for q in png]
     lines += ["", f"![{name} curves]({rel[0]})", "", f"![{name} final]({rel[1]})", ""]
     drugs = sorted({d for e in order for d in rows[e]["per_drug"]})

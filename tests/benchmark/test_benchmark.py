@@ -196,3 +196,18 @@ def test_a_benchmark_multirun_on_joblib_trains_and_evaluates_each_job(tmp_path):
         assert record["entry"] == entry and record["protocol"]["box_channels"] is False
         assert json.loads((out / f"{entry}_s0" / "eval_fresh" / "result.json").read_text())["episodes"] == 3
     shutil.rmtree(out)
+
+
+def test_self_ddpg_against_each_entry_says_ahead_behind_or_not_separated(tmp_path):
+    for seed in range(5):
+        _fake_published(tmp_path, "paper", "self_ddpg", seed, 0.90 + 0.0025 * seed)
+        _fake_published(tmp_path, "paper", "td3", seed, 0.95 + 0.0025 * seed)
+        _fake_published(tmp_path, "paper", "sac", seed, 0.90 + 0.0025 * (4 - seed))
+        _fake_published(tmp_path, "paper", "ddpg", seed, 0.50)
+    rows = {r["entry"]: r for r in report.focus_rows(report.summarise_tier(report.load_runs(tmp_path)["paper"]))}
+    assert rows["td3"]["verdict"] == "behind" and rows["td3"]["difference"][0] == pytest.approx(-0.05)
+    assert rows["td3"]["poi"][0] == 0.0
+    assert rows["sac"]["verdict"] == "not separated" and rows["sac"]["poi"][0] == pytest.approx(0.5)
+    assert rows["ddpg"]["verdict"] == "ahead" and rows["ddpg"]["poi"][:] == (1.0, 1.0, 1.0)
+    text = report.write_report(tmp_path, tmp_path / "docs").read_text()
+    assert "self_ddpg against each entry" in text and "| td3 | -0.0500" in text
