@@ -120,33 +120,46 @@ def _split_protocols(runs: list[dict]) -> tuple[list[dict], list[dict]]:
 
 
 # ----------------------------------------------------------------------------------------------------- statistics
-def stratified_bootstrap(groups: list[np.ndarray], statistic, seed: int = 0) -> tuple[float, float]:
-    """95% percentile interval of ``statistic(concatenated resample)``, resampling each group's values (a tier's
-    seeds) with replacement within the group (rliable's stratified bootstrap)."""
+def iqm_rows(draws: np.ndarray) -> np.ndarray:
+    """:func:`~pharmapick.analysis.compare.iqm` of each row of ``draws`` at once (the same quantile weights)."""
+    draws = np.sort(np.asarray(draws, dtype=float), axis=-1)
+    n = draws.shape[-1]
+    edges = np.arange(n + 1) / n
+    weights = np.clip(np.minimum(edges[1:], 0.75) - np.maximum(edges[:-1], 0.25), 0.0, None)
+    return draws @ weights / weights.sum()
+
+
+def mean_rows(draws: np.ndarray) -> np.ndarray:
+    return np.asarray(draws, dtype=float).mean(axis=-1)
+
+
+def _resample(groups: list[np.ndarray], rng: np.random.Generator) -> np.ndarray:
+    """RESAMPLES rows, each the concatenation of every group resampled with replacement within itself."""
+    return np.concatenate([g[rng.integers(0, g.size, (RESAMPLES, g.size))] for g in groups], axis=1)
+
+
+def stratified_bootstrap(groups: list[np.ndarray], statistic=iqm_rows, seed: int = 0) -> tuple[float, float]:
+    """95% percentile interval of ``statistic`` (row-wise: :func:`iqm_rows`, :func:`mean_rows`) over resamples that
+    draw each group's values (a tier's seeds) with replacement within the group (rliable's stratified bootstrap)."""
     groups = [np.asarray(g, dtype=float) for g in groups]
-    rng = np.random.default_rng(seed)
-    draws = np.empty(RESAMPLES)
-    for i in range(RESAMPLES):
-        draws[i] = statistic(np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups]))
-    lo, hi = np.percentile(draws, [2.5, 97.5])
+    lo, hi = np.percentile(statistic(_resample(groups, np.random.default_rng(seed))), [2.5, 97.5])
     return float(lo), float(hi)
+
+
+def _poi_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return ((x[:, :, None] > y[:, None, :]) + 0.5 * (x[:, :, None] == y[:, None, :])).mean(axis=(1, 2))
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     """P(X > Y) over all pairs of one run of each (ties count half): the Mann-Whitney U statistic / (n m)."""
-    x, y = np.asarray(x, float)[:, None], np.asarray(y, float)[None, :]
-    return float(np.mean((x > y) + 0.5 * (x == y)))
+    return float(_poi_rows(np.asarray(x, float)[None], np.asarray(y, float)[None])[0])
 
 
 def poi_interval(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, float]:
     """Stratified-bootstrap 95% interval of :func:`probability_of_improvement` (x's and y's seeds resampled apart)."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
     rng = np.random.default_rng(seed)
-    draws = [
-        probability_of_improvement(x[rng.integers(0, x.size, x.size)], y[rng.integers(0, y.size, y.size)])
-        for _ in range(RESAMPLES)
-    ]
-    lo, hi = np.percentile(draws, [2.5, 97.5])
+    xs, ys = _resample([np.asarray(x, float)], rng), _resample([np.asarray(y, float)], rng)
+    lo, hi = np.percentile(_poi_rows(xs, ys), [2.5, 97.5])
     return float(lo), float(hi)
 
 
@@ -154,10 +167,7 @@ def iqm_difference(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, 
     """IQM(x) - IQM(y) with its stratified-bootstrap 95% interval (x's and y's seeds resampled apart)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     rng = np.random.default_rng(seed)
-    draws = [
-        iqm(x[rng.integers(0, x.size, x.size)]) - iqm(y[rng.integers(0, y.size, y.size)]) for _ in range(RESAMPLES)
-    ]
-    lo, hi = np.percentile(draws, [2.5, 97.5])
+    lo, hi = np.percentile(iqm_rows(_resample([x], rng)) - iqm_rows(_resample([y], rng)), [2.5, 97.5])
     return iqm(x) - iqm(y), float(lo), float(hi)
 
 
@@ -207,7 +217,7 @@ def summarise_entry(runs: list[dict], threshold: float) -> dict:
         "seeds": [r["seed"] for r in runs],
         "finals": finals,
         "iqm": iqm(finals),
-        "iqm_ci": stratified_bootstrap([finals], iqm),
+        "iqm_ci": stratified_bootstrap([finals]),
         "mean": float(finals.mean()),
         "pooled_wilson": wilson(k, n),
         "episodes": n,
@@ -216,7 +226,7 @@ def summarise_entry(runs: list[dict], threshold: float) -> dict:
         "caught": sum(r["fresh"].get("caught_mispicks", 0) for r in runs),
         "reasons": dict(reasons.most_common()),
         "per_drug": {name: ks / ns for name, (ks, ns) in sorted(drugs.items())},
-        "curve": {s: (iqm(v), *stratified_bootstrap([v], iqm)) for s, v in curve.items()},
+        "curve": {s: (iqm(v), *stratified_bootstrap([v])) for s, v in curve.items()},
         "to_threshold": to_threshold,
         "median_to_threshold": float(np.median(reached)) if len(reached) == len(runs) else None,
         "train_wall_s": [r["train_wall_s"] for r in runs],
@@ -252,7 +262,7 @@ def aggregate(summaries: dict[str, dict]) -> dict[str, tuple[float, float, float
     out = {}
     for e in sorted(common):
         groups = [s["rows"][e]["finals"] for s in summaries.values()]
-        out[e] = (iqm(np.concatenate(groups)), *stratified_bootstrap(groups, iqm))
+        out[e] = (iqm(np.concatenate(groups)), *stratified_bootstrap(groups))
     return dict(sorted(out.items(), key=lambda kv: -kv[1][0]))
 
 

@@ -8,7 +8,7 @@ import shutil
 
 import numpy as np
 import pytest
-from train_helpers import TINY, run_cli, train_in_process
+from train_helpers import TINY, run_cli
 
 from pharmapick.analysis.compare import iqm
 from pharmapick.benchmark import __main__ as cli
@@ -83,17 +83,17 @@ def test_bad_benchmark_commands_are_one_line_errors(argv, message, capsys):
     assert message in err and "\n" not in err
 
 
-def test_a_tier_run_ends_with_its_fresh_evaluation_and_publishes_without_checkpoints(tmp_path):
+def test_a_tier_run_ends_with_its_fresh_evaluation_and_publishes_without_checkpoints(tmp_path, tiny_run):
     run = tmp_path / "out" / "small_packs" / "self_ddpg_s0"
+    shutil.copytree(tiny_run, run)  # the session's tiny run stands for the tier's training (the checkpoint is read)
     args = ["experiment=benchmark/small_packs", *TINY, "benchmark.fresh_episodes=4"]
-    result = train_in_process(run, args)
     cfg = compose_config(args)
     fresh = protocol.fresh_evaluation(cfg, run, "self_ddpg", train_wall_s=12.5)
-    assert fresh["episodes"] == 4 and fresh["first_seed"] == 7_200_000 and fresh["scene"] == "small_packs"
+    assert fresh["episodes"] == 4 and fresh["first_seed"] == 7_200_000 and "checkpoints" in fresh["checkpoint"]
     record = json.loads((run / "benchmark.json").read_text())
     assert record["tier"] == "small_packs" and record["entry"] == "self_ddpg" and record["train_wall_s"] == 12.5
     assert record["protocol"]["total_attempts"] == 32 and record["protocol"]["fresh_seed"] == 7_200_000
-    assert record["fresh_success_rate"] == fresh["success_rate"] and result.attempts >= 32
+    assert record["protocol"]["scene"] == "small_packs" and record["fresh_success_rate"] == fresh["success_rate"]
     stamp = (run / "eval_fresh" / "result.json").stat().st_mtime_ns
     protocol.fresh_evaluation(cfg, run, "self_ddpg", train_wall_s=0.1)  # a finished job launched again
     assert (run / "eval_fresh" / "result.json").stat().st_mtime_ns == stamp
@@ -164,10 +164,13 @@ def test_probability_of_improvement_and_the_stratified_bootstrap():
     assert report.probability_of_improvement([1, 2], [0, 0]) == 1.0
     assert report.probability_of_improvement([1, 1], [1, 1]) == 0.5
     assert report.probability_of_improvement([0, 2], [1, 1]) == 0.5
-    lo, hi = report.stratified_bootstrap([np.full(5, 0.7), np.full(5, 0.9)], np.mean)
+    lo, hi = report.stratified_bootstrap([np.full(5, 0.7), np.full(5, 0.9)], report.mean_rows)
     assert lo == pytest.approx(0.8) and hi == pytest.approx(0.8)  # every resample of constant groups: the same
-    lo, hi = report.stratified_bootstrap([np.array([0.0, 1.0] * 3)], np.mean)
+    lo, hi = report.stratified_bootstrap([np.array([0.0, 1.0] * 3)], report.mean_rows)
     assert 0.0 < lo < 0.5 < hi < 1.0
+    rng = np.random.default_rng(3)
+    draws = rng.random((50, 7))
+    assert report.iqm_rows(draws) == pytest.approx([iqm(row) for row in draws])  # the row-wise IQM is compare's
 
 
 def test_fewer_than_five_seeds_claim_no_ranking(tmp_path):
