@@ -355,7 +355,7 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
         _verdict(summary),
         "",
         "| entry | seeds | fresh success IQM | 95% CI (stratified bootstrap) | mean | per seed | pooled Wilson "
-        f"| P({order[0]} > entry) | attempts to {p['threshold']} (median; per seed) | mis-picks dispensed / caught |",
+        f"| P({order[0]} > entry) | attempts to {p['threshold']}: median (per seed) | mis-picks dispensed / caught |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in order:
@@ -365,11 +365,11 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
         poi = summary["poi"].get(e)
         poi_s = f"{poi[0]:.2f} {_ci(poi[1:])}" if poi else "-"
         per_seed = ", ".join(f"{v:.4g}" for v in r["finals"])
-        reach = "; ".join("never" if s is None else str(s) for s in r["to_threshold"])
-        med = "never (some seeds)" if r["median_to_threshold"] is None else f"{r['median_to_threshold']:.0f}"
+        reach = ", ".join("never" if s is None else str(s) for s in r["to_threshold"])
+        med = "-" if r["median_to_threshold"] is None else f"{r['median_to_threshold']:.0f}"
         lines.append(
             f"| {label} | {len(r['seeds'])} | {r['iqm']:.4f} | {_ci(r['iqm_ci'])} | {r['mean']:.4f} | {per_seed} | "
-            f"{_ci(r['pooled_wilson'])} | {poi_s} | {med}; {reach} | {r['dispensed']} / {r['caught']} |"
+            f"{_ci(r['pooled_wilson'])} | {poi_s} | {med} ({reach}) | {r['dispensed']} / {r['caught']} |"
         )
     focus = focus_rows(summary)
     if focus:
@@ -385,6 +385,18 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
             lines.append(f"| {f['entry']} | {d[0]:+.4f} {_ci(d[1:])} | {p_[0]:.2f} {_ci(p_[1:])} | {f['verdict']} |")
     rel = [q.relative_to(root).as_posix() for q in png]
     lines += ["", f"![{name} curves]({rel[0]})", "", f"![{name} final]({rel[1]})", ""]
+    steps = sorted(set.intersection(*(set(rows[e]["curve"]) for e in order)))
+    if steps:
+        lines += [
+            f"Sample efficiency: the periodic evaluations ({p['eval_episodes']} fixed scenes), IQM over seeds "
+            "[95% stratified-bootstrap interval], by attempts trained:",
+            "",
+        ]
+        lines += ["| entry | " + " | ".join(f"{s:,}" for s in steps) + " |", "|---|" + "---|" * len(steps)]
+        for e in order:
+            c = rows[e]["curve"]
+            lines.append(f"| {e} | " + " | ".join(f"{c[s][0]:.2f} {_ci(c[s][1:])}" for s in steps) + " |")
+        lines.append("")
     drugs = sorted({d for e in order for d in rows[e]["per_drug"]})
     lines += ["Per drug (fresh success pooled over seeds):", ""]
     lines += ["| entry | " + " | ".join(drugs) + " |", "|---|" + "---|" * len(drugs)]

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=sac
+- seed=0
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=sac
+- seed=2
+- trainer.progress=False

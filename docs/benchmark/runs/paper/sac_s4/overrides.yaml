@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=sac
+- seed=4
+- trainer.progress=False

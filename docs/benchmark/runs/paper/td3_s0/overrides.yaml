@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=td3
+- seed=0
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=td3
+- seed=2
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=td3
+- seed=4
+- trainer.progress=False
