@@ -4,8 +4,8 @@
 # face's centre across the pack (eye drops; ../shared/diagnostics/offset_tolerance.py), on a budget of 500 attempts
 # (160 of them random warm-up). Measured, the reward is less sparse than designed: random grasps succeed in ~36% of
 # attempts (the warm-up's success); what is measured is how fast exploration turns them into a grasp on the centre.
-# Every algorithm tried reaches 1.00 by 1,500 attempts (measured), so the budget is where they differ. Clean sensing and the oracle detector, the tuned input (box context) for every algorithm: exploration,
-# not perception. Periodic evaluations every 100 attempts; 400 fresh scenes from 7,200,000.
+# Every algorithm tried reaches 1.00 by 1,500 attempts (measured), so the budget is where they differ. Clean
+# sensing and the oracle detector, the tuned input (box context) for every algorithm: exploration, not perception. Periodic evaluations every 100 attempts; 400 fresh scenes from 7,200,000.
 defaults:
   - override /env: small_packs
   - override /catalogue: paper
