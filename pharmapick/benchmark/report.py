@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import shutil
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -37,6 +38,8 @@ from pharmapick.resources import config_dir
 RESAMPLES = 2000
 SCALAR_DIRS = ("eval", "time")
 MIN_SEEDS = 5
+MAX_BATCH = 64
+"""Attempts a run may train past its budget (its last collection batch)."""
 FOCUS = "self_ddpg"
 """The paper's method: each tier's table of it against every other entry."""
 """Seeds an entry needs before the report ranks it against others."""
@@ -94,6 +97,7 @@ def load_runs(runs_root: Path) -> dict[str, list[dict]]:
         except (OSError, ValueError) as err:
             raise ValueError(f"{run} is not a readable benchmark run ({type(err).__name__}: {err})") from None
         rates = [v for _, v in sorted(_scalar(run, "time", "run_attempts_per_s").items()) if v > 0]
+        step = re.search(r"step-(\d+)", str(fresh.get("checkpoint", "")))
         tiers[record["tier"]].append(
             {
                 "dir": run,
@@ -103,6 +107,7 @@ def load_runs(runs_root: Path) -> dict[str, list[dict]]:
                 "fresh": fresh,
                 "curve": _scalar(run, "eval", "success_rate"),
                 "train_wall_s": record.get("train_wall_s"),
+                "attempts": int(step.group(1)) if step else None,  # what the evaluated checkpoint was trained for
                 # the last launch that trained (a finished run launched again logs 0 attempts/s)
                 "attempts_per_s": rates[-1] if rates else None,
             }
@@ -110,13 +115,20 @@ def load_runs(runs_root: Path) -> dict[str, list[dict]]:
     return dict(tiers)
 
 
+def _trained_as_planned(run: dict) -> bool:
+    """The evaluated checkpoint was trained for the protocol's budget (up to one collection batch more): a run
+    directory that held a longer run's checkpoints resumes past the budget and must not enter the tables."""
+    budget, attempts = run["protocol"]["total_attempts"], run["attempts"]
+    return attempts is None or budget <= attempts < budget + MAX_BATCH
+
+
 def _split_protocols(runs: list[dict]) -> tuple[list[dict], list[dict]]:
-    """The runs sharing the tier's most common protocol, and the others (left out of the tables)."""
+    """The runs sharing the tier's most common protocol and trained for its budget, and the others (left out of the
+    tables, by name)."""
     key = [json.dumps(r["protocol"], sort_keys=True) for r in runs]
     common = Counter(key).most_common(1)[0][0]
-    return [r for r, k in zip(runs, key, strict=True) if k == common], [
-        r for r, k in zip(runs, key, strict=True) if k != common
-    ]
+    used = [r for r, k in zip(runs, key, strict=True) if k == common and _trained_as_planned(r)]
+    return used, [r for r in runs if r not in used]
 
 
 # ----------------------------------------------------------------------------------------------------- statistics
@@ -421,12 +433,9 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
             rate = "-" if a is None else f"{a:.1f}"
             lines.append(f"| {e} | {s} | {f:.4f} | {wall} | {rate} |")
     if summary["left_out"]:
-        lines += [
-            "",
-            "Left out (another protocol than the tier's other runs): "
-            + ", ".join(str(r["dir"].name) for r in summary["left_out"])
-            + ".",
-        ]
+        out = [f"{r['dir'].name} (trained {r['attempts']} attempts)" for r in summary["left_out"]]
+        why = "another protocol than the tier's other runs, or trained past its budget"
+        lines += ["", f"Left out ({why}): " + ", ".join(out) + "."]
     return [*lines, ""]
 
 

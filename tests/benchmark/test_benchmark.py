@@ -112,7 +112,7 @@ def test_a_tier_run_ends_with_its_fresh_evaluation_and_publishes_without_checkpo
     assert sorted(loaded["curve"]) == [16, 32] and loaded["fresh"]["episodes"] == 2
 
 
-def _fake_published(root, tier, entry, seed, rate, protocol_changes=None, curve=None):
+def _fake_published(root, tier, entry, seed, rate, protocol_changes=None, curve=None, attempts=None):
     """A published run whose numbers are chosen (the report's statistics are checked against them)."""
     run = root / tier / f"{entry}_s{seed}"
     (run / "eval_fresh").mkdir(parents=True)
@@ -125,6 +125,7 @@ def _fake_published(root, tier, entry, seed, rate, protocol_changes=None, curve=
     (run / "benchmark.json").write_text(json.dumps(record))
     k = round(rate * 400)
     fresh = {"episodes": 400, "success_rate": k / 400, "mispicks": 1, "dispensed_mispicks": 0, "caught_mispicks": 1}
+    fresh["checkpoint"] = f"step-{attempts or proto['total_attempts']:012d}.torchrl"
     fresh["reasons"] = {"success": k, "tilted": 400 - k}
     fresh["per_drug"] = {"eye_drops_5ml": {"episodes": 400, "successes": k}}
     (run / "eval_fresh" / "result.json").write_text(json.dumps(fresh))
@@ -139,9 +140,10 @@ def test_the_report_ranks_entries_with_known_numbers(tmp_path):
         _fake_published(runs, "paper", "td3", seed, s, curve={500: 0.85, 1000: s})
         _fake_published(runs, "paper", "ddpg", seed, w, curve={500: 0.5, 1000: 0.79})
     _fake_published(runs, "paper", "ddpg", 9, 0.1, protocol_changes={"total_attempts": 50})  # another budget
+    _fake_published(runs, "paper", "td3", 8, 1.0, attempts=1504)  # resumed from a longer run's checkpoints
     summary = report.summarise_tier(report.load_runs(runs)["paper"])
     assert summary["order"] == ["td3", "ddpg"]
-    assert [r["dir"].name for r in summary["left_out"]] == ["ddpg_s9"]
+    assert sorted(r["dir"].name for r in summary["left_out"]) == ["ddpg_s9", "td3_s8"]
     td3, ddpg = summary["rows"]["td3"], summary["rows"]["ddpg"]
     assert td3["iqm"] == pytest.approx(iqm(np.array(strong))) and ddpg["iqm"] == pytest.approx(iqm(np.array(weak)))
     assert td3["iqm_ci"][0] <= td3["iqm"] <= td3["iqm_ci"][1]
@@ -155,7 +157,7 @@ def test_the_report_ranks_entries_with_known_numbers(tmp_path):
     path = report.write_report(runs, tmp_path / "docs")
     text = path.read_text()
     assert "**td3** leads" in text and "apart from every other entry's" in text
-    assert "ddpg_s9" in text  # listed as left out
+    assert "ddpg_s9 (trained 50 attempts)" in text and "td3_s8 (trained 1504 attempts)" in text  # listed, left out
     assert (tmp_path / "docs" / "benchmark" / "paper_curves.png").stat().st_size > 1000
     assert "| small_packs | no runs committed |" in text
 
