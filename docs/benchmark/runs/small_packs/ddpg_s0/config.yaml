@@ -175,12 +175,12 @@ perception:
   max_candidates: 32
   selection: random
 trainer:
-  total_attempts: 1500
+  total_attempts: 500
   attempts_per_batch: 16
   warmup_attempts: 160
   updates_per_batch: 4
   batch_size: 64
-  eval_every: 250
+  eval_every: 100
   eval_episodes: 50
   eval_seed: 1000000
   eval_workers: 0

@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=redq
+- seed=0
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=redq
+- seed=4
+- trainer.progress=False

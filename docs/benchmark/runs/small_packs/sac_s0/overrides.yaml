@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=sac
+- seed=0
+- trainer.progress=False

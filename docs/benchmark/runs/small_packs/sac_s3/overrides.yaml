@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=sac
+- seed=3
+- trainer.progress=False

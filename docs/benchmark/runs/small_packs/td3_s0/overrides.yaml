@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=td3
+- seed=0
+- trainer.progress=False

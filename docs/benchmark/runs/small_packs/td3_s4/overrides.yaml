@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=td3
+- seed=4
+- trainer.progress=False
