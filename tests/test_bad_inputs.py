@@ -120,8 +120,8 @@ BAD = [
     (
         "train",
         "algo=ppo",
-        "algo=ppo: unknown option; valid: ddpg, ddpg_online, redq, sac, self_ddpg, self_ddpg_gaussian, self_ddpg_joint_encoder, "
-        "self_ddpg_paper, self_ddpg_tuned, td3",
+        "algo=ppo: unknown option; valid: ddpg, ddpg_online, redq, sac, self_ddpg, self_ddpg_gaussian, "
+        "self_ddpg_joint_encoder, self_ddpg_paper, self_ddpg_tuned, td3",
     ),
     ("train", "robot=ur5", "robot=ur5: unknown option; valid: gantry, panda"),
     ("train", "-m algo=ddpg,ppo", "algo=ppo: unknown option"),
