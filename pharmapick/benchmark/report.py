@@ -40,8 +40,9 @@ SCALAR_DIRS = ("eval", "time")
 MIN_SEEDS = 5
 MAX_BATCH = 64
 """Attempts a run may train past its budget (its last collection batch)."""
-FOCUS = "self_ddpg"
-"""The paper's method: each tier's table of it against every other entry."""
+FOCUS = ("self_ddpg", "self_ddpg_tuned")
+"""The paper's method (as shipped, and as tuned for the benchmark): each tier's table of it against every other
+entry, where it has runs."""
 """Seeds an entry needs before the report ranks it against others."""
 
 
@@ -183,8 +184,8 @@ def iqm_difference(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, 
     return iqm(x) - iqm(y), float(lo), float(hi)
 
 
-def focus_rows(summary: dict, focus: str = FOCUS) -> list[dict]:
-    """``focus`` (self_ddpg, the paper's method) against every other entry of a tier: the IQM difference and
+def focus_rows(summary: dict, focus: str = FOCUS[0]) -> list[dict]:
+    """``focus`` (default self_ddpg, the paper's method) against every other entry of a tier: the IQM difference and
     P(focus > entry), each with its interval, and the verdict they give (ahead, behind, not separated)."""
     rows = summary["rows"]
     if focus not in rows:
@@ -383,15 +384,17 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
             f"| {label} | {len(r['seeds'])} | {r['iqm']:.4f} | {_ci(r['iqm_ci'])} | {r['mean']:.4f} | {per_seed} | "
             f"{_ci(r['pooled_wilson'])} | {poi_s} | {med} ({reach}) | {r['dispensed']} / {r['caught']} |"
         )
-    focus = focus_rows(summary)
-    if focus:
+    for who in FOCUS:
+        focus = focus_rows(summary, who)
+        if not focus:
+            continue
         lines += [
             "",
-            f"{FOCUS} against each entry (IQM difference and P({FOCUS} > entry), stratified-bootstrap 95% "
+            f"{who} against each entry (IQM difference and P({who} > entry), stratified-bootstrap 95% "
             "intervals; ahead / behind: the difference's interval excludes 0):",
             "",
         ]
-        lines += [f"| entry | IQM({FOCUS}) - IQM(entry) | P({FOCUS} > entry) | verdict |", "|---|---|---|---|"]
+        lines += [f"| entry | IQM({who}) - IQM(entry) | P({who} > entry) | verdict |", "|---|---|---|---|"]
         for f in focus:
             d, p_ = f["difference"], f["poi"]
             lines.append(f"| {f['entry']} | {d[0]:+.4f} {_ci(d[1:])} | {p_[0]:.2f} {_ci(p_[1:])} | {f['verdict']} |")

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=self_ddpg_tuned
+- seed=0
+- trainer.progress=False

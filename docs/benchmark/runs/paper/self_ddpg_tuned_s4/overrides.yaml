@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=self_ddpg_tuned
+- seed=4
+- trainer.progress=False

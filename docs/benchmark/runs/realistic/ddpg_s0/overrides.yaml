@@ -1,0 +1,4 @@
+- experiment=benchmark/realistic
+- algo=ddpg
+- seed=0
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/realistic
+- algo=ddpg
+- seed=1
+- trainer.progress=False

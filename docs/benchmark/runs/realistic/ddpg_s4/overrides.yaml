@@ -1,0 +1,4 @@
+- experiment=benchmark/realistic
+- algo=ddpg
+- seed=4
+- trainer.progress=False

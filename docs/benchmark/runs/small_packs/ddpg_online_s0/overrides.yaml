@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=ddpg_online
+- seed=0
+- trainer.progress=False

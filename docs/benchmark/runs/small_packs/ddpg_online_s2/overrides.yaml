@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=ddpg_online
+- seed=2
+- trainer.progress=False

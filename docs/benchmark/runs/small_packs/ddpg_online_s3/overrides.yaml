@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=ddpg_online
+- seed=3
+- trainer.progress=False

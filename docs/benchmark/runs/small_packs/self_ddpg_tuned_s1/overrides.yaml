@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=self_ddpg_tuned
+- seed=1
+- trainer.progress=False

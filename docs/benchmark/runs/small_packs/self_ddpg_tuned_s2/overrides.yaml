@@ -1,0 +1,4 @@
+- experiment=benchmark/small_packs
+- algo=self_ddpg_tuned
+- seed=2
+- trainer.progress=False
