@@ -1,7 +1,7 @@
-# Tuned: self_ddpg acting with its online networks at inference instead of their Polyak averages (tau 0.005). On
-# the benchmark's short budgets the averages lag far behind (500 attempts are ~85 updates: training success 0.8-0.9
-# with the noisy online actor against 0.4-0.5 evaluated with the averages, docs/benchmark.md); both of its parts
-# (adaptive parameter noise, the shared-encoder rule) are kept.
+# Tuned: self_ddpg acting with its online networks at inference instead of their Polyak averages (tau 0.005). It
+# trains exactly as self_ddpg does; on the benchmark's short budgets the averages lag far behind (small_packs, 512
+# attempts, ~85 updates: the same weights score 0.94-0.98 on the periodic scenes acting online, 0.36-0.72 with the
+# averages; docs/results.md section 10). Both of its parts (adaptive parameter noise, the encoder rule) are kept.
 defaults:
   - /schema/algo/self_ddpg@_here_
   - _self_
