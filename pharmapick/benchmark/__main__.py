@@ -5,8 +5,9 @@
   multirun of ``train.py experiment=benchmark/TIER`` over algorithms x seeds, into ``--out/TIER/<algo>_s<seed>``
   (each job trains, then evaluates on the tier's fresh scenes). Launched again, finished runs are kept and cut-off
   ones resume from their last checkpoint. ``--launcher`` is any ``hydra/launcher`` option (joblib: this machine;
-  ``slurm``, ``ray_cluster`` or ``ray``: beyond it); extra arguments are train.py overrides (not the tier's protocol
-  keys, which the report would then mix: rejected).
+  ``slurm``, ``ray_cluster`` or ``ray``: beyond it); extra arguments may be ``logger``, ``recording`` and ``hydra``
+  overrides only: anything else would change what an entry measures under its name (rejected; the report also
+  leaves out a published run with such overrides).
 - ``publish OUT_DIR [--runs docs/benchmark/runs]``: copy each finished run's evaluation scalars, fresh result,
   config and benchmark.json (no checkpoints or MCAP) to the committed results, ``runs/TIER/<algo>_s<seed>``.
 - ``report [--runs docs/benchmark/runs] [--out docs]``: ``benchmark.md`` and its PNGs from the committed results
@@ -24,9 +25,6 @@ from pharmapick.benchmark import protocol
 from pharmapick.resources import config_dir, repository_root
 from pharmapick.training.command_line import group_options
 from pharmapick.validation import OneLineParser
-
-PROTOCOL_KEYS = ("benchmark.", "trainer.", "env.", "catalogue", "detector", "randomization", "perception.", "env=")
-"""Override prefixes that would change a tier's fixed protocol (``run`` refuses them)."""
 
 
 def _options(group: str) -> list[str]:
@@ -51,7 +49,7 @@ def sweep_command(args) -> list[str]:
     root = repository_root()
     if root is None:
         raise ValueError("benchmark run needs a pharmapick checkout (train.py beside pharmapick/): clone it")
-    algos = [a for a in args.algos.split(",") if a]
+    algos = list(dict.fromkeys(a for a in args.algos.split(",") if a))  # each once, in order
     unknown = [a for a in algos if a not in _options("algo")]
     if not algos or unknown:
         bad = unknown[0] if unknown else ""
@@ -59,9 +57,13 @@ def sweep_command(args) -> list[str]:
     launchers = ["basic", "joblib", *_options("hydra/launcher")]
     if args.launcher not in launchers:
         raise ValueError(f"--launcher {args.launcher!r}: choose from {launchers}")
-    fixed = [o for o in args.overrides if o.lstrip("+~").startswith(PROTOCOL_KEYS)]
+    fixed = [o for o in args.overrides if protocol.changes_the_run(o)]
     if fixed:
-        raise ValueError(f"{fixed[0]!r} changes tier {args.tier}'s fixed protocol: add a tier file instead")
+        allowed = ", ".join(f"{p}..." for p in protocol.FREE_PREFIXES)
+        raise ValueError(
+            f"{fixed[0]!r} changes what tier {args.tier} measures under the entry's name: add a tier file or an algo "
+            f"option instead (run takes {allowed} overrides)"
+        )
     seeds = ",".join(str(s) for s in range(args.first_seed, args.first_seed + args.seeds))
     cmd = [sys.executable, str(root / "train.py"), "-m", f"experiment=benchmark/{args.tier}"]
     cmd += [f"algo={','.join(algos)}", f"seed={seeds}", "trainer.progress=false"]
@@ -116,7 +118,7 @@ def parser() -> OneLineParser:
     r.add_argument("--launcher", default="joblib", help="a hydra/launcher option (basic: one job at a time)")
     r.add_argument("--jobs", type=int, default=2, help="joblib: jobs at a time (one core each)")
     r.add_argument("--dry-run", action="store_true", help="print the multirun command only")
-    r.add_argument("overrides", nargs="*", help="train.py overrides outside the tier's protocol (e.g. logger=wandb)")
+    r.add_argument("overrides", nargs="*", help="logger, recording or hydra overrides (e.g. logger=wandb)")
     r.set_defaults(func=_run)
     pub = sub.add_parser("publish", help="copy finished runs' results (no checkpoints) to the committed results")
     pub.add_argument("out_dir", help="a run's --out directory (OUT/TIER/<algo>_s<seed>)")

@@ -20,6 +20,21 @@ from pharmapick.resources import config_dir
 from pharmapick.training.config import benchmark_tiers
 
 TIER_GROUP = "experiment/benchmark"
+RUN_KEYS = ("experiment", "algo", "seed", "trainer.progress")
+"""The overrides ``benchmark run`` itself gives each job."""
+FREE_PREFIXES = ("logger", "recording", "hydra")
+"""Overrides a user may add to a benchmark run: they change where results go, not what is measured."""
+
+
+def override_key(override: str) -> str:
+    """``key`` of ``[+~]key=value``."""
+    return override.lstrip("+~").split("=", 1)[0]
+
+
+def changes_the_run(override: str) -> bool:
+    """Whether ``override`` changes what a tier's run measures (anything but the run's own keys and the free ones)."""
+    key = override_key(override)
+    return key not in RUN_KEYS and not key.startswith(FREE_PREFIXES)
 
 
 def tier_names() -> list[str]:
@@ -84,31 +99,37 @@ def _write_json(path: Path, data: dict) -> None:
 
 def fresh_evaluation(cfg, run_dir: str | Path, entry: str, train_wall_s: float) -> dict:
     """Evaluate the run's final checkpoint on the tier's fresh scenes (``RUN/eval_fresh/result.json``) and write
-    ``RUN/benchmark.json``; returns the evaluation's report. A run whose fresh result is there already for the same
-    protocol (a finished job launched again) is not evaluated twice. ``entry``: the leaderboard's name for the run
-    (its ``algo`` option, e.g. ``self_ddpg_gaussian``)."""
+    ``RUN/benchmark.json``; returns the evaluation's report. ``entry``: the leaderboard's name for the run (its
+    ``algo`` option, e.g. ``self_ddpg_gaussian``); ``train_wall_s``: this launch's training time.
+
+    A fresh result is reused only for the same checkpoint, episodes, first seed and split (a finished job launched
+    again); any other is moved aside, never written over. benchmark.json is written before the evaluation starts, so
+    a job cut off during it keeps the training time of the launch that trained (a relaunch that only evaluates does
+    not replace it; a run resumed mid-training records its last launch's time)."""
     from pharmapick.analysis.evaluate import main as evaluate_main
 
     run_dir = Path(run_dir)
     b = cfg.benchmark
+    checkpoint = (run_dir / "checkpoints" / "last").resolve().name
+    path = run_dir / "benchmark.json"
+    record = json.loads(path.read_text()) if path.is_file() else {}
+    if record.get("checkpoint") != checkpoint:  # this launch trained the checkpoint evaluated
+        record.update({"checkpoint": checkpoint, "train_wall_s": round(train_wall_s, 1)})
+    record.update({"tier": b.tier, "entry": entry, "seed": cfg.seed, "protocol": protocol(cfg)})
+    _write_json(path, record)
     out = run_dir / "eval_fresh"
     result_path = out / "result.json"
-    done = json.loads(result_path.read_text()) if result_path.is_file() else None
-    if done is None or done.get("episodes") != b.fresh_episodes or done.get("first_seed") != b.fresh_seed:
-        if done is not None:  # another protocol's result: kept beside, never written over
+    key = {"checkpoint": checkpoint, "episodes": b.fresh_episodes, "first_seed": b.fresh_seed, "split": b.fresh_split}
+    if not result_path.is_file() or record.get("fresh_key") != key:
+        if result_path.is_file():  # another protocol's or checkpoint's result: kept beside, never written over
             result_path.replace(out / f"result.{time.strftime('%Y%m%d-%H%M%S')}.json")
         argv = [f"checkpoint={run_dir}", f"episodes={b.fresh_episodes}", f"seed={b.fresh_seed}", f"out={out}"]
         argv += ["recording.mode=off", *([f"catalogue.split={b.fresh_split}"] if b.fresh_split else [])]
         start = time.perf_counter()
         if evaluate_main(argv) != 0:
             raise RuntimeError(f"the fresh evaluation of {run_dir} failed (its message is above)")
-        times = {"train_wall_s": round(train_wall_s, 1), "fresh_wall_s": round(time.perf_counter() - start, 1)}
-        done = json.loads(result_path.read_text())
-    else:
-        times = {}  # a finished job launched again: its first launch's times stand
-    path = run_dir / "benchmark.json"
-    record = json.loads(path.read_text()) if path.is_file() else {}
-    record.update({"tier": b.tier, "entry": entry, "seed": cfg.seed, "protocol": protocol(cfg), **times})
+        record.update({"fresh_key": key, "fresh_wall_s": round(time.perf_counter() - start, 1)})
+    done = json.loads(result_path.read_text())
     record["fresh_success_rate"] = done["success_rate"]
     _write_json(path, record)
     return done

@@ -29,21 +29,22 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy import stats
 
 from pharmapick.analysis.compare import iqm
-from pharmapick.benchmark.protocol import tier_description, tier_names
+from pharmapick.benchmark.protocol import changes_the_run, tier_description, tier_names
 from pharmapick.resources import config_dir
 
 RESAMPLES = 2000
 SCALAR_DIRS = ("eval", "time")
 MIN_SEEDS = 5
+"""Seeds an entry needs before the report ranks it against others."""
 MAX_BATCH = 64
 """Attempts a run may train past its budget (its last collection batch)."""
 FOCUS = ("self_ddpg", "self_ddpg_tuned")
 """The paper's method (as shipped, and as tuned for the benchmark): each tier's table of it against every other
 entry, where it has runs."""
-"""Seeds an entry needs before the report ranks it against others."""
 
 
 # ----------------------------------------------------------------------------------------------------- publishing
@@ -95,16 +96,23 @@ def load_runs(runs_root: Path) -> dict[str, list[dict]]:
         try:
             record = json.loads(record_path.read_text())
             fresh = json.loads((run / "eval_fresh" / "result.json").read_text())
-        except (OSError, ValueError) as err:
+            overrides = (
+                yaml.safe_load((run / "overrides.yaml").read_text()) if (run / "overrides.yaml").is_file() else []
+            )
+            config = yaml.safe_load((run / "config.yaml").read_text()) if (run / "config.yaml").is_file() else {}
+            tier, entry, seed, proto = record["tier"], record["entry"], int(record["seed"]), record["protocol"]
+        except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError) as err:
             raise ValueError(f"{run} is not a readable benchmark run ({type(err).__name__}: {err})") from None
         rates = [v for _, v in sorted(_scalar(run, "time", "run_attempts_per_s").items()) if v > 0]
         step = re.search(r"step-(\d+)", str(fresh.get("checkpoint", "")))
-        tiers[record["tier"]].append(
+        tiers[tier].append(
             {
                 "dir": run,
-                "entry": record["entry"],
-                "seed": int(record["seed"]),
-                "protocol": record["protocol"],
+                "entry": entry,
+                "seed": seed,
+                "protocol": proto,
+                "changed_by": [o for o in overrides or [] if changes_the_run(str(o))],
+                "acts_with": _acts_with(config.get("algo", {})),
                 "fresh": fresh,
                 "curve": _scalar(run, "eval", "success_rate"),
                 "train_wall_s": record.get("train_wall_s"),
@@ -116,6 +124,16 @@ def load_runs(runs_root: Path) -> dict[str, list[dict]]:
     return dict(tiers)
 
 
+def _acts_with(algo: dict) -> str:
+    """The networks an entry acts with at evaluation (online, or target: the Polyak averages), from its config."""
+    try:
+        from pharmapick.agents import algorithm
+
+        return algorithm(algo["name"]).config_class.resolve_eval_networks(algo.get("eval_networks"))
+    except (KeyError, ValueError, TypeError):
+        return "?"
+
+
 def _trained_as_planned(run: dict) -> bool:
     """The evaluated checkpoint was trained for the protocol's budget (up to one collection batch more): a run
     directory that held a longer run's checkpoints resumes past the budget and must not enter the tables."""
@@ -123,13 +141,22 @@ def _trained_as_planned(run: dict) -> bool:
     return attempts is None or budget <= attempts < budget + MAX_BATCH
 
 
-def _split_protocols(runs: list[dict]) -> tuple[list[dict], list[dict]]:
-    """The runs sharing the tier's most common protocol and trained for its budget, and the others (left out of the
-    tables, by name)."""
-    key = [json.dumps(r["protocol"], sort_keys=True) for r in runs]
-    common = Counter(key).most_common(1)[0][0]
-    used = [r for r, k in zip(runs, key, strict=True) if k == common and _trained_as_planned(r)]
-    return used, [r for r in runs if r not in used]
+def _split_protocols(runs: list[dict]) -> tuple[list[dict], list[tuple[dict, str]]]:
+    """The runs that share the tier's most common protocol, were trained for its budget and carry no override that
+    changes what they measure; and the others with why (left out of the tables, by name)."""
+    left_out = []
+    for r in runs:
+        if not _trained_as_planned(r):
+            left_out.append((r, f"trained {r['attempts']} attempts"))
+        elif r["changed_by"]:
+            left_out.append((r, f"overrides {', '.join(map(str, r['changed_by']))}"))
+    kept = [r for r in runs if all(r is not o for o, _ in left_out)]
+    if kept:
+        key = [json.dumps(r["protocol"], sort_keys=True) for r in kept]
+        common = Counter(key).most_common(1)[0][0]
+        left_out += [(r, "another protocol") for r, k in zip(kept, key, strict=True) if k != common]
+        kept = [r for r, k in zip(kept, key, strict=True) if k == common]
+    return kept, left_out
 
 
 # ----------------------------------------------------------------------------------------------------- statistics
@@ -188,11 +215,11 @@ def focus_rows(summary: dict, focus: str = FOCUS[0]) -> list[dict]:
     """``focus`` (default self_ddpg, the paper's method) against every other entry of a tier: the IQM difference and
     P(focus > entry), each with its interval, and the verdict they give (ahead, behind, not separated)."""
     rows = summary["rows"]
-    if focus not in rows:
+    if focus not in rows or len(rows[focus]["seeds"]) < MIN_SEEDS:
         return []
     out = []
     for e in summary["order"]:
-        if e == focus:
+        if e == focus or len(rows[e]["seeds"]) < MIN_SEEDS:
             continue
         diff = iqm_difference(rows[focus]["finals"], rows[e]["finals"])
         poi = (
@@ -227,6 +254,7 @@ def summarise_entry(runs: list[dict], threshold: float) -> dict:
     to_threshold = [next((s for s in sorted(r["curve"]) if r["curve"][s] >= threshold), None) for r in runs]
     reached = [s for s in to_threshold if s is not None]
     return {
+        "acts_with": "/".join(sorted({r["acts_with"] for r in runs})),
         "seeds": [r["seed"] for r in runs],
         "finals": finals,
         "iqm": iqm(finals),
@@ -250,6 +278,8 @@ def summarise_entry(runs: list[dict], threshold: float) -> dict:
 def summarise_tier(runs: list[dict]) -> dict:
     """Every entry of one tier, best IQM first, with P(first > other) for each other entry."""
     used, left_out = _split_protocols(runs)
+    if not used:
+        return {"protocol": None, "rows": {}, "order": [], "poi": {}, "left_out": left_out}
     proto = used[0]["protocol"]
     by_entry: dict[str, list[dict]] = defaultdict(list)
     for r in used:
@@ -257,21 +287,28 @@ def summarise_tier(runs: list[dict]) -> dict:
     rows = {e: summarise_entry(rs, proto["threshold"]) for e, rs in by_entry.items()}
     order = sorted(rows, key=lambda e: (-rows[e]["iqm"], -rows[e]["mean"], e))
     best = order[0]
-    poi = {
+    poi = {  # only between entries with enough seeds for an interval to mean something
         e: (
             probability_of_improvement(rows[best]["finals"], rows[e]["finals"]),
             *poi_interval(rows[best]["finals"], rows[e]["finals"]),
         )
         for e in order[1:]
+        if min(len(rows[best]["seeds"]), len(rows[e]["seeds"])) >= MIN_SEEDS
     }
     return {"protocol": proto, "rows": rows, "order": order, "poi": poi, "left_out": left_out}
 
 
 def aggregate(summaries: dict[str, dict]) -> dict[str, tuple[float, float, float]]:
-    """IQM over every tier's seeds (stratified bootstrap interval) for the entries run on every summarised tier."""
+    """IQM over every tier's seeds (stratified bootstrap interval) for the entries run with >= MIN_SEEDS seeds on every
+    tier that has runs (a tier with more seeds weighs more); empty unless at least two entries qualify."""
+    summaries = {t: s for t, s in summaries.items() if s["rows"]}
     if len(summaries) < 2:
         return {}
-    common = set.intersection(*(set(s["rows"]) for s in summaries.values()))
+    common = set.intersection(
+        *({e for e, r in s["rows"].items() if len(r["seeds"]) >= MIN_SEEDS} for s in summaries.values())
+    )
+    if len(common) < 2:
+        return {}  # one entry's pooled score compares with nothing
     out = {}
     for e in sorted(common):
         groups = [s["rows"][e]["finals"] for s in summaries.values()]
@@ -367,9 +404,10 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
         "",
         _verdict(summary),
         "",
-        "| entry | seeds | fresh success IQM | 95% CI (stratified bootstrap) | mean | per seed | pooled Wilson "
+        "| entry | acts with | seeds | fresh success IQM | 95% CI (stratified bootstrap) | mean | per seed "
+        "| Wilson of the pooled episodes "
         f"| P({order[0]} > entry) | attempts to {p['threshold']}: median (per seed) | mis-picks dispensed / caught |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in order:
         r = rows[e]
@@ -381,7 +419,8 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
         reach = ", ".join("never" if s is None else str(s) for s in r["to_threshold"])
         med = "-" if r["median_to_threshold"] is None else f"{r['median_to_threshold']:.0f}"
         lines.append(
-            f"| {label} | {len(r['seeds'])} | {r['iqm']:.4f} | {_ci(r['iqm_ci'])} | {r['mean']:.4f} | {per_seed} | "
+            f"| {label} | {r['acts_with']} | {len(r['seeds'])} | {r['iqm']:.4f} | {_ci(r['iqm_ci'])} "
+            f"| {r['mean']:.4f} | {per_seed} | "
             f"{_ci(r['pooled_wilson'])} | {poi_s} | {med} ({reach}) | {r['dispensed']} / {r['caught']} |"
         )
     for who in FOCUS:
@@ -436,9 +475,8 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
             rate = "-" if a is None else f"{a:.1f}"
             lines.append(f"| {e} | {s} | {f:.4f} | {wall} | {rate} |")
     if summary["left_out"]:
-        out = [f"{r['dir'].name} (trained {r['attempts']} attempts)" for r in summary["left_out"]]
-        why = "another protocol than the tier's other runs, or trained past its budget"
-        lines += ["", f"Left out ({why}): " + ", ".join(out) + "."]
+        out = [f"{r['dir'].name} ({why})" for r, why in summary["left_out"]]
+        lines += ["", "Left out of this tier's tables: " + ", ".join(out) + "."]
     return [*lines, ""]
 
 
@@ -454,7 +492,12 @@ def write_report(runs_root: Path, out: Path) -> Path:
         "Generated by `python -m pharmapick.benchmark report` from the committed runs in "
         f"`{runs_root.as_posix()}` (each run's fresh evaluation, periodic evaluations and times; no checkpoints). "
         "Statistics after Agarwal et al. 2021 (rliable): IQM over seeds, 95% stratified-bootstrap intervals "
-        f"({RESAMPLES} resamples, percentile), probability of improvement. Runs: "
+        f"({RESAMPLES} resamples, percentile), probability of improvement; the IQM is "
+        "`pharmapick.analysis.compare.iqm`, which weights the seeds at the quartiles by the fraction of them inside "
+        "the middle 50% (with 5 seeds: the middle three at 0.3, 0.4, 0.3; rliable's `trim_mean(x, 0.25)` trims "
+        "whole seeds and weighs them 1/3 each). The Wilson interval is of the pooled fresh episodes of those "
+        'checkpoints: it does not include the spread between seeds, which the bootstrap interval does. "acts with": '
+        "the networks an entry is evaluated with (online, or target: the Polyak averages). Runs: "
         "`python -m pharmapick.benchmark run TIER --algos ddpg,td3,sac,self_ddpg --seeds 5`, then "
         "`python -m pharmapick.benchmark publish outputs/benchmark`. A new algorithm enters by adding its module "
         "(`pharmapick/agents/algos/`) and `conf/algo/<name>.yaml`, then running it on the tiers.",
@@ -463,7 +506,9 @@ def write_report(runs_root: Path, out: Path) -> Path:
         "|---|---|---|",
     ]
     for t in sorted(set(tier_names()) | set(summaries)):
-        if t in summaries:
+        if t in summaries and not summaries[t]["rows"]:
+            lines.append(f"| {t} | every published run left out (see its section) | - |")
+        elif t in summaries:
             s = summaries[t]
             counts = ", ".join(f"{e} x {len(s['rows'][e]['seeds'])}" for e in s["order"])
             lines.append(f"| {t} | {len(s['order'])} entries | {counts} |")
@@ -482,6 +527,10 @@ def write_report(runs_root: Path, out: Path) -> Path:
         lines += [f"| {e} | {v[0]:.4f} | {_ci(v[1:])} |" for e, v in agg.items()]
     lines.append("")
     for t, s in summaries.items():
+        if not s["rows"]:
+            out_ = [f"{r['dir'].name} ({why})" for r, why in s["left_out"]]
+            lines += [f"## Tier `{t}`", "", "Every published run is left out: " + ", ".join(out_) + ".", ""]
+            continue
         png = plot_tier(t, s, out / "benchmark")
         lines += tier_markdown(t, s, png, out)
     path = out / "benchmark.md"

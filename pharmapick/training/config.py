@@ -246,7 +246,7 @@ class BenchmarkConfig:
     tier: str | None = setting(None, choices=benchmark_tiers)
     """The tier's name (set by its experiment file; null: not a benchmark run, no fresh evaluation)."""
     fresh_episodes: int = setting(400, ge=1)
-    """Fresh evaluation attempts per run (400: a Wilson lower bound of ~0.98 at 1.00, ~0.93 at 0.95)."""
+    """Fresh evaluation attempts per run (400: a Wilson lower bound of 0.990 at 1.00, 0.924 at 0.95)."""
     fresh_seed: int = setting(7_000_000, ge=0)
     """First fresh evaluation seed (each tier its own range; training, periodic and fresh scenes never overlap)."""
     fresh_split: str | None = setting(None, choices=("train", "heldout", "all"))

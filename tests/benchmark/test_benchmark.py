@@ -70,8 +70,10 @@ def test_run_builds_one_multirun_over_algorithms_and_seeds(capsys):
     [
         (["run", "nope"], "unknown benchmark tier 'nope'"),
         (["run", "paper", "--algos", "dqn"], "unknown algorithm 'dqn'"),
-        (["run", "paper", "trainer.total_attempts=10"], "changes tier paper's fixed protocol"),
-        (["run", "paper", "env=clutter"], "changes tier paper's fixed protocol"),
+        (["run", "paper", "trainer.total_attempts=10"], "changes what tier paper measures"),
+        (["run", "paper", "env=clutter"], "changes what tier paper measures"),
+        (["run", "paper", "algo.tau=0.5"], "changes what tier paper measures"),
+        (["run", "paper", "noise=ou"], "changes what tier paper measures"),
         (["run", "paper", "--seeds", "0"], "--seeds must be >= 1"),
         (["run", "paper", "--launcher", "mpi"], "--launcher 'mpi'"),
         (["report", "--runs", "/nonexistent/runs"], "holds no published benchmark runs"),
@@ -102,6 +104,7 @@ def test_a_tier_run_ends_with_its_fresh_evaluation_and_publishes_without_checkpo
     protocol.fresh_evaluation(compose_config([*args, "benchmark.fresh_episodes=2"]), run, "self_ddpg", 1.0)
     assert json.loads((run / "eval_fresh" / "result.json").read_text())["episodes"] == 2
     assert len(list((run / "eval_fresh").glob("result.*.json"))) == 1
+    assert json.loads((run / "benchmark.json").read_text())["train_wall_s"] == 12.5  # the training's time stands
 
     copies = report.publish(tmp_path / "out", tmp_path / "runs")
     assert copies == [tmp_path / "runs" / "small_packs" / "self_ddpg_s0"]
@@ -143,7 +146,10 @@ def test_the_report_ranks_entries_with_known_numbers(tmp_path):
     _fake_published(runs, "paper", "td3", 8, 1.0, attempts=1504)  # resumed from a longer run's checkpoints
     summary = report.summarise_tier(report.load_runs(runs)["paper"])
     assert summary["order"] == ["td3", "ddpg"]
-    assert sorted(r["dir"].name for r in summary["left_out"]) == ["ddpg_s9", "td3_s8"]
+    assert sorted((r["dir"].name, why) for r, why in summary["left_out"]) == [
+        ("ddpg_s9", "another protocol"),
+        ("td3_s8", "trained 1504 attempts"),
+    ]
     td3, ddpg = summary["rows"]["td3"], summary["rows"]["ddpg"]
     assert td3["iqm"] == pytest.approx(iqm(np.array(strong))) and ddpg["iqm"] == pytest.approx(iqm(np.array(weak)))
     assert td3["iqm_ci"][0] <= td3["iqm"] <= td3["iqm_ci"][1]
@@ -157,7 +163,7 @@ def test_the_report_ranks_entries_with_known_numbers(tmp_path):
     path = report.write_report(runs, tmp_path / "docs")
     text = path.read_text()
     assert "**td3** leads" in text and "apart from every other entry's" in text
-    assert "ddpg_s9 (trained 50 attempts)" in text and "td3_s8 (trained 1504 attempts)" in text  # listed, left out
+    assert "ddpg_s9 (another protocol)" in text and "td3_s8 (trained 1504 attempts)" in text  # listed, left out
     assert (tmp_path / "docs" / "benchmark" / "paper_curves.png").stat().st_size > 1000
     assert "| small_packs | no runs committed |" in text
 
@@ -181,6 +187,22 @@ def test_fewer_than_five_seeds_claim_no_ranking(tmp_path):
         _fake_published(tmp_path, "paper", "sac", seed, 0.5)
     summary = report.summarise_tier(report.load_runs(tmp_path)["paper"])
     assert "no ranking is claimed" in report._verdict(summary)
+    # and no interval that two seeds cannot give: no focus table, no probability of improvement, no aggregate
+    _fake_published(tmp_path, "paper", "self_ddpg", 0, 0.7)
+    summary = report.summarise_tier(report.load_runs(tmp_path)["paper"])
+    assert report.focus_rows(summary) == [] and summary["poi"] == {}
+    assert report.aggregate({"paper": summary, "other": summary}) == {}
+
+
+def test_a_published_run_with_an_override_that_changes_it_is_left_out(tmp_path):
+    for seed in range(5):
+        _fake_published(tmp_path, "paper", "td3", seed, 0.9)
+    (tmp_path / "paper" / "td3_s4" / "overrides.yaml").write_text(
+        "- algo=td3\n- seed=4\n- algo.tau=0.5\n- logger=csv\n"
+    )
+    summary = report.summarise_tier(report.load_runs(tmp_path)["paper"])
+    assert [(r["dir"].name, why) for r, why in summary["left_out"]] == [("td3_s4", "overrides algo.tau=0.5")]
+    assert summary["rows"]["td3"]["seeds"] == [0, 1, 2, 3]
 
 
 @pytest.mark.slow

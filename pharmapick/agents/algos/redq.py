@@ -40,6 +40,10 @@ class REDQConfig(AlgoConfig):
     """Keep the temperature fixed at alpha_init."""
     lr_alpha: float = setting(3e-4, gt=0)
     """Temperature learning rate."""
+    min_alpha: float = setting(0.1, gt=0)
+    """Lower clamp of the temperature (REDQLoss always clamps; SAC's loss here does not)."""
+    max_alpha: float = setting(10.0, gt=0)
+    """Upper clamp of the temperature."""
 
     def constraints(self) -> Iterator[Violation]:
         yield from super().constraints()
@@ -68,6 +72,8 @@ class REDQ(Agent):
             sub_sample_len=cfg.sub_sample_len,
             loss_function=cfg.loss_function,
             alpha_init=cfg.alpha_init,
+            min_alpha=cfg.min_alpha,
+            max_alpha=cfg.max_alpha,
             fixed_alpha=cfg.fixed_alpha,
             action_spec=action_spec,
             deactivate_vmap=True,  # a loop over the critics: the encoders' feature reuse needs real tensors
@@ -96,7 +102,7 @@ class REDQ(Agent):
             "train/actor_updated": torch.ones(()),
             "train/q_mean": losses["q_value"].mean(),
             "train/target_mean": losses["target_value"].detach().float().mean(),
-            "train/td_error": batch.get("td_error").float().pow(2).mean(),
+            "train/td_error": batch.get("td_error").float().mean(),  # REDQLoss writes the squared error already
         }
 
     def q_value(self, td: TensorDictBase) -> torch.Tensor:
