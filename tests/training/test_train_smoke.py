@@ -16,6 +16,10 @@ from pharmapick.recording import TOPIC_SCHEMAS, read_log
 from pharmapick.training.checkpoint import load_checkpoint
 from pharmapick.training.command_line import check_overrides
 
+ALGO_OPTIONS = ", ".join(sorted(p.stem for p in (ROOT / "conf" / "algo").glob("*.yaml")))
+"""conf/algo's options as the one-line errors and --help list them (the algorithms, their variants and ablations)."""
+assert {"ddpg", "td3", "sac", "self_ddpg", "redq", "self_ddpg_paper"} <= set(ALGO_OPTIONS.split(", "))
+
 
 def _scalar(run_dir: Path, name: str) -> list[tuple[int, float]]:
     path = next(run_dir.glob(f"logs/**/scalars/{name}.csv"))
@@ -87,9 +91,7 @@ def test_multirun_two_seeds(tmp_path, tiny):
 def test_bad_override_is_a_one_line_error(tmp_path):
     proc = run_cli(["algo=ppo", f"hydra.run.dir={tmp_path}"], check=False)
     assert proc.returncode == 2
-    assert proc.stderr.splitlines() == [
-        "error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"
-    ]
+    assert proc.stderr.splitlines() == [f"error: algo=ppo: unknown option; valid: {ALGO_OPTIONS}"]
     msg = check_overrides(["trainer.total_attempts=many"], ROOT / "conf")  # the same check, in this process
     assert "could not be converted to Integer" in msg and "\n" not in msg
 
@@ -157,9 +159,7 @@ def test_a_mistyped_option_is_answered_before_the_heavy_imports():
     )
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.stdout.strip().splitlines()[-1] == "2 []", proc.stdout + proc.stderr
-    assert proc.stderr.strip().splitlines() == [
-        "error: algo=ppo: unknown option; valid: ddpg, sac, self_ddpg, self_ddpg_paper, td3"
-    ]
+    assert proc.stderr.strip().splitlines() == [f"error: algo=ppo: unknown option; valid: {ALGO_OPTIONS}"]
 
 
 def test_algorithm_fields_are_typed_per_algorithm():
@@ -183,7 +183,7 @@ def test_help_lists_groups(capsys, monkeypatch):
     assert exit_.value.code == 0
     out = capsys.readouterr().out
     groups = {line.split(":")[0]: line.split(":", 1)[1].strip() for line in out.splitlines() if ": " in line}
-    assert groups["algo"] == "ddpg, sac, self_ddpg, self_ddpg_paper, td3"
+    assert groups["algo"] == ALGO_OPTIONS
     for option in ("clutter", "identical_pair", "multi_drug", "single_drug"):
         assert option in groups["env"].split(", ")
     assert groups["robot"] == "gantry, panda"
