@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=redq
+- seed=0
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=redq
+- seed=1
+- trainer.progress=False

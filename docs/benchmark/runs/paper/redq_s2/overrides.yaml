@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=redq
+- seed=2
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=redq
+- seed=3
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/paper
+- algo=redq
+- seed=4
+- trainer.progress=False

@@ -1,0 +1,4 @@
+- experiment=benchmark/realistic
+- algo=self_ddpg
+- seed=3
+- trainer.progress=False
