@@ -212,13 +212,14 @@ class Agent:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`state_dict` saved (raises if it came from another algorithm)."""
+        """Restore what :meth:`state_dict` saved (raises if it came from another algorithm). A state without
+        ``optimizers`` (a policy pack for inference, :mod:`pharmapick.deploy.pack`) leaves the optimisers fresh."""
         if state["algo"] != self.name:
             raise ValueError(f"checkpoint is for algo '{state['algo']}', this agent is '{self.name}'")
         self.loss.load_state_dict(state["loss"])
         if self.noise is not None:
             self.noise.load_state_dict(state["noise"])
-        for key, opt in self.optimizers.items():
+        for key, opt in self.optimizers.items() if "optimizers" in state else ():
             # torch.optim keeps the loaded moment tensors as-is: copy so an in-memory state is not aliased.
             opt.load_state_dict(copy.deepcopy(state["optimizers"][key]))
         self.num_updates = int(state["num_updates"])

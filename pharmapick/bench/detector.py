@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import torch
 
-from pharmapick.envs.stack import DetectorConfig
+from pharmapick.perception.config import DetectorConfig
 from pharmapick.perception.detector.data import CATALOGUES, DATA_SCENES
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, TrainConfig

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import torch
 
-from pharmapick.envs.stack import DetectorConfig, PerceptionConfig
+from pharmapick.perception.config import DetectorConfig, PerceptionConfig
 from pharmapick.perception.detectors import Frame
 from pharmapick.perception.regions import extract_candidates
 from pharmapick.sim.scenes import SCENES, SceneConfig
@@ -96,7 +96,7 @@ def _default_scorer(crop_size: int):
 
 def run(args: argparse.Namespace) -> dict:
     """Time detect + candidates + batched scoring per image; returns the figures as a dict."""
-    from pharmapick.envs.stack import make_detector
+    from pharmapick.perception.config import make_detector
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)

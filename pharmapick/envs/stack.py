@@ -3,163 +3,27 @@
 ``make_perception_env`` returns ``TransformedEnv(PharmacyPickEnv, Compose(CandidateRegions, GraspActionMapping))``:
 the policy sees ``observation`` (one candidate crop, [4, S, S]) plus all ``candidates`` for critic-argmax
 selection, and acts with the paper's 6-d action in [-1, 1] that the action mapping turns into the world grasp
-pose the simulation executes. The detector is looked up by name in :data:`DETECTORS` (adding one is one function
-decorated with :func:`register_detector`).
+pose the simulation executes. The detector is looked up by name in
+:data:`~pharmapick.perception.config.DETECTORS` (perception's settings and registry live in
+:mod:`pharmapick.perception.config`, which needs no simulator).
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, fields
 
-import numpy as np
 from torchrl.envs import Compose, TransformedEnv
 
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
-from pharmapick.perception.action_mapping import ActionMappingConfig
 from pharmapick.perception.codes import CodeIdentifier
-from pharmapick.perception.detectors import (
-    LEARNED_RUNTIMES,
-    DepthDetector,
-    DrugDescriptor,
-    Frame,
-    OracleDetector,
-    OracleErrorModel,
-)
-from pharmapick.perception.regions import crop_pool_problem
-from pharmapick.perception.transforms import SELECTIONS, CandidateRegions, GraspActionMapping
+from pharmapick.perception.config import PerceptionConfig, make_detector
+from pharmapick.perception.transforms import CandidateRegions, GraspActionMapping
 from pharmapick.seeding import stack_seeds
-from pharmapick.sim.catalogue import Catalogue
-from pharmapick.validation import Violation, setting
-
-
-@dataclass
-class DetectorConfig(OracleErrorModel):
-    """Which detector finds the drugs and how wrong it is allowed to be (the oracle's error model fields)."""
-
-    name: str = setting("oracle", choices=lambda: tuple(DETECTORS))
-    """'oracle' (instance segmentation + an error model standing in for YOLOv3), 'depth' (OpenCV only) or
-    'learned' (a network trained on the simulator's renders, perception/detector/model.py: no simulator state)."""
-    weights: str | None = setting(None, path="file", suffix=".pt")
-    """The learned detector's weights (a .pt with its .json beside it); null: the shipped default
-    (pharmapick/perception/detector/weights/learned_detector.pt). Other detectors ignore it."""
-    runtime: str = setting("auto", choices=LEARNED_RUNTIMES)
-    """How the learned detector runs: auto (onnxruntime where the weights' ONNX export lies beside them, made by
-    python -m pharmapick.perception.detector.export; torch otherwise), torch, or onnxruntime (an error without the
-    export). The two give the same detections (outputs within 1e-5); onnxruntime is ~1 ms faster per image."""
-
-    def error_model(self) -> OracleErrorModel:
-        """The oracle's error model with these settings."""
-        return _as(OracleErrorModel, self)
-
-
-@dataclass
-class PerceptionConfig(ActionMappingConfig):
-    """Candidate regions and action mapping (the paper's Eq. 1-6); the action mapping's ranges (depth_range_m,
-    depth_offset_m, footprint_scale, size_range, angle_range) are ActionMappingConfig's fields and defaults."""
-
-    detector: DetectorConfig = field(default_factory=DetectorConfig)
-    spacing_px: int = setting(10, ge=1)
-    """A candidate every this many boundary pixels (the paper's 10)."""
-    crop_size: int = setting(64, ge=1)
-    """Side of each candidate crop as cut from the image (pixels)."""
-    crop_pool: int = setting(2, ge=1)
-    """Max-pool kernel applied to each crop when it is cut: the networks, the replay buffer and checkpoints see
-    crop_size // crop_pool pixels (32 by default; the paper's encoder max-pools its input the same way)."""
-    box_channels: bool = True
-    """Append the four box-context channels to every crop (where the crop sits on the detected box, in action
-    units; see perception/regions.py). False gives the paper's plain RGB-D crop."""
-    max_candidates: int = setting(32, ge=1)
-    """Candidates per image are padded/truncated to this many."""
-    selection: str = setting("random", choices=SELECTIONS)
-    """Training-time choice of the candidate the policy acts in: 'random' or 'first'."""
-
-    def constraints(self) -> Iterator[Violation]:
-        """The crop pool divides the crop."""
-        problem = crop_pool_problem(self.crop_size, self.crop_pool)
-        if problem is not None:
-            yield Violation("crop_pool", self.crop_pool, problem)
-
-    def action_mapping(self) -> ActionMappingConfig:
-        """The action mapping's ranges from this config."""
-        return _as(ActionMappingConfig, self)
-
-
-def _as(cls, cfg):
-    """An instance of dataclass `cls` with `cfg`'s values of cls's fields (cfg is a subclass instance)."""
-    return cls(**{f.name: getattr(cfg, f.name) for f in fields(cls)})
-
-
-# A flat top face under the scene's lights renders ~1.15x brighter than its configured colour (measured on
-# the default scene; see tests/perception/test_sim_perception.py).
-LABEL_GAIN = 1.15
-
-
-def drug_descriptors(catalogue: Catalogue, gain: float = LABEL_GAIN) -> list[DrugDescriptor]:
-    """Teach-in data for the depth detector: each drug's label colour as rendered, and its box size."""
-    return [
-        DrugDescriptor(rgb=tuple(np.clip(np.asarray(d.label_color) * gain, 0, 1)), size=d.size_m, name=d.name)
-        for d in catalogue.drugs
-    ]
-
 
 DEPTH_DETECTOR_LAYOUTS = ("scatter",)
 """The scene layouts the depth detector is for: it segments packs by their height above the table and colour, so
 touching packs (``clutter``) merge (success 0.02 there, 165 of 200 perception_failed)."""
 _LOG = logging.getLogger("pharmapick.perception")
-
-Detector = Callable[[Frame], list]
-"""What ``CandidateRegions`` calls: ``detector(frame) -> list of detections`` (boxes with a drug and a confidence)."""
-DetectorBuilder = Callable[[DetectorConfig, Catalogue, int | None], Detector]
-"""(config, the scene's catalogue, seed) -> a detector."""
-
-DETECTORS: dict[str, DetectorBuilder] = {}
-"""Registered detectors by name, in registration order (filled by :func:`register_detector`)."""
-
-
-def register_detector(name: str) -> Callable[[DetectorBuilder], DetectorBuilder]:
-    """Function decorator: enter a detector builder in :data:`DETECTORS` under ``name``."""
-
-    def enter(build: DetectorBuilder) -> DetectorBuilder:
-        DETECTORS[name] = build
-        return build
-
-    return enter
-
-
-def make_detector(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None = None) -> Detector:
-    """Build the configured detector; an unknown name lists the valid ones."""
-    build = DETECTORS.get(cfg.name)
-    if build is None:
-        raise ValueError(f"unknown detector {cfg.name!r}; valid detectors: {', '.join(DETECTORS)}")
-    return build(cfg, catalogue, seed)
-
-
-@register_detector("oracle")
-def _oracle(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> OracleDetector:
-    return OracleDetector(error=cfg.error_model(), seed=seed)
-
-
-@register_detector("depth")
-def _depth(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> DepthDetector:
-    return DepthDetector(drug_descriptors(catalogue), table_from="geometry")
-
-
-@register_detector("learned")
-def _learned(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Detector:
-    from pharmapick.perception.detector.model import LearnedDetector, agnostic_weights_path  # only when chosen
-
-    weights = cfg.weights
-    if weights is None and catalogue.coded:  # packs carry codes: the class-agnostic detector finds them
-        weights = str(agnostic_weights_path())
-    detector = LearnedDetector.from_weights(weights, n_drugs=len(catalogue), runtime=cfg.runtime)
-    if detector.agnostic and not catalogue.coded:
-        raise ValueError(
-            f"perception.detector.weights={weights}: class-agnostic weights name no drug; they need packs with printed "
-            "codes (catalogue=generated)"
-        )
-    return detector
 
 
 def make_perception_env(

@@ -184,8 +184,9 @@ class CandidateRegions(Transform):
             self._table_cache = (key, frame.table_depth())
         return self._table_cache[1]
 
-    def _frame(self, obs: dict[str, np.ndarray], skip: bool = False) -> dict[str, np.ndarray]:
-        """All output arrays for one unbatched observation (zeros and NO_DEPTH status when `skip`)."""
+    def perceive(self, obs: dict[str, np.ndarray], skip: bool = False) -> dict[str, np.ndarray]:
+        """All output arrays for one unbatched observation (zeros and NO_DEPTH status when `skip`): what the env step
+        writes, and what :class:`pharmapick.deploy.GraspPlanner` reads for a camera frame."""
         Km, Dm = self.max_candidates, self.max_detections
         if "episode" in obs and not skip:
             self._seed_episode(int(np.ravel(obs["episode"])[0]))
@@ -258,7 +259,7 @@ class CandidateRegions(Transform):
         done = done.reshape(-1).tolist() if done is not None else [False] * flat.shape[0]
         # A terminal observation is never acted on (nor bootstrapped from): skip its perception work.
         arrays = {k: _np(flat.get(k)) for k in keys}  # one conversion per key, not per key and frame
-        results = [self._frame({k: v[i] for k, v in arrays.items()}, skip=done[i]) for i in range(flat.shape[0])]
+        results = [self.perceive({k: v[i] for k, v in arrays.items()}, skip=done[i]) for i in range(flat.shape[0])]
         device = next_tensordict.device
         for key in results[0]:
             stacked = torch.from_numpy(np.stack([r[key] for r in results]))

@@ -26,7 +26,7 @@ from hydra.core.config_store import ConfigStore
 
 from pharmapick.agents import ALGORITHMS, AlgoConfig
 from pharmapick.agents.networks import min_crop_side
-from pharmapick.envs.stack import PerceptionConfig
+from pharmapick.perception.config import PerceptionConfig
 from pharmapick.recording.writer import MODES as RECORDER_MODES
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.outcomes import GraspCriteria

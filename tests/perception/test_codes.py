@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
+from pharmapick.envs.stack import make_perception_env
 from pharmapick.gs1 import PackCode
+from pharmapick.perception.config import DetectorConfig, PerceptionConfig
 from pharmapick.perception.detectors import ORACLE_EXACT
 from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue, DrugSpec, Lot

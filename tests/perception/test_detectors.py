@@ -114,7 +114,7 @@ def test_depth_detector_sees_only_top_of_stack():
 
 
 def test_the_detector_registry_builds_each_by_name_and_lists_the_valid_ones():
-    from pharmapick.envs.stack import DETECTORS, DetectorConfig, make_detector
+    from pharmapick.perception.config import DETECTORS, DetectorConfig, make_detector
     from pharmapick.sim.catalogue import Catalogue
     from pharmapick.validation import validate
 
@@ -134,7 +134,7 @@ def test_the_detector_registry_builds_each_by_name_and_lists_the_valid_ones():
 
 
 def test_a_new_detector_is_one_registered_builder():
-    from pharmapick.envs.stack import DETECTORS, DetectorConfig, make_detector, register_detector
+    from pharmapick.perception.config import DETECTORS, DetectorConfig, make_detector, register_detector
     from pharmapick.sim.catalogue import Catalogue
     from pharmapick.validation import validate
 

@@ -8,8 +8,9 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
-from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
+from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.camera import TopDownCamera
+from pharmapick.perception.config import DetectorConfig, PerceptionConfig
 from pharmapick.perception.detector.data import main as data_main
 from pharmapick.perception.detector.data import render_scene, top_face_corners, true_boxes
 from pharmapick.perception.detector.metrics import match_frame

@@ -6,8 +6,9 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from pharmapick.envs import make_env
-from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, drug_descriptors, make_perception_env
+from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.action_mapping import grasp_to_action
+from pharmapick.perception.config import DetectorConfig, PerceptionConfig, drug_descriptors
 from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, Frame, OracleDetector
 from pharmapick.perception.grasp_metrics import rect_iou
 from pharmapick.seeding import stack_seeds

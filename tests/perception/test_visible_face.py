@@ -70,7 +70,8 @@ def test_the_mapped_grasp_lands_on_the_visible_face():
 
 @pytest.mark.parametrize("scene", ["clutter"])
 def test_with_snapping_every_random_grasp_in_clutter_lands_on_the_requested_packs_visible_face(scene):
-    from pharmapick.envs.stack import DetectorConfig, PerceptionConfig, make_perception_env
+    from pharmapick.envs.stack import make_perception_env
+    from pharmapick.perception.config import DetectorConfig, PerceptionConfig
 
     exact = DetectorConfig(centre_px=0.0, scale=0.0, angle_deg=0.0, miss_prob=0.0)
     env = make_perception_env(scene, "gantry", seed=3, perception=PerceptionConfig(detector=exact, snap_to_face=True))
@@ -95,7 +96,8 @@ def test_with_snapping_every_random_grasp_in_clutter_lands_on_the_requested_pack
 
 
 def test_in_clutter_the_candidates_lie_on_the_requested_packs_visible_face():
-    from pharmapick.envs.stack import PerceptionConfig, make_perception_env
+    from pharmapick.envs.stack import make_perception_env
+    from pharmapick.perception.config import PerceptionConfig
 
     env = make_perception_env("clutter", "gantry", seed=5, perception=PerceptionConfig())
     try:

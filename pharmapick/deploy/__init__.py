@@ -1,0 +1,13 @@
+"""From a trained checkpoint to a robot: the grasp planner (:class:`GraspPlanner`), camera frames from files
+(:mod:`~pharmapick.deploy.frames`), policy packs (:mod:`~pharmapick.deploy.pack`), the policy on onnxruntime
+(:mod:`~pharmapick.deploy.onnx_policy`), the inference server (:mod:`~pharmapick.deploy.server`,
+``pharmapick-serve``) and ``python -m pharmapick.deploy plan|pack|frames``.
+
+Importing it imports neither robosuite nor MuJoCo, nor any simulator module of pharmapick (tested); only
+``python -m pharmapick.deploy frames`` (renders frames from the simulated cell) needs them.
+"""
+
+from pharmapick.deploy.frames import CameraFrame, load_frame, resize_frame, save_frame
+from pharmapick.deploy.planner import Grasp, GraspPlanner, Plan
+
+__all__ = ["CameraFrame", "Grasp", "GraspPlanner", "Plan", "load_frame", "resize_frame", "save_frame"]

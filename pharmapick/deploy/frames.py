@@ -1,0 +1,182 @@
+"""Camera frames from files, in one documented format (what ``python -m pharmapick.deploy plan`` and the server read).
+
+A frame is three files:
+
+* ``rgb``: a PNG or JPEG (8-bit colour), or a ``.npy`` uint8 [H, W, 3] array (RGB order);
+* ``depth``: a 16-bit single-channel PNG of z-depth in units of ``depth_scale`` metres (a RealSense-style depth
+  PNG: millimetres by default; 0 = no reading), or a ``.npy`` float32 [H, W] array in metres (0 or NaN = no reading);
+* ``camera``: a JSON object with ``K`` (3x3 intrinsics, pixels; or ``fx``, ``fy``, ``cx``, ``cy``),
+  ``T_world_cam`` (4x4 world-from-camera, OpenCV camera axes: x right, y down, z forward), optionally
+  ``depth_scale`` (metres per depth PNG unit, default 0.001) and ``table_height`` (the table plane's world z in
+  metres; without it a plane is fitted to the depth).
+
+:func:`save_frame` writes the format (``python -m pharmapick.deploy frames`` renders sample frames from the
+simulated cell with it), :func:`load_frame` reads it, :func:`resize_frame` rescales a frame and its K.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+__all__ = ["CameraFrame", "decode_depth", "decode_rgb", "load_frame", "parse_camera", "resize_frame", "save_frame"]
+
+DEFAULT_DEPTH_SCALE = 0.001
+"""Metres per unit of a 16-bit depth PNG (millimetres, as RealSense and most RGB-D SDKs write them)."""
+
+
+@dataclass
+class CameraFrame:
+    """A frame as :meth:`~pharmapick.deploy.GraspPlanner.plan` takes it."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    K: np.ndarray
+    T_world_cam: np.ndarray
+    table_height: float | None = None
+
+
+def decode_rgb(data: bytes, name: str = "rgb") -> np.ndarray:
+    """RGB uint8 [H, W, 3] from PNG/JPEG bytes or ``.npy`` bytes; unreadable: a one-line ValueError."""
+    if data[:6] == b"\x93NUMPY":
+        arr = _npy(data, name)
+        if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
+            raise ValueError(f"{name}: a .npy rgb must be uint8 [H, W, 3], got {arr.dtype} {list(arr.shape)}")
+        return arr
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError(f"{name}: not a PNG/JPEG image nor a .npy array")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def decode_depth(data: bytes, depth_scale: float = DEFAULT_DEPTH_SCALE, name: str = "depth") -> np.ndarray:
+    """Depth float32 [H, W] in metres (NaN where there is no reading) from a 16-bit PNG or ``.npy`` bytes."""
+    if data[:6] == b"\x93NUMPY":
+        arr = _npy(data, name)
+        if not np.issubdtype(arr.dtype, np.floating):
+            raise ValueError(f"{name}: a .npy depth must be float metres, got {arr.dtype}")
+        return arr.astype(np.float32, copy=False)
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise ValueError(f"{name}: not a PNG image nor a .npy array")
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise ValueError(
+            f"{name}: a depth PNG must be 16-bit single-channel, got {img.dtype} with shape {list(img.shape)}"
+        )
+    depth = img.astype(np.float32) * np.float32(depth_scale)
+    depth[img == 0] = np.nan
+    return depth
+
+
+def _npy(data: bytes, name: str) -> np.ndarray:
+    import io
+
+    try:
+        return np.load(io.BytesIO(data), allow_pickle=False)
+    except ValueError as err:
+        raise ValueError(f"{name}: unreadable .npy ({' '.join(str(err).split())[:120]})") from None
+
+
+def parse_camera(obj: dict) -> tuple[np.ndarray, np.ndarray, float, float | None]:
+    """(K, T_world_cam, depth_scale, table_height) of a camera JSON object; a missing or malformed key: one line."""
+    if not isinstance(obj, dict):
+        raise ValueError("camera must be a JSON object with K (or fx, fy, cx, cy) and T_world_cam")
+    try:
+        if "K" in obj:
+            K = np.asarray(obj["K"], dtype=np.float64)
+        elif all(k in obj for k in ("fx", "fy", "cx", "cy")):
+            K = np.array([[obj["fx"], 0, obj["cx"]], [0, obj["fy"], obj["cy"]], [0, 0, 1]], dtype=np.float64)
+        else:
+            raise ValueError("camera needs K (3x3) or fx, fy, cx, cy")
+        if "T_world_cam" not in obj:
+            raise ValueError("camera needs T_world_cam (4x4 world-from-camera)")
+        T = np.asarray(obj["T_world_cam"], dtype=np.float64)
+        scale = float(obj.get("depth_scale", DEFAULT_DEPTH_SCALE))
+        table = obj.get("table_height")
+        table = None if table is None else float(table)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"camera: {' '.join(str(err).split())[:160]}") from None
+    if K.shape != (3, 3) or T.shape != (4, 4):
+        raise ValueError(f"camera: K must be 3x3 and T_world_cam 4x4, got {list(K.shape)} and {list(T.shape)}")
+    if not scale > 0:
+        raise ValueError(f"camera: depth_scale must be > 0 metres per unit, got {scale}")
+    return K, T, scale, table
+
+
+def load_frame(rgb: str | Path, depth: str | Path, camera: str | Path) -> CameraFrame:
+    """Read a frame from its three files (see the module docstring)."""
+    for p in (rgb, depth, camera):
+        if not Path(p).is_file():
+            raise FileNotFoundError(f"{p} not found")
+    try:
+        cam = json.loads(Path(camera).read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{camera} is not valid JSON ({err.msg} at line {err.lineno})") from None
+    K, T, scale, table = parse_camera(cam)
+    return CameraFrame(
+        decode_rgb(Path(rgb).read_bytes(), str(rgb)),
+        decode_depth(Path(depth).read_bytes(), scale, str(depth)),
+        K,
+        T,
+        table,
+    )
+
+
+def encode_depth_png(depth: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> bytes:
+    """A 16-bit depth PNG of ``depth`` (metres; non-finite or <= 0 -> 0, no reading)."""
+    d = np.asarray(depth, np.float64)
+    units = np.where(np.isfinite(d) & (d > 0), np.rint(d / depth_scale), 0)
+    if units.max(initial=0) > 65535:
+        raise ValueError(
+            f"depth up to {d[np.isfinite(d)].max():.2f} m overflows a 16-bit PNG at depth_scale={depth_scale}"
+        )
+    ok, buf = cv2.imencode(".png", units.astype(np.uint16))
+    assert ok
+    return buf.tobytes()
+
+
+def save_frame(
+    directory: str | Path,
+    name: str,
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    K: np.ndarray,
+    T_world_cam: np.ndarray,
+    table_height: float | None = None,
+    depth_scale: float = DEFAULT_DEPTH_SCALE,
+) -> dict[str, Path]:
+    """Write ``<name>_rgb.png``, ``<name>_depth.png`` (16-bit, ``depth_scale`` m per unit) and
+    ``<name>_camera.json`` into ``directory``; returns the three paths."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = {k: d / f"{name}_{k}.{ext}" for k, ext in (("rgb", "png"), ("depth", "png"), ("camera", "json"))}
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.asarray(rgb, np.uint8), cv2.COLOR_RGB2BGR))
+    assert ok
+    paths["rgb"].write_bytes(buf.tobytes())
+    paths["depth"].write_bytes(encode_depth_png(depth, depth_scale))
+    cam = {"K": np.asarray(K).tolist(), "T_world_cam": np.asarray(T_world_cam).tolist(), "depth_scale": depth_scale}
+    if table_height is not None:
+        cam["table_height"] = float(table_height)
+    paths["camera"].write_text(json.dumps(cam, indent=1) + "\n")
+    return paths
+
+
+def resize_frame(
+    rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, size: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The frame rescaled to ``size`` = (height, width), with K scaled to match (rgb: area average; depth: nearest,
+    so no reading is blended with its neighbours)."""
+    h, w = int(size[0]), int(size[1])
+    sy, sx = h / rgb.shape[0], w / rgb.shape[1]
+    rgb2 = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+    depth2 = cv2.resize(np.asarray(depth, np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
+    K2 = np.asarray(K, np.float64).copy()
+    K2[0, 0] *= sx
+    K2[0, 2] = (K2[0, 2] + 0.5) * sx - 0.5
+    K2[1, 1] *= sy
+    K2[1, 2] = (K2[1, 2] + 0.5) * sy - 0.5
+    return rgb2, depth2, K2

@@ -1,0 +1,104 @@
+"""Policy packs: a trained policy as the planner needs it, without the training's optimisers and replay.
+
+A pack is two files side by side:
+
+* ``policy.pt``: the agent's state (networks, their Polyak averages, the noise state, counters), written with
+  ``torch.save`` and read back with ``weights_only=True`` (tensors and plain values only: no pickle of code);
+* ``policy.json``: the training config, the source checkpoint (path, step, sha256 of ``policy.pt``), the command
+  that made the pack and, when given, the policy's evaluation figures.
+
+``python -m pharmapick.deploy pack checkpoint=RUN out=DIR [evaluation=result.json]`` writes one (both files staged
+and renamed into place: a crash leaves no half-written pack); the package ships one in
+``pharmapick/deploy/pretrained/`` (:meth:`~pharmapick.deploy.GraspPlanner.from_pretrained`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from pharmapick.deploy.planner import PolicySource
+from pharmapick.perception.detector.model import sha256_of
+
+__all__ = ["PACK_FORMAT", "load_pack", "pretrained_dir", "write_pack"]
+
+PACK_FORMAT = 1
+WEIGHTS, META = "policy.pt", "policy.json"
+
+
+def pretrained_dir() -> Path:
+    """The package's shipped pack."""
+    with resources.as_file(resources.files("pharmapick.deploy") / "pretrained") as p:
+        return Path(p)
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_pack(checkpoint: str | Path, out: str | Path, evaluation: dict | None = None) -> Path:
+    """Write the pack of a training checkpoint into ``out``; returns ``out/policy.json``."""
+    from pharmapick.training.checkpoint import load_checkpoint
+
+    state, meta, directory = load_checkpoint(checkpoint)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    agent = {k: v for k, v in state["agent"].items() if k != "optimizers"}
+    _atomic_write(out / WEIGHTS, lambda p: torch.save(agent, p))
+    info = {
+        "pack_format": PACK_FORMAT,
+        "algo": agent["algo"],
+        "source": {"checkpoint": str(directory), "step": meta.get("step"), "run": meta.get("run", {})},
+        "sha256": sha256_of(out / WEIGHTS),
+        "command": "python -m pharmapick.deploy pack " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["pack"] else None,
+        "evaluation": evaluation,
+        "config": meta["config"],
+    }
+    _atomic_write(out / META, lambda p: p.write_text(json.dumps(info, indent=1, sort_keys=True) + "\n"))
+    return out / META
+
+
+def load_pack(path: str | Path | None = None) -> PolicySource:
+    """Read a pack (a directory holding ``policy.json`` and ``policy.pt``, or either file; None: the shipped one);
+    a missing, altered or foreign pack is a one-line error."""
+    p = Path(path) if path is not None else pretrained_dir()
+    directory = p if p.is_dir() else p.parent
+    meta_path, weights = directory / META, directory / WEIGHTS
+    for f in (meta_path, weights):
+        if not f.is_file():
+            raise FileNotFoundError(
+                f"{f} not found: a policy pack is {META} + {WEIGHTS} (python -m pharmapick.deploy pack)"
+            )
+    try:
+        info: dict[str, Any] = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{meta_path} is not valid JSON ({err.msg} at line {err.lineno})") from None
+    if info.get("pack_format") != PACK_FORMAT:
+        raise ValueError(f"{meta_path}: not a pharmapick policy pack of format {PACK_FORMAT}")
+    if sha256_of(weights) != info.get("sha256"):
+        raise ValueError(f"{weights} does not match the sha256 in {meta_path}: the pack is altered or half-copied")
+    try:
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - torch raises several types for a bad archive
+        raise ValueError(
+            f"{weights} cannot be read ({type(err).__name__}: {' '.join(str(err).split())[:160]})"
+        ) from None
+    return PolicySource(info["config"], state, str(directory))
+
+
+def pack_info(path: str | Path | None = None) -> dict[str, Any]:
+    """The ``policy.json`` of a pack (None: the shipped one), without its config."""
+    p = Path(path) if path is not None else pretrained_dir()
+    info = json.loads(((p if p.is_dir() else p.parent) / META).read_text())
+    return {k: v for k, v in info.items() if k != "config"}

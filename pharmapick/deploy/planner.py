@@ -1,0 +1,397 @@
+"""From a camera frame to ranked grasps, without the simulator: :class:`GraspPlanner`.
+
+The planner runs exactly what an evaluation episode runs on its observation, and nothing re-implemented:
+:meth:`~pharmapick.perception.transforms.CandidateRegions.perceive` (detection, the target's choice, candidate
+regions along its boundary), the agent's evaluation scorer Q(c, mu(c)) over every candidate (the critic-argmax
+choice of :class:`~pharmapick.agents.candidate_choice.CandidateSelector`), the clean actor (with the critic's
+refinement where ``algo.refine_samples`` asks for it), in the networks evaluation acts with (``algo.eval_networks``:
+online, or the Polyak-averaged targets), then :func:`~pharmapick.perception.action_mapping.action_to_grasp`. So the
+best grasp of :meth:`GraspPlanner.plan` is the grasp the evaluation policy would execute on that frame; the next
+``top_k - 1`` are the other candidates in the order of the same score.
+
+A frame is ``rgb`` uint8 [H, W, 3], ``depth`` float32 [H, W] z-depth in metres (0 or NaN: no reading),
+``intrinsics`` K 3x3 (pixels) and ``extrinsics`` the 4x4 world-from-camera transform (OpenCV camera axes: x right,
+y down, z forward), optionally the table plane's world height (otherwise a plane is fitted to the depth). Poses are
+world (x, y, z, yaw): the suction point and the cup's yaw about world z. The frame must have the size the policy was
+trained on (its crops are cut in pixels); :func:`~pharmapick.deploy.frames.resize_frame` rescales a frame and its K.
+
+The simulator's oracle detector reads its segmentation, which a camera frame does not have: a policy trained with
+it plans with the learned detector (the shipped weights), as ``detector=learned`` evaluation does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from pharmapick.agents import Agent, algorithm, make_agent, make_candidate_selector
+from pharmapick.agents.candidate_choice import CriticRefinement
+from pharmapick.perception.action_mapping import action_to_grasp
+from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
+from pharmapick.perception.regions import crop_channels
+from pharmapick.perception.transforms import CandidateRegions, PerceptionStatus
+from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.stock import make_catalogue
+
+__all__ = ["Grasp", "GraspPlanner", "Plan", "PolicySource", "check_frame", "resolve_device"]
+
+_LOG = logging.getLogger("pharmapick.deploy")
+DEVICES = ("auto", "cpu", "cuda")
+"""``device=`` choices: auto is cuda when torch sees a GPU, else cpu."""
+MAX_TOP_K = 64
+
+
+def resolve_device(device: str | torch.device) -> torch.device:
+    """``auto`` -> cuda when available, else cpu; ``cpu``/``cuda[:n]`` as given (cuda without a GPU: one line)."""
+    text = str(device)
+    if text == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if not (text == "cpu" or text.startswith("cuda")):
+        raise ValueError(f"device={text!r}: must be one of {', '.join(DEVICES)} (or cuda:N)")
+    if text.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device={text}: torch sees no CUDA device here; use device=cpu or device=auto")
+    return torch.device(text)
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """One planned grasp: the world pose to execute and where it came from."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+    """World suction point (m) and the cup's yaw about world z (rad)."""
+    q: float
+    """The critic's Q(c, mu(c)) of its candidate: the evaluation policy's ranking score (higher first)."""
+    candidate: int
+    """Index of its candidate region among the target's candidates."""
+    candidate_box: tuple[float, ...]
+    """The candidate region (cx, cy, w, h, theta) in pixels, radians."""
+    pixel: tuple[float, float]
+    """The suction point in the image (u, v)."""
+    rect: tuple[float, ...]
+    """The grasp rectangle in the image (cx, cy, w, h, theta)."""
+    action: tuple[float, ...]
+    """The policy's 6-d action in [-1, 1] inside the candidate (the paper's nx, ny, nz, nw, nh, ntheta)."""
+
+    @property
+    def pose(self) -> tuple[float, float, float, float]:
+        """(x, y, z, yaw)."""
+        return (self.x, self.y, self.z, self.yaw)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {**asdict(self), "pose": list(self.pose)}
+
+
+@dataclass
+class Plan:
+    """What :meth:`GraspPlanner.plan` returns: the best ``top_k`` grasps (best first), or none with the reason."""
+
+    drug: str
+    grasps: list[Grasp]
+    reason: str
+    """``ok``, or why there is no grasp: ``no_depth``, ``no_detections``, ``target_not_detected``,
+    ``no_candidates``, ``no_valid_depth_at_grasps``."""
+    detection: dict[str, Any] | None = None
+    """The requested drug's detection the candidates follow: box (cx, cy, w, h, theta), confidence."""
+    detections: int = 0
+    candidates: int = 0
+    ms: dict[str, float] = field(default_factory=dict)
+    """Wall time of the parts of the call: perception (detection and candidates), policy, mapping, total."""
+
+    @property
+    def best(self) -> Grasp | None:
+        """The grasp the evaluation policy would execute, or None."""
+        return self.grasps[0] if self.grasps else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "drug": self.drug,
+            "reason": self.reason,
+            "grasps": [g.to_dict() for g in self.grasps],
+            "detection": self.detection,
+            "detections": self.detections,
+            "candidates": self.candidates,
+            "ms": {k: round(v, 3) for k, v in self.ms.items()},
+        }
+
+
+@dataclass
+class PolicySource:
+    """What a planner is built from: the training config (a dict as a checkpoint's metadata holds it) and the
+    agent's state (``agent.state_dict()``; a policy pack's has no optimizers)."""
+
+    config: dict[str, Any]
+    agent_state: dict[str, Any]
+    origin: str
+    """The checkpoint or pack it was read from (reported by ``/health`` and manifests)."""
+
+
+def check_frame(
+    rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The frame as the planner reads it (uint8 rgb, float32 depth, float64 K and T), or a one-line ValueError
+    saying what is wrong: shapes, dtypes, negative or infinite depth (0 and NaN mark missing readings), a K or T
+    that is not finite, a rotation that is not orthonormal."""
+    rgb, depth = np.asarray(rgb), np.asarray(depth)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb must be [H, W, 3], got shape {list(rgb.shape)}")
+    if rgb.dtype != np.uint8:
+        raise ValueError(f"rgb must be uint8 (0-255), got {rgb.dtype}")
+    if depth.ndim == 3 and depth.shape[2] == 1:
+        depth = depth[..., 0]
+    if depth.shape != rgb.shape[:2]:
+        raise ValueError(f"depth must be [H, W] = {list(rgb.shape[:2])} like rgb, got shape {list(depth.shape)}")
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise ValueError(f"depth must be float metres (float32), got {depth.dtype}; a uint16 PNG in mm: load_depth_png")
+    depth = depth.astype(np.float32, copy=False)
+    if np.isinf(depth).any():
+        raise ValueError("depth has infinite values; mark missing readings with 0 or NaN")
+    if (depth[np.isfinite(depth)] < 0).any():
+        raise ValueError("depth has negative values; depth is the z-distance from the camera in metres")
+    K = np.asarray(intrinsics, dtype=np.float64)
+    T = np.asarray(extrinsics, dtype=np.float64)
+    if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ValueError(f"intrinsics must be a finite 3x3 K with fx, fy > 0, got {K.tolist()}")
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ValueError(f"extrinsics must be a finite 4x4 world-from-camera transform, got shape {list(T.shape)}")
+    R = T[:3, :3]
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-6) or not np.allclose(R @ R.T, np.eye(3), atol=1e-3):
+        raise ValueError("extrinsics must be rigid: an orthonormal rotation and a last row of 0 0 0 1")
+    return np.ascontiguousarray(rgb), np.ascontiguousarray(depth), K, T
+
+
+def _typed(schema: type, node: dict | None):
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), node or {}))
+
+
+class GraspPlanner:
+    """Perception and the trained policy for one camera: ``plan(rgb, depth, K, T, drug, top_k)`` -> :class:`Plan`.
+
+    Build it with :meth:`from_checkpoint` (a training checkpoint or run directory), :meth:`from_pretrained` (the
+    policy shipped in the package) or :meth:`from_export` (an ``python -m pharmapick.export`` directory, on
+    onnxruntime). Not thread-safe: one plan at a time per planner (the server serialises its calls).
+    """
+
+    def __init__(self, source: PolicySource, *, device: str = "cpu", detector_runtime: str = "auto") -> None:
+        cfg = source.config
+        self.source = source
+        self.device = resolve_device(device)
+        self.perception: PerceptionConfig = _typed(PerceptionConfig, cfg.get("perception"))
+        env = cfg.get("env", {})
+        self.catalogue: Catalogue = make_catalogue(cfg.get("catalogue"), env.get("catalogue"))
+        if self.catalogue.coded:
+            raise ValueError(
+                "this policy was trained on packs identified by their printed codes (catalogue=generated), read from "
+                "the cell's full-resolution sensor; GraspPlanner takes one camera frame: use a catalogue=paper policy"
+            )
+        self.image_size = (int(env.get("camera_height", 256)), int(env.get("camera_width", 256)))
+        self.detector_name = self._detector_config(detector_runtime).name
+        detector = make_detector(self._detector_config(detector_runtime), self.catalogue)
+        p = self.perception
+        self.regions = CandidateRegions(
+            detector,
+            spacing_px=p.spacing_px,
+            crop_size=p.crop_size,
+            crop_pool=p.crop_pool,
+            box_channels=p.box_channels,
+            max_candidates=p.max_candidates,
+            selection="first",
+            with_image=False,
+            with_candidates=True,
+        )
+        self.mapping = p.action_mapping()
+        self.agent = self._agent(cfg, source.agent_state)
+        self.algo = self.agent.name
+
+    # -- construction -------------------------------------------------------------------------------------------
+    def _detector_config(self, runtime: str) -> DetectorConfig:
+        det = self.perception.detector
+        if det.name == "oracle":  # the simulator's segmentation: a camera frame gets the learned detector
+            return DetectorConfig(name="learned", runtime=runtime)
+        return DetectorConfig(name=det.name, weights=det.weights, runtime=runtime)
+
+    def _agent(self, cfg: dict, state: dict) -> Agent:
+        algo = cfg["algo"]
+        acfg = _typed(algorithm(algo["name"]).config_class, algo)
+        p = self.perception
+        side = p.crop_size // p.crop_pool
+        key = acfg.network.observation_key
+        obs_spec = Composite({key: Unbounded((crop_channels(p.box_channels), side, side), dtype=torch.float32)})
+        agent = make_agent(acfg, obs_spec, Bounded(-1.0, 1.0, (6,), dtype=torch.float32))
+        agent.load_state_dict(state)
+        agent.loss.to(self.device)
+        agent.actor.to(self.device)
+        agent.critic.to(self.device)
+        self._score = make_candidate_selector(agent).score
+        self._refine = (
+            CriticRefinement(agent, acfg.refine_samples, acfg.refine_sigma) if acfg.refine_samples > 0 else None
+        )
+        return agent
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", detector_runtime: str = "auto") -> GraspPlanner:
+        """A planner for a training checkpoint (a ``step-*.torchrl``, ``checkpoints/last`` or a run directory)."""
+        from pharmapick.training.checkpoint import load_checkpoint
+
+        state, meta, directory = load_checkpoint(path)
+        return cls(
+            PolicySource(meta["config"], state["agent"], str(directory)),
+            device=device,
+            detector_runtime=detector_runtime,
+        )
+
+    @classmethod
+    def from_pretrained(
+        cls, path: str | Path | None = None, device: str = "cpu", detector_runtime: str = "auto"
+    ) -> GraspPlanner:
+        """The policy shipped in the package (``pharmapick/deploy/pretrained/``: see its ``policy.json`` for the
+        command that made it and its evaluation), or a pack written by ``python -m pharmapick.deploy pack``."""
+        from pharmapick.deploy.pack import load_pack
+
+        return cls(load_pack(path), device=device, detector_runtime=detector_runtime)
+
+    @classmethod
+    def from_export(cls, directory: str | Path) -> GraspPlanner:
+        """The planner of an ``python -m pharmapick.export`` directory: detector and policy on onnxruntime."""
+        from pharmapick.deploy.onnx_policy import planner_from_export
+
+        return planner_from_export(directory)
+
+    # -- inference ----------------------------------------------------------------------------------------------
+    def acting_networks(self):
+        """Context in which the agent's actor and critic hold the weights evaluation acts with."""
+        return self.agent.target_networks() if self.agent.eval_networks == "target" else contextlib.nullcontext()
+
+    @torch.no_grad()
+    def score(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(actions [K, 6], Q [K]) of candidate crops [K, C, S, S]: the evaluation policy's action in each candidate
+        and its ranking score Q(c, mu(c))."""
+        key = self.agent.cfg.network.observation_key
+        obs = torch.from_numpy(np.ascontiguousarray(crops, dtype=np.float32)).to(self.device)
+        with self.acting_networks(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            q = self._score(obs)
+            actions = self.agent.actor(TensorDict({key: obs}, batch_size=obs.shape[:1]))["action"]
+            if self._refine is not None:  # one candidate at a time, as the evaluation policy refines its choice
+                actions = (
+                    torch.stack(
+                        [
+                            self._refine(TensorDict({key: o, "action": a}, batch_size=[]))["action"]
+                            for o, a in zip(obs, actions, strict=True)
+                        ]
+                    )
+                    if len(obs)
+                    else actions
+                )
+        return actions.float().cpu().numpy(), q.float().cpu().numpy()
+
+    def drug_index(self, drug: str | int) -> int:
+        """The catalogue index of ``drug`` (a name; an int is taken as an index); unknown: one-line ValueError."""
+        if isinstance(drug, int | np.integer) and not isinstance(drug, bool):
+            if not 0 <= int(drug) < len(self.catalogue):
+                raise ValueError(f"drug index {drug} is outside the catalogue (0..{len(self.catalogue) - 1})")
+            return int(drug)
+        names = self.catalogue.names
+        if drug not in names:
+            raise ValueError(f"unknown drug {drug!r}; this policy's catalogue: {', '.join(names)}")
+        return names.index(drug)
+
+    def plan(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        intrinsics: np.ndarray,
+        extrinsics: np.ndarray,
+        drug: str | int,
+        top_k: int = 5,
+        table_height: float | None = None,
+    ) -> Plan:
+        """The best ``top_k`` grasps for ``drug`` on this frame, best first (see the module docstring)."""
+        t0 = time.perf_counter()
+        if not 1 <= int(top_k) <= MAX_TOP_K:
+            raise ValueError(f"top_k must be 1..{MAX_TOP_K}, got {top_k}")
+        index = self.drug_index(drug)
+        name = self.catalogue.names[index]
+        rgb, depth, K, T = check_frame(rgb, depth, intrinsics, extrinsics)
+        if rgb.shape[:2] != self.image_size:
+            h, w = self.image_size
+            raise ValueError(
+                f"the frame is {rgb.shape[0]}x{rgb.shape[1]} but this policy was trained on {h}x{w} frames (its crops "
+                "are cut in pixels); rescale the frame and K first (pharmapick.deploy.resize_frame)"
+            )
+        obs = {
+            "rgb": rgb,
+            "depth": depth[..., None],
+            "intrinsics": K.astype(np.float32),
+            "extrinsics": T.astype(np.float32),
+            "target_drug": np.array([index]),
+        }
+        if table_height is not None:
+            if not np.isfinite(table_height):
+                raise ValueError(f"table_height must be finite metres, got {table_height}")
+            obs["table_height"] = np.array([table_height], np.float32)
+        out = self.regions.perceive(obs)
+        t1 = time.perf_counter()
+        ms = {"perception": 1e3 * (t1 - t0)}
+        k = int(out["candidate_mask"].sum())
+        n_det = int(out["detection_mask"].sum())
+        detection = None
+        if out["perception_reason"][0] not in (
+            PerceptionStatus.NO_DEPTH,
+            PerceptionStatus.NO_DETECTIONS,
+            PerceptionStatus.TARGET_NOT_DETECTED,
+        ):
+            box = out["target_box"]
+            conf = [d[6] for d in out["detections"][:n_det] if np.allclose(d[:5], box)]
+            detection = {"box": [float(v) for v in box], "confidence": float(conf[0]) if conf else None}
+        if not out["perception_ok"][0]:
+            reason = PerceptionStatus(int(out["perception_reason"][0])).name.lower()
+            ms["total"] = ms["perception"]
+            return Plan(name, [], reason, detection, n_det, 0, ms)
+        actions, q = self.score(out["candidates"][:k])
+        t2 = time.perf_counter()
+        face = out["target_face"] if out["target_face"].any() else None
+        boxes = out["candidate_boxes"][:k]
+        pose = action_to_grasp(actions, boxes, depth, K, T, self.mapping, face=face)
+        order = [i for i in np.argsort(-q, kind="stable") if pose.valid[i]][: int(top_k)]
+        grasps = [
+            Grasp(
+                *(float(v) for v in pose.world[i]),
+                q=float(q[i]),
+                candidate=int(i),
+                candidate_box=tuple(float(v) for v in boxes[i]),
+                pixel=(float(pose.rect[i, 0]), float(pose.rect[i, 1])),
+                rect=tuple(float(v) for v in pose.rect[i]),
+                action=tuple(float(v) for v in actions[i]),
+            )
+            for i in order
+        ]
+        t3 = time.perf_counter()
+        ms.update(policy=1e3 * (t2 - t1), mapping=1e3 * (t3 - t2), total=1e3 * (t3 - t0))
+        return Plan(name, grasps, "ok" if grasps else "no_valid_depth_at_grasps", detection, n_det, k, ms)
+
+    def describe(self) -> dict[str, Any]:
+        """What this planner is (for ``/health`` and manifests)."""
+        return {
+            "origin": self.source.origin,
+            "algo": self.algo,
+            "eval_networks": self.agent.eval_networks,
+            "detector": self.detector_name,
+            "catalogue": self.catalogue.names,
+            "image_size": list(self.image_size),
+            "device": str(self.device),
+        }
