@@ -215,8 +215,9 @@ class GraspPlanner:
             with_candidates=True,
         )
         self.mapping = p.action_mapping()
-        self.agent = self._agent(cfg, source.agent_state)
-        self.algo = self.agent.name
+        self.algo: str = cfg["algo"]["name"]
+        self.eval_networks: str = ""
+        self._load_policy(cfg, source.agent_state)
 
     # -- construction -------------------------------------------------------------------------------------------
     def _detector_config(self, runtime: str) -> DetectorConfig:
@@ -225,22 +226,29 @@ class GraspPlanner:
             return DetectorConfig(name="learned", runtime=runtime)
         return DetectorConfig(name=det.name, weights=det.weights, runtime=runtime)
 
-    def _agent(self, cfg: dict, state: dict) -> Agent:
+    def _load_policy(self, cfg: dict, state: dict) -> None:
+        """Build the agent from its config and state, on this planner's device (the torch path)."""
+        self.agent = self.agent_from(cfg, state, self.perception, self.device)
+        self.eval_networks = self.agent.eval_networks
+        acfg = self.agent.cfg
+        self._score = make_candidate_selector(self.agent).score
+        self._refine = (
+            CriticRefinement(self.agent, acfg.refine_samples, acfg.refine_sigma) if acfg.refine_samples > 0 else None
+        )
+
+    @staticmethod
+    def agent_from(cfg: dict, state: dict, perception: PerceptionConfig, device: torch.device) -> Agent:
+        """The trained agent of a config and an ``agent.state_dict()`` (optimisers optional), on ``device``."""
         algo = cfg["algo"]
         acfg = _typed(algorithm(algo["name"]).config_class, algo)
-        p = self.perception
+        p = perception
         side = p.crop_size // p.crop_pool
         key = acfg.network.observation_key
         obs_spec = Composite({key: Unbounded((crop_channels(p.box_channels), side, side), dtype=torch.float32)})
         agent = make_agent(acfg, obs_spec, Bounded(-1.0, 1.0, (6,), dtype=torch.float32))
         agent.load_state_dict(state)
-        agent.loss.to(self.device)
-        agent.actor.to(self.device)
-        agent.critic.to(self.device)
-        self._score = make_candidate_selector(agent).score
-        self._refine = (
-            CriticRefinement(agent, acfg.refine_samples, acfg.refine_sigma) if acfg.refine_samples > 0 else None
-        )
+        for module in (agent.loss, agent.actor, agent.critic):
+            module.to(device)
         return agent
 
     @classmethod
@@ -389,7 +397,8 @@ class GraspPlanner:
         return {
             "origin": self.source.origin,
             "algo": self.algo,
-            "eval_networks": self.agent.eval_networks,
+            "eval_networks": self.eval_networks,
+            "runtime": "torch",
             "detector": self.detector_name,
             "catalogue": self.catalogue.names,
             "image_size": list(self.image_size),

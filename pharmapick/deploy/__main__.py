@@ -1,0 +1,148 @@
+"""``python -m pharmapick.deploy plan|pack|frames``: the grasp planner from the command line.
+
+* ``plan --rgb RGB --depth DEPTH --camera CAMERA.json --drug NAME [--top-k 5] [--checkpoint PATH | --pack DIR |
+  --export DIR] [--device cpu|cuda|auto] [--resize]``: print the plan's JSON (frames in the format of
+  :mod:`pharmapick.deploy.frames`; the shipped policy by default; ``--resize`` rescales a frame of another size and
+  its K to the policy's);
+* ``pack --checkpoint RUN --out DIR [--evaluation RESULT.json]``: write a policy pack (the networks and the config,
+  no optimisers or replay) with the evaluation's figures beside it;
+* ``frames --out DIR [--count N] [--seed S] [--pack DIR | --checkpoint PATH] [key=value ...]``: render frames of the
+  simulated cell (the policy's own training cell, with train.py overrides) in the frame format, with
+  ``frames.json`` listing each frame's requested drug (this command needs the simulator).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from pharmapick.validation import OneLineParser
+
+__all__ = ["main"]
+
+
+def _planner(args):
+    from pharmapick.deploy.planner import GraspPlanner
+
+    if args.export:
+        return GraspPlanner.from_export(args.export)
+    if args.checkpoint:
+        return GraspPlanner.from_checkpoint(args.checkpoint, device=args.device)
+    return GraspPlanner.from_pretrained(args.pack, device=args.device)
+
+
+def _policy_args(p: argparse.ArgumentParser, export: bool = True) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--checkpoint", help="a training checkpoint or run directory")
+    g.add_argument("--pack", help="a policy pack directory (default: the shipped one)")
+    if export:
+        g.add_argument("--export", help="an export directory (python -m pharmapick.export): onnxruntime")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or auto (torch planners)")
+
+
+def _plan(args) -> int:
+    from pharmapick.deploy.frames import load_frame, resize_frame
+
+    frame = load_frame(args.rgb, args.depth, args.camera)
+    planner = _planner(args)
+    rgb, depth, K = frame.rgb, frame.depth, frame.K
+    if args.resize and rgb.shape[:2] != planner.image_size:
+        rgb, depth, K = resize_frame(rgb, depth, K, planner.image_size)
+    plan = planner.plan(rgb, depth, K, frame.T_world_cam, args.drug, top_k=args.top_k, table_height=frame.table_height)
+    print(json.dumps(plan.to_dict()))
+    return 0
+
+
+def _pack(args) -> int:
+    from pharmapick.deploy.pack import write_pack
+
+    evaluation = None
+    if args.evaluation:
+        result = json.loads(Path(args.evaluation).read_text())
+        keys = (
+            "success_rate",
+            "ci95",
+            "episodes",
+            "first_seed",
+            "mispicks",
+            "dispensed_mispicks",
+            "per_drug",
+            "reasons",
+        )
+        evaluation = {k: result[k] for k in keys if k in result}
+        evaluation["command"] = result.get("command")
+    print(write_pack(args.checkpoint, args.out, evaluation))
+    return 0
+
+
+def _frames(args, overrides: list[str]) -> int:
+    import numpy as np
+
+    from pharmapick.analysis.evaluate import build_config
+    from pharmapick.deploy.frames import save_frame
+    from pharmapick.deploy.pack import load_pack
+    from pharmapick.training.checkpoint import read_meta
+    from pharmapick.training.factories import make_pick_env
+
+    config = read_meta(args.checkpoint)["config"] if args.checkpoint else load_pack(args.pack).config
+    cfg = build_config({"config": config}, overrides)
+    env = make_pick_env(cfg, seed=args.seed, evaluation=True)
+    names = env.base_env.catalogue.names if hasattr(env, "base_env") else None
+    listing = []
+    for i in range(args.count):
+        env.set_seed(args.seed + i)
+        td = env.reset()
+        o = {k: td.get(k).numpy() for k in ("rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug")}
+        name = f"frame_{i:04d}"
+        save_frame(
+            args.out, name, o["rgb"], o["depth"][..., 0], o["intrinsics"], o["extrinsics"], float(o["table_height"][0])
+        )
+        drug = int(np.ravel(o["target_drug"])[0])
+        listing.append({"frame": name, "drug": names[drug] if names else drug, "seed": args.seed + i})
+    (Path(args.out) / "frames.json").write_text(json.dumps(listing, indent=1) + "\n")
+    env.close()
+    print(f"{args.count} frames in {args.out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: bad arguments, unreadable files and bad frames are one line on stderr and exit status 2."""
+    parser = OneLineParser(prog="python -m pharmapick.deploy", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", help="plan grasps on a frame and print the JSON")
+    p.add_argument("--rgb", required=True)
+    p.add_argument("--depth", required=True)
+    p.add_argument("--camera", required=True)
+    p.add_argument("--drug", required=True)
+    p.add_argument("--top-k", type=int, default=5)
+    p.add_argument("--resize", action="store_true", help="rescale a frame of another size (and K) to the policy's")
+    _policy_args(p)
+    k = sub.add_parser("pack", help="write a policy pack from a training checkpoint")
+    k.add_argument("--checkpoint", required=True)
+    k.add_argument("--out", required=True)
+    k.add_argument("--evaluation", help="an evaluate result.json whose figures go beside the pack")
+    f = sub.add_parser("frames", help="render frames of the simulated cell in the frame format")
+    f.add_argument("--out", required=True)
+    f.add_argument("--count", type=int, default=10)
+    f.add_argument("--seed", type=int, default=9_000_000)
+    _policy_args(f, export=False)
+    args, rest = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
+    if rest and args.command != "frames":
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    from pharmapick.training.checkpoint import CheckpointError
+
+    try:
+        if args.command == "plan":
+            return _plan(args)
+        if args.command == "pack":
+            return _pack(args)
+        return _frames(args, rest)
+    except (OSError, ValueError, CheckpointError) as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
