@@ -72,7 +72,10 @@ def _pack(args) -> int:
             "reasons",
         )
         evaluation = {k: result[k] for k in keys if k in result}
-        evaluation["command"] = result.get("command")
+        evaluation["command"] = (
+            f"python -m pharmapick.evaluate checkpoint={args.checkpoint} episodes={result.get('episodes')} "
+            f"seed={result.get('first_seed')} recording.mode=off"
+        )
     print(write_pack(args.checkpoint, args.out, evaluation))
     return 0
 

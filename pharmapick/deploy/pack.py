@@ -55,11 +55,14 @@ def write_pack(checkpoint: str | Path, out: str | Path, evaluation: dict | None 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     agent = {k: v for k, v in state["agent"].items() if k != "optimizers"}
+    command_file = directory.parent.parent / "command.txt"  # the run's own command (train.py writes it)
+    trained_by = f"python {command_file.read_text().strip()}" if command_file.is_file() else None
     _atomic_write(out / WEIGHTS, lambda p: torch.save(agent, p))
     info = {
         "pack_format": PACK_FORMAT,
         "algo": agent["algo"],
-        "source": {"checkpoint": str(directory), "step": meta.get("step"), "run": meta.get("run", {})},
+        "source": {"checkpoint": str(directory), "step": meta.get("step"), "run": meta.get("run", {}),
+                   "trained_by": trained_by},
         "sha256": sha256_of(out / WEIGHTS),
         "command": "python -m pharmapick.deploy pack " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["pack"] else None,
         "evaluation": evaluation,
