@@ -1,5 +1,5 @@
-"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes [--json] ...``: speed,
-accuracy, disk, printed-code reads.
+"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|deploy [--json] ...``: speed,
+accuracy, disk, printed-code reads, the planner's latency.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -12,6 +12,7 @@ import sys
 
 from pharmapick.bench import codes as codes_bench
 from pharmapick.bench import collect as collect_bench
+from pharmapick.bench import deploy as deploy_bench
 from pharmapick.bench import detector as detector_bench
 from pharmapick.bench import disk as disk_bench
 from pharmapick.bench import env as env_bench
@@ -29,6 +30,7 @@ BENCHES = {
     "collect": collect_bench,
     "disk": disk_bench,
     "codes": codes_bench,
+    "deploy": deploy_bench,
 }
 
 

@@ -61,8 +61,12 @@ def write_pack(checkpoint: str | Path, out: str | Path, evaluation: dict | None 
     info = {
         "pack_format": PACK_FORMAT,
         "algo": agent["algo"],
-        "source": {"checkpoint": str(directory), "step": meta.get("step"), "run": meta.get("run", {}),
-                   "trained_by": trained_by},
+        "source": {
+            "checkpoint": str(directory),
+            "step": meta.get("step"),
+            "run": meta.get("run", {}),
+            "trained_by": trained_by,
+        },
         "sha256": sha256_of(out / WEIGHTS),
         "command": "python -m pharmapick.deploy pack " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["pack"] else None,
         "evaluation": evaluation,
