@@ -1,0 +1,143 @@
+"""python -m pharmapick.export: ONNX files and manifest; onnxruntime plans as torch does; the CLIs."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import plan_args, render_frames
+
+POS_TOL_M, YAW_TOL_RAD = 1e-4, 0.01
+
+
+def _parity(torch_planner, onnx_planner, frames) -> int:
+    same = 0
+    for f in frames:
+        a = torch_planner.plan(*plan_args(f), table_height=float(f["table_height"][0]))
+        b = onnx_planner.plan(*plan_args(f), table_height=float(f["table_height"][0]))
+        assert a.reason == b.reason
+        if a.best is None:
+            continue
+        assert b.best.candidate == a.best.candidate
+        assert np.abs(np.subtract(b.best.pose[:3], a.best.pose[:3])).max() <= POS_TOL_M
+        assert abs(b.best.yaw - a.best.yaw) <= YAW_TOL_RAD
+        assert [g.candidate for g in b.grasps] == [g.candidate for g in a.grasps]
+        same += 1
+    return same
+
+
+def test_export_writes_checked_files_and_a_manifest(exported, planner):
+    from pharmapick.deploy.pack import pretrained_dir
+    from pharmapick.perception.detector.model import sha256_of
+
+    manifest = json.loads((exported / "manifest.json").read_text())
+    assert set(manifest["files"]) == {"policy.onnx", "detector.onnx", "detector.pt", "detector.json"}
+    for name, digest in manifest["files"].items():
+        assert sha256_of(exported / name) == digest
+    assert manifest["catalogue"] == planner.catalogue.names and manifest["image_size"] == [256, 256]
+    assert manifest["crop"] == {
+        "crop_size": 64,
+        "crop_pool": 2,
+        "box_channels": True,
+        "spacing_px": 10,
+        "max_candidates": 32,
+    }
+    assert manifest["action_mapping"]["depth_range_m"] == 0.01 and manifest["eval_networks"] == "target"
+    assert manifest["parity_max_abs_diff"] <= 1e-4 and {"torch", "onnxruntime"} <= set(manifest["versions"])
+    assert manifest["source"] == str(pretrained_dir())
+    assert not list(exported.glob(".*tmp*"))
+
+
+def test_onnxruntime_plans_as_torch_does(exported, planner, frames):
+    from pharmapick.deploy import GraspPlanner
+
+    onnx_planner = GraspPlanner.from_export(exported)
+    assert onnx_planner.describe()["runtime"] == "onnxruntime"
+    assert _parity(planner, onnx_planner, frames) == len(frames)
+
+
+@pytest.mark.slow
+def test_onnxruntime_parity_on_60_rendered_frames(exported, planner):
+    from pharmapick.deploy import GraspPlanner
+
+    frames = render_frames(planner.source.config, 60, 9_300_000)
+    assert _parity(planner, GraspPlanner.from_export(exported), frames) >= 50
+
+
+def test_an_altered_export_is_refused(exported, tmp_path):
+    import shutil
+
+    from pharmapick.deploy import GraspPlanner
+
+    copy = tmp_path / "e"
+    shutil.copytree(exported, copy)
+    (copy / "policy.onnx").write_bytes((copy / "policy.onnx").read_bytes()[:-10])
+    with pytest.raises(ValueError, match="does not match the sha256"):
+        GraspPlanner.from_export(copy)
+    (copy / "manifest.json").unlink()
+    with pytest.raises(FileNotFoundError, match="manifest.json not found"):
+        GraspPlanner.from_export(copy)
+
+
+def test_refinement_is_not_exported_silently(planner):
+    import copy
+    import dataclasses
+
+    from pharmapick.deploy.onnx_policy import acting_scorer
+
+    agent = copy.copy(planner.agent)
+    agent.cfg = dataclasses.replace(planner.agent.cfg, refine_samples=8)
+    with pytest.raises(ValueError, match="refine_samples=8"):
+        acting_scorer(agent)
+
+
+def _cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_command_lines(tmp_path, frames, planner):
+    from pharmapick.deploy import save_frame
+
+    f = frames[5]
+    p = save_frame(tmp_path, "f", f["rgb"], f["depth"], f["intrinsics"], f["extrinsics"], float(f["table_height"][0]))
+    names = planner.catalogue.names
+    out = _cli(
+        "pharmapick.deploy",
+        "plan",
+        "--rgb",
+        str(p["rgb"]),
+        "--depth",
+        str(p["depth"]),
+        "--camera",
+        str(p["camera"]),
+        "--drug",
+        names[f["drug"]],
+        "--top-k",
+        "3",
+    )
+    assert out.returncode == 0, out.stderr[-1500:]
+    plan = json.loads(out.stdout)
+    assert (
+        plan["reason"] == "ok" and len(plan["grasps"]) == 3 and plan["grasps"][0]["candidate"] == f["candidate_index"]
+    )
+    bad = _cli(
+        "pharmapick.deploy",
+        "plan",
+        "--rgb",
+        str(p["rgb"]),
+        "--depth",
+        str(p["depth"]),
+        "--camera",
+        str(p["camera"]),
+        "--drug",
+        "aspirin_9000",
+    )
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "unknown drug" in bad.stderr
+    for args, message in [
+        (("pharmapick.export", "checkpoint=/nope", f"out={tmp_path}/x"), "does not exist"),
+        (("pharmapick.export", "out=x"), "both required"),
+        (("pharmapick.export", "checkpoint=a", "colour=red"), "expected checkpoint=PATH or out=DIR"),
+    ]:
+        r = _cli(*args)
+        assert r.returncode == 2 and message in r.stderr and r.stderr.strip().count("\n") <= 1, r.stderr[-800:]
