@@ -242,7 +242,13 @@ def main(argv: list[str] | None = None) -> int:
         n = job.workers
         with contextlib.ExitStack() as stack:
             pool = stack.enter_context(EvalWorkers(cfg, agent, n, env_seed=first_seed)) if n else None
-            rec = stack.enter_context(EpisodeRecorder(mcap, metadata=meta_rec, mode="all")) if mcap else None
+            rec = (
+                stack.enter_context(
+                    EpisodeRecorder(mcap, metadata=meta_rec, mode="all", image_format=cfg.recording.image_format)
+                )
+                if mcap
+                else None
+            )
             step, catalogue = int(meta.get("step", 0)), env.base_env.catalogue
             record = eval_recorder(rec, step=step, catalogue=catalogue, scene=cfg.env.scene.name)
             result = evaluate(policy, env, episodes, first_seed, record, pool)  # each attempt written as it ends

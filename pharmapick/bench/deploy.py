@@ -91,7 +91,7 @@ def _time(planner, frames: list[tuple], repeats: int, warmup: int) -> tuple[dict
 
 def run(args: argparse.Namespace) -> dict:
     """Time both runtimes on the same frames (one thread); see the module docstring."""
-    from pharmapick.deploy.planner import GraspPlanner
+    from pharmapick.deploy.planner import GraspPlanner, OnnxGraspPlanner
     from pharmapick.export import export
 
     threads = torch.get_num_threads()
@@ -108,9 +108,7 @@ def run(args: argparse.Namespace) -> dict:
             if directory is None:
                 directory = tmp
                 export(args.checkpoint or args.pack or torch_planner.source.origin, directory)
-            from pharmapick.deploy.onnx_policy import planner_from_export
-
-            onnx_planner = planner_from_export(directory, threads=1)
+            onnx_planner = OnnxGraspPlanner.from_directory(directory, threads=1)
             result_torch, chosen_torch = _time(torch_planner, frames, args.repeats, args.warmup)
             result_onnx, chosen_onnx = _time(onnx_planner, frames, args.repeats, args.warmup)
     finally:

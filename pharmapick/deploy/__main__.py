@@ -1,9 +1,14 @@
-"""``python -m pharmapick.deploy plan|pack|frames``: the grasp planner from the command line.
+"""``python -m pharmapick.deploy plan|replay|pack|frames``: the grasp planner from the command line.
 
 * ``plan --rgb RGB --depth DEPTH --camera CAMERA.json --drug NAME [--top-k 5] [--checkpoint PATH | --pack DIR |
   --export DIR] [--device cpu|cuda|auto] [--resize]``: print the plan's JSON (frames in the format of
   :mod:`pharmapick.deploy.frames`; the shipped policy by default; ``--resize`` rescales a frame of another size and
   its K to the policy's);
+* ``replay --mcap FILE [--phase eval|train|all] [--episodes N] [--out FILE.jsonl] [policy options]``: run the
+  planner over a recorded episode log's frames (the camera as the policy knew it rides in each ``/grasp`` message)
+  and compare its best grasp with what the policy did there: the same candidate, and the pose's distance. Evaluation
+  attempts by default (training attempts act in a random candidate); an ``evaluate`` log of the same checkpoint
+  with ``recording.image_format=png`` is the exact comparison (JPEG frames differ from what the policy saw);
 * ``pack --checkpoint RUN --out DIR [--evaluation RESULT.json]``: write a policy pack (the networks and the config,
   no optimisers or replay) with the evaluation's figures beside it;
 * ``frames --out DIR [--count N] [--seed S] [--pack DIR | --checkpoint PATH] [key=value ...]``: render frames of the
@@ -52,6 +57,60 @@ def _plan(args) -> int:
         rgb, depth, K = resize_frame(rgb, depth, K, planner.image_size)
     plan = planner.plan(rgb, depth, K, frame.T_world_cam, args.drug, top_k=args.top_k, table_height=frame.table_height)
     print(json.dumps(plan.to_dict()))
+    return 0
+
+
+def _replay(args) -> int:
+    import numpy as np
+
+    from pharmapick.recording.reader import read_episodes
+
+    planner = _planner(args)
+    rows, skipped, pose_mm, yaw_deg = [], 0, [], []
+    for rec in read_episodes(args.mcap):
+        if args.phase != "all" and rec.phase != args.phase:
+            continue
+        if args.episodes is not None and len(rows) + skipped >= args.episodes:
+            break
+        camera, rgb = rec.grasp.get("camera"), rec.rgb()
+        if camera is None or rgb is None or rec.depth is None:
+            skipped += 1  # a log from before the camera was recorded, or without images
+            continue
+        drug = rec.outcome.get("drug")
+        plan = planner.plan(
+            rgb, rec.depth, camera["K"], camera["T_world_cam"], drug, top_k=1, table_height=camera.get("table_height")
+        )
+        row = {
+            "episode": rec.episode,
+            "drug": drug,
+            "reason": plan.reason,
+            "policy_candidate": rec.grasp.get("candidate_index"),
+            "planned_candidate": plan.best.candidate if plan.best else None,
+        }
+        if plan.best is not None and rec.grasp.get("pose"):
+            d = np.subtract(plan.best.pose, rec.grasp["pose"])
+            row["pose_mm"] = float(1e3 * np.linalg.norm(d[:3]))
+            row["yaw_deg"] = float(np.degrees(abs((d[3] + np.pi / 2) % np.pi - np.pi / 2)))
+            if row["planned_candidate"] == row["policy_candidate"]:
+                pose_mm.append(row["pose_mm"])
+                yaw_deg.append(row["yaw_deg"])
+        rows.append(row)
+    if args.out:
+        Path(args.out).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    same = sum(r["planned_candidate"] == r["policy_candidate"] for r in rows)
+    summary = {
+        "mcap": str(args.mcap),
+        "episodes": len(rows),
+        "skipped_without_camera": skipped,
+        "same_candidate": same,
+        "same_candidate_rate": round(same / len(rows), 4) if rows else None,
+        "no_plan": sum(r["planned_candidate"] is None for r in rows),
+        "pose_mm_p50": round(float(np.median(pose_mm)), 3) if pose_mm else None,
+        "pose_mm_max": round(float(np.max(pose_mm)), 3) if pose_mm else None,
+        "yaw_deg_max": round(float(np.max(yaw_deg)), 3) if yaw_deg else None,
+        "planner": planner.describe(),
+    }
+    print(json.dumps(summary))
     return 0
 
 
@@ -122,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--top-k", type=int, default=5)
     p.add_argument("--resize", action="store_true", help="rescale a frame of another size (and K) to the policy's")
     _policy_args(p)
+    r = sub.add_parser("replay", help="plan over a recorded log's frames and compare with what the policy did")
+    r.add_argument("--mcap", required=True, help="an episodes.mcap (or a directory of episode logs)")
+    r.add_argument("--phase", choices=("eval", "train", "all"), default="eval")
+    r.add_argument("--episodes", type=int, default=None, help="at most this many episodes")
+    r.add_argument("--out", default=None, help="write one JSON line per episode here")
+    _policy_args(r)
     k = sub.add_parser("pack", help="write a policy pack from a training checkpoint")
     k.add_argument("--checkpoint", required=True)
     k.add_argument("--out", required=True)
@@ -141,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
             return _plan(args)
         if args.command == "pack":
             return _pack(args)
+        if args.command == "replay":
+            return _replay(args)
         return _frames(args, rest)
     except (OSError, ValueError, CheckpointError) as err:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)

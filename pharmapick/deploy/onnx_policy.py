@@ -4,15 +4,14 @@
 actor's action in each candidate and the critic's Q(c, mu(c)), in the networks evaluation acts with (the
 Polyak-averaged copies where ``algo.eval_networks`` resolves to ``target``): what
 :meth:`~pharmapick.deploy.GraspPlanner.score` computes on torch. Exported by :mod:`pharmapick.export`, it is run by
-:class:`OnnxGraspPlanner` (``GraspPlanner.from_export(DIR)``), whose perception, ranking and action mapping are the
-torch planner's own (only ``score`` differs).
+:class:`~pharmapick.deploy.planner.OnnxGraspPlanner` (``GraspPlanner.from_export(DIR)``), whose perception,
+ranking and action mapping are the torch planner's own (only ``score`` differs).
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
-import json
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +21,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.agents import Agent
 from pharmapick.agents.networks import GraspActor, GraspCritic
-from pharmapick.deploy.planner import GraspPlanner, PolicySource
 
-__all__ = ["MANIFEST", "OnnxGraspPlanner", "acting_scorer", "planner_from_export"]
+__all__ = ["DETECTOR_WEIGHTS", "MANIFEST", "POLICY_ONNX", "acting_scorer", "check_scorer", "onnx_session"]
 
 MANIFEST = "manifest.json"
 POLICY_ONNX = "policy.onnx"
@@ -97,55 +95,3 @@ def onnx_session(path: Path, threads: int = 1):
     options.intra_op_num_threads = options.inter_op_num_threads = max(1, int(threads))
     options.log_severity_level = 3
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-
-
-class OnnxGraspPlanner(GraspPlanner):
-    """:class:`~pharmapick.deploy.GraspPlanner` with the policy (and the learned detector) on onnxruntime."""
-
-    def __init__(self, source: PolicySource, directory: Path, threads: int | None = None) -> None:
-        self.directory = Path(directory)
-        self.threads = int(threads or torch.get_num_threads())
-        super().__init__(source, device="cpu", detector_runtime="onnxruntime")
-
-    def _detector_config(self, runtime: str):
-        cfg = super()._detector_config(runtime)
-        if cfg.name == "learned":  # the exported weights and their ONNX graph, beside the manifest
-            cfg.weights = str(self.directory / DETECTOR_WEIGHTS)
-        return cfg
-
-    def _load_policy(self, cfg: dict, state: dict) -> None:
-        manifest = json.loads((self.directory / MANIFEST).read_text())
-        self.eval_networks = manifest["eval_networks"]
-        self.session = onnx_session(self.directory / POLICY_ONNX, self.threads)
-
-    def score(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(actions [K, 6], Q [K]) from the ONNX graph."""
-        x = np.ascontiguousarray(crops, dtype=np.float32)
-        if len(x) == 0:
-            return np.zeros((0, 6), np.float32), np.zeros(0, np.float32)
-        action, q = self.session.run(None, {"candidates": x})
-        return action, q
-
-    def describe(self) -> dict:
-        return {**super().describe(), "runtime": "onnxruntime", "origin": str(self.directory)}
-
-
-def planner_from_export(directory: str | Path, threads: int | None = None) -> OnnxGraspPlanner:
-    """The planner of an export directory, its files checked against the manifest's sha256 first."""
-    from pharmapick.perception.detector.model import sha256_of
-
-    d = Path(directory)
-    path = d / MANIFEST
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: an export directory is made by python -m pharmapick.export")
-    try:
-        manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path} is not valid JSON ({err.msg} at line {err.lineno})") from None
-    for name, digest in manifest["files"].items():
-        f = d / name
-        if not f.is_file():
-            raise FileNotFoundError(f"{f} (listed in {path}) not found")
-        if sha256_of(f) != digest:
-            raise ValueError(f"{f} does not match the sha256 in {path}: the export is altered or half-copied")
-    return OnnxGraspPlanner(PolicySource(manifest["config"], {}, str(d)), d, threads)

@@ -17,19 +17,30 @@ from __future__ import annotations
 import json
 import os
 import sys
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from pharmapick.deploy.planner import PolicySource
 from pharmapick.perception.detector.model import sha256_of
 
-__all__ = ["PACK_FORMAT", "load_pack", "pretrained_dir", "write_pack"]
+__all__ = ["PACK_FORMAT", "PolicySource", "load_pack", "pack_info", "pretrained_dir", "write_pack"]
 
 PACK_FORMAT = 1
 WEIGHTS, META = "policy.pt", "policy.json"
+
+
+@dataclass
+class PolicySource:
+    """What a planner is built from: the training config (a dict as a checkpoint's metadata holds it) and the
+    agent's state (``agent.state_dict()``; a policy pack's has no optimizers)."""
+
+    config: dict[str, Any]
+    agent_state: dict[str, Any]
+    origin: str
+    """The checkpoint or pack it was read from (reported by ``/health`` and manifests)."""
 
 
 def pretrained_dir() -> Path:

@@ -22,6 +22,7 @@ it plans with the learned detector (the shipped weights), as ``detector=learned`
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import time
 from dataclasses import asdict, dataclass, field
@@ -37,6 +38,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.agents import Agent, algorithm, make_agent, make_candidate_selector
 from pharmapick.agents.candidate_choice import CriticRefinement
+from pharmapick.deploy.onnx_policy import DETECTOR_WEIGHTS, MANIFEST, POLICY_ONNX, onnx_session
+from pharmapick.deploy.pack import PolicySource, load_pack
 from pharmapick.perception.action_mapping import action_to_grasp
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
 from pharmapick.perception.regions import crop_channels
@@ -44,7 +47,7 @@ from pharmapick.perception.transforms import CandidateRegions, PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.stock import make_catalogue
 
-__all__ = ["Grasp", "GraspPlanner", "Plan", "PolicySource", "check_frame", "resolve_device"]
+__all__ = ["Grasp", "GraspPlanner", "OnnxGraspPlanner", "Plan", "check_frame", "resolve_device"]
 
 _LOG = logging.getLogger("pharmapick.deploy")
 DEVICES = ("auto", "cpu", "cuda")
@@ -128,17 +131,6 @@ class Plan:
             "candidates": self.candidates,
             "ms": {k: round(v, 3) for k, v in self.ms.items()},
         }
-
-
-@dataclass
-class PolicySource:
-    """What a planner is built from: the training config (a dict as a checkpoint's metadata holds it) and the
-    agent's state (``agent.state_dict()``; a policy pack's has no optimizers)."""
-
-    config: dict[str, Any]
-    agent_state: dict[str, Any]
-    origin: str
-    """The checkpoint or pack it was read from (reported by ``/health`` and manifests)."""
 
 
 def check_frame(
@@ -269,16 +261,12 @@ class GraspPlanner:
     ) -> GraspPlanner:
         """The policy shipped in the package (``pharmapick/deploy/pretrained/``: see its ``policy.json`` for the
         command that made it and its evaluation), or a pack written by ``python -m pharmapick.deploy pack``."""
-        from pharmapick.deploy.pack import load_pack
-
         return cls(load_pack(path), device=device, detector_runtime=detector_runtime)
 
     @classmethod
     def from_export(cls, directory: str | Path) -> GraspPlanner:
         """The planner of an ``python -m pharmapick.export`` directory: detector and policy on onnxruntime."""
-        from pharmapick.deploy.onnx_policy import planner_from_export
-
-        return planner_from_export(directory)
+        return OnnxGraspPlanner.from_directory(directory)
 
     # -- inference ----------------------------------------------------------------------------------------------
     def acting_networks(self):
@@ -404,3 +392,55 @@ class GraspPlanner:
             "image_size": list(self.image_size),
             "device": str(self.device),
         }
+
+
+class OnnxGraspPlanner(GraspPlanner):
+    """:class:`~pharmapick.deploy.GraspPlanner` with the policy (and the learned detector) on onnxruntime."""
+
+    def __init__(self, source: PolicySource, directory: Path, threads: int | None = None) -> None:
+        self.directory = Path(directory)
+        self.threads = int(threads or torch.get_num_threads())
+        super().__init__(source, device="cpu", detector_runtime="onnxruntime")
+
+    def _detector_config(self, runtime: str):
+        cfg = super()._detector_config(runtime)
+        if cfg.name == "learned":  # the exported weights and their ONNX graph, beside the manifest
+            cfg.weights = str(self.directory / DETECTOR_WEIGHTS)
+        return cfg
+
+    def _load_policy(self, cfg: dict, state: dict) -> None:
+        manifest = json.loads((self.directory / MANIFEST).read_text())
+        self.eval_networks = manifest["eval_networks"]
+        self.session = onnx_session(self.directory / POLICY_ONNX, self.threads)
+
+    def score(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(actions [K, 6], Q [K]) from the ONNX graph."""
+        x = np.ascontiguousarray(crops, dtype=np.float32)
+        if len(x) == 0:
+            return np.zeros((0, 6), np.float32), np.zeros(0, np.float32)
+        action, q = self.session.run(None, {"candidates": x})
+        return action, q
+
+    def describe(self) -> dict:
+        return {**super().describe(), "runtime": "onnxruntime", "origin": str(self.directory)}
+
+    @classmethod
+    def from_directory(cls, directory: str | Path, threads: int | None = None) -> OnnxGraspPlanner:
+        """The planner of an export directory, its files checked against the manifest's sha256 first."""
+        from pharmapick.perception.detector.model import sha256_of
+
+        d = Path(directory)
+        path = d / MANIFEST
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} not found: an export directory is made by python -m pharmapick.export")
+        try:
+            manifest = json.loads(path.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path} is not valid JSON ({err.msg} at line {err.lineno})") from None
+        for name, digest in manifest["files"].items():
+            f = d / name
+            if not f.is_file():
+                raise FileNotFoundError(f"{f} (listed in {path}) not found")
+            if sha256_of(f) != digest:
+                raise ValueError(f"{f} does not match the sha256 in {path}: the export is altered or half-copied")
+        return cls(PolicySource(manifest["config"], {}, str(d)), d, threads)

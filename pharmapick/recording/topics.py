@@ -53,6 +53,10 @@ GRASP_SCHEMA: dict[str, Any] = {
         "pose": {"type": "array", "items": _NUMBER, "description": "suction pose the action maps to"},
         "candidate_index": {"type": "integer", "description": "chosen candidate region (-1: none)"},
         "q_value": {"type": ["number", "null"], "description": "critic value of the chosen action"},
+        "camera": {
+            "type": "object",
+            "description": "the camera as the policy knew it: K (3x3), T_world_cam (4x4), table_height (m)",
+        },
     },
     "required": ["episode", "step", "phase"],
 }

@@ -220,6 +220,9 @@ class RecordingConfig:
     """all | every_n | eval_only | off."""
     every: int = setting(10, ge=1)
     """every_n: record one training episode in this many (evaluation episodes are always recorded)."""
+    image_format: str = setting("jpeg", choices=("jpeg", "png"))
+    """How the RGB frames are stored: jpeg (quality 90, ~4x smaller) or png (lossless: ``python -m pharmapick.deploy
+    replay`` then plans on exactly the frames the policy saw)."""
 
 
 @dataclass

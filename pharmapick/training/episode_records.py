@@ -92,6 +92,11 @@ def record_steps(
             "rect": nxt["grasp_rect"].tolist(),
             "candidate_index": int(td["candidate_index"].reshape(-1)[0]),
             "q_value": None if q_values is None else float(q_values[i]),
+            "camera": {  # what the policy was told of the camera: replay plans on the frame with it
+                "K": td["intrinsics"].tolist(),
+                "T_world_cam": td["extrinsics"].tolist(),
+                "table_height": float(td["table_height"].reshape(-1)[0]),
+            },
         }
         outcome = {
             "reward": float(nxt["reward"]),

@@ -108,7 +108,13 @@ def make_recorder(cfg: TrainConfig, run_dir: Path, metadata: dict):
     if rc.mode == "off":
         return None
     path = next_free_path(run_dir, "episodes")
-    return EpisodeRecorder(path, metadata=metadata, mode=rc.mode, every=rc.every if rc.mode == "every_n" else 1)
+    return EpisodeRecorder(
+        path,
+        metadata=metadata,
+        mode=rc.mode,
+        every=rc.every if rc.mode == "every_n" else 1,
+        image_format=rc.image_format,
+    )
 
 
 def _requirement(package: str) -> str:

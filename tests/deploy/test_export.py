@@ -141,3 +141,37 @@ def test_command_lines(tmp_path, frames, planner):
     ]:
         r = _cli(*args)
         assert r.returncode == 2 and message in r.stderr and r.stderr.strip().count("\n") <= 1, r.stderr[-800:]
+
+
+def test_replay_plans_what_the_policy_did_on_a_lossless_log(tmp_path, tiny_run, capsys):
+    """An evaluate log with PNG frames: the planner picks the policy's candidate on every attempt, at its pose."""
+    from pharmapick.analysis.evaluate import main as evaluate_main
+    from pharmapick.deploy.__main__ import main as deploy_main
+
+    out = tmp_path / "ev"
+    assert (
+        evaluate_main(
+            [f"checkpoint={tiny_run}", "episodes=6", "seed=9500000", f"out={out}", "recording.image_format=png"]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    assert (
+        deploy_main(
+            [
+                "replay",
+                "--mcap",
+                str(out / "episodes.mcap"),
+                "--checkpoint",
+                str(tiny_run),
+                "--out",
+                str(tmp_path / "rows.jsonl"),
+            ]
+        )
+        == 0
+    )
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["episodes"] == 6 and summary["skipped_without_camera"] == 0
+    assert summary["same_candidate"] == 6 - summary["no_plan"] and summary["no_plan"] <= 1
+    assert summary["pose_mm_max"] is None or summary["pose_mm_max"] <= 0.01
+    assert len((tmp_path / "rows.jsonl").read_text().splitlines()) == 6
