@@ -49,6 +49,7 @@ BAD = [
     ("train", "trainer.warmup_attempts=-1", "trainer.warmup_attempts=-1: must be >= 0"),
     ("train", "trainer.eval_episodes=0", "trainer.eval_episodes=0: must be >= 1"),
     ("train", "trainer.threads=0", "trainer.threads=0: must be >= 1"),
+    ("train", "trainer.device=tpu", "trainer.device=tpu: must be one of auto, cpu, cuda"),
     ("train", "seed=-1", "seed=-1: must be >= 0"),
     ("train", "algo.gamma=1.5", "algo.gamma=1.5: must be in [0, 1]"),
     ("train", "algo.tau=0", "algo.tau=0.0: must be in (0, 1]"),

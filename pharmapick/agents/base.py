@@ -131,9 +131,14 @@ class Agent:
         :meth:`forward_losses` computed on it; returns the metrics. The noise step is not its business."""
         raise NotImplementedError
 
+    @property
+    def device(self) -> torch.device:
+        """Where the networks are (``trainer.device``; the planner's ``device=``)."""
+        return next(self.loss.parameters()).device
+
     def q_value(self, td: TensorDictBase) -> torch.Tensor:
-        """Q(s, a) [*B] of the trained (first) critic on td's observation and action."""
-        sub = td.select(self.cfg.network.observation_key, "action").copy()
+        """Q(s, a) [*B] of the trained (first) critic on td's observation and action (on the agent's device)."""
+        sub = td.select(self.cfg.network.observation_key, "action").to(self.device)
         return self.critic(sub).get("state_action_value").squeeze(-1)
 
     @contextlib.contextmanager

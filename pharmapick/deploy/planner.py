@@ -40,6 +40,7 @@ from pharmapick.agents import Agent, algorithm, make_agent, make_candidate_selec
 from pharmapick.agents.candidate_choice import CriticRefinement
 from pharmapick.deploy.onnx_policy import DETECTOR_WEIGHTS, MANIFEST, POLICY_ONNX, onnx_session
 from pharmapick.deploy.pack import PolicySource, load_pack
+from pharmapick.devices import resolve_device
 from pharmapick.perception.action_mapping import action_to_grasp
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
 from pharmapick.perception.regions import crop_channels
@@ -47,24 +48,10 @@ from pharmapick.perception.transforms import CandidateRegions, PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.stock import make_catalogue
 
-__all__ = ["Grasp", "GraspPlanner", "OnnxGraspPlanner", "Plan", "check_frame", "resolve_device"]
+__all__ = ["Grasp", "GraspPlanner", "OnnxGraspPlanner", "Plan", "check_frame"]
 
 _LOG = logging.getLogger("pharmapick.deploy")
-DEVICES = ("auto", "cpu", "cuda")
-"""``device=`` choices: auto is cuda when torch sees a GPU, else cpu."""
 MAX_TOP_K = 64
-
-
-def resolve_device(device: str | torch.device) -> torch.device:
-    """``auto`` -> cuda when available, else cpu; ``cpu``/``cuda[:n]`` as given (cuda without a GPU: one line)."""
-    text = str(device)
-    if text == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if not (text == "cpu" or text.startswith("cuda")):
-        raise ValueError(f"device={text!r}: must be one of {', '.join(DEVICES)} (or cuda:N)")
-    if text.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device={text}: torch sees no CUDA device here; use device=cpu or device=auto")
-    return torch.device(text)
 
 
 @dataclass(frozen=True)

@@ -46,21 +46,24 @@ __all__ = [
 
 
 def behaviour_policy(policy: nn.Module) -> nn.Module:
-    """A copy of the exploration policy for the workers of an overlapped run (weights copied in by
-    :class:`CollectedBatches`)."""
-    return copy.deepcopy(policy)
+    """A CPU copy of the exploration policy for the workers of an overlapped run, or of a learner on another device
+    (weights copied in by :class:`CollectedBatches`)."""
+    return copy.deepcopy(policy).to("cpu")
 
 
 class CollectedBatches:
     """Iterate the batches of ``collector``; call :meth:`learned` after learning on each one.
 
-    ``behaviour`` None: synchronous, the collector acts with ``policy`` itself. Otherwise the collector acts with
-    ``behaviour`` (see :func:`behaviour_policy`) and batches are collected one ahead, in a thread.
+    ``behaviour`` None: the collector acts with ``policy`` itself. Otherwise the collector acts with ``behaviour``
+    (see :func:`behaviour_policy`), which receives ``policy``'s weights before each collection; ``overlapped``:
+    batches are collected one ahead, in a thread.
     """
 
-    def __init__(self, collector, policy: nn.Module, behaviour: nn.Module | None = None) -> None:
+    def __init__(
+        self, collector, policy: nn.Module, behaviour: nn.Module | None = None, overlapped: bool | None = None
+    ) -> None:
         self.collector, self.policy, self.behaviour = collector, policy, behaviour
-        self.overlapped = behaviour is not None
+        self.overlapped = behaviour is not None if overlapped is None else overlapped
         self._pool: ThreadPoolExecutor | None = None
         self._pending: Future | None = None
 
@@ -87,7 +90,11 @@ class CollectedBatches:
     def learned(self) -> None:
         """After the updates of a batch: synchronous runs send the weights now (overlapped ones send them between two
         collections)."""
-        if not self.overlapped:
+        if self.overlapped:
+            return
+        if self.behaviour is not None:  # a learner on another device: its weights into the workers' CPU copy
+            self._send_weights()
+        else:
             self.collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
 
     @torch.no_grad()
@@ -184,9 +191,11 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
 
 def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0) -> CollectedBatches:
     """The collector of :func:`make_collector` and the batches the training loop learns from: overlapped with
-    learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring)."""
+    learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring). A policy off the
+    CPU (``trainer.device=cuda``) acts in the workers through a CPU copy."""
     c = cfg.collector
     overlapped = c.overlap and (c.backend == "ray" or worker_count(cfg) > 1)
-    behaviour = behaviour_policy(policy) if overlapped else None
-    collector = make_collector(cfg, behaviour if overlapped else policy, resume_attempts)
-    return CollectedBatches(collector, policy, behaviour)
+    on_cpu = all(p.device.type == "cpu" for p in policy.parameters())
+    behaviour = behaviour_policy(policy) if overlapped or not on_cpu else None
+    collector = make_collector(cfg, behaviour if behaviour is not None else policy, resume_attempts)
+    return CollectedBatches(collector, policy, behaviour, overlapped)

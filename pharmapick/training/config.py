@@ -26,6 +26,7 @@ from hydra.core.config_store import ConfigStore
 
 from pharmapick.agents import ALGORITHMS, AlgoConfig
 from pharmapick.agents.networks import min_crop_side
+from pharmapick.devices import DEVICES, resolve_device
 from pharmapick.perception.config import PerceptionConfig
 from pharmapick.recording.writer import MODES as RECORDER_MODES
 from pharmapick.sim.catalogue import Catalogue
@@ -119,8 +120,20 @@ class TrainerConfig:
     """Save checkpoints/step-XXXXXXXXXXXX.torchrl every this many attempts (and at the end); 0: with evaluations."""
     threads: int = setting(1, ge=1)
     """torch intra-op threads in the learner process."""
+    device: str = setting("auto", choices=DEVICES)
+    """Where the learner's networks and updates run: auto (cuda when torch sees a GPU, else cpu), cpu or cuda (an
+    error where there is none). Collection, evaluation episodes and perception stay on CPU workers, acting with a
+    CPU copy of the policy that receives the learned weights after each batch."""
     progress: bool = True
     """Show a tqdm progress bar."""
+
+    def constraints(self) -> Iterator[Violation]:
+        """cuda only where torch sees a GPU."""
+        if self.device == "cuda":
+            try:
+                resolve_device(self.device)
+            except ValueError:
+                yield Violation("device", self.device, "torch sees no CUDA device here; use cpu or auto")
 
 
 COLLECTOR_BACKENDS: tuple[str, ...] = ("mp", "ray")

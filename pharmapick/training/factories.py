@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 from dataclasses import asdict
 
+import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Composite
@@ -58,11 +59,28 @@ def agent_config(cfg: TrainConfig) -> AlgoConfig:
     return agent_cfg
 
 
-def make_training_agent(cfg: TrainConfig, env: EnvBase) -> Agent:
-    """The configured algorithm on the env's specs."""
+def make_training_agent(cfg: TrainConfig, env: EnvBase, device: torch.device | str = "cpu") -> Agent:
+    """The configured algorithm on the env's specs, its networks created on ``device``."""
     obs_key = cfg.algo.network.observation_key
-    obs_spec = Composite({obs_key: env.observation_spec[obs_key]})
-    return make_agent(agent_config(cfg), obs_spec, env.action_spec)
+    device = torch.device(device)
+    obs_spec = Composite({obs_key: env.observation_spec[obs_key]}).to(device)
+    with device:  # every parameter, buffer and TorchRL loss constant is made there
+        return make_agent(agent_config(cfg), obs_spec, env.action_spec.to(device))
+
+
+class OnDevice(TensorDictModuleBase):
+    """Run ``policy`` on ``device`` for a CPU env: its inputs go there, its outputs come back to the CPU."""
+
+    def __init__(self, policy: TensorDictModuleBase, device: torch.device) -> None:
+        super().__init__()
+        self.policy, self.device = policy, device
+        self.in_keys, self.out_keys = list(policy.in_keys), list(policy.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The policy's outputs written into ``tensordict`` (on its own device)."""
+        keys = [k for k in self.in_keys if k in tensordict.keys(include_nested=True)]
+        out = self.policy(tensordict.select(*keys).to(self.device))
+        return tensordict.update(out.select(*self.out_keys).to(tensordict.device))
 
 
 def make_eval_policy(agent: Agent) -> TensorDictModuleBase:
@@ -73,7 +91,8 @@ def make_eval_policy(agent: Agent) -> TensorDictModuleBase:
     if agent.cfg.refine_samples > 0:
         parts.append(CriticRefinement(agent, agent.cfg.refine_samples, agent.cfg.refine_sigma))
     policy = TensorDictSequential(*parts)
-    return TargetNetworkPolicy(policy, agent) if agent.eval_networks == "target" else policy
+    policy = TargetNetworkPolicy(policy, agent) if agent.eval_networks == "target" else policy
+    return policy if agent.device.type == "cpu" else OnDevice(policy, agent.device)
 
 
 class _ChosenCandidateBox(TensorDictModuleBase):

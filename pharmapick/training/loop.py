@@ -27,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from pharmapick.agents import mean_metrics
+from pharmapick.devices import resolve_device
 from pharmapick.seeding import run_streams
 from pharmapick.training import checkpoint as ckpt
 from pharmapick.training.collection import make_batches
@@ -110,7 +111,8 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
         # sim -> perception -> policy -> action mapping -> sim
         eval_env = make_pick_env(cfg, seed=t.eval_seed, selection="first", evaluation=True)
         cleanup.callback(eval_env.close)
-        agent = make_training_agent(cfg, eval_env)
+        device = resolve_device(t.device)  # the learner's; collection and evaluation episodes stay on the CPU
+        agent = make_training_agent(cfg, eval_env, device)
         eval_policy = make_eval_policy(agent)
         buffer = make_replay_buffer(cfg, str(run_dir), seed=streams.buffer)
         logger = make_logger(cfg, run_dir)
@@ -158,6 +160,8 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
                 steps = []
                 for _ in range(t.updates_per_batch):
                     sample = learner_batch(buffer.sample())
+                    if device.type != "cpu":  # (to() materialises the next-observation placeholder: only off the CPU)
+                        sample = sample.to(device)
                     # Eq. 11-12: sigma *= alpha or /= alpha from d(mu, mu~), then Eq. 7-9: critic on the TD
                     # target, actor, soft targets
                     steps.append(agent.update(sample))
@@ -165,7 +169,7 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
                 counters.updates += len(steps)
             batches.learned()  # the (perturbed) actor reaches every worker (overlapped: before their next batch)
             with monitor.recording():
-                q = agent.q_value(flat).detach().numpy() if recorder is not None else None
+                q = agent.q_value(flat).detach().cpu().numpy() if recorder is not None else None
                 record_steps(
                     recorder,
                     flat,

@@ -185,12 +185,12 @@ def test_pack_of_a_training_checkpoint_plans_like_the_checkpoint(tmp_path, tiny_
 def test_devices():
     import torch
 
-    from pharmapick.deploy.planner import resolve_device
+    from pharmapick.devices import resolve_device
 
     assert resolve_device("cpu") == torch.device("cpu")
     assert resolve_device("auto") == torch.device("cuda" if torch.cuda.is_available() else "cpu")
     with pytest.raises(ValueError, match="must be one of auto, cpu, cuda"):
         resolve_device("tpu")
     if not torch.cuda.is_available():
-        with pytest.raises(ValueError, match="sees no CUDA device"):
+        with pytest.raises(ValueError, match="sees no CUDA device here; use cpu or auto"):
             resolve_device("cuda")
