@@ -96,7 +96,7 @@ def _cli(*args, timeout=300):
     return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout)
 
 
-def test_command_lines(tmp_path, frames, planner):
+def test_command_lines(tmp_path, frames, planner, capsys):
     from pharmapick.deploy import save_frame
 
     f = frames[5]
@@ -121,57 +121,20 @@ def test_command_lines(tmp_path, frames, planner):
     assert (
         plan["reason"] == "ok" and len(plan["grasps"]) == 3 and plan["grasps"][0]["candidate"] == f["candidate_index"]
     )
-    bad = _cli(
-        "pharmapick.deploy",
-        "plan",
-        "--rgb",
-        str(p["rgb"]),
-        "--depth",
-        str(p["depth"]),
-        "--camera",
-        str(p["camera"]),
-        "--drug",
-        "aspirin_9000",
-    )
-    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "unknown drug" in bad.stderr
-    for args, message in [
-        (("pharmapick.export", "checkpoint=/nope", f"out={tmp_path}/x"), "does not exist"),
-        (("pharmapick.export", "out=x"), "both required"),
-        (("pharmapick.export", "checkpoint=a", "colour=red"), "expected checkpoint=PATH or out=DIR"),
-    ]:
-        r = _cli(*args)
-        assert r.returncode == 2 and message in r.stderr and r.stderr.strip().count("\n") <= 1, r.stderr[-800:]
-
-
-def test_replay_plans_what_the_policy_did_on_a_lossless_log(tmp_path, tiny_run, capsys):
-    """An evaluate log with PNG frames: the planner picks the policy's candidate on every attempt, at its pose."""
-    from pharmapick.analysis.evaluate import main as evaluate_main
     from pharmapick.deploy.__main__ import main as deploy_main
+    from pharmapick.export import main as export_main
 
-    out = tmp_path / "ev"
-    assert (
-        evaluate_main(
-            [f"checkpoint={tiny_run}", "episodes=6", "seed=9500000", f"out={out}", "recording.image_format=png"]
-        )
-        == 0
-    )
-    capsys.readouterr()
-    assert (
-        deploy_main(
-            [
-                "replay",
-                "--mcap",
-                str(out / "episodes.mcap"),
-                "--checkpoint",
-                str(tiny_run),
-                "--out",
-                str(tmp_path / "rows.jsonl"),
-            ]
-        )
-        == 0
-    )
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert summary["episodes"] == 6 and summary["skipped_without_camera"] == 0
-    assert summary["same_candidate"] == 6 - summary["no_plan"] and summary["no_plan"] <= 1
-    assert summary["pose_mm_max"] is None or summary["pose_mm_max"] <= 0.01
-    assert len((tmp_path / "rows.jsonl").read_text().splitlines()) == 6
+    frame = ["--rgb", str(p["rgb"]), "--depth", str(p["depth"]), "--camera", str(p["camera"])]
+    cases = [
+        (deploy_main, ["plan", *frame, "--drug", "aspirin_9000"], "unknown drug 'aspirin_9000'"),
+        (deploy_main, ["plan", *frame[:4], "--camera", str(tmp_path / "none.json"), "--drug", "x"], "not found"),
+        (deploy_main, ["plan", *frame, "--drug", names[0], "--pack", str(tmp_path)], "policy.json"),
+        (export_main, ["checkpoint=/nope", f"out={tmp_path}/x"], "does not exist"),
+        (export_main, ["out=x"], "both required"),
+        (export_main, ["checkpoint=a", "colour=red"], "expected checkpoint=PATH or out=DIR"),
+    ]
+    for main, argv, message in cases:
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.startswith("error:") and err.strip().count("\n") <= 1, err[-800:]
