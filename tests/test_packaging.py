@@ -89,7 +89,7 @@ def test_unpacked_wheel_loads_the_gantry_and_composes_the_configs(tmp_path: Path
     assert package <= names, sorted(package - names)
     assert configs <= names, sorted(configs - names)
     assert not any(n.startswith("conf/") for n in names)  # configs ship inside the package, not as a top-level folder
-    for command in ("evaluate", "compare", "replay", "diagnose", "bench"):
+    for command in ("evaluate", "compare", "replay", "diagnose", "bench", "serve", "export"):
         assert any(f"pharmapick-{command} = pharmapick." in text for text in entry_points)
 
     elsewhere = tmp_path / "elsewhere"

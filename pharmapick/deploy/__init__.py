@@ -3,8 +3,9 @@
 (:mod:`~pharmapick.deploy.onnx_policy`), the inference server (:mod:`~pharmapick.deploy.server`,
 ``pharmapick-serve``) and ``python -m pharmapick.deploy plan|pack|frames``.
 
-Importing it imports neither robosuite nor MuJoCo, nor any simulator module of pharmapick (tested); only
-``python -m pharmapick.deploy frames`` (renders frames from the simulated cell) needs them.
+Importing it imports neither robosuite nor MuJoCo, nor pharmapick's env or simulation modules (only the catalogue's
+data modules under ``pharmapick.sim``, which need no simulator): tested with both hidden. Only ``python -m
+pharmapick.deploy frames`` (renders frames from the simulated cell) needs the simulator.
 """
 
 from pharmapick.deploy.frames import CameraFrame, load_frame, resize_frame, save_frame
