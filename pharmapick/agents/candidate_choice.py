@@ -108,7 +108,7 @@ class CriticRefinement(TensorDictModuleBase):
         mu, obs = tensordict.get("action"), tensordict.get(key)
         batch = mu.shape[:-1]
         g = torch.Generator().manual_seed(self.seed)
-        noise = torch.randn(self.samples, *mu.shape, generator=g) * self.sigma
+        noise = torch.randn(self.samples, *mu.shape, generator=g).to(mu.device) * self.sigma  # CPU draws: same values
         cand = torch.cat([mu.unsqueeze(0), (mu.unsqueeze(0) + noise).clamp(-1.0, 1.0)])  # [N + 1, *B, A]
         n = cand.shape[0]
         td = TensorDict({key: obs.unsqueeze(0).expand(n, *obs.shape), "action": cand}, batch_size=[n, *batch])

@@ -87,6 +87,8 @@ def build_config(meta: dict, overrides: list[str]):
     from pharmapick.training.config import TrainConfig
 
     saved = meta["config"]
+    if saved.get("trainer", {}).get("device") == "cuda":  # a cuda learner's run, read anywhere (evaluation is on CPU)
+        saved = {**saved, "trainer": {**saved["trainer"], "device": "auto"}}
     algo_cls = algorithm(saved["algo"]["name"]).config_class  # the algo node is typed by its algorithm
     cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), {k: v for k, v in saved.items() if k != "algo"})
     cfg.algo = OmegaConf.merge(OmegaConf.structured(algo_cls), saved["algo"])

@@ -46,23 +46,25 @@ def _frames(config: dict, n: int, seed: int) -> list[tuple]:
     from pharmapick.training.factories import make_pick_env
 
     env = make_pick_env(build_config({"config": config}, []), seed=seed, evaluation=True)
-    frames = []
-    for i in range(n):
-        env.set_seed(seed + i)
-        td = env.reset()
-        o = {k: td.get(k).numpy() for k in ("rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug")}
-        frames.append(
-            (
-                o["rgb"],
-                o["depth"][..., 0],
-                o["intrinsics"],
-                o["extrinsics"],
-                int(o["target_drug"][0]),
-                float(o["table_height"][0]),
-            )
-        )
-    env.close()
-    return frames
+    try:
+        return [_frame(env, seed + i) for i in range(n)]
+    finally:
+        env.close()
+
+
+def _frame(env, seed: int) -> tuple:
+    """One rendered frame as ``plan``'s arguments plus the table height."""
+    env.set_seed(seed)
+    td = env.reset()
+    o = {k: td.get(k).numpy() for k in ("rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug")}
+    return (
+        o["rgb"],
+        o["depth"][..., 0],
+        o["intrinsics"],
+        o["extrinsics"],
+        int(o["target_drug"][0]),
+        float(o["table_height"][0]),
+    )
 
 
 def _time(planner, frames: list[tuple], repeats: int, warmup: int) -> tuple[dict, list[int]]:

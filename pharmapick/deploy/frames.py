@@ -42,12 +42,14 @@ class CameraFrame:
 
 def decode_rgb(data: bytes, name: str = "rgb") -> np.ndarray:
     """RGB uint8 [H, W, 3] from PNG/JPEG bytes or ``.npy`` bytes; unreadable: a one-line ValueError."""
+    if not data:
+        raise ValueError(f"{name} is empty")
     if data[:6] == b"\x93NUMPY":
         arr = _npy(data, name)
         if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
             raise ValueError(f"{name}: a .npy rgb must be uint8 [H, W, 3], got {arr.dtype} {list(arr.shape)}")
         return arr
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    bgr = _imdecode(data, cv2.IMREAD_COLOR)
     if bgr is None:
         raise ValueError(f"{name}: not a PNG/JPEG image nor a .npy array")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
@@ -55,12 +57,14 @@ def decode_rgb(data: bytes, name: str = "rgb") -> np.ndarray:
 
 def decode_depth(data: bytes, depth_scale: float = DEFAULT_DEPTH_SCALE, name: str = "depth") -> np.ndarray:
     """Depth float32 [H, W] in metres (NaN where there is no reading) from a 16-bit PNG or ``.npy`` bytes."""
+    if not data:
+        raise ValueError(f"{name} is empty")
     if data[:6] == b"\x93NUMPY":
         arr = _npy(data, name)
         if not np.issubdtype(arr.dtype, np.floating):
             raise ValueError(f"{name}: a .npy depth must be float metres, got {arr.dtype}")
         return arr.astype(np.float32, copy=False)
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    img = _imdecode(data, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ValueError(f"{name}: not a PNG image nor a .npy array")
     if img.dtype != np.uint16 or img.ndim != 2:
@@ -70,6 +74,14 @@ def decode_depth(data: bytes, depth_scale: float = DEFAULT_DEPTH_SCALE, name: st
     depth = img.astype(np.float32) * np.float32(depth_scale)
     depth[img == 0] = np.nan
     return depth
+
+
+def _imdecode(data: bytes, flags: int) -> np.ndarray | None:
+    """``cv2.imdecode``, None for bytes it cannot read (it raises cv2.error for some instead of returning None)."""
+    try:
+        return cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    except cv2.error:
+        return None
 
 
 def _npy(data: bytes, name: str) -> np.ndarray:

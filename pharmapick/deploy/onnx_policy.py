@@ -63,14 +63,20 @@ def acting_scorer(agent: Agent) -> nn.Module:
             "export a policy with refine_samples=0 or plan on torch (GraspPlanner.from_checkpoint)"
         )
     ctx = agent.target_networks() if agent.eval_networks == "target" else contextlib.nullcontext()
+    loss = agent.loss
     with ctx:  # copy the weights evaluation acts with while they are in the modules
         actor, critic = copy.deepcopy(agent.actor.module), copy.deepcopy(agent.critic.module)
+        if hasattr(loss, "qvalue_network_params"):  # a TorchRL critic ensemble: its first critic's trained weights
+            with loss.qvalue_network_params[0].to_module(loss.qvalue_network):
+                trained = {k: v.detach().clone() for k, v in loss.qvalue_network.module.state_dict().items()}
+            critic.load_state_dict(trained)
     if not isinstance(critic, GraspCritic):
         raise ValueError(f"{agent.name}: its critic is not a GraspCritic; the ONNX export does not know it")
     if isinstance(actor, GraspActor):
         return ActingScorer(actor, critic).eval()
-    net = getattr(actor, "module", None)
-    net = getattr(net, "module", net)  # ProbabilisticActor -> TensorDictModule -> nn.Sequential
+    # a ProbabilisticActor's module: [TensorDictModule(nn.Sequential(GraspActor, NormalParamExtractor)), sampler]
+    first = actor[0] if isinstance(actor, nn.ModuleList | nn.Sequential) and len(actor) else None
+    net = getattr(first, "module", None)
     if isinstance(net, nn.Sequential) and isinstance(net[0], GraspActor):
         return StochasticActingScorer(net, critic).eval()
     raise ValueError(f"{agent.name}: its actor is not a GraspActor design; the ONNX export does not know it")

@@ -99,6 +99,9 @@ class Plan:
     """The requested drug's detection the candidates follow: box (cx, cy, w, h, theta), confidence."""
     detections: int = 0
     candidates: int = 0
+    policy_candidate: int | None = None
+    """The candidate the evaluation policy acts in (the highest Q); it is ``grasps[0]`` unless its grasp pixel has no
+    valid depth (such grasps are left out; the simulator's action mapping falls back to the workspace centre)."""
     ms: dict[str, float] = field(default_factory=dict)
     """Wall time of the parts of the call: perception (detection and candidates), policy, mapping, total."""
 
@@ -116,6 +119,7 @@ class Plan:
             "detection": self.detection,
             "detections": self.detections,
             "candidates": self.candidates,
+            "policy_candidate": self.policy_candidate,
             "ms": {k: round(v, 3) for k, v in self.ms.items()},
         }
 
@@ -344,7 +348,7 @@ class GraspPlanner:
         if not out["perception_ok"][0]:
             reason = PerceptionStatus(int(out["perception_reason"][0])).name.lower()
             ms["total"] = ms["perception"]
-            return Plan(name, [], reason, detection, n_det, 0, ms)
+            return Plan(name, [], reason, detection, n_det, 0, None, ms)
         actions, q = self.score(out["candidates"][:k])
         t2 = time.perf_counter()
         face = out["target_face"] if out["target_face"].any() else None
@@ -365,7 +369,8 @@ class GraspPlanner:
         ]
         t3 = time.perf_counter()
         ms.update(policy=1e3 * (t2 - t1), mapping=1e3 * (t3 - t2), total=1e3 * (t3 - t0))
-        return Plan(name, grasps, "ok" if grasps else "no_valid_depth_at_grasps", detection, n_det, k, ms)
+        chosen = int(np.argmax(q))  # the evaluation selector's choice (torch's max: the first of equal values)
+        return Plan(name, grasps, "ok" if grasps else "no_valid_depth_at_grasps", detection, n_det, k, chosen, ms)
 
     def describe(self) -> dict[str, Any]:
         """What this planner is (for ``/health`` and manifests)."""
@@ -424,6 +429,9 @@ class OnnxGraspPlanner(GraspPlanner):
             manifest = json.loads(path.read_text())
         except json.JSONDecodeError as err:
             raise ValueError(f"{path} is not valid JSON ({err.msg} at line {err.lineno})") from None
+        missing = [k for k in ("files", "config", "eval_networks") if k not in manifest]
+        if missing:
+            raise ValueError(f"{path} lacks {', '.join(missing)}: not a manifest of python -m pharmapick.export")
         for name, digest in manifest["files"].items():
             f = d / name
             if not f.is_file():

@@ -102,6 +102,13 @@ def create_app(planner: GraspPlanner, manifest: dict[str, Any] | None = None, ma
             parts.append(f"{where}: {e.get('msg', 'invalid')}")
         return JSONResponse(status_code=422, content={"detail": "; ".join(parts) or "invalid request"})
 
+    @app.exception_handler(Exception)
+    async def _failed(request, exc: Exception):  # anything unforeseen: one line, logged whole, the server serves on
+        _LOG.exception("plan failed")
+        return JSONResponse(
+            status_code=500, content={"detail": f"internal error: {type(exc).__name__}: {_one_line(exc)}"}
+        )
+
     @app.get("/health")
     def health() -> dict[str, Any]:
         return {"status": "ok", "model": planner.describe(), "manifest": manifest or {}}

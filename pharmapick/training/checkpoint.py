@@ -200,7 +200,8 @@ def resolve(path: str | os.PathLike) -> Path:
 def _load(directory: Path, **components: Any) -> dict:
     """Load ``components`` (name -> target object) from a checkpoint; any read error is one CheckpointError."""
     try:
-        result = Checkpoint(**components).load(directory, components=list(components))
+        # onto the CPU: a checkpoint of a cuda learner reads anywhere; resuming copies into the networks' device
+        result = Checkpoint(**components).load(directory, components=list(components), map_location="cpu")
     except Exception as err:  # truncated memmaps, bad JSON, missing payload files: several types
         raise CheckpointError(f"checkpoint {directory} is corrupt or truncated ({_reason(err)})") from None
     return result.values

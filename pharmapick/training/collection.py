@@ -46,9 +46,9 @@ __all__ = [
 
 
 def behaviour_policy(policy: nn.Module) -> nn.Module:
-    """A CPU copy of the exploration policy for the workers of an overlapped run, or of a learner on another device
-    (weights copied in by :class:`CollectedBatches`)."""
-    return copy.deepcopy(policy).to("cpu")
+    """A copy of the exploration policy for the workers of an overlapped run (weights copied in by
+    :class:`CollectedBatches`)."""
+    return copy.deepcopy(policy)
 
 
 class CollectedBatches:
@@ -189,13 +189,16 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
     return MultiSyncCollector(worker_env_factories(cfg, resume_attempts, env_seeds), policy, **kwargs, **postproc)
 
 
-def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0) -> CollectedBatches:
+def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0, cpu_policy=None) -> CollectedBatches:
     """The collector of :func:`make_collector` and the batches the training loop learns from: overlapped with
-    learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring). A policy off the
-    CPU (``trainer.device=cuda``) acts in the workers through a CPU copy."""
+    learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring). A learner off
+    the CPU (``trainer.device=cuda``) passes ``cpu_policy``, the same policy built on the CPU: the workers act with
+    it, and it receives the learner's weights now and after each batch."""
     c = cfg.collector
     overlapped = c.overlap and (c.backend == "ray" or worker_count(cfg) > 1)
-    on_cpu = all(p.device.type == "cpu" for p in policy.parameters())
-    behaviour = behaviour_policy(policy) if overlapped or not on_cpu else None
+    behaviour = cpu_policy if cpu_policy is not None else behaviour_policy(policy) if overlapped else None
+    if cpu_policy is not None:
+        with torch.no_grad():
+            TensorDict.from_module(cpu_policy).update_(TensorDict.from_module(policy))
     collector = make_collector(cfg, behaviour if behaviour is not None else policy, resume_attempts)
     return CollectedBatches(collector, policy, behaviour, overlapped)

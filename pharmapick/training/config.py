@@ -122,8 +122,9 @@ class TrainerConfig:
     """torch intra-op threads in the learner process."""
     device: str = setting("auto", choices=DEVICES)
     """Where the learner's networks and updates run: auto (cuda when torch sees a GPU, else cpu), cpu or cuda (an
-    error where there is none). Collection, evaluation episodes and perception stay on CPU workers, acting with a
-    CPU copy of the policy that receives the learned weights after each batch."""
+    error where there is none). The simulator and perception stay on the CPU: collection workers act with the same
+    policy built on the CPU, which receives the learned weights after each batch; in-process evaluations run the
+    networks on this device, evaluation workers (``eval_workers``) on the CPU."""
     progress: bool = True
     """Show a tqdm progress bar."""
 

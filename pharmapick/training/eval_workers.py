@@ -149,7 +149,7 @@ class EvalWorkers:
         """Evaluate the agent's current weights: yield episode 0, 1, ..., ``episodes - 1`` (seed ``first_seed + i``).
         Stopping early (or an error) stops the workers: their remaining episodes would answer the next call."""
         self.wait_ready()
-        state = self.agent.loss.state_dict()
+        state = {k: v.detach().cpu() for k, v in self.agent.loss.state_dict().items()}  # workers run on the CPU
         done = 0
         try:
             for w, conn in enumerate(self._conns):

@@ -131,7 +131,9 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
         eval_workers = EvalWorkers(cfg, agent, t.eval_workers, t.eval_seed, t.threads) if t.eval_workers else None
         if eval_workers is not None:
             cleanup.callback(eval_workers.close)
-        batches = make_batches(cfg, agent.policy, resume_attempts=counters.attempts)
+        # a learner off the CPU: the workers act with the same policy built on the CPU (its weights copied in)
+        cpu_policy = make_training_agent(cfg, eval_env).policy if device.type != "cpu" else None
+        batches = make_batches(cfg, agent.policy, resume_attempts=counters.attempts, cpu_policy=cpu_policy)
         cleanup.callback(batches.collector.shutdown)
         cleanup.callback(batches.close)  # a collection still running ends first
         if eval_workers is not None:
@@ -159,9 +161,10 @@ def _train(cfg: TrainConfig, run_dir: Path, dcfg: DictConfig, info: dict, resume
             if monitor.learning(len(buffer)):
                 steps = []
                 for _ in range(t.updates_per_batch):
-                    sample = learner_batch(buffer.sample())
-                    if device.type != "cpu":  # (to() materialises the next-observation placeholder: only off the CPU)
+                    sample = buffer.sample()
+                    if device.type != "cpu":  # off the CPU: the stored (float16) sample moves, then the placeholder
                         sample = sample.to(device)
+                    sample = learner_batch(sample)
                     # Eq. 11-12: sigma *= alpha or /= alpha from d(mu, mu~), then Eq. 7-9: critic on the TD
                     # target, actor, soft targets
                     steps.append(agent.update(sample))

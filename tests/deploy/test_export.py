@@ -58,6 +58,27 @@ def test_onnxruntime_plans_as_torch_does(exported, planner, frames):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_critic_ensembles_and_stochastic_actors_export_their_trained_networks(tmp_path, tiny, algo, frames):
+    """td3 and sac keep their trained critics in the loss (an ensemble), sac's actor is a TanhNormal: the export
+    checks the graph against the agent's own scoring, and plans as torch does."""
+    import sys
+    from pathlib import Path
+
+    from pharmapick.deploy import GraspPlanner
+    from pharmapick.export import export
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "training"))
+    from train_helpers import train_in_process
+
+    train_in_process(tmp_path / algo, [*tiny, f"algo={algo}", "perception.crop_size=64"])
+    manifest = export(tmp_path / algo, tmp_path / "export")
+    assert manifest["algo"] == algo and manifest["parity_max_abs_diff"] <= 1e-4
+    torch_planner = GraspPlanner.from_checkpoint(tmp_path / algo)
+    assert _parity(torch_planner, GraspPlanner.from_export(tmp_path / "export"), frames[:4]) >= 3
+
+
+@pytest.mark.slow
 def test_onnxruntime_parity_on_60_rendered_frames(exported, planner):
     from pharmapick.deploy import GraspPlanner
 
@@ -133,6 +154,10 @@ def test_command_lines(tmp_path, frames, planner, capsys):
         (export_main, ["out=x"], "both required"),
         (export_main, ["checkpoint=a", "colour=red"], "expected checkpoint=PATH or out=DIR"),
     ]
+    assert deploy_main(["frames", "--out", str(tmp_path / "fr"), "--count", "2"]) == 0
+    listing = json.loads((tmp_path / "fr" / "frames.json").read_text())
+    assert [x["frame"] for x in listing] == ["frame_0000", "frame_0001"] and listing[0]["drug"] in names
+    assert (tmp_path / "fr" / "frame_0001_camera.json").is_file()
     for main, argv, message in cases:
         capsys.readouterr()
         assert main(argv) == 2

@@ -113,6 +113,8 @@ def test_16_concurrent_requests_all_answered(server, planner, frames):
         ({"depth": ("d.npy", _npy(np.full((256, 256), np.inf, np.float32)))}, 422, "infinite"),
         ({"depth": ("d.npy", _npy(np.zeros((100, 100), np.float32)))}, 422, "depth must be [H, W]"),
         ({"rgb": ("rgb.png", b"not an image")}, 422, "not a PNG/JPEG"),
+        ({"rgb": ("rgb.png", b"")}, 422, "rgb is empty"),
+        ({"depth": ("d.png", b"\x89PNG\r\n\x1a\n" + b"\0" * 64)}, 422, "not a PNG image"),
         ({"camera": "{"}, 422, "camera is not valid JSON"),
         ({"camera": '{"K": [[1]]}'}, 422, "camera"),
         ({"top_k": "many"}, 422, "top_k"),

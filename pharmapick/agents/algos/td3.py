@@ -84,7 +84,7 @@ class TD3(Agent):
 def ensemble_q_value(agent: Agent, td: TensorDictBase) -> torch.Tensor:
     """Q(s, a) [*B] of the first critic of a TorchRL critic ensemble (its trained parameters live in the loss)."""
     loss = agent.loss
-    sub = td.select(agent.cfg.network.observation_key, "action").copy()
+    sub = td.select(agent.cfg.network.observation_key, "action").to(agent.device)
     with loss.qvalue_network_params[0].to_module(loss.qvalue_network):
         out = loss.qvalue_network(sub)
     return out.get("state_action_value").squeeze(-1)
