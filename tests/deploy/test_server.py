@@ -134,13 +134,12 @@ def test_bad_requests_are_4xx_with_one_line_and_the_server_keeps_serving(
     assert ok.status_code == 200
 
 
-def test_missing_parts_and_a_bad_start_are_one_line(server, tmp_path):
+def test_missing_parts_and_a_bad_start_are_one_line(server, tmp_path, capsys):
     r = httpx.post(f"{server}/plan", timeout=30, data={"drug": "x"})
     assert r.status_code == 422 and "rgb" in r.json()["detail"] and "\n" not in r.json()["detail"]
-    out = subprocess.run(
-        [sys.executable, "-m", "pharmapick.deploy.server", "--checkpoint", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert out.returncode == 2 and out.stderr.startswith("error:") and out.stderr.strip().count("\n") == 0
+    from pharmapick.deploy.server import main
+
+    capsys.readouterr()
+    assert main(["--checkpoint", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and "is not a checkpoint" in err and err.strip().count("\n") == 0
