@@ -228,10 +228,9 @@ class GraspPlanner:
         side = p.crop_size // p.crop_pool
         key = acfg.network.observation_key
         obs_spec = Composite({key: Unbounded((crop_channels(p.box_channels), side, side), dtype=torch.float32)})
-        agent = make_agent(acfg, obs_spec, Bounded(-1.0, 1.0, (6,), dtype=torch.float32))
-        agent.load_state_dict(state)
-        for module in (agent.loss, agent.actor, agent.critic):
-            module.to(device)
+        with device:  # every parameter, buffer and loss constant made there (as trainer.device does)
+            agent = make_agent(acfg, obs_spec.to(device), Bounded(-1.0, 1.0, (6,), dtype=torch.float32, device=device))
+        agent.load_state_dict(state)  # copies the (CPU) checkpoint tensors into the device's networks
         return agent
 
     @classmethod
