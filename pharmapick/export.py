@@ -19,36 +19,25 @@ manifest that names a half-written file. ``GraspPlanner.from_export(DIR)`` plans
 from __future__ import annotations
 
 import json
-import os
 import platform
 import shutil
 import sys
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from pharmapick.deploy.pack import write_whole
+from pharmapick.recording.writer import package_versions
+
 __all__ = ["export", "main"]
 
 PARITY_TOLERANCE = 1e-4
+VERSIONED = ("pharmapick", "torch", "torchrl", "onnx", "onnxruntime", "numpy", "opencv-python-headless")
+"""The packages whose versions the manifest records (with python's)."""
 _USAGE = (
     "usage: python -m pharmapick.export checkpoint=PATH out=DIR  (PATH: a checkpoint, a run directory or a policy pack)"
 )
-
-
-def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for pkg in ("pharmapick", "torch", "torchrl", "onnx", "onnxruntime", "numpy", "opencv-python-headless"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
-
-
-def _stage(path: Path) -> Path:
-    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
 
 
 def _export_policy(planner, out: Path) -> float:
@@ -84,9 +73,7 @@ def _export_policy(planner, out: Path) -> float:
         worst = max(worst, float(np.abs(a - ref_a[:n]).max()), float(np.abs(q - ref_q[:n]).max()))
     if not worst <= PARITY_TOLERANCE:
         raise RuntimeError(f"the ONNX policy differs from torch by {worst:.2e} (> {PARITY_TOLERANCE}); not written")
-    tmp = _stage(out / POLICY_ONNX)
-    tmp.write_bytes(data)
-    os.replace(tmp, out / POLICY_ONNX)
+    write_whole(out / POLICY_ONNX, lambda p: p.write_bytes(data))
     return worst
 
 
@@ -102,9 +89,7 @@ def _export_detector(planner, out: Path) -> list[str]:
     src = Path(cfg.weights) if cfg.weights else default_weights_path()
     dst = out / DETECTOR_WEIGHTS
     for a, b in ((src, dst), (src.with_suffix(".json"), dst.with_suffix(".json"))):
-        tmp = _stage(b)
-        shutil.copyfile(a, tmp)
-        os.replace(tmp, b)
+        write_whole(b, lambda p, a=a: shutil.copyfile(a, p))
     onnx_path = export_onnx(dst)  # beside the weights, written whole, its parity with torch checked
     return [dst.name, dst.with_suffix(".json").name, onnx_path.name]
 
@@ -142,13 +127,13 @@ def export(checkpoint: str | Path, out: str | Path) -> dict:
         "policy_io": {"input": "candidates [K, C, S, S] float32", "outputs": ["action [K, 6]", "q [K]"]},
         "parity_max_abs_diff": diff,
         "source": planner.source.origin,
-        "versions": _versions(),
+        "versions": {"python": platform.python_version(), **package_versions(VERSIONED)},
         "files": {name: sha256_of(out / name) for name in files},
         "config": planner.source.config,
     }
-    tmp = _stage(out / MANIFEST)
-    tmp.write_text(json.dumps(manifest, indent=1, sort_keys=True, default=float) + "\n")
-    os.replace(tmp, out / MANIFEST)
+    write_whole(
+        out / MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=1, sort_keys=True, default=float) + "\n")
+    )
     return manifest
 
 

@@ -41,41 +41,18 @@ def check(args: argparse.Namespace) -> str | None:
     return None
 
 
-def _frames(config: dict, n: int, seed: int) -> list[tuple]:
-    from pharmapick.analysis.evaluate import build_config
-    from pharmapick.training.factories import make_pick_env
-
-    env = make_pick_env(build_config({"config": config}, []), seed=seed, evaluation=True)
-    try:
-        return [_frame(env, seed + i) for i in range(n)]
-    finally:
-        env.close()
-
-
-def _frame(env, seed: int) -> tuple:
-    """One rendered frame as ``plan``'s arguments plus the table height."""
-    env.set_seed(seed)
-    td = env.reset()
-    o = {k: td.get(k).numpy() for k in ("rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug")}
-    return (
-        o["rgb"],
-        o["depth"][..., 0],
-        o["intrinsics"],
-        o["extrinsics"],
-        int(o["target_drug"][0]),
-        float(o["table_height"][0]),
-    )
+def _plan(planner, frame, drug: str):
+    return planner.plan(frame.rgb, frame.depth, frame.K, frame.T_world_cam, drug, table_height=frame.table_height)
 
 
 def _time(planner, frames: list[tuple], repeats: int, warmup: int) -> tuple[dict, list[int]]:
     for i in range(warmup):
-        f = frames[i % len(frames)]
-        planner.plan(*f[:5], table_height=f[5])
+        _plan(planner, *frames[i % len(frames)])
     total, parts, chosen = [], {"perception": [], "policy": [], "mapping": []}, []
     for f in frames:
         for r in range(repeats):
             t = time.perf_counter()
-            plan = planner.plan(*f[:5], table_height=f[5])
+            plan = _plan(planner, *f)
             total.append(1e3 * (time.perf_counter() - t))
             for k in parts:
                 if k in plan.ms:
@@ -93,6 +70,7 @@ def _time(planner, frames: list[tuple], repeats: int, warmup: int) -> tuple[dict
 
 def run(args: argparse.Namespace) -> dict:
     """Time both runtimes on the same frames (one thread); see the module docstring."""
+    from pharmapick.deploy.frames import render_frames
     from pharmapick.deploy.planner import GraspPlanner, OnnxGraspPlanner
     from pharmapick.export import export
 
@@ -104,7 +82,7 @@ def run(args: argparse.Namespace) -> dict:
             if args.checkpoint
             else GraspPlanner.from_pretrained(args.pack, detector_runtime="torch")
         )
-        frames = _frames(torch_planner.source.config, args.frames, args.seed)
+        frames = render_frames(torch_planner.source.config, args.frames, args.seed)
         with tempfile.TemporaryDirectory() as tmp:
             directory = args.export
             if directory is None:

@@ -140,42 +140,19 @@ def _pack(args) -> int:
 
 
 def _frames(args, overrides: list[str]) -> int:
-
-    from pharmapick.analysis.evaluate import build_config
+    from pharmapick.deploy.frames import render_frames, save_frame
     from pharmapick.deploy.pack import load_pack
     from pharmapick.training.checkpoint import read_meta
-    from pharmapick.training.factories import make_pick_env
 
     config = read_meta(args.checkpoint)["config"] if args.checkpoint else load_pack(args.pack).config
-    cfg = build_config({"config": config}, overrides)
-    env = make_pick_env(cfg, seed=args.seed, evaluation=True)
-    try:
-        listing = _render(env, args)
-    finally:
-        env.close()
+    listing = []
+    for i, (f, drug) in enumerate(render_frames(config, args.count, args.seed, overrides)):
+        name = f"frame_{i:04d}"
+        save_frame(args.out, name, f.rgb, f.depth, f.K, f.T_world_cam, f.table_height)
+        listing.append({"frame": name, "drug": drug, "seed": args.seed + i})
     (Path(args.out) / "frames.json").write_text(json.dumps(listing, indent=1) + "\n")
     print(f"{args.count} frames in {args.out}")
     return 0
-
-
-def _render(env, args) -> list[dict]:
-    import numpy as np
-
-    from pharmapick.deploy.frames import save_frame
-
-    names = env.base_env.catalogue.names
-    listing = []
-    for i in range(args.count):
-        env.set_seed(args.seed + i)
-        td = env.reset()
-        o = {k: td.get(k).numpy() for k in ("rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug")}
-        name = f"frame_{i:04d}"
-        save_frame(
-            args.out, name, o["rgb"], o["depth"][..., 0], o["intrinsics"], o["extrinsics"], float(o["table_height"][0])
-        )
-        drug = int(np.ravel(o["target_drug"])[0])
-        listing.append({"frame": name, "drug": names[drug], "seed": args.seed + i})
-    return listing
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,7 +23,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-__all__ = ["CameraFrame", "decode_depth", "decode_rgb", "load_frame", "parse_camera", "resize_frame", "save_frame"]
+__all__ = [
+    "CameraFrame",
+    "decode_depth",
+    "decode_rgb",
+    "load_frame",
+    "parse_camera",
+    "render_frames",
+    "resize_frame",
+    "save_frame",
+]
 
 DEFAULT_DEPTH_SCALE = 0.001
 """Metres per unit of a 16-bit depth PNG (millimetres, as RealSense and most RGB-D SDKs write them)."""
@@ -38,6 +47,36 @@ class CameraFrame:
     K: np.ndarray
     T_world_cam: np.ndarray
     table_height: float | None = None
+
+    @classmethod
+    def from_observation(cls, obs) -> tuple[CameraFrame, int]:
+        """(the frame, the requested drug's index) of a simulated cell's observation (a tensordict of the env's
+        keys): what ``frames``, ``bench deploy`` and the tests hand the planner."""
+        o = {k: np.asarray(obs.get(k)) for k in ("rgb", "depth", "intrinsics", "extrinsics", "table_height")}
+        frame = cls(o["rgb"], o["depth"][..., 0], o["intrinsics"], o["extrinsics"], float(o["table_height"].ravel()[0]))
+        return frame, int(np.asarray(obs.get("target_drug")).ravel()[0])
+
+
+def render_frames(
+    config: dict, count: int, seed: int, overrides: list[str] | tuple[str, ...] = ()
+) -> list[tuple[CameraFrame, str]]:
+    """``count`` frames of a policy's own simulated cell (its training config with train.py ``overrides``), on the
+    evaluation seeds ``seed, seed + 1, ...``, each with the requested drug's name. Needs the simulator (imported here
+    only)."""
+    from pharmapick.analysis.evaluate import build_config
+    from pharmapick.training.factories import make_pick_env
+
+    env = make_pick_env(build_config({"config": config}, list(overrides)), seed=seed, evaluation=True)
+    try:
+        names = env.base_env.catalogue.names
+        frames = []
+        for i in range(count):
+            env.set_seed(seed + i)
+            frame, drug = CameraFrame.from_observation(env.reset())
+            frames.append((frame, names[drug]))
+        return frames
+    finally:
+        env.close()
 
 
 def decode_rgb(data: bytes, name: str = "rgb") -> np.ndarray:

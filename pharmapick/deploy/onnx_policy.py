@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -22,7 +21,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick.agents import Agent
 from pharmapick.agents.networks import GraspActor, GraspCritic
 
-__all__ = ["DETECTOR_WEIGHTS", "MANIFEST", "POLICY_ONNX", "acting_scorer", "check_scorer", "onnx_session"]
+__all__ = ["DETECTOR_WEIGHTS", "MANIFEST", "POLICY_ONNX", "acting_scorer", "check_scorer"]
 
 MANIFEST = "manifest.json"
 POLICY_ONNX = "policy.onnx"
@@ -91,13 +90,3 @@ def check_scorer(agent: Agent, scorer: nn.Module, score_torch, crops: torch.Tens
     if not diff <= tol:
         raise ValueError(f"{agent.name}: the standalone networks differ from the agent's by {diff:.2e} (> {tol})")
     return diff
-
-
-def onnx_session(path: Path, threads: int = 1):
-    """An onnxruntime CPU session of ``path`` on ``threads`` threads."""
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = options.inter_op_num_threads = max(1, int(threads))
-    options.log_severity_level = 3
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -26,7 +26,7 @@ import torch
 
 from pharmapick.perception.detector.model import sha256_of
 
-__all__ = ["PACK_FORMAT", "PolicySource", "load_pack", "pack_info", "pretrained_dir", "write_pack"]
+__all__ = ["PACK_FORMAT", "PolicySource", "load_pack", "pack_info", "pretrained_dir", "write_pack", "write_whole"]
 
 PACK_FORMAT = 1
 WEIGHTS, META = "policy.pt", "policy.json"
@@ -41,6 +41,8 @@ class PolicySource:
     agent_state: dict[str, Any]
     origin: str
     """The checkpoint or pack it was read from (reported by ``/health`` and manifests)."""
+    info: dict[str, Any] = field(default_factory=dict)
+    """What the pack's ``policy.json`` or the export's ``manifest.json`` says beside the config (``/health``)."""
 
 
 def pretrained_dir() -> Path:
@@ -49,7 +51,8 @@ def pretrained_dir() -> Path:
         return Path(p)
 
 
-def _atomic_write(path: Path, write) -> None:
+def write_whole(path: Path, write) -> None:
+    """``write(tmp)`` to a temporary name beside ``path``, then rename it into place: a crash leaves no half file."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         write(tmp)
@@ -68,7 +71,7 @@ def write_pack(checkpoint: str | Path, out: str | Path, evaluation: dict | None 
     agent = {k: v for k, v in state["agent"].items() if k != "optimizers"}
     command_file = directory.parent.parent / "command.txt"  # the run's own command (train.py writes it)
     trained_by = f"python {command_file.read_text().strip()}" if command_file.is_file() else None
-    _atomic_write(out / WEIGHTS, lambda p: torch.save(agent, p))
+    write_whole(out / WEIGHTS, lambda p: torch.save(agent, p))
     info = {
         "pack_format": PACK_FORMAT,
         "algo": agent["algo"],
@@ -83,7 +86,7 @@ def write_pack(checkpoint: str | Path, out: str | Path, evaluation: dict | None 
         "evaluation": evaluation,
         "config": meta["config"],
     }
-    _atomic_write(out / META, lambda p: p.write_text(json.dumps(info, indent=1, sort_keys=True) + "\n"))
+    write_whole(out / META, lambda p: p.write_text(json.dumps(info, indent=1, sort_keys=True) + "\n"))
     return out / META
 
 
@@ -112,11 +115,14 @@ def load_pack(path: str | Path | None = None) -> PolicySource:
         raise ValueError(
             f"{weights} cannot be read ({type(err).__name__}: {' '.join(str(err).split())[:160]})"
         ) from None
-    return PolicySource(info["config"], state, str(directory))
+    return PolicySource(info["config"], state, str(directory), _without_config(info))
 
 
 def pack_info(path: str | Path | None = None) -> dict[str, Any]:
     """The ``policy.json`` of a pack (None: the shipped one), without its config."""
     p = Path(path) if path is not None else pretrained_dir()
-    info = json.loads(((p if p.is_dir() else p.parent) / META).read_text())
+    return _without_config(json.loads(((p if p.is_dir() else p.parent) / META).read_text()))
+
+
+def _without_config(info: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in info.items() if k != "config"}

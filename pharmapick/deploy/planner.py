@@ -38,13 +38,14 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.agents import Agent, algorithm, make_agent, make_candidate_selector
 from pharmapick.agents.candidate_choice import CriticRefinement
-from pharmapick.deploy.onnx_policy import DETECTOR_WEIGHTS, MANIFEST, POLICY_ONNX, onnx_session
+from pharmapick.deploy.onnx_policy import DETECTOR_WEIGHTS, MANIFEST, POLICY_ONNX
 from pharmapick.deploy.pack import PolicySource, load_pack
 from pharmapick.devices import resolve_device
 from pharmapick.perception.action_mapping import action_to_grasp
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
+from pharmapick.perception.detector.model import ort_session
 from pharmapick.perception.regions import crop_channels
-from pharmapick.perception.transforms import CandidateRegions, PerceptionStatus
+from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.stock import make_catalogue
 
@@ -183,21 +184,11 @@ class GraspPlanner:
                 "the cell's full-resolution sensor; GraspPlanner takes one camera frame: use a catalogue=paper policy"
             )
         self.image_size = (int(env.get("camera_height", 256)), int(env.get("camera_width", 256)))
-        self.detector_name = self._detector_config(detector_runtime).name
-        detector = make_detector(self._detector_config(detector_runtime), self.catalogue)
-        p = self.perception
-        self.regions = CandidateRegions(
-            detector,
-            spacing_px=p.spacing_px,
-            crop_size=p.crop_size,
-            crop_pool=p.crop_pool,
-            box_channels=p.box_channels,
-            max_candidates=p.max_candidates,
-            selection="first",
-            with_image=False,
-            with_candidates=True,
-        )
-        self.mapping = p.action_mapping()
+        detector_cfg = self._detector_config(detector_runtime)
+        self.detector_name = detector_cfg.name
+        detector = make_detector(detector_cfg, self.catalogue)
+        self.regions = self.perception.candidate_regions(detector, selection="first")  # every candidate is scored
+        self.mapping = self.perception.action_mapping()
         self.algo: str = cfg["algo"]["name"]
         self.eval_networks: str = ""
         self._load_policy(cfg, source.agent_state)
@@ -400,9 +391,8 @@ class OnnxGraspPlanner(GraspPlanner):
         return cfg
 
     def _load_policy(self, cfg: dict, state: dict) -> None:
-        manifest = json.loads((self.directory / MANIFEST).read_text())
-        self.eval_networks = manifest["eval_networks"]
-        self.session = onnx_session(self.directory / POLICY_ONNX, self.threads)
+        self.eval_networks = self.source.info["eval_networks"]  # the manifest's: the graph holds those networks
+        self.session = ort_session(self.directory / POLICY_ONNX, self.threads)
 
     def score(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(actions [K, 6], Q [K]) from the ONNX graph."""
@@ -437,4 +427,5 @@ class OnnxGraspPlanner(GraspPlanner):
                 raise FileNotFoundError(f"{f} (listed in {path}) not found")
             if sha256_of(f) != digest:
                 raise ValueError(f"{f} does not match the sha256 in {path}: the export is altered or half-copied")
-        return cls(PolicySource(manifest["config"], {}, str(d)), d, threads)
+        info = {k: v for k, v in manifest.items() if k != "config"}
+        return cls(PolicySource(manifest["config"], {}, str(d), info), d, threads)

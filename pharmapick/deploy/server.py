@@ -22,7 +22,6 @@ import json
 import logging
 import sys
 import threading
-from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import FastAPI, File, Form, HTTPException, UploadFile
@@ -89,8 +88,8 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())[:400]
 
 
-def create_app(planner: GraspPlanner, manifest: dict[str, Any] | None = None, max_body_mb: float = DEFAULT_MAX_BODY_MB):
-    """The FastAPI app serving ``planner`` (``manifest``: what ``/health`` reports beside the planner)."""
+def create_app(planner: GraspPlanner, max_body_mb: float = DEFAULT_MAX_BODY_MB):
+    """The FastAPI app serving ``planner`` (``/health`` reports it and its pack's or export's info)."""
     app = FastAPI(title="pharmapick grasp planner", version="1")
     lock = threading.Lock()
 
@@ -111,7 +110,7 @@ def create_app(planner: GraspPlanner, manifest: dict[str, Any] | None = None, ma
 
     @app.get("/health")
     def health() -> dict[str, Any]:
-        return {"status": "ok", "model": planner.describe(), "manifest": manifest or {}}
+        return {"status": "ok", "model": planner.describe(), "manifest": planner.source.info}
 
     @app.post("/plan")
     def plan(
@@ -138,15 +137,12 @@ def create_app(planner: GraspPlanner, manifest: dict[str, Any] | None = None, ma
     return BodyLimit(app, int(max_body_mb * 2**20))
 
 
-def _load(args) -> tuple[GraspPlanner, dict]:
+def _load(args) -> GraspPlanner:
     if args.export:
-        manifest = json.loads((Path(args.export) / "manifest.json").read_text())
-        return GraspPlanner.from_export(args.export), {k: v for k, v in manifest.items() if k != "config"}
+        return GraspPlanner.from_export(args.export)
     if args.checkpoint:
-        return GraspPlanner.from_checkpoint(args.checkpoint, device=args.device), {}
-    from pharmapick.deploy.pack import pack_info
-
-    return GraspPlanner.from_pretrained(args.pack, device=args.device), pack_info(args.pack)
+        return GraspPlanner.from_checkpoint(args.checkpoint, device=args.device)
+    return GraspPlanner.from_pretrained(args.pack, device=args.device)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,13 +166,13 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --port must be 0..65535 and --max-body-mb > 0", file=sys.stderr)
         return 2
     try:
-        planner, manifest = _load(args)
+        planner = _load(args)
     except (OSError, ValueError, CheckpointError) as err:
         print(f"error: {_one_line(err)}", file=sys.stderr)
         return 2
     import uvicorn
 
-    uvicorn.run(create_app(planner, manifest, args.max_body_mb), host=args.host, port=args.port, log_level="warning")
+    uvicorn.run(create_app(planner, max_body_mb=args.max_body_mb), host=args.host, port=args.port, log_level="warning")
     return 0
 
 

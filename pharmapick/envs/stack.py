@@ -17,7 +17,7 @@ from torchrl.envs import Compose, TransformedEnv
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.codes import CodeIdentifier
 from pharmapick.perception.config import PerceptionConfig, make_detector
-from pharmapick.perception.transforms import CandidateRegions, GraspActionMapping
+from pharmapick.perception.transforms import GraspActionMapping
 from pharmapick.seeding import stack_seeds
 
 DEPTH_DETECTOR_LAYOUTS = ("scatter",)
@@ -54,18 +54,7 @@ def make_perception_env(
             ", ".join(DEPTH_DETECTOR_LAYOUTS),
             layout,
         )
-    regions = CandidateRegions(
-        detector,
-        spacing_px=cfg.spacing_px,
-        crop_size=cfg.crop_size,
-        crop_pool=cfg.crop_pool,
-        box_channels=cfg.box_channels,
-        max_candidates=cfg.max_candidates,
-        selection=cfg.selection,
-        seed=sel_seed,
-        with_candidates=with_candidates,
-        with_image=with_image,
-    )
+    regions = cfg.candidate_regions(detector, seed=sel_seed, with_candidates=with_candidates, with_image=with_image)
     identify = None
     if base.task.codes:  # identity from each pack's printed code, read from windows of the full sensor
         identify = CodeIdentifier(base.task.code_view, base.task.code_scale, base.catalogue, base.task.pick.today)

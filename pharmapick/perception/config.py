@@ -23,7 +23,7 @@ from pharmapick.perception.detectors import (
     OracleErrorModel,
 )
 from pharmapick.perception.regions import crop_pool_problem
-from pharmapick.perception.transforms import SELECTIONS
+from pharmapick.perception.transforms import SELECTIONS, CandidateRegions
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.validation import Violation, setting
 
@@ -87,6 +87,30 @@ class PerceptionConfig(ActionMappingConfig):
     def action_mapping(self) -> ActionMappingConfig:
         """The action mapping's ranges from this config."""
         return _as(ActionMappingConfig, self)
+
+    def candidate_regions(
+        self,
+        detector: Detector,
+        *,
+        selection: str | None = None,
+        seed: int = 0,
+        with_candidates: bool = True,
+        with_image: bool = False,
+    ) -> CandidateRegions:
+        """The candidate-region transform these settings describe, around ``detector`` (``selection``: this
+        config's by default); the env's perception stack and the grasp planner both build it here."""
+        return CandidateRegions(
+            detector,
+            spacing_px=self.spacing_px,
+            crop_size=self.crop_size,
+            crop_pool=self.crop_pool,
+            box_channels=self.box_channels,
+            max_candidates=self.max_candidates,
+            selection=self.selection if selection is None else selection,
+            seed=seed,
+            with_candidates=with_candidates,
+            with_image=with_image,
+        )
 
 
 def _as(cls, cfg):

@@ -38,6 +38,7 @@ __all__ = [
     "CollectedBatches",
     "WORKER_ONLY_KEYS",
     "behaviour_policy",
+    "copy_weights",
     "make_batches",
     "make_collector",
     "trainer_view",
@@ -49,6 +50,12 @@ def behaviour_policy(policy: nn.Module) -> nn.Module:
     """A copy of the exploration policy for the workers of an overlapped run (weights copied in by
     :class:`CollectedBatches`)."""
     return copy.deepcopy(policy)
+
+
+@torch.no_grad()
+def copy_weights(into: nn.Module, source: nn.Module) -> None:
+    """``source``'s parameters and buffers into ``into`` (the same policy built twice; across devices too)."""
+    TensorDict.from_module(into).update_(TensorDict.from_module(source))
 
 
 class CollectedBatches:
@@ -97,9 +104,8 @@ class CollectedBatches:
         else:
             self.collector.update_policy_weights_()  # the (perturbed) actor reaches every worker
 
-    @torch.no_grad()
     def _send_weights(self) -> None:
-        TensorDict.from_module(self.behaviour).update_(TensorDict.from_module(self.policy))
+        copy_weights(self.behaviour, self.policy)
         self.collector.update_policy_weights_()
 
     def close(self) -> None:
@@ -198,7 +204,6 @@ def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0, cpu_policy=
     overlapped = c.overlap and (c.backend == "ray" or worker_count(cfg) > 1)
     behaviour = cpu_policy if cpu_policy is not None else behaviour_policy(policy) if overlapped else None
     if cpu_policy is not None:
-        with torch.no_grad():
-            TensorDict.from_module(cpu_policy).update_(TensorDict.from_module(policy))
+        copy_weights(cpu_policy, policy)
     collector = make_collector(cfg, behaviour if behaviour is not None else policy, resume_attempts)
     return CollectedBatches(collector, policy, behaviour, overlapped)

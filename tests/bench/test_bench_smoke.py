@@ -164,3 +164,14 @@ def test_codes_bench_reads_the_printed_codes(capsys):
     assert out["packs_read"] == 8
     assert out["misreads"] == 0 and out["scanner_misreads"] == 0  # a no-read may happen; a wrong code may not
     assert out["read_rate"] >= 0.75 and out["scanner_rate"] >= 0.75
+
+
+@pytest.mark.slow
+def test_deploy_bench_times_both_runtimes_on_the_same_frames(capsys):
+    out = _bench(capsys, ["deploy", "--json", "--frames", "3", "--repeats", "2", "--warmup", "1"])
+    assert out["image"] == "256x256" and out["frames"] == 3 and out["threads"] == 1
+    for runtime in ("torch", "onnxruntime"):
+        r = out[runtime]
+        assert r["calls"] == 6 and 0 < r["p50_ms"] <= r["p95_ms"]
+        assert {"perception_p50_ms", "policy_p50_ms", "mapping_p50_ms"} <= set(r)
+    assert out["same_choice"] == 3 and out["faster"] in ("torch", "onnxruntime")

@@ -281,19 +281,25 @@ def agnostic_weights_path() -> Path:
     return Path(str(_weights_dir() / AGNOSTIC_WEIGHTS))
 
 
-def onnx_session(weights: str | Path, threads: int = 1):
-    """An onnxruntime session of the export beside ``weights`` (same name, ``.onnx``) when it was exported from
-    exactly these weights (its recorded sha256), else None (also for an export onnxruntime cannot read: logged)."""
+def ort_session(path: str | Path, threads: int = 1):
+    """An onnxruntime CPU session of the graph at ``path`` on ``threads`` threads (the detector's and the exported
+    policy's)."""
     import onnxruntime as ort
 
-    path = onnx_beside(weights)
-    if not path.is_file():
-        return None
     options = ort.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = max(1, int(threads))
     options.log_severity_level = 3
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def onnx_session(weights: str | Path, threads: int = 1):
+    """An onnxruntime session of the export beside ``weights`` (same name, ``.onnx``) when it was exported from
+    exactly these weights (its recorded sha256), else None (also for an export onnxruntime cannot read: logged)."""
+    path = onnx_beside(weights)
+    if not path.is_file():
+        return None
     try:
-        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        session = ort_session(path, threads)
     except Exception as err:  # noqa: BLE001 - onnxruntime raises its own classes: an unreadable export is not used
         _LOG.warning("ignoring the ONNX export %s: %s", path, " ".join(str(err).split())[:200])
         return None
