@@ -253,13 +253,15 @@ def test_no_import_cycle_in_any_form():
     assert cycle is None, "import cycle (any form): " + " -> ".join(cycle)
 
 
-def _readme_layout() -> str:
-    text = (ROOT.parent / "README.md").read_text()
-    return text[text.index("## Layout") : text.index("## Documentation")]
+def _module_map() -> str:
+    """The module map of docs/developing.md (its ``## Layout`` section)."""
+    text = (ROOT.parent / "docs" / "developing.md").read_text()
+    start = text.index("## Layout")
+    return text[start : text.index("\n## ", start + 1)]
 
 
 def _layout_entries(layout: str) -> dict[str, str]:
-    """The README layout's text per package of pharmapick (``  sim/  ...`` up to the next entry), and under ""
+    """The module map's text per package of pharmapick (``  sim/  ...`` up to the next entry), and under ""
     the lines for its top-level modules."""
     entries: dict[str, str] = {"": ""}
     current = None
@@ -276,10 +278,10 @@ def _layout_entries(layout: str) -> dict[str, str]:
     return entries
 
 
-def test_the_readme_layout_matches_the_tree():
-    """Each package's entry in the README's layout names every module of that package (its subpackages' too), and
+def test_the_module_map_matches_the_tree():
+    """Each package's entry in docs/developing.md's module map names every module of that package (its subpackages' too), and
     every module an entry names exists there."""
-    entries = _layout_entries(_readme_layout())
+    entries = _layout_entries(_module_map())
     packages = sorted(
         p.name for p in ROOT.iterdir() if p.is_dir() and (p / "__init__.py").exists() or p.name == "training"
     )
@@ -296,7 +298,7 @@ def test_the_readme_layout_matches_the_tree():
         named = set(re.findall(r"\b(\w+)\.py\b", text)) | set(re.findall(r"\{([\w,]+)\}\.py", text))
         named = {n for group in named for n in group.split(",")}
         problems += [f"{package or 'pharmapick'}/: names {n}.py, which is not there" for n in sorted(named - stems)]
-    assert not problems, "the README's layout and the tree disagree:\n" + "\n".join(problems)
+    assert not problems, "docs/developing.md's module map and the tree disagree:\n" + "\n".join(problems)
 
 
 def test_sim_has_no_function_local_imports_of_sim():
