@@ -10,7 +10,8 @@ out=RUN/eval_fresh seed=...``: the final checkpoint on scenes never used in trai
 those fresh evaluations (mean, IQM and bootstrap interval over seeds, pooled Wilson interval, mis-picks, failure
 reasons) and a per-drug table. Statistics: ``scipy.stats.bootstrap`` (percentile, 2000 resamples, seeded) for the
 intervals over seeds, ``scipy.stats.binomtest`` (Wilson) for success counts, and the IQM as the mean of the middle
-50% of the runs' empirical distribution, boundary runs weighted by the fraction of them inside (:func:`iqm`).
+50% of the runs' empirical distribution, boundary runs weighted by the fraction of them inside (all in
+:mod:`pharmapick.stats`).
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from scipy import stats
 
+from pharmapick.stats import bootstrap_ci, iqm, wilson_interval
 from pharmapick.validation import OneLineParser, path_problem, path_type
 
 METRICS = (
@@ -84,8 +85,6 @@ def _fresh_summary(rs: list[dict]) -> dict | None:
     fresh = [r["fresh"] for r in rs if r["fresh"] is not None]
     if not fresh:
         return None
-    from pharmapick.training.evaluation import wilson_interval
-
     rates = np.array([f["success_rate"] for f in fresh])
     n = sum(f["episodes"] for f in fresh)
     k = round(sum(f["success_rate"] * f["episodes"] for f in fresh))
@@ -116,36 +115,6 @@ def _fresh_summary(rs: list[dict]) -> dict | None:
         "reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
         "per_drug": {name: ks / ns for name, (ks, ns) in sorted(drugs.items())},
     }
-
-
-def bootstrap_ci(values: np.ndarray, statistic=np.mean) -> tuple[float, float]:
-    """95% percentile-bootstrap interval of `statistic` over seeds (degenerate for fewer than 2 values)."""
-    values = np.asarray(values, dtype=float)
-    if len(values) < 2 or np.all(values == values[0]):
-        return float(values.mean()), float(values.mean())
-    res = stats.bootstrap(
-        (values,),
-        statistic,
-        confidence_level=0.95,
-        n_resamples=2000,
-        method="percentile",
-        rng=np.random.default_rng(0),
-    )
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
-def iqm(values: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle 50% of the empirical distribution, the runs at the quartiles
-    weighted by the fraction of their 1/n mass inside (n = 3: (a/4 + b + c/4) / 1.5; n = 4k: ``trim_mean(x, 0.25)``).
-
-    ``scipy.stats.trim_mean`` trims whole runs only, so below 4 runs it trims nothing and returns the mean.
-    """
-    x = np.sort(np.asarray(values, dtype=float))
-    if x.size == 0:
-        raise ValueError("iqm of an empty sample")
-    edges = np.arange(x.size + 1) / x.size  # run i holds the quantile range [edges[i], edges[i + 1]]
-    weights = np.clip(np.minimum(edges[1:], 0.75) - np.maximum(edges[:-1], 0.25), 0.0, None)
-    return float(np.average(x, weights=weights))
 
 
 def attempts_to_target(curve_low: dict[int, float], target: float = 0.95) -> int | None:

@@ -30,13 +30,19 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from scipy import stats
 
-from pharmapick.analysis.compare import iqm
 from pharmapick.benchmark.protocol import changes_the_run, tier_description, tier_names
 from pharmapick.resources import config_dir
+from pharmapick.stats import (
+    RESAMPLES,
+    iqm,
+    iqm_difference,
+    poi_interval,
+    probability_of_improvement,
+    stratified_bootstrap,
+    wilson_interval,
+)
 
-RESAMPLES = 2000
 SCALAR_DIRS = ("eval", "time")
 MIN_SEEDS = 5
 """Seeds an entry needs before the report ranks it against others."""
@@ -159,58 +165,7 @@ def _split_protocols(runs: list[dict]) -> tuple[list[dict], list[tuple[dict, str
     return kept, left_out
 
 
-# ----------------------------------------------------------------------------------------------------- statistics
-def iqm_rows(draws: np.ndarray) -> np.ndarray:
-    """:func:`~pharmapick.analysis.compare.iqm` of each row of ``draws`` at once (the same quantile weights)."""
-    draws = np.sort(np.asarray(draws, dtype=float), axis=-1)
-    n = draws.shape[-1]
-    edges = np.arange(n + 1) / n
-    weights = np.clip(np.minimum(edges[1:], 0.75) - np.maximum(edges[:-1], 0.25), 0.0, None)
-    return draws @ weights / weights.sum()
-
-
-def mean_rows(draws: np.ndarray) -> np.ndarray:
-    return np.asarray(draws, dtype=float).mean(axis=-1)
-
-
-def _resample(groups: list[np.ndarray], rng: np.random.Generator) -> np.ndarray:
-    """RESAMPLES rows, each the concatenation of every group resampled with replacement within itself."""
-    return np.concatenate([g[rng.integers(0, g.size, (RESAMPLES, g.size))] for g in groups], axis=1)
-
-
-def stratified_bootstrap(groups: list[np.ndarray], statistic=iqm_rows, seed: int = 0) -> tuple[float, float]:
-    """95% percentile interval of ``statistic`` (row-wise: :func:`iqm_rows`, :func:`mean_rows`) over resamples that
-    draw each group's values (a tier's seeds) with replacement within the group (rliable's stratified bootstrap)."""
-    groups = [np.asarray(g, dtype=float) for g in groups]
-    lo, hi = np.percentile(statistic(_resample(groups, np.random.default_rng(seed))), [2.5, 97.5])
-    return float(lo), float(hi)
-
-
-def _poi_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return ((x[:, :, None] > y[:, None, :]) + 0.5 * (x[:, :, None] == y[:, None, :])).mean(axis=(1, 2))
-
-
-def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
-    """P(X > Y) over all pairs of one run of each (ties count half): the Mann-Whitney U statistic / (n m)."""
-    return float(_poi_rows(np.asarray(x, float)[None], np.asarray(y, float)[None])[0])
-
-
-def poi_interval(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, float]:
-    """Stratified-bootstrap 95% interval of :func:`probability_of_improvement` (x's and y's seeds resampled apart)."""
-    rng = np.random.default_rng(seed)
-    xs, ys = _resample([np.asarray(x, float)], rng), _resample([np.asarray(y, float)], rng)
-    lo, hi = np.percentile(_poi_rows(xs, ys), [2.5, 97.5])
-    return float(lo), float(hi)
-
-
-def iqm_difference(x: np.ndarray, y: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
-    """IQM(x) - IQM(y) with its stratified-bootstrap 95% interval (x's and y's seeds resampled apart)."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    rng = np.random.default_rng(seed)
-    lo, hi = np.percentile(iqm_rows(_resample([x], rng)) - iqm_rows(_resample([y], rng)), [2.5, 97.5])
-    return iqm(x) - iqm(y), float(lo), float(hi)
-
-
+# ------------------------------------------------------------------------------------------------ the comparisons
 def focus_rows(summary: dict, focus: str = FOCUS[0]) -> list[dict]:
     """``focus`` (default self_ddpg, the paper's method) against every other entry of a tier: the IQM difference and
     P(focus > entry), each with its interval, and the verdict they give (ahead, behind, not separated)."""
@@ -229,11 +184,6 @@ def focus_rows(summary: dict, focus: str = FOCUS[0]) -> list[dict]:
         verdict = "ahead" if diff[1] > 0 else "behind" if diff[2] < 0 else "not separated"
         out.append({"entry": e, "difference": diff, "poi": poi, "verdict": verdict})
     return out
-
-
-def wilson(successes: int, n: int) -> tuple[float, float]:
-    ci = stats.binomtest(successes, n).proportion_ci(method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def summarise_entry(runs: list[dict], threshold: float) -> dict:
@@ -260,7 +210,7 @@ def summarise_entry(runs: list[dict], threshold: float) -> dict:
         "iqm": iqm(finals),
         "iqm_ci": stratified_bootstrap([finals]),
         "mean": float(finals.mean()),
-        "pooled_wilson": wilson(k, n),
+        "pooled_wilson": wilson_interval(k, n),
         "episodes": n,
         "mispicks": sum(r["fresh"].get("mispicks", 0) for r in runs),
         "dispensed": sum(r["fresh"].get("dispensed_mispicks", 0) for r in runs),
@@ -493,7 +443,7 @@ def write_report(runs_root: Path, out: Path) -> Path:
         f"`{runs_root.as_posix()}` (each run's fresh evaluation, periodic evaluations and times; no checkpoints). "
         "Statistics after Agarwal et al. 2021 (rliable): IQM over seeds, 95% stratified-bootstrap intervals "
         f"({RESAMPLES} resamples, percentile), probability of improvement; the IQM is "
-        "`pharmapick.analysis.compare.iqm`, which weights the seeds at the quartiles by the fraction of them inside "
+        "`pharmapick.stats.iqm`, which weights the seeds at the quartiles by the fraction of them inside "
         "the middle 50% (with 5 seeds: the middle three at 0.3, 0.4, 0.3; rliable's `trim_mean(x, 0.25)` trims "
         "whole seeds and weighs them 1/3 each). The Wilson interval is of the pooled fresh episodes of those "
         'checkpoints: it does not include the spread between seeds, which the bootstrap interval does. "acts with": '

@@ -26,17 +26,8 @@ from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.grasp_metrics import cornell_success, suction_point_success, world_top_face_rect
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.sim.randomization import DRAW_FIELDS
+from pharmapick.stats import wilson_interval
 from pharmapick.training.eval_workers import EvalWorkers, run_episode
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (``z`` = 1.96: 95%); (0, 1) when there were no trials."""
-    if n == 0:
-        return 0.0, 1.0  # binomtest needs n >= 1; no trials say nothing about the rate
-    from scipy.stats import binomtest, norm  # here: scipy.stats takes ~0.7 s to import, training needs it rarely
-
-    ci = binomtest(successes, n).proportion_ci(confidence_level=1 - 2 * norm.sf(z), method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def image_top_face_rect(td: TensorDictBase) -> np.ndarray:

@@ -3,7 +3,7 @@
 import numpy as np
 
 from pharmapick.analysis.compare import _fresh_summary
-from pharmapick.training.evaluation import wilson_interval
+from pharmapick.stats import wilson_interval
 
 
 def _fresh(successes: int, episodes: int, drugs: dict, reasons: dict, mispicks: int = 0) -> dict:

@@ -9,8 +9,9 @@ from pharmapick.analysis.compare import _fresh_summary
 from pharmapick.analysis.summary import _counts
 from pharmapick.recording.reader import EpisodeRecord
 from pharmapick.sim.outcomes import MISPICK_REASONS, REASON_CODE, REASONS
+from pharmapick.stats import wilson_interval
 from pharmapick.training.episode_records import TRAIN_REASONS
-from pharmapick.training.evaluation import EvalResult, wilson_interval
+from pharmapick.training.evaluation import EvalResult
 
 REASON_COUNTS = {"success": 90, "wrong_drug": 1, "mispick_caught": 4, "target_occluded": 5}
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from train_helpers import TINY, run_cli
 
-from pharmapick.analysis.compare import iqm
 from pharmapick.benchmark import __main__ as cli
 from pharmapick.benchmark import protocol, report
+from pharmapick.stats import iqm
 from pharmapick.training.config import compose_config
 from pharmapick.validation import require_valid
 
@@ -166,19 +166,6 @@ def test_the_report_ranks_entries_with_known_numbers(tmp_path):
     assert "ddpg_s9 (another protocol)" in text and "td3_s8 (trained 1504 attempts)" in text  # listed, left out
     assert (tmp_path / "docs" / "benchmark" / "paper_curves.png").stat().st_size > 1000
     assert "| small_packs | no runs committed |" in text
-
-
-def test_probability_of_improvement_and_the_stratified_bootstrap():
-    assert report.probability_of_improvement([1, 2], [0, 0]) == 1.0
-    assert report.probability_of_improvement([1, 1], [1, 1]) == 0.5
-    assert report.probability_of_improvement([0, 2], [1, 1]) == 0.5
-    lo, hi = report.stratified_bootstrap([np.full(5, 0.7), np.full(5, 0.9)], report.mean_rows)
-    assert lo == pytest.approx(0.8) and hi == pytest.approx(0.8)  # every resample of constant groups: the same
-    lo, hi = report.stratified_bootstrap([np.array([0.0, 1.0] * 3)], report.mean_rows)
-    assert 0.0 < lo < 0.5 < hi < 1.0
-    rng = np.random.default_rng(3)
-    draws = rng.random((50, 7))
-    assert report.iqm_rows(draws) == pytest.approx([iqm(row) for row in draws])  # the row-wise IQM is compare's
 
 
 def test_fewer_than_five_seeds_claim_no_ranking(tmp_path):

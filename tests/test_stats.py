@@ -1,4 +1,5 @@
-"""The report's statistics against hand-computed values: Wilson interval, bootstrap intervals over seeds, IQM."""
+"""pharmapick.stats against hand-computed values: the Wilson interval, the IQM (one sample and row-wise), both
+bootstraps over seeds and the probability of improvement."""
 
 from __future__ import annotations
 
@@ -6,8 +7,17 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from pharmapick.analysis.compare import bootstrap_ci, iqm
-from pharmapick.training.evaluation import wilson_interval
+from pharmapick.stats import (
+    bootstrap_ci,
+    iqm,
+    iqm_difference,
+    iqm_rows,
+    mean_rows,
+    poi_interval,
+    probability_of_improvement,
+    stratified_bootstrap,
+    wilson_interval,
+)
 
 
 def test_wilson_interval_hand_computed_values_and_ends() -> None:
@@ -93,3 +103,43 @@ def test_iqm_of_one_and_two_runs_is_their_mean_and_empty_is_an_error() -> None:
     assert iqm(np.array([0.8])) == pytest.approx(0.8) and iqm(np.array([0.8, 0.9])) == pytest.approx(0.85)
     with pytest.raises(ValueError, match="empty"):
         iqm(np.array([]))
+
+
+def test_iqm_rows_is_the_iqm_of_each_row() -> None:
+    draws = np.array([[0.9, 0.2, 0.5]])
+    assert iqm_rows(draws) == pytest.approx([(0.25 * 0.2 + 0.5 + 0.25 * 0.9) / 1.5], abs=1e-12)
+    assert iqm_rows(np.array([[0.2, 0.4, 0.6, 0.8, 1.0], [1.0, 0.8, 0.6, 0.4, 0.2]])) == pytest.approx([0.6, 0.6])
+    rows = np.random.default_rng(3).random((50, 7))
+    assert iqm_rows(rows) == pytest.approx([iqm(row) for row in rows], abs=1e-12)
+    assert mean_rows(rows) == pytest.approx(rows.mean(axis=1))
+
+
+def test_probability_of_improvement_counts_pairs_and_ties_half() -> None:
+    assert probability_of_improvement([1, 2], [0, 0]) == 1.0
+    assert probability_of_improvement([1, 1], [1, 1]) == 0.5
+    assert probability_of_improvement([0, 2], [1, 1]) == 0.5
+    assert probability_of_improvement([0, 1, 2], [1]) == pytest.approx(0.5)  # 0 < 1, tie (1/2), 2 > 1: 1.5 / 3
+
+
+def test_the_stratified_bootstrap_resamples_within_each_group() -> None:
+    # five 0s and five 1s as two groups: every resample holds five of each, so the mean is always 0.5 ...
+    assert stratified_bootstrap([np.zeros(5), np.ones(5)], mean_rows) == (0.5, 0.5)
+    # ... while one pooled group resamples the mix too
+    lo, hi = stratified_bootstrap([np.array([0.0, 1.0] * 5)], mean_rows)
+    assert 0.1 < lo < 0.5 < hi < 0.9
+    # two runs a, b: the resampled means are a (1/4), (a + b) / 2 (1/2), b (1/4), so the 2.5/97.5% points are a, b
+    assert stratified_bootstrap([np.array([0.9, 0.95])], mean_rows) == pytest.approx((0.9, 0.95), abs=1e-12)
+    assert stratified_bootstrap([np.full(5, 0.7), np.full(5, 0.9)]) == pytest.approx((0.8, 0.8))  # the IQM by default
+    values = [np.array([0.82, 0.9, 0.91]), np.array([0.95, 0.97, 0.99])]
+    assert stratified_bootstrap(values) == stratified_bootstrap([v.copy() for v in values])  # seeded
+    assert stratified_bootstrap(values, seed=1) != stratified_bootstrap(values)
+
+
+def test_the_intervals_of_a_difference_and_of_the_probability_of_improvement() -> None:
+    diff, lo, hi = iqm_difference(np.full(3, 0.9), np.full(3, 0.5))
+    assert (diff, lo, hi) == pytest.approx((0.4, 0.4, 0.4), abs=1e-12)  # constant seeds: no spread
+    assert poi_interval([1.0, 1.0], [0.0, 0.0]) == (1.0, 1.0)
+    # x = (0, 1) against y = 0.5: resampled x is (0, 0), mixed or (1, 1), P(x > y) 0, 1/2 or 1
+    assert poi_interval([0.0, 1.0], [0.5]) == (0.0, 1.0)
+    diff, lo, hi = iqm_difference([0.2, 0.5, 0.9], [0.1, 0.2, 0.3])
+    assert diff == pytest.approx(iqm(np.array([0.2, 0.5, 0.9])) - 0.2) and lo < diff < hi
