@@ -117,6 +117,8 @@ def run(args: argparse.Namespace) -> dict:
             target.box,
             spacing_px=args.spacing_px,
             crop_size=args.crop_size,
+            pool=1,  # uncut 4-channel RGB-D crops, what _default_scorer reads
+            box_channels=False,
             table_depth=tables[j],
             max_candidates=args.max_candidates,
         )

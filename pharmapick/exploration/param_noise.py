@@ -53,23 +53,26 @@ def unperturbed_parameter_names(module: nn.Module) -> set[str]:
 
 
 class AdaptiveParameterNoise(TensorDictModuleBase):
-    """Parameter-space exploration with a sigma adapted to a target action-space distance."""
+    """Parameter-space exploration with a sigma adapted to a target action-space distance.
+
+    The settings have no defaults here: :class:`~pharmapick.exploration.noise.NoiseConfig` holds them (its
+    ``param_*`` fields and ``seed``), and its ``adaptive_param`` builder passes them in."""
 
     def __init__(
         self,
         actor: TensorDictModule,
         *,
-        sigma_init: float = 0.1,
-        target_std: float = 0.2,
-        alpha: float = 1.01,
-        sigma_min: float = 1e-3,
-        sigma_max: float = 1.0,
+        sigma_init: float,
+        target_std: float,
+        alpha: float,
+        sigma_min: float,
+        sigma_max: float,
+        resample_every: int | None,
+        adapt_every: int,
+        seed: int | None,
         resample_on_episode_start: bool = True,
-        resample_every: int | None = None,
-        adapt_every: int = 1,
         action_key: NestedKey = "action",
         is_init_key: NestedKey = "is_init",
-        seed: int | None = None,
     ) -> None:
         if alpha <= 1.0:
             raise ValueError(f"alpha must be > 1 so sigma can grow and shrink, got {alpha}")

@@ -159,8 +159,10 @@ def extract_candidates(
     depth: np.ndarray,
     box: np.ndarray,
     *,
-    spacing_px: int = 10,
-    crop_size: int = 64,
+    spacing_px: int,
+    crop_size: int,
+    pool: int,
+    box_channels: bool,
     table_depth: np.ndarray | float | None = None,
     size_factor: float = 0.75,
     min_size_px: float = 16.0,
@@ -168,12 +170,12 @@ def extract_candidates(
     margin_frac: float = 0.15,
     min_height_m: float = 0.004,
     max_candidates: int | None = None,
-    pool: int = 1,
-    box_channels: bool = False,
     face: np.ndarray | None = None,
 ) -> Candidates:
     """Candidate regions along the boundary of the drug inside ``box`` = (cx, cy, w, h, theta); ``face`` [H, W]
-    (bool), where given, is the drug's visible top face and replaces the height mask."""
+    (bool), where given, is the drug's visible top face and replaces the height mask. ``spacing_px``,
+    ``crop_size``, ``pool`` (``crop_pool``) and ``box_channels`` have their defaults in
+    :class:`~pharmapick.perception.config.PerceptionConfig` only; ``max_candidates`` None keeps every one."""
     if crop_pool_problem(crop_size, pool) is not None:
         raise ValueError(f"pool={pool}: {crop_pool_problem(crop_size, pool)}")
     rgb = np.asarray(rgb)

@@ -93,19 +93,21 @@ class CandidateRegions(Transform):
     """Detect the requested drug, cut candidate regions along its boundary and pick one as ``observation``.
 
     What it writes is declared once, in :meth:`outputs`: the out keys, each frame's zero-filled arrays and the
-    observation specs all read it."""
+    observation specs all read it. The candidate settings (spacing_px ... selection) have no defaults here:
+    :class:`~pharmapick.perception.config.PerceptionConfig` holds them and builds this transform
+    (:meth:`~pharmapick.perception.config.PerceptionConfig.candidate_regions`)."""
 
     def __init__(
         self,
         detector: Detector,
         *,
-        spacing_px: int = 10,
-        crop_size: int = 64,
-        crop_pool: int = 1,
-        box_channels: bool = False,
-        max_candidates: int = 32,
+        spacing_px: int,
+        crop_size: int,
+        crop_pool: int,
+        box_channels: bool,
+        max_candidates: int,
+        selection: str,
         max_detections: int = 16,
-        selection: str = "random",
         seed: int = 0,
         with_image: bool = True,
         with_candidates: bool = True,

@@ -238,8 +238,10 @@ def test_crops_pooled_when_cut_equal_the_networks_input_pool():
     depth[30:66, 20:76] = 0.97  # a 3 cm box
     rgb[30:66, 20:76] = rng.integers(0, 255, (36, 56, 3))
     box = np.array([47.5, 47.5, 56, 36, 0.0])
-    full = extract_candidates(rgb, depth, box, crop_size=64, table_depth=1.0)
-    pooled = extract_candidates(rgb, depth, box, crop_size=64, table_depth=1.0, pool=2)
+    full = extract_candidates(rgb, depth, box, spacing_px=10, crop_size=64, pool=1, box_channels=False, table_depth=1.0)
+    pooled = extract_candidates(
+        rgb, depth, box, spacing_px=10, crop_size=64, pool=2, box_channels=False, table_depth=1.0
+    )
     assert len(full) > 4 and pooled.crops.shape == (len(full), 4, 32, 32)
     np.testing.assert_allclose(pooled.boxes, full.boxes)
     torch.manual_seed(0)

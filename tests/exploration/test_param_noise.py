@@ -10,6 +10,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.agents.networks import NetworkConfig, make_actor
+from pharmapick.exploration.noise import NoiseConfig, make_noise
 from pharmapick.exploration.param_noise import (
     AdaptiveParameterNoise,
     ParameterNoisePolicy,
@@ -26,6 +27,11 @@ def _actor(layer_norm: bool = True):
     return make_actor(NetworkConfig(conv_channels=(4, 8), actor_layer_norm=layer_norm), OBS, ACT)
 
 
+def _noise(actor, **changes) -> AdaptiveParameterNoise:
+    """The module as training builds it: NoiseConfig's values, with ``changes`` to its fields."""
+    return make_noise("adaptive_param", NoiseConfig(**changes), actor, ACT)
+
+
 def _obs(b: int = 32, is_init: bool | None = None) -> TensorDict:
     td = TensorDict(observation=torch.rand(b, 4, S, S, generator=torch.Generator().manual_seed(3)), batch_size=[b])
     if is_init is not None:
@@ -38,8 +44,13 @@ def _perturbed_flat(noise: AdaptiveParameterNoise) -> torch.Tensor:
 
 
 def test_adaptation_reproduces_hand_computed_sequence():
-    noise = AdaptiveParameterNoise(
-        _actor(), sigma_init=0.1, target_std=0.2, alpha=1.01, sigma_min=0.05, sigma_max=0.102
+    noise = _noise(
+        _actor(),
+        param_sigma_init=0.1,
+        param_target_std=0.2,
+        param_alpha=1.01,
+        param_sigma_min=0.05,
+        param_sigma_max=0.102,
     )
     distances = [0.1, 0.3, 0.1, 0.1, 0.5, 0.2]
     # d < delta -> *1.01, else /1.01; d == delta shrinks; clipped to [0.05, 0.102].
@@ -47,7 +58,7 @@ def test_adaptation_reproduces_hand_computed_sequence():
     got = [noise.adapt(d) for d in distances]
     assert got == pytest.approx(expected, rel=1e-12)
     assert noise.sigma == pytest.approx(expected[-1])
-    low = AdaptiveParameterNoise(_actor(), sigma_init=0.05, sigma_min=0.05)
+    low = _noise(_actor(), param_sigma_init=0.05, param_sigma_min=0.05)
     assert low.adapt(1.0) == 0.05
 
 
@@ -55,7 +66,7 @@ def test_layernorm_parameters_are_never_perturbed():
     actor = _actor(layer_norm=True)
     frozen = unperturbed_parameter_names(actor)
     assert frozen and all("net.1." in n for n in frozen)  # the head's LayerNorm (Linear, LayerNorm, ReLU, ...)
-    noise = AdaptiveParameterNoise(actor, sigma_init=0.5, sigma_max=1.0, seed=0)
+    noise = _noise(actor, param_sigma_init=0.5, param_sigma_max=1.0, seed=0)
     for _ in range(3):
         noise.resample()
         clean = dict(actor.named_parameters())
@@ -70,7 +81,7 @@ def test_distance_grows_with_sigma():
     actor = _actor()
     ds = []
     for sigma in (0.001, 0.01, 0.1):
-        noise = AdaptiveParameterNoise(actor, sigma_init=sigma, sigma_min=1e-4, seed=0)
+        noise = _noise(actor, param_sigma_init=sigma, param_sigma_min=1e-4, seed=0)
         ds.append(sum(noise.distance(_obs()) for _ in range(3)) / 3)
     assert ds[0] < ds[1] < ds[2], ds
     assert ds[0] > 0
@@ -78,7 +89,7 @@ def test_distance_grows_with_sigma():
 
 def test_distance_is_rms_action_difference():
     actor = _actor()
-    noise = AdaptiveParameterNoise(actor, sigma_init=0.05, seed=7)
+    noise = _noise(actor, param_sigma_init=0.05, seed=7)
     state = noise._generator.get_state()
     d = noise.distance(_obs())
     noise._generator.set_state(state)  # replay the same probe perturbation by hand
@@ -93,7 +104,7 @@ def test_distance_is_rms_action_difference():
 @pytest.mark.parametrize("policy_class", [TensorDictSequential, ParameterNoisePolicy])
 def test_deterministic_evaluation_uses_clean_actor(policy_class):
     actor = _actor()
-    policy = policy_class(actor, AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0))
+    policy = policy_class(actor, _noise(actor, param_sigma_init=0.1, seed=0))
     with torch.no_grad():
         clean = actor(_obs())["action"]
         with set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -107,7 +118,7 @@ def test_deterministic_evaluation_uses_clean_actor(policy_class):
 
 
 def test_resampling_on_episode_start_and_every_n_steps():
-    noise = AdaptiveParameterNoise(_actor(), sigma_init=0.1, seed=0)
+    noise = _noise(_actor(), param_sigma_init=0.1, seed=0)
     with set_exploration_type(ExplorationType.RANDOM):
         noise(_obs(is_init=True))
         w0 = _perturbed_flat(noise)
@@ -115,7 +126,7 @@ def test_resampling_on_episode_start_and_every_n_steps():
         assert torch.equal(w0, _perturbed_flat(noise)), "no resample mid-episode"
         noise(_obs(is_init=True))
         assert not torch.equal(w0, _perturbed_flat(noise)), "resample at episode start"
-    every = AdaptiveParameterNoise(_actor(), sigma_init=0.1, resample_every=2, seed=0)
+    every = _noise(_actor(), param_sigma_init=0.1, param_resample_every=2, seed=0)
     with set_exploration_type(ExplorationType.RANDOM):
         snaps = []
         for _ in range(4):
@@ -126,7 +137,7 @@ def test_resampling_on_episode_start_and_every_n_steps():
 
 
 def test_step_adapts_every_k_updates():
-    noise = AdaptiveParameterNoise(_actor(), sigma_init=0.1, adapt_every=2, seed=0)
+    noise = _noise(_actor(), param_sigma_init=0.1, param_adapt_every=2, seed=0)
     m1 = noise.step(_obs())
     assert m1["sigma"] == 0.1 and m1["param_noise_distance"] != m1["param_noise_distance"]  # NaN: not yet measured
     m2 = noise.step(_obs())
@@ -135,12 +146,12 @@ def test_step_adapts_every_k_updates():
 
 def test_state_dict_round_trip_restores_sigma_and_rng():
     actor = _actor()
-    a = AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0)
+    a = _noise(actor, param_sigma_init=0.1, seed=0)
     a.adapt(0.0)
     a.resample()
     state = a.state_dict()
     assert "_sigma" in state and any("extra_state" in k for k in state)
-    b = AdaptiveParameterNoise(actor, sigma_init=0.3, sigma_max=1.0, seed=99)
+    b = _noise(actor, param_sigma_init=0.3, param_sigma_max=1.0, seed=99)
     b.load_state_dict(state)
     assert b.sigma == a.sigma == pytest.approx(0.101)
     a.resample()
@@ -151,7 +162,7 @@ def test_state_dict_round_trip_restores_sigma_and_rng():
 def test_weight_sync_payload_carries_perturbed_weights_and_sigma():
     """Collectors sync TensorDict.from_module(policy): it must include the perturbed copy and sigma."""
     actor = _actor()
-    noise = AdaptiveParameterNoise(actor, seed=0)
+    noise = _noise(actor, seed=0)
     policy = TensorDictSequential(actor, noise)
     keys = {".".join(k) for k in TensorDict.from_module(policy).keys(True, True)}
     assert any(k.startswith("module.1.perturbed_actor.") for k in keys)
@@ -164,8 +175,8 @@ def test_parameter_noise_policy_acts_like_the_sequence_without_the_clean_pass():
     """Under RANDOM exploration the agent's policy gives the sequence's actions (same perturbations) and never
     runs the clean actor; under DETERMINISTIC it is the clean actor."""
     actor = _actor()
-    plain = TensorDictSequential(actor, AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0))
-    fast = ParameterNoisePolicy(actor, AdaptiveParameterNoise(actor, sigma_init=0.1, seed=0))
+    plain = TensorDictSequential(actor, _noise(actor, param_sigma_init=0.1, seed=0))
+    fast = ParameterNoisePolicy(actor, _noise(actor, param_sigma_init=0.1, seed=0))
     calls = []
     handle = actor.register_forward_hook(lambda *a: calls.append(1))
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
@@ -183,27 +194,24 @@ def test_parameter_noise_policy_acts_like_the_sequence_without_the_clean_pass():
 
 def test_invalid_arguments_raise():
     with pytest.raises(ValueError, match="alpha"):
-        AdaptiveParameterNoise(_actor(), alpha=1.0)
+        _noise(_actor(), param_alpha=1.0)
     with pytest.raises(ValueError, match="sigma_min"):
-        AdaptiveParameterNoise(_actor(), sigma_init=2.0, sigma_max=1.0)
+        _noise(_actor(), param_sigma_init=2.0, param_sigma_max=1.0)
 
 
-def test_the_module_defaults_are_the_configs():
-    """NoiseConfig is the one place the defaults are chosen; the module's keyword defaults must agree with it."""
-    import inspect
-
-    from pharmapick.exploration import NoiseConfig
-
-    params = inspect.signature(AdaptiveParameterNoise).parameters
-    cfg = NoiseConfig()
-    pairs = {
-        "sigma_init": cfg.param_sigma_init,
-        "target_std": cfg.param_target_std,
-        "alpha": cfg.param_alpha,
-        "sigma_min": cfg.param_sigma_min,
-        "sigma_max": cfg.param_sigma_max,
-        "resample_every": cfg.param_resample_every,
-        "adapt_every": cfg.param_adapt_every,
-        "seed": cfg.seed,
-    }
-    assert {k: params[k].default for k in pairs} == pairs
+def test_every_adaptive_param_field_of_the_config_reaches_the_module():
+    """Distinct values for each field, so a field passed to the wrong keyword (or not at all) shows."""
+    noise = _noise(
+        _actor(),
+        param_sigma_init=0.3,
+        param_target_std=0.25,
+        param_alpha=1.5,
+        param_sigma_min=0.01,
+        param_sigma_max=0.9,
+        param_resample_every=3,
+        param_adapt_every=4,
+        seed=11,
+    )
+    got = (noise.sigma, noise.target_std, noise.alpha, noise.sigma_min, noise.sigma_max)
+    assert got == (0.3, 0.25, 1.5, 0.01, 0.9)
+    assert (noise.resample_every, noise.adapt_every, noise._generator.initial_seed()) == (3, 4, 11)

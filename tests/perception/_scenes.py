@@ -6,10 +6,19 @@ import cv2
 import numpy as np
 
 from pharmapick.perception.camera import TopDownCamera
+from pharmapick.perception.regions import Candidates, extract_candidates
 
 TABLE_DEPTH = 0.9
 CAMERA = TopDownCamera(width=256, height=256, fovy_deg=60.0, cam_z=TABLE_DEPTH)  # table at world z = 0
 COLOURS = [(220, 40, 40), (40, 160, 60), (40, 60, 220), (230, 200, 30)]
+
+
+def cut(rgb: np.ndarray, depth: np.ndarray, box, **settings) -> Candidates:
+    """:func:`extract_candidates` with these tests' settings (a candidate every 10 px, uncut 64-pixel crops, no box
+    context) unless ``settings`` change them."""
+    return extract_candidates(
+        rgb, depth, box, **{"spacing_px": 10, "crop_size": 64, "pool": 1, "box_channels": False, **settings}
+    )
 
 
 def rect_corners(rect: tuple[float, float, float, float, float]) -> np.ndarray:

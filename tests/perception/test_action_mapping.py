@@ -12,9 +12,9 @@ from pharmapick.perception.action_mapping import (
 )
 from pharmapick.perception.camera import TopDownCamera, pixel_to_world, world_to_pixel
 from pharmapick.perception.detectors import ORACLE_EXACT, Frame, OracleDetector
-from pharmapick.perception.regions import extract_candidates
 from pharmapick.perception.synthetic import SceneBox, default_catalogue, render_scene
 
+from ._scenes import cut
 from .test_camera import tilted_extrinsics
 
 TABLE = 0.8
@@ -29,7 +29,7 @@ def scene():
     obs = render_scene(boxes, CATALOGUE, CAM, table_height=TABLE)
     frame = Frame.from_mapping(obs)
     det = OracleDetector(ORACLE_EXACT)(frame)[0]
-    cands = extract_candidates(obs["rgb"], obs["depth"], det.box, table_depth=frame.table_depth())
+    cands = cut(obs["rgb"], obs["depth"], det.box, table_depth=frame.table_depth())
     assert len(cands) > 4
     return obs, cands
 

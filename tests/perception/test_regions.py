@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from pharmapick.perception.grasp_metrics import angle_difference
-from pharmapick.perception.regions import extract_candidates
 
-from ._scenes import TABLE_DEPTH, distance_to_rect_sides, draw_rects, rect_corners
+from ._scenes import TABLE_DEPTH, cut, distance_to_rect_sides, draw_rects, rect_corners
 
 RECT = (128.4, 120.7, 90.0, 44.0, np.deg2rad(28))
 HEIGHT = 0.03
@@ -15,7 +14,7 @@ HEIGHT = 0.03
 @pytest.fixture(scope="module")
 def cands():
     scene = draw_rects([RECT], [HEIGHT])
-    return extract_candidates(scene["rgb"], scene["depth"], np.array(RECT), table_depth=TABLE_DEPTH)
+    return cut(scene["rgb"], scene["depth"], np.array(RECT), table_depth=TABLE_DEPTH)
 
 
 def sides(points):
@@ -88,15 +87,15 @@ def test_crop_depth_channel_shows_boundary(cands):
 
 def test_max_candidates_keeps_all_sides():
     scene = draw_rects([RECT], [HEIGHT])
-    c = extract_candidates(scene["rgb"], scene["depth"], RECT, table_depth=TABLE_DEPTH, max_candidates=12)
+    c = cut(scene["rgb"], scene["depth"], RECT, table_depth=TABLE_DEPTH, max_candidates=12)
     assert len(c) == 12
     assert len(np.unique(sides(c.points)[1])) == 4
 
 
 def test_estimated_table_matches_given():
     scene = draw_rects([RECT], [HEIGHT])
-    a = extract_candidates(scene["rgb"], scene["depth"], RECT)
-    b = extract_candidates(scene["rgb"], scene["depth"], RECT, table_depth=TABLE_DEPTH)
+    a = cut(scene["rgb"], scene["depth"], RECT)
+    b = cut(scene["rgb"], scene["depth"], RECT, table_depth=TABLE_DEPTH)
     np.testing.assert_allclose(a.boxes, b.boxes, atol=1e-4)
 
 
@@ -117,13 +116,13 @@ def test_bad_input_gives_zero_candidates_and_a_reason(depth_value, rect, reason)
         depth = np.full_like(depth, TABLE_DEPTH)
     elif depth_value is not None:
         depth = np.full_like(depth, depth_value)
-    c = extract_candidates(scene["rgb"], depth, np.array(rect))
+    c = cut(scene["rgb"], depth, np.array(rect))
     assert len(c) == 0 and reason in c.reason
     assert c.crops.shape == (0, 4, 64, 64)
 
 
 def test_empty_image():
-    c = extract_candidates(np.zeros((0, 0, 3), np.uint8), np.zeros((0, 0, 1), np.float32), RECT)
+    c = cut(np.zeros((0, 0, 3), np.uint8), np.zeros((0, 0, 1), np.float32), RECT)
     assert len(c) == 0 and "depth" in c.reason
 
 
@@ -149,8 +148,8 @@ def test_box_channels_are_constant_planes_after_the_image_channels():
     depth = np.full((96, 96), 1.0, np.float32)
     depth[30:66, 20:76] = 0.97
     box = np.array([47.5, 47.5, 56, 36, 0.0])
-    plain = extract_candidates(rgb, depth, box, crop_size=32, table_depth=1.0)
-    ctx = extract_candidates(rgb, depth, box, crop_size=32, table_depth=1.0, box_channels=True)
+    plain = cut(rgb, depth, box, crop_size=32, table_depth=1.0)
+    ctx = cut(rgb, depth, box, crop_size=32, table_depth=1.0, box_channels=True)
     assert ctx.crops.shape == (len(plain), 8, 32, 32)
     np.testing.assert_array_equal(ctx.crops[:, :4], plain.crops)
     planes = ctx.crops[:, 4:]

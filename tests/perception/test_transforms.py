@@ -8,6 +8,7 @@ from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from pharmapick.perception.action_mapping import action_to_grasp, grasp_to_action
+from pharmapick.perception.config import PerceptionConfig
 from pharmapick.perception.detectors import ORACLE_EXACT, DepthDetector, Frame, OracleDetector, OracleErrorModel
 from pharmapick.perception.grasp_metrics import quat_to_yaw
 from pharmapick.perception.selection import apply_selection
@@ -19,10 +20,16 @@ from ._fake_env import CAMERA, FakePharmacyEnv
 KMAX, S = 32, 32
 
 
+PLAIN = PerceptionConfig(crop_size=S, crop_pool=1, box_channels=False, max_candidates=KMAX)
+"""Uncut S-pixel crops without the box context, a candidate every 10 px, up to KMAX of them."""
+
+
+def _regions(detector, **kwargs) -> CandidateRegions:
+    return PLAIN.candidate_regions(detector, with_image=True, **kwargs)
+
+
 def make_env(detector=None, seed=0, **kwargs):
-    regions = CandidateRegions(
-        detector or OracleDetector(OracleErrorModel(), seed=seed), crop_size=S, max_candidates=KMAX, seed=seed
-    )
+    regions = _regions(detector or OracleDetector(OracleErrorModel(), seed=seed), seed=seed)
     return TransformedEnv(FakePharmacyEnv(seed=seed, **kwargs), Compose(regions, GraspActionMapping()))
 
 
@@ -90,12 +97,12 @@ def test_oracle_label_action_grasps_the_target():
 
 def test_batched_tensordict_and_seeded_selection():
     td = synthetic_td(0)
-    a = CandidateRegions(OracleDetector(ORACLE_EXACT), crop_size=S, max_candidates=KMAX, seed=5)(td.clone())
-    b = CandidateRegions(OracleDetector(ORACLE_EXACT), crop_size=S, max_candidates=KMAX, seed=5)(td.clone())
+    a = _regions(OracleDetector(ORACLE_EXACT), seed=5)(td.clone())
+    b = _regions(OracleDetector(ORACLE_EXACT), seed=5)(td.clone())
     assert a["candidates"].shape == (2, KMAX, 4, S, S) and a["detections"].shape == (2, 16, 8)
     assert torch.equal(a["candidate_index"], b["candidate_index"])
     assert a["detection_mask"].sum(-1).tolist() == [4, 4]
-    first = CandidateRegions(OracleDetector(ORACLE_EXACT), crop_size=S, selection="first")(td.clone())
+    first = _regions(OracleDetector(ORACLE_EXACT), selection="first")(td.clone())
     assert first["candidate_index"].eq(0).all()
     target = a["target_box"]
     slot = td["target_slot"][:, 0]
@@ -116,17 +123,17 @@ def test_nan_depth_fails_with_reason():
 def test_missing_drug_fails_with_reason():
     td = synthetic_td(1, batch=1)
     td["target_drug"][:] = 5 if 5 not in td["box_drug"] else -7
-    out = CandidateRegions(OracleDetector(ORACLE_EXACT))(td)
+    out = _regions(OracleDetector(ORACLE_EXACT))(td)
     assert out["perception_reason"].item() == PerceptionStatus.TARGET_NOT_DETECTED
     assert not out["candidate_mask"].any() and not out["perception_ok"].any()
     td["segmentation"][:] = 0
-    out = CandidateRegions(OracleDetector(ORACLE_EXACT))(td)
+    out = _regions(OracleDetector(ORACLE_EXACT))(td)
     assert out["perception_reason"].item() == PerceptionStatus.NO_DETECTIONS
 
 
 def test_bad_selection_name():
     with pytest.raises(ValueError, match="'random' or 'first'"):
-        CandidateRegions(OracleDetector(), selection="critic")
+        _regions(OracleDetector(), selection="critic")
 
 
 def test_detector_noise_comes_from_the_detector_seed():
@@ -136,13 +143,13 @@ def test_detector_noise_comes_from_the_detector_seed():
     err = OracleErrorModel(miss_prob=0.0)
 
     def detections(det_seed: int) -> torch.Tensor:
-        regions = CandidateRegions(OracleDetector(err, seed=det_seed), crop_size=S, max_candidates=KMAX, seed=5)
+        regions = _regions(OracleDetector(err, seed=det_seed), seed=5)
         return regions(td.clone())["detections"][0, :4]
 
     a, again, b = detections(1), detections(1), detections(2)
     assert torch.equal(a, again)
     assert (a[:, :2] - b[:, :2]).abs().max() > 0.5  # centre jitter (1.5 px std) drawn from another stream
-    exact = CandidateRegions(OracleDetector(ORACLE_EXACT), crop_size=S, max_candidates=KMAX)(td.clone())
+    exact = _regions(OracleDetector(ORACLE_EXACT))(td.clone())
     jitter = (a[:, :2] - exact["detections"][0, :4, :2]).numpy()
     assert 0.3 < jitter.std() < 3.0  # ~1.5 px per axis
     # an episode's draws depend on (detector seed, episode index) only

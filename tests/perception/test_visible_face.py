@@ -6,9 +6,8 @@ import pytest
 import torch
 
 from pharmapick.perception.action_mapping import ActionMappingConfig, action_to_grasp, snap_to_face
-from pharmapick.perception.regions import extract_candidates
 
-from ._scenes import CAMERA, TABLE_DEPTH, distance_to_rect_sides, draw_rects
+from ._scenes import CAMERA, TABLE_DEPTH, cut, distance_to_rect_sides, draw_rects
 
 LEFT = (100.0, 128.0, 60.0, 40.0, 0.0)  # two packs of the same height touching along x = 130
 RIGHT = (160.0, 128.0, 60.0, 40.0, 0.0)
@@ -40,9 +39,9 @@ def test_a_face_thinner_than_the_margin_takes_its_most_interior_pixels():
 def test_candidates_follow_the_visible_face_not_the_merged_outline():
     scene = draw_rects([LEFT, RIGHT], [0.03, 0.03])
     box = np.array(LEFT)
-    merged = extract_candidates(scene["rgb"], scene["depth"], box, table_depth=TABLE_DEPTH)
+    merged = cut(scene["rgb"], scene["depth"], box, table_depth=TABLE_DEPTH)
     face = scene["segmentation"][..., 0] == 1
-    own = extract_candidates(scene["rgb"], scene["depth"], box, table_depth=TABLE_DEPTH, face=face)
+    own = cut(scene["rgb"], scene["depth"], box, table_depth=TABLE_DEPTH, face=face)
     # the height mask inside the grown detection also takes the touching pack's strip: points reach past x = 130
     assert merged.points[:, 0].max() > 133.0
     assert np.abs(distance_to_rect_sides(own.points, LEFT).min(axis=1)).max() < 1.5  # every point on LEFT's edge

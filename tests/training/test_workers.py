@@ -10,9 +10,11 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
+from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick import seeding
+from pharmapick.exploration.noise import NoiseConfig, make_noise
 from pharmapick.exploration.param_noise import AdaptiveParameterNoise
 from pharmapick.training.collection import WORKER_ONLY_KEYS, make_collector
 from pharmapick.training.config import compose_config
@@ -33,7 +35,9 @@ def no_worker_stream(monkeypatch):
 def _noise() -> AdaptiveParameterNoise:
     torch.manual_seed(0)
     actor = TensorDictModule(nn.Linear(4, 2), in_keys=["observation"], out_keys=["action"])
-    return AdaptiveParameterNoise(actor, sigma_init=0.5, seed=7)
+    return make_noise(
+        "adaptive_param", NoiseConfig(param_sigma_init=0.5, seed=7), actor, Bounded(-1.0, 1.0, shape=(2,))
+    )
 
 
 def _act(noise: AdaptiveParameterNoise) -> torch.Tensor:
