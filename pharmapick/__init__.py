@@ -1,4 +1,11 @@
-"""pharmapick: TorchRL training framework for suction-picking robots in automated pharmacies."""
+"""pharmapick: TorchRL training framework for suction-picking robots in automated pharmacies.
+
+Importing the package sets up headless rendering, quiets robosuite's benign notices and registers the Gymnasium
+ids (:data:`ENV_IDS`): ``import pharmapick; gymnasium.make("pharmapick/PharmacyPick-v0")``, or without the import
+``gymnasium.make("pharmapick:pharmapick/PharmacyPick-v0")`` (gymnasium imports the module before the ``:``).
+Gymnasium 1.x loads no plugin entry points, so the package's own import is where its ids are registered. Entry
+points are strings, so registering imports neither torch nor the simulator; the envs are :mod:`pharmapick.gym.env`'s.
+"""
 
 import logging
 import os
@@ -29,7 +36,20 @@ class _BenignRobosuiteNotices(logging.Filter):
 
 logging.getLogger("robosuite_logs").addFilter(_BenignRobosuiteNotices())
 
-# gymnasium.make("pharmapick/PharmacyPick-v0") after `import pharmapick` (string entry points: nothing heavy loads).
-from pharmapick.gym.registration import register_envs  # noqa: E402
+import gymnasium  # noqa: E402  (after MUJOCO_GL is set: nothing it loads may pick a GL backend first)
+
+#: Gymnasium id -> entry point (``module:class``).
+ENV_IDS: dict[str, str] = {
+    "pharmapick/PharmacyPick-v0": "pharmapick.gym.env:PharmacyPickGymEnv",
+    "pharmapick/PharmacyPickCandidates-v0": "pharmapick.gym.env:PharmacyPickCandidatesGymEnv",
+}
+
+
+def register_envs() -> None:
+    """Register every id once (re-importing the package does not re-register, so gymnasium does not warn)."""
+    for env_id, entry_point in ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point)
+
 
 register_envs()

@@ -18,6 +18,26 @@ BELOW_TASK = tuple(
 """Modules the task hands plain state down to: none may import the task, directly or through another module."""
 LEAVES = {"pharmapick.sim.state": {"pharmapick.sim.catalogue", "pharmapick.sim.criteria"}}
 """Leaf modules and the only pharmapick modules they may import (in any form)."""
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("pharmapick",),
+    ("seeding", "gs1", "validation", "resources", "devices", "stats"),
+    ("sim",),
+    ("perception", "exploration", "recording", "objectives"),
+    ("agents", "envs"),
+    ("training",),
+    ("analysis", "gym", "calibrate", "catalogue", "detector_data"),
+    ("benchmark", "deploy", "compare", "evaluate", "replay"),
+    ("export",),
+    ("bench",),
+)
+"""The package's layers, lowest first; each holds units: a subpackage or a top-level module (``pharmapick`` is the
+package's own ``__init__``, run before any of its modules). A module imports, in any form, only its own unit and the
+units of lower layers: never a peer in its layer, never a unit above. The package root; the helpers every layer uses
+(seeds, GS1 codes, config validation, resources, devices, statistics); the simulator;
+what reads its renders and its actions' effects (perception, exploration noise, recording, the value objectives);
+the agents and the TorchRL envs; training; the commands over a training run (analysis, the Gymnasium envs, camera
+calibration, catalogue checks, the detector's renders); the benchmark, deployment and the short -m paths to
+analysis; the export; the speed benchmarks."""
 
 
 def _module_name(path: Path, root: Path) -> str:
@@ -174,6 +194,26 @@ def _robot_names_compared(tree: ast.Module):
                     yield node.lineno, name
 
 
+def unit_of(module: str) -> str:
+    """A module's unit: its subpackage or top-level module under pharmapick (``pharmapick`` for the root itself)."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def imports_not_pointing_down(graph: dict[str, set[str]], layers: tuple[tuple[str, ...], ...]) -> list[str]:
+    """Each import from one unit into a unit of the same or a higher layer, as ``a -> b (unit layer i, unit layer j)``;
+    modules whose unit no layer holds are reported as such."""
+    layer = {unit: i for i, units in enumerate(layers) for unit in units}
+    found = [f"{m}: unit {unit_of(m)!r} is in no layer" for m in sorted(graph) if unit_of(m) not in layer]
+    for module in sorted(graph):
+        here = unit_of(module)
+        for target in sorted(graph[module]):
+            there = unit_of(target)
+            if here != there and here in layer and there in layer and layer[there] >= layer[here]:
+                found.append(f"{module} -> {target} ({here} layer {layer[here]}, {there} layer {layer[there]})")
+    return found
+
+
 # ------------------------------------------------------------------------------------------- the checker itself
 def test_cycle_finder_on_a_hand_made_graph():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
@@ -234,6 +274,35 @@ def test_the_any_form_check_sees_every_form(tmp_path):
     ]
     assert reaches(graph, "pharmapick.sim.leaf", "pharmapick.sim.task") is None
     assert graph["pharmapick.sim.leaf"] == set()
+
+
+def test_the_layer_check_flags_imports_up_and_sideways_in_any_form(tmp_path):
+    """Up (in a function), sideways to a peer (under TYPE_CHECKING, by importlib name) and into an undeclared unit
+    are flagged; down (module level, relative, to the root) and within a unit are not."""
+    pkg = tmp_path / "pharmapick"
+    for sub in ("low", "mid_a", "mid_b", "top", "stray"):
+        (pkg / sub).mkdir(parents=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "base.py").write_text("import pharmapick\n")
+    (pkg / "low" / "x.py").write_text("from . import y\ndef f():\n    from pharmapick.top import t\n")
+    (pkg / "low" / "y.py").write_text("from pharmapick import base\n")
+    (pkg / "mid_a" / "a.py").write_text(
+        "import importlib\nfrom typing import TYPE_CHECKING\nfrom pharmapick.low import x\n"
+        "if TYPE_CHECKING:\n    from pharmapick.mid_b import b\n"
+        "def g():\n    return importlib.import_module('pharmapick.mid_b.b')\n"
+    )
+    (pkg / "mid_b" / "b.py").write_text("from ..low import y\n")
+    (pkg / "top" / "t.py").write_text("import pharmapick.mid_a.a\nfrom pharmapick.mid_b import b\n")
+    (pkg / "stray" / "s.py").write_text("")
+    layers = (("pharmapick",), ("base",), ("low",), ("mid_a", "mid_b"), ("top",))
+    assert imports_not_pointing_down(any_form_graph(_modules(pkg)), layers) == [
+        "pharmapick.stray: unit 'stray' is in no layer",
+        "pharmapick.stray.s: unit 'stray' is in no layer",
+        "pharmapick.low.x -> pharmapick.top.t (low layer 2, top layer 4)",
+        "pharmapick.mid_a.a -> pharmapick.mid_b.b (mid_a layer 3, mid_b layer 3)",
+    ]
+    assert unit_of("pharmapick") == "pharmapick" and unit_of("pharmapick.sim.robots.panda") == "sim"
 
 
 # ------------------------------------------------------------------------------------------- the package
@@ -336,3 +405,21 @@ def test_the_pick_state_is_a_leaf():
         for dep in allowed:  # and what it imports imports no pharmapick.sim module but the allowed ones
             beyond = {m for m in graph[dep] if m.startswith("pharmapick.sim")} - allowed
             assert not beyond, f"{leaf} -> {dep} imports {sorted(beyond)}"
+
+
+def test_every_unit_is_in_exactly_one_layer():
+    units = [unit for layer in LAYERS for unit in layer]
+    assert len(units) == len(set(units)), "a unit in two layers"
+    present = {unit_of(m) for m in _modules()}
+    assert present == set(units), f"undeclared: {sorted(present - set(units))}; gone: {sorted(set(units) - present)}"
+
+
+def test_imports_point_only_down_the_layers():
+    """No module imports a unit of its own layer or above: not at module level, in a function, under
+    TYPE_CHECKING, relatively or by importlib name (no exceptions)."""
+    graph = any_form_graph(_modules())
+    assert len(graph) > 50
+    found = imports_not_pointing_down(graph, LAYERS)
+    assert not found, "imports that do not point down the layers (tests/test_architecture.py LAYERS):\n" + "\n".join(
+        found
+    )

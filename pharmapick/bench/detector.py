@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 import torch
 
+from pharmapick.detector_data import CATALOGUES, DATA_SCENES
 from pharmapick.perception.config import DetectorConfig
-from pharmapick.perception.detector.data import CATALOGUES, DATA_SCENES
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, TrainConfig
 from pharmapick.validation import Allowed, checked, option
@@ -58,7 +58,7 @@ def check(args: argparse.Namespace) -> str | None:
 
 def run(args: argparse.Namespace) -> dict:
     """Score and time the learned detector on fresh renders; returns the figures as a dict."""
-    from pharmapick.perception.detector.data import labelled_frames
+    from pharmapick.detector_data import labelled_frames
     from pharmapick.perception.detector.metrics import DetectionScore, match_frame
     from pharmapick.perception.detector.model import LearnedDetector, load_detector_net
     from pharmapick.perception.detectors import Frame

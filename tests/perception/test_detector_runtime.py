@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from pharmapick.perception.detector.data import labelled_frames
+from pharmapick.detector_data import labelled_frames
 from pharmapick.perception.detector.export import main as export_main
 from pharmapick.perception.detector.model import (
     ONNX_SOURCE_KEY,

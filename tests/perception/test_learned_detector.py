@@ -8,11 +8,12 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
+from pharmapick.detector_data import main as data_main
+from pharmapick.detector_data import render_scene
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.camera import TopDownCamera
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig
-from pharmapick.perception.detector.data import main as data_main
-from pharmapick.perception.detector.data import render_scene, top_face_corners, true_boxes
+from pharmapick.perception.detector.data import top_face_corners, true_boxes
 from pharmapick.perception.detector.metrics import match_frame
 from pharmapick.perception.detector.model import (
     OFFSET_SCALE_PX,
@@ -124,7 +125,7 @@ def test_flips_transform_the_labels_exactly(two_clutter_frames, k):
 
 def test_shipped_weights_detect_multi_drug_packs_like_the_oracle():
     """The shipped weights (perception/detector/weights) on fresh separated scenes: right drug, tight boxes."""
-    from pharmapick.perception.detector.data import labelled_frames
+    from pharmapick.detector_data import labelled_frames
 
     det = LearnedDetector(load_detector_net())
     oracle = OracleDetector(error=ORACLE_EXACT)

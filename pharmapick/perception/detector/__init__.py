@@ -3,8 +3,8 @@
 * :mod:`~pharmapick.perception.detector.model`: the network (``DrugSegNet``), decoding its output into one box
   per pack, ``LearnedDetector`` and loading/saving weights (the shipped ones: ``weights/``, each ``.pt``
   with its provenance ``.json`` beside it);
-* :mod:`~pharmapick.perception.detector.data`: its labelled training renders
-  (``python -m pharmapick.perception.detector.data OUT``);
+* :mod:`~pharmapick.perception.detector.data`: the exact labels of its training renders and their files (the
+  renders: ``python -m pharmapick.detector_data OUT``, a command above the env stack);
 * :mod:`~pharmapick.perception.detector.train`: training it (``python -m pharmapick.perception.detector.train DATA``);
 * :mod:`~pharmapick.perception.detector.metrics`: its accuracy (detections matched to the true packs of a frame).
 

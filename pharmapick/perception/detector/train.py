@@ -1,6 +1,6 @@
 """Train the learned drug detector: ``python -m pharmapick.perception.detector.train DATA [...]``.
 
-``DATA`` folders hold ``<scene>.npz`` files from ``python -m pharmapick.perception.detector.data``. Each step
+``DATA`` folders hold ``<scene>.npz`` files from ``python -m pharmapick.detector_data``. Each step
 draws a batch, applies one of the eight flips/transposes of the square image to it (the top-down camera is
 symmetric about its axis, so a flipped scene is a valid scene; labels are transformed exactly), and minimises
 
@@ -53,7 +53,7 @@ class DetectorData:
             files = sorted(folder.glob("*.npz"))
             if not files:
                 raise FileNotFoundError(
-                    f"no <scene>.npz in {str(folder)!r}; render one with python -m pharmapick.perception.detector.data"
+                    f"no <scene>.npz in {str(folder)!r}; render one with python -m pharmapick.detector_data"
                 )
             meta = folder / "meta.json"
             self.meta.append(json.loads(meta.read_text()) if meta.is_file() else {"folder": str(folder)})
@@ -251,7 +251,7 @@ def train(
 def main(argv: list[str] | None = None) -> int:
     """Parse the command line and train; one line and exit status 2 on a bad argument."""
     parser = OneLineParser(prog="python -m pharmapick.perception.detector.train", description=__doc__)
-    parser.add_argument("data", nargs="+", help="data folders (python -m pharmapick.perception.detector.data)")
+    parser.add_argument("data", nargs="+", help="data folders (python -m pharmapick.detector_data)")
     parser.add_argument("--val", default=None, help="a held-out data folder scored at the end")
     parser.add_argument("--epochs", type=checked(int, Allowed(ge=1)), default=12)
     parser.add_argument("--batch-size", type=checked(int, Allowed(ge=1)), default=16)
