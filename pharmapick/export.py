@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.deploy.pack import write_whole
 from pharmapick.recording.writer import package_versions
@@ -41,23 +42,29 @@ _USAGE = (
 
 
 def _export_policy(planner, out: Path) -> float:
-    """Write ``policy.onnx`` (checked against the torch planner's scoring); returns the largest difference."""
+    """Write ``policy.onnx``, the graph of the planner's policy's acting networks, checked against that policy's own
+    scoring (the standalone copy, then the graph on onnxruntime); returns the graph's largest difference."""
     import onnxruntime as ort
 
-    from pharmapick.deploy.onnx_policy import POLICY_ONNX, acting_scorer, check_scorer
+    from pharmapick.deploy.onnx_policy import POLICY_ONNX
 
-    scorer = acting_scorer(planner.agent)
-    p = planner.perception
-    side = p.crop_size // p.crop_pool
-    from pharmapick.perception.regions import crop_channels
-
-    shape = (crop_channels(p.box_channels), side, side)
+    policy = planner.policy
+    networks = policy.acting_networks()
     g = torch.Generator().manual_seed(0)
-    crops = torch.rand(7, *shape, generator=g)
-    check_scorer(planner.agent, scorer, planner.score, crops)
+    crops = torch.rand(7, *planner.crop_shape, generator=g)
+    ref_a, ref_q = (t.numpy() for t in policy.score(crops))
+
+    def largest_difference(a: np.ndarray, q: np.ndarray, n: int) -> float:
+        return max(float(np.abs(a - ref_a[:n]).max()), float(np.abs(q - ref_q[:n]).max()))
+
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        diff = largest_difference(*(t.numpy() for t in networks(crops)), len(crops))
+    if not diff <= PARITY_TOLERANCE:
+        name, tol = policy.agent.name, PARITY_TOLERANCE
+        raise ValueError(f"{name}: the standalone networks differ from the agent's by {diff:.2e} (> {tol})")
     program = torch.onnx.export(
-        scorer,
-        (torch.zeros(2, *shape),),
+        networks,
+        (torch.zeros(2, *planner.crop_shape),),
         input_names=["candidates"],
         output_names=["action", "q"],
         dynamo=True,
@@ -66,11 +73,7 @@ def _export_policy(planner, out: Path) -> float:
     )
     data = program.model_proto.SerializeToString()
     session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
-    worst = 0.0
-    ref_a, ref_q = planner.score(crops.numpy())
-    for n in (1, 7):
-        a, q = session.run(None, {"candidates": crops[:n].numpy()})
-        worst = max(worst, float(np.abs(a - ref_a[:n]).max()), float(np.abs(q - ref_q[:n]).max()))
+    worst = max(largest_difference(*session.run(None, {"candidates": crops[:n].numpy()}), n) for n in (1, 7))
     if not worst <= PARITY_TOLERANCE:
         raise RuntimeError(f"the ONNX policy differs from torch by {worst:.2e} (> {PARITY_TOLERANCE}); not written")
     write_whole(out / POLICY_ONNX, lambda p: p.write_bytes(data))

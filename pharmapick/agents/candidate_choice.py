@@ -2,8 +2,10 @@
 
 * :class:`CandidateSelector` (:func:`make_candidate_selector`): score each candidate crop by Q(c, mu(c)) and act
   on the best one;
-* :class:`CriticRefinement`: after the actor, refine mu(s) inside the chosen candidate by scoring samples around it;
-* :class:`TargetNetworkPolicy`: run such a policy with the agent's target (Polyak-averaged) weights.
+* :class:`CriticRefinement`: after the actor, refine mu(s) inside the chosen candidate by scoring samples around it.
+
+:class:`~pharmapick.agents.inference.InferencePolicy` puts them together with the actor, in the networks evaluation
+acts with.
 
 The env may provide ``candidates`` [*B, K, C, S, S] and ``candidate_mask`` [*B, K] (the detector's candidate
 grasp regions). :class:`CandidateSelector` writes the best valid crop to ``observation`` (plus
@@ -23,7 +25,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick.agents.base import Agent
 from pharmapick.agents.networks import GraspActor, GraspCritic
 
-__all__ = ["CandidateSelector", "CriticRefinement", "TargetNetworkPolicy", "make_candidate_selector"]
+__all__ = ["CandidateSelector", "CriticRefinement", "make_candidate_selector"]
 
 Scorer = Callable[[torch.Tensor], torch.Tensor]
 
@@ -118,23 +120,3 @@ class CriticRefinement(TensorDictModuleBase):
         tensordict.set("action", cand.gather(0, index).squeeze(0))
         tensordict.set("action_value", value)
         return tensordict
-
-
-class TargetNetworkPolicy(TensorDictModuleBase):
-    """Run an inference policy with the agent's target (Polyak-averaged) weights in the actor and critic.
-
-    The weights are swapped in for each call (:meth:`~pharmapick.agents.base.Agent.target_networks`) and restored
-    after it, so the same policy object follows training: a periodic evaluation always acts with the current
-    averages.
-    """
-
-    def __init__(self, policy: TensorDictModuleBase, agent: Agent) -> None:
-        super().__init__()
-        self.policy = policy
-        self.__dict__["agent"] = agent  # referenced, not registered: its weights belong to the loss
-        self.in_keys, self.out_keys = list(policy.in_keys), list(policy.out_keys)
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """The wrapped policy's output, computed with the target weights."""
-        with self.agent.target_networks():
-            return self.policy(tensordict)

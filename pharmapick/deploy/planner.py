@@ -2,10 +2,9 @@
 
 The planner runs exactly what an evaluation episode runs on its observation, and nothing re-implemented:
 :meth:`~pharmapick.perception.transforms.CandidateRegions.perceive` (detection, the target's choice, candidate
-regions along its boundary), the agent's evaluation scorer Q(c, mu(c)) over every candidate (the critic-argmax
-choice of :class:`~pharmapick.agents.candidate_choice.CandidateSelector`), the clean actor (with the critic's
-refinement where ``algo.refine_samples`` asks for it), in the networks evaluation acts with (``algo.eval_networks``:
-online, or the Polyak-averaged targets), then :func:`~pharmapick.perception.action_mapping.action_to_grasp`. So the
+regions along its boundary), the evaluation policy itself (:class:`~pharmapick.agents.inference.InferencePolicy`:
+Q(c, mu(c)) over every candidate, the clean actor, the critic's refinement where ``algo.refine_samples`` asks for it,
+in the networks evaluation acts with), then :func:`~pharmapick.perception.action_mapping.action_to_grasp`. So the
 best grasp of :meth:`GraspPlanner.plan` is the grasp the evaluation policy would execute on that frame; the next
 ``top_k - 1`` are the other candidates in the order of the same score.
 
@@ -21,8 +20,6 @@ it plans with the learned detector (the shipped weights), as ``detector=learned`
 
 from __future__ import annotations
 
-import contextlib
-import json
 import logging
 import time
 from dataclasses import asdict, dataclass, field
@@ -32,24 +29,18 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-from tensordict import TensorDict
-from torchrl.data import Bounded, Composite, Unbounded
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from pharmapick.agents import Agent, algorithm, make_agent, make_candidate_selector
-from pharmapick.agents.candidate_choice import CriticRefinement
-from pharmapick.deploy.onnx_policy import DETECTOR_WEIGHTS, MANIFEST, POLICY_ONNX
+from pharmapick.agents import InferencePolicy
 from pharmapick.deploy.pack import PolicySource, load_pack
 from pharmapick.devices import resolve_device
 from pharmapick.perception.action_mapping import action_to_grasp
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
-from pharmapick.perception.detector.model import ort_session
 from pharmapick.perception.regions import crop_channels
 from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.stock import make_catalogue
 
-__all__ = ["Grasp", "GraspPlanner", "OnnxGraspPlanner", "Plan", "check_frame"]
+__all__ = ["Grasp", "GraspPlanner", "Plan", "check_frame"]
 
 _LOG = logging.getLogger("pharmapick.deploy")
 MAX_TOP_K = 64
@@ -189,6 +180,10 @@ class GraspPlanner:
         detector = make_detector(detector_cfg, self.catalogue)
         self.regions = self.perception.candidate_regions(detector, selection="first")  # every candidate is scored
         self.mapping = self.perception.action_mapping()
+        p = self.perception
+        side = p.crop_size // p.crop_pool
+        self.crop_shape = (crop_channels(p.box_channels), side, side)
+        """A candidate crop's (C, S, S): the policy's input."""
         self.algo: str = cfg["algo"]["name"]
         self.eval_networks: str = ""
         self._load_policy(cfg, source.agent_state)
@@ -201,28 +196,9 @@ class GraspPlanner:
         return DetectorConfig(name=det.name, weights=det.weights, runtime=runtime)
 
     def _load_policy(self, cfg: dict, state: dict) -> None:
-        """Build the agent from its config and state, on this planner's device (the torch path)."""
-        self.agent = self.agent_from(cfg, state, self.perception, self.device)
-        self.eval_networks = self.agent.eval_networks
-        acfg = self.agent.cfg
-        self._score = make_candidate_selector(self.agent).score
-        self._refine = (
-            CriticRefinement(self.agent, acfg.refine_samples, acfg.refine_sigma) if acfg.refine_samples > 0 else None
-        )
-
-    @staticmethod
-    def agent_from(cfg: dict, state: dict, perception: PerceptionConfig, device: torch.device) -> Agent:
-        """The trained agent of a config and an ``agent.state_dict()`` (optimisers optional), on ``device``."""
-        algo = cfg["algo"]
-        acfg = _typed(algorithm(algo["name"]).config_class, algo)
-        p = perception
-        side = p.crop_size // p.crop_pool
-        key = acfg.network.observation_key
-        obs_spec = Composite({key: Unbounded((crop_channels(p.box_channels), side, side), dtype=torch.float32)})
-        with device:  # every parameter, buffer and loss constant made there (as trainer.device does)
-            agent = make_agent(acfg, obs_spec.to(device), Bounded(-1.0, 1.0, (6,), dtype=torch.float32, device=device))
-        agent.load_state_dict(state)  # copies the (CPU) checkpoint tensors into the device's networks
-        return agent
+        """The evaluation policy of the agent's config and state, on this planner's device (the torch path)."""
+        self.policy = InferencePolicy.from_state(cfg["algo"], state, self.crop_shape, self.device)
+        self.eval_networks = self.policy.eval_networks
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", detector_runtime: str = "auto") -> GraspPlanner:
@@ -247,34 +223,16 @@ class GraspPlanner:
     @classmethod
     def from_export(cls, directory: str | Path) -> GraspPlanner:
         """The planner of an ``python -m pharmapick.export`` directory: detector and policy on onnxruntime."""
+        from pharmapick.deploy.onnx_policy import OnnxGraspPlanner
+
         return OnnxGraspPlanner.from_directory(directory)
 
     # -- inference ----------------------------------------------------------------------------------------------
-    def acting_networks(self):
-        """Context in which the agent's actor and critic hold the weights evaluation acts with."""
-        return self.agent.target_networks() if self.agent.eval_networks == "target" else contextlib.nullcontext()
-
-    @torch.no_grad()
     def score(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(actions [K, 6], Q [K]) of candidate crops [K, C, S, S]: the evaluation policy's action in each candidate
-        and its ranking score Q(c, mu(c))."""
-        key = self.agent.cfg.network.observation_key
-        obs = torch.from_numpy(np.ascontiguousarray(crops, dtype=np.float32)).to(self.device)
-        with self.acting_networks(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            q = self._score(obs)
-            actions = self.agent.actor(TensorDict({key: obs}, batch_size=obs.shape[:1]))["action"]
-            if self._refine is not None:  # one candidate at a time, as the evaluation policy refines its choice
-                actions = (
-                    torch.stack(
-                        [
-                            self._refine(TensorDict({key: o, "action": a}, batch_size=[]))["action"]
-                            for o, a in zip(obs, actions, strict=True)
-                        ]
-                    )
-                    if len(obs)
-                    else actions
-                )
-        return actions.float().cpu().numpy(), q.float().cpu().numpy()
+        and its ranking score Q(c, mu(c)) (:meth:`~pharmapick.agents.inference.InferencePolicy.score`)."""
+        actions, q = self.policy.score(torch.from_numpy(np.ascontiguousarray(crops, dtype=np.float32)))
+        return actions.numpy(), q.numpy()
 
     def drug_index(self, drug: str | int) -> int:
         """The catalogue index of ``drug`` (a name; an int is taken as an index); unknown: one-line ValueError."""
@@ -374,58 +332,3 @@ class GraspPlanner:
             "image_size": list(self.image_size),
             "device": str(self.device),
         }
-
-
-class OnnxGraspPlanner(GraspPlanner):
-    """:class:`~pharmapick.deploy.GraspPlanner` with the policy (and the learned detector) on onnxruntime."""
-
-    def __init__(self, source: PolicySource, directory: Path, threads: int | None = None) -> None:
-        self.directory = Path(directory)
-        self.threads = int(threads or torch.get_num_threads())
-        super().__init__(source, device="cpu", detector_runtime="onnxruntime")
-
-    def _detector_config(self, runtime: str):
-        cfg = super()._detector_config(runtime)
-        if cfg.name == "learned":  # the exported weights and their ONNX graph, beside the manifest
-            cfg.weights = str(self.directory / DETECTOR_WEIGHTS)
-        return cfg
-
-    def _load_policy(self, cfg: dict, state: dict) -> None:
-        self.eval_networks = self.source.info["eval_networks"]  # the manifest's: the graph holds those networks
-        self.session = ort_session(self.directory / POLICY_ONNX, self.threads)
-
-    def score(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(actions [K, 6], Q [K]) from the ONNX graph."""
-        x = np.ascontiguousarray(crops, dtype=np.float32)
-        if len(x) == 0:
-            return np.zeros((0, 6), np.float32), np.zeros(0, np.float32)
-        action, q = self.session.run(None, {"candidates": x})
-        return action, q
-
-    def describe(self) -> dict:
-        return {**super().describe(), "runtime": "onnxruntime", "origin": str(self.directory)}
-
-    @classmethod
-    def from_directory(cls, directory: str | Path, threads: int | None = None) -> OnnxGraspPlanner:
-        """The planner of an export directory, its files checked against the manifest's sha256 first."""
-        from pharmapick.perception.detector.model import sha256_of
-
-        d = Path(directory)
-        path = d / MANIFEST
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} not found: an export directory is made by python -m pharmapick.export")
-        try:
-            manifest = json.loads(path.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path} is not valid JSON ({err.msg} at line {err.lineno})") from None
-        missing = [k for k in ("files", "config", "eval_networks") if k not in manifest]
-        if missing:
-            raise ValueError(f"{path} lacks {', '.join(missing)}: not a manifest of python -m pharmapick.export")
-        for name, digest in manifest["files"].items():
-            f = d / name
-            if not f.is_file():
-                raise FileNotFoundError(f"{f} (listed in {path}) not found")
-            if sha256_of(f) != digest:
-                raise ValueError(f"{f} does not match the sha256 in {path}: the export is altered or half-copied")
-        info = {k: v for k, v in manifest.items() if k != "config"}
-        return cls(PolicySource(manifest["config"], {}, str(d), info), d, threads)

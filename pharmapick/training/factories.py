@@ -8,16 +8,12 @@ import copy
 from dataclasses import asdict
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Composite
 from torchrl.envs import EnvBase, TransformedEnv
 
-from pharmapick.agents import Agent, AlgoConfig, make_agent, make_candidate_selector
-from pharmapick.agents.candidate_choice import CriticRefinement, TargetNetworkPolicy
+from pharmapick.agents import Agent, AlgoConfig, InferencePolicy, make_agent
 from pharmapick.envs.pick_env import make_env
 from pharmapick.envs.stack import make_perception_env
-from pharmapick.perception.selection import apply_selection
 from pharmapick.seeding import run_streams
 from pharmapick.training.config import TrainConfig, run_catalogue, segmentation_mode
 
@@ -68,39 +64,7 @@ def make_training_agent(cfg: TrainConfig, env: EnvBase, device: torch.device | s
         return make_agent(agent_config(cfg), obs_spec, env.action_spec.to(device))
 
 
-class OnDevice(TensorDictModuleBase):
-    """Run ``policy`` on ``device`` for a CPU env: its inputs go there, its outputs come back to the CPU."""
-
-    def __init__(self, policy: TensorDictModuleBase, device: torch.device) -> None:
-        super().__init__()
-        self.policy, self.device = policy, device
-        self.in_keys, self.out_keys = list(policy.in_keys), list(policy.out_keys)
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """The policy's outputs written into ``tensordict`` (on its own device)."""
-        keys = [k for k in self.in_keys if k in tensordict.keys(include_nested=True)]
-        out = self.policy(tensordict.select(*keys).to(self.device))
-        return tensordict.update(out.select(*self.out_keys).to(tensordict.device))
-
-
-def make_eval_policy(agent: Agent) -> TensorDictModuleBase:
-    """Inference policy: score every candidate by Q(c, mu(c)), act in the best one, clean actor (no noise), then
-    optionally refine the action with the critic (``algo.refine_samples``); with the target (Polyak-averaged)
-    networks where ``algo.eval_networks`` resolves to ``target``."""
-    parts = [make_candidate_selector(agent), _ChosenCandidateBox(), agent.actor]
-    if agent.cfg.refine_samples > 0:
-        parts.append(CriticRefinement(agent, agent.cfg.refine_samples, agent.cfg.refine_sigma))
-    policy = TensorDictSequential(*parts)
-    policy = TargetNetworkPolicy(policy, agent) if agent.eval_networks == "target" else policy
-    return policy if agent.device.type == "cpu" else OnDevice(policy, agent.device)
-
-
-class _ChosenCandidateBox(TensorDictModuleBase):
-    """After critic-argmax selection, make the chosen crop the acted-on candidate (``candidate_box`` is what the
-    action mapping reads), via perception's own :func:`~pharmapick.perception.selection.apply_selection`."""
-
-    in_keys = ["candidates", "candidate_boxes", "candidate_index"]
-    out_keys = ["observation", "candidate_box", "candidate_index"]
-
-    def forward(self, td: TensorDictBase) -> TensorDictBase:
-        return apply_selection(td, td.get("candidate_index"))
+def make_eval_policy(agent: Agent) -> InferencePolicy:
+    """Inference policy: critic-argmax candidate choice, clean actor, optional critic refinement, in the networks
+    ``algo.eval_networks`` names, on the agent's device (:class:`~pharmapick.agents.inference.InferencePolicy`)."""
+    return InferencePolicy(agent)

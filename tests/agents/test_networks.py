@@ -1,4 +1,4 @@
-"""Networks: shapes, ranges, configurable crop size, Xavier init, encoder sharing, candidate selection."""
+"""Networks: shapes, ranges, configurable crop size, Xavier init, encoder sharing, candidate selection, refinement."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 
-from pharmapick.agents import CandidateSelector, algo_config, algorithm, make_agent, make_candidate_selector
+from pharmapick.agents import CandidateSelector, algo_config, make_agent, make_candidate_selector
 from pharmapick.agents.networks import (
     MaxPool2x2,
     NetworkConfig,
@@ -118,31 +118,3 @@ def test_critic_refinement_never_lowers_q_and_is_deterministic():
     assert (q_ref >= q_mu - 1e-6).all() and a["action"].abs().max() <= 1
     torch.testing.assert_close(a["action_value"], q_ref)
     assert not torch.equal(a["action"], mu)  # 16 samples with sigma 0.2 find a better action for some row
-
-
-def test_target_network_policy_acts_with_the_averages_and_restores_the_online_weights():
-    import copy
-
-    from tensordict import TensorDict as TD
-
-    from pharmapick.agents.candidate_choice import TargetNetworkPolicy
-
-    torch.manual_seed(0)
-    agent = make_agent(algo_config("self_ddpg", network=NetworkConfig(conv_channels=(4, 8))), _obs_spec(), ACT)
-    assert agent.eval_networks == "target" and algorithm("td3").config_class.resolve_eval_networks(None) == "online"
-    with pytest.raises(ValueError, match="not available for sac"):
-        algorithm("sac").config_class.resolve_eval_networks("target")
-    with torch.no_grad():  # online weights move away from the targets
-        for p in agent.loss.actor_network_params.values(True, True):
-            p.add_(0.05 * torch.randn_like(p))
-    online = TD.from_module(agent.actor).clone()
-    manual = copy.deepcopy(agent.actor)
-    with torch.no_grad():
-        TD.from_module(manual).update_(agent.loss.target_actor_network_params.detach())
-    td = TD(observation=torch.rand(3, 4, 16, 16), batch_size=[3])
-    out = TargetNetworkPolicy(agent.actor, agent)(td.clone())
-    torch.testing.assert_close(out["action"], manual(td.clone())["action"])
-    assert not torch.allclose(out["action"], agent.actor(td.clone())["action"])
-    restored = TD.from_module(agent.actor)
-    for key in online.keys(True, True):
-        torch.testing.assert_close(restored.get(key), online.get(key), rtol=0, atol=0)

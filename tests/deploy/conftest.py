@@ -50,10 +50,8 @@ def planner():
 
 @pytest.fixture(scope="session")
 def frames(planner) -> list[dict]:
-    """12 frames with the evaluation policy's choice on each (the shipped policy's networks)."""
-    from pharmapick.training.factories import make_eval_policy
-
-    return render_frames(planner.source.config, 12, 9_200_000, policy=make_eval_policy(planner.agent))
+    """12 frames with the evaluation episode's choice on each, acted by the planner's own inference policy."""
+    return render_frames(planner.source.config, 12, 9_200_000, policy=planner.policy)
 
 
 @pytest.fixture(scope="session")

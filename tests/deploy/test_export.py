@@ -105,12 +105,12 @@ def test_refinement_is_not_exported_silently(planner):
     import copy
     import dataclasses
 
-    from pharmapick.deploy.onnx_policy import acting_scorer
+    from pharmapick.agents import InferencePolicy
 
-    agent = copy.copy(planner.agent)
-    agent.cfg = dataclasses.replace(planner.agent.cfg, refine_samples=8)
+    agent = copy.copy(planner.policy.agent)
+    agent.cfg = dataclasses.replace(agent.cfg, refine_samples=8)
     with pytest.raises(ValueError, match="refine_samples=8"):
-        acting_scorer(agent)
+        InferencePolicy(agent).acting_networks()
 
 
 def _cli(*args, timeout=300):
