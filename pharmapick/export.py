@@ -46,7 +46,7 @@ def _export_policy(planner, out: Path) -> float:
     scoring (the standalone copy, then the graph on onnxruntime); returns the graph's largest difference."""
     import onnxruntime as ort
 
-    from pharmapick.deploy.onnx_policy import POLICY_ONNX
+    from pharmapick.deploy.planner import POLICY_ONNX
 
     policy = planner.policy
     networks = policy.acting_networks()
@@ -82,7 +82,7 @@ def _export_policy(planner, out: Path) -> float:
 
 def _export_detector(planner, out: Path) -> list[str]:
     """Copy the learned detector's weights and export their graph beside them (none for other detectors)."""
-    from pharmapick.deploy.onnx_policy import DETECTOR_WEIGHTS
+    from pharmapick.deploy.planner import DETECTOR_WEIGHTS
     from pharmapick.perception.detector.export import export_onnx
     from pharmapick.perception.detector.model import default_weights_path
 
@@ -99,8 +99,7 @@ def _export_detector(planner, out: Path) -> list[str]:
 
 def export(checkpoint: str | Path, out: str | Path) -> dict:
     """Export the planner of ``checkpoint`` (a checkpoint, run directory or pack) into ``out``; returns the manifest."""
-    from pharmapick.deploy.onnx_policy import MANIFEST, POLICY_ONNX
-    from pharmapick.deploy.planner import GraspPlanner
+    from pharmapick.deploy.planner import MANIFEST, POLICY_ONNX, GraspPlanner
     from pharmapick.perception.detector.model import sha256_of
 
     src = Path(checkpoint)

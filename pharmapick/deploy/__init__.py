@@ -1,6 +1,6 @@
 """From a trained checkpoint to a robot: the grasp planner (:class:`GraspPlanner`), camera frames from files
 (:mod:`~pharmapick.deploy.frames`), policy packs (:mod:`~pharmapick.deploy.pack`), the policy on onnxruntime
-(:mod:`~pharmapick.deploy.onnx_policy`), the inference server (:mod:`~pharmapick.deploy.server`,
+(:class:`~pharmapick.deploy.planner.OnnxGraspPlanner`), the inference server (:mod:`~pharmapick.deploy.server`,
 ``pharmapick-serve``) and ``python -m pharmapick.deploy plan|pack|frames``.
 
 Importing it imports neither robosuite nor MuJoCo, nor pharmapick's env or simulation modules (only the catalogue's

@@ -20,6 +20,7 @@ it plans with the learned detector (the shipped weights), as ``detector=learned`
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from dataclasses import asdict, dataclass, field
@@ -35,15 +36,30 @@ from pharmapick.deploy.pack import PolicySource, load_pack
 from pharmapick.devices import resolve_device
 from pharmapick.perception.action_mapping import action_to_grasp
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
+from pharmapick.perception.detector.model import ort_session, sha256_of
 from pharmapick.perception.regions import crop_channels
 from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.stock import make_catalogue
 
-__all__ = ["Grasp", "GraspPlanner", "Plan", "check_frame"]
+__all__ = [
+    "DETECTOR_WEIGHTS",
+    "MANIFEST",
+    "POLICY_ONNX",
+    "Grasp",
+    "GraspPlanner",
+    "OnnxGraspPlanner",
+    "Plan",
+    "check_frame",
+]
 
 _LOG = logging.getLogger("pharmapick.deploy")
 MAX_TOP_K = 64
+MANIFEST = "manifest.json"
+POLICY_ONNX = "policy.onnx"
+DETECTOR_WEIGHTS = "detector.pt"
+"""The files of a ``python -m pharmapick.export`` directory :class:`OnnxGraspPlanner` reads (with the detector's
+graph and config beside its weights)."""
 
 
 @dataclass(frozen=True)
@@ -223,8 +239,6 @@ class GraspPlanner:
     @classmethod
     def from_export(cls, directory: str | Path) -> GraspPlanner:
         """The planner of an ``python -m pharmapick.export`` directory: detector and policy on onnxruntime."""
-        from pharmapick.deploy.onnx_policy import OnnxGraspPlanner
-
         return OnnxGraspPlanner.from_directory(directory)
 
     # -- inference ----------------------------------------------------------------------------------------------
@@ -332,3 +346,62 @@ class GraspPlanner:
             "image_size": list(self.image_size),
             "device": str(self.device),
         }
+
+
+class OnnxGraspPlanner(GraspPlanner):
+    """:class:`~pharmapick.deploy.GraspPlanner` with the policy (and the learned detector) on onnxruntime.
+
+    ``policy.onnx`` is the graph of the evaluation policy's acting networks
+    (:meth:`~pharmapick.agents.inference.InferencePolicy.acting_networks`, written by :mod:`pharmapick.export` and
+    checked there against the policy's scoring): it runs where the torch planner runs the policy; perception, ranking
+    and action mapping are the torch planner's own (only :meth:`score` differs)."""
+
+    def __init__(self, source: PolicySource, directory: Path, threads: int | None = None) -> None:
+        self.directory = Path(directory)
+        self.threads = int(threads or torch.get_num_threads())
+        super().__init__(source, device="cpu", detector_runtime="onnxruntime")
+
+    def _detector_config(self, runtime: str) -> DetectorConfig:
+        cfg = super()._detector_config(runtime)
+        if cfg.name == "learned":  # the exported weights and their ONNX graph, beside the manifest
+            cfg.weights = str(self.directory / DETECTOR_WEIGHTS)
+        return cfg
+
+    def _load_policy(self, cfg: dict, state: dict) -> None:
+        self.eval_networks = self.source.info["eval_networks"]  # the manifest's: the graph holds those networks
+        self.session = ort_session(self.directory / POLICY_ONNX, self.threads)
+
+    def score(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(actions [K, 6], Q [K]) from the ONNX graph."""
+        x = np.ascontiguousarray(crops, dtype=np.float32)
+        if len(x) == 0:
+            return np.zeros((0, 6), np.float32), np.zeros(0, np.float32)
+        action, q = self.session.run(None, {"candidates": x})
+        return action, q
+
+    def describe(self) -> dict:
+        """What this planner is: the torch planner's description with the runtime and the export directory."""
+        return {**super().describe(), "runtime": "onnxruntime", "origin": str(self.directory)}
+
+    @classmethod
+    def from_directory(cls, directory: str | Path, threads: int | None = None) -> OnnxGraspPlanner:
+        """The planner of an export directory, its files checked against the manifest's sha256 first."""
+        d = Path(directory)
+        path = d / MANIFEST
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} not found: an export directory is made by python -m pharmapick.export")
+        try:
+            manifest = json.loads(path.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path} is not valid JSON ({err.msg} at line {err.lineno})") from None
+        missing = [k for k in ("files", "config", "eval_networks") if k not in manifest]
+        if missing:
+            raise ValueError(f"{path} lacks {', '.join(missing)}: not a manifest of python -m pharmapick.export")
+        for name, digest in manifest["files"].items():
+            f = d / name
+            if not f.is_file():
+                raise FileNotFoundError(f"{f} (listed in {path}) not found")
+            if sha256_of(f) != digest:
+                raise ValueError(f"{f} does not match the sha256 in {path}: the export is altered or half-copied")
+        info = {k: v for k, v in manifest.items() if k != "config"}
+        return cls(PolicySource(manifest["config"], {}, str(d), info), d, threads)

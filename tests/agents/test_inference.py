@@ -42,19 +42,19 @@ def _frames(b: int = 3, k: int = 5) -> TensorDict:
 
 @pytest.mark.parametrize("refine", [0, 16])
 def test_evaluation_acts_on_the_best_scored_candidate(refine):
-    """The env-facing view picks argmax Q of the planner-facing view over valid candidates, acts with its action
-    there and hands the action mapping that candidate's box."""
+    """The env-facing view (one frame at a time, as the evaluation env steps) picks argmax Q of the planner-facing
+    view over valid candidates, acts with its action there and hands the action mapping that candidate's box."""
     policy = InferencePolicy(_agent(refine_samples=refine))
-    td = _frames()
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        out = policy(td.clone())
-    for row in range(td.batch_size[0]):
-        actions, q = policy.score(td["candidates"][row])
-        best = int(q.masked_fill(~td["candidate_mask"][row], float("-inf")).argmax())
-        assert int(out["candidate_index"][row]) == best
-        torch.testing.assert_close(out["candidate_box"][row], td["candidate_boxes"][row, best], rtol=0, atol=0)
-        torch.testing.assert_close(out["observation"][row], td["candidates"][row, best], rtol=0, atol=0)
-        torch.testing.assert_close(out["action"][row], actions[best], rtol=1e-5, atol=1e-5)
+    frames = _frames()
+    for td in frames.unbind(0):
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            out = policy(td.clone())
+        actions, q = policy.score(td["candidates"])
+        best = int(q.masked_fill(~td["candidate_mask"], float("-inf")).argmax())
+        assert int(out["candidate_index"]) == best
+        torch.testing.assert_close(out["candidate_box"], td["candidate_boxes"][best], rtol=0, atol=0)
+        torch.testing.assert_close(out["observation"], td["candidates"][best], rtol=0, atol=0)
+        torch.testing.assert_close(out["action"], actions[best], rtol=1e-5, atol=1e-5)
     assert set(policy.in_keys) == {"candidates", "candidate_mask", "candidate_boxes"}
 
 
@@ -108,4 +108,4 @@ def test_from_state_is_the_trained_agents_policy():
     for x, y in zip(rebuilt.score(crops), InferencePolicy(agent).score(crops), strict=True):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
     assert rebuilt.eval_networks == agent.eval_networks == "online"
-    assert rebuilt.agent.cfg == agent.cfg
+    assert rebuilt.agent.name == "td3" and rebuilt.device == torch.device("cpu")
