@@ -58,7 +58,8 @@ def test_evaluation_acts_on_the_best_scored_candidate(refine):
     assert set(policy.in_keys) == {"candidates", "candidate_mask", "candidate_boxes"}
 
 
-def test_it_acts_with_the_networks_eval_networks_names_and_restores_the_online_weights():
+def test_it_acts_with_the_eval_networks_and_restores_the_online_weights():
+    """target: the Polyak averages for the call, the online weights back after it; online: the online weights."""
     agent = _agent()
     assert agent.eval_networks == "target"
     policy = InferencePolicy(agent)
