@@ -1,8 +1,8 @@
 """Physics steps per attempt, and whether fewer of them change what happens: today's settings against the reference.
 
 ``python -m pharmapick.bench physics --scene clutter --scenes 1000 --json`` runs the scripted grasp on the same
-fixed scenes twice in one process: once with the reference physics schedule (the one before 2026-12-18: the whole
-settle after placing the boxes) and once with today's (the settle stops when the boxes are at rest,
+fixed scenes twice in one process: once with the reference physics schedule (the whole settle after placing the boxes,
+always) and once with today's (the settle stops when the boxes are at rest,
 :attr:`~pharmapick.sim.scenes.SceneConfig.rest_speed`). Scene ``i`` is episode ``i`` of the seed. Even scenes are
 grasped at the centre of the requested pack's top face; odd ones off it (x, y ~ N(0, 12 mm), z +-4 mm, yaw
 +-0.5 rad, from the scene's own stream), so that failures (tilts, lost seals, interlock verdicts) are exercised too.
@@ -30,7 +30,7 @@ from pharmapick.validation import Allowed, checked, option
 __all__ = ["REFERENCE_REST_SPEED", "add_arguments", "check", "run"]
 
 REFERENCE_REST_SPEED = 0.0
-"""The physics schedule before 2026-12-18 as a setting of today's code: the whole settle, always."""
+"""The reference physics schedule as a setting of today's code: the whole settle, always (no rest check)."""
 
 _OFFSET_SEED = 0x0FF5E7
 

@@ -8,9 +8,8 @@ the cup axis pointing down at the requested yaw), warm-started from the last sol
 pre-grasp pose above everything is not simulated (the arm is placed there, as the gantry's carriage is): it cannot
 change the outcome. No robosuite controller runs during an attempt, so episodes take the task's fast reset.
 
-Before 2026-12-18 every motion went through robosuite's OSC_POSE controller (``env.step``, the controller in Python at
-every 4 ms substep, robosuite's full reset per episode): ~2.7 attempts/s. The OSC config is still what robosuite
-loads with the robot (:func:`panda_controller_config`); nothing steps it.
+robosuite still loads an OSC config with the robot (:func:`panda_controller_config`); nothing steps it: the controller
+in Python at every 4 ms substep costs ~10x in attempts per second.
 """
 
 from __future__ import annotations
