@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     env = make_base_env(cfg, run_streams(cfg.seed).env(0))
     try:
         env.reset()
-        calib = env.task.calibration
+        calib = env.task.sensing.calibration
         path = calib.save(out)
     finally:
         env.close()

@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> dict:
                 seen = int((seg == det.slot + 1).sum())
                 if seen < MIN_VISIBLE_PX:
                     continue
-                truth = task.pack_code(det.slot)
+                truth = task.stock.pack_code(det.slot)
                 t0 = time.perf_counter()
                 code = ident.read(det, shape, seg == det.slot + 1)
                 read_s += time.perf_counter() - t0
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> dict:
                 whole += full
                 whole_right += full and code == truth
                 t0 = time.perf_counter()
-                scanned = task.scan_held(det.slot)
+                scanned = task.stock.scan_held(det.slot)
                 scan_s += time.perf_counter() - t0
                 scans += 1
                 scans_right += scanned == truth
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> dict:
         "read_rate_whole_face": whole_right / max(whole, 1),
         "whole_face_packs": whole,
         "read_ms": 1e3 * read_s / max(reads, 1),
-        "code_scale": task.code_scale,
+        "code_scale": task.stock.code_scale,
         "scanner_rate": scans_right / max(scans, 1),
         "scanner_misreads": scans_wrong,
         "scan_ms": 1e3 * scan_s / max(scans, 1),

@@ -18,7 +18,7 @@ import mujoco
 
 from pharmapick.bench.parts import Timed
 from pharmapick.sim.scenes import SCENES, SceneConfig
-from pharmapick.sim.task import SEGMENTATION_MODES
+from pharmapick.sim.cell.config import SEGMENTATION_MODES, CellConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, EnvConfig, RobotConfig, TrainConfig, randomization_preset
 from pharmapick.validation import Allowed, checked, option
 
@@ -81,16 +81,18 @@ def _run(args: argparse.Namespace, randomization: str) -> dict:
         robots=ROBOTS[args.robot],
         scene=args.scene,
         seed=args.seed,
-        camera_width=args.width,
-        camera_height=args.height,
-        segmentation=args.segmentation,
-        randomization=randomization_preset(randomization),
+        cell=CellConfig(
+            camera_width=args.width,
+            camera_height=args.height,
+            segmentation=args.segmentation,
+            randomization=randomization_preset(randomization),
+        ),
     )
     try:
         reset = env.fast_reset
         for _ in range(args.warmup):
             reset()
-            env.capture()
+            env.sensing.capture()
             env.execute_grasp(top_face_grasp(env)[0])
         raw = (mujoco.mj_step, mujoco.mj_forward, mujoco.mj_step1, mujoco.mj_step2)
         step = Timed(raw[0], count=lambda m, d, nstep=1: nstep)
@@ -106,7 +108,7 @@ def _run(args: argparse.Namespace, randomization: str) -> dict:
         try:
             for _ in range(args.attempts):
                 reset()
-                env.capture()
+                env.sensing.capture()
                 out = env.execute_grasp(top_face_grasp(env)[0])
                 successes += bool(out["success"])
                 reasons[out["reason"]] = reasons.get(out["reason"], 0) + 1

@@ -26,9 +26,9 @@ PARTS: dict[str, tuple[str, ...]] = {
     "render": ("pharmapick.sim.camera:OverheadCamera.render",),
     "calibration": ("pharmapick.sim.calibration:CalibrationRig.calibrate",),
     "sensor_model": ("pharmapick.sim.randomization:Randomizer.sense",),
-    "scene_reset": ("pharmapick.sim.task:PharmacyPick._place_scene",),
-    "segmentation": ("pharmapick.sim.task:geometric_segmentation",),
-    "occlusion_check": ("pharmapick.sim.task:PharmacyPick.target_occluded",),
+    "scene_reset": ("pharmapick.sim.cell.placement:ScenePlacement.place",),
+    "segmentation": ("pharmapick.sim.cell.sensing:geometric_segmentation",),
+    "occlusion_check": ("pharmapick.sim.cell.sensing:Sensing.target_occluded",),
     "control_loop": ("pharmapick.sim.executor:GraspExecutor.execute",),
     "env_observation": ("pharmapick.envs.pick_env:PharmacyPickEnv._observation",),
     "detection": (

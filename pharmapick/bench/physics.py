@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from pharmapick.bench.parts import Timed
+from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.scenes import SCENES, SceneConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, RobotConfig, TrainConfig, randomization_preset
 from pharmapick.validation import Allowed, checked, option
@@ -77,7 +78,7 @@ def _schedule(args: argparse.Namespace, rest_speed: float) -> dict:
         robots=ROBOTS[args.robot],
         scene=replace(SCENES[args.scene], rest_speed=rest_speed),
         seed=args.seed,
-        randomization=randomization_preset(args.randomization),
+        cell=CellConfig(randomization=randomization_preset(args.randomization)),
     )
     raw = mujoco.mj_step
     steps = Timed(raw, count=lambda m, d, nstep=1: nstep)
@@ -86,7 +87,7 @@ def _schedule(args: argparse.Namespace, rest_speed: float) -> dict:
         mujoco.mj_step = steps
         t0 = time.perf_counter()
         for i in range(args.scenes):
-            env.episode_index = i
+            env.seeds.episode_index = i
             env.fast_reset()
             reasons.append(env.execute_grasp(grasp_pose(env, i))["reason"])
         seconds = time.perf_counter() - t0

@@ -13,8 +13,8 @@ The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
 writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
 force, tilt, contact, the interlock's weighed mass and verdict code; with printed codes the lifted pack's ``lot``
 and ``serial``, whether it had ``expired`` and the ``fefo`` verdict
-(:meth:`~pharmapick.sim.task.PharmacyPick.fefo_verdict`); -1 otherwise). A requested drug with no graspable visible top
-face (:meth:`~pharmapick.sim.task.PharmacyPick.target_occluded`) ends the step as ``target_occluded`` before any
+(:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`); -1 otherwise). A requested drug with no graspable visible top
+face (:meth:`~pharmapick.sim.cell.sensing.Sensing.target_occluded`) ends the step as ``target_occluded`` before any
 motion, and one perception found no candidate for as ``perception_failed``. The episode then terminates; the
 terminal observation repeats the pre-grasp picture (nothing reads it when T = 1) unless ``render_terminal=True``.
 """
@@ -31,26 +31,13 @@ from torchrl.envs import EnvBase
 
 import pharmapick.sim.task  # noqa: F401  (registers PharmacyPick with robosuite)
 from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASON_CODE, REASONS, GraspCriteria
-from pharmapick.sim.randomization import DRAW_FIELDS
+from pharmapick.sim.randomization import DRAW_FIELDS, RandomizationConfig
 from pharmapick.sim.robots import make_robot
 from pharmapick.sim.scenes import SceneConfig, make_scene
-
-ENV_OPTIONS = (
-    "camera_width",
-    "camera_height",
-    "camera_height_above_table",
-    "camera_fovy",
-    "segmentation",
-    "physics_timestep",
-    "table_rgba",
-    "control_freq",
-    "randomization",
-    "codes",
-    "today",
-)
-
+from pharmapick.sim.stock import CatalogueConfig
 
 class PharmacyPickEnv(EnvBase):
     """TorchRL EnvBase around the robosuite PharmacyPick task."""
@@ -64,26 +51,24 @@ class PharmacyPickEnv(EnvBase):
         seed: int | None = None,
         catalogue: Catalogue | None = None,
         criteria: GraspCriteria | None = None,
+        cell: CellConfig | None = None,
+        today: str = CatalogueConfig.today,
         render_terminal: bool = False,
         device: str = "cpu",
-        **env_kwargs,
     ):
         super().__init__(device=device, batch_size=torch.Size([]))
         spec = make_robot(robot)
-        bad = sorted(set(env_kwargs) - set(ENV_OPTIONS))
-        if bad:
-            raise ValueError(f"unknown env option(s) {bad}; valid options: {', '.join(ENV_OPTIONS)}")
         self.robot = robot
         self.render_terminal = render_terminal
-        kwargs = dict(env_kwargs)
         self.task = robosuite.make(
             "PharmacyPick",
             robots=spec,
             scene=scene,
             catalogue=catalogue,
             criteria=criteria,
+            cell=cell,
             seed=seed,
-            **kwargs,
+            today=today,
         )
         self.catalogue = self.task.catalogue
         self._make_specs()
@@ -94,7 +79,7 @@ class PharmacyPickEnv(EnvBase):
     # ------------------------------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
         t = self.task
-        h, w, n = t.cam_h, t.cam_w, t.scene.n_boxes
+        h, w, n = t.sensing.height, t.sensing.width, t.scene.n_boxes
         nd = len(self.catalogue)
         f32 = torch.float32
         self.observation_spec = Composite(
@@ -146,7 +131,7 @@ class PharmacyPickEnv(EnvBase):
     # ------------------------------------------------------------------------------------------ rollout
     def _observation(self) -> TensorDict:
         t = self.task
-        cap = t.capture()
+        cap = t.sensing.capture()
         st = t.box_state()
         summary = t.randomization_summary()
         f32 = torch.float32
@@ -164,7 +149,7 @@ class PharmacyPickEnv(EnvBase):
             box_drug=torch.as_tensor(st["drug"], dtype=torch.int64),
             box_pose=torch.as_tensor(st["pose"], dtype=f32),
             box_size=torch.as_tensor(st["size"], dtype=f32),
-            episode=torch.tensor([t.current_episode]),
+            episode=torch.tensor([t.seeds.current_episode]),
             randomization=torch.tensor([summary[k] for k in DRAW_FIELDS], dtype=f32),
             batch_size=[],
         )
@@ -204,8 +189,9 @@ class PharmacyPickEnv(EnvBase):
     def _step(self, tensordict: TensorDict) -> TensorDict:
         pose = tensordict["action"].detach().cpu().double().numpy().reshape(-1)
         perceived = tensordict.get("perception_ok", None)
-        pickable = self.task.pickable_slots(first=not self.task.codes)
-        shows = {slot: self.task.code_shows(slot) for slot in pickable} if self.task.codes else {}  # before moving
+        task = self.task
+        pickable = task.sensing.pickable_slots(first=not task.codes)
+        shows = {slot: task.sensing.code_shows(slot) for slot in pickable} if task.codes else {}  # before moving
         if not pickable:
             # Nothing of the requested drug the cup can seal on is in view: no motion, not a grasp failure.
             out = {"success": False, "reason": "target_occluded", "mispick": False, "pose": pose.tolist()}
@@ -216,14 +202,14 @@ class PharmacyPickEnv(EnvBase):
             reason = REASONS[int(code.reshape(-1)[0])] if code is not None else "perception_failed"
             out = {"success": False, "reason": reason, "mispick": False, "pose": pose.tolist()}
         else:
-            out = self.task.execute_grasp(pose)
-        if self.task.codes:
+            out = task.execute_grasp(pose)
+        if task.codes:
             lifted = int(out.get("lifted_slot", -1))
-            out["fefo"] = self.task.fefo_verdict(lifted, shows) if out.get("success") else -1
-            code = self.task.pack_code(lifted) if lifted >= 0 else None
-            out["lot"] = self.task.pick.slot_lots[lifted] if code is not None else -1
+            out["fefo"] = task.stock.fefo_verdict(lifted, shows) if out.get("success") else -1
+            code = task.stock.pack_code(lifted) if lifted >= 0 else None
+            out["lot"] = task.pick.slot_lots[lifted] if code is not None else -1
             out["serial"] = int(code.serial) if code is not None else -1
-            out["expired"] = bool(code is not None and out.get("success") and code.expired(self.task.pick.today))
+            out["expired"] = bool(code is not None and out.get("success") and code.expired(task.pick.today))
         nxt = self._observation() if self.render_terminal else self._last_obs.clone()
         nxt["outcome"] = self._outcome_td(out)
         nxt["reward"] = torch.tensor([1.0 if out["success"] else -1.0], dtype=torch.float32)
@@ -248,26 +234,32 @@ def make_env(
     seed: int | None = None,
     **overrides,
 ) -> PharmacyPickEnv:
-    """Build the TorchRL environment; overrides may name scene fields, grasp criteria or env options."""
-    scene_fields = {f.name for f in fields(SceneConfig)}
-    crit_fields = {f.name for f in fields(GraspCriteria)}
-    scene_over = {k: overrides.pop(k) for k in list(overrides) if k in scene_fields}
-    crit_over = {k: overrides.pop(k) for k in list(overrides) if k in crit_fields}
+    """Build the TorchRL environment from keywords: overrides may name scene fields (:class:`SceneConfig`), grasp
+    criteria (:class:`GraspCriteria`), cell options (:class:`CellConfig`; ``randomization`` also as a dict of its
+    fields), ``catalogue`` (a :class:`Catalogue` or its config list), ``today`` and ``render_terminal``."""
+    parts = {}
+    for part, cls in (("scene", SceneConfig), ("criteria", GraspCriteria), ("cell", CellConfig)):
+        names = {f.name for f in fields(cls)}
+        parts[part] = {k: overrides.pop(k) for k in list(overrides) if k in names}
     catalogue = overrides.pop("catalogue", None)
     if catalogue is not None and not isinstance(catalogue, Catalogue):
         catalogue = Catalogue.from_config(catalogue)
+    today = overrides.pop("today", CatalogueConfig.today)
     render_terminal = overrides.pop("render_terminal", False)
-    bad = sorted(set(overrides) - set(ENV_OPTIONS))
-    if bad:
-        valid = sorted(scene_fields | crit_fields | set(ENV_OPTIONS) | {"catalogue", "render_terminal"})
-        raise ValueError(f"unknown env option(s) {bad}; valid options: {', '.join(valid)}")
-    scene_cfg = make_scene(scene, **scene_over)
+    if overrides:
+        valid = sorted({k for cls in (SceneConfig, GraspCriteria, CellConfig) for k in (f.name for f in fields(cls))})
+        valid += ["catalogue", "render_terminal", "today"]
+        raise ValueError(f"unknown env option(s) {sorted(overrides)}; valid options: {', '.join(sorted(valid))}")
+    cell = parts["cell"]
+    if "randomization" in cell:
+        cell["randomization"] = RandomizationConfig.from_any(cell["randomization"])
     return PharmacyPickEnv(
-        scene=scene_cfg,
+        scene=make_scene(scene, **parts["scene"]),
         robot=robot,
         seed=seed,
         catalogue=catalogue,
-        criteria=GraspCriteria(**crit_over),
+        criteria=GraspCriteria(**parts["criteria"]),
+        cell=CellConfig(**cell),
+        today=today,
         render_terminal=render_terminal,
-        **overrides,
     )

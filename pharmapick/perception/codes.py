@@ -2,7 +2,7 @@
 
 The detector says where packs are; what they are comes from their printed code, read from a window of the overhead
 camera's full-resolution sensor around each detection (the camera hands out windows, as industrial cameras read out
-a region of interest: :meth:`pharmapick.sim.task.PharmacyPick.code_view`). So a SKU the detector never saw is found
+a region of interest: :meth:`pharmapick.sim.cell.stock.Stock.code_view`). So a SKU the detector never saw is found
 like any other, and the detector's class, where it has one, is not used.
 
 :class:`CodeIdentifier` is what :class:`~pharmapick.perception.transforms.CandidateRegions` calls to choose the target

@@ -31,6 +31,8 @@ import mujoco
 import numpy as np
 
 from pharmapick.sim.camera import OverheadCamera
+from pharmapick.sim.randomization import CellDraw, Randomizer
+from pharmapick.sim.state import TableGeometry
 
 __all__ = ["BOARD", "Calibration", "CalibrationRig", "rotation_error_deg"]
 
@@ -165,13 +167,12 @@ class CalibrationRig:
     """The calibration scene of one task (table, board on a mocap body, a camera and a light), built once; each
     :meth:`calibrate` points its camera and light as the cell's and renders the views (~0.15 s a cell)."""
 
-    def __init__(self, task):
-        self.task = task
-        self.W, self.H = task.cam_w * SCALE, task.cam_h * SCALE
+    def __init__(self, width: int, height: int, table: TableGeometry):
+        self.table = table
+        self.W, self.H = width * SCALE, height * SCALE
         self.board = _board()
         sq = BOARD["squares"]
         img = self.board.generateImage((sq[0] * 80, sq[1] * 80), marginSize=0, borderBits=1)
-        table = task.table
         half = (table.full_size[0] / 2, table.full_size[1] / 2, table.full_size[2] / 2)
         table_pos = (table.offset[0], table.offset[1], table.top_z - half[2])
         with tempfile.TemporaryDirectory(prefix="pharmapick_calib_") as tmp:
@@ -188,16 +189,21 @@ class CalibrationRig:
     def close(self) -> None:
         self.camera.close()
 
-    def calibrate(self, fixture: np.ndarray | None = None, sensor=None) -> Calibration:
-        """Calibrate the task's camera as it is mounted in its cell now (the cell's mounting error and field of
-        view; no pick's vibration). ``fixture``: the board's true offset (m) from where its fixture says;
-        ``sensor``: a function (rgb) -> rgb applied to each render (the camera's noise)."""
-        task, cm, cd = self.task, self.model, self.data
-        m = task.mj_model
+    def calibrate(
+        self,
+        m: mujoco.MjModel,
+        rz: Randomizer | None = None,
+        cell: CellDraw | None = None,
+        fixture: np.ndarray | None = None,
+        sensor=None,
+    ) -> Calibration:
+        """Calibrate the overhead camera of cell model ``m`` as it is mounted now (``rz``, ``cell``: the cell's
+        mounting error and field of view; no pick's vibration). ``fixture``: the board's true offset (m) from where
+        its fixture says; ``sensor``: a function (rgb) -> rgb applied to each render (the camera's noise)."""
+        cm, cd = self.model, self.data
         cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
-        rz = task.randomizer
         if rz is not None and rz.remembered:
-            cam_pos, cam_quat = rz.mounted_camera(task.cell)
+            cam_pos, cam_quat = rz.mounted_camera(cell)
         else:
             cam_pos, cam_quat = m.cam_pos[cam].copy(), m.cam_quat[cam].copy()
         cm.cam_pos[0], cm.cam_quat[0], cm.cam_fovy[0] = cam_pos, cam_quat, m.cam_fovy[cam]
@@ -211,7 +217,7 @@ class CalibrationRig:
         cm.light_specular[0] = 0.0
         cm.vis.headlight.specular[:] = 0.0
         fixture = np.zeros(3) if fixture is None else np.asarray(fixture, dtype=float)
-        table = task.table
+        table = self.table
         obj_pts, img_pts, world_pts = [], [], []
         for x, y, z, roll, pitch, yaw in _VIEWS:
             q = _quat_rpy(roll, pitch, yaw)

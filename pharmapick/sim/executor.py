@@ -17,6 +17,10 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
+from pharmapick.sim.cell.model import CellModel
+from pharmapick.sim.cell.placement import ScenePlacement
+from pharmapick.sim.cell.seeds import EpisodeSeeds
+from pharmapick.sim.cell.stock import Stock
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.interlock import verify
 from pharmapick.sim.outcomes import GraspOutcome, judge
@@ -27,14 +31,18 @@ from pharmapick.sim.workspace import Workspace
 
 class PickTask(Protocol):
     """The task as the executors and robots drive it (:class:`pharmapick.sim.task.PharmacyPick` is one): its
-    simulation, the pick's state and the robosuite step. Declared here so that dependencies run one way, task ->
-    robots -> executor."""
+    simulation, the pick's state, the cell's parts and the robosuite step. Declared here so that dependencies run
+    one way, task -> robots -> executor -> the cell's parts."""
 
     sim: Any
     robots: list
     control_timestep: float
     codes: bool
-    """Packs carry printed GS1 codes: the interlock scans each lifted one (:meth:`scan_held`)."""
+    """Packs carry printed GS1 codes: the interlock scans each lifted one (:meth:`Stock.scan_held`)."""
+    cell_model: CellModel
+    seeds: EpisodeSeeds
+    placement: ScenePlacement
+    stock: Stock
 
     @property
     def mj_model(self) -> mujoco.MjModel: ...
@@ -57,21 +65,11 @@ class PickTask(Protocol):
     @property
     def box_body(self) -> np.ndarray: ...
 
-    def box_tops(self) -> np.ndarray: ...
-
-    def box_sizes(self) -> np.ndarray: ...
-
     def step(self, action: np.ndarray) -> Any: ...
 
     def recover_physics(self) -> None: ...
 
     def physics_warnings(self) -> int: ...
-
-    def episode_generator(self, purpose: str) -> np.random.Generator: ...
-
-    def suction_gain(self) -> float: ...
-
-    def scan_held(self, slot: int) -> Any: ...
 
 
 def descent(z_start: float, z_goal: float, speed: float, dt: float) -> Iterator[float]:
@@ -154,7 +152,7 @@ class GraspExecutor:
     def weigh(self) -> float:
         """Hold still until the load cell settles, then the held weight (N) averaged over the reading window."""
         held, readings = 0.0, []
-        gain = self.env.suction_gain()  # the cup's pull as its vacuum sensor reads it (this pick's seal)
+        gain = self.env.placement.suction_gain()  # the cup's pull as its vacuum sensor reads it (this pick's seal)
         while held < self.weigh_settle_s + self.weigh_window_s:
             held += self._hold_step()
             if held > self.weigh_settle_s:
@@ -198,8 +196,8 @@ class GraspExecutor:
         pick = self.env.pick
         _, sealed_body = self.cup.seal()
         poses = read_box_poses(self.d, pick.box_body)
-        scan = self.env.scan_held if self.env.codes else None
-        reading = verify(pick, weight, sealed_body, poses, self.env.episode_generator("interlock"), scan)
+        scan = self.env.stock.scan_held if self.env.codes else None
+        reading = verify(pick, weight, sealed_body, poses, self.env.seeds.episode_generator("interlock"), scan)
         out.held_mass_g, out.interlock = reading.mass_g, reading.verdict
         if not reading.accepted:
             self.put_back()
@@ -212,9 +210,9 @@ class GraspExecutor:
     def _tops_under(self, xy: np.ndarray) -> float:
         """Highest box top within the cup's reach of `xy` (the table if none)."""
         env = self.env
-        tops = env.box_tops()
+        tops = env.cell_model.box_tops()
         pos = self.d.xpos[env.box_body][:, :2]
-        radius = np.linalg.norm(env.box_sizes()[:, :2], axis=1) / 2 + 0.02
+        radius = np.linalg.norm(env.pick.slot_size[:, :2], axis=1) / 2 + 0.02
         near = np.linalg.norm(pos - xy, axis=1) < radius
         return float(tops[near].max()) if near.any() else env.table_z
 

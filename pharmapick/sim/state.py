@@ -57,6 +57,8 @@ class PickState:
     """Catalogue index of the drug in each slot, [N]."""
     target_slot: int = 0
     """The slot of the requested pack (any pack of its drug counts as the requested one)."""
+    slot_size: np.ndarray = field(default_factory=lambda: _no_boxes(3))
+    """Full size (m) of the box in each slot as this episode dressed it, [N, 3]."""
     rest_pos: np.ndarray = field(default_factory=lambda: _no_boxes(3))
     """World position of each box once the scene settled, [N, 3] (m): rise is measured against it."""
     rest_up: np.ndarray = field(default_factory=lambda: _no_boxes(3))

@@ -141,7 +141,7 @@ def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0, worker: in
     if worker is not None:
         enter_worker(cfg.seed, worker, start_episode)
     env = make_pick_env(cfg, seed)
-    env.base_env.task.episode_index = start_episode  # a resumed run continues the episode sequence
+    env.base_env.task.seeds.episode_index = start_episode  # a resumed run continues the episode sequence
     return env
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import importlib.util
 import os
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +35,7 @@ from pharmapick.sim.randomization import PRESETS, RandomizationConfig
 from pharmapick.sim.robots import ROBOTS
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.stock import CatalogueConfig, make_catalogue
-from pharmapick.sim.task import CAMERA_SIDE_PX, SEGMENTATION_MODES
+from pharmapick.sim.cell.config import SEGMENTATION_MODES, CellConfig
 from pharmapick.validation import Violation, setting
 
 LOGGER_PACKAGES: dict[str, str | None] = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}
@@ -49,8 +49,9 @@ RECORDING_MODES: tuple[str, ...] = (*RECORDER_MODES, "off")
 
 
 @dataclass
-class EnvConfig:
-    """The simulated pick station (group ``env`` picks the scene)."""
+class EnvConfig(CellConfig):
+    """The simulated pick station (group ``env`` picks the scene): the cell's options (:class:`CellConfig`: camera,
+    physics, table, randomization, codes) and what is picked in it."""
 
     scene: SceneConfig = field(default_factory=SceneConfig)
     """Which drugs, how many boxes, pose ranges, layout and target choice."""
@@ -58,20 +59,14 @@ class EnvConfig:
     """Success = lifted >= min_lift, tilt <= max_tilt_deg, force >= min_force; plus the cup's strength."""
     catalogue: list | None = None
     """Drug catalogue as a list of {name, size_mm, mass_g, color, label_color}; None: the built-in 10 drugs."""
-    camera_width: int = setting(256, ge=CAMERA_SIDE_PX[0], le=CAMERA_SIDE_PX[1])
-    """Overhead camera width (pixels; the paper uses 256x256)."""
-    camera_height: int = setting(256, ge=CAMERA_SIDE_PX[0], le=CAMERA_SIDE_PX[1])
-    """Overhead camera height (pixels)."""
-    camera_above_table: float = setting(0.70, ge=0.3, le=2.5)
-    """The overhead camera's height above the table (m): 0.70 sees ~0.44 m of it (fovy 35 degrees); the tote scene
-    uses 1.05 to see its 0.60 x 0.40 m."""
     segmentation: str = setting("auto", choices=("auto", *SEGMENTATION_MODES))
     """The observation's instance segmentation: geometric | render | none, or auto: geometric for the detector that
     reads it (oracle), none otherwise (the task then segments only the requested packs' surroundings for its
     occlusion check: ~1 ms less per attempt)."""
-    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
-    """Domain randomization of the cell and what perception is told of the camera (group ``randomization``: none |
-    standard | shifted)."""
+
+    def cell(self, segmentation: str) -> CellConfig:
+        """The cell's options with ``segmentation`` resolved (:func:`segmentation_mode`)."""
+        return replace(self, segmentation=segmentation)
 
     def constraints(self) -> Iterator[Violation]:
         """An explicit catalogue list is valid (what the scene asks of the run's catalogue: TrainConfig's check)."""

@@ -5,8 +5,6 @@ perception stack, the agent, the evaluation policy. Collection: :mod:`~pharmapic
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict
-
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
@@ -15,7 +13,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 
 from pharmapick.agents import Agent, AlgoConfig, make_agent, make_candidate_selector
 from pharmapick.agents.candidate_choice import CriticRefinement, TargetNetworkPolicy
-from pharmapick.envs.pick_env import make_env
+from pharmapick.envs.pick_env import PharmacyPickEnv
 from pharmapick.envs.stack import make_perception_env
 from pharmapick.perception.selection import apply_selection
 from pharmapick.seeding import run_streams
@@ -25,18 +23,14 @@ from pharmapick.training.config import TrainConfig, run_catalogue, segmentation_
 def make_base_env(cfg: TrainConfig, seed: int) -> EnvBase:
     """The simulation alone (no perception) as ``cfg.env`` and ``cfg.robot`` describe it."""
     e = cfg.env
-    return make_env(
-        asdict(e.scene),
-        cfg.robot.name,
+    return PharmacyPickEnv(
+        scene=e.scene,
+        robot=cfg.robot.name,
         seed=seed,
         catalogue=run_catalogue(cfg),
+        criteria=e.criteria,
+        cell=e.cell(segmentation_mode(cfg)),
         today=cfg.catalogue.today,
-        camera_width=e.camera_width,
-        camera_height=e.camera_height,
-        camera_height_above_table=e.camera_above_table,
-        segmentation=segmentation_mode(cfg),
-        randomization=asdict(e.randomization),
-        **asdict(e.criteria),
     )
 
 

@@ -52,7 +52,7 @@ def test_codes_read_from_rendered_windows_are_what_was_printed():
             shape = td["depth"].shape[:2]
             for det in frame_dets:
                 total += 1
-                right += ident.read(det, shape) == task.pack_code(det.slot)
+                right += ident.read(det, shape) == task.stock.pack_code(det.slot)
         assert total == 40
         assert right >= 38  # measured 39 of 40; a no-read identifies nothing (never a wrong code)
     finally:
@@ -75,7 +75,7 @@ def test_fefo_picks_the_earliest_unexpired_lot_in_view():
         checked = 0
         for _ in range(12):
             td = env.reset()
-            expiry = {s: task.pack_code(s).expiry for s in range(4)}
+            expiry = {s: task.stock.pack_code(s).expiry for s in range(4)}
             fresh = {s: e for s, e in expiry.items() if e >= TODAY}
             if not bool(td["perception_ok"]):
                 assert not fresh or int(td["perception_reason"]) == PerceptionStatus.CODE_UNREAD
@@ -127,14 +127,14 @@ def test_the_interlock_scans_the_lifted_pack_and_dispenses_a_serial_once():
             env.reset()
             pose = top_face_grasp(task, task.target_slot)[0]
             out = task.execute_grasp(pose)
-            code = task.pack_code(task.target_slot)
+            code = task.stock.pack_code(task.target_slot)
             assert out["success"] and out["interlock"] == "passed"
             served.append(code.serial)
             assert code.serial in task.pick.dispensed
         assert len(set(served)) == 4
         # The same serial again (a copied code) is refused.
         pick = task.pick
-        assert scan_verdict(pick, task.pack_code(task.target_slot)) == "serial_reused"
+        assert scan_verdict(pick, task.stock.pack_code(task.target_slot)) == "serial_reused"
     finally:
         env.close()
 
@@ -164,8 +164,8 @@ def test_a_tote_renders_and_its_requested_pack_is_uncovered(n):
         task = env.task
         for _ in range(2):
             env.reset()
-            assert task.code_scale == 13  # 1.05 m above the table: 13 x 256 px (0.19 mm per pixel)
-            tops = task.box_tops() - task.table_z
+            assert task.stock.code_scale == 13  # 1.05 m above the table: 13 x 256 px (0.19 mm per pixel)
+            tops = task.cell_model.box_tops() - task.table_z
             assert tops.max() > 0.045  # packs on packs
             assert task.target_slot in range(n)
     finally:

@@ -140,7 +140,7 @@ def test_out_of_workspace_is_a_failed_episode(gantry_single):
 def test_unstable_physics_is_a_failed_episode_and_env_recovers(gantry_single):
     env = gantry_single
     env.reset()
-    box = env.box_qvel[0]
+    box = env.cell_model.box_qvel[0]
     env.sim.data.qvel[box : box + 3] = 1e9  # blow the box up
     out = env.execute_grasp(top_centre_pose(env)[0])
     assert out["reason"] == "unstable_physics" and not out["success"]

@@ -129,11 +129,11 @@ def test_the_reading_noise_depends_on_seed_and_episode_only(distinct_on):
 def _cover(task, small: int, big: int) -> None:
     """Lay the box in slot ``big`` flat over the one in slot ``small`` and let them settle."""
     d = task.mj_data
-    a, b = task.box_qpos[small], task.box_qpos[big]
+    a, b = task.cell_model.box_qpos[small], task.cell_model.box_qpos[big]
     d.qpos[b : b + 2] = d.qpos[a : a + 2]
-    d.qpos[b + 2] = d.qpos[a + 2] + (task.box_sizes()[small, 2] + task.box_sizes()[big, 2]) / 2 + 0.001
+    d.qpos[b + 2] = d.qpos[a + 2] + (task.pick.slot_size[small, 2] + task.pick.slot_size[big, 2]) / 2 + 0.001
     d.qpos[b + 3 : b + 7] = d.qpos[a + 3 : a + 7]
-    task.settle(100)
+    task.placement.settle(100)
 
 
 def test_a_covered_target_ends_as_target_occluded_before_any_motion():
@@ -142,10 +142,10 @@ def test_a_covered_target_ends_as_target_occluded_before_any_motion():
     try:
         td = env.reset()
         task = env.task
-        assert not task.target_occluded()
+        assert not task.sensing.target_occluded()
         target = task.target_slot
         _cover(task, target, 1 - target)  # the 130 x 70 mm kit on the 50 x 30 mm eye drops
-        assert task.target_occluded()
+        assert task.sensing.target_occluded()
         hand = task.executor.joint_qpos
         before = task.mj_data.qpos[hand].copy(), task.mj_data.time
         pose, _, _ = top_face_grasp(task, 1 - target)
@@ -166,8 +166,8 @@ def test_a_partly_covered_target_with_room_for_the_cup_is_attempted():
         env.reset()
         target = env.target_slot
         _cover(env, target, 1 - target)  # the small eye drops on the big kit: most of the kit's top still shows
-        env.capture()
-        assert not env.target_occluded()
+        env.sensing.capture()
+        assert not env.sensing.target_occluded()
     finally:
         env.close()
 

@@ -10,6 +10,7 @@ import robosuite
 
 import pharmapick.sim.task  # noqa: F401
 from pharmapick.sim.camera import geometric_segmentation
+from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.scenes import SCENES
 from pharmapick.training.config import randomization_preset
 
@@ -21,8 +22,7 @@ def _clutter(rest_speed: float, segmentation: str = "geometric"):
         robots="Gantry",
         scene=scene,
         seed=0,
-        segmentation=segmentation,
-        randomization=randomization_preset("standard"),
+        cell=CellConfig(segmentation=segmentation, randomization=randomization_preset("standard")),
     )
 
 
@@ -33,10 +33,10 @@ def test_the_clutter_settle_stops_at_rest_and_the_scatter_one_is_unchanged():
         steps, moved = [], []
         for i in range(6):
             for e in (env, whole):
-                e.episode_index = i
+                e.seeds.episode_index = i
                 e.fast_reset()
-            steps.append(env.settle_steps)
-            assert whole.settle_steps == 150
+            steps.append(env.placement.settle_steps)
+            assert whole.placement.settle_steps == 150
             # The same packs end where the whole settle leaves them, to well under a millimetre.
             moved.append(np.abs(env.rest_pos - whole.rest_pos).max())
         # Packs still creeping at 150 steps (a stacked one sliding off) get the whole settle; the others stop early.
@@ -53,7 +53,7 @@ def test_multi_drug_settles_its_ten_steps_whatever_the_rest_speed(gantry_multi, 
     try:
         gantry_multi.scene.rest_speed = rest_speed  # even packs "at rest" at once get the first 10-step check
         gantry_multi.fast_reset()
-        assert gantry_multi.settle_steps == 10
+        assert gantry_multi.placement.settle_steps == 10
     finally:
         gantry_multi.scene.rest_speed = kept
 
@@ -64,15 +64,15 @@ def test_the_occlusion_check_segments_the_requested_packs_as_the_full_segmentati
     try:
         for i in range(12):
             for e in (full, lean):
-                e.episode_index = i
+                e.seeds.episode_index = i
                 e.fast_reset()
-                e.capture()
-            assert full.target_occluded() == lean.target_occluded()
+                e.sensing.capture()
+            assert full.sensing.target_occluded() == lean.sensing.target_occluded()
             cap = lean._last_capture
             d = lean.mj_data
             pos, rot = d.xpos[lean.box_body], d.xmat[lean.box_body].reshape(-1, 3, 3)
             seg = geometric_segmentation(
-                cap["depth"], cap["intrinsics"], cap["extrinsics"], pos, rot, lean._slot_sizes / 2, lean.table_z
+                cap["depth"], cap["intrinsics"], cap["extrinsics"], pos, rot, lean.pick.slot_size / 2, lean.table_z
             )
             for slot in np.flatnonzero(np.array(lean.slot_drugs) == lean.target_drug):
                 face = lean._segmented_face(slot, cap["depth"], cap["intrinsics"], cap["extrinsics"])
@@ -86,10 +86,10 @@ def test_the_occlusion_check_segments_the_requested_packs_as_the_full_segmentati
 def test_a_region_of_the_geometric_segmentation_is_that_region_of_the_whole(gantry_multi):
     env = gantry_multi
     env.fast_reset()
-    cap = env.capture()
+    cap = env.sensing.capture()
     d = env.mj_data
     args = (cap["depth"], cap["true_intrinsics"], cap["true_extrinsics"], d.xpos[env.box_body])
-    rest = (d.xmat[env.box_body].reshape(-1, 3, 3), env._slot_sizes / 2, env.table_z)
+    rest = (d.xmat[env.box_body].reshape(-1, 3, 3), env.pick.slot_size / 2, env.table_z)
     whole = geometric_segmentation(*args, *rest)
     part = geometric_segmentation(*args, *rest, region=(60, 200, 40, 180))
     assert whole[60:200, 40:180].any()
@@ -100,9 +100,9 @@ def test_a_region_of_the_geometric_segmentation_is_that_region_of_the_whole(gant
 def test_a_colour_only_render_is_the_same_picture(gantry_multi):
     env = gantry_multi
     env.fast_reset()
-    env.capture()
-    rgb, depth, _ = env.camera.render(env.mj_data, segmentation=False)
-    rgb_only, none, _ = env.camera.render(env.mj_data, segmentation=False, depth=False)
+    env.sensing.capture()
+    rgb, depth, _ = env.sensing.camera.render(env.mj_data, segmentation=False)
+    rgb_only, none, _ = env.sensing.camera.render(env.mj_data, segmentation=False, depth=False)
     assert none is None and depth is not None
     np.testing.assert_array_equal(rgb, rgb_only)
 
@@ -118,9 +118,9 @@ def test_the_camera_leaves_out_the_parked_robot_and_sees_the_same_picture(robot)
         ]
         assert hidden
         env.fast_reset()
-        lean = env.capture()
+        lean = env.sensing.capture()
         m.geom_group[hidden] = 1  # draw the robot again
-        full = env.capture()
+        full = env.sensing.capture()
         np.testing.assert_array_equal(lean["rgb"], full["rgb"])
         np.testing.assert_array_equal(lean["depth"], full["depth"])
     finally:
@@ -130,7 +130,7 @@ def test_the_camera_leaves_out_the_parked_robot_and_sees_the_same_picture(robot)
 def test_a_pack_outside_the_picture_has_no_visible_face(gantry_multi):
     env = gantry_multi
     env.fast_reset()
-    cap = env.capture()
+    cap = env.sensing.capture()
     d, slot = env.mj_data, env.target_slot
     b = env.box_body[slot]
     kept = d.xpos[b].copy()

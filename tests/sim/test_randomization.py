@@ -8,6 +8,7 @@ import pytest
 import robosuite
 
 import pharmapick.sim.task  # noqa: F401
+from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.calibration import Calibration, rotation_error_deg
 from pharmapick.sim.interlock import ambiguous_drugs
 from pharmapick.sim.oracle import top_face_grasp
@@ -17,14 +18,15 @@ from pharmapick.validation import validate
 
 
 def _task(seed=0, scene="multi_drug", **randomization):
-    return robosuite.make("PharmacyPick", robots="Gantry", scene=scene, seed=seed, randomization=randomization or None)
+    cell = CellConfig(randomization=RandomizationConfig.from_any(randomization or None))
+    return robosuite.make("PharmacyPick", robots="Gantry", scene=scene, seed=seed, cell=cell)
 
 
 def _episodes(task, n):
     out = []
     for _ in range(n):
         task.fast_reset()
-        cap = task.capture()
+        cap = task.sensing.capture()
         out.append((cap, task.randomization_summary(), task.box_state(), list(task.slot_drugs), task.target_slot))
     return out
 
@@ -59,7 +61,7 @@ def test_an_episode_index_reproduces_its_draws(standard):
         a.reseed(4)  # robosuite's constructor ran a reset: start both counts at episode 0
         ea = _episodes(a, 4)
         b.reseed(4)
-        b.episode_index = 2
+        b.seeds.episode_index = 2
         eb = _episodes(b, 2)
     finally:
         a.close(), b.close()
@@ -70,7 +72,7 @@ def test_an_episode_index_reproduces_its_draws(standard):
 def test_none_builds_no_randomizer_and_keeps_the_scenes(standard):
     clean, rand = _task(5), _task(5, **vars(standard))
     try:
-        assert clean.randomizer is None and clean.randomization_summary() == neutral_summary()
+        assert clean.placement.randomizer is None and clean.randomization_summary() == neutral_summary()
         ec, er = _episodes(clean, 4), _episodes(rand, 4)
     finally:
         clean.close(), rand.close()
@@ -127,7 +129,7 @@ def test_packs_heavier_within_their_sku_pass_the_interlock_and_the_oracle_succee
         for _ in range(12):
             task.fast_reset()
             outcomes.append(task.execute_grasp(top_face_grasp(task)[0]))
-        scales = task.pick_draw.mass_scale
+        scales = task.placement.pick_draw.mass_scale
     finally:
         task.close()
     assert [o["reason"] for o in outcomes].count("success") >= 11
@@ -161,11 +163,11 @@ def test_calibration_recovers_a_known_pose_within_its_stated_error(tmp_path):
     task = _task(9, camera_mount_mm=10.0, camera_mount_deg=2.0, camera_fovy_deg=2.0, calibration="estimate")
     try:
         task.fast_reset()
-        cap = task.capture()
-        calib = task.calibration
+        cap = task.sensing.capture()
+        calib = task.sensing.calibration
         mount = task.randomization_summary()["camera_mount_deg"]
-        true_T = task.camera.extrinsics(task.mj_data)
-        true_K = task.camera.intrinsics
+        true_T = task.sensing.camera.extrinsics(task.mj_data)
+        true_K = task.sensing.camera.intrinsics
     finally:
         task.close()
     assert mount > 0.5  # the camera really is mounted off its design pose
@@ -206,7 +208,7 @@ def test_a_cells_calibration_depends_on_the_cell_alone(standard):
         a.reseed(11)
         told_a = [cap["extrinsics"] for cap, *_ in _episodes(a, 4)]
         b.reseed(11)
-        b.episode_index = 3
+        b.seeds.episode_index = 3
         ((cap_b, *_),) = _episodes(b, 1)
     finally:
         a.close(), b.close()

@@ -61,7 +61,7 @@ def test_scenes_load_and_reset(scene):
             # every box rests on the table or on another box, not in the air or under the table
             assert np.all(st["pose"][:, 2] > env.table_z)
             assert np.all(st["pose"][:, 2] < env.table_z + 0.15)
-            cap = env.capture()
+            cap = env.sensing.capture()
             assert cap["rgb"].shape == (256, 256, 3) and cap["depth"].shape == (256, 256)
             visible = set(np.unique(cap["segmentation"])) - {0}
             assert env.target_slot + 1 in visible
@@ -80,7 +80,7 @@ def test_clutter_is_packed_and_stacked():
         for _ in range(60):  # once the boxes have settled, nothing lies on the requested pack
             env.reset()
             rng = np.random.default_rng(0)
-            target = uncovered_target(env.target_slot, env.rest_pos, env._slot_sizes, env.box_yaws(), rng)
+            target = uncovered_target(env.target_slot, env.rest_pos, env.pick.slot_size, env.cell_model.box_yaws(), rng)
             assert target == env.target_slot
     finally:
         env.close()
@@ -90,7 +90,7 @@ def test_camera_geometry_round_trip(gantry_multi):
     """world -> pixel -> (rendered depth) -> world within 2 mm at table height and on box tops."""
     env = gantry_multi
     env.reset()
-    cap = env.capture()
+    cap = env.sensing.capture()
     K, T, depth = cap["intrinsics"], cap["extrinsics"], cap["depth"]
     T_cam_world = np.linalg.inv(T)
     rng = np.random.default_rng(0)
@@ -142,7 +142,7 @@ def test_panda_centred_grasp_succeeds():
         env.reset()
         for _ in range(8):
             env.fast_reset()
-            cap = env.capture()
+            cap = env.sensing.capture()
             # the arm is parked out of the overhead view: only table and boxes are visible
             assert set(np.unique(cap["segmentation"])) <= set(range(env.scene.n_boxes + 1))
             out = env.execute_grasp(top_centre_pose(env)[0])

@@ -59,7 +59,7 @@ def test_injected_faults_are_failed_episodes_and_training_goes_on(tmp_path):
         for attempt in range(8):
             td = env.reset()
             if FAULTS.get(attempt) == "unstable_physics":
-                box = task.box_qvel[0]
+                box = task.cell_model.box_qvel[0]
                 task.sim.data.qvel[box : box + 3] = 1e9
             with torch.no_grad():
                 td = agent.policy(td)

@@ -1,0 +1,198 @@
+"""Setting up an episode's pick: the randomization draws, the slots dressed as the sampled drugs, the boxes placed
+and settled.
+
+The model is compiled once (``hard_reset=False``, ~2 ms resets instead of ~200 ms): each reset re-dresses the fixed
+box slots as the sampled drugs by writing their size, mass, inertia and colours into the compiled model, places
+them, parks the robot out of the camera's view and lets the stack settle (:meth:`ScenePlacement.place`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from pharmapick.sim.catalogue import DrugSpec
+from pharmapick.sim.cell.model import CellModel
+from pharmapick.sim.cell.seeds import EpisodeSeeds
+from pharmapick.sim.randomization import CellDraw, LabelArt, PickDraw, Randomizer, label_art, neutral_summary
+from pharmapick.sim.scenes import STACKED_LAYOUTS, SceneConfig, sample_placement, uncovered_target
+from pharmapick.sim.state import PickState
+
+SETTLE_CHECK_STEPS = 10
+"""The settle checks whether the boxes are at rest every this many physics steps."""
+REST_RIM_M = 0.05
+"""A box's angular speed counts as this rim's speed at rest checks (m: about a pack's half diagonal)."""
+
+
+class ScenePlacement:
+    """Each episode's draws, dressing, poses and settle, written into the cell's compiled model."""
+
+    def __init__(
+        self, model: CellModel, pick: PickState, scene: SceneConfig, seeds: EpisodeSeeds, randomizer: Randomizer | None
+    ) -> None:
+        self.model, self.pick, self.scene, self.seeds = model, pick, scene, seeds
+        self.randomizer = randomizer
+        """None for the clean cell: nothing is drawn or written and the task is exactly the unrandomized one."""
+        self.cell: CellDraw | None = None
+        """This seed's cell draws (camera mounting, light fixtures, table); None for the clean cell."""
+        self.pick_draw: PickDraw | None = None
+        """This episode's draws (lights, camera, sensors, packs); None for the clean cell."""
+        self.dressed = False
+        """Whether the slots were dressed since the model was compiled."""
+        self.settle_steps = 0
+        """The physics steps the last settle ran."""
+        self.settles = 0
+        """How many settles ran: a picture taken before the last one shows another scene."""
+        self._cell_seed: int | None = None
+        self._base_friction: np.ndarray | None = None
+
+    def bound(self) -> None:
+        """A newly compiled model: remember its nominal values and write the cell into it again."""
+        if self.randomizer is not None:
+            m = self.model.m
+            suction = [i for i in range(m.nu) if m.actuator(i).name.endswith("suction")]
+            cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
+            self.randomizer.remember(m, cam, self.model.geom_id("table_visual"), suction[0])
+            self._cell_seed = None
+
+    def dress_slot(
+        self, slot: int, drug: DrugSpec, size_m=None, mass_kg: float | None = None, art: LabelArt | None = None
+    ) -> None:
+        """Write `drug`'s size, mass, inertia and colours into box slot `slot` of the compiled model (``size_m``,
+        ``mass_kg``, ``art``: this pack's own where it differs from its SKU's, see sim/randomization.py)."""
+        m = self.model.m
+        art = art or LabelArt()
+        hx, hy, hz = (np.asarray(drug.size_m if size_m is None else size_m) / 2.0).tolist()
+        g = self.model.box_geoms[slot]
+        for k in ("col", "vis"):
+            m.geom_size[g[k]] = (hx, hy, hz)
+            m.geom_rbound[g[k]] = float(np.sqrt(hx * hx + hy * hy + hz * hz))
+            m.geom_aabb[g[k]] = (0.0, 0.0, 0.0, hx, hy, hz)
+        m.geom_rgba[g["vis"]] = (*(art.box_rgb or drug.color), 1.0)
+        (fx, fy), (ox, oy) = art.label_frac, art.label_offset
+        m.geom_pos[g["label"]] = (ox * hx, oy * hy, hz)
+        m.geom_size[g["label"]] = (fx * hx, fy * hy, 0.00025)
+        m.geom_rgba[g["label"]] = (*(art.label_rgb or drug.label_color), 1.0)
+        sx, sy = art.stripe_frac
+        m.geom_pos[g["stripe"]] = (0.0, art.stripe_y * hy, hz)
+        m.geom_size[g["stripe"]] = (sx * hx, sy * hy, 0.0003)
+        m.geom_rgba[g["stripe"]] = (*(art.stripe_rgb or drug.stripe_color), 1.0)
+        b = self.pick.box_body[slot]
+        mass = drug.mass_kg if mass_kg is None else float(mass_kg)
+        lx, ly, lz = 2 * hx, 2 * hy, 2 * hz
+        m.body_mass[b] = mass
+        m.body_inertia[b] = (
+            mass / 12 * (ly**2 + lz**2),
+            mass / 12 * (lx**2 + lz**2),
+            mass / 12 * (lx**2 + ly**2),
+        )
+
+    def place(self, park: Callable[[], None], dressed: Callable[[], None]) -> None:
+        """Sample the episode's drugs and poses, dress the slots, park the robot (``park``) and let the boxes settle;
+        ``dressed`` runs once the slots hold this episode's drugs (the stock's codes are printed then)."""
+        m, d, pick, catalogue = self.model.m, self.model.d, self.pick, self.pick.catalogue
+        rng = self.seeds.next_scene()
+        draw = self._draw_randomization()
+        size_delta = None if draw is None else draw.size_delta
+        placement = sample_placement(self.scene, catalogue, rng, pick.table.top_z, size_delta=size_delta)
+        sizes = np.array([catalogue[k].size_m for k in placement.drugs])
+        if draw is not None:
+            sizes = sizes + draw.size_delta
+            self._dress_randomized(placement.drugs, sizes, draw)
+            mujoco.mj_setConst(m, d)
+            self.dressed = True
+        elif placement.drugs != pick.slot_drugs or not self.dressed:
+            for i, drug in enumerate(placement.drugs):
+                self.dress_slot(i, catalogue[drug])
+            mujoco.mj_setConst(m, d)
+            self.dressed = True
+        pick.slot_drugs = list(placement.drugs)
+        pick.slot_size = sizes
+        dressed()
+        pick.target_slot = placement.target_slot
+        qpos, qvel = self.model.box_qpos, self.model.box_qvel
+        for i in range(self.scene.n_boxes):
+            a = qpos[i]
+            yaw = placement.yaws[i]
+            d.qpos[a : a + 3] = placement.positions[i] + pick.table.offset * np.array([1.0, 1.0, 0.0])
+            d.qpos[a + 3 : a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+            d.qvel[qvel[i] : qvel[i] + 6] = 0.0
+        park()
+        self.settle(150 if self.scene.layout in STACKED_LAYOUTS else 10)
+        if self.scene.layout in STACKED_LAYOUTS and self.scene.target == "random":
+            # A request for a pack that a neighbour slid onto while settling goes to one nothing lies on.
+            yaws = self.model.box_yaws()
+            pick.target_slot = uncovered_target(pick.target_slot, pick.rest_pos, pick.slot_size, yaws, rng)
+
+    def _draw_randomization(self) -> PickDraw | None:
+        """This episode's draws (the cell's first when the seed changed), written into the model; None: clean cell."""
+        rz = self.randomizer
+        if rz is None:
+            self.pick_draw = None
+            return None
+        m, seeds = self.model.m, self.seeds
+        if self._cell_seed != seeds.base_seed:
+            self.cell = rz.draw_cell(seeds.cell_generator(), self.pick.table.top_z)
+            rz.apply_cell(m, self.cell, self.model.n_main_lights)
+            self._cell_seed = seeds.base_seed
+        draw = rz.draw_pick(seeds.episode_generator("randomization"), self.scene.n_boxes, self.cell)
+        rz.apply_pick(m, self.cell, draw, self.model.n_main_lights)
+        self.pick.mass_spread = rz.cfg.pack_mass
+        self.pick_draw = draw
+        return draw
+
+    def _dress_randomized(self, drugs: list[int], sizes: np.ndarray, draw: PickDraw) -> None:
+        m = self.model.m
+        for i, k in enumerate(drugs):
+            drug = self.pick.catalogue[k]
+            art = label_art(
+                drug.name,
+                *(tuple(c) for c in (drug.color, drug.label_color, drug.stripe_color)),
+                int(draw.label_variant[i]),
+            )
+            self.dress_slot(i, drug, size_m=sizes[i], mass_kg=drug.mass_kg * draw.mass_scale[i], art=art)
+            g = self.model.box_geoms[i]["col"]
+            if self._base_friction is None:
+                self._base_friction = m.geom_friction[g].copy()
+            m.geom_friction[g] = self._base_friction * np.array([draw.friction_scale[i], 1.0, 1.0])
+
+    def settle(self, steps: int) -> None:
+        """Let the boxes come to rest, for at most `steps` physics steps (checked every 10: see
+        :attr:`SceneConfig.rest_speed`), and take their poses as the episode's resting ones (what
+        :func:`~pharmapick.sim.outcomes.judge` measures rise and tilt against)."""
+        m, d, pick = self.model.m, self.model.d, self.pick
+        mujoco.mj_forward(m, d)
+        tol, done = self.scene.rest_speed, 0
+        while done < steps:
+            n = min(SETTLE_CHECK_STEPS, steps - done)
+            mujoco.mj_step(m, d, nstep=n)
+            done += n
+            if tol > 0 and self._boxes_at_rest(tol):
+                break
+        self.settle_steps = done
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        pick.rest_pos = d.xpos[pick.box_body].copy()
+        pick.rest_up = d.xmat[pick.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
+        self.model.mark_warnings()
+        self.settles += 1
+
+    def _boxes_at_rest(self, speed: float) -> bool:
+        """Every box slower than `speed` (m/s), and its rim (angular speed x :data:`REST_RIM_M`) too."""
+        v = self.model.d.qvel[self.model.box_dofs].reshape(-1, 6)
+        return bool(np.abs(v[:, :3]).max() < speed and np.abs(v[:, 3:]).max() * REST_RIM_M < speed)
+
+    def suction_gain(self) -> float:
+        """The cup's holding force at full suction this pick (N): the criteria's, times this pick's seal quality."""
+        gain = self.pick.criteria.suction_gain
+        return gain * self.pick_draw.seal if self.pick_draw is not None else gain
+
+    def draw_summary(self) -> dict[str, float]:
+        """This episode's draws in :data:`~pharmapick.sim.randomization.DRAW_FIELDS` (the clean cell's values for
+        ``none``), less what perception was told of the camera (the sensing's)."""
+        out = dict(self.pick_draw.summary) if self.pick_draw is not None else neutral_summary()
+        if self.pick_draw is not None:
+            out["target_label_variant"] = float(self.pick_draw.label_variant[self.pick.target_slot])
+        return out

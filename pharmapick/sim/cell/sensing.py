@@ -1,0 +1,262 @@
+"""What the cell's overhead camera sees and what perception is told of it: the picture, the told camera (the
+cell's calibration), and the judge's view of it (which packs of the requested drug show a face the cup can seal on,
+whose code shows).
+
+The occlusion check and code visibility read the clean render and the true camera, so every detector gets the same
+verdict; rgb and depth are what the randomized sensors give (:meth:`~pharmapick.sim.randomization.Randomizer.sense`).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from pharmapick.sim.calibration import Calibration, CalibrationRig, rotation_error_deg
+from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
+from pharmapick.sim.cell.config import CellConfig
+from pharmapick.sim.cell.model import CellModel
+from pharmapick.sim.cell.placement import ScenePlacement
+from pharmapick.sim.cell.seeds import EpisodeSeeds
+from pharmapick.sim.state import PickState
+
+TOP_FACE_TOL_M = 0.004
+"""A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
+CODE_WINDOW_MAX = 1024
+"""The largest code-camera window one read renders (pixels per side)."""
+_LOG = logging.getLogger("pharmapick.calibration")
+
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+
+
+def image_regions(pos, rot, half, K, T, shape, pad: int = 2) -> np.ndarray:
+    """[N, 4] (v0, v1, u0, u1): the image rows and columns each box (centre ``pos`` [N, 3], rotation [N, 3, 3], half
+    size [N, 3]) projects into through camera (K, T_world_cam), ``pad`` pixels wider, clipped to the image."""
+    H, W = shape
+    corners = pos[:, None, :] + np.einsum("nij,nkj->nki", rot, _CORNERS[None] * half[:, None, :])
+    cam = (corners - T[:3, 3]) @ T[:3, :3]  # [N, 8, 3]
+    uv = cam[..., :2] / np.maximum(cam[..., 2:], 1e-6) * K[[0, 1], [0, 1]] + K[[0, 1], [2, 2]]
+    lo = np.floor(uv.min(1)).astype(int) - pad  # [N, 2] (u, v)
+    hi = np.ceil(uv.max(1)).astype(int) + pad + 1
+    return np.stack(
+        [np.maximum(lo[:, 1], 0), np.minimum(hi[:, 1], H), np.maximum(lo[:, 0], 0), np.minimum(hi[:, 0], W)], axis=1
+    )
+
+
+class Sensing:
+    """The overhead camera of one cell: its pictures, its calibration, and what the last picture shows."""
+
+    def __init__(
+        self,
+        cfg: CellConfig,
+        model: CellModel,
+        pick: PickState,
+        seeds: EpisodeSeeds,
+        placement: ScenePlacement,
+        pad_span: Callable[[], float],
+    ) -> None:
+        self.cfg, self.model, self.pick, self.seeds, self.placement = cfg, model, pick, seeds, placement
+        self.width, self.height = int(cfg.camera_width), int(cfg.camera_height)
+        self.segmentation = cfg.segmentation
+        self._pad_span = pad_span
+        self.camera: OverheadCamera | None = None
+        """The overhead camera's renderer (made at the first picture)."""
+        self.calibration: Calibration | None = None
+        """The calibration perception was last told (``calibration`` other than truth), with its error."""
+        self.told_error = (0.0, 0.0)
+        """How far the camera perception was last told lies from the true one: (mm, degrees)."""
+        self._calibrations: dict = {}
+        self._rig: CalibrationRig | None = None
+        self._capture: dict | None = None
+        self._capture_settle = -1
+        self._faces: dict[int, np.ndarray] = {}
+
+    def renderer(self) -> OverheadCamera:
+        """The overhead camera's renderer (made now if not yet)."""
+        if self.camera is None:
+            window = CODE_WINDOW_MAX if self.model.codes else 0
+            self.camera = OverheadCamera(self.model.m, "overhead", self.width, self.height, window_max=window)
+        return self.camera
+
+    @property
+    def last_capture(self) -> dict | None:
+        """The last picture's clean render (rgb, depth, segmentation, true K and T); None since the scene settled."""
+        return self._capture if self._capture_settle == self.placement.settles else None
+
+    def capture(self) -> dict:
+        """The overhead picture: rgb, depth (m, 0 = invalid), segmentation (slot + 1, 0 = background), the
+        intrinsics K and extrinsics T_world_cam that perception is told (see :meth:`told_camera`), and the true ones
+        (``true_intrinsics``, ``true_extrinsics``: ground truth, for metrics).
+
+        Under randomization rgb and depth are what the camera's sensors give (:meth:`Randomizer.sense`); the
+        segmentation and :meth:`target_occluded` read the clean render and the true camera.
+        """
+        d, pick = self.model.d, self.pick
+        camera = self.renderer()
+        rgb, depth, geom_ids = camera.render(d, self.segmentation == "render")
+        K, T = camera.intrinsics, camera.extrinsics(d)
+        if self.segmentation == "render":
+            seg = self.model.geom_slot[geom_ids]
+        elif self.segmentation == "geometric":
+            rot = d.xmat[pick.box_body].reshape(-1, 3, 3)
+            seg = geometric_segmentation(depth, K, T, d.xpos[pick.box_body], rot, pick.slot_size / 2, pick.table.top_z)
+        else:
+            seg = np.zeros(depth.shape, np.int64)
+        self._capture = {"rgb": rgb, "depth": depth, "segmentation": seg, "intrinsics": K, "extrinsics": T}
+        self._capture_settle = self.placement.settles
+        out = dict(self._capture, true_intrinsics=K, true_extrinsics=T)
+        rz, draw = self.placement.randomizer, self.placement.pick_draw
+        if rz is not None and draw is not None:
+            out["rgb"], out["depth"] = rz.sense(rgb, depth, draw)
+        out["intrinsics"], out["extrinsics"] = self.told_camera(K, T)
+        told = out["extrinsics"]
+        self.told_error = (
+            float(np.linalg.norm(told[:3, 3] - T[:3, 3]) * 1000.0),
+            rotation_error_deg(told[:3, :3], T[:3, :3]),
+        )
+        return out
+
+    def told_camera(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The camera (K, T_world_cam) perception is told: the true one (``calibration: truth``), this cell's
+        calibration (``estimate``: run once per cell, :class:`~pharmapick.sim.calibration.CalibrationRig`) or a
+        calibration file's."""
+        K, T = self._calibrated(K, T)
+        rz, cell = self.placement.randomizer, self.placement.cell
+        if rz is not None and cell is not None:
+            T = rz.miscalibrate(T, cell)
+        return K, T
+
+    def _calibrated(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mode = self.cfg.randomization.calibration
+        if mode == "truth":
+            return K, T
+        seed = self.seeds.base_seed
+        key = seed if mode == "estimate" else mode
+        if key not in self._calibrations:
+            calib = self._estimate() if mode == "estimate" else Calibration.load(mode)
+            if len(self._calibrations) > 1024:
+                self._calibrations.clear()
+            self._calibrations[key] = calib
+            if calib.error:
+                e = calib.error
+                first = len(self._calibrations) == 1  # the task's own cell at INFO; an evaluation's many at DEBUG
+                _LOG.log(
+                    logging.INFO if first else logging.DEBUG,
+                    "calibrated cell %d: %d views, %d corners, reprojection %.3f px; error %.2f mm, %.3f deg, focal %.2f%%",  # noqa: E501
+                    seed,
+                    calib.views,
+                    calib.corners,
+                    calib.reprojection_px,
+                    e["position_mm"],
+                    e["rotation_deg"],
+                    e["focal_pct"],
+                )
+        calib = self._calibrations[key]
+        self.calibration = calib
+        return calib.intrinsics_for(self.width, self.height), calib.T_world_cam.copy()
+
+    def _estimate(self) -> Calibration:
+        """This cell's ChArUco calibration, the board in the cell's fixture, through the camera's noise."""
+        if self._rig is None:
+            self._rig = CalibrationRig(self.width, self.height, self.pick.table)
+        rz, cell, draw = self.placement.randomizer, self.placement.cell, self.placement.pick_draw
+        fixture = cell.fixture if cell is not None else np.zeros(3)
+        sensor = None
+        if rz is not None and draw is not None:
+            # The camera's noise on the calibration views, from the cell's stream (no pick's exposure).
+            rng = self.seeds.cell_generator("calibration_sensor")
+            draw = replace(draw, exposure=1.0, white_balance=np.ones(3))
+            sensor = lambda rgb: rz.sense_rgb(rgb, draw, rng)  # noqa: E731
+        return self._rig.calibrate(self.model.m, rz, cell, fixture, sensor)
+
+    def target_occluded(self) -> bool:
+        """True when, in the last picture, no box of the requested drug shows a spot of its top face where the
+        cup's five pads all land (the requested pack is covered, or only a sliver or a side of it shows).
+
+        Judged from the rendered (or geometric) segmentation and the true box tops, so every detector gets the same
+        verdict; a spot fits when the top-face pixels around it reach the cup's pad circle in every direction.
+        """
+        return not self.pickable_slots(first=True)
+
+    def pickable_slots(self, first: bool = False) -> list[int]:
+        """The slots of the requested drug whose top face, in the last picture, shows a spot where the cup's five pads
+        all land (``first``: stop at the first one). See :meth:`target_occluded`."""
+        cap = self.last_capture
+        cap = cap if cap is not None else self.capture()
+        depth, K, T = cap["depth"], cap["intrinsics"], cap["extrinsics"]
+        seg = cap["segmentation"]
+        targets = np.flatnonzero(np.array(self.pick.slot_drugs) == self.pick.target_drug)
+        height = surface_height(depth, K, T)
+        tops = self.model.box_tops()
+        pads = self._pad_span()
+        found = []
+        self._faces = {}  # the requested drug's visible top faces in this picture (FEFO's code visibility)
+        for slot in targets:
+            if self.segmentation == "none":
+                face = self._segmented_face(slot, depth, K, T)
+            else:
+                face = seg == slot + 1
+            face &= height > tops[slot] - TOP_FACE_TOL_M
+            if not face.any():
+                continue
+            self._faces[int(slot)] = face
+            vs, us = np.nonzero(face)
+            v0, v1, u0, u1 = vs.min(), vs.max() + 1, us.min(), us.max() + 1
+            patch = np.pad(face[v0:v1, u0:u1].astype(np.uint8), 1)  # a border so the image edge counts as an edge
+            inside = float(cv2.distanceTransform(patch, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).max())
+            z = float(np.median(depth[face]))
+            if inside >= pads * K[0, 0] / z:
+                found.append(int(slot))
+                if first:
+                    break
+        return found
+
+    def code_shows(self, slot: int, share: float = 0.95) -> bool:
+        """Whether at least ``share`` of slot's top code patch lies on its visible top face in the last picture (from
+        the patch's true pose now: call it before the attempt moves anything; :meth:`pickable_slots` found the
+        face)."""
+        face = self._faces.get(int(slot))
+        cap = self.last_capture
+        if face is None or cap is None:
+            return False
+        d, m = self.model.d, self.model.m
+        g = self.model.box_geoms[slot]["code_top"]
+        hx, hy, _ = m.geom_size[g]
+        R = d.geom_xmat[g].reshape(3, 3)
+        corners = (
+            d.geom_xpos[g]
+            + np.array([[sx * hx, sy * hy, 0.0] for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]) @ R.T
+        )
+        K, T = cap["intrinsics"], cap["extrinsics"]
+        cam = (corners - T[:3, 3]) @ T[:3, :3]
+        uv = cam[:, :2] / cam[:, 2:] * K[[0, 1], [0, 1]] + K[[0, 1], [2, 2]]
+        patch = np.zeros(face.shape, np.uint8)
+        cv2.fillConvexPoly(patch, np.round(uv * 16).astype(np.int32), 1, cv2.LINE_8, shift=4)
+        area = int(patch.sum())
+        return area > 0 and int((patch.astype(bool) & face).sum()) >= share * area
+
+    def _segmented_face(self, slot: int, depth: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """The pixels in which box ``slot`` is what the camera sees ([H, W] bool), segmented geometrically only where
+        it projects and against only the boxes that project there (the ones that can cover it)."""
+        d, pick = self.model.d, self.pick
+        pos, rot = d.xpos[pick.box_body], d.xmat[pick.box_body].reshape(-1, 3, 3)
+        regions = image_regions(pos, rot, pick.slot_size / 2, K, T, depth.shape)
+        v0, v1, u0, u1 = regions[slot]
+        if v1 <= v0 or u1 <= u0:  # the box projects outside the picture: none of it is seen
+            return np.zeros(depth.shape, bool)
+        near = np.flatnonzero((regions[:, 0] < v1) & (regions[:, 1] > v0) & (regions[:, 2] < u1) & (regions[:, 3] > u0))
+        sizes = pick.slot_size[near] / 2
+        seg = geometric_segmentation(depth, K, T, pos[near], rot[near], sizes, pick.table.top_z, region=(v0, v1, u0, u1))
+        return seg == int(np.flatnonzero(near == slot)[0]) + 1
+
+    def close(self) -> None:
+        """Free the renderers (the camera's and the calibration rig's)."""
+        if self._rig is not None:
+            self._rig.close()
+            self._rig = None
+        if self.camera is not None:
+            self.camera.close()
+            self.camera = None
