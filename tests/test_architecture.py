@@ -1,6 +1,7 @@
 """The package's shape, checked on its source with ``ast``: no import cycle, sim/ needs no function-local imports
 to dodge one, only the robot registry tells robots apart by name, and the task's parts (suction, outcomes,
-workspace, interlock) and the per-pick state they read never reach back to the task, in any form."""
+workspace, interlock, the cell's parts) and the per-pick state they read never reach back to the task, in any
+form."""
 
 from __future__ import annotations
 
@@ -12,11 +13,18 @@ ROOT = Path(__file__).resolve().parents[1] / "pharmapick"
 ROBOT_NAMES = {"gantry", "panda"}
 REGISTRY = "pharmapick.sim.robots"  # the registry package and its per-robot modules may name robots
 TASK = "pharmapick.sim.task"
-BELOW_TASK = tuple(
-    f"pharmapick.sim.{m}" for m in ("suction", "outcomes", "workspace", "interlock", "state", "criteria")
+CELL_PARTS = tuple(f"pharmapick.sim.cell.{m}" for m in ("config", "model", "seeds", "placement", "sensing", "stock"))
+"""The cell's parts the task composes (``pharmapick.sim.cell``)."""
+BELOW_TASK = (
+    *(f"pharmapick.sim.{m}" for m in ("suction", "outcomes", "workspace", "interlock", "state", "criteria")),
+    "pharmapick.sim.cell",
+    *CELL_PARTS,
 )
 """Modules the task hands plain state down to: none may import the task, directly or through another module."""
-LEAVES = {"pharmapick.sim.state": {"pharmapick.sim.catalogue", "pharmapick.sim.criteria"}}
+LEAVES = {
+    "pharmapick.sim.state": {"pharmapick.sim.catalogue", "pharmapick.sim.criteria"},
+    "pharmapick.sim.cell.seeds": set(),
+}
 """Leaf modules and the only pharmapick modules they may import (in any form)."""
 
 

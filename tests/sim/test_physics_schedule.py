@@ -68,14 +68,14 @@ def test_the_occlusion_check_segments_the_requested_packs_as_the_full_segmentati
                 e.fast_reset()
                 e.sensing.capture()
             assert full.sensing.target_occluded() == lean.sensing.target_occluded()
-            cap = lean._last_capture
+            cap = lean.sensing.last_capture
             d = lean.mj_data
             pos, rot = d.xpos[lean.box_body], d.xmat[lean.box_body].reshape(-1, 3, 3)
             seg = geometric_segmentation(
                 cap["depth"], cap["intrinsics"], cap["extrinsics"], pos, rot, lean.pick.slot_size / 2, lean.table_z
             )
             for slot in np.flatnonzero(np.array(lean.slot_drugs) == lean.target_drug):
-                face = lean._segmented_face(slot, cap["depth"], cap["intrinsics"], cap["extrinsics"])
+                face = lean.sensing._segmented_face(slot, cap["depth"], cap["intrinsics"], cap["extrinsics"])
                 assert face.sum() > 0
                 np.testing.assert_array_equal(face, seg == slot + 1)
     finally:
@@ -136,7 +136,7 @@ def test_a_pack_outside_the_picture_has_no_visible_face(gantry_multi):
     kept = d.xpos[b].copy()
     try:
         d.xpos[b, :2] += 5.0  # far beyond the table and the camera's view
-        face = env._segmented_face(slot, cap["depth"], cap["true_intrinsics"], cap["true_extrinsics"])
+        face = env.sensing._segmented_face(slot, cap["depth"], cap["true_intrinsics"], cap["true_extrinsics"])
         assert face.shape == cap["depth"].shape and not face.any()
     finally:
         d.xpos[b] = kept

@@ -36,14 +36,14 @@ class CellConfig:
     """The overhead camera's vertical field of view (degrees)."""
     segmentation: str = setting("geometric", choices=SEGMENTATION_MODES)
     """The observation's instance segmentation: geometric | render | none (see :data:`SEGMENTATION_MODES`)."""
-    physics_timestep: float | None = 0.004
+    physics_timestep: float | None = setting(0.004, gt=0, le=0.02)
     """MuJoCo's timestep (s; None: robosuite's 2 ms). 4 ms: the robots' servos and the suction contacts
     (implicitfast) are stable, and the oracle success rate stays at 100% for both robots."""
-    table_rgba: tuple[float, float, float, float] = (0.30, 0.32, 0.35, 1.0)
+    table_rgba: tuple[float, float, float, float] = setting((0.30, 0.32, 0.35, 1.0), length=4, ge=0, le=1)
     """The table top's colour (what the randomization's table shade and tint vary)."""
-    table_full_size: tuple[float, float, float] = (0.8, 0.8, 0.05)
+    table_full_size: tuple[float, float, float] = setting((0.8, 0.8, 0.05), length=3, gt=0, le=5)
     """Full length, width and thickness of the table (m)."""
-    table_offset: tuple[float, float, float] = (0.0, 0.0, 0.8)
+    table_offset: tuple[float, float, float] = setting((0.0, 0.0, 0.8), length=3, ge=-5, le=5)
     """World position of the centre of the table top (m)."""
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     """Domain randomization of the cell and what perception is told of the camera (group ``randomization``: none |
