@@ -17,8 +17,8 @@ import time
 import mujoco
 
 from pharmapick.bench.parts import Timed
-from pharmapick.sim.scenes import SCENES, SceneConfig
 from pharmapick.sim.cell.config import SEGMENTATION_MODES, CellConfig
+from pharmapick.sim.scenes import SCENES, SceneConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, EnvConfig, RobotConfig, TrainConfig, randomization_preset
 from pharmapick.validation import Allowed, checked, option
 

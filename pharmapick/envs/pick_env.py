@@ -39,6 +39,7 @@ from pharmapick.sim.robots import make_robot
 from pharmapick.sim.scenes import SceneConfig, make_scene
 from pharmapick.sim.stock import CatalogueConfig
 
+
 class PharmacyPickEnv(EnvBase):
     """TorchRL EnvBase around the robosuite PharmacyPick task."""
 

@@ -57,7 +57,8 @@ def make_perception_env(
     regions = cfg.candidate_regions(detector, seed=sel_seed, with_candidates=with_candidates, with_image=with_image)
     identify = None
     if base.task.codes:  # identity from each pack's printed code, read from windows of the full sensor
-        identify = CodeIdentifier(base.task.stock.code_view, base.task.stock.code_scale, base.catalogue, base.task.pick.today)
+        stock = base.task.stock
+        identify = CodeIdentifier(stock.code_view, stock.code_scale, base.catalogue, base.task.pick.today)
     regions.identify = identify
     mapping = GraspActionMapping(cfg.action_mapping())
     return TransformedEnv(base, Compose(regions, mapping))

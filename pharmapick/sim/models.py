@@ -83,7 +83,7 @@ pack's face is smaller), an 18 x 38 one 10 x 21 mm."""
 class DrugBox(BoxObject):
     """A medicine box: a free box with the drug's mass, plus a printed label panel and stripe on its top face, and
     with ``codes`` its GS1 DataMatrix printed on the top and the bottom face (one texture per box, written at each
-    reset: :meth:`pharmapick.sim.task.PharmacyPick.print_codes`)."""
+    reset: :meth:`pharmapick.sim.cell.stock.Stock.print_codes`)."""
 
     def __init__(self, name: str, drug: DrugSpec, friction=(1.0, 0.005, 0.0001), codes: bool = False):
         self.drug = drug

@@ -1,13 +1,14 @@
 """``PharmacyPick``: the robosuite suction-pick task (boxed drugs on a table, a suction robot, an overhead camera).
 
 The task composes the cell's parts, each owning its state (:mod:`pharmapick.sim.cell`): the model
-(:attr:`PharmacyPick.cell_model`: the MJCF and the compiled model's ids), the random streams (:attr:`~PharmacyPick.seeds`),
-the episode's set-up (:attr:`~PharmacyPick.placement`: draws, dressing, poses, settle), the camera
-(:attr:`~PharmacyPick.sensing`: pictures, calibration, what shows) and the stock (:attr:`~PharmacyPick.stock`: lots,
-serials, printed codes and their readers). One grasp attempt is one episode (the paper's T = 1): see
-:meth:`PharmacyPick.execute_grasp`. What a reset sets up (which body is which slot, the drugs, the requested slot, the
-resting poses, the criteria and the table) lives in one plain :class:`~pharmapick.sim.state.PickState`
-(:attr:`PharmacyPick.pick`), handed down to the parts, the executor's judge and the interlock.
+(:attr:`PharmacyPick.cell_model`: the MJCF and the compiled model's ids), the random streams
+(:attr:`~PharmacyPick.seeds`), the episode's set-up (:attr:`~PharmacyPick.placement`: draws, dressing, poses,
+settle), the camera (:attr:`~PharmacyPick.sensing`: pictures, calibration, what shows) and the stock
+(:attr:`~PharmacyPick.stock`: lots, serials, printed codes and their readers). One grasp attempt is one episode (the
+paper's T = 1): see :meth:`PharmacyPick.execute_grasp`. What a reset sets up (which body is which slot, the drugs,
+the requested slot, the resting poses, the criteria and the table) lives in one plain
+:class:`~pharmapick.sim.state.PickState` (:attr:`PharmacyPick.pick`), handed down to the parts, the executor's judge
+and the interlock.
 """
 
 from __future__ import annotations

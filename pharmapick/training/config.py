@@ -30,12 +30,12 @@ from pharmapick.devices import DEVICES, resolve_device
 from pharmapick.perception.config import PerceptionConfig
 from pharmapick.recording.writer import MODES as RECORDER_MODES
 from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.cell.config import SEGMENTATION_MODES, CellConfig
 from pharmapick.sim.outcomes import GraspCriteria
 from pharmapick.sim.randomization import PRESETS, RandomizationConfig
 from pharmapick.sim.robots import ROBOTS
 from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.stock import CatalogueConfig, make_catalogue
-from pharmapick.sim.cell.config import SEGMENTATION_MODES, CellConfig
 from pharmapick.validation import Violation, setting
 
 LOGGER_PACKAGES: dict[str, str | None] = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}

@@ -5,6 +5,7 @@ perception stack, the agent, the evaluation policy. Collection: :mod:`~pharmapic
 from __future__ import annotations
 
 import copy
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential

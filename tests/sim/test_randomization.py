@@ -8,8 +8,8 @@ import pytest
 import robosuite
 
 import pharmapick.sim.task  # noqa: F401
-from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.calibration import Calibration, rotation_error_deg
+from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.interlock import ambiguous_drugs
 from pharmapick.sim.oracle import top_face_grasp
 from pharmapick.sim.randomization import DRAW_FIELDS, RandomizationConfig, label_art, neutral_summary

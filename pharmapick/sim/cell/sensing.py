@@ -249,7 +249,8 @@ class Sensing:
             return np.zeros(depth.shape, bool)
         near = np.flatnonzero((regions[:, 0] < v1) & (regions[:, 1] > v0) & (regions[:, 2] < u1) & (regions[:, 3] > u0))
         sizes = pick.slot_size[near] / 2
-        seg = geometric_segmentation(depth, K, T, pos[near], rot[near], sizes, pick.table.top_z, region=(v0, v1, u0, u1))
+        region = (v0, v1, u0, u1)
+        seg = geometric_segmentation(depth, K, T, pos[near], rot[near], sizes, pick.table.top_z, region=region)
         return seg == int(np.flatnonzero(near == slot)[0]) + 1
 
     def close(self) -> None:
