@@ -5,8 +5,12 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from pharmapick.envs import make_env
+from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.oracle import top_face_grasp
 from pharmapick.sim.outcomes import REASON_CODE
+from pharmapick.sim.randomization import RandomizationConfig
+from pharmapick.training.config import compose_config
+from pharmapick.training.factories import make_base_env
 
 SCENES = ["single_drug", "multi_drug", "identical_pair", "clutter"]
 
@@ -84,3 +88,28 @@ def test_bad_options_name_the_valid_ones():
         make_env("multi_drug", camera_widht=128)
     with pytest.raises(ValueError, match="unknown drug"):
         make_env("multi_drug", drugs=["paracetamol_500", "unobtainium"], n_boxes=2)
+
+
+def test_the_training_config_reaches_the_task_as_its_typed_configs():
+    """make_base_env hands the composed config's typed objects down: one name per value, nothing flattened."""
+    cfg = compose_config(["env=tote", "catalogue=generated", "env.camera_width=128", "detector=oracle"])
+    env = make_base_env(cfg, seed=0)
+    try:
+        task = env.task
+        assert task.scene == cfg.env.scene and task.criteria is cfg.env.criteria
+        assert task.cell_config.randomization is cfg.env.randomization
+        assert task.cell_config.camera_above_table == 1.05 and task.sensing.width == 128
+        assert task.sensing.segmentation == "geometric"  # env.segmentation=auto resolved for the oracle detector
+        assert task.codes and task.pick.today == cfg.catalogue.today
+    finally:
+        env.close()
+
+
+def test_make_env_sorts_keywords_into_the_typed_configs():
+    env = make_env("single_drug", camera_above_table=0.9, min_lift=0.06, n_boxes=2, randomization={"rgb_noise": 2.0})
+    try:
+        task = env.task
+        assert task.scene.n_boxes == 2 and task.criteria.min_lift == 0.06
+        assert task.cell_config == CellConfig(camera_above_table=0.9, randomization=RandomizationConfig(rgb_noise=2.0))
+    finally:
+        env.close()
