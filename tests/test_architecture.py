@@ -356,8 +356,8 @@ def _layout_entries(layout: str) -> dict[str, str]:
 
 
 def test_the_module_map_matches_the_tree():
-    """Each package's entry in docs/developing.md's module map names every module of that package (its subpackages' too), and
-    every module an entry names exists there."""
+    """Each package's entry in docs/developing.md's module map names every module of that package (its subpackages'
+    too), and every module an entry names exists there."""
     entries = _layout_entries(_module_map())
     packages = sorted(
         p.name for p in ROOT.iterdir() if p.is_dir() and (p / "__init__.py").exists() or p.name == "training"
