@@ -32,7 +32,7 @@ def main(dcfg: DictConfig) -> float:
 
         cfg = OmegaConf.to_object(dcfg)  # a TrainConfig
         start = time.perf_counter()
-        result = train(cfg, run_dir, config=dcfg, overrides=list(hydra_cfg.overrides.task))
+        result = train(cfg, run_dir, overrides=list(hydra_cfg.overrides.task))
         if cfg.benchmark.tier is not None:  # experiment=benchmark/<tier>: the last checkpoint on fresh scenes
             from pharmapick.benchmark.protocol import fresh_evaluation
 

@@ -4,14 +4,14 @@ restoring agent, replay buffer and random generators (the file format: :mod:`pha
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from pharmapick.training import checkpoint as ckpt
-from pharmapick.training.config import TrainConfig
+from pharmapick.training.config import TrainConfig, worker_count
 from pharmapick.training.replay import buffer_state, load_buffer_state
 
-__all__ = ["Counters", "check_resumable", "find_resume", "restore", "run_identity", "save"]
+__all__ = ["Counters", "check_resumable", "find_resume", "restore", "run_identity", "run_workers", "save"]
 
 
 @dataclass
@@ -43,6 +43,21 @@ def check_resumable(path: Path, cfg: TrainConfig) -> None:
     """Refuse, before anything is written or built, to resume ``path`` into a run of another algorithm, scene or
     robot (reads the checkpoint's manifest only)."""
     ckpt.check_compatible(ckpt.read_meta(path), **run_identity(cfg))
+
+
+def run_workers(cfg: TrainConfig, resume_from: Path | None) -> TrainConfig:
+    """``cfg`` with ``collector.workers=auto`` resolved to a count (which config.yaml then records): the count the
+    resumed checkpoint's run collected with, else this machine's (:func:`~pharmapick.training.config.worker_count`);
+    a resumed ``auto`` run keeps its streams whatever machine it moved to."""
+    workers = _checkpoint_workers(resume_from) if cfg.collector.workers == "auto" and resume_from else None
+    return replace(cfg, collector=replace(cfg.collector, workers=workers or worker_count(cfg)))
+
+
+def _checkpoint_workers(checkpoint: Path) -> int | None:
+    """The worker count the checkpoint's run collected with (a number since ``auto`` resolves at the start; None for
+    a checkpoint that does not record one)."""
+    workers = ckpt.read_meta(checkpoint).get("config", {}).get("collector", {}).get("workers")
+    return workers if isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1 else None
 
 
 def save(run_dir: Path, counters: Counters, agent, buffer, cfg: TrainConfig, logger_step: int, names) -> Path:

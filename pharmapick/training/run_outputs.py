@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 from packaging.requirements import Requirement
 from torchrl.record.loggers import CSVLogger, TensorboardLogger, get_logger
 
@@ -35,6 +35,7 @@ from pharmapick.resources import repository_root
 from pharmapick.training.config import LOGGER_PACKAGES, TrainConfig
 
 __all__ = [
+    "config_yaml",
     "drop_metrics_after",
     "git_sha",
     "make_logger",
@@ -58,8 +59,15 @@ def git_sha(repo: Path | None = None) -> str:
         return "unknown"
 
 
-def write_provenance(run_dir: Path, cfg: DictConfig, overrides: list[str]) -> dict:
-    """Write config.yaml, overrides.yaml, command.txt and provenance.json into the run directory."""
+def config_yaml(cfg: TrainConfig) -> str:
+    """The run's config as it writes it (config.yaml, the MCAP metadata): the typed config itself, so what a run
+    writes cannot drift from what it ran with (the composed DictConfig it came from writes the same text)."""
+    return OmegaConf.to_yaml(OmegaConf.structured(cfg), resolve=True)
+
+
+def write_provenance(run_dir: Path, config: str, overrides: list[str]) -> dict:
+    """Write config.yaml (``config``, :func:`config_yaml`'s text), overrides.yaml, command.txt and provenance.json
+    into the run directory."""
     run_dir.mkdir(parents=True, exist_ok=True)
     info = {
         "git_sha": git_sha(),
@@ -70,7 +78,7 @@ def write_provenance(run_dir: Path, cfg: DictConfig, overrides: list[str]) -> di
         "overrides": list(overrides),
         "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    (run_dir / "config.yaml").write_text(config)
     (run_dir / "overrides.yaml").write_text("\n".join(f"- {o}" for o in overrides) + "\n")
     (run_dir / "command.txt").write_text(info["command"] + "\n")
     (run_dir / "provenance.json").write_text(json.dumps(info, indent=2))

@@ -6,9 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
-from pharmapick.training.config import compose_dictconfig
+from pharmapick.training.config import compose_config
 from pharmapick.training.loop import TrainResult, train
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,8 +41,7 @@ def with_override(args: list[str], override: str) -> list[str]:
 
 def train_in_process(run_dir: Path, args: list[str]) -> TrainResult:
     """Compose conf/ with ``args`` as train.py does and train into ``run_dir`` in this process (train validates)."""
-    dcfg = compose_dictconfig(args, ROOT / "conf")
-    return train(OmegaConf.to_object(dcfg), run_dir, config=dcfg, overrides=list(args))
+    return train(compose_config(args, ROOT / "conf"), run_dir, overrides=list(args))
 
 
 def run_cli(args, check=True, timeout=600):
