@@ -75,8 +75,8 @@ class Run:
     def __enter__(self) -> Run:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, *exc_info) -> bool:
+        return self._shutdown().__exit__(*exc_info)  # a close's error chains onto an error in flight
 
     def closes(self, name: str, part: P) -> P:
         """Hold ``part`` (``name`` in :data:`SHUTDOWN_ORDER`; ``"collection"``: the
@@ -97,11 +97,17 @@ class Run:
     def close(self) -> None:
         """Close every part held, in :data:`SHUTDOWN_ORDER`; each one even when an earlier one raised (the errors
         chain, as a ``with`` statement's do)."""
-        with contextlib.ExitStack() as stack:  # callbacks run last-in first-out: push the order reversed
-            for name in reversed(SHUTDOWN_ORDER):
-                close = self._closers.pop(name, None)
-                if close is not None:
-                    stack.callback(close)
+        with self._shutdown():
+            pass
+
+    def _shutdown(self) -> contextlib.ExitStack:
+        """A stack whose exit closes the parts held in :data:`SHUTDOWN_ORDER` (and lets the run hold them no more)."""
+        stack = contextlib.ExitStack()
+        for name in reversed(SHUTDOWN_ORDER):  # the stack calls back last-in first-out
+            close = self._closers.pop(name, None)
+            if close is not None:
+                stack.callback(close)
+        return stack
 
     def open(self, agent, buffer, catalogue, resume_from: Path | None) -> Counters:
         """Open the logger, restore ``resume_from`` (if any) into agent, buffer and the random generators, then
