@@ -1,5 +1,6 @@
 """Checkpoint and resume of a training run: its counters, what a checkpoint must match to be resumed, saving and
-restoring agent, replay buffer and random generators (the file format: :mod:`pharmapick.training.checkpoint`)."""
+restoring agent, replay buffer and random generators, the worker count a resumed ``auto`` run keeps (the file
+format: :mod:`pharmapick.training.checkpoint`)."""
 
 from __future__ import annotations
 

@@ -65,6 +65,7 @@ class Run:
         self.config_yaml = config_yaml(cfg)
         self.info = write_provenance(self.dir, self.config_yaml, list(overrides))
         self.counters = Counters()
+        self.agent = self.buffer = self.catalogue = None  # the run's, from :meth:`open`
         self.logger = self.recorder = self.audit = self.monitor = None
         self.last_eval: dict[str, float] = {}
         self._closers: dict[str, Callable[[], None]] = {}
