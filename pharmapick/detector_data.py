@@ -94,46 +94,17 @@ def main(argv: list[str] | None = None) -> int:
     """Render the data set; one line and exit status 2 on a bad argument."""
     parser = OneLineParser(prog="python -m pharmapick.detector_data", description=__doc__)
     parser.add_argument("out", help="output folder (keep it under outputs/: data sets are not committed)")
-    parser.add_argument(
-        "--scenes",
-        type=checked(str, Allowed(choices=DATA_SCENES)),
-        nargs="+",
-        default=list(DATA_SCENES),
-        help="scene presets to render",
-    )
-    parser.add_argument(
-        "--images",
-        type=checked(int, Allowed(ge=1)),
-        nargs="+",
-        default=[3000],
-        help="images per scene (one or one each)",
-    )
-    parser.add_argument(
-        "--seed",
-        type=checked(int, Allowed(ge=0)),
-        default=1000,
-        help="scene k is rendered with seed + k (default 1000)",
-    )
-    parser.add_argument(
-        "--randomization",
-        choices=PRESETS,
-        default="none",
-        help="domain randomization of the renders (conf/randomization/; default %(default)s)",
-    )
-    parser.add_argument(
-        "--cell-every",
-        type=checked(int, Allowed(ge=0)),
-        default=0,
-        help="a new cell (camera mounting, lights, table) every this many images (0: one cell; default %(default)s)",
-    )
-    parser.add_argument(
-        "--catalogue",
-        choices=CATALOGUES,
-        default="paper",
-        help="the catalogue the scenes draw from (generated: its train split; heldout: its held-out SKUs; default "
-        "%(default)s)",
-    )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    nonnegative, positive = checked(int, Allowed(ge=0)), checked(int, Allowed(ge=1))
+    add = parser.add_argument
+    scenes = checked(str, Allowed(choices=DATA_SCENES))
+    add("--scenes", type=scenes, nargs="+", default=list(DATA_SCENES), help="scene presets to render")
+    add("--images", type=positive, nargs="+", default=[3000], help="images per scene (one or one each)")
+    add("--seed", type=nonnegative, default=1000, help="scene k is rendered with seed + k (default 1000)")
+    add("--randomization", choices=PRESETS, default="none", help="domain randomization (conf/randomization/)")
+    add("--cell-every", type=nonnegative, default=0, help="a new cell (camera, lights, table) every this many images")
+    catalogues = "the scenes' catalogue (generated: its train split; heldout: its held-out SKUs)"
+    add("--catalogue", choices=CATALOGUES, default="paper", help=catalogues)
+    parser.add_progress_option()
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
         return args

@@ -248,6 +248,10 @@ class OneLineParser(argparse.ArgumentParser):
         """Print ``error: message (PROG --help)`` and exit 2 (argparse prints the usage block first)."""
         self.exit(2, f"error: {' '.join(message.split())} ({self.prog} --help)\n")
 
+    def add_progress_option(self) -> None:
+        """``--quiet``: no progress bar (``args.quiet``)."""
+        self.add_argument("--quiet", action="store_true", help="no progress bar")
+
     def parse_or_status(self, argv: list[str] | None = None) -> argparse.Namespace | int:
         """The parsed arguments, or the exit status (0 after ``--help``, 2 after an error) for ``main`` to return."""
         try:

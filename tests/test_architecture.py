@@ -229,6 +229,19 @@ def test_cycle_finder_on_a_hand_made_graph():
     assert find_cycle({"a": {"b", "d"}, "b": set(), "d": {"e"}, "e": {"d"}}) == ["d", "e", "d"]
 
 
+def _planted_package(root: Path, files: dict[str, str]) -> Path:
+    """A package ``pharmapick`` under ``root`` holding ``files`` (path -> source), each folder with an empty
+    ``__init__.py``."""
+    pkg = root / "pharmapick"
+    for name, source in files.items():
+        path = pkg / name
+        for folder in (pkg, *reversed(path.parents[: len(path.relative_to(pkg).parents) - 1])):
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / "__init__.py").touch()
+        path.write_text(source)
+    return pkg
+
+
 def test_the_checks_see_what_they_look_for(tmp_path):
     """Each check flags a planted case and ignores the allowed forms (TYPE_CHECKING, functions, non-robots)."""
     pkg = tmp_path / "pharmapick"
@@ -287,22 +300,20 @@ def test_the_any_form_check_sees_every_form(tmp_path):
 def test_the_layer_check_flags_imports_up_and_sideways_in_any_form(tmp_path):
     """Up (in a function), sideways to a peer (under TYPE_CHECKING, by importlib name) and into an undeclared unit
     are flagged; down (module level, relative, to the root) and within a unit are not."""
-    pkg = tmp_path / "pharmapick"
-    for sub in ("low", "mid_a", "mid_b", "top", "stray"):
-        (pkg / sub).mkdir(parents=True)
-        (pkg / sub / "__init__.py").write_text("")
-    (pkg / "__init__.py").write_text("")
-    (pkg / "base.py").write_text("import pharmapick\n")
-    (pkg / "low" / "x.py").write_text("from . import y\ndef f():\n    from pharmapick.top import t\n")
-    (pkg / "low" / "y.py").write_text("from pharmapick import base\n")
-    (pkg / "mid_a" / "a.py").write_text(
-        "import importlib\nfrom typing import TYPE_CHECKING\nfrom pharmapick.low import x\n"
-        "if TYPE_CHECKING:\n    from pharmapick.mid_b import b\n"
-        "def g():\n    return importlib.import_module('pharmapick.mid_b.b')\n"
+    pkg = _planted_package(
+        tmp_path,
+        {
+            "base.py": "import pharmapick\n",
+            "low/x.py": "from . import y\ndef f():\n    from pharmapick.top import t\n",
+            "low/y.py": "from pharmapick import base\n",
+            "mid_a/a.py": "import importlib\nfrom typing import TYPE_CHECKING\nfrom pharmapick.low import x\n"
+            "if TYPE_CHECKING:\n    from pharmapick.mid_b import b\n"
+            "def g():\n    return importlib.import_module('pharmapick.mid_b.b')\n",
+            "mid_b/b.py": "from ..low import y\n",
+            "top/t.py": "import pharmapick.mid_a.a\nfrom pharmapick.mid_b import b\n",
+            "stray/s.py": "",
+        },
     )
-    (pkg / "mid_b" / "b.py").write_text("from ..low import y\n")
-    (pkg / "top" / "t.py").write_text("import pharmapick.mid_a.a\nfrom pharmapick.mid_b import b\n")
-    (pkg / "stray" / "s.py").write_text("")
     layers = (("pharmapick",), ("base",), ("low",), ("mid_a", "mid_b"), ("top",))
     assert imports_not_pointing_down(any_form_graph(_modules(pkg)), layers) == [
         "pharmapick.stray: unit 'stray' is in no layer",

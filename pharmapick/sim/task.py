@@ -94,9 +94,9 @@ class PharmacyPick(ManipulationEnv):
         """The cell's MJCF and, once compiled, its ids and the boxes' geometry now."""
         self.placement = ScenePlacement(self.cell_model, self.pick, self.scene, self.seeds, randomizer)
         """Each episode's randomization draws, dressed slots, poses and settle."""
-        self.sensing = Sensing(cfg, self.cell_model, self.pick, self.seeds, self.placement, self._pad_span)
+        self.sensing = Sensing(self.cell_model, self.seeds, self.placement, self._pad_span)
         """The overhead camera: pictures, the told calibration, which packs show."""
-        self.stock = Stock(cfg, self.cell_model, self.pick, self.seeds, self.placement, self.sensing)
+        self.stock = Stock(self.cell_model, self.seeds, self.placement, self.sensing)
         """Each slot's lot, serial and printed code, and the cell's code readers."""
         kwargs.setdefault("has_renderer", False)
         kwargs.setdefault("has_offscreen_renderer", False)

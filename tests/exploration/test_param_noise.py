@@ -201,17 +201,8 @@ def test_invalid_arguments_raise():
 
 def test_every_adaptive_param_field_of_the_config_reaches_the_module():
     """Distinct values for each field, so a field passed to the wrong keyword (or not at all) shows."""
-    noise = _noise(
-        _actor(),
-        param_sigma_init=0.3,
-        param_target_std=0.25,
-        param_alpha=1.5,
-        param_sigma_min=0.01,
-        param_sigma_max=0.9,
-        param_resample_every=3,
-        param_adapt_every=4,
-        seed=11,
-    )
+    distinct = {"param_sigma_init": 0.3, "param_target_std": 0.25, "param_alpha": 1.5, "param_sigma_min": 0.01}
+    noise = _noise(_actor(), **distinct, param_sigma_max=0.9, param_resample_every=3, param_adapt_every=4, seed=11)
     got = (noise.sigma, noise.target_std, noise.alpha, noise.sigma_min, noise.sigma_max)
     assert got == (0.3, 0.25, 1.5, 0.01, 0.9)
     assert (noise.resample_every, noise.adapt_every, noise._generator.initial_seed()) == (3, 4, 11)

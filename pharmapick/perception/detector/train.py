@@ -274,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
         help="one class for every pack (a class-agnostic detector: identity from the pack's code); with --init of "
         "per-drug weights the class head starts from their background and mean drug logits",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_progress_option()
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
         return args

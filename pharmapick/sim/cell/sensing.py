@@ -17,11 +17,9 @@ import numpy as np
 
 from pharmapick.sim.calibration import Calibration, CalibrationRig, rotation_error_deg
 from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
-from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
 from pharmapick.sim.cell.seeds import EpisodeSeeds
-from pharmapick.sim.state import PickState
 
 TOP_FACE_TOL_M = 0.004
 """A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
@@ -50,17 +48,13 @@ class Sensing:
     """The overhead camera of one cell: its pictures, its calibration, and what the last picture shows."""
 
     def __init__(
-        self,
-        cfg: CellConfig,
-        model: CellModel,
-        pick: PickState,
-        seeds: EpisodeSeeds,
-        placement: ScenePlacement,
-        pad_span: Callable[[], float],
+        self, model: CellModel, seeds: EpisodeSeeds, placement: ScenePlacement, pad_span: Callable[[], float]
     ) -> None:
-        self.cfg, self.model, self.pick, self.seeds, self.placement = cfg, model, pick, seeds, placement
-        self.width, self.height = int(cfg.camera_width), int(cfg.camera_height)
-        self.segmentation = cfg.segmentation
+        """``model`` holds the cell's config and pick state; ``pad_span``: the cup's pad radius now (m)."""
+        self.model, self.seeds, self.placement = model, seeds, placement
+        self.cfg, self.pick = model.cfg, model.pick
+        self.width, self.height = int(self.cfg.camera_width), int(self.cfg.camera_height)
+        self.segmentation = self.cfg.segmentation
         self._pad_span = pad_span
         self.camera: OverheadCamera | None = None
         """The overhead camera's renderer (made at the first picture)."""

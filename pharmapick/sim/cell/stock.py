@@ -9,13 +9,11 @@ import mujoco
 import numpy as np
 
 from pharmapick.gs1 import PackCode, datamatrix, read_codes
-from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
 from pharmapick.sim.cell.seeds import EpisodeSeeds
 from pharmapick.sim.cell.sensing import CODE_WINDOW_MAX, Sensing
 from pharmapick.sim.models import CODE_MODULE_M, CODE_TEXTURE_PX
-from pharmapick.sim.state import PickState
 
 CODE_PITCH_M = 0.00021
 """With printed codes, the overhead camera's full sensor resolves at least this on the table (m per pixel): its side
@@ -36,17 +34,10 @@ symbol, the square format GS1 Healthcare recommends."""
 class Stock:
     """Each slot's pack as stock (lot, serial) and its printed code, and reading codes in the cell."""
 
-    def __init__(
-        self,
-        cfg: CellConfig,
-        model: CellModel,
-        pick: PickState,
-        seeds: EpisodeSeeds,
-        placement: ScenePlacement,
-        sensing: Sensing,
-    ) -> None:
-        self.cfg, self.model, self.pick, self.seeds = cfg, model, pick, seeds
-        self.placement, self.sensing = placement, sensing
+    def __init__(self, model: CellModel, seeds: EpisodeSeeds, placement: ScenePlacement, sensing: Sensing) -> None:
+        """``model`` holds the cell's config and pick state."""
+        self.model, self.seeds, self.placement, self.sensing = model, seeds, placement, sensing
+        self.cfg, self.pick = model.cfg, model.pick
         self.codes = model.codes
         """Each pack carries its GS1 DataMatrix on its top and bottom faces."""
         self._code_reads = 0
