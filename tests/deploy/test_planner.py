@@ -88,23 +88,21 @@ def test_importing_deploy_needs_no_simulator(tmp_path, frames):
 import sys, json
 sys.modules['mujoco'] = None
 sys.modules['robosuite'] = None
+import pharmapick.deploy
+inside = ('robosuite', 'pharmapick.envs', 'pharmapick.sim.task', 'pharmapick.sim.robots',
+          'pharmapick.training.factories')
+loaded = [m for m, module in sys.modules.items() if module is not None and m.startswith(inside)]
 from pharmapick.deploy import GraspPlanner, load_frame
 fr = load_frame(r'{tmp_path}/f_rgb.png', r'{tmp_path}/f_depth.png', r'{tmp_path}/f_camera.json')
 planner = GraspPlanner.from_pretrained()
 plan = planner.plan(fr.rgb, fr.depth, fr.K, fr.T_world_cam, {f["drug"]}, table_height=fr.table_height)
-print(json.dumps({{'reason': plan.reason, 'candidate': plan.best.candidate}}))
+print(json.dumps({{'reason': plan.reason, 'candidate': plan.best.candidate, 'loaded': loaded}}))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     got = json.loads(out.stdout.strip().splitlines()[-1])
-    assert got == {"reason": "ok", "candidate": f["candidate_index"]}  # the PNG round trip keeps the choice
-    code = (
-        "import sys, pharmapick.deploy; "
-        "print([m for m in sys.modules if m.split('.')[0] == 'robosuite' or m.startswith(('pharmapick.envs', "
-        "'pharmapick.sim.task', 'pharmapick.sim.robots', 'pharmapick.training.factories'))])"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr[-1000:]
+    # the PNG round trip keeps the choice; a plain import loads no simulator and no pharmapick env or task module
+    assert got == {"reason": "ok", "candidate": f["candidate_index"], "loaded": []}
 
 
 def test_frames_round_trip_and_resize(tmp_path, frames):

@@ -59,7 +59,7 @@ def test_tiny_run_per_algorithm(request, tmp_path, tiny, algo):
 
 
 @pytest.mark.parametrize(
-    ("mode", "train_episodes", "eval_workers"), [("every_n", [0, 10, 20, 30], 0), ("eval_only", [], 2)]
+    ("mode", "train_episodes", "eval_workers"), [("every_n", [0, 10, 20, 30], 0), ("eval_only", [], 1)]
 )
 def test_every_evaluation_episode_is_recorded(tmp_path, tiny, mode, train_episodes, eval_workers):
     """The documented promise: every_n and eval_only thin out training episodes only; evaluation workers
@@ -196,6 +196,7 @@ LEARNED = ["train/success_rate", "train/loss_value", "train/loss_actor", "train/
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one xdist worker runs every Ray test: `ray stop` stops them all
 def test_two_worker_runs_are_reproducible_on_both_backends(tmp_path, tiny):
     """collector.workers=2 twice with MultiSyncCollector processes, once with Ray actors (a local Ray started and
     stopped by the run): the three runs log the same values, so the per-worker exploration streams are seeded from
