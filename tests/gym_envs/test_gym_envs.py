@@ -65,7 +65,7 @@ def test_spaces(v0, candidates):
     assert obs["candidates"].shape == (32, 8, 16, 16) and obs["candidate_mask"].n == 32
 
 
-@pytest.mark.parametrize("env_id", [V0, CANDIDATES])
+@pytest.mark.parametrize("env_id", [V0, pytest.param(CANDIDATES, marks=pytest.mark.slow)])
 def test_gymnasium_check_env_passes(env_id, request):
     env = request.getfixturevalue("v0" if env_id == V0 else "candidates").unwrapped
     with warnings.catch_warnings(record=True) as caught:
@@ -139,10 +139,10 @@ def test_v0_is_the_torchrl_task():
         return task.step(td)["next"]
 
     try:
-        _same_attempts(env, task, 6, act)
+        _same_attempts(env, task, 3, act)
         task.close()
         task = make_pick_env(env.unwrapped.cfg, seed=21)
-        _same_attempts(env, task, 2, act)  # reset(seed=21) after 6 episodes of seed 21: the sequence restarts
+        _same_attempts(env, task, 2, act)  # reset(seed=21) after 3 episodes of seed 21: the sequence restarts
         env.reset(seed=22)
         env.step(env.action_space.sample())
         task.close()

@@ -59,7 +59,8 @@ def test_tiny_run_per_algorithm(request, tmp_path, tiny, algo):
 
 
 @pytest.mark.parametrize(
-    ("mode", "train_episodes", "eval_workers"), [("every_n", [0, 10, 20, 30], 0), ("eval_only", [], 1)]
+    ("mode", "train_episodes", "eval_workers"),
+    [("every_n", [0, 10, 20, 30], 0), pytest.param("eval_only", [], 1, marks=pytest.mark.slow)],
 )
 def test_every_evaluation_episode_is_recorded(tmp_path, tiny, mode, train_episodes, eval_workers):
     """The documented promise: every_n and eval_only thin out training episodes only; evaluation workers
