@@ -3,8 +3,8 @@
 ``python -m pharmapick.catalogue show [catalogue=generated catalogue.split=heldout ...] [png=PATH.png] [json=true]``
 prints a summary of the catalogue a run with these overrides uses (SKUs per pack archetype, size, mass and lot
 figures, expired lots) and with ``png=`` writes size and mass histograms. ``python -m pharmapick.catalogue check
-FILE.yaml`` reads a catalogue YAML (a list of entries as in ``env.catalogue``: name, size_mm, mass_g, colours and
-optionally gtin and lots) and says "ok: N drugs" or, in one line naming the entry, what is wrong with it (exit 1).
+FILE.yaml`` reads a catalogue YAML (a list of entries as in ``env.catalogue``: name, size_mm [x, y, z],
+mass_g, color and label_color [r, g, b] in 0..1, optionally stripe_color, gtin and lots) and says "ok: N drugs" or, in one line naming the entry, what is wrong with it (exit 1).
 """
 
 from __future__ import annotations
@@ -134,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__)
         return 0 if args else 2
     command, rest = args[0], args[1:]
+    if {"-h", "--help"} & set(rest):  # `check --help`, `show --help`: the usage, not a file named --help
+        print(__doc__)
+        return 0
     if command == "show":
         return _show(rest)
     if command == "check":

@@ -145,10 +145,12 @@ def _summary(rows: list[dict]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; bad input is a one-line error and exit status 2."""
-    from pharmapick.analysis.evaluate import checkpoint_job, trained_agent
+    from pharmapick.analysis.evaluate import asks_for_help, checkpoint_job, trained_agent
     from pharmapick.training.factories import make_eval_policy, make_pick_env
 
     argv = list(sys.argv[1:] if argv is None else argv)
+    if asks_for_help(argv, __doc__):
+        return 0
     tables = [a.split("=", 1)[1] for a in argv if a.startswith("table=")]
     table = bool(tables) and tables[-1] == "true"
     try:

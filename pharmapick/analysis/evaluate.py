@@ -159,6 +159,14 @@ class CheckpointJob:
     """evaluate's episode processes (0: in this process)."""
 
 
+def asks_for_help(argv: list[str], doc: str | None) -> bool:
+    """``-h``/``--help`` among ``argv``: ``doc`` (the command's module docstring) is printed."""
+    if not {"-h", "--help"} & set(argv):
+        return False
+    print((doc or "").strip())
+    return True
+
+
 def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> CheckpointJob:
     """Parse ``checkpoint=PATH [episodes=N] [seed=S] [out=DIR] [overrides]`` and load the checkpoint and its
     config; bad input raises ValueError with a one-line message. ``default_episodes`` None: the config's own."""
@@ -210,6 +218,8 @@ def _new_eval_dir(root: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; bad input is a one-line error and exit status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if asks_for_help(argv, __doc__):
+        return 0
     try:
         job = checkpoint_job(argv)
     except ValueError as err:
@@ -233,11 +243,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: out={own['out']} already holds {held}: pass a new out= directory", file=sys.stderr)
             return 2
     torch.set_num_threads(1)
-    env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
+    try:  # what the checkpoint's config cannot build on this scene (e.g. detector weights of another catalogue)
+        env = make_pick_env(cfg, seed=first_seed, selection="first", evaluation=True)
+    except ValueError as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
     agent = trained_agent(job, env)
     policy = make_eval_policy(agent)
     out_dir = Path(own["out"]) if "out" in own else _new_eval_dir(ckpt_dir.parent.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
+    print(f"[pharmapick] evaluating {episodes} episodes; files go to {out_dir}", file=sys.stderr)
     mcap = out_dir / "episodes.mcap" if cfg.recording.mode != "off" else None  # every other mode: all attempts
     try:
         meta_rec = {"checkpoint": str(ckpt_dir), "overrides": overrides, "config": json.dumps(meta["config"])}

@@ -359,7 +359,8 @@ class LearnedDetector:
         if n_drugs is not None and n_drugs != self.net.cfg.n_drugs and not self.agnostic:
             raise ValueError(
                 f"the detector's weights know {self.net.cfg.n_drugs} drugs but the catalogue has {n_drugs}; "
-                "train weights for this catalogue (python -m pharmapick.perception.detector.train)"
+                "use detector=oracle or detector=depth, or train weights for this catalogue "
+                "(python -m pharmapick.perception.detector.train)"
             )
         self.decode_kwargs = decode_kwargs
         self._table_key: bytes | None = None
