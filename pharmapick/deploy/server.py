@@ -172,6 +172,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     import uvicorn
 
+    # uvicorn's own start-up lines are below log_level; one line says where the server listens (Ctrl-C stops it)
+    where = f"http://{args.host}:{args.port}"
+    print(f"[pharmapick] serving on {where} (POST /plan, GET /health)", file=sys.stderr, flush=True)
     uvicorn.run(create_app(planner, max_body_mb=args.max_body_mb), host=args.host, port=args.port, log_level="warning")
     return 0
 
