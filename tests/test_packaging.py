@@ -132,7 +132,4 @@ def test_config_dir_prefers_the_installed_copy_and_names_both_places_when_missin
 @pytest.mark.parametrize("command", ["compare", "replay", "evaluate"])
 def test_short_module_paths_still_run(command: str) -> None:
     proc = subprocess.run([sys.executable, "-m", f"pharmapick.{command}", "--help"], capture_output=True, text=True)
-    if command == "evaluate":  # key=value arguments only: --help is not one, so it asks for the checkpoint
-        assert proc.returncode == 2 and "checkpoint=PATH is required" in proc.stderr
-    else:
-        assert proc.returncode == 0 and f"python -m pharmapick.{command}" in proc.stdout
+    assert proc.returncode == 0 and f"python -m pharmapick.{command}" in proc.stdout
