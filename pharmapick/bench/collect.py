@@ -51,7 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the collection benchmark's options."""
     parser.add_argument("--workers", type=_list(int, Allowed(ge=1)), default=[1, 2], help="worker counts, e.g. 1,2")
     backends = _list(str, Allowed(choices=COLLECTOR_BACKENDS))
-    parser.add_argument("--backend", type=backends, default=list(COLLECTOR_BACKENDS), help="backends, e.g. mp,ray")
+    # mp only unless asked: Ray is an extra (pip install -e ".[ray]") and starts a local cluster
+    parser.add_argument("--backend", type=backends, default=["mp"], help="backends, e.g. mp,ray (default mp)")
     parser.add_argument("--attempts", type=checked(int, Allowed(ge=1)), default=480, help="timed attempts per pair")
     parser.add_argument("--updates", type=checked(int, Allowed(ge=1)), default=60, help="timed learner updates")
     parser.add_argument("--batch-size", **option(TrainerConfig, "batch_size"))
