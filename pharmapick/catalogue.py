@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pharmapick.validation import asks_for_help
+
 
 def summary(catalogue, today: str) -> dict:
     """Counts and quantiles of a catalogue: SKUs per archetype (the name's prefix), sizes, masses, lots."""
@@ -135,8 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__)
         return 0 if args else 2
     command, rest = args[0], args[1:]
-    if {"-h", "--help"} & set(rest):  # `check --help`, `show --help`: the usage, not a file named --help
-        print(__doc__)
+    if asks_for_help(rest, __doc__):  # `check --help`, `show --help`: the usage, not a file named --help
         return 0
     if command == "show":
         return _show(rest)

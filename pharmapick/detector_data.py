@@ -100,9 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     add("--scenes", type=scenes, nargs="+", default=list(DATA_SCENES), help="scene presets to render")
     add("--images", type=positive, nargs="+", default=[3000], help="images per scene (one or one each)")
     add("--seed", type=nonnegative, default=1000, help="scene k is rendered with seed + k (default 1000)")
-    add("--randomization", choices=PRESETS, default="none", help="domain randomization (conf/randomization/)")
-    add("--cell-every", type=nonnegative, default=0, help="a new cell (camera, lights, table) every this many images")
-    catalogues = "the scenes' catalogue (generated: its train split; heldout: its held-out SKUs)"
+    add("--randomization", choices=PRESETS, default="none", help="conf/randomization/ (default %(default)s)")
+    every = "a new cell (camera, lights, table) every this many images (0: one cell; default %(default)s)"
+    add("--cell-every", type=nonnegative, default=0, help=every)
+    catalogues = "the scenes' catalogue (generated: its train split; heldout: its held-out SKUs; default %(default)s)"
     add("--catalogue", choices=CATALOGUES, default="paper", help=catalogues)
     parser.add_progress_option()
     args = parser.parse_or_status(argv)

@@ -303,6 +303,21 @@ def option(cls: type, name: str, **kwargs: Any) -> dict:
     return out
 
 
+def typed_config(schema: type, node: Any) -> Any:
+    """``node`` (a config mapping, e.g. as a checkpoint stores it; None: the defaults) as ``schema``'s dataclass."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), node or {}))
+
+
+def asks_for_help(argv: list[str], doc: str | None) -> bool:
+    """``-h``/``--help`` among a key=value command's ``argv``: its usage ``doc`` is printed (the command exits 0)."""
+    if not {"-h", "--help"} & set(argv):
+        return False
+    print((doc or "").strip())
+    return True
+
+
 def fields_of(obj: Any) -> Iterator[tuple[str, dataclasses.Field, Any]]:
     """(dotted key, field, value) of every non-dataclass field in ``obj``, nested dataclasses walked."""
     for f in dataclasses.fields(obj):

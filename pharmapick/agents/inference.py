@@ -25,7 +25,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torch import nn
@@ -37,6 +36,7 @@ from pharmapick.agents.base import Agent
 from pharmapick.agents.candidate_choice import CriticRefinement, make_candidate_selector
 from pharmapick.agents.networks import GraspActor, GraspCritic
 from pharmapick.perception.selection import apply_selection
+from pharmapick.validation import typed_config
 
 __all__ = ["ActingNetworks", "InferencePolicy", "StochasticActingNetworks"]
 
@@ -65,7 +65,7 @@ class InferencePolicy(TensorDictModuleBase):
     ) -> InferencePolicy:
         """The policy of a trained agent: its ``algo`` config node (as a checkpoint stores it) and its
         ``agent.state_dict()`` (optimisers optional), on candidate crops of ``observation_shape`` (C, S, S)."""
-        acfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(algorithm(algo["name"]).config_class), algo))
+        acfg = typed_config(algorithm(algo["name"]).config_class, algo)
         device = torch.device(device)
         obs_spec = Composite({acfg.network.observation_key: Unbounded(observation_shape, dtype=torch.float32)})
         with device:  # every parameter, buffer and loss constant made there (as trainer.device does)

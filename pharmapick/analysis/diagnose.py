@@ -145,8 +145,9 @@ def _summary(rows: list[dict]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; bad input is a one-line error and exit status 2."""
-    from pharmapick.analysis.evaluate import asks_for_help, checkpoint_job, trained_agent
+    from pharmapick.analysis.evaluate import checkpoint_job, trained_agent
     from pharmapick.training.factories import make_eval_policy, make_pick_env
+    from pharmapick.validation import asks_for_help
 
     argv = list(sys.argv[1:] if argv is None else argv)
     if asks_for_help(argv, __doc__):

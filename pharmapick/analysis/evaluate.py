@@ -26,7 +26,7 @@ import yaml
 from omegaconf import OmegaConf
 
 from pharmapick.resources import config_dir
-from pharmapick.validation import require_valid, setting
+from pharmapick.validation import asks_for_help, require_valid, setting
 
 GROUPS = ("algo", "env", "catalogue", "robot", "noise", "detector", "randomization", "logger")
 
@@ -157,14 +157,6 @@ class CheckpointJob:
     first_seed: int
     workers: int = 0
     """evaluate's episode processes (0: in this process)."""
-
-
-def asks_for_help(argv: list[str], doc: str | None) -> bool:
-    """``-h``/``--help`` among ``argv``: ``doc`` (the command's module docstring) is printed."""
-    if not {"-h", "--help"} & set(argv):
-        return False
-    print((doc or "").strip())
-    return True
 
 
 def checkpoint_job(argv: list[str], default_episodes: int | None = None) -> CheckpointJob:

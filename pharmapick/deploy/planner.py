@@ -29,7 +29,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
 from pharmapick.agents import InferencePolicy
 from pharmapick.deploy.pack import PolicySource, load_pack
@@ -41,6 +40,7 @@ from pharmapick.perception.regions import crop_channels
 from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.stock import make_catalogue
+from pharmapick.validation import typed_config
 
 __all__ = [
     "DETECTOR_WEIGHTS",
@@ -166,10 +166,6 @@ def check_frame(
     return np.ascontiguousarray(rgb), np.ascontiguousarray(depth), K, T
 
 
-def _typed(schema: type, node: dict | None):
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), node or {}))
-
-
 class GraspPlanner:
     """Perception and the trained policy for one camera: ``plan(rgb, depth, K, T, drug, top_k)`` -> :class:`Plan`.
 
@@ -182,7 +178,7 @@ class GraspPlanner:
         cfg = source.config
         self.source = source
         self.device = resolve_device(device)
-        self.perception: PerceptionConfig = _typed(PerceptionConfig, cfg.get("perception"))
+        self.perception: PerceptionConfig = typed_config(PerceptionConfig, cfg.get("perception"))
         env = cfg.get("env", {})
         self.catalogue: Catalogue = make_catalogue(cfg.get("catalogue"), env.get("catalogue"))
         if self.catalogue.coded:

@@ -181,7 +181,6 @@ class CellModel:
         self.geom_slot = np.zeros(m.ngeom + 1, dtype=np.int64)
         for i, b in enumerate(self.pick.box_body):
             self.geom_slot[:-1][m.geom_bodyid == b] = i + 1
-        self.table_geoms = set(np.flatnonzero(m.geom_bodyid == sim.model.body_name2id("table")))
         self.n_main_lights = m.nlight - self.cfg.randomization.extra_lights[1]
         """The arena's own lights (the cell's extra lamps come after them)."""
         return True

@@ -49,7 +49,9 @@ class ScenePlacement:
         self._base_friction: np.ndarray | None = None
 
     def bound(self) -> None:
-        """A newly compiled model: remember its nominal values and write the cell into it again."""
+        """A newly compiled model: remember its nominal values and write the cell into it again; its slots are not
+        dressed yet."""
+        self.dressed = False
         if self.randomizer is not None:
             m = self.model.m
             suction = [i for i in range(m.nu) if m.actuator(i).name.endswith("suction")]
