@@ -68,6 +68,7 @@ BAD = [
     ("train", "logger.wandb_mode=loud", "logger.wandb_mode=loud: must be one of offline, online, disabled"),
     ("train", "recording.mode=sometimes", "recording.mode=sometimes: must be one of all, every_n, eval_only, off"),
     ("train", "recording.every=0", "recording.every=0: must be >= 1"),
+    ("train", "env.codes=true", "env.codes=true: needs a catalogue whose drugs all have a GTIN and lots"),
     ("train", "checkpoint.keep=0", "checkpoint.keep=0: must be >= 1"),
     ("train", "collector.workers=0", "collector.workers=0: must be >= 1"),
     ("train", "collector.backend=spark", "collector.backend=spark: must be one of mp, ray"),

@@ -325,6 +325,8 @@ class TrainConfig:
             yield Violation("collector.backend", c.backend, "needs Ray: pip install -e '.[ray]'")
         if p.detector.name == "oracle" and e.segmentation == "none":
             yield Violation("env.segmentation", e.segmentation, "the oracle detector needs geometric or render")
+        if e.codes is True and not run_catalogue(self).coded:  # the task's own check, before anything is written
+            yield Violation("env.codes", e.codes, "needs a catalogue whose drugs all have a GTIN and lots (generated)")
         yield from self._catalogue_fits()
 
     def _catalogue_fits(self) -> Iterator[Violation]:
