@@ -444,3 +444,17 @@ def test_imports_point_only_down_the_layers():
     assert not found, "imports that do not point down the layers (tests/test_architecture.py LAYERS):\n" + "\n".join(
         found
     )
+
+
+def test_the_usage_page_lists_every_config_group_and_option():
+    """docs/usage.md's group list is the conf/ folder: every group, and exactly its options (subfolders as
+    ``folder/option``), so the page cannot fall behind a new option."""
+    conf = ROOT.parent / "conf"
+    text = (ROOT.parent / "docs" / "usage.md").read_text()
+    listed = dict(re.findall(r"^- `(\w+)`: (.+(?:\n  .+)*)", text, flags=re.M))
+    groups = sorted(p.name for p in conf.iterdir() if p.is_dir() and p.name != "hydra")
+    assert sorted(listed) == groups
+    for group in groups:
+        options = {str(p.relative_to(conf / group).with_suffix("")) for p in (conf / group).rglob("*.yaml")}
+        named = set(re.findall(r"\b[\w/]+\b", re.sub(r"\([^)]*\)", "", listed[group])))
+        assert named == options, f"{group}: the page lists {sorted(named)}, conf/ holds {sorted(options)}"
