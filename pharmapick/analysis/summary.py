@@ -73,9 +73,14 @@ def summarize(log: McapLog, *, window: int = 50, curve_points: int = 200) -> dic
     episodes = log.episodes
     overall = _counts(episodes)
     failures = [ep for ep in episodes if not ep.success]
-    curve = rolling_success([ep.success for ep in episodes], window)
-    steps = np.array([ep.step for ep in episodes], dtype=np.int64)
+    train = [ep for ep in episodes if ep.phase != "eval"]  # evaluations are their own series (as the plot has them)
+    curve = rolling_success([ep.success for ep in train], window)
+    steps = np.array([ep.step for ep in train], dtype=np.int64)
     curve_x, curve_y = _subsample(steps, curve, curve_points)
+    evaluations: dict[int, list[bool]] = {}
+    for ep in episodes:
+        if ep.phase == "eval":
+            evaluations.setdefault(ep.step, []).append(bool(ep.success))
     meta = run_metadata(log)
     return {
         "files": [str(f) for f in log.files],
@@ -99,6 +104,10 @@ def summarize(log: McapLog, *, window: int = 50, curve_points: int = 200) -> dic
         "force_success": _stats(ep.outcome.get("force") for ep in episodes if ep.success),
         "lift_height": _stats(ep.outcome.get("lift_height") for ep in episodes),
         "rolling_success": {"window": window, "step": curve_x, "success_rate": curve_y},
+        "evaluations": {
+            "step": sorted(evaluations),
+            "success_rate": [round(float(np.mean(evaluations[s])), 4) for s in sorted(evaluations)],
+        },
         "metrics_messages": len(log.metrics),
     }
 
@@ -140,5 +149,9 @@ def format_summary(summary: dict[str, Any]) -> str:
     if curve["success_rate"]:
         marks = np.linspace(0, len(curve["step"]) - 1, min(6, len(curve["step"]))).round().astype(int)
         points = ", ".join(f"{curve['step'][i]}: {_pct(curve['success_rate'][i]).strip()}" for i in marks)
-        lines.append(f"rolling success (window {curve['window']}, by grasp attempt): {points}")
+        lines.append(f"rolling training success (window {curve['window']}, by grasp attempt): {points}")
+    evals = summary["evaluations"]
+    if evals["step"]:
+        points = ", ".join(f"{s}: {_pct(r).strip()}" for s, r in zip(evals["step"], evals["success_rate"], strict=True))
+        lines.append(f"evaluations (success by grasp attempt): {points}")
     return "\n".join(lines)

@@ -178,3 +178,24 @@ def test_where_compares_randomization_draws_and_measurements(run_dir, capsys) ->
         assert main([str(directory), "--where", bad]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("error: argument --where:")
+
+
+def test_the_text_curve_is_the_plots_training_curve_and_evaluations_stand_apart(run_dir, capsys) -> None:
+    """The summary's rolling success is over training episodes only, as the plot draws it; each evaluation step's
+    success is its own series (mixing them made the text disagree with the curve)."""
+    from pharmapick.analysis.plots import _curves
+
+    directory, outcomes = run_dir
+    out = _replay_json(capsys, str(directory))
+    log = read_log(directory / "episodes.mcap")
+    x, y, ex, ey = _curves(log.episodes, window=50)
+    assert out["rolling_success"]["step"] == x.astype(int).tolist()
+    np.testing.assert_allclose(out["rolling_success"]["success_rate"], np.round(y, 4))
+    train = [o["success"] for o in outcomes if o["phase"] == "train"]
+    assert out["rolling_success"]["success_rate"][-1] == pytest.approx(np.mean(train[-50:]), abs=1e-4)
+    evals = [(i + 1, o["success"]) for i, o in enumerate(outcomes) if o["phase"] == "eval"]
+    assert out["evaluations"] == {"step": [s for s, _ in evals], "success_rate": [float(ok) for _, ok in evals]}
+    assert ex.astype(int).tolist() == out["evaluations"]["step"] and ey.tolist() == out["evaluations"]["success_rate"]
+    assert main([str(directory)]) == 0
+    text = capsys.readouterr().out
+    assert "rolling training success" in text and "evaluations (success by grasp attempt): 10:" in text
