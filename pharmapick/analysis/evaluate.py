@@ -218,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     import torch
+    from tqdm import tqdm
 
     from pharmapick.recording import EpisodeRecorder
     from pharmapick.training.episode_records import eval_recorder
@@ -260,7 +261,17 @@ def main(argv: list[str] | None = None) -> int:
             )
             step, catalogue = int(meta.get("step", 0)), env.base_env.catalogue
             record = eval_recorder(rec, step=step, catalogue=catalogue, scene=cfg.env.scene.name)
-            result = evaluate(policy, env, episodes, first_seed, record, pool)  # each attempt written as it ends
+            # a progress bar on stderr (stdout stays the one JSON line); off where stderr is not a terminal
+            bar = stack.enter_context(
+                tqdm(total=episodes, desc="evaluate", unit="episode", file=sys.stderr, disable=None)
+            )
+
+            def on_episode(i, td):
+                if record is not None:
+                    record(i, td)
+                bar.update(1)
+
+            result = evaluate(policy, env, episodes, first_seed, on_episode, pool)  # each attempt written as it ends
     finally:
         env.close()
     m = result.metrics()
