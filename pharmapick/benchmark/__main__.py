@@ -24,6 +24,7 @@ from pathlib import Path
 from pharmapick.benchmark import protocol
 from pharmapick.resources import config_dir, repository_root
 from pharmapick.training.command_line import group_options
+from pharmapick.training.progress import schedule
 from pharmapick.validation import OneLineParser
 
 
@@ -40,6 +41,9 @@ def _tiers(_args) -> int:
             keys = ("scene", "catalogue", "detector", "randomization", "box_channels", "total_attempts")
             fresh = f", fresh {p['fresh_episodes']} from {p['fresh_seed']}"
             print("  " + ", ".join(f"{k} {p[k]}" for k in keys) + fresh)
+            trained, evaluations = schedule(protocol.compose_tier(name).trainer)
+            at = ", ".join(str(n) for n in evaluations)
+            print(f"  trains {trained} attempts (whole batches), evaluates after {at}")
         print("  " + protocol.tier_description(name))
     return 0
 

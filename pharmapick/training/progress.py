@@ -4,6 +4,7 @@ figures (throughput, the share spent recording episodes) and the progress bar.""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Iterator
 
@@ -12,7 +13,7 @@ from tqdm import tqdm
 from pharmapick.training.config import TrainerConfig
 from pharmapick.training.resume import Counters
 
-__all__ = ["RunMonitor"]
+__all__ = ["RunMonitor", "schedule"]
 
 
 class RunMonitor:
@@ -95,3 +96,18 @@ class RunMonitor:
     def close(self) -> None:
         """Close the progress bar."""
         self.bar.close()
+
+
+def schedule(trainer: TrainerConfig) -> tuple[int, list[int]]:
+    """The attempts a run of ``trainer`` trains (whole batches: the collector rounds ``total_attempts`` up to a
+    multiple of ``attempts_per_batch``) and the attempt counts after which it evaluates, from the monitor's own rule."""
+    batch = trainer.attempts_per_batch
+    total = -(-trainer.total_attempts // batch) * batch
+    monitor = RunMonitor(dataclasses.replace(trainer, progress=False), Counters())
+    evaluations = []
+    while monitor.counters.attempts < total:
+        monitor.collected(batch)
+        if monitor.evaluation_due():
+            evaluations.append(monitor.counters.attempts)
+    monitor.close()
+    return total, evaluations

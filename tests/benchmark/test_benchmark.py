@@ -225,3 +225,13 @@ def test_self_ddpg_against_each_entry_says_ahead_behind_or_not_separated(tmp_pat
     assert rows["ddpg"]["verdict"] == "ahead" and rows["ddpg"]["poi"][:] == (1.0, 1.0, 1.0)
     text = report.write_report(tmp_path, tmp_path / "docs").read_text()
     assert "self_ddpg against each entry" in text and "| td3 | -0.0500" in text
+
+
+def test_a_tiers_schedule_is_what_its_runs_do():
+    """``benchmark tiers`` prints the attempts a tier trains and when it evaluates, from the training loop's own
+    cadence: small_packs asks 500 attempts and trains 512 (whole batches of 16), evaluating after 112, 224, 336, 448
+    and 512 (as its published runs did)."""
+    from pharmapick.training.progress import schedule
+
+    assert schedule(protocol.compose_tier("small_packs").trainer) == (512, [112, 224, 336, 448, 512])
+    assert schedule(protocol.compose_tier("realistic").trainer) == (2000, [512, 1024, 1536, 2000])

@@ -3,7 +3,7 @@
 # the oracle detector standing in for its YOLOv3) and the paper's plain RGB-D crops (no box-context channels) for
 # every algorithm: the one setting of this cell with headroom (docs/results.md 3b: self_ddpg_paper 0.87 after
 # 20,000 attempts). Fixed protocol: 3,000 attempts, one collection worker per run (the streams do not depend on the
-# machine), a periodic evaluation every 500 attempts on the same 50 scenes for every run, then 400 fresh scenes
+# machine), a periodic evaluation every 500 attempts (after 512, 1,024, ..., 3,008: whole batches of 16) on the same 50 scenes for every run, then 400 fresh scenes
 # from 7,100,000. Run: python -m pharmapick.benchmark run paper --algos ddpg,td3,sac,self_ddpg --seeds 5
 defaults:
   - override /env: multi_drug

@@ -5,7 +5,7 @@
 # (160 of them random warm-up). Measured, the reward is less sparse than designed: random grasps succeed in ~36% of
 # attempts (the warm-up's success); what is measured is how fast exploration turns them into a grasp on the centre.
 # Every algorithm tried reaches 1.00 by 1,500 attempts (measured), so the budget is where they differ. Clean
-# sensing and the oracle detector, the tuned input (box context) for every algorithm: exploration, not perception. Periodic evaluations every 100 attempts; 400 fresh scenes from 7,200,000.
+# sensing and the oracle detector, the tuned input (box context) for every algorithm: exploration, not perception. A periodic evaluation once 100 attempts have passed since the last; with batches of 16 that is after 112, 224, 336 and 448 attempts, and at the end, after 512 (the collector trains whole batches: `benchmark tiers` prints the schedule). Then 400 fresh scenes from 7,200,000.
 defaults:
   - override /env: small_packs
   - override /catalogue: paper
