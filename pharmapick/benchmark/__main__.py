@@ -136,7 +136,15 @@ def parser() -> OneLineParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    """Command-line entry point; bad input is a one-line error and exit status 2."""
+    cli = parser()
+    args, extra = cli.parse_known_args(argv)
+    # `run TIER --algos A logger=wandb`: overrides after the options are overrides too (argparse took the
+    # positional list at TIER already)
+    if extra and getattr(args, "func", None) is _run and all("=" in e and not e.startswith("-") for e in extra):
+        args.overrides, extra = [*args.overrides, *extra], []
+    if extra:
+        cli.error(f"unrecognized arguments: {' '.join(extra)}")
     for name in ("seeds", "jobs"):
         if getattr(args, name, 1) < 1:
             print(f"error: --{name} must be >= 1", file=sys.stderr)

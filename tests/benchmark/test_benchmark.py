@@ -63,6 +63,11 @@ def test_run_builds_one_multirun_over_algorithms_and_seeds(capsys):
         assert part in cmd
     assert "hydra/launcher=joblib" in cmd and "hydra.launcher.n_jobs=2" in cmd
     assert "${hydra.runtime.choices.algo}_s${seed}" in cmd
+    # overrides last, after the options (as the usage line reads), are the run's overrides too; still checked
+    assert cli.main(["run", "paper", "--algos", "ddpg", "--dry-run", "logger=tensorboard"]) == 0
+    assert capsys.readouterr().out.rstrip().endswith("logger=tensorboard")
+    assert cli.main(["run", "paper", "--algos", "ddpg", "--dry-run", "trainer.total_attempts=10"]) == 2
+    assert "changes what tier paper measures" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
