@@ -29,6 +29,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pharmapick.deploy.pack import write_whole
+from pharmapick.perception.detector.export import quiet_exporter
 from pharmapick.recording.writer import package_versions
 
 __all__ = ["export", "main"]
@@ -62,15 +63,16 @@ def _export_policy(planner, out: Path) -> float:
     if not diff <= PARITY_TOLERANCE:
         name, tol = policy.agent.name, PARITY_TOLERANCE
         raise ValueError(f"{name}: the standalone networks differ from the agent's by {diff:.2e} (> {tol})")
-    program = torch.onnx.export(
-        networks,
-        (torch.zeros(2, *planner.crop_shape),),
-        input_names=["candidates"],
-        output_names=["action", "q"],
-        dynamo=True,
-        dynamic_shapes=({0: "candidates"},),
-        verbose=False,
-    )
+    with quiet_exporter():
+        program = torch.onnx.export(
+            networks,
+            (torch.zeros(2, *planner.crop_shape),),
+            input_names=["candidates"],
+            output_names=["action", "q"],
+            dynamo=True,
+            dynamic_shapes=({0: "candidates"},),
+            verbose=False,
+        )
     data = program.model_proto.SerializeToString()
     session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
     worst = max(largest_difference(*session.run(None, {"candidates": crops[:n].numpy()}), n) for n in (1, 7))

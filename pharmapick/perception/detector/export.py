@@ -14,9 +14,13 @@ channels-last network (``python -m pharmapick.bench perception``).
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import sys
 import tempfile
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +41,21 @@ __all__ = ["export_onnx", "main"]
 PARITY_TOLERANCE = 1e-3
 
 
+@contextlib.contextmanager
+def quiet_exporter() -> Iterator[None]:
+    """torch's dynamo exporter logs a warning for every torchvision op it knows of when torchvision is absent (none is
+    used here), and its pytree code warns of its own deprecated ``LeafSpec`` check: both silenced while it runs."""
+    log = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated")
+            yield
+    finally:
+        log.setLevel(level)
+
+
 def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
     """Export the network of ``weights`` to ``out`` (default: beside them), checked against torch; returns the path."""
     import onnx
@@ -45,15 +64,16 @@ def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
     out = Path(out) if out is not None else onnx_beside(weights)
     net = fused_for_inference(load_detector_net(weights)).to(memory_format=torch.contiguous_format)
     example = torch.zeros(1, 4, 128, 128, dtype=torch.uint8)
-    program = torch.onnx.export(
-        net,
-        (example,),
-        input_names=["x"],
-        output_names=["y"],
-        dynamo=True,
-        dynamic_shapes=({0: "batch", 2: "height", 3: "width"},),
-        verbose=False,
-    )
+    with quiet_exporter():
+        program = torch.onnx.export(
+            net,
+            (example,),
+            input_names=["x"],
+            output_names=["y"],
+            dynamo=True,
+            dynamic_shapes=({0: "batch", 2: "height", 3: "width"},),
+            verbose=False,
+        )
     model = program.model_proto
     entry = model.metadata_props.add()
     entry.key, entry.value = ONNX_SOURCE_KEY, sha256_of(weights)
