@@ -32,17 +32,3 @@ def tiny_run(tmp_path_factory) -> Path:
     run_dir = tmp_path_factory.mktemp("tiny_run") / "self_ddpg"
     train_in_process(run_dir, TINY)
     return run_dir
-
-
-SHARED_FIXTURES = {"tests/deploy/": "deploy", "tests/analysis/test_pipeline.py": "pipeline"}
-"""Tests whose session or module fixtures are costly (the deploy tests' planner, frames and export; the pipeline's
-trained sweep): under ``--dist loadgroup`` each group runs on one xdist worker, so those fixtures are made once."""
-
-
-@pytest.hookimpl(tryfirst=True)
-def pytest_collection_modifyitems(items):
-    for item in items:
-        path = item.nodeid.split("::")[0]
-        group = next((g for prefix, g in SHARED_FIXTURES.items() if path.startswith(prefix)), None)
-        if group is not None and item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(group))

@@ -90,7 +90,6 @@ def test_disk_bench_measures_and_projects_with_its_arithmetic(capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("ray")  # one xdist worker runs every Ray test: `ray stop` stops them all
 def test_collect_bench_reports_both_backends_and_the_learner(capsys):
     pytest.importorskip("ray")
     small = ["trainer.attempts_per_batch=4", "perception.crop_size=32", "recording.mode=off"]

@@ -19,8 +19,6 @@ from train_helpers import run_cli
 from pharmapick.training.checkpoint import load_checkpoint
 
 pytest.importorskip("ray")
-# One xdist worker runs every Ray test: the fixture's `ray stop` stops every Ray process of this user.
-pytestmark = pytest.mark.xdist_group("ray")
 RAY = str(Path(sys.executable).with_name("ray"))
 
 

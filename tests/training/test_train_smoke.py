@@ -197,7 +197,6 @@ LEARNED = ["train/success_rate", "train/loss_value", "train/loss_actor", "train/
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("ray")  # one xdist worker runs every Ray test: `ray stop` stops them all
 def test_two_worker_runs_are_reproducible_on_both_backends(tmp_path, tiny):
     """collector.workers=2 twice with MultiSyncCollector processes, once with Ray actors (a local Ray started and
     stopped by the run): the three runs log the same values, so the per-worker exploration streams are seeded from

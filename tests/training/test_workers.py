@@ -100,7 +100,6 @@ def _first_batch(backend: str) -> TensorDict:
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("ray")  # one xdist worker runs every Ray test: `ray stop` stops them all
 def test_workers_explore_differently_and_backends_agree():
     """Both workers see identical scenes, so identical noise would mean identical actions (what happened before the
     workers had their own streams); the Ray actors draw exactly what the worker processes draw."""
