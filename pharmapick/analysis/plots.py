@@ -17,24 +17,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from pharmapick.analysis.summary import rolling_success
+from pharmapick.analysis.summary import learning_curves
 from pharmapick.recording.reader import EpisodeRecord
 
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
-
-
-def _curves(episodes: Sequence[EpisodeRecord], window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(train steps, rolling train success, eval steps, eval success per evaluation step)."""
-    train = [ep for ep in episodes if ep.phase != "eval"]
-    x = np.array([ep.step for ep in train], dtype=np.float64)
-    y = rolling_success([ep.success for ep in train], window)
-    by_step: dict[int, list[bool]] = {}
-    for ep in episodes:
-        if ep.phase == "eval":
-            by_step.setdefault(ep.step, []).append(ep.success)
-    ex = np.array(sorted(by_step), dtype=np.float64)
-    ey = np.array([np.mean(by_step[int(s)]) for s in ex], dtype=np.float64)
-    return x, y, ex, ey
 
 
 def plot_learning_curve(
@@ -46,7 +32,7 @@ def plot_learning_curve(
     """Write rolling training success (and evaluation success) vs grasp attempts as a PNG."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    x, y, ex, ey = _curves(episodes, window)
+    x, y, ex, ey = learning_curves(episodes, window)
     fig = Figure(figsize=(9.6, 5.4), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.subplots()

@@ -23,6 +23,23 @@ def rolling_success(successes: Sequence[bool], window: int = 50) -> np.ndarray:
     return (csum[idx] - csum[lo]) / (idx - lo)
 
 
+def learning_curves(
+    episodes: Sequence[EpisodeRecord], window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(training steps, rolling training success, evaluation steps, success of each evaluation): evaluation episodes
+    are their own series, never part of the training curve (the summary and the plot both read this)."""
+    train = [ep for ep in episodes if ep.phase != "eval"]
+    x = np.array([ep.step for ep in train], dtype=np.float64)
+    y = rolling_success([ep.success for ep in train], window)
+    by_step: dict[int, list[bool]] = {}
+    for ep in episodes:
+        if ep.phase == "eval":
+            by_step.setdefault(ep.step, []).append(ep.success)
+    ex = np.array(sorted(by_step), dtype=np.float64)
+    ey = np.array([np.mean(by_step[int(s)]) for s in ex], dtype=np.float64)
+    return x, y, ex, ey
+
+
 def _stats(values: Iterable[Any]) -> dict[str, float | int | None]:
     v = np.array([x for x in values if x is not None], dtype=np.float64)
     v = v[np.isfinite(v)]
@@ -73,14 +90,8 @@ def summarize(log: McapLog, *, window: int = 50, curve_points: int = 200) -> dic
     episodes = log.episodes
     overall = _counts(episodes)
     failures = [ep for ep in episodes if not ep.success]
-    train = [ep for ep in episodes if ep.phase != "eval"]  # evaluations are their own series (as the plot has them)
-    curve = rolling_success([ep.success for ep in train], window)
-    steps = np.array([ep.step for ep in train], dtype=np.int64)
-    curve_x, curve_y = _subsample(steps, curve, curve_points)
-    evaluations: dict[int, list[bool]] = {}
-    for ep in episodes:
-        if ep.phase == "eval":
-            evaluations.setdefault(ep.step, []).append(bool(ep.success))
+    steps, curve, eval_steps, eval_success = learning_curves(episodes, window)
+    curve_x, curve_y = _subsample(steps.astype(np.int64), curve, curve_points)
     meta = run_metadata(log)
     return {
         "files": [str(f) for f in log.files],
@@ -104,10 +115,7 @@ def summarize(log: McapLog, *, window: int = 50, curve_points: int = 200) -> dic
         "force_success": _stats(ep.outcome.get("force") for ep in episodes if ep.success),
         "lift_height": _stats(ep.outcome.get("lift_height") for ep in episodes),
         "rolling_success": {"window": window, "step": curve_x, "success_rate": curve_y},
-        "evaluations": {
-            "step": sorted(evaluations),
-            "success_rate": [round(float(np.mean(evaluations[s])), 4) for s in sorted(evaluations)],
-        },
+        "evaluations": {"step": eval_steps.astype(int).tolist(), "success_rate": np.round(eval_success, 4).tolist()},
         "metrics_messages": len(log.metrics),
     }
 

@@ -13,7 +13,7 @@ import pytest
 
 from pharmapick.analysis.plots import plot_learning_curve
 from pharmapick.analysis.replay import main
-from pharmapick.analysis.summary import rolling_success
+from pharmapick.analysis.summary import learning_curves, rolling_success
 from pharmapick.recording import EpisodeRecorder, read_log
 from pharmapick.recording.synthetic import synthetic_episode
 
@@ -183,12 +183,10 @@ def test_where_compares_randomization_draws_and_measurements(run_dir, capsys) ->
 def test_the_text_curve_is_the_plots_training_curve_and_evaluations_stand_apart(run_dir, capsys) -> None:
     """The summary's rolling success is over training episodes only, as the plot draws it; each evaluation step's
     success is its own series (mixing them made the text disagree with the curve)."""
-    from pharmapick.analysis.plots import _curves
-
     directory, outcomes = run_dir
     out = _replay_json(capsys, str(directory))
     log = read_log(directory / "episodes.mcap")
-    x, y, ex, ey = _curves(log.episodes, window=50)
+    x, y, ex, ey = learning_curves(log.episodes, window=50)
     assert out["rolling_success"]["step"] == x.astype(int).tolist()
     np.testing.assert_allclose(out["rolling_success"]["success_rate"], np.round(y, 4))
     train = [o["success"] for o in outcomes if o["phase"] == "train"]
