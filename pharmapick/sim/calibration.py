@@ -2,20 +2,25 @@
 estimated, not handed over.
 
 :class:`CalibrationRig` renders a ChArUco board (OpenCV's aruco module makes the board image; MuJoCo renders it as a
-textured plate) through the cell's own camera, at several poses a fixture or the robot holds it in: flat on the
-table at the fixture, then tilted and raised. It then
+textured plate) through the cell's own camera, at several poses a fixture or the robot holds it in (:data:`VIEWS`:
+flat on the table at the fixture, tilted and raised a little, then raised to 30% and 45% of the way up to the
+camera). It then
 
-1. detects the board's corners (``cv2.aruco.CharucoDetector``) in every view;
-2. estimates the focal length with ``cv2.calibrateCamera`` on the planar views (principal point fixed at the image
-   centre, no lens distortion: the simulated camera is an ideal pinhole, and neither is randomized);
-3. estimates T_world_cam with ``cv2.solvePnP`` on every detected corner at once, in world coordinates (the board
-   poses the fixture gives);
-4. reports the reprojection error and the error against the simulator's true camera (mm, degrees, focal %).
+1. detects the board's corners (``cv2.aruco.CharucoDetector``) in every view and refines them with
+   ``cv2.cornerSubPix``: OpenCV 4.12's ChArUco corners lie ~0.5 px down and right of the true corner (measured on
+   the board's own image, pixel centres at integers), which tilted every calibration by ~0.03 deg about two axes;
+2. fits the focal length and T_world_cam in one ``cv2.calibrateCamera`` on every detected corner at once, in world
+   coordinates (the board poses the fixture gives: the views' different heights pin the focal length against the
+   camera's distance); principal point fixed at the image centre, no lens distortion (the simulated camera is an
+   ideal pinhole, and neither is randomized);
+3. reports the reprojection error and the error against the simulator's true camera (mm, degrees, focal %).
 
-The board truly lies ``fixture`` (m) away from where the fixture says (``calibration_fixture_mm``): that and corner
-detection on a noisy render are the calibration's error. The calibration renders at 2x the working resolution (a
-real camera's full-resolution stream) in a separate small model (table, board, the cell's lights and camera), so the
-task's compiled model is never touched.
+The board truly lies ``fixture`` (m) away from where the fixture says (``calibration_fixture_mm``): that offset is
+the calibration's position error floor (the fitted camera moves with it), corner detection on a noisy render the
+rest. The calibration renders at 2x the working resolution (a real camera's full-resolution stream) in a separate
+small model (table, board, the cell's lights and camera), so the task's compiled model is never touched.
+:class:`Method` holds the levers issue 35 measured (``python -m pharmapick.bench calibration``); its defaults are the
+calibration every cell gets.
 """
 
 from __future__ import annotations
@@ -34,11 +39,25 @@ from pharmapick.sim.camera import OverheadCamera
 from pharmapick.sim.randomization import CellDraw, Randomizer
 from pharmapick.sim.state import TableGeometry
 
-__all__ = ["BOARD", "Calibration", "CalibrationRig", "rotation_error_deg"]
+__all__ = ["BOARD", "VIEWS", "Calibration", "CalibrationRig", "Method", "rotation_error_deg"]
 
 BOARD = {"squares": (9, 7), "square_m": 0.03, "marker_m": 0.022, "dictionary": "DICT_4X4_50"}
 """The ChArUco board: 9 x 7 squares of 30 mm (0.27 x 0.21 m), 22 mm markers."""
-_VIEWS = (  # board pose per view: (x, y, z above the table, roll, pitch, yaw) in m and degrees
+DESIGN_HEIGHT_M = 0.70
+"""The camera height above the table (m) :data:`VIEWS` are written for: the default cell's."""
+VIEWS = (  # board pose per view: (x, y, z above the table, roll, pitch, yaw) in m and degrees
+    (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    (0.02, 0.0, 0.06, 18.0, 0.0, 5.0),
+    (-0.02, 0.0, 0.06, -18.0, 0.0, -5.0),
+    (0.0, 0.02, 0.06, 0.0, 18.0, 10.0),
+    (0.0, 0.0, 0.21, 0.0, 0.0, 15.0),
+    (0.0, 0.0, 0.315, 8.0, -8.0, -20.0),
+)
+"""The board's poses for a camera :data:`DESIGN_HEIGHT_M` above the table; a cell whose camera is mounted higher
+or lower holds the board where the same part of its view is (x, y, z scaled by its height / 0.70: the tote's
+1.05 m raises the last view to 0.47 m). The last two (30% and 45% of the way up to the camera) are what pins the
+focal length; the board need not be whole in view (the default cell sees ~0.24 m of it at the last)."""
+LEGACY_VIEWS = (
     (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     (0.02, 0.0, 0.06, 18.0, 0.0, 5.0),
     (-0.02, 0.0, 0.06, -18.0, 0.0, -5.0),
@@ -46,8 +65,31 @@ _VIEWS = (  # board pose per view: (x, y, z above the table, roll, pitch, yaw) i
     (0.0, -0.02, 0.06, 0.0, -18.0, -10.0),
     (0.0, 0.0, 0.10, 10.0, 10.0, 30.0),
 )
+"""The six views before issue 35 (in m, the same for every camera height): at most 0.10 m above the table."""
 SCALE = 2
 """The calibration renders at this multiple of the working resolution."""
+_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 0.001)
+
+
+@dataclass(frozen=True)
+class Method:
+    """How a rig calibrates: the levers issue 35 measured; the defaults are what every cell gets."""
+
+    views: str = "raised"
+    """raised (:data:`VIEWS`, scaled to the camera's height) | legacy (:data:`LEGACY_VIEWS`, not scaled)."""
+    subpix: int = 2
+    """``cv2.cornerSubPix`` half-window (px) on the detected corners; 0: the detector's corners as they come."""
+    fit: str = "joint"
+    """joint: focal length and pose in one fit to every corner in world coordinates | per_view: the focal length
+    from ``cv2.calibrateCamera`` on the views' board frames (each view's pose free), then the pose by solvePnP."""
+    scale: int = SCALE
+    """The calibration renders at this multiple of the working resolution."""
+
+    def __post_init__(self) -> None:
+        if self.views not in ("raised", "legacy") or self.fit not in ("joint", "per_view"):
+            raise ValueError(f"calibration method: views raised|legacy, fit joint|per_view (got {self})")
+        if self.subpix < 0 or self.scale < 1:
+            raise ValueError(f"calibration method: subpix >= 0 and scale >= 1 (got {self})")
 
 
 def _board() -> cv2.aruco.CharucoBoard:
@@ -165,11 +207,22 @@ def _board_to_plate(obj: np.ndarray) -> np.ndarray:
 
 class CalibrationRig:
     """The calibration scene of one task (table, board on a mocap body, a camera and a light), built once; each
-    :meth:`calibrate` points its camera and light as the cell's and renders the views (~0.15 s a cell)."""
+    :meth:`calibrate` points its camera and light as the cell's and renders the views (~0.15-0.3 s a cell).
+    ``camera_above``: the camera's design height above the table (m), where :data:`VIEWS` are scaled to (None: the
+    height the camera is mounted at); ``method``: the levers (:class:`Method`; its defaults are the shipped ones)."""
 
-    def __init__(self, width: int, height: int, table: TableGeometry):
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        table: TableGeometry,
+        camera_above: float | None = None,
+        method: Method | None = None,
+    ):
         self.table = table
-        self.W, self.H = width * SCALE, height * SCALE
+        self.camera_above = camera_above
+        self.method = method if method is not None else Method()
+        self.W, self.H = width * self.method.scale, height * self.method.scale
         self.board = _board()
         sq = BOARD["squares"]
         img = self.board.generateImage((sq[0] * 80, sq[1] * 80), marginSize=0, borderBits=1)
@@ -188,6 +241,14 @@ class CalibrationRig:
 
     def close(self) -> None:
         self.camera.close()
+
+    def views(self, camera_above: float) -> tuple[tuple[float, ...], ...]:
+        """The board's poses (x, y, z above the table in m; roll, pitch, yaw in degrees) for a camera
+        ``camera_above`` (m) over the table (:data:`VIEWS` scaled to it; :data:`LEGACY_VIEWS` as they are)."""
+        if self.method.views == "legacy":
+            return LEGACY_VIEWS
+        k = camera_above / DESIGN_HEIGHT_M
+        return tuple((x * k, y * k, z * k, roll, pitch, yaw) for x, y, z, roll, pitch, yaw in VIEWS)
 
     def calibrate(
         self,
@@ -218,8 +279,10 @@ class CalibrationRig:
         cm.vis.headlight.specular[:] = 0.0
         fixture = np.zeros(3) if fixture is None else np.asarray(fixture, dtype=float)
         table = self.table
+        above = self.camera_above if self.camera_above is not None else float(cam_pos[2] - table.top_z)
+        views = self.views(above)
         obj_pts, img_pts, world_pts = [], [], []
-        for x, y, z, roll, pitch, yaw in _VIEWS:
+        for x, y, z, roll, pitch, yaw in views:
             q = _quat_rpy(roll, pitch, yaw)
             nominal = np.array([table.offset[0] + x, table.offset[1] + y, table.top_z + z + 0.0005])
             cd.mocap_pos[0] = nominal + fixture
@@ -228,37 +291,56 @@ class CalibrationRig:
             rgb, _, _ = self.camera.render(cd, segmentation=False, depth=False)
             if sensor is not None:
                 rgb = sensor(rgb)
-            corners, ids, _, _ = self.detector.detectBoard(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+            gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+            corners, ids, _, _ = self.detector.detectBoard(gray)
             if ids is None or len(ids) < 6:
                 continue
+            if self.method.subpix:
+                w = self.method.subpix
+                corners = cv2.cornerSubPix(gray, corners, (w, w), (-1, -1), _SUBPIX)
             obj, im = self.board.matchImagePoints(corners, ids)
             plate = _board_to_plate(obj)
             obj_pts.append(plate.astype(np.float32))
             img_pts.append(im.reshape(-1, 2).astype(np.float32))
             world_pts.append(plate @ _rot(q).T + nominal)
+        if len(obj_pts) < 3:
+            raise RuntimeError(f"calibration: the board was found in {len(obj_pts)} of {len(views)} views (need 3)")
         truth_K, truth_T = self.camera.intrinsics, self.camera.extrinsics(cd)
-        return _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, self.W, self.H)
+        return _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, self.W, self.H, self.method.fit)
 
 
-def _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, W, H) -> Calibration:
-    if len(obj_pts) < 3:
-        raise RuntimeError(f"calibration: the board was found in {len(obj_pts)} of {len(_VIEWS)} views (need 3)")
+_FLAGS = (
+    cv2.CALIB_USE_INTRINSIC_GUESS
+    | cv2.CALIB_FIX_PRINCIPAL_POINT
+    | cv2.CALIB_FIX_ASPECT_RATIO
+    | cv2.CALIB_ZERO_TANGENT_DIST
+    | cv2.CALIB_FIX_K1
+    | cv2.CALIB_FIX_K2
+    | cv2.CALIB_FIX_K3
+)
+
+
+def _estimate(obj_pts, img_pts, world_pts, truth_K, truth_T, W, H, fit: str = "joint") -> Calibration:
+    """K and T_world_cam from the detected corners (``img_pts``) of each view, in the board's frame (``obj_pts``)
+    and in world coordinates (``world_pts``: where the fixture says it holds the board); see :class:`Method`."""
     K0 = truth_K.copy()
     K0[0, 0] = K0[1, 1] = 0.5 * H / np.tan(np.radians(35.0) / 2)  # the nominal lens: the datasheet's focal length
-    flags = (
-        cv2.CALIB_USE_INTRINSIC_GUESS
-        | cv2.CALIB_FIX_PRINCIPAL_POINT
-        | cv2.CALIB_FIX_ASPECT_RATIO
-        | cv2.CALIB_ZERO_TANGENT_DIST
-        | cv2.CALIB_FIX_K1
-        | cv2.CALIB_FIX_K2
-        | cv2.CALIB_FIX_K3
-    )
-    _, K, _, _, _ = cv2.calibrateCamera(obj_pts, img_pts, (W, H), K0, np.zeros(5), flags=flags)
     wp = np.concatenate(world_pts).astype(np.float64)
     ip = np.concatenate(img_pts).astype(np.float64)
-    ok, rvec, tvec = cv2.solvePnP(wp, ip, K, None, flags=cv2.SOLVEPNP_SQPNP)
-    ok, rvec, tvec = cv2.solvePnP(wp, ip, K, None, rvec, tvec, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    if fit == "joint":
+        # One view of a non-planar target: the corners of every view in world coordinates, about their centroid
+        # (conditioning); the focal length and the pose in one least-squares fit.
+        centre = wp.mean(axis=0)
+        _, K, _, rvecs, tvecs = cv2.calibrateCamera(
+            [(wp - centre).astype(np.float32)], [ip.astype(np.float32)], (W, H), K0, np.zeros(5), flags=_FLAGS
+        )
+        rvec = rvecs[0]
+        R_cw, _ = cv2.Rodrigues(rvec)
+        tvec = tvecs[0].reshape(3, 1) - R_cw @ centre.reshape(3, 1)
+    else:
+        _, K, _, _, _ = cv2.calibrateCamera(obj_pts, img_pts, (W, H), K0, np.zeros(5), flags=_FLAGS)
+        ok, rvec, tvec = cv2.solvePnP(wp, ip, K, None, flags=cv2.SOLVEPNP_SQPNP)
+        ok, rvec, tvec = cv2.solvePnP(wp, ip, K, None, rvec, tvec, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
     proj, _ = cv2.projectPoints(wp, rvec, tvec, K, None)
     reproj = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - ip) ** 2, axis=1))))
     R_cw, _ = cv2.Rodrigues(rvec)

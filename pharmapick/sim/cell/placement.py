@@ -128,6 +128,11 @@ class ScenePlacement:
             yaws = self.model.box_yaws()
             pick.target_slot = uncovered_target(pick.target_slot, pick.rest_pos, pick.slot_size, yaws, rng)
 
+    def draw_cell(self) -> None:
+        """Write this seed's cell (and its current episode's draws) into the model without placing a scene: what a
+        calibration of the cell alone needs (``python -m pharmapick.bench calibration``)."""
+        self._draw_randomization()
+
     def _draw_randomization(self) -> PickDraw | None:
         """This episode's draws (the cell's first when the seed changed), written into the model; None: clean cell."""
         rz = self.randomizer

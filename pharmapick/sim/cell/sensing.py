@@ -15,7 +15,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from pharmapick.sim.calibration import Calibration, CalibrationRig, rotation_error_deg
+from pharmapick.sim.calibration import Calibration, CalibrationRig, Method, rotation_error_deg
 from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
@@ -63,7 +63,7 @@ class Sensing:
         self.told_error = (0.0, 0.0)
         """How far the camera perception was last told lies from the true one: (mm, degrees)."""
         self._calibrations: dict = {}
-        self._rig: CalibrationRig | None = None
+        self._rigs: dict[Method, CalibrationRig] = {}  # one per calibration method (the shipped one alone in a run)
         self._capture: dict | None = None
         self._capture_settle = -1
         self._faces: dict[int, np.ndarray] = {}
@@ -154,8 +154,18 @@ class Sensing:
 
     def _estimate(self) -> Calibration:
         """This cell's ChArUco calibration, the board in the cell's fixture, through the camera's noise."""
-        if self._rig is None:
-            self._rig = CalibrationRig(self.width, self.height, self.pick.table)
+        return self.estimate_calibration()
+
+    def estimate_calibration(self, method: Method | None = None) -> Calibration:
+        """This cell's ChArUco calibration estimated now, uncached (what ``calibration: estimate`` runs once at the
+        cell's first picture): the board in the cell's fixture, through the camera's noise, the rig's views scaled
+        to the camera's design height (``camera_above_table``). ``method``: other levers
+        (:class:`~pharmapick.sim.calibration.Method`; ``python -m pharmapick.bench calibration`` compares them)."""
+        method = method if method is not None else Method()
+        rig = self._rigs.get(method)
+        if rig is None:
+            above = float(self.cfg.camera_above_table)
+            rig = self._rigs[method] = CalibrationRig(self.width, self.height, self.pick.table, above, method)
         rz, cell, draw = self.placement.randomizer, self.placement.cell, self.placement.pick_draw
         fixture = cell.fixture if cell is not None else np.zeros(3)
         sensor = None
@@ -164,7 +174,7 @@ class Sensing:
             rng = self.seeds.cell_generator("calibration_sensor")
             draw = replace(draw, exposure=1.0, white_balance=np.ones(3))
             sensor = lambda rgb: rz.sense_rgb(rgb, draw, rng)  # noqa: E731
-        return self._rig.calibrate(self.model.m, rz, cell, fixture, sensor)
+        return rig.calibrate(self.model.m, rz, cell, fixture, sensor)
 
     def target_occluded(self) -> bool:
         """True when, in the last picture, no box of the requested drug shows a spot of its top face where the
@@ -249,9 +259,9 @@ class Sensing:
 
     def close(self) -> None:
         """Free the renderers (the camera's and the calibration rig's)."""
-        if self._rig is not None:
-            self._rig.close()
-            self._rig = None
+        for rig in self._rigs.values():
+            rig.close()
+        self._rigs.clear()
         if self.camera is not None:
             self.camera.close()
             self.camera = None
