@@ -39,7 +39,7 @@ from pharmapick.sim.camera import OverheadCamera
 from pharmapick.sim.randomization import CellDraw, Randomizer
 from pharmapick.sim.state import TableGeometry
 
-__all__ = ["BOARD", "VIEWS", "Calibration", "CalibrationRig", "Method", "rotation_error_deg"]
+__all__ = ["BOARD", "VIEWS", "Calibration", "CalibrationRig", "Method", "refine_corners", "rotation_error_deg"]
 
 BOARD = {"squares": (9, 7), "square_m": 0.03, "marker_m": 0.022, "dictionary": "DICT_4X4_50"}
 """The ChArUco board: 9 x 7 squares of 30 mm (0.27 x 0.21 m), 22 mm markers."""
@@ -95,6 +95,15 @@ class Method:
 def _board() -> cv2.aruco.CharucoBoard:
     d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, BOARD["dictionary"]))
     return cv2.aruco.CharucoBoard(BOARD["squares"], BOARD["square_m"], BOARD["marker_m"], d)
+
+
+def refine_corners(gray: np.ndarray, corners: np.ndarray, half_window: int = 2) -> np.ndarray:
+    """ChArUco corners (``CharucoDetector.detectBoard``'s, [N, 1, 2] float32) refined by ``cv2.cornerSubPix`` on
+    ``gray`` within +-``half_window`` px. OpenCV 4.12's detector puts each corner ~0.5 px right of and below the
+    true one (pixel centres at integers, as cornerSubPix and the camera model); refined, <0.01 px on a sharp
+    board image (tested)."""
+    w = int(half_window)
+    return cv2.cornerSubPix(gray, np.ascontiguousarray(corners, np.float32), (w, w), (-1, -1), _SUBPIX)
 
 
 def rotation_error_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
@@ -296,8 +305,7 @@ class CalibrationRig:
             if ids is None or len(ids) < 6:
                 continue
             if self.method.subpix:
-                w = self.method.subpix
-                corners = cv2.cornerSubPix(gray, corners, (w, w), (-1, -1), _SUBPIX)
+                corners = refine_corners(gray, corners, self.method.subpix)
             obj, im = self.board.matchImagePoints(corners, ids)
             plate = _board_to_plate(obj)
             obj_pts.append(plate.astype(np.float32))

@@ -166,6 +166,13 @@ def test_codes_bench_reads_the_printed_codes(capsys):
     assert out["read_rate"] >= 0.75 and out["scanner_rate"] >= 0.75
 
 
+def test_calibration_bench_reports_the_error_over_cells(capsys):
+    out = _bench(capsys, ["calibration", "--json", "--scene", "multi_drug", "--cells", "2", "--against-legacy"])
+    assert out["failed"] == 0 and out["views_min"] == 6 and out["method"]["fit"] == "joint"
+    assert out["position_mm_mean_max"][1] <= 1.5 and out["rotation_deg_mean_max"][1] <= 0.1
+    assert out["legacy"]["method"]["views"] == "legacy" and out["s_ratio_to_legacy"] > 0
+
+
 @pytest.mark.slow
 def test_deploy_bench_times_both_runtimes_on_the_same_frames(capsys):
     out = _bench(capsys, ["deploy", "--json", "--frames", "3", "--repeats", "2", "--warmup", "1"])
