@@ -9,7 +9,8 @@ many cells, and what a calibration costs.
 the shipped calibration, ``--views legacy --subpix 0 --fit per_view`` the one before issue 35). Figures: the
 position error (mm), rotation error (degrees) and focal-length error (%) against the simulator's truth, mean and
 max over the cells; the board fixture's own offset (the position floor); views found; seconds per calibration
-(``--against-legacy``: the calibration before issue 35 on the same cells in the same run, and the time ratio).
+(``--against-legacy``: the calibration before issue 35 on the same cells in the same run, and the time ratio;
+``--pictures``: the told camera's error at each cell's first picture, the pick's camera vibration included).
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fit", choices=("joint", "per_view"), default=default.fit, help="how K and T are fitted")
     scale = "render at this multiple of the working resolution (default %(default)s)"
     parser.add_argument("--render-scale", type=checked(int, Allowed(ge=1, le=4)), default=SCALE, help=scale)
+    pictures = "also take each cell's first picture as an evaluation does (its scene settled) and report how far the "
+    pictures += "camera perception is told then lies from the true one (the calibration and that pick's vibration)"
+    parser.add_argument("--pictures", action="store_true", help=pictures)
     legacy = "also calibrate each cell as before issue 35 (in the same run: the time ratio)"
     parser.add_argument("--against-legacy", action="store_true", help=legacy)
 
@@ -72,10 +76,20 @@ def run(args: argparse.Namespace) -> dict:
     rows = {m: [] for m in methods}
     seconds = {m: [] for m in methods}
     failed = dict.fromkeys(methods, 0)
+    told = []
+    task.sensing.calibration_method = method
     try:
         for seed in range(args.seed, args.seed + args.cells):
             task.reseed(seed)
-            task.placement.draw_cell()
+            if args.pictures:  # the evaluation's path: the scene placed, the cell calibrated at its first picture
+                task.fast_reset()
+                try:
+                    task.sensing.capture()
+                    told.append(task.sensing.told_error)
+                except RuntimeError:  # its calibration failed (counted below)
+                    pass
+            else:
+                task.placement.draw_cell()
             fixture_mm = float(np.linalg.norm(task.placement.cell.fixture) * 1000)
             for m in methods:
                 t0 = time.perf_counter()
@@ -97,6 +111,10 @@ def run(args: argparse.Namespace) -> dict:
         "first_seed": args.seed,
         **_figures(method, rows[method], seconds[method], failed[method]),
     }
+    if args.pictures:
+        t = np.array(told, dtype=float).reshape(-1, 2)
+        out["told_mm_mean_max"] = [round(float(t[:, 0].mean()), 4), round(float(t[:, 0].max()), 4)]
+        out["told_deg_mean_max"] = [round(float(t[:, 1].mean()), 4), round(float(t[:, 1].max()), 4)]
     if args.against_legacy:
         out["legacy"] = _figures(LEGACY, rows[LEGACY], seconds[LEGACY], failed[LEGACY])
         out["s_ratio_to_legacy"] = round(out["s_per_cell"] / max(out["legacy"]["s_per_cell"], 1e-9), 3)

@@ -167,8 +167,10 @@ def test_codes_bench_reads_the_printed_codes(capsys):
 
 
 def test_calibration_bench_reports_the_error_over_cells(capsys):
-    out = _bench(capsys, ["calibration", "--json", "--scene", "multi_drug", "--cells", "2", "--against-legacy"])
+    argv = ["calibration", "--json", "--scene", "multi_drug", "--cells", "2", "--against-legacy", "--pictures"]
+    out = _bench(capsys, argv)
     assert out["failed"] == 0 and out["views_min"] == 6 and out["method"]["fit"] == "joint"
+    assert 0 < out["told_mm_mean_max"][0] <= out["told_mm_mean_max"][1]  # the calibration and the pick's vibration
     assert out["position_mm_mean_max"][1] <= 1.5 and out["rotation_deg_mean_max"][1] <= 0.1
     assert out["legacy"]["method"]["views"] == "legacy" and out["s_ratio_to_legacy"] > 0
 

@@ -63,6 +63,9 @@ class Sensing:
         self.told_error = (0.0, 0.0)
         """How far the camera perception was last told lies from the true one: (mm, degrees)."""
         self._calibrations: dict = {}
+        self.calibration_method = Method()
+        """The levers ``calibration: estimate`` calibrates each cell with (the shipped ones; ``bench calibration
+        --pictures`` sets others)."""
         self._rigs: dict[Method, CalibrationRig] = {}  # one per calibration method (the shipped one alone in a run)
         self._capture: dict | None = None
         self._capture_settle = -1
@@ -154,7 +157,7 @@ class Sensing:
 
     def _estimate(self) -> Calibration:
         """This cell's ChArUco calibration, the board in the cell's fixture, through the camera's noise."""
-        return self.estimate_calibration()
+        return self.estimate_calibration(self.calibration_method)
 
     def estimate_calibration(self, method: Method | None = None) -> Calibration:
         """This cell's ChArUco calibration estimated now, uncached (what ``calibration: estimate`` runs once at the
