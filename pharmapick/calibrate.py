@@ -6,6 +6,7 @@ ChArUco board in it from several poses and estimates the camera (:mod:`pharmapic
 calibration JSON (K at the calibration's resolution, T_world_cam, the reprojection error and the error against the
 simulator's truth in mm, degrees and focal %) whole to ``out`` and prints it as one JSON line. Training and
 evaluation use such a file with ``env.randomization.calibration=PATH.json``. A bad argument is one line and exit 2.
+The error over many cells (the evaluation's): ``python -m pharmapick.bench calibration --scene tote --cells 50``.
 """
 
 from __future__ import annotations
