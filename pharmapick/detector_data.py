@@ -80,14 +80,15 @@ def render_scene(
     randomization: str = "none",
     cell_every: int = 0,
     catalogue: str = "paper",
+    input_downsample: int = 2,
 ) -> dict[str, np.ndarray]:
     """The arrays of ``OUT/<scene>.npz`` (:mod:`pharmapick.perception.detector.data`) for ``count`` episodes (see
-    :func:`labelled_frames`)."""
+    :func:`labelled_frames`), the network input at 1/``input_downsample`` of the camera's resolution."""
     from tqdm import tqdm
 
     it = labelled_frames(scene, seed, count, randomization, cell_every, catalogue)
     frames = tqdm(it, total=count, desc=f"{scene} seed {seed}", disable=not progress)
-    return scene_arrays(frames, count, 40 if scene == "tote" else MAX_PACKS)
+    return scene_arrays(frames, count, 40 if scene == "tote" else MAX_PACKS, input_downsample)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     add("--cell-every", type=nonnegative, default=0, help=every)
     catalogues = "the scenes' catalogue (generated: its train split; heldout: its held-out SKUs; default %(default)s)"
     add("--catalogue", choices=CATALOGUES, default="paper", help=catalogues)
+    resolution = "camera pixels per network input pixel: 2 (128 x 128, the default) or 1 (the full 256 x 256 picture)"
+    add("--input-downsample", type=int, choices=(1, 2), default=2, help=resolution)
     parser.add_progress_option()
     args = parser.parse_or_status(argv)
     if isinstance(args, int):
@@ -123,7 +126,16 @@ def main(argv: list[str] | None = None) -> int:
     for k, (scene, count) in enumerate(zip(args.scenes, counts, strict=True)):
         seed = args.seed + k
         t0 = time.perf_counter()
-        arrays = render_scene(scene, seed, count, not args.quiet, args.randomization, args.cell_every, args.catalogue)
+        arrays = render_scene(
+            scene,
+            seed,
+            count,
+            not args.quiet,
+            args.randomization,
+            args.cell_every,
+            args.catalogue,
+            args.input_downsample,
+        )
         np.savez_compressed(out / f"{scene}.npz", **arrays)
         visible = int((arrays["visible_px"] >= MIN_VISIBLE_PX).sum())
         meta["scenes"][scene] = {
@@ -131,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
             "randomization": args.randomization,
             "cell_every": args.cell_every,
             "catalogue": args.catalogue,
+            "input_downsample": args.input_downsample,
             "images": count,
             "visible_packs": visible,
             "seconds": round(time.perf_counter() - t0, 1),

@@ -5,8 +5,11 @@ trained on seeds 1000-1003 and validated on 2000-2002) and returns ``accuracy`` 
 right drug and IoU >= 0.5 with the pack's whole top face; a pack is visible with >= 20 unoccluded top-face pixels),
 ``target_accuracy`` (the same for the requested pack), ``median_iou`` (each visible pack's best IoU with any
 detection), ``precision`` (the share of detections that matched a pack), the accuracy on unoccluded (>= 95% of
-the top face seen) and on occluded packs, and ``images_per_s``, ``p50_ms``, ``p95_ms``: the detector call alone
-(network input, forward pass, decoding), timed per image on frames rendered before timing starts.
+the top face seen) and on occluded packs, ``mask_iou`` (mean IoU of each found pack's visible-face mask with its
+visible top face in camera pixels; ``mask_iou_median``), ``covering_recall`` / ``covering_precision`` (pairs "pack j
+lies on pack i" between found packs that :func:`pharmapick.perception.stacking.lying_on` says, against the labels)
+and ``images_per_s``, ``p50_ms``, ``p95_ms``: the
+detector call alone (network input, forward pass, decoding), timed per image on frames rendered before timing starts.
 """
 
 from __future__ import annotations
@@ -56,12 +59,36 @@ def check(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _score_covers(tally: dict, match, covers, boxes: np.ndarray, visible: np.ndarray) -> None:
+    """Add one frame's "pack j lies on pack i" pairs between found packs to ``tally``: true pairs (the labels'
+    visible faces inside the whole faces), those perception said (:func:`lying_on`) and the right ones."""
+    from pharmapick.perception.stacking import true_lying_on
+
+    slot_of = {int(d): int(s) for s, d in zip(match.slots, match.assigned, strict=True) if d >= 0}
+    faces = []
+    for b in boxes:
+        face = np.zeros(visible.shape, np.uint8)
+        if b[2] > 0 and b[3] > 0:
+            corners = cv2.boxPoints(((b[0], b[1]), (b[2], b[3]), float(np.degrees(b[4]))))
+            cv2.fillPoly(face, [np.rint(corners * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+        faces.append(face.astype(bool))
+    found = set(slot_of.values())
+    truth = {(j, i) for j, i in true_lying_on(visible, faces) if i in found and j in found}
+    said = {(slot_of[j], slot_of[i]) for i, c in enumerate(covers) if i in slot_of for j in c.on if j in slot_of}
+    tally["true"] += len(truth)
+    tally["found"] += len(truth & said)
+    tally["said"] += len(said)
+    tally["right"] += len(truth & said)
+
+
 def run(args: argparse.Namespace) -> dict:
     """Score and time the learned detector on fresh renders; returns the figures as a dict."""
     from pharmapick.detector_data import labelled_frames
+    from pharmapick.perception.depth import height_above_table
     from pharmapick.perception.detector.metrics import DetectionScore, match_frame
     from pharmapick.perception.detector.model import LearnedDetector, load_detector_net
     from pharmapick.perception.detectors import Frame
+    from pharmapick.perception.stacking import lying_on
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
@@ -81,19 +108,30 @@ def run(args: argparse.Namespace) -> dict:
         f = lf.frame  # what the detector may use (no segmentation): rgb, depth and the camera
         frames.append(Frame(rgb=f.rgb, depth=f.depth, K=f.K, T_world_cam=f.T_world_cam, table_height=f.table_height))
         drugs = np.where(lf.drugs >= 0, 0, -1) if detector.agnostic else lf.drugs  # one class: any pack
-        labels.append((lf.boxes, drugs, lf.visible_px, lf.target))
+        labels.append((lf.boxes, drugs, lf.visible_px, lf.target, lf.visible))
     for frame in frames[: args.warmup]:
         detector(frame)
     score = DetectionScore()
-    times = []
-    for frame, (boxes, drugs, visible_px, target) in zip(frames[args.warmup :], labels[args.warmup :], strict=True):
+    times, cover_times, cover = [], [], {"true": 0, "found": 0, "said": 0, "right": 0}
+    for frame, (boxes, drugs, visible_px, target, visible) in zip(
+        frames[args.warmup :], labels[args.warmup :], strict=True
+    ):
         t0 = time.perf_counter()
         dets = detector(frame)
         times.append(time.perf_counter() - t0)
-        score.add(match_frame(dets, boxes, drugs, visible_px, target))
+        match = match_frame(dets, boxes, drugs, visible_px, target, visible=visible)
+        score.add(match)
+        t0 = time.perf_counter()
+        covers = lying_on(dets, height_above_table(frame.depth, frame.table_depth()))
+        cover_times.append(time.perf_counter() - t0)
+        _score_covers(cover, match, covers, boxes, visible)
     ms = np.array(times) * 1e3
     return {
         **score.summary(),
+        "covering_recall": cover["found"] / cover["true"] if cover["true"] else None,
+        "covering_precision": cover["right"] / cover["said"] if cover["said"] else None,
+        "covering_pairs": cover["true"],
+        "covering_ms": 1e3 * float(np.mean(cover_times)) if cover_times else None,
         "images_per_s": len(times) / float(np.sum(times)),
         "p50_ms": float(np.percentile(ms, 50)),
         "p95_ms": float(np.percentile(ms, 95)),

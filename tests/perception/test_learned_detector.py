@@ -216,3 +216,46 @@ def test_bad_data_and_training_arguments_are_one_line_errors(tmp_path, capsys, c
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and message in err[0]
     assert not (tmp_path / "d").exists()
+
+
+def test_a_full_resolution_network_round_trips_and_decodes_in_camera_pixels(tmp_path):
+    """input_downsample=1: the network sees the 256 x 256 picture and predicts on 128 x 128 cells of 2 px; its shape
+    is saved beside the weights, and decoding puts a pack's box in camera pixels as at the default resolution."""
+    from pharmapick.perception.detector.model import decode, save_detector_net
+
+    net = DrugSegNet(DetectorNetConfig(n_drugs=1, input_downsample=1))
+    assert net.cfg.stride == 2 and DetectorNetConfig().stride == 4
+    save_detector_net(net, tmp_path / "full.pt")
+    again = load_detector_net(tmp_path / "full.pt")
+    assert again.cfg.input_downsample == 1
+    out = again(torch.zeros(1, 4, 256, 256, dtype=torch.uint8))
+    assert out.shape[-2:] == (128, 128)
+    for stride in (2, 4):  # one 40 x 20 px pack centred at (100.5, 60.5), its cells voting for the centre
+        n = 256 // stride
+        logits = np.zeros((2, n, n), np.float32)
+        logits[0] = 5.0
+        v, u = np.mgrid[0:n, 0:n] * stride + (stride - 1) / 2
+        inside = (np.abs(u - 100.5) < 20) & (np.abs(v - 60.5) < 10)
+        logits[1][inside] = 10.0
+        offset = np.stack([(100.5 - u) / OFFSET_SCALE_PX, (60.5 - v) / OFFSET_SCALE_PX]).astype(np.float32)
+        size = np.stack([np.full((n, n), np.log(40 / SIZE_SCALE_PX)), np.full((n, n), np.log(20 / SIZE_SCALE_PX))])
+        angle = np.stack([np.ones((n, n)), np.zeros((n, n))]).astype(np.float32)
+        (det,) = decode(logits, offset, size.astype(np.float32), angle, stride=stride)
+        assert (det.cx, det.cy, det.w, det.h) == pytest.approx((100.5, 60.5, 40, 20), abs=0.01)
+        assert det.visible_px == pytest.approx(800, rel=0.2) and det.visible_mask(256, 256).sum() == det.visible_px
+
+
+def test_the_data_set_command_renders_full_resolution_inputs(tmp_path):
+    out = tmp_path / "full"
+    argv = [str(out), "--scenes", "multi_drug", "--images", "2", "--seed", "7", "--input-downsample", "1", "--quiet"]
+    assert data_main(argv) == 0
+    with np.load(out / "multi_drug.npz") as z:
+        assert z["x"].shape == (2, 4, 256, 256) and z["cells"].shape == (2, 128, 128)
+        half = render_scene("multi_drug", 7, 2, progress=False)  # the default: half resolution, same scenes
+        np.testing.assert_array_equal(z["boxes"], half["boxes"])
+        assert set(np.unique(z["cells"][0])) == set(np.unique(half["cells"][0]))
+    data = DetectorData([out])
+    assert data.input_downsample == 1
+    t = batch_targets(data.cells, data.boxes, data.drugs)  # offsets at 2 px cells point at the packs' centres
+    off = t["reg"][..., :2][t["fg"]] * OFFSET_SCALE_PX
+    assert off.abs().max() < 60

@@ -5,11 +5,12 @@ the ``Detection`` box convention) and its visible part (the instance segmentatio
 faces and covered parts are excluded, :func:`visible_top_faces`); :meth:`LabelledFrame.from_observation` labels one
 env observation. The renders themselves come from the project's environments: ``python -m pharmapick.detector_data``.
 
-Each scene is written to ``OUT/<scene>.npz`` (:func:`scene_arrays`): ``x`` uint8 [N, 4, 128, 128] (the network
-input, see :func:`pharmapick.perception.detector.model.net_input`), ``cells`` uint8 [N, 64, 64] (slot + 1 of the
-visible top face covering each stride-4 cell's centre pixel, 0 none), ``boxes`` float32 [N, M, 5], ``drugs`` int16
-[N, M] (-1: no pack), ``visible_px`` int32 [N, M] (visible top-face pixels at camera resolution) and ``target`` int16
-[N] (the requested slot).
+Each scene is written to ``OUT/<scene>.npz`` (:func:`scene_arrays`): ``x`` uint8 [N, 4, 256 / d, 256 / d] (the
+network input at ``d`` = ``--input-downsample`` camera pixels per input pixel, 2 by default: 128 x 128, see
+:func:`pharmapick.perception.detector.model.net_input`), ``cells`` uint8 [N, 128 / d, 128 / d] (slot + 1 of the
+visible top face covering each output cell's centre pixel, cells of 2d camera pixels; 0 none), ``boxes`` float32
+[N, M, 5], ``drugs`` int16 [N, M] (-1: no pack), ``visible_px`` int32 [N, M] (visible top-face pixels at camera
+resolution) and ``target`` int16 [N] (the requested slot).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import cv2
 import numpy as np
 
 from pharmapick.perception.camera import world_to_pixel
-from pharmapick.perception.detector.model import STRIDE, net_input
+from pharmapick.perception.detector.model import INPUT_DOWNSAMPLE, net_input
 from pharmapick.perception.detectors import Frame, canonical_box
 
 __all__ = ["LabelledFrame", "scene_arrays", "top_face_corners", "true_boxes", "visible_top_faces"]
@@ -105,19 +106,24 @@ class LabelledFrame:
         )
 
 
-def scene_arrays(frames: Iterable[LabelledFrame], count: int, packs: int) -> dict[str, np.ndarray]:
-    """The arrays of ``OUT/<scene>.npz`` (module doc) for ``count`` labelled frames of at most ``packs`` packs."""
-    x = np.zeros((count, 4, 128, 128), np.uint8)
-    cells = np.zeros((count, 64, 64), np.uint8)
+def scene_arrays(
+    frames: Iterable[LabelledFrame], count: int, packs: int, input_downsample: int = INPUT_DOWNSAMPLE, side: int = 256
+) -> dict[str, np.ndarray]:
+    """The arrays of ``OUT/<scene>.npz`` (module doc) for ``count`` labelled ``side`` x ``side`` frames of at most
+    ``packs`` packs, the network input at 1/``input_downsample`` of the camera's resolution."""
+    ds = int(input_downsample)
+    stride = 2 * ds  # camera pixels per output cell
+    x = np.zeros((count, 4, side // ds, side // ds), np.uint8)
+    cells = np.zeros((count, side // stride, side // stride), np.uint8)
     boxes = np.zeros((count, packs, 5), np.float32)
     drugs = np.full((count, packs), -1, np.int16)
     vis = np.zeros((count, packs), np.int32)
     target = np.zeros(count, np.int16)
     for i, lf in enumerate(frames):
         f = lf.frame
-        x[i] = net_input(f.rgb, f.depth, f.table_depth())
-        half = STRIDE // 2
-        cells[i] = lf.visible[half::STRIDE, half::STRIDE]
+        x[i] = net_input(f.rgb, f.depth, f.table_depth(), ds)
+        half = stride // 2
+        cells[i] = lf.visible[half::stride, half::stride]
         n = len(lf.boxes)
         boxes[i, :n], drugs[i, :n], vis[i, :n], target[i] = lf.boxes, lf.drugs, lf.visible_px, lf.target
     return {"x": x, "cells": cells, "boxes": boxes, "drugs": drugs, "visible_px": vis, "target": target}

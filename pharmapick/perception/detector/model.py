@@ -52,8 +52,8 @@ __all__ = [
     "save_detector_net",
 ]
 
-STRIDE = 4  # camera pixels per output cell side
-INPUT_DOWNSAMPLE = 2  # camera pixels per network input pixel side
+INPUT_DOWNSAMPLE = 2  # camera pixels per network input pixel side (the default; DetectorNetConfig.input_downsample)
+STRIDE = 2 * INPUT_DOWNSAMPLE  # camera pixels per output cell side at the default input
 HEIGHT_SCALE_MM = 50.0  # input height channel: millimetres above the table / this
 OFFSET_SCALE_PX = 32.0  # offsets are predicted in units of this many camera pixels
 SIZE_SCALE_PX = 32.0  # log_size is log(side / this)
@@ -72,6 +72,14 @@ class DetectorNetConfig:
     """Drug classes (the catalogue's size); class 0 of the logits is background."""
     widths: tuple[int, int, int] = (16, 32, 64)
     """Channels at strides 2, 4 and 8 of the network input."""
+    input_downsample: int = INPUT_DOWNSAMPLE
+    """Camera pixels per network input pixel side: 2 (the 256 x 256 picture seen at 128 x 128) or 1 (the full
+    picture, for dense totes whose smallest packs are a few pixels wide)."""
+
+    @property
+    def stride(self) -> int:
+        """Camera pixels per output cell side (the network predicts at half its input's resolution)."""
+        return 2 * int(self.input_downsample)
 
 
 def _conv(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
@@ -128,12 +136,18 @@ def fused_for_inference(net: DrugSegNet) -> DrugSegNet:
     return fast.to(memory_format=torch.channels_last)
 
 
-def net_input(rgb: np.ndarray, depth: np.ndarray, table_depth: np.ndarray) -> np.ndarray:
-    """The network's input [4, H/2, W/2] uint8: RGB and height above the table in mm (clipped to 0-255)."""
+def net_input(
+    rgb: np.ndarray, depth: np.ndarray, table_depth: np.ndarray, downsample: int = INPUT_DOWNSAMPLE
+) -> np.ndarray:
+    """The network's input [4, H/d, W/d] uint8 (``d`` = ``downsample``): RGB and height above the table in mm
+    (clipped to 0-255)."""
     h_mm = np.clip(height_above_table(depth, table_depth) * 1000.0, 0.0, 255.0)
-    size = (rgb.shape[1] // INPUT_DOWNSAMPLE, rgb.shape[0] // INPUT_DOWNSAMPLE)
-    small_rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
-    small_h = cv2.resize(h_mm.astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    size = (rgb.shape[1] // downsample, rgb.shape[0] // downsample)
+    if downsample == 1:
+        small_rgb, small_h = rgb, h_mm.astype(np.float32)
+    else:
+        small_rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        small_h = cv2.resize(h_mm.astype(np.float32), size, interpolation=cv2.INTER_AREA)
     out = np.empty((4, size[1], size[0]), np.uint8)
     out[:3] = np.moveaxis(small_rgb, -1, 0)
     out[3] = np.rint(small_h).astype(np.uint8)
@@ -141,10 +155,11 @@ def net_input(rgb: np.ndarray, depth: np.ndarray, table_depth: np.ndarray) -> np
 
 
 @functools.lru_cache(maxsize=8)
-def cell_centres(rows: int, cols: int) -> np.ndarray:
-    """Camera-pixel (u, v) of every output cell's centre, [rows, cols, 2] float32 (cached: read-only)."""
-    half = (STRIDE - 1) / 2.0
-    v, u = np.mgrid[0:rows, 0:cols].astype(np.float32) * STRIDE + half
+def cell_centres(rows: int, cols: int, stride: int = STRIDE) -> np.ndarray:
+    """Camera-pixel (u, v) of every output cell's centre (cells of ``stride`` camera pixels), [rows, cols, 2]
+    float32 (cached: read-only)."""
+    half = (stride - 1) / 2.0
+    v, u = np.mgrid[0:rows, 0:cols].astype(np.float32) * stride + half
     out = np.stack([u, v], axis=-1)
     out.flags.writeable = False
     return out
@@ -154,20 +169,22 @@ def cell_centres(rows: int, cols: int) -> np.ndarray:
 class LearnedDetection(Detection):
     """A :class:`Detection` with the pack's visible (unoccluded) top face, as the learned detector saw it.
 
-    ``cells`` [n, 2] int (row, col) are the stride-``STRIDE`` output cells the network saw as this pack's top face:
-    the visible part (several pieces when another pack lies across this one). :meth:`visible_mask` gives it in
-    camera pixels, :meth:`visible_polygons` as outlines; ``visible_px`` is its area in camera pixels.
+    ``cells`` [n, 2] int (row, col) are the output cells (``stride`` camera pixels a side) the network saw as this
+    pack's top face: the visible part (several pieces when another pack lies across this one). :meth:`visible_mask`
+    gives it in camera pixels, :meth:`visible_polygons` as outlines; ``visible_px`` is its area in camera pixels.
     """
 
     cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int16), compare=False, repr=False)
     visible_px: int = 0
+    stride: int = field(default=STRIDE, compare=False, repr=False)
 
     def visible_mask(self, height: int, width: int) -> np.ndarray:
         """The visible top face as a bool mask [height, width] (camera pixels)."""
-        rows, cols = -(-height // STRIDE), -(-width // STRIDE)
+        s = self.stride
+        rows, cols = -(-height // s), -(-width // s)
         small = np.zeros((rows, cols), bool)
         small[self.cells[:, 0], self.cells[:, 1]] = True
-        return np.repeat(np.repeat(small, STRIDE, 0), STRIDE, 1)[:height, :width]
+        return np.repeat(np.repeat(small, s, 0), s, 1)[:height, :width]
 
     def visible_polygons(self, height: int, width: int) -> list[np.ndarray]:
         """Outlines of the visible top face (``cv2.findContours``, camera pixels, int32 [P, 2] each)."""
@@ -185,22 +202,30 @@ def decode(
     min_cells: int = 2,
     peak_radius: int = 2,
     join_radius_px: float = 14.0,
+    stride: int = STRIDE,
 ) -> list[LearnedDetection]:
-    """Packs from one frame's network output ([C, h, w] arrays): vote clustering per drug class (module doc).
+    """Packs from one frame's network output ([C, h, w] arrays, cells of ``stride`` camera pixels): vote clustering
+    per drug class (module doc).
 
-    ``min_cells``: fewest cells a pack needs; ``peak_radius``: vote peaks closer than this many cells are one;
-    ``join_radius_px``: a cell whose vote lands farther than this from every peak of its class is dropped.
+    ``min_cells``: fewest cells a pack needs (at stride 4; scaled to the same area at another stride);
+    ``peak_radius``: vote peaks closer than this many cells (at stride 4: the same camera distance at another)
+    are one; ``join_radius_px``: a cell whose vote lands farther than this from every peak of its class is dropped.
     """
+    area = (STRIDE / stride) ** 2  # cells per stride-4 cell
+    min_cells = max(1, int(round(min_cells * area)))
+    peak_radius = max(1, int(round(peak_radius * STRIDE / stride)))
     C, rows, cols = logits.shape
     cls = logits.argmax(0)
     ii, jj = np.nonzero(cls)
     if ii.size == 0:
         return []
     c = cls[ii, jj]  # class per foreground cell
-    v = cell_centres(rows, cols)[ii, jj] + offset[:, ii, jj].T * OFFSET_SCALE_PX  # its pack-centre vote, camera px
+    v = (
+        cell_centres(rows, cols, stride)[ii, jj] + offset[:, ii, jj].T * OFFSET_SCALE_PX
+    )  # its pack-centre vote, camera px
     # Vote maps of all classes at once: [rows, cols, C] (OpenCV filters channels independently).
-    vr = np.clip((v[:, 1] // STRIDE).astype(np.int64), 0, rows - 1)
-    vc = np.clip((v[:, 0] // STRIDE).astype(np.int64), 0, cols - 1)
+    vr = np.clip((v[:, 1] // stride).astype(np.int64), 0, rows - 1)
+    vc = np.clip((v[:, 0] // stride).astype(np.int64), 0, cols - 1)
     acc = np.bincount((vr * cols + vc) * C + c, minlength=rows * cols * C).astype(np.float32).reshape(rows, cols, C)
     acc = cv2.GaussianBlur(acc, (5, 5), 1.0)
     kernel = np.ones((2 * peak_radius + 1, 2 * peak_radius + 1), np.uint8)
@@ -209,7 +234,7 @@ def decode(
     pr, pc, pk = np.nonzero(peak)
     if pr.size == 0:
         return []
-    peaks = cell_centres(rows, cols)[pr, pc]
+    peaks = cell_centres(rows, cols, stride)[pr, pc]
     # Each cell joins the nearest peak of its own class within join_radius_px.
     d = np.linalg.norm(v[:, None, :] - peaks[None], axis=-1)
     d[c[:, None] != pk[None, :]] = np.inf
@@ -246,7 +271,8 @@ def decode(
                 drug=drug,
                 confidence=float(p_drug[t, drug]),
                 cells=groups[k],
-                visible_px=int(n[k]) * STRIDE * STRIDE,
+                visible_px=int(n[k]) * stride * stride,
+                stride=stride,
             )
         )
     out.sort(key=lambda det: -det.visible_px)
@@ -312,7 +338,8 @@ def save_detector_net(net: DrugSegNet, path: str | Path, provenance: dict | None
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({k: v.detach().cpu() for k, v in net.state_dict().items()}, path)
-    meta = {"net": {"n_drugs": net.cfg.n_drugs, "widths": list(net.cfg.widths)}, **(provenance or {})}
+    shape = {"n_drugs": net.cfg.n_drugs, "widths": list(net.cfg.widths), "input_downsample": net.cfg.input_downsample}
+    meta = {"net": shape, **(provenance or {})}
     path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
@@ -331,7 +358,12 @@ def load_detector_net(path: str | Path | None = None) -> DrugSegNet:
     if not meta_path.is_file():
         raise FileNotFoundError(f"{str(meta_path)!r} (the network's shape, written beside the weights) not found")
     meta = json.loads(meta_path.read_text())["net"]
-    net = DrugSegNet(DetectorNetConfig(n_drugs=int(meta["n_drugs"]), widths=tuple(meta["widths"])))
+    shape = DetectorNetConfig(
+        n_drugs=int(meta["n_drugs"]),
+        widths=tuple(meta["widths"]),
+        input_downsample=int(meta.get("input_downsample", INPUT_DOWNSAMPLE)),  # weights before it: 2
+    )
+    net = DrugSegNet(shape)
     net.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
     return net.eval()
 
@@ -407,11 +439,11 @@ class LearnedDetector:
             with torch.inference_mode():
                 out = self._forward(torch.from_numpy(x)[None])
         parts = [p[0].numpy() for p in self.net.split(out)]
-        return decode(*parts, **self.decode_kwargs)
+        return decode(*parts, stride=self.net.cfg.stride, **self.decode_kwargs)
 
     def __call__(self, frame: Frame) -> list[LearnedDetection]:
         """Detect every visible pack of a frame."""
         table = self._table_depth(frame)
         if table is None:
             return []
-        return self.detect_input(net_input(frame.rgb, frame.depth, table))
+        return self.detect_input(net_input(frame.rgb, frame.depth, table, self.net.cfg.input_downsample))

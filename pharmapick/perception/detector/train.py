@@ -93,6 +93,11 @@ class DetectorData:
     def __len__(self) -> int:
         return len(self.x)
 
+    @property
+    def input_downsample(self) -> int:
+        """Camera pixels per network input pixel of these frames (2: 128 x 128 inputs, 1: the full picture)."""
+        return IMAGE_SIDE // int(self.x.shape[-1])
+
 
 def _transform(x, cells, boxes, k: int):
     """The k-th of the 8 symmetries of the square (bit 0: flip u, bit 1: flip v, bit 2: transpose)."""
@@ -134,12 +139,13 @@ def _photometric(x: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
 def batch_targets(cells: torch.Tensor, boxes: torch.Tensor, drugs: torch.Tensor) -> dict[str, torch.Tensor]:
     """Per-cell targets from the cell map [B, h, w] (slot + 1), boxes [B, M, 5] and drugs [B, M]."""
     B, h, w = cells.shape
+    stride = IMAGE_SIDE // w  # camera pixels per cell
     fg = cells > 0
     slot = (cells - 1).clamp(min=0)
     b_idx = torch.arange(B).view(B, 1, 1).expand_as(cells)
     cls = torch.where(fg, drugs[b_idx, slot] + 1, torch.zeros_like(cells))
     box = boxes[b_idx, slot]  # [B, h, w, 5]
-    centres = torch.from_numpy(cell_centres(h, w).copy())  # the cached array is read-only
+    centres = torch.from_numpy(cell_centres(h, w, stride).copy())  # the cached array is read-only
     offset = (box[..., :2] - centres) / OFFSET_SCALE_PX
     log_size = torch.log(box[..., 2:4].clamp(min=1.0) / SIZE_SCALE_PX)
     angle = torch.stack([torch.cos(2 * box[..., 4]), torch.sin(2 * box[..., 4])], -1)
@@ -159,7 +165,7 @@ def detector_loss(net: DrugSegNet, out: torch.Tensor, targets: dict[str, torch.T
 def agnostic_net(net: DrugSegNet) -> DrugSegNet:
     """A one-class copy of a per-drug network: the same layers, its class head's background logit kept and its drug
     logits averaged into the one pack logit (a start for fine-tuning a class-agnostic detector)."""
-    out = DrugSegNet(DetectorNetConfig(n_drugs=1, widths=net.cfg.widths))
+    out = DrugSegNet(DetectorNetConfig(n_drugs=1, widths=net.cfg.widths, input_downsample=net.cfg.input_downsample))
     state = {k: v for k, v in net.state_dict().items() if not k.startswith("head.")}
     n = 1 + net.cfg.n_drugs
     w, b = net.head.weight.data, net.head.bias.data
@@ -293,7 +299,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: --init: {' '.join(str(err).split()) or type(err).__name__}", file=sys.stderr)
             return 2
     else:
-        net = DrugSegNet(DetectorNetConfig(n_drugs=1 if args.agnostic else len(Catalogue()), widths=tuple(args.widths)))
+        n_drugs = 1 if args.agnostic else len(Catalogue())
+        net = DrugSegNet(DetectorNetConfig(n_drugs=n_drugs, widths=tuple(args.widths)))
+    if val is not None and val.input_downsample != data.input_downsample:
+        print("error: --val: its frames are at another network input resolution than the data's", file=sys.stderr)
+        return 2
+    # The layers do not depend on the input's resolution: weights of one resolution start a training at another.
+    net.cfg.input_downsample = data.input_downsample
     if args.agnostic:
         data.agnostic()
         if val is not None:
