@@ -1,5 +1,5 @@
-"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|deploy [--json] ...``: speed,
-accuracy, disk, printed-code reads, the planner's latency.
+"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|identity|deploy [--json]
+...``: speed, accuracy, disk, printed-code reads, the pack identity chooses, the planner's latency.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -16,6 +16,7 @@ from pharmapick.bench import deploy as deploy_bench
 from pharmapick.bench import detector as detector_bench
 from pharmapick.bench import disk as disk_bench
 from pharmapick.bench import env as env_bench
+from pharmapick.bench import identity as identity_bench
 from pharmapick.bench import learner as learner_bench
 from pharmapick.bench import perception as perception_bench
 from pharmapick.bench import physics as physics_bench
@@ -30,6 +31,7 @@ BENCHES = {
     "collect": collect_bench,
     "disk": disk_bench,
     "codes": codes_bench,
+    "identity": identity_bench,
     "deploy": deploy_bench,
 }
 

@@ -175,3 +175,14 @@ def test_deploy_bench_times_both_runtimes_on_the_same_frames(capsys):
         assert r["calls"] == 6 and 0 < r["p50_ms"] <= r["p95_ms"]
         assert {"perception_p50_ms", "policy_p50_ms", "mapping_p50_ms"} <= set(r)
     assert out["same_choice"] == 3 and out["faster"] in ("torch", "onnxruntime")
+
+
+def test_identity_bench_scores_the_pack_perception_chooses(capsys):
+    """Separated packs of the generated catalogue, exact boxes: every chosen pack is of the requested SKU, none
+    expired, and each request's perception status is counted."""
+    argv = ["identity", "--json", "--scene", "multi_drug", "--requests", "4", "--detector", "oracle"]
+    out = _bench(capsys, [*argv, "--randomization", "none", "--seed", "3"])
+    assert out["requests"] == 4 and sum(out["reasons"].values()) == 4
+    assert out["chosen"] >= 3 and out["chosen_right_sku"] == 1.0 and out["chosen_expired"] == 0
+    assert out["uncovered_requests"] == 4 and out["code_unread_uncovered"] <= 0.25
+    assert out["wrong_sku_chosen"] == [] and out["perception_ms"] > 0

@@ -61,6 +61,8 @@ class DetectorData:
                 with np.load(f) as z:
                     for k in ("x", "cells", "boxes", "drugs", "visible_px", "target"):
                         parts.setdefault(k, []).append(z[k][:limit])
+        if len({a.shape[-1] for a in parts["x"]}) > 1:
+            raise ValueError("the data folders hold frames at different network input resolutions (--input-downsample)")
         packs = max(a.shape[1] for a in parts["boxes"])  # a tote's files hold more packs per frame: pad the rest
         for key, fill in (("boxes", 0), ("drugs", -1), ("visible_px", 0)):
             parts[key] = [
@@ -289,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         data = DetectorData(args.data, args.limit)
         val = DetectorData([args.val]) if args.val else None
-    except FileNotFoundError as err:
+    except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     if args.init is not None:
