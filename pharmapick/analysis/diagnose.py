@@ -177,12 +177,21 @@ def main(argv: list[str] | None = None) -> int:
         env.close()
         bound_env.close()
     if table:
-        keys = list(report["all"])
-        print(f"{'drug':22s} " + " ".join(f"{k[:12]:>12s}" for k in keys), file=sys.stderr)
-        for drug, row in report.items():
-            print(f"{drug:22s} " + " ".join(f"{row[k]:>12}" for k in keys), file=sys.stderr)
+        print(format_table(report), file=sys.stderr)
     print(json.dumps({"checkpoint": str(job.ckpt_dir), "episodes": episodes, "per_drug": report}))
     return 0
+
+
+def format_table(report: dict[str, dict]) -> str:
+    """The per-drug report as a text table: one row per drug, each column as wide as its name or widest value."""
+    keys = list(report["all"])
+    cells = {drug: [f"{row[k]}" for k in keys] for drug, row in report.items()}
+    widths = [max(len(k), *(len(c[i]) for c in cells.values())) for i, k in enumerate(keys)]
+    first = max(4, *(len(d) for d in cells))
+    lines = [f"{'drug':{first}s} " + " ".join(f"{k:>{w}s}" for k, w in zip(keys, widths, strict=True))]
+    for drug, row in cells.items():
+        lines.append(f"{drug:{first}s} " + " ".join(f"{c:>{w}s}" for c, w in zip(row, widths, strict=True)))
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ The loop is the paper's Table 1 (self-learning DDPG with detection constraints),
 from __future__ import annotations
 
 import contextlib
+import logging
 import random
 from collections.abc import Sequence
 from pathlib import Path
@@ -32,8 +33,11 @@ from pharmapick.training.factories import make_eval_policy, make_pick_env, make_
 from pharmapick.training.replay import learner_batch, make_replay_buffer, replay_record
 from pharmapick.training.resume import run_workers
 from pharmapick.training.run import Run, TrainResult
-from pharmapick.training.setup_checks import preflight
+from pharmapick.training.run_outputs import plain_library_logs
+from pharmapick.training.setup_checks import learning_problem, preflight
 from pharmapick.validation import require_valid
+
+_LOG = logging.getLogger("pharmapick.train")
 
 __all__ = ["TrainResult", "train"]
 
@@ -62,7 +66,10 @@ def train(cfg: TrainConfig, run_dir: str | Path, overrides: Sequence[str] = ()) 
     and into the MCAP metadata. ``overrides``: the command-line overrides, for the run's provenance."""
     require_valid(cfg)  # the one check of the composed config (a ConfigError names the key); builders trust it
     run_dir = Path(run_dir)
+    plain_library_logs()  # no colour codes in a redirected console
     resume_from = preflight(cfg, run_dir)  # a missing package or cluster, a checkpoint that does not fit: no write
+    if (problem := learning_problem(cfg)) is not None:
+        _LOG.warning("this run learns nothing: %s", problem)
     cfg = run_workers(cfg, resume_from)  # ``auto`` becomes a count: the checkpoint's when resuming, else this machine's
     with _process_state(cfg.trainer.threads):
         return _train(cfg, run_dir, resume_from, overrides)

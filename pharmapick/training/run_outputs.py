@@ -42,6 +42,7 @@ __all__ = [
     "make_recorder",
     "MissingPackage",
     "missing_logger_package",
+    "plain_library_logs",
     "write_provenance",
 ]
 
@@ -87,6 +88,23 @@ def write_provenance(run_dir: Path, config: str, overrides: list[str]) -> dict:
 
 class MissingPackage(ImportError):
     """An optional package a chosen option needs is not installed (the message says what to pip install)."""
+
+
+def plain_library_logs(stream=None) -> bool:
+    """TorchRL's console handler colours its lines with ANSI escape codes; where the console is not a terminal (a
+    redirected ``train.py > log``, a CI log, a launcher's file) they are plain lines. Returns whether it changed."""
+    import logging
+    import sys
+
+    stream = sys.stdout if stream is None else stream
+    if getattr(stream, "isatty", lambda: False)():
+        return False
+    changed = False
+    for handler in logging.getLogger("torchrl").handlers:
+        if type(handler.formatter).__name__ == "_CustomFormatter":  # TorchRL's coloured one
+            handler.setFormatter(logging.Formatter("%(asctime)s [%(name)s][%(levelname)s] %(message)s"))
+            changed = True
+    return changed
 
 
 def missing_logger_package(backend: str) -> str | None:

@@ -13,7 +13,25 @@ from pharmapick.training.config import TrainConfig
 from pharmapick.training.resume import check_resumable, find_resume
 from pharmapick.training.run_outputs import MissingPackage, missing_logger_package
 
-__all__ = ["preflight"]
+__all__ = ["preflight", "learning_problem"]
+
+
+def learning_problem(cfg: TrainConfig) -> str | None:
+    """Why a valid run would learn nothing (not an error: a smoke run may want it; the training loop logs it as a
+    warning), or None: every attempt is a random warm-up one, or the replay never holds a batch."""
+    t = cfg.trainer
+    if t.total_attempts <= t.warmup_attempts:
+        return (
+            f"trainer.total_attempts={t.total_attempts} <= trainer.warmup_attempts={t.warmup_attempts}: every attempt "
+            "acts at random and no update is made, the policy learns nothing (raise total_attempts or lower "
+            "warmup_attempts)"
+        )
+    if t.total_attempts < t.batch_size:
+        return (
+            f"trainer.total_attempts={t.total_attempts} < trainer.batch_size={t.batch_size}: the replay never holds "
+            "a batch, no update is made (raise total_attempts or lower batch_size)"
+        )
+    return None
 
 
 def preflight(cfg: TrainConfig, run_dir: str | Path | None = None) -> Path | None:

@@ -88,3 +88,16 @@ def test_compare_pools_dispensed_and_caught_and_reads_older_results():
     f = _fresh_summary([{"fresh": new}, {"fresh": old}])
     assert f["mispicks"] == 8 and f["dispensed_mispicks"] == 1 + 3 and f["caught_mispicks"] == 4
     assert f["target_occluded"] == 5
+
+
+def test_the_diagnose_table_keeps_every_column_name_whole():
+    from pharmapick.analysis.diagnose import format_table
+
+    report = {
+        "all": {"bound_success": 0.95, "success": 0.9, "n": 400},
+        "insulin_pen_kit": {"bound_success": 0.5, "success": 0.25, "n": 40},
+    }
+    header, *rows = format_table(report).splitlines()
+    assert header.split() == ["drug", "bound_success", "success", "n"]
+    assert rows[1].split() == ["insulin_pen_kit", "0.5", "0.25", "40"]
+    assert len({len(line) for line in (header, *rows)}) == 1  # aligned columns

@@ -68,3 +68,36 @@ def test_a_failing_run_closes_every_part_in_order(tmp_path: Path, tiny, monkeypa
     assert not multiprocessing.active_children()  # the evaluation worker stopped
     log = read_log(run_dir / "episodes.mcap")  # closed: the episode log reads to its end
     assert [e.episode for e in log.episodes if e.phase == "train"] == list(range(16))
+
+
+def test_a_run_that_cannot_learn_says_why():
+    """Shorter than the warm-up, or than one replay batch: a warning names the settings; a normal run says nothing."""
+    from pharmapick.training.config import TrainConfig
+    from pharmapick.training.setup_checks import learning_problem
+
+    cfg = TrainConfig()
+    assert learning_problem(cfg) is None
+    cfg.trainer.total_attempts = 64
+    assert "trainer.total_attempts=64 <= trainer.warmup_attempts=160" in learning_problem(cfg)
+    cfg.trainer.warmup_attempts, cfg.trainer.batch_size = 0, 128
+    assert "trainer.batch_size=128" in learning_problem(cfg)
+
+
+def test_torchrl_lines_are_plain_where_the_console_is_not_a_terminal():
+    import io
+    import logging
+
+    import torchrl  # noqa: F401 (its console handler)
+
+    from pharmapick.training.run_outputs import plain_library_logs
+
+    handler = logging.getLogger("torchrl").handlers[0]
+    before = handler.formatter
+    try:
+        plain_library_logs(io.StringIO())
+        record = logging.LogRecord("torchrl", logging.INFO, __file__, 1, "collector started", None, None)
+        line = handler.format(record)
+        assert "collector started" in line and "\033[" not in line
+        assert plain_library_logs(io.StringIO()) is False  # already plain
+    finally:
+        handler.setFormatter(before)
