@@ -22,6 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from pharmapick.bench import stage
 from pharmapick.resources import repository_root
 
 ROOT = repository_root()
@@ -84,6 +85,7 @@ def run(args: argparse.Namespace) -> dict:
         run_dir = Path(tmp) / "run"
         cmd = [sys.executable, str(ROOT / "train.py"), f"trainer.total_attempts={args.attempts}"]
         cmd += ["trainer.progress=false", f"hydra.run.dir={run_dir}", *args.overrides]
+        stage(f"train.py for {args.attempts} attempts in a temporary run directory, then its files are measured")
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=os.environ.copy())
         if proc.returncode != 0:
             raise SystemExit(f"error: train.py failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")

@@ -36,6 +36,7 @@ from pathlib import Path
 import torch
 
 from pharmapick.agents import ALGOS
+from pharmapick.bench import stage
 from pharmapick.resources import config_dir, repository_root
 from pharmapick.training.config import CollectorConfig, TrainConfig, TrainerConfig
 from pharmapick.validation import Allowed, checked, option
@@ -196,11 +197,14 @@ def run(args: argparse.Namespace) -> dict:
         agent = make_training_agent(cfg, env)
     finally:
         env.close()
+    stage(f"collecting {args.collect_attempts} attempts with {args.workers} workers")
     collect_aps, batches = collect(cfg, agent, args.collect_attempts)
+    stage(f"timing {args.updates} updates of batch {args.batch_size} on one thread")
     out = {"algo": args.algo, "batch_size": args.batch_size, "threads": 1, **time_updates(cfg, agent, batches, args)}
     out["collect_attempts_per_s"] = round(collect_aps, 2)
     out["workers"] = args.workers
     if args.attempts > 0:
+        stage(f"train.py end to end: {args.attempts} attempts")
         train_aps = _train(args, args.overrides)
         out["train_attempts_per_s"] = round(train_aps, 2)
         out["ratio"] = round(train_aps / collect_aps, 3)
