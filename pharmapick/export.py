@@ -8,8 +8,10 @@
   and ``q`` [K] (the critic's Q(c, mu(c)), the ranking score), in the networks evaluation acts with;
 * ``detector.onnx`` with ``detector.pt`` / ``detector.json`` (the learned detector: its input scaling and batch
   norms inside the graph; uint8 RGB-D input of any size), when the policy plans with the learned detector;
-* ``manifest.json``: the catalogue, the crop and action-mapping settings, the image size, the algorithm and the
-  networks it acts with, the training config, package versions, the source, and the sha256 of every file.
+* ``manifest.json``: the catalogue, how the policy tells packs apart (``identity``: ``by`` ``code`` for a policy
+  trained on coded stock, catalogue=generated, with its GTIN table, name -> GTIN), the crop and action-mapping
+  settings, the image size, the algorithm and the networks it acts with, the training config, package versions,
+  the source, and the sha256 of every file.
 
 Each graph is checked against torch before it is written (largest difference <= 1e-4 on random crops); the
 directory's files are written whole (temporary names, then renames; the manifest last), so a crash leaves no
@@ -28,7 +30,7 @@ import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from pharmapick.deploy.pack import write_whole
+from pharmapick.deploy.pack import identity_info, write_whole
 from pharmapick.perception.detector.export import quiet_exporter
 from pharmapick.recording.writer import package_versions
 
@@ -119,6 +121,7 @@ def export(checkpoint: str | Path, out: str | Path) -> dict:
         "eval_networks": planner.eval_networks,
         "detector": planner.detector_name,
         "catalogue": planner.catalogue.names,
+        "identity": identity_info(planner.catalogue, planner.source.config, gtins=planner.coded),
         "image_size": list(planner.image_size),
         "crop": {
             "crop_size": p.crop_size,

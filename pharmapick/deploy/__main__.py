@@ -3,7 +3,9 @@
 * ``plan --rgb RGB --depth DEPTH --camera CAMERA.json --drug NAME [--top-k 5] [--checkpoint PATH | --pack DIR |
   --export DIR] [--device cpu|cuda|auto] [--resize]``: print the plan's JSON (frames in the format of
   :mod:`pharmapick.deploy.frames`; the shipped policy by default; ``--resize`` rescales a frame of another size and
-  its K to the policy's);
+  its K to the policy's); coded stock (a policy trained on ``catalogue=generated``) adds ``--hires F_hires.png
+  --manifest F_manifest.json [--scale S] [--today YYYY-MM-DD]`` (the full-resolution sensor, the tote's SKUs and the
+  dispensing date; the scale from the camera JSON's ``hires_scale`` by default, today from the manifest's);
 * ``replay --mcap FILE [--phase eval|train|all] [--episodes N] [--out FILE.jsonl] [policy options]``: run the
   planner over a recorded episode log's frames (the camera as the policy knew it rides in each ``/grasp`` message)
   and compare its best grasp with what the policy did there: the same candidate, and the pose's distance. Evaluation
@@ -13,7 +15,8 @@
   no optimisers or replay) with the evaluation's figures beside it;
 * ``frames --out DIR [--count N] [--seed S] [--pack DIR | --checkpoint PATH] [key=value ...]``: render frames of the
   simulated cell (the policy's own training cell, with train.py overrides) in the frame format, with
-  ``frames.json`` listing each frame's requested drug (this command needs the simulator).
+  ``frames.json`` listing each frame's requested drug (this command needs the simulator); a cell of coded stock
+  (``catalogue=generated``) also writes each frame's ``_hires.png`` and ``_manifest.json``.
 """
 
 from __future__ import annotations
@@ -50,12 +53,20 @@ def _policy_args(p: argparse.ArgumentParser, export: bool = True) -> None:
 def _plan(args) -> int:
     from pharmapick.deploy.frames import load_frame, resize_frame
 
-    frame = load_frame(args.rgb, args.depth, args.camera)
+    frame = load_frame(args.rgb, args.depth, args.camera, args.hires, args.manifest)
     planner = _planner(args)
     rgb, depth, K = frame.rgb, frame.depth, frame.K
     if args.resize and rgb.shape[:2] != planner.image_size:
         rgb, depth, K = resize_frame(rgb, depth, K, planner.image_size)
-    plan = planner.plan(rgb, depth, K, frame.T_world_cam, args.drug, top_k=args.top_k, table_height=frame.table_height)
+        frame.scale = None  # the hires image's ratio to the rescaled picture
+    coded = frame.coded()
+    if args.scale is not None:
+        coded["scale"] = args.scale
+    if args.today is not None:
+        coded["today"] = args.today
+    plan = planner.plan(
+        rgb, depth, K, frame.T_world_cam, args.drug, top_k=args.top_k, table_height=frame.table_height, **coded
+    )
     print(json.dumps(plan.to_dict()))
     return 0
 
@@ -148,7 +159,7 @@ def _frames(args, overrides: list[str]) -> int:
     listing = []
     for i, (f, drug) in enumerate(render_frames(config, args.count, args.seed, overrides)):
         name = f"frame_{i:04d}"
-        save_frame(args.out, name, f.rgb, f.depth, f.K, f.T_world_cam, f.table_height)
+        save_frame(args.out, name, f.rgb, f.depth, f.K, f.T_world_cam, f.table_height, **f.coded())
         listing.append({"frame": name, "drug": drug, "seed": args.seed + i})
     (Path(args.out) / "frames.json").write_text(json.dumps(listing, indent=1) + "\n")
     print(f"{args.count} frames in {args.out}")
@@ -166,6 +177,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--drug", required=True)
     p.add_argument("--top-k", type=int, default=5)
     p.add_argument("--resize", action="store_true", help="rescale a frame of another size (and K) to the policy's")
+    p.add_argument("--hires", help="coded stock: the full-resolution sensor image (PNG or .npy)")
+    p.add_argument("--scale", type=int, help="coded stock: sensor pixels per picture pixel (default: the camera's)")
+    p.add_argument("--manifest", help="coded stock: the tote's manifest JSON (its SKUs and today)")
+    p.add_argument("--today", help="coded stock: the dispensing date, YYYY-MM-DD (default: the manifest's)")
     _policy_args(p)
     r = sub.add_parser("replay", help="plan over a recorded log's frames and compare with what the policy did")
     r.add_argument("--mcap", required=True, help="an episodes.mcap (or a directory of episode logs)")

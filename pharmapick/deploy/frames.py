@@ -8,7 +8,15 @@ A frame is three files:
 * ``camera``: a JSON object with ``K`` (3x3 intrinsics, pixels; or ``fx``, ``fy``, ``cx``, ``cy``),
   ``T_world_cam`` (4x4 world-from-camera, OpenCV camera axes: x right, y down, z forward), optionally
   ``depth_scale`` (metres per depth PNG unit, default 0.001) and ``table_height`` (the table plane's world z in
-  metres; without it a plane is fitted to the depth).
+  metres; without it a plane is fitted to the depth), and with a ``hires`` image its ``hires_scale``.
+
+Coded stock (a policy trained on ``catalogue=generated``, :mod:`pharmapick.deploy.coded`) adds two files:
+
+* ``hires``: the overhead camera's full-resolution sensor, a PNG (or ``.npy`` uint8 [s*H, s*W, 3]) of
+  ``hires_scale`` = s times the picture's pixels per side (3328 x 3328 for the simulated tote's 256 x 256 picture,
+  ~15 MB as PNG), from which the packs' codes are read;
+* ``manifest``: a JSON object ``{"today": "YYYY-MM-DD", "skus": [{"name", "gtin", "size_mm"}, ...]}``, the SKUs the
+  tote holds and the dispensing date.
 
 :func:`save_frame` writes the format (``python -m pharmapick.deploy frames`` renders sample frames from the
 simulated cell with it), :func:`load_frame` reads it, :func:`resize_frame` rescales a frame and its K.
@@ -32,6 +40,7 @@ __all__ = [
     "render_frames",
     "resize_frame",
     "save_frame",
+    "tile_sensor",
 ]
 
 DEFAULT_DEPTH_SCALE = 0.001
@@ -47,6 +56,18 @@ class CameraFrame:
     K: np.ndarray
     T_world_cam: np.ndarray
     table_height: float | None = None
+    hires: np.ndarray | None = None
+    """Coded stock: the full-resolution sensor, uint8 [scale*H, scale*W, 3] RGB."""
+    scale: int | None = None
+    """Coded stock: the sensor's pixels per picture pixel (per side)."""
+    manifest: dict | None = None
+    """Coded stock: the tote's manifest, ``{"today": ..., "skus": [...]}``."""
+
+    def coded(self) -> dict:
+        """The keyword arguments of :meth:`~pharmapick.deploy.GraspPlanner.plan` for coded stock (none without)."""
+        if self.hires is None and self.manifest is None:
+            return {}
+        return {"hires": self.hires, "scale": self.scale, "manifest": self.manifest}
 
     @classmethod
     def from_observation(cls, obs) -> tuple[CameraFrame, int]:
@@ -61,8 +82,9 @@ def render_frames(
     config: dict, count: int, seed: int, overrides: list[str] | tuple[str, ...] = ()
 ) -> list[tuple[CameraFrame, str]]:
     """``count`` frames of a policy's own simulated cell (its training config with train.py ``overrides``), on the
-    evaluation seeds ``seed, seed + 1, ...``, each with the requested drug's name. Needs the simulator (imported here
-    only)."""
+    evaluation seeds ``seed, seed + 1, ...``, each with the requested drug's name. A cell of coded stock
+    (``catalogue=generated``) also gives each frame its full-resolution sensor and the tote's manifest. Needs the
+    simulator (imported here only)."""
     from pharmapick.analysis.evaluate import build_config
     from pharmapick.training.factories import make_pick_env
 
@@ -73,10 +95,41 @@ def render_frames(
         for i in range(count):
             env.set_seed(seed + i)
             frame, drug = CameraFrame.from_observation(env.reset())
+            if env.base_env.task.codes:
+                coded_frame(frame, env.base_env)
             frames.append((frame, names[drug]))
         return frames
     finally:
         env.close()
+
+
+def coded_frame(frame: CameraFrame, base_env) -> CameraFrame:
+    """Attach the simulated cell's full sensor (its code camera's windows, tiled) and the tote's manifest (the
+    distinct SKUs of its packs, the cell's today) to ``frame`` (a frame of ``base_env`` as it is now)."""
+    task = base_env.task
+    stock, pick, catalogue = task.stock, task.pick, base_env.catalogue
+    H, W = frame.rgb.shape[:2]
+    frame.scale = int(stock.code_scale)
+    frame.hires = tile_sensor(stock.code_view, H * frame.scale, W * frame.scale)
+    skus = sorted({int(k) for k in pick.slot_drugs})
+    frame.manifest = {
+        "today": str(pick.today),
+        "skus": [
+            {"name": catalogue[k].name, "gtin": catalogue[k].gtin, "size_mm": list(catalogue[k].size_mm)} for k in skus
+        ],
+    }
+    return frame
+
+
+def tile_sensor(view, height: int, width: int, tile: int = 1024) -> np.ndarray:
+    """The whole ``height`` x ``width`` sensor of a window callback (``view(u0, v0, w, h, 1)``), read in windows of
+    at most ``tile`` pixels per side."""
+    out = np.zeros((height, width, 3), np.uint8)
+    for v in range(0, height, tile):
+        for u in range(0, width, tile):
+            w, h = min(tile, width - u), min(tile, height - v)
+            out[v : v + h, u : u + w] = view(u, v, w, h, 1)
+    return out
 
 
 def decode_rgb(data: bytes, name: str = "rgb") -> np.ndarray:
@@ -158,23 +211,40 @@ def parse_camera(obj: dict) -> tuple[np.ndarray, np.ndarray, float, float | None
     return K, T, scale, table
 
 
-def load_frame(rgb: str | Path, depth: str | Path, camera: str | Path) -> CameraFrame:
-    """Read a frame from its three files (see the module docstring)."""
-    for p in (rgb, depth, camera):
-        if not Path(p).is_file():
+def load_frame(
+    rgb: str | Path,
+    depth: str | Path,
+    camera: str | Path,
+    hires: str | Path | None = None,
+    manifest: str | Path | None = None,
+) -> CameraFrame:
+    """Read a frame from its three files, and for coded stock its ``hires`` image and tote ``manifest`` (see the
+    module docstring; the hires image's scale is the camera's ``hires_scale``, else its size's ratio to rgb's)."""
+    for p in (rgb, depth, camera, hires, manifest):
+        if p is not None and not Path(p).is_file():
             raise FileNotFoundError(f"{p} not found")
-    try:
-        cam = json.loads(Path(camera).read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{camera} is not valid JSON ({err.msg} at line {err.lineno})") from None
+    cam = _json_file(camera)
     K, T, scale, table = parse_camera(cam)
-    return CameraFrame(
+    frame = CameraFrame(
         decode_rgb(Path(rgb).read_bytes(), str(rgb)),
         decode_depth(Path(depth).read_bytes(), scale, str(depth)),
         K,
         T,
         table,
     )
+    if hires is not None:
+        frame.hires = decode_rgb(Path(hires).read_bytes(), str(hires))
+        frame.scale = cam.get("hires_scale")
+    if manifest is not None:
+        frame.manifest = _json_file(manifest)
+    return frame
+
+
+def _json_file(path: str | Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path} is not valid JSON ({err.msg} at line {err.lineno})") from None
 
 
 def encode_depth_png(depth: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> bytes:
@@ -199,21 +269,36 @@ def save_frame(
     T_world_cam: np.ndarray,
     table_height: float | None = None,
     depth_scale: float = DEFAULT_DEPTH_SCALE,
+    hires: np.ndarray | None = None,
+    scale: int | None = None,
+    manifest: dict | None = None,
 ) -> dict[str, Path]:
     """Write ``<name>_rgb.png``, ``<name>_depth.png`` (16-bit, ``depth_scale`` m per unit) and
-    ``<name>_camera.json`` into ``directory``; returns the three paths."""
+    ``<name>_camera.json`` into ``directory``, and for coded stock ``<name>_hires.png`` (the camera JSON then
+    holds its ``hires_scale``) and ``<name>_manifest.json``; returns the paths."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    paths = {k: d / f"{name}_{k}.{ext}" for k, ext in (("rgb", "png"), ("depth", "png"), ("camera", "json"))}
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.asarray(rgb, np.uint8), cv2.COLOR_RGB2BGR))
-    assert ok
-    paths["rgb"].write_bytes(buf.tobytes())
+    files = [("rgb", "png"), ("depth", "png"), ("camera", "json")]
+    files += [("hires", "png")] * (hires is not None) + [("manifest", "json")] * (manifest is not None)
+    paths = {k: d / f"{name}_{k}.{ext}" for k, ext in files}
+    paths["rgb"].write_bytes(_png(rgb))
     paths["depth"].write_bytes(encode_depth_png(depth, depth_scale))
     cam = {"K": np.asarray(K).tolist(), "T_world_cam": np.asarray(T_world_cam).tolist(), "depth_scale": depth_scale}
     if table_height is not None:
         cam["table_height"] = float(table_height)
+    if hires is not None:
+        paths["hires"].write_bytes(_png(hires))
+        cam["hires_scale"] = int(scale) if scale is not None else int(np.asarray(hires).shape[0] // np.shape(rgb)[0])
+    if manifest is not None:
+        paths["manifest"].write_text(json.dumps(manifest, indent=1) + "\n")
     paths["camera"].write_text(json.dumps(cam, indent=1) + "\n")
     return paths
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.asarray(rgb, np.uint8), cv2.COLOR_RGB2BGR))
+    assert ok
+    return buf.tobytes()
 
 
 def resize_frame(

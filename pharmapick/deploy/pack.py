@@ -5,7 +5,9 @@ A pack is two files side by side:
 * ``policy.pt``: the agent's state (networks, their Polyak averages, the noise state, counters), written with
   ``torch.save`` and read back with ``weights_only=True`` (tensors and plain values only: no pickle of code);
 * ``policy.json``: the training config, the source checkpoint (path, step, sha256 of ``policy.pt``), the command
-  that made the pack and, when given, the policy's evaluation figures.
+  that made the pack, how the policy tells packs apart (``identity``: by the detector's class, or by the printed
+  GS1 code for a policy trained on coded stock, with where its GTIN table comes from: :func:`identity_info`) and,
+  when given, the policy's evaluation figures.
 
 ``python -m pharmapick.deploy pack checkpoint=RUN out=DIR [evaluation=result.json]`` writes one (both files staged
 and renamed into place: a crash leaves no half-written pack); the package ships one in
@@ -26,7 +28,16 @@ import torch
 
 from pharmapick.perception.detector.model import sha256_of
 
-__all__ = ["PACK_FORMAT", "PolicySource", "load_pack", "pack_info", "pretrained_dir", "write_pack", "write_whole"]
+__all__ = [
+    "PACK_FORMAT",
+    "PolicySource",
+    "identity_info",
+    "load_pack",
+    "pack_info",
+    "pretrained_dir",
+    "write_pack",
+    "write_whole",
+]
 
 PACK_FORMAT = 1
 WEIGHTS, META = "policy.pt", "policy.json"
@@ -51,6 +62,30 @@ def pretrained_dir() -> Path:
         return Path(p)
 
 
+def identity_info(catalogue, config: dict[str, Any], gtins: bool = False) -> dict[str, Any]:
+    """How a policy of this training ``config`` (its catalogue ``catalogue``) tells packs apart, for ``policy.json``,
+    export manifests and ``/health``: ``by`` ``detector`` (the detector's class names the drug: catalogue=paper) or
+    ``code`` (trained on coded stock, catalogue=generated: the printed GS1 DataMatrix names it; plans need the
+    full-resolution sensor, the tote's manifest and today), the catalogue's settings, its size and where its GTIN
+    table comes from (with ``gtins``: the table itself, name -> GTIN)."""
+    if not catalogue.coded:
+        return {"by": "detector", "coded_stock": False, "skus": len(catalogue)}
+    info = {
+        "by": "code",
+        "coded_stock": True,
+        "catalogue": dict(config.get("catalogue") or {}),
+        "skus": len(catalogue),
+        "gtin_table": (
+            "the training catalogue: regenerated from the catalogue settings above by "
+            "pharmapick.sim.stock.make_catalogue (the planner does); a SKU outside it is given by the tote's manifest "
+            "(name, gtin, size_mm) with each plan"
+        ),
+    }
+    if gtins:
+        info["gtins"] = {d.name: d.gtin for d in catalogue.drugs}
+    return info
+
+
 def write_whole(path: Path, write) -> None:
     """``write(tmp)`` to a temporary name beside ``path``, then rename it into place: a crash leaves no half file."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -63,9 +98,12 @@ def write_whole(path: Path, write) -> None:
 
 def write_pack(checkpoint: str | Path, out: str | Path, evaluation: dict | None = None) -> Path:
     """Write the pack of a training checkpoint into ``out``; returns ``out/policy.json``."""
+    from pharmapick.sim.stock import make_catalogue
     from pharmapick.training.checkpoint import load_checkpoint
 
     state, meta, directory = load_checkpoint(checkpoint)
+    config = meta["config"]
+    catalogue = make_catalogue(config.get("catalogue"), (config.get("env") or {}).get("catalogue"))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     agent = {k: v for k, v in state["agent"].items() if k != "optimizers"}
@@ -84,7 +122,8 @@ def write_pack(checkpoint: str | Path, out: str | Path, evaluation: dict | None 
         "sha256": sha256_of(out / WEIGHTS),
         "command": "python -m pharmapick.deploy pack " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["pack"] else None,
         "evaluation": evaluation,
-        "config": meta["config"],
+        "identity": identity_info(catalogue, config),
+        "config": config,
     }
     write_whole(out / META, lambda p: p.write_text(json.dumps(info, indent=1, sort_keys=True) + "\n"))
     return out / META

@@ -16,6 +16,13 @@ trained on (its crops are cut in pixels); :func:`~pharmapick.deploy.frames.resiz
 
 The simulator's oracle detector reads its segmentation, which a camera frame does not have: a policy trained with
 it plans with the learned detector (the shipped weights), as ``detector=learned`` evaluation does.
+
+Coded stock (a policy trained with ``catalogue=generated``): the pack to pick is chosen by its printed GS1 code, as
+the env's perception chooses it (:class:`~pharmapick.perception.codes.CodeIdentifier` over the same detections):
+``plan`` then also takes the full-resolution sensor (``hires`` and its ``scale``, or a ``view`` callback), the tote's
+``manifest`` (its SKUs: the GTIN table; the policy's catalogue without one) and ``today`` (see
+:mod:`pharmapick.deploy.coded`); the requested drug is a manifest name or GTIN, and an empty plan's reason can also
+be ``code_unread`` (no code read as the requested GTIN) or ``expired_only`` (only expired packs of it read).
 """
 
 from __future__ import annotations
@@ -31,9 +38,11 @@ import numpy as np
 import torch
 
 from pharmapick.agents import InferencePolicy
-from pharmapick.deploy.pack import PolicySource, load_pack
+from pharmapick.deploy.coded import View, check_sensor, check_today, tote_catalogue
+from pharmapick.deploy.pack import PolicySource, identity_info, load_pack
 from pharmapick.devices import resolve_device
 from pharmapick.perception.action_mapping import action_to_grasp
+from pharmapick.perception.codes import CodeIdentifier
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
 from pharmapick.perception.detector.model import ort_session, sha256_of
 from pharmapick.perception.regions import crop_channels
@@ -102,7 +111,8 @@ class Plan:
     grasps: list[Grasp]
     reason: str
     """``ok``, or why there is no grasp: ``no_depth``, ``no_detections``, ``target_not_detected``,
-    ``no_candidates``, ``no_valid_depth_at_grasps``."""
+    ``no_candidates``, ``no_valid_depth_at_grasps``; with coded stock also ``code_unread`` (no pack's code read as
+    the requested GTIN) and ``expired_only`` (every pack of it read is expired on ``today``)."""
     detection: dict[str, Any] | None = None
     """The requested drug's detection the candidates follow: box (cx, cy, w, h, theta), confidence."""
     detections: int = 0
@@ -111,7 +121,15 @@ class Plan:
     """The candidate the evaluation policy acts in (the highest Q); it is ``grasps[0]`` unless its grasp pixel has no
     valid depth (such grasps are left out; the simulator's action mapping falls back to the workspace centre)."""
     ms: dict[str, float] = field(default_factory=dict)
-    """Wall time of the parts of the call: perception (detection and candidates), policy, mapping, total."""
+    """Wall time of the parts of the call: perception (detection, code reads and candidates), policy, mapping,
+    total."""
+    code: dict[str, Any] | None = None
+    """Coded stock: the chosen pack's code (gtin, expiry, batch, serial), the pack the detection is of."""
+    codes: list[dict[str, Any]] | None = None
+    """Coded stock: every code read, in reading order: the detection's index and box, the code (None: nothing
+    decoded), the manifest SKU its GTIN names (None: not the tote's) and whether it is expired on ``today``."""
+    today: str | None = None
+    """Coded stock: the dispensing date FEFO and expiry were judged on."""
 
     @property
     def best(self) -> Grasp | None:
@@ -129,6 +147,9 @@ class Plan:
             "candidates": self.candidates,
             "policy_candidate": self.policy_candidate,
             "ms": {k: round(v, 3) for k, v in self.ms.items()},
+            "code": self.code,
+            "codes": self.codes,
+            "today": self.today,
         }
 
 
@@ -181,11 +202,8 @@ class GraspPlanner:
         self.perception: PerceptionConfig = typed_config(PerceptionConfig, cfg.get("perception"))
         env = cfg.get("env", {})
         self.catalogue: Catalogue = make_catalogue(cfg.get("catalogue"), env.get("catalogue"))
-        if self.catalogue.coded:
-            raise ValueError(
-                "this policy was trained on packs identified by their printed codes (catalogue=generated), read from "
-                "the cell's full-resolution sensor; GraspPlanner takes one camera frame: use a catalogue=paper policy"
-            )
+        self.coded = self.catalogue.coded
+        """Trained on coded packs: ``plan`` identifies the requested pack by its printed code (module docstring)."""
         self.image_size = (int(env.get("camera_height", 256)), int(env.get("camera_width", 256)))
         detector_cfg = self._detector_config(detector_runtime)
         self.detector_name = detector_cfg.name
@@ -244,16 +262,24 @@ class GraspPlanner:
         actions, q = self.policy.score(torch.from_numpy(np.ascontiguousarray(crops, dtype=np.float32)))
         return actions.numpy(), q.numpy()
 
-    def drug_index(self, drug: str | int) -> int:
-        """The catalogue index of ``drug`` (a name; an int is taken as an index); unknown: one-line ValueError."""
+    def drug_index(self, drug: str | int, catalogue: Catalogue | None = None) -> int:
+        """The index of ``drug`` in ``catalogue`` (a tote's manifest; the policy's catalogue by default): a name, a
+        GTIN (digits; coded stock) or an index into the policy's catalogue (an int); unknown: a one-line ValueError."""
         if isinstance(drug, int | np.integer) and not isinstance(drug, bool):
             if not 0 <= int(drug) < len(self.catalogue):
                 raise ValueError(f"drug index {drug} is outside the catalogue (0..{len(self.catalogue) - 1})")
-            return int(drug)
-        names = self.catalogue.names
-        if drug not in names:
-            raise ValueError(f"unknown drug {drug!r}; this policy's catalogue: {', '.join(names)}")
-        return names.index(drug)
+            if catalogue is None:
+                return int(drug)
+            drug = self.catalogue.names[int(drug)]
+        cat = self.catalogue if catalogue is None else catalogue
+        names = cat.names
+        if drug in names:
+            return names.index(drug)
+        if cat.coded and str(drug).isdigit() and cat.by_gtin(str(drug)) is not None:
+            return int(cat.by_gtin(str(drug)))
+        where = "this policy's catalogue" if catalogue is None else "the tote's manifest"
+        shown = names if len(names) <= 30 else [*names[:30], f"... ({len(names)} in all)"]
+        raise ValueError(f"unknown drug {drug!r}; {where}: {', '.join(shown)}")
 
     def plan(
         self,
@@ -264,13 +290,22 @@ class GraspPlanner:
         drug: str | int,
         top_k: int = 5,
         table_height: float | None = None,
+        *,
+        hires: np.ndarray | None = None,
+        scale: int | None = None,
+        view: View | None = None,
+        manifest: Any = None,
+        today: str | None = None,
     ) -> Plan:
-        """The best ``top_k`` grasps for ``drug`` on this frame, best first (see the module docstring)."""
+        """The best ``top_k`` grasps for ``drug`` on this frame, best first (see the module docstring).
+
+        Coded stock only (a policy trained on ``catalogue=generated``): ``hires`` (the full sensor, uint8
+        [s*H, s*W, 3]; ``scale`` s, or its size's ratio to the frame) or ``view`` (a window callback, with its
+        ``scale``), the tote's ``manifest`` (None: the policy's catalogue) and ``today`` (ISO date; or the
+        manifest's): :mod:`pharmapick.deploy.coded`."""
         t0 = time.perf_counter()
         if not 1 <= int(top_k) <= MAX_TOP_K:
             raise ValueError(f"top_k must be 1..{MAX_TOP_K}, got {top_k}")
-        index = self.drug_index(drug)
-        name = self.catalogue.names[index]
         rgb, depth, K, T = check_frame(rgb, depth, intrinsics, extrinsics)
         if rgb.shape[:2] != self.image_size:
             h, w = self.image_size
@@ -278,6 +313,19 @@ class GraspPlanner:
                 f"the frame is {rgb.shape[0]}x{rgb.shape[1]} but this policy was trained on {h}x{w} frames (its crops "
                 "are cut in pixels); rescale the frame and K first (pharmapick.deploy.resize_frame)"
             )
+        identify, stock = None, self.catalogue
+        if self.coded:
+            stock, listed_today = (self.catalogue, None) if manifest is None else tote_catalogue(manifest, stock)
+            today = check_today(listed_today if today is None else today)
+            window, s = check_sensor(hires, scale, view, rgb.shape[:2])
+            identify = CodeIdentifier(window, s, stock, today)
+        elif hires is not None or view is not None or manifest is not None or today is not None:
+            raise ValueError(
+                "hires, view, manifest and today are for coded stock (a policy trained on catalogue=generated); this "
+                "policy identifies packs by the detector's class (catalogue=paper)"
+            )
+        index = self.drug_index(drug, None if manifest is None else stock)
+        name = stock.names[index]
         obs = {
             "rgb": rgb,
             "depth": depth[..., None],
@@ -289,6 +337,7 @@ class GraspPlanner:
             if not np.isfinite(table_height):
                 raise ValueError(f"table_height must be finite metres, got {table_height}")
             obs["table_height"] = np.array([table_height], np.float32)
+        self.regions.identify = identify
         out = self.regions.perceive(obs)
         t1 = time.perf_counter()
         ms = {"perception": 1e3 * (t1 - t0)}
@@ -303,10 +352,11 @@ class GraspPlanner:
             box = out["target_box"]
             conf = [d[6] for d in out["detections"][:n_det] if np.allclose(d[:5], box)]
             detection = {"box": [float(v) for v in box], "confidence": float(conf[0]) if conf else None}
+        coded = {} if identify is None else self._code_reads(identify, out, n_det, stock, today, detection)
         if not out["perception_ok"][0]:
             reason = PerceptionStatus(int(out["perception_reason"][0])).name.lower()
             ms["total"] = ms["perception"]
-            return Plan(name, [], reason, detection, n_det, 0, None, ms)
+            return Plan(name, [], reason, detection, n_det, 0, None, ms, **coded)
         actions, q = self.score(out["candidates"][:k])
         t2 = time.perf_counter()
         face = out["target_face"] if out["target_face"].any() else None
@@ -328,7 +378,35 @@ class GraspPlanner:
         t3 = time.perf_counter()
         ms.update(policy=1e3 * (t2 - t1), mapping=1e3 * (t3 - t2), total=1e3 * (t3 - t0))
         chosen = int(np.argmax(q))  # the evaluation selector's choice (torch's max: the first of equal values)
-        return Plan(name, grasps, "ok" if grasps else "no_valid_depth_at_grasps", detection, n_det, k, chosen, ms)
+        reason = "ok" if grasps else "no_valid_depth_at_grasps"
+        return Plan(name, grasps, reason, detection, n_det, k, chosen, ms, **coded)
+
+    @staticmethod
+    def _code_reads(
+        identify: CodeIdentifier, out: dict, n_det: int, stock: Catalogue, today: str, detection: dict | None
+    ) -> dict[str, Any]:
+        """The coded fields of a :class:`Plan`: every read of ``identify``'s last call and the chosen pack's code."""
+        dets = out["detections"][:n_det]
+        target = None
+        if detection is not None:
+            same = [i for i in range(n_det) if np.allclose(dets[i, :5], out["target_box"])]
+            target = same[0] if same else None
+        reads, code = [], None
+        for r in identify.last_reads:
+            c = None if r.code is None else asdict(r.code)
+            sku = None if r.code is None else stock.by_gtin(r.code.gtin)
+            reads.append(
+                {
+                    "detection": int(r.index),
+                    "box": [float(v) for v in dets[r.index, :5]] if r.index < n_det else None,
+                    "code": c,
+                    "sku": None if sku is None else stock.names[sku],
+                    "expired": None if r.code is None else bool(r.code.expired(today)),
+                }
+            )
+            if target is not None and r.index == target:
+                code = c
+        return {"code": code, "codes": reads, "today": today}
 
     def describe(self) -> dict[str, Any]:
         """What this planner is (for ``/health`` and manifests)."""
@@ -341,6 +419,7 @@ class GraspPlanner:
             "catalogue": self.catalogue.names,
             "image_size": list(self.image_size),
             "device": str(self.device),
+            "identity": identity_info(self.catalogue, self.source.config),
         }
 
 

@@ -67,3 +67,100 @@ def exported(planner, tmp_path_factory):
 
 def finite(x) -> bool:
     return bool(np.isfinite(np.asarray(x, float)).all())
+
+
+CODED = ["catalogue=generated", "env=tote", "env.scene.n_boxes=6"]
+"""A small tote of coded packs (6 packs of up to 6 SKUs, each pack's GS1 DataMatrix printed on it)."""
+
+
+def coded_config(config: dict, overrides: list[str] | tuple[str, ...] = CODED) -> dict:
+    """A training config with the coded tote's overrides applied (as ``deploy frames`` applies them)."""
+    import json
+    from dataclasses import asdict
+
+    from pharmapick.analysis.evaluate import build_config
+
+    return json.loads(json.dumps(asdict(build_config({"config": config}, list(overrides))), default=str))
+
+
+class WindowLog:
+    """A window callback that records every window it reads (``view``'s arguments -> the image), so a planner can be
+    handed exactly the windows the env's own perception read (the sensor's noise is drawn per window)."""
+
+    def __init__(self, view):
+        self.view, self.windows = view, {}
+
+    def __call__(self, u0, v0, width, height, binning=1):
+        img = self.view(u0, v0, width, height, binning)
+        self.windows[(int(u0), int(v0), int(width), int(height), int(binning))] = img
+        return img
+
+    def replay(self) -> "WindowLog":
+        """A callback serving the recorded windows (a window never read: KeyError, so the test sees it)."""
+        log = WindowLog(None)
+        log.windows = dict(self.windows)
+        log.view = lambda *a: log.windows[tuple(int(x) for x in a)]
+        return log
+
+
+def render_coded_frames(config: dict, n: int, seed: int, policy) -> list[dict]:
+    """``n`` frames of the coded tote on seeds ``seed..``, each with the evaluation episode's choice (the env's own
+    perception: the learned detector and the CodeIdentifier over the cell's code camera), the windows that
+    perception read (``windows``: a replaying callback), the full sensor tiled after a second reset of the same seed
+    (``hires``, ``scale``) and the tote's manifest."""
+    from pharmapick.analysis.evaluate import build_config
+    from pharmapick.deploy.frames import CameraFrame, coded_frame
+    from pharmapick.perception.codes import CodeIdentifier
+    from pharmapick.perception.transforms import CandidateRegions
+    from pharmapick.training.eval_workers import run_episode
+    from pharmapick.training.factories import make_pick_env
+
+    env = make_pick_env(build_config({"config": config}, []), seed=seed, evaluation=True)
+    base = env.base_env
+    stock = base.task.stock
+    regions = next(t for t in env.transform if isinstance(t, CandidateRegions))
+    space = base.full_action_spec["action"].space  # the env's action mapping clips poses to its action box
+    bounds = (space.low.numpy().reshape(-1, 4)[0], space.high.numpy().reshape(-1, 4)[0])
+    frames = []
+    for i in range(n):
+        log = WindowLog(stock.code_view)  # the env's identifier, built as the env builds it, over a recording view
+        regions.identify = CodeIdentifier(log, stock.code_scale, base.catalogue, base.task.pick.today)
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = run_episode(policy, env, seed + i)
+        f = {k: td.get(k).numpy() for k in FRAME_KEYS}
+        f["depth"] = f["depth"][..., 0]
+        f["drug"] = int(f["target_drug"][0])
+        f["name"] = base.catalogue.names[f["drug"]]
+        f["box_drug"] = td.get("box_drug").numpy()
+        f["reason"] = int(td.get("perception_reason").reshape(-1)[0])
+        f["target_box"] = td.get("target_box").numpy().reshape(5)
+        f["candidate_index"] = int(td.get("candidate_index").reshape(-1)[0])
+        f["grasp_pose"] = td.get(("next", "grasp_pose")).numpy().reshape(4)
+        f["reads"] = [(r.index, r.code) for r in regions.identify.last_reads]
+        f["windows"] = log.replay()
+        f["bounds"] = bounds
+        env.set_seed(seed + i)
+        frame, _ = CameraFrame.from_observation(env.reset())
+        assert (frame.rgb == f["rgb"]).all()  # the same scene again
+        coded_frame(frame, base)
+        f["hires"], f["scale"], f["manifest"] = frame.hires, frame.scale, frame.manifest
+        frames.append(f)
+    env.close()
+    return frames
+
+
+@pytest.fixture(scope="session")
+def coded_planner(planner):
+    """A planner of coded stock: the shipped policy's networks with the coded tote's config (the networks do not
+    depend on the catalogue; identity comes from the codes), the env of that config acting with the same networks."""
+    from pharmapick.deploy import GraspPlanner
+    from pharmapick.deploy.pack import PolicySource
+
+    source = planner.source
+    return GraspPlanner(PolicySource(coded_config(source.config), source.agent_state, source.origin, source.info))
+
+
+@pytest.fixture(scope="session")
+def coded_frames(coded_planner) -> list[dict]:
+    """6 frames of the coded tote with the evaluation episode's choice on each."""
+    return render_coded_frames(coded_planner.source.config, 6, 9_500_000, coded_planner.policy)
