@@ -9,11 +9,17 @@ concurrent requests queue on a lock, none fails).
 * ``POST /plan``, multipart form: files ``rgb`` (PNG/JPEG, or ``.npy`` uint8 [H, W, 3]) and ``depth`` (16-bit PNG in
   ``depth_scale`` units, or ``.npy`` float32 metres), fields ``camera`` (the camera JSON of
   :mod:`pharmapick.deploy.frames`), ``drug`` (a catalogue name), optional ``top_k`` (default 5) -> the JSON of
-  :meth:`~pharmapick.deploy.GraspPlanner.plan`.
+  :meth:`~pharmapick.deploy.GraspPlanner.plan`. Coded stock (a policy trained on ``catalogue=generated``) adds the
+  file ``hires`` (the full-resolution sensor: PNG or ``.npy`` uint8 [s*H, s*W, 3]) and the fields ``scale`` (s;
+  default: the camera JSON's ``hires_scale``, else the hires image's size over the picture's), ``manifest`` (the
+  tote's manifest JSON, ``{"today": ..., "skus": [...]}`` or the list of SKUs; default: the policy's catalogue) and
+  ``today`` (YYYY-MM-DD; default: the manifest's); the drug is then a manifest name or GTIN.
 
 Bad requests are answered with a one-line ``{"detail": ...}`` and the server keeps serving: a missing part or an
-unreadable image 422, wrong shapes, non-finite or negative depth, an unknown drug 422, a body over ``--max-body-mb``
-413 (refused before it is read where the client says its length, cut off where it does not).
+unreadable image 422, wrong shapes, non-finite or negative depth, an unknown drug 422, coded fields that are
+missing, malformed or sent to a policy of uncoded stock 422, a body over ``--max-body-mb`` (default 64: a 3328 x
+3328 sensor PNG is ~15 MB) 413 (refused before it is read where the client says its length, cut off where it does
+not).
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from pharmapick.deploy.planner import GraspPlanner
 __all__ = ["BodyLimit", "create_app", "main"]
 
 _LOG = logging.getLogger("pharmapick.serve")
-DEFAULT_MAX_BODY_MB = 16.0
+DEFAULT_MAX_BODY_MB = 64.0
 
 
 class BodyLimit:
@@ -88,6 +94,13 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())[:400]
 
 
+def _json_field(text: str, name: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise HTTPException(422, f"{name} is not valid JSON ({err.msg})") from None
+
+
 def create_app(planner: GraspPlanner, max_body_mb: float = DEFAULT_MAX_BODY_MB):
     """The FastAPI app serving ``planner`` (``/health`` reports it and its pack's or export's info)."""
     app = FastAPI(title="pharmapick grasp planner", version="1")
@@ -119,17 +132,29 @@ def create_app(planner: GraspPlanner, max_body_mb: float = DEFAULT_MAX_BODY_MB):
         camera: Annotated[str, Form()],
         drug: Annotated[str, Form()],
         top_k: Annotated[int, Form()] = 5,
+        hires: Annotated[UploadFile | None, File()] = None,
+        scale: Annotated[int | None, Form()] = None,
+        manifest: Annotated[str | None, Form()] = None,
+        today: Annotated[str | None, Form()] = None,
     ) -> dict[str, Any]:
+        cam = _json_field(camera, "camera")
+        tote = None if manifest is None else _json_field(manifest, "manifest")
         try:
-            cam = json.loads(camera)
-        except json.JSONDecodeError as err:
-            raise HTTPException(422, f"camera is not valid JSON ({err.msg})") from None
-        try:
-            K, T, scale, table = parse_camera(cam)
+            K, T, depth_scale, table = parse_camera(cam)
             image = decode_rgb(rgb.file.read(), "rgb")
-            depth_m = decode_depth(depth.file.read(), scale, "depth")
+            depth_m = decode_depth(depth.file.read(), depth_scale, "depth")
+            coded: dict[str, Any] = {}
+            if hires is not None:
+                coded["hires"] = decode_rgb(hires.file.read(), "hires")
+                coded["scale"] = scale if scale is not None else cam.get("hires_scale")
+            elif scale is not None:
+                coded["scale"] = scale
+            if tote is not None:
+                coded["manifest"] = tote
+            if today is not None:
+                coded["today"] = today
             with lock:
-                result = planner.plan(image, depth_m, K, T, drug, top_k=top_k, table_height=table)
+                result = planner.plan(image, depth_m, K, T, drug, top_k=top_k, table_height=table, **coded)
         except ValueError as err:
             raise HTTPException(422, _one_line(err)) from None
         return result.to_dict()
