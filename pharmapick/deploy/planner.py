@@ -348,6 +348,8 @@ class GraspPlanner:
             PerceptionStatus.NO_DEPTH,
             PerceptionStatus.NO_DETECTIONS,
             PerceptionStatus.TARGET_NOT_DETECTED,
+            PerceptionStatus.CODE_UNREAD,
+            PerceptionStatus.EXPIRED_ONLY,
         ):
             box = out["target_box"]
             conf = [d[6] for d in out["detections"][:n_det] if np.allclose(d[:5], box)]

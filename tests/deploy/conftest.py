@@ -164,3 +164,19 @@ def coded_planner(planner):
 def coded_frames(coded_planner) -> list[dict]:
     """6 frames of the coded tote with the evaluation episode's choice on each."""
     return render_coded_frames(coded_planner.source.config, 6, 9_500_000, coded_planner.policy)
+
+
+def coded_pack(planner, directory):
+    """The shipped pack with the coded tote's config (the same networks): a pack of a coded-stock policy."""
+    import json
+    import shutil
+
+    from pharmapick.deploy.pack import identity_info, pretrained_dir
+    from pharmapick.sim.stock import make_catalogue
+
+    shutil.copytree(pretrained_dir(), directory)
+    info = json.loads((directory / "policy.json").read_text())
+    info["config"] = coded_config(planner.source.config)
+    info["identity"] = identity_info(make_catalogue(info["config"]["catalogue"]), info["config"])
+    (directory / "policy.json").write_text(json.dumps(info))
+    return directory

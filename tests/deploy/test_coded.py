@@ -1,13 +1,12 @@
 """GraspPlanner on coded stock: the pack chosen by its printed code (FEFO), as the env's own perception chooses it."""
 
 import json
-import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from conftest import coded_config, plan_args
+from conftest import coded_pack, plan_args
 
 
 def _table(f) -> float:
@@ -59,7 +58,7 @@ def test_coded_reasons_code_unread_and_expired_only(coded_planner, coded_frames)
     f = coded_frames[1]
     args = plan_args(f)
     later = coded_planner.plan(*args, hires=f["hires"], manifest=f["manifest"], today="2099-01-01")
-    assert later.reason == "expired_only" and later.grasps == [] and later.code is None
+    assert later.reason == "expired_only" and later.grasps == [] and later.code is None and later.detection is None
     assert all(r["expired"] for r in later.codes if r["code"])
     black = coded_planner.plan(*args, hires=np.zeros_like(f["hires"]), manifest=f["manifest"])
     assert black.reason == "code_unread" and black.grasps == [] and all(r["code"] is None for r in black.codes)
@@ -127,19 +126,6 @@ def test_an_uncoded_policy_refuses_coded_inputs(planner, coded_frames):
     assert planner.describe()["identity"]["by"] == "detector"
 
 
-def coded_pack(planner, directory):
-    """The shipped pack with the coded tote's config (the same networks): a pack of a coded-stock policy."""
-    from pharmapick.deploy.pack import identity_info, pretrained_dir
-    from pharmapick.sim.stock import make_catalogue
-
-    shutil.copytree(pretrained_dir(), directory)
-    info = json.loads((directory / "policy.json").read_text())
-    info["config"] = coded_config(planner.source.config)
-    info["identity"] = identity_info(make_catalogue(info["config"]["catalogue"]), info["config"])
-    (directory / "policy.json").write_text(json.dumps(info))
-    return directory
-
-
 def test_deploy_frames_then_plan_on_coded_stock_as_the_docs_say(planner, tmp_path):
     """``deploy frames`` of a coded cell (held-out SKUs: never in the policy's catalogue) writes the hires image and
     the manifest; ``deploy plan`` on them, as docs/deploy.md writes it, plans the requested pack."""
@@ -147,7 +133,8 @@ def test_deploy_frames_then_plan_on_coded_stock_as_the_docs_say(planner, tmp_pat
     out = tmp_path / "frames"
     run = [sys.executable, "-m", "pharmapick.deploy"]
     r = subprocess.run(
-        [*run, "frames", "--pack", str(pack), "--out", str(out), "--count", "1", "catalogue.split=heldout"],
+        [*run, "frames", "--pack", str(pack), "--out", str(out), "--count", "1", "--seed", "9000001"]
+        + ["catalogue.split=heldout"],
         capture_output=True,
         text=True,
         timeout=600,

@@ -21,14 +21,13 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def server():
-    """``pharmapick-serve`` (the console script's main) with the shipped policy, a 2 MB body limit."""
+def _serve(*args: str):
+    """``pharmapick-serve`` (the console script's main) with ``args``, until the generator is closed."""
     port = _free_port()
     exe = Path(sys.executable).with_name("pharmapick-serve")
     cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "pharmapick.deploy.server"]
     proc = subprocess.Popen(
-        [*cmd, "--port", str(port), "--max-body-mb", "2"],
+        [*cmd, "--port", str(port), *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         env={**os.environ, "OMP_NUM_THREADS": "1"},
@@ -49,6 +48,20 @@ def server():
     yield url
     proc.terminate()
     proc.wait(30)
+
+
+@pytest.fixture(scope="module")
+def server():
+    """The shipped policy, a 2 MB body limit."""
+    yield from _serve("--max-body-mb", "2")
+
+
+@pytest.fixture(scope="module")
+def coded_server(planner, tmp_path_factory):
+    """A policy pack of coded stock (the default body limit: a tote's sensor PNG is ~15 MB)."""
+    from conftest import coded_pack
+
+    yield from _serve("--pack", str(coded_pack(planner, tmp_path_factory.mktemp("coded") / "pack")))
 
 
 def _npy(a: np.ndarray) -> bytes:
@@ -143,3 +156,75 @@ def test_missing_parts_and_a_bad_start_are_one_line(server, tmp_path, capsys):
     assert main(["--checkpoint", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and "is not a checkpoint" in err and err.strip().count("\n") == 0
+
+
+@pytest.fixture(scope="module")
+def coded_request(coded_frames):
+    """A coded request's parts for frame 4: the hires sensor as PNG, the manifest as JSON."""
+    from pharmapick.deploy.frames import _png
+
+    f = coded_frames[4]
+    req = _request(f, f["name"])
+    req["files"]["hires"] = ("hires.png", _png(f["hires"]))
+    req["data"]["manifest"] = json.dumps(f["manifest"])
+    return f, req
+
+
+def _coded(coded_request, **change):
+    f, req = coded_request
+    files, data = dict(req["files"]), dict(req["data"])
+    for k, v in change.items():
+        target = files if k in ("rgb", "depth", "hires") else data
+        if v is None:
+            target.pop(k, None)
+        else:
+            target[k] = v
+    return {"files": files, "data": data}
+
+
+def test_coded_plan_answers_what_the_planner_plans(coded_server, coded_planner, coded_request):
+    f, _ = coded_request
+    r = httpx.post(f"{coded_server}/plan", timeout=120, **_coded(coded_request, scale="13", today="2026-12-18"))
+    assert r.status_code == 200, r.text
+    got = r.json()
+    want = coded_planner.plan(
+        *(f[k] for k in ("rgb", "depth", "intrinsics", "extrinsics")),
+        f["name"],
+        top_k=3,
+        hires=f["hires"],
+        manifest=f["manifest"],
+        table_height=float(f["table_height"][0]),
+    )
+    assert got["reason"] == "ok" and got["code"] == want.code and got["today"] == "2026-12-18"
+    assert got["grasps"][0]["candidate"] == want.best.candidate == f["candidate_index"]
+    health = httpx.get(f"{coded_server}/health", timeout=30).json()
+    assert health["model"]["identity"]["by"] == "code" and health["manifest"]["identity"]["coded_stock"]
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"hires": None}, "full-resolution sensor"),
+        ({"hires": ("hires.png", b"not an image")}, "hires: not a PNG/JPEG"),
+        ({"hires": ("hires.npy", _npy(np.zeros((64, 64, 3), np.uint8)))}, "not a whole multiple"),
+        ({"scale": "12"}, "at scale 12"),
+        ({"scale": "x"}, "scale"),
+        ({"manifest": "{"}, "manifest is not valid JSON"),
+        ({"manifest": '{"skus": []}'}, "must list the tote's SKUs"),
+        ({"manifest": '["nothing_known"]'}, "give its gtin and size_mm"),
+        ({"today": "tomorrow"}, "ISO date"),
+        ({"drug": "aspirin_9000"}, "the tote's manifest"),
+    ],
+)
+def test_bad_coded_requests_are_one_line_4xx(coded_server, coded_request, change, message):
+    r = httpx.post(f"{coded_server}/plan", timeout=120, **_coded(coded_request, **change))
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert message in detail and "\n" not in detail
+
+
+def test_an_uncoded_server_refuses_coded_fields(server, planner, frames):
+    f = frames[7]
+    req = _request(f, planner.catalogue.names[f["drug"]], today="2026-12-18")
+    r = httpx.post(f"{server}/plan", timeout=60, **req)
+    assert r.status_code == 422 and "for coded stock" in r.json()["detail"]
