@@ -126,6 +126,7 @@ def test_an_uncoded_policy_refuses_coded_inputs(planner, coded_frames):
     assert planner.describe()["identity"]["by"] == "detector"
 
 
+@pytest.mark.slow  # three subprocesses, ~45 s
 def test_deploy_frames_then_plan_on_coded_stock_as_the_docs_say(planner, tmp_path):
     """``deploy frames`` of a coded cell (held-out SKUs: never in the policy's catalogue) writes the hires image and
     the manifest; ``deploy plan`` on them, as docs/deploy.md writes it, plans the requested pack."""
