@@ -160,7 +160,10 @@ def _frames(args, overrides: list[str]) -> int:
     for i, (f, drug) in enumerate(render_frames(config, args.count, args.seed, overrides)):
         name = f"frame_{i:04d}"
         save_frame(args.out, name, f.rgb, f.depth, f.K, f.T_world_cam, f.table_height, **f.coded())
-        listing.append({"frame": name, "drug": drug, "seed": args.seed + i})
+        entry = {"frame": name, "drug": drug, "seed": args.seed + i}
+        if f.manifest is not None:  # coded stock: the requested SKU's GTIN too
+            entry["gtin"] = next(s["gtin"] for s in f.manifest["skus"] if s["name"] == drug)
+        listing.append(entry)
     (Path(args.out) / "frames.json").write_text(json.dumps(listing, indent=1) + "\n")
     print(f"{args.count} frames in {args.out}")
     return 0

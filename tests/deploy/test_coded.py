@@ -82,6 +82,21 @@ def test_manifest_entries_resolve_against_the_policys_catalogue(coded_planner):
         tote_catalogue([{"name": d0.name, "gtin": "4012345678901"}], known)
 
 
+def test_sensor_image_windows_and_binning():
+    """The window callback over a whole sensor image: the window, black beyond the sensor, block means when
+    binned."""
+    from pharmapick.deploy import SensorImage
+
+    img = np.random.default_rng(0).integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    view = SensorImage(img, 4)
+    assert (view(10, 5, 7, 3, 1) == img[5:8, 10:17]).all()
+    edge = view(55, 38, 10, 4, 1)
+    assert edge.shape == (4, 10, 3) and (edge[:2, :5] == img[38:40, 55:60]).all() and not edge[2:].any()
+    binned = view(2, 1, 5, 4, 3).astype(float)
+    want = img[3:15, 6:21].reshape(4, 3, 5, 3, 3).mean(axis=(1, 3))
+    assert binned.shape == (4, 5, 3) and np.abs(binned - want).max() <= 0.5
+
+
 @pytest.mark.parametrize(
     "change, message",
     [
@@ -145,7 +160,9 @@ def test_deploy_frames_then_plan_on_coded_stock_as_the_docs_say(planner, tmp_pat
     names = {p.name for p in out.iterdir()}
     assert {f"frame_0000_{k}" for k in ("rgb.png", "depth.png", "camera.json", "hires.png", "manifest.json")} <= names
     manifest = json.loads((out / "frame_0000_manifest.json").read_text())
-    assert listing[0]["drug"] in {s["name"] for s in manifest["skus"]}
+    assert {"name": listing[0]["drug"], "gtin": listing[0]["gtin"]}.items() <= next(
+        s for s in manifest["skus"] if s["name"] == listing[0]["drug"]
+    ).items()
     assert all(s["name"] not in planner.catalogue.names for s in manifest["skus"])
     assert json.loads((out / "frame_0000_camera.json").read_text())["hires_scale"] == 13
     f = str(out / "frame_0000")
