@@ -50,6 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the packs' catalogue (generated: its train split; heldout: SKUs no detector trained on; default "
         "%(default)s); with class-agnostic weights a pack counts as found without its drug",
     )
+    runtime = option(DetectorConfig, "runtime", default="torch", help="the network's runtime")
+    parser.add_argument("--runtime", **runtime)
     cells = "a new cell every this many images (default: 50 under randomization, else 0: one cell)"
     parser.add_argument("--cell-every", type=checked(int, Allowed(ge=0)), default=None, help=cells)
 
@@ -86,23 +88,22 @@ def run(args: argparse.Namespace) -> dict:
     from pharmapick.detector_data import labelled_frames
     from pharmapick.perception.depth import height_above_table
     from pharmapick.perception.detector.metrics import DetectionScore, match_frame
-    from pharmapick.perception.detector.model import LearnedDetector, load_detector_net
+    from pharmapick.perception.detector.model import LearnedDetector, default_weights_for
     from pharmapick.perception.detectors import Frame
     from pharmapick.perception.stacking import lying_on
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    detector = LearnedDetector(load_detector_net(args.weights))
     frames, labels = [], []
     randomization = getattr(args, "randomization", "none")
     cell_every = getattr(args, "cell_every", None)
     cell_every = (0 if randomization == "none" else 50) if cell_every is None else cell_every
     catalogue = getattr(args, "catalogue", "paper")
-    if args.weights is None and catalogue != "paper":  # packs with codes: the class-agnostic weights are the default
-        from pharmapick.perception.detector.model import agnostic_weights_path
-
-        args.weights = str(agnostic_weights_path())
-        detector = LearnedDetector(load_detector_net(args.weights))
+    if args.weights is None:  # the shipped weights detector=learned uses for this catalogue and scene
+        layout = "tote" if args.scene == "tote" else None
+        args.weights = str(default_weights_for(catalogue != "paper", layout))
+    runtime = getattr(args, "runtime", "torch")
+    detector = LearnedDetector.from_weights(args.weights, runtime=runtime)
     frames_of = labelled_frames(args.scene, args.seed, args.warmup + args.images, randomization, cell_every, catalogue)
     for lf in frames_of:
         f = lf.frame  # what the detector may use (no segmentation): rgb, depth and the camera
@@ -141,5 +142,6 @@ def run(args: argparse.Namespace) -> dict:
         "cell_every": cell_every,
         "seed": args.seed,
         "catalogue": catalogue,
-        "weights": args.weights or "default",
+        "weights": args.weights,
+        "runtime": "onnxruntime" if detector.session is not None else "torch",
     }

@@ -207,7 +207,8 @@ class GraspPlanner:
         self.image_size = (int(env.get("camera_height", 256)), int(env.get("camera_width", 256)))
         detector_cfg = self._detector_config(detector_runtime)
         self.detector_name = detector_cfg.name
-        detector = make_detector(detector_cfg, self.catalogue)
+        layout = (env.get("scene") or {}).get("layout")
+        detector = make_detector(detector_cfg, self.catalogue, layout=layout)
         self.regions = self.perception.candidate_regions(detector, selection="first")  # every candidate is scored
         self.mapping = self.perception.action_mapping()
         p = self.perception

@@ -45,8 +45,8 @@ def make_perception_env(
     cfg = perception or PerceptionConfig()
     base = base_env if base_env is not None else make_env(scene, robot, seed=seed, **env_overrides)
     det_seed, sel_seed = stack_seeds(seed)
-    detector = make_detector(cfg.detector, base.catalogue, seed=det_seed)
     layout = base.task.scene.layout
+    detector = make_detector(cfg.detector, base.catalogue, seed=det_seed, layout=layout)
     if cfg.detector.name == "depth" and layout not in DEPTH_DETECTOR_LAYOUTS:
         _LOG.warning(
             "detector=depth is for separated packs (scene layouts: %s); on %r it finds ~2%% of touching packs "

@@ -9,7 +9,7 @@ function decorated with :func:`register_detector`).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -45,8 +45,10 @@ class DetectorConfig(OracleErrorModel):
     """'oracle' (instance segmentation + an error model standing in for YOLOv3), 'depth' (OpenCV only) or
     'learned' (a network trained on the simulator's renders, perception/detector/model.py: no simulator state)."""
     weights: str | None = setting(None, path="file", suffix=".pt")
-    """The learned detector's weights (a .pt with its .json beside it); null: the shipped default
-    (pharmapick/perception/detector/weights/learned_detector.pt). Other detectors ignore it."""
+    """The learned detector's weights (a .pt with its .json beside it); null: the shipped default in
+    pharmapick/perception/detector/weights/: learned_detector.pt (the paper's drugs), with printed codes the
+    class-agnostic learned_detector_agnostic.pt, in the tote learned_detector_tote.pt (the full picture). Other
+    detectors ignore it."""
     runtime: str = setting("auto", choices=LEARNED_RUNTIMES)
     """How the learned detector runs: auto (onnxruntime where the weights' ONNX export lies beside them, made by
     python -m pharmapick.perception.detector.export; torch otherwise), torch, or onnxruntime (an error without the
@@ -150,11 +152,18 @@ def register_detector(name: str) -> Callable[[DetectorBuilder], DetectorBuilder]
     return enter
 
 
-def make_detector(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None = None) -> Detector:
-    """Build the configured detector; an unknown name lists the valid ones."""
+def make_detector(
+    cfg: DetectorConfig, catalogue: Catalogue, seed: int | None = None, layout: str | None = None
+) -> Detector:
+    """Build the configured detector for a scene of ``layout`` (the scene config's; None: not known); an unknown
+    name lists the valid ones."""
     build = DETECTORS.get(cfg.name)
     if build is None:
         raise ValueError(f"unknown detector {cfg.name!r}; valid detectors: {', '.join(DETECTORS)}")
+    if cfg.name == "learned" and cfg.weights is None:  # the shipped weights for this catalogue and scene
+        from pharmapick.perception.detector.model import default_weights_for
+
+        cfg = replace(cfg, weights=str(default_weights_for(catalogue.coded, layout)))
     return build(cfg, catalogue, seed)
 
 
@@ -170,11 +179,11 @@ def _depth(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Depth
 
 @register_detector("learned")
 def _learned(cfg: DetectorConfig, catalogue: Catalogue, seed: int | None) -> Detector:
-    from pharmapick.perception.detector.model import LearnedDetector, agnostic_weights_path  # only when chosen
+    from pharmapick.perception.detector.model import LearnedDetector, default_weights_for  # only when chosen
 
     weights = cfg.weights
-    if weights is None and catalogue.coded:  # packs carry codes: the class-agnostic detector finds them
-        weights = str(agnostic_weights_path())
+    if weights is None:  # make_detector resolves it for the scene; a direct call: not known
+        weights = str(default_weights_for(catalogue.coded))
     detector = LearnedDetector.from_weights(weights, n_drugs=len(catalogue), runtime=cfg.runtime)
     if detector.agnostic and not catalogue.coded:
         raise ValueError(

@@ -76,3 +76,19 @@ def test_export_command_errors_are_one_line(tmp_path, capsys):
     assert export_main([str(tmp_path / "missing.pt")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing.pt" in err[0]
+
+
+def test_the_tote_with_printed_codes_gets_the_full_resolution_weights_on_onnxruntime():
+    """detector=learned without weights=: per drug on the paper's catalogue, class-agnostic with codes, and in the
+    tote the full-picture weights, each with its ONNX export (exported from exactly those weights)."""
+    from pharmapick.perception.config import DetectorConfig, make_detector
+    from pharmapick.sim.catalogue import Catalogue
+    from pharmapick.sim.stock import CatalogueConfig, make_catalogue
+
+    coded = make_catalogue(CatalogueConfig(source="generated", split="heldout"))
+    tote = make_detector(DetectorConfig(name="learned"), coded, layout="tote")
+    clutter = make_detector(DetectorConfig(name="learned"), coded, layout="clutter")
+    paper = make_detector(DetectorConfig(name="learned"), Catalogue(), layout="tote")
+    assert tote.agnostic and tote.net.cfg.input_downsample == 1 and tote.session is not None
+    assert clutter.agnostic and clutter.net.cfg.input_downsample == 2 and clutter.session is not None
+    assert not paper.agnostic and paper.net.cfg.input_downsample == 2

@@ -61,6 +61,9 @@ _LOG = logging.getLogger("pharmapick.detector")
 DEFAULT_WEIGHTS = "learned_detector.pt"
 AGNOSTIC_WEIGHTS = "learned_detector_agnostic.pt"
 """The class-agnostic weights (one class for every pack), the default where packs carry codes (catalogue=generated)."""
+TOTE_WEIGHTS = "learned_detector_tote.pt"
+"""The class-agnostic weights on the full 256 x 256 picture (``input_downsample=1``), the default in the tote (dense
+packs seen from its higher camera: the smallest a few pixels wide) where packs carry codes."""
 """File name of the shipped weights in ``pharmapick/perception/detector/weights/`` (provenance: the .json beside it)."""
 
 
@@ -305,6 +308,19 @@ def default_weights_path() -> Path:
 def agnostic_weights_path() -> Path:
     """The shipped class-agnostic weights as a file path."""
     return Path(str(_weights_dir() / AGNOSTIC_WEIGHTS))
+
+
+def tote_weights_path() -> Path:
+    """The shipped class-agnostic full-resolution weights for the tote as a file path."""
+    return Path(str(_weights_dir() / TOTE_WEIGHTS))
+
+
+def default_weights_for(coded: bool, layout: str | None = None) -> Path:
+    """The shipped weights ``detector=learned`` uses without ``weights=``: per drug on the paper's catalogue; where
+    packs carry codes, class-agnostic (identity from the code), on the full picture in the tote."""
+    if not coded:
+        return default_weights_path()
+    return tote_weights_path() if layout == "tote" else agnostic_weights_path()
 
 
 def ort_session(path: str | Path, threads: int = 1):
