@@ -72,11 +72,16 @@ def build_annotations(
         for i, (det, corners) in enumerate(zip(detections, box_corners(det_boxes), strict=True)):
             drug = str(det.get("drug", ""))
             conf = det.get("confidence")
+            identity = det.get("identity")  # how the cell knows what the pack is: code, appearance, detector, none
             meta = {"index": str(i), "drug": drug}
             label = drug
+            if identity is not None:
+                meta["identity"] = str(identity)
+                if identity in ("code", "appearance"):
+                    label = f"{drug} ({identity})"
             if conf is not None:
                 meta["confidence"] = f"{float(conf):.4f}"
-                label = f"{drug} {float(conf):.2f}".strip()
+                label = f"{label} {float(conf):.2f}".strip()
             msg.points.append(_polygon(corners, "detection", stamp, meta))
             top = corners[np.argmin(corners[:, 1])]
             msg.texts.append(
