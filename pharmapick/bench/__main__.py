@@ -1,5 +1,5 @@
-"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|deploy [--json] ...``: speed,
-accuracy, disk, printed-code reads, the planner's latency.
+"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|appearance|deploy [--json]
+...``: speed, accuracy, disk, printed-code reads, identity by appearance, the planner's latency.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import sys
 
+from pharmapick.bench import appearance as appearance_bench
 from pharmapick.bench import codes as codes_bench
 from pharmapick.bench import collect as collect_bench
 from pharmapick.bench import deploy as deploy_bench
@@ -30,6 +31,7 @@ BENCHES = {
     "collect": collect_bench,
     "disk": disk_bench,
     "codes": codes_bench,
+    "appearance": appearance_bench,
     "deploy": deploy_bench,
 }
 

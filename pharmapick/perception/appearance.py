@@ -134,6 +134,7 @@ class _Face:
     sides_m: np.ndarray | None
     height_m: float
     fill: float
+    tilt: float = 0.0
 
 
 class AppearanceMatcher:
@@ -144,7 +145,9 @@ class AppearanceMatcher:
     tote frames under ``randomization=standard``.
     """
 
-    def __init__(self, catalogue: Catalogue, manifest: Sequence[int], accept_margin: float = 0.35, max_cost=1.2):
+    def __init__(
+        self, catalogue: Catalogue, manifest: Sequence[int], accept_margin: float = 0.5, max_cost: float = 2.0
+    ):
         idx = list(dict.fromkeys(int(i) for i in manifest))
         if not idx:
             raise ValueError("the manifest is empty: an appearance match needs the SKUs the tote holds")
@@ -182,6 +185,9 @@ class AppearanceMatcher:
         self._palette = pal
         self._sizes = np.array([r.size_m for r in self.references])  # [S, 3]
         self._gain_key: tuple | None = None
+        self._table_key: tuple | None = None
+        self._table: np.ndarray | None = None
+        self._faces: dict[tuple, _Face] = {}
         self._gain = np.ones(3)
 
     # ------------------------------------------------------------------------------------------ faces
@@ -207,17 +213,37 @@ class AppearanceMatcher:
         depth = frame.depth.reshape(H, W)
         z = depth[m]
         z = z[np.isfinite(z) & (z > 0)]
+        tilt = 0.0
         if frame.K is not None and z.size:
             zf = float(np.median(z))
-            sides = np.array([max(det.w, det.h), min(det.w, det.h)]) * zf / float(frame.K[0, 0])
-            table = frame.table_depth() if frame.T_world_cam is not None and frame.table_height is not None else None
+            f = float(frame.K[0, 0])
+            sides = np.array([max(det.w, det.h), min(det.w, det.h)]) * zf / f
+            vv, uu = np.nonzero(sel)
+            zz = depth[vv, uu]
+            ok = np.isfinite(zz) & (zz > 0)
+            if ok.sum() >= 8:  # the face's plane: how far it is tilted (a leaning pack's face shows foreshortened)
+                x = (uu[ok] - float(frame.K[0, 2])) * zz[ok] / f
+                y = (vv[ok] - float(frame.K[1, 2])) * zz[ok] / f
+                A = np.stack([x, y, np.ones_like(x)], 1)
+                (a, b, _), *_ = np.linalg.lstsq(A, zz[ok], rcond=None)
+                tilt = float(np.arctan(np.hypot(a, b)))
+            table = self._table_depth(frame)
             if table is not None:
                 t = table.reshape(H, W)[m]
                 ok = np.isfinite(t) & (depth[m] > 0)
                 if ok.sum() >= 3:
                     height = float(np.median(t[ok] - depth[m][ok]))
         fill = n_face / max(float(det.w * det.h), 1.0)
-        return _Face(colours, counts.astype(np.float64), sides, height, float(min(fill, 1.0)))
+        return _Face(colours, counts.astype(np.float64), sides, height, float(min(fill, 1.0)), tilt)
+
+    def _table_depth(self, frame: Frame) -> np.ndarray | None:
+        """The table's depth map of this frame (geometry: K, T and the table's height; kept for the frame)."""
+        if frame.T_world_cam is None or frame.table_height is None or frame.K is None:
+            return None
+        key = (frame.rgb.shape, frame.K.tobytes(), frame.T_world_cam.tobytes(), float(frame.table_height))
+        if self._table_key != key:
+            self._table_key, self._table = key, frame.table_depth()
+        return self._table
 
     # ------------------------------------------------------------------------------------------ costs
     def _colour_costs(self, face: _Face, gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -256,8 +282,10 @@ class AppearanceMatcher:
         out = np.zeros(S)
         if face.sides_m is not None:
             ref = self._sizes[:, :2]
-            over = np.maximum(0.0, face.sides_m - ref - self.size_tol_m) / ref
-            under = np.maximum(0.0, ref - face.sides_m - self.size_tol_m) / ref
+            c, s = np.cos(face.tilt), np.sin(face.tilt)
+            # a tilted face shows foreshortened, and the silhouette takes in a side face up to the height x sin
+            over = np.maximum(0.0, face.sides_m - ref - self._sizes[:, 2:] * s - self.size_tol_m) / ref
+            under = np.maximum(0.0, ref * c - face.sides_m - self.size_tol_m) / ref
             out += self.size_weight * (over.sum(1) + face.fill**4 * under.sum(1))
         if np.isfinite(face.height_m):
             out += self.height_weight * np.maximum(0.0, self._sizes[:, 2] - face.height_m - self.height_tol_m)
@@ -271,10 +299,23 @@ class AppearanceMatcher:
         """The frame's light as a gain per channel [3] (observed = gain x printed colour), estimated from its packs
         against the manifest; kept for this frame (later :meth:`match` calls on it use it)."""
         masks = list(masks) if masks is not None else [visible_face(frame, d) for d in dets]
-        faces = [f for f in (self._face(frame, d, m) for d, m in zip(dets, masks, strict=True)) if f is not None]
-        gain = self._fit_gain(faces)
+        faces = self._frame_faces(frame, dets, masks)
+        gain = self._fit_gain([f for f in faces if f is not None])
         self._gain_key, self._gain = _frame_key(frame), gain
         return gain
+
+    def _frame_faces(self, frame: Frame, dets: Sequence[Detection], masks: Sequence[np.ndarray | None]):
+        """The faces of a frame's detections, kept for the frame (a later :meth:`explain` of one reuses its)."""
+        fk = _frame_key(frame)
+        if self._gain_key != fk:
+            self._faces = {}
+        out = []
+        for d, m in zip(dets, masks, strict=True):
+            key = (fk, d, id(m))
+            if key not in self._faces:
+                self._faces[key] = self._face(frame, d, m)
+            out.append(self._faces[key])
+        return out
 
     def _fit_gain(self, faces: list[_Face]) -> np.ndarray:
         """The gain [3] under which the manifest explains the faces' colours best: a brightness scan, then a
@@ -318,7 +359,9 @@ class AppearanceMatcher:
         return self._gain if self._gain_key == _frame_key(frame) else None
 
     # ------------------------------------------------------------------------------------------ public
-    def match(self, frame: Frame, detection: Detection, face_mask: np.ndarray | None = None) -> tuple[int | None, float]:
+    def match(
+        self, frame: Frame, detection: Detection, face_mask: np.ndarray | None = None
+    ) -> tuple[int | None, float]:
         """(catalogue index of the manifest SKU this detection most likely is, or None when the guess is not clearly
         better than the others; the margin). ``face_mask`` [H, W] bool: the pack's visible face (the detection's box
         without one). The frame's light is the one :meth:`illuminant` or :meth:`rank` estimated for this frame, else
@@ -330,10 +373,13 @@ class AppearanceMatcher:
 
     def explain(self, frame: Frame, detection: Detection, face_mask: np.ndarray | None = None) -> Match | None:
         """The whole comparison of one detection with the manifest (None: too few pixels of its face)."""
-        face = self._face(frame, detection, face_mask)
+        gain = self._gain_for(frame)
+        key = (_frame_key(frame), detection, id(face_mask))
+        face = self._faces.get(key) if gain is not None else None
+        if face is None:
+            face = self._face(frame, detection, face_mask)
         if face is None:
             return None
-        gain = self._gain_for(frame)
         if gain is None:
             gain = self._fit_gain([face])
         return self._decide(self._costs(face, gain))
@@ -359,9 +405,10 @@ class AppearanceMatcher:
             raise ValueError(f"SKU {drug} is not in the manifest ({self.manifest.tolist()})")
         s = int(where[0])
         masks = list(masks) if masks is not None else [visible_face(frame, d) for d in dets]
-        faces = [self._face(frame, d, m) for d, m in zip(dets, masks, strict=True)]
-        gain = self._fit_gain([f for f in faces if f is not None])
-        self._gain_key, self._gain = _frame_key(frame), gain
+        if self._gain_for(frame) is None:
+            self.illuminant(frame, dets, masks)
+        gain = self._gain
+        faces = self._frame_faces(frame, dets, masks)
         out = []
         self.last_costs: dict[int, np.ndarray] = {}
         for i, f in enumerate(faces):
