@@ -5,9 +5,12 @@ for ``--episodes`` fresh scenes of ``--seed``, matches every pack the detections
 ``MIN_VISIBLE_PX`` pixels against the manifest (the SKUs the scene's packs are of, as a warehouse system knows a
 tote's content) with :class:`~pharmapick.perception.appearance.AppearanceMatcher`. ``--detector oracle`` (the
 default) takes the exact boxes and visible faces of the instance segmentation, which isolates the matcher;
-``learned`` the shipped class-agnostic detector's boxes and faces (each scored against the pack most of its face
-lies on). Figures: ``top1`` (the best SKU is the pack's), ``accept_rate`` (guesses clearly better than the other
-manifest SKUs), ``accepted_accuracy`` and ``accepted_wrong``, each also by the share of the pack's top face seen
+``learned`` the shipped class-agnostic detector's boxes and faces, each scored against the pack most of its face
+lies on (``accepted_wrong_merged``: the wrong accepted guesses on detections under 80% of which is that pack, a box
+over two packs).
+
+Figures: ``top1`` (the best SKU is the pack's), ``accept_rate`` (guesses clearly better than the other manifest
+SKUs), ``accepted_accuracy`` and ``accepted_wrong``, each also by the share of the pack's top face seen
 (``by_visible``: < 0.5, 0.5-0.95, >= 0.95 of the face's unoccluded area); ``requests``: for every manifest SKU,
 whether :meth:`~pharmapick.perception.appearance.AppearanceMatcher.rank`'s first detection is an accepted guess and
 of that SKU; ``match_ms``: per pack, the frame's light estimate included.
@@ -92,7 +95,7 @@ def run(args: argparse.Namespace) -> dict:
         detector = OracleDetector(error=ORACLE_EXACT)
     whole, bins = _tally(), [_tally() for _ in VISIBLE_BINS]
     requests = {"requests": 0, "accepted": 0, "right": 0, "wrong": 0}
-    match_s, matched, detections = 0.0, 0, 0
+    match_s, matched, detections, merged = 0.0, 0, 0, 0
     try:
         for _ in range(args.episodes):
             td = env.reset()
@@ -103,19 +106,20 @@ def run(args: argparse.Namespace) -> dict:
             matcher = AppearanceMatcher(catalogue, sorted(set(drugs.tolist())))
             dets = detector(frame if args.detector == "oracle" else truth_frame)
             detections += len(dets)
-            masks, slots = [], []
+            masks, slots, purity = [], [], []
             for det in dets:
                 mask = seg == det.slot + 1 if det.slot >= 0 else det.visible_mask(*seg.shape)
                 on = np.bincount(seg[mask].ravel(), minlength=1) if mask.any() else np.zeros(1, int)
                 on[0] = 0
                 masks.append(mask)
                 slots.append(int(on.argmax()) - 1 if on.max() > 0 else -1)
+                purity.append(float(on.max() / max(on.sum(), 1)))
             t0 = time.perf_counter()
             matcher.illuminant(truth_frame, dets, masks)
             results = [matcher.explain(truth_frame, d, m) for d, m in zip(dets, masks, strict=True)]
             match_s += time.perf_counter() - t0
             matched += len(dets)
-            for slot, res in zip(slots, results, strict=True):
+            for slot, pure, res in zip(slots, purity, results, strict=True):
                 if slot < 0 or res is None:
                     continue
                 seen = int((seg == slot + 1).sum())
@@ -128,6 +132,7 @@ def run(args: argparse.Namespace) -> dict:
                     t["top1"] += right
                     t["accepted"] += res.accepted
                     t["accepted_right"] += res.accepted and right
+                merged += int(res.accepted and not right and pure < 0.8)
             for sku in matcher.manifest.tolist():
                 ranked = matcher.rank(truth_frame, dets, sku, masks)
                 requests["requests"] += 1
@@ -147,6 +152,7 @@ def run(args: argparse.Namespace) -> dict:
         "episodes": args.episodes,
         **_rates(whole),
         "by_visible": {f"{lo}-{hi}": _rates(b) for b, (lo, hi) in zip(bins, VISIBLE_BINS, strict=True)},
+        "accepted_wrong_merged": merged,
         "requests": requests,
         "detections": detections,
         "match_ms": 1e3 * match_s / max(matched, 1),

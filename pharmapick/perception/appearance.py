@@ -165,6 +165,8 @@ class AppearanceMatcher:
         """Brightness tolerance (log of the factor): shading of side faces and tilted packs, lamps."""
         self.bright_range = (0.45, 1.6)
         """The brightness factor a colour may have against the SKU's under the frame's light."""
+        self.code_range = (0.3, 1.1)
+        """The code patch's brightness against white under the frame's light (its modules mix at this resolution)."""
         self.cap = 2.5
         """A colour's cost is at most this (stray pixels: a neighbour's edge, mixed pixels)."""
         self.code_cost = 0.3
@@ -196,7 +198,9 @@ class AppearanceMatcher:
         box = cv2.boxPoints(((det.cx, det.cy), (det.w, det.h), float(np.degrees(det.theta)))).astype(np.float32)
         poly = np.zeros((H, W), np.uint8)
         cv2.fillPoly(poly, [np.round(box).astype(np.int32)], 1)
-        m = poly.astype(bool) if mask is None else np.asarray(mask, bool).reshape(H, W)
+        m = poly.astype(bool)
+        if mask is not None:  # a face lies inside its box: a coarse mask (the learned detector's cells) is cut to it
+            m = np.asarray(mask, bool).reshape(H, W) & m
         n_face = int(m.sum())
         if n_face < self.min_px:
             return None
@@ -248,26 +252,32 @@ class AppearanceMatcher:
     # ------------------------------------------------------------------------------------------ costs
     def _colour_costs(self, face: _Face, gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cost per manifest SKU [S], the palette entry each colour matched [S, n])."""
-        costs, best = self._costs_of(face.colours, face.weights / face.weights.sum(), np.array([0]), gain)
+        sigma = np.full(len(face.colours), self._sigma(face))
+        costs, best = self._costs_of(face.colours, face.weights / face.weights.sum(), np.array([0]), sigma, gain)
         return costs[:, 0], best
 
+    def _sigma(self, face: _Face) -> float:
+        """The colour tolerance of a face."""
+        return self.colour_sigma
+
     def _costs_of(
-        self, colours: np.ndarray, weights: np.ndarray, starts: np.ndarray, gain: np.ndarray
+        self, colours: np.ndarray, weights: np.ndarray, starts: np.ndarray, sigma: np.ndarray, gain: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Colour costs [S, F] of F faces whose colours [n, 3] (weights summing to 1 per face) start at ``starts``,
-        and the palette entry each colour matched [S, n]."""
+        """Colour costs [S, F] of F faces whose colours [n, 3] (weights summing to 1 per face, tolerances [n])
+        start at ``starts``, and the palette entry each colour matched [S, n]."""
         p = colours  # [n, 3]
         q = np.clip(self._palette * gain, 0.0, 1.0) + _OFFSET  # [S, 4, 3]
-        q[:, 3] = gain / np.linalg.norm(gain)  # the code's grey: a neutral of any brightness
+        q[:, 3] = np.clip(gain, 0.0, 1.0)  # the code: white under this light, its modules' black mixed in
         qq = (q * q).sum(-1)  # [S, 4]
         a = np.einsum("nc,skc->snk", p, q) / qq[:, None, :]  # [S, n, 4] brightness factor
         a = np.clip(a, 1e-3, None)
-        a_free = a[..., 3].copy()
+        code = np.clip(a[..., 3], *self.code_range)
         a = np.clip(a, self.bright_range[0], self.bright_range[1])
-        a[..., 3] = a_free
+        a[..., 3] = code
         r = np.linalg.norm(p[None, :, None, :] - a[..., None] * q[:, None, :, :], axis=-1)  # [S, n, 4]
-        d = np.sqrt((r / self.colour_sigma) ** 2 + (np.log(a) / self.bright_sigma) ** 2)
-        d[..., 3] = r[..., 3] / self.colour_sigma + self.code_cost
+        r = r / sigma[None, :, None]
+        d = np.sqrt(r**2 + (np.log(a) / self.bright_sigma) ** 2)
+        d[..., 3] = r[..., 3] + self.code_cost
         d = np.minimum(d, self.cap)
         best = d.argmin(-1)  # [S, n]
         cost = d.min(-1)
@@ -322,19 +332,25 @@ class AppearanceMatcher:
         coordinate descent on the log gain (brightness and the red and blue balance)."""
         if not faces:
             return np.ones(3)
-        cols, wts, starts = [], [], []
+        cols, wts, starts, sig = [], [], [], []
         n = 0
         for f in faces:
             top = np.argsort(-f.weights)[: self.gain_colours]
             starts.append(n)
+            sig.append(np.full(len(top), self._sigma(f)))
             cols.append(f.colours[top])
             wts.append(f.weights[top] / f.weights[top].sum())
             n += len(top)
-        colours, weights, starts = np.concatenate(cols), np.concatenate(wts), np.array(starts)
+        colours, weights, starts, sigma = (
+            np.concatenate(cols),
+            np.concatenate(wts),
+            np.array(starts),
+            np.concatenate(sig),
+        )
 
         def total(x):
             g = np.exp(x[0] + np.array([x[1], 0.0, x[2]]))
-            return float(self._costs_of(colours, weights, starts, g)[0].min(0).sum())
+            return float(self._costs_of(colours, weights, starts, sigma, g)[0].min(0).sum())
 
         levels = np.linspace(np.log(0.5), np.log(1.7), 13)
         x = np.array([levels[int(np.argmin([total(np.array([b, 0.0, 0.0])) for b in levels]))], 0.0, 0.0])
