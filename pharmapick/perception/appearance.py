@@ -127,7 +127,8 @@ class Match:
 @dataclass
 class _Face:
     """What a detection shows: its quantised colours [n, 3] (0-1) and their pixel counts, its box sides (long,
-    short; m), its height above the table (m; nan unknown) and how much of its box the face fills."""
+    short; m), its height above the table (m; nan unknown), how much of its box the face fills and how far the
+    face's plane is tilted (rad, from the depth under it)."""
 
     colours: np.ndarray
     weights: np.ndarray
@@ -158,6 +159,9 @@ class AppearanceMatcher:
         self.references = [Reference.from_drug(i, catalogue[i]) for i in idx]
         self.manifest = np.array(idx, np.int64)
         self.accept_margin, self.max_cost = float(accept_margin), float(max_cost)
+        self.alone_margin = 1.25
+        """The margin a guess needs when the frame's light was not estimated (:meth:`illuminant`) and comes from
+        the matched pack alone (calibrated as :attr:`accept_margin`)."""
         self.colour_sigma = 0.08
         """Colour tolerance (RGB 0-1, the norm of the residual after the brightness factor): the label art's shade
         variants, mixed pixels and the sensor's noise."""
@@ -191,6 +195,8 @@ class AppearanceMatcher:
         self._table: np.ndarray | None = None
         self._faces: dict[tuple, _Face] = {}
         self._gain = np.ones(3)
+        self.last_costs: dict[int, np.ndarray] = {}
+        """:meth:`rank`'s costs of each detection it matched (detection index -> [S], manifest order)."""
 
     # ------------------------------------------------------------------------------------------ faces
     def _face(self, frame: Frame, det: Detection, mask: np.ndarray | None) -> _Face | None:
@@ -381,7 +387,7 @@ class AppearanceMatcher:
         """(catalogue index of the manifest SKU this detection most likely is, or None when the guess is not clearly
         better than the others; the margin). ``face_mask`` [H, W] bool: the pack's visible face (the detection's box
         without one). The frame's light is the one :meth:`illuminant` or :meth:`rank` estimated for this frame, else
-        estimated from this pack alone."""
+        estimated from this pack alone (then a guess needs :attr:`alone_margin`)."""
         m = self.explain(frame, detection, face_mask)
         if m is None:
             return None, 0.0
@@ -396,15 +402,16 @@ class AppearanceMatcher:
             face = self._face(frame, detection, face_mask)
         if face is None:
             return None
-        if gain is None:
-            gain = self._fit_gain([face])
-        return self._decide(self._costs(face, gain))
+        need = self.accept_margin
+        if gain is None:  # the light from this pack alone: it bends towards the best SKU, so the bar is higher
+            gain, need = self._fit_gain([face]), self.alone_margin
+        return self._decide(self._costs(face, gain), need)
 
-    def _decide(self, costs: np.ndarray) -> Match:
+    def _decide(self, costs: np.ndarray, need: float) -> Match:
         order = np.argsort(costs)
         best = int(order[0])
         margin = float(costs[order[1]] - costs[best]) if len(order) > 1 else float("inf")
-        ok = margin >= self.accept_margin and costs[best] <= self.max_cost
+        ok = margin >= need and costs[best] <= self.max_cost
         return Match(int(self.manifest[best]), costs, min(margin, 1e6), bool(ok))
 
     def rank(
@@ -426,7 +433,7 @@ class AppearanceMatcher:
         gain = self._gain
         faces = self._frame_faces(frame, dets, masks)
         out = []
-        self.last_costs: dict[int, np.ndarray] = {}
+        self.last_costs = {}
         for i, f in enumerate(faces):
             if f is None:
                 continue
