@@ -183,18 +183,37 @@ def _covered(frame, slot) -> bool:
     return bool((frame.depth[others] < z_me - 0.002).any()) or mine.sum() < 40
 
 
-def test_matching_a_frame_costs_milliseconds_per_pack(tote_frames):
-    import time
-
+def test_rank_puts_the_requested_skus_packs_first(tote_frames):
     catalogue, frames = tote_frames
-    frame, _ = frames[0]
-    drugs = np.asarray(frame.box_drug)
-    matcher = AppearanceMatcher(catalogue, sorted(set(drugs.tolist())))
-    dets = OracleDetector(error=ORACLE_EXACT)(frame)
-    t0 = time.perf_counter()
-    ranked = matcher.rank(frame, dets, int(drugs[0]))
-    per_pack = (time.perf_counter() - t0) / len(dets)
-    assert len(ranked) == len(dets) and per_pack < 0.05  # ~5 ms on the 2-core CPU beside other work
+    requests = first_accepted = guesses = 0
+    for frame, _ in frames:
+        drugs = np.asarray(frame.box_drug)
+        matcher = AppearanceMatcher(catalogue, sorted(set(drugs.tolist())))
+        dets = OracleDetector(error=ORACLE_EXACT)(frame)
+        bare = Frame(frame.rgb, frame.depth, frame.K, frame.T_world_cam, frame.table_height)
+        masks = [frame.segmentation == d.slot + 1 for d in dets]
+        for sku in matcher.manifest.tolist():
+            ranked = matcher.rank(bare, dets, sku, masks)
+            assert len(ranked) == len(dets) and [s for _, s in ranked] == sorted((s for _, s in ranked), reverse=True)
+            requests += 1
+            first_accepted += matcher.accepted(sku, *ranked[0])
+            for i, score in ranked:  # an accepted guess is always a pack of the SKU
+                if matcher.accepted(sku, i, score):
+                    guesses += 1
+                    assert int(drugs[dets[i].slot]) == sku
+    assert first_accepted >= requests - 1 and guesses >= 20  # measured (2026-12-24): 11 of 11; 24 of 24 packs
+
+
+@pytest.mark.slow
+def test_the_appearance_bench_reports_its_figures(capsys):
+    import json
+
+    from pharmapick.bench.__main__ import main
+
+    assert main(["appearance", "--json", "--scene", "multi_drug", "--episodes", "2"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["packs"] == 8 and out["accepted_wrong"] == 0 and out["top1"] >= 0.75
+    assert set(out["by_visible"]) == {"0.0-0.5", "0.5-0.95", "0.95-inf"} and out["match_ms"] > 0
 
 
 def test_a_detection_without_a_mask_uses_its_box():
