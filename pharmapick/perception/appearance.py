@@ -185,6 +185,10 @@ class AppearanceMatcher:
         """Cost per metre a face lies lower above the table than the SKU's height (beyond the tolerance)."""
         self.gain_colours = 12
         """Colours per face (the most frequent) the light's estimate compares."""
+        self.min_height_m = 0.006
+        """Pixels lower than this above the table are not a pack's face (the smallest side is 10 mm)."""
+        self.erode_px = 1
+        """The face's colours are taken this far (pixels) inside its mask's edge (mixed pixels at a pack's rim)."""
         self.min_px = 12
         """Faces with fewer pixels are not matched (None)."""
         pal = np.stack([r.palette for r in self.references])  # [S, 4, 3]
@@ -207,10 +211,17 @@ class AppearanceMatcher:
         m = poly.astype(bool)
         if mask is not None:  # a face lies inside its box: a coarse mask (the learned detector's cells) is cut to it
             m = np.asarray(mask, bool).reshape(H, W) & m
+        depth = frame.depth.reshape(H, W)
+        table = self._table_depth(frame)
+        if table is not None:  # the table between packs (a coarse mask's edge) is no pack: packs stand >= 10 mm
+            low = np.isfinite(table) & (depth > 0) & (table - depth < self.min_height_m)
+            if (m & ~low).sum() >= self.min_px:
+                m = m & ~low
         n_face = int(m.sum())
         if n_face < self.min_px:
             return None
-        inner = cv2.erode(m.view(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        k = self.erode_px * 2 + 1
+        inner = cv2.erode(m.view(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
         sel = inner if inner.sum() >= max(self.min_px, 0.3 * n_face) else m
         px = frame.rgb[sel]
         q = (px.astype(np.int32) * _LEVELS) // 256
@@ -220,7 +231,6 @@ class AppearanceMatcher:
         np.add.at(sums, inv.ravel(), px.astype(np.float64))
         colours = sums / counts[:, None] / 255.0
         sides, height = None, float("nan")
-        depth = frame.depth.reshape(H, W)
         z = depth[m]
         z = z[np.isfinite(z) & (z > 0)]
         tilt = 0.0
@@ -237,7 +247,6 @@ class AppearanceMatcher:
                 A = np.stack([x, y, np.ones_like(x)], 1)
                 (a, b, _), *_ = np.linalg.lstsq(A, zz[ok], rcond=None)
                 tilt = float(np.arctan(np.hypot(a, b)))
-            table = self._table_depth(frame)
             if table is not None:
                 t = table.reshape(H, W)[m]
                 ok = np.isfinite(t) & (depth[m] > 0)
