@@ -10,29 +10,31 @@ lifted, the interlock's scanner reads its code and the code decides (a mismatch 
 
 **References** (:class:`Reference`): from the master data only, never from the simulator's state. The label-art
 image of a SKU (:func:`label_art_image`) is its top face drawn from the catalogue's art: the base colour, the label
-panel (80% x 70% of the face), the stripe along it and the code patch near one end; its palette (base, label,
-stripe and the code's neutral grey) with each colour's share of the face is the descriptor matched.
+panel (80% x 70% of the face), the stripe along it and the code patch near one end. Its palette (base, label, stripe
+and the code's grey) is what a face is matched against; each colour's share of the face is kept with it but not
+scored (the label art's variants move and resize the panel: ``randomization.label_variants``), nor is the layout.
 
-**Matching** (:meth:`AppearanceMatcher.match`, :meth:`AppearanceMatcher.rank`). A pack's visible face (its mask;
-the whole detection box without one) is summarised as quantised colours with their pixel counts, and its metric
-size: the box sides at the depth under the face through K, and the face's height above the table. For each manifest
-SKU the cost is
+**Matching** (:meth:`AppearanceMatcher.match`, :meth:`AppearanceMatcher.rank`). A pack's visible face (its mask cut
+to the detection's box, less the pixels on the table; the box without a mask) is summarised as quantised colours
+with their pixel counts, one pixel in from its edge, and its geometry: the box sides at the depth under the face
+through K, the face's height above the table and its plane's tilt. For each manifest SKU the cost is
 
-- *colour*: each colour's distance to the nearest colour of the SKU's palette under the frame's light, in log RGB:
-  a chromaticity part (brightness removed) and a brightness part with a wide tolerance (side faces and tilted packs
-  are darker), capped so a few stray pixels (a neighbour's edge) cannot decide; the code's grey is matched by its
-  chromaticity alone, and a face that is mostly that grey costs more (every SKU has a code patch);
-- *size*: a box larger than the SKU's top face (beyond a tolerance for tilt and the box's error) costs, and so does
-  one smaller where the face fills its box (a whole, unoccluded face); a face lower above the table than the SKU is
-  high costs (a pack lying flat is as high as its height, one on others higher).
+- *colour*: each colour's distance to the nearest colour of the SKU's palette under the frame's light (RGB: the
+  residual after a brightness factor, plus the factor's log, so side faces and tilted packs may be darker), capped so
+  a few stray pixels (a neighbour's edge) cannot decide, averaged over the face; the code's grey may have any
+  brightness between its black and white, and a face mostly of grey that no other colour of the SKU explains costs
+  more (every SKU's code patch is small);
+- *size*: a box larger than the SKU's top face (beyond the box's error and the side face a tilted pack shows) costs,
+  and so does a smaller one where the face fills its box (a whole face; foreshortened by its tilt); a face lower above
+  the table than the SKU is high costs (a pack lying flat is as high as its height, one on others higher).
 
-The frame's light (:meth:`AppearanceMatcher.illuminant`: a gain per channel, the product of light level, colour
-temperature, exposure and white balance) is estimated from all the frame's packs against the manifest, as a white
-balance against known colours: a brightness scan, then a few rounds of assigning each pack its best SKU and refitting
-the gain to the matched colours. The score of a guess is its *margin*: the cost of the second-best manifest SKU minus
-the best's; a guess is accepted only when the margin is at least :attr:`AppearanceMatcher.accept_margin` and its cost
-at most :attr:`AppearanceMatcher.max_cost` (calibrated on rendered tote frames of the train split: see
-docs/stock.md, "Identity by appearance").
+The frame's light (:meth:`AppearanceMatcher.illuminant`: a gain per channel, what light level, colour temperature,
+exposure and white balance make of a printed colour) is estimated from all the frame's packs against the manifest, a
+white balance against the colours the packs must have: the gain under which the manifest explains the packs best
+(a brightness scan, then a coordinate descent on the log gain). The score of a guess is its *margin*: the cost of
+the second-best manifest SKU minus the best's; a guess is accepted only when the margin is at least
+:attr:`AppearanceMatcher.accept_margin` and its cost at most :attr:`AppearanceMatcher.max_cost`, calibrated on
+rendered tote frames of the train split under ``randomization=standard`` (docs/stock.md, "Identity by appearance").
 
 ``python -m pharmapick.bench appearance --scene tote --split heldout --episodes N --randomization shifted --json``
 reports the accuracy on rendered tote frames (the benchmark builds the env; this module needs only a frame).
