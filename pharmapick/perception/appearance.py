@@ -322,12 +322,22 @@ class AppearanceMatcher:
         return self._colour_costs(face, gain)[0] + self._size_costs(face)
 
     # ------------------------------------------------------------------------------------------ light
-    def illuminant(self, frame: Frame, dets: Sequence[Detection], masks: Sequence[np.ndarray | None] | None = None):
+    def illuminant(
+        self,
+        frame: Frame,
+        dets: Sequence[Detection],
+        masks: Sequence[np.ndarray | None] | None = None,
+        known: dict[int, int] | None = None,
+    ) -> np.ndarray:
         """The frame's light as a gain per channel [3] (observed = gain x printed colour), estimated from its packs
-        against the manifest; kept for this frame (later :meth:`match` calls on it use it)."""
+        against the manifest; kept for this frame (later :meth:`match` calls on it use it). ``known``: detection
+        index -> catalogue index of packs whose SKU is known (their code read): those are matched to it alone."""
         masks = list(masks) if masks is not None else [visible_face(frame, d) for d in dets]
         faces = self._frame_faces(frame, dets, masks)
-        gain = self._fit_gain([f for f in faces if f is not None])
+        where = {int(s): k for k, s in enumerate(self.manifest.tolist())}
+        sku = [where.get(int((known or {}).get(i, -1)), -1) for i in range(len(dets))]
+        keep = [i for i, f in enumerate(faces) if f is not None]
+        gain = self._fit_gain([faces[i] for i in keep], [sku[i] for i in keep])
         self._gain_key, self._gain = _frame_key(frame), gain
         return gain
 
@@ -344,11 +354,14 @@ class AppearanceMatcher:
             out.append(self._faces[key])
         return out
 
-    def _fit_gain(self, faces: list[_Face]) -> np.ndarray:
-        """The gain [3] under which the manifest explains the faces' colours best: a brightness scan, then a
-        coordinate descent on the log gain (brightness and the red and blue balance)."""
+    def _fit_gain(self, faces: list[_Face], skus: Sequence[int] | None = None) -> np.ndarray:
+        """The gain [3] under which the manifest explains the faces' colours best (a face of known SKU, ``skus``
+        manifest positions or -1, by that SKU): a brightness scan, then a coordinate descent on the log gain
+        (brightness and the red and blue balance)."""
         if not faces:
             return np.ones(3)
+        skus = np.asarray(skus if skus is not None else [-1] * len(faces))
+        known = np.flatnonzero(skus >= 0)
         cols, wts, starts, sig = [], [], [], []
         n = 0
         for f in faces:
@@ -367,7 +380,10 @@ class AppearanceMatcher:
 
         def total(x):
             g = np.exp(x[0] + np.array([x[1], 0.0, x[2]]))
-            return float(self._costs_of(colours, weights, starts, sigma, g)[0].min(0).sum())
+            costs = self._costs_of(colours, weights, starts, sigma, g)[0]  # [S, F]
+            best = costs.min(0)
+            best[known] = costs[skus[known], known]
+            return float(best.sum())
 
         levels = np.linspace(np.log(0.5), np.log(1.7), 13)
         x = np.array([levels[int(np.argmin([total(np.array([b, 0.0, 0.0])) for b in levels]))], 0.0, 0.0])

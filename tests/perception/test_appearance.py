@@ -100,6 +100,16 @@ def test_synthetic_packs_are_told_apart_under_a_coloured_light(gain):
     assert not any(matcher.accepted(0, i, s) for i, s in ranked[2:])
 
 
+def test_packs_whose_code_read_anchor_the_light():
+    packs = [(0, 60, 50, 10.0), (1, 180, 60, -30.0), (2, 70, 180, 80.0), (3, 180, 180, 0.0)]
+    gain = (1.2, 0.95, 0.7)
+    frame, dets = _synthetic(packs, gain)
+    matcher = AppearanceMatcher(CATALOGUE, [0, 1, 2, 3])
+    est = matcher.illuminant(frame, dets, known={0: 0, 1: 1})  # detection index -> SKU its code read as
+    np.testing.assert_allclose(est / est[1], np.asarray(gain) / gain[1], atol=0.06)
+    assert [matcher.match(frame, d, frame.segmentation == d.slot + 1)[0] for d in dets[2:]] == [2, 3]
+
+
 def test_a_face_that_shows_only_what_two_skus_share_is_no_guess():
     # white_red and white_blue differ only in the label: with the label covered, the white border alone is no guess
     frame, dets = _synthetic([(0, 128, 128, 0.0), (1, 60, 60, 0.0), (1, 200, 200, 20.0)])
