@@ -480,9 +480,3 @@ class AppearanceMatcher:
 
 def _frame_key(frame: Frame) -> tuple:
     return (id(frame.rgb), frame.rgb.shape, int(frame.rgb[::17, ::13].sum()))
-
-
-def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
-    order = np.argsort(x)
-    cw = np.cumsum(w[order])
-    return float(x[order][np.searchsorted(cw, cw[-1] / 2)])
