@@ -214,7 +214,6 @@ def test_rank_puts_the_requested_skus_packs_first(tote_frames):
     assert first_accepted >= requests - 1 and guesses >= 20  # measured (2026-12-24): 11 of 11; 24 of 24 packs
 
 
-@pytest.mark.slow
 def test_the_appearance_bench_reports_its_figures(capsys):
     import json
 
