@@ -149,7 +149,7 @@ class AppearanceMatcher:
     """
 
     def __init__(
-        self, catalogue: Catalogue, manifest: Sequence[int], accept_margin: float = 0.5, max_cost: float = 2.0
+        self, catalogue: Catalogue, manifest: Sequence[int], accept_margin: float = 0.5, max_cost: float = 1.5
     ):
         idx = list(dict.fromkeys(int(i) for i in manifest))
         if not idx:
