@@ -1,5 +1,6 @@
-"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|appearance|deploy [--json]
-...``: speed, accuracy, disk, printed-code reads, identity by appearance, the planner's latency.
+"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|identity|appearance|deploy|
+calibration [--json] ...``: speed, accuracy, disk, printed-code reads, the pack identity chooses, identity by
+appearance, the planner's latency, the camera calibration's error.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -11,12 +12,14 @@ import json
 import sys
 
 from pharmapick.bench import appearance as appearance_bench
+from pharmapick.bench import calibration as calibration_bench
 from pharmapick.bench import codes as codes_bench
 from pharmapick.bench import collect as collect_bench
 from pharmapick.bench import deploy as deploy_bench
 from pharmapick.bench import detector as detector_bench
 from pharmapick.bench import disk as disk_bench
 from pharmapick.bench import env as env_bench
+from pharmapick.bench import identity as identity_bench
 from pharmapick.bench import learner as learner_bench
 from pharmapick.bench import perception as perception_bench
 from pharmapick.bench import physics as physics_bench
@@ -31,8 +34,10 @@ BENCHES = {
     "collect": collect_bench,
     "disk": disk_bench,
     "codes": codes_bench,
+    "identity": identity_bench,
     "appearance": appearance_bench,
     "deploy": deploy_bench,
+    "calibration": calibration_bench,
 }
 
 

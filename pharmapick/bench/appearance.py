@@ -5,9 +5,9 @@ for ``--episodes`` fresh scenes of ``--seed``, matches every pack the detections
 ``MIN_VISIBLE_PX`` pixels against the manifest (the SKUs the scene's packs are of, as a warehouse system knows a
 tote's content) with :class:`~pharmapick.perception.appearance.AppearanceMatcher`. ``--detector oracle`` (the
 default) takes the exact boxes and visible faces of the instance segmentation, which isolates the matcher;
-``learned`` the shipped class-agnostic detector's boxes and faces, each scored against the pack most of its face
-lies on (``accepted_wrong_merged``: the wrong accepted guesses on detections under 80% of which is that pack, a box
-over two packs).
+``learned`` the shipped class-agnostic detector's boxes and faces (in the tote its own full-picture weights), each
+scored against the pack most of its face lies on (``accepted_wrong_merged``: the wrong accepted guesses on
+detections under 80% of which is that pack, a box over two packs).
 
 Figures: ``top1`` (the best SKU is the pack's), ``accept_rate`` (guesses clearly better than the other manifest
 SKUs), ``accepted_accuracy`` and ``accepted_wrong``, each also by the share of the pack's top face seen
@@ -88,9 +88,9 @@ def run(args: argparse.Namespace) -> dict:
     task = env.base_env.task
     catalogue = task.catalogue
     if args.detector == "learned":
-        from pharmapick.perception.detector.model import LearnedDetector, agnostic_weights_path
+        from pharmapick.perception.detector.model import LearnedDetector, default_weights_for
 
-        detector = LearnedDetector.from_weights(agnostic_weights_path(), n_drugs=1)
+        detector = LearnedDetector.from_weights(default_weights_for(True, task.scene.layout), n_drugs=1)
     else:
         detector = OracleDetector(error=ORACLE_EXACT)
     whole, bins = _tally(), [_tally() for _ in VISIBLE_BINS]
