@@ -1,6 +1,6 @@
-"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|identity|deploy|calibration
-[--json] ...``: speed, accuracy, disk, printed-code reads, the pack identity chooses, the planner's latency, the
-camera calibration's error.
+"""``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|identity|appearance|deploy|
+calibration [--json] ...``: speed, accuracy, disk, printed-code reads, the pack identity chooses, identity by
+appearance, the planner's latency, the camera calibration's error.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import sys
 
+from pharmapick.bench import appearance as appearance_bench
 from pharmapick.bench import calibration as calibration_bench
 from pharmapick.bench import codes as codes_bench
 from pharmapick.bench import collect as collect_bench
@@ -34,6 +35,7 @@ BENCHES = {
     "disk": disk_bench,
     "codes": codes_bench,
     "identity": identity_bench,
+    "appearance": appearance_bench,
     "deploy": deploy_bench,
     "calibration": calibration_bench,
 }
