@@ -13,7 +13,8 @@ crop pool, the resolution the networks see):
 ``target_face [H, W]`` bool (the requested pack's visible top face the candidates follow and the action mapping
 snaps grasps onto: its pixels in the instance segmentation when the detection names its slot; all False, i.e. not
 known, otherwise),
-``detection_mask [Dmax]``,
+``detection_mask [Dmax]``, ``detection_identity [Dmax, 2]`` int64 (what identity says each detection is: the
+catalogue index or -1, and how it knows: an index into :data:`IDENTITY_SOURCES`),
 ``perception_ok [1]`` bool and ``perception_reason [1]`` int64 (a :class:`PerceptionStatus`).
 """
 
@@ -34,10 +35,13 @@ from pharmapick.perception.detectors import DETECTION_DIM, Detection, Frame
 from pharmapick.perception.regions import crop_channels, crop_pool_problem, extract_candidates
 from pharmapick.sim.outcomes import REASON_CODE, REASONS
 
-__all__ = ["CandidateRegions", "GraspActionMapping", "PerceptionStatus"]
+__all__ = ["IDENTITY_SOURCES", "CandidateRegions", "GraspActionMapping", "PerceptionStatus"]
 
 SELECTIONS: tuple[str, ...] = ("random", "first")
 """How :class:`CandidateRegions` picks the acted-on candidate: a random one or the first."""
+IDENTITY_SOURCES: tuple[str, ...] = ("none", "detector", "code", "appearance")
+"""How perception knows what a detection is (``detection_identity[:, 1]``): not known (a class-agnostic detection
+whose code did not read), the detector's class, the pack's printed code, or its appearance against the manifest."""
 _IN_KEYS = ["rgb", "depth", "intrinsics", "extrinsics", "table_height", "target_drug"]
 _OPTIONAL_KEYS = ["segmentation", "box_drug", "target_slot", "episode"]
 Detector = Callable[[Frame], list[Detection]]
@@ -152,6 +156,7 @@ class CandidateRegions(Transform):
             target_box=((5,), np.float32, None),
             detections=((Dm, DETECTION_DIM), np.float32, None),
             detection_mask=((Dm,), np.bool_, 2),
+            detection_identity=((Dm, 2), np.int64, None),
             target_face=((height, width), np.bool_, 2),
             perception_ok=((1,), np.bool_, 2),
             perception_reason=((1,), np.int64, len(PerceptionStatus)),
@@ -210,9 +215,16 @@ class CandidateRegions(Transform):
             out["detections"][i] = d.to_array()
         out["detection_mask"][: len(dets)] = True
         drug = int(np.ravel(obs["target_drug"])[0])
+        identity = out["detection_identity"]
+        identity[:, 0] = -1
         if self.identify is not None:
             target, status = self.identify(frame, dets, drug) if dets else (None, PerceptionStatus.NO_DETECTIONS)
+            for read in getattr(self.identify, "last_reads", None) or []:
+                if read.index < Dm and read.drug is not None and read.source in IDENTITY_SOURCES:
+                    identity[read.index] = (read.drug, IDENTITY_SOURCES.index(read.source))
         else:
+            for i, d in enumerate(dets):
+                identity[i] = (d.drug, IDENTITY_SOURCES.index("detector"))
             slot = int(np.ravel(obs["target_slot"])[0]) if "target_slot" in obs else None
             target = _choose_target(dets, drug, slot)
             status = PerceptionStatus.TARGET_NOT_DETECTED if dets else PerceptionStatus.NO_DETECTIONS

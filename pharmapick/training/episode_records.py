@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from tensordict import TensorDictBase
 
+from pharmapick.perception.transforms import IDENTITY_SOURCES
 from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.sim.randomization import DRAW_FIELDS
@@ -17,6 +18,17 @@ from pharmapick.sim.randomization import DRAW_FIELDS
 TRAIN_REASONS = tuple(r for r in REASONS if r != "success")
 """The outcome reasons logged as ``train/reason_<name>`` (the share of a batch's attempts): every failure reason
 of :data:`~pharmapick.sim.outcomes.REASONS` (success is ``train/success_rate``)."""
+
+
+def _identity(det: np.ndarray, identity: np.ndarray | None, names: list[str]) -> dict:
+    """A recorded detection's ``drug`` (what the cell believed it is: the SKU its code or appearance names, the
+    detector's class, or ``pack`` where nothing is known) and ``identity`` (how: IDENTITY_SOURCES)."""
+    if identity is None:  # a record without identities: the detector's class
+        k, source = int(det[5]), "detector"
+    else:
+        k, source = int(identity[0]), IDENTITY_SOURCES[int(identity[1])]
+    name = names[k] if 0 <= k < len(names) and source != "none" else "pack"
+    return {"drug": name, "identity": source}
 
 
 def reason_name(code: int) -> str:
@@ -70,7 +82,9 @@ def record_steps(
             continue
         td = steps[i]
         nxt = td["next"]
-        dets = td["detections"].numpy()[td["detection_mask"].numpy()]
+        shown = td["detection_mask"].numpy()
+        dets = td["detections"].numpy()[shown]
+        identity = td["detection_identity"].numpy()[shown] if "detection_identity" in td.keys() else None
         detections = [
             {
                 "cx": d[0],
@@ -78,10 +92,10 @@ def record_steps(
                 "w": d[2],
                 "h": d[3],
                 "theta": d[4],
-                "drug": names[int(d[5])] if 0 <= int(d[5]) < len(names) else "unknown",
+                **_identity(d, None if identity is None else identity[k], names),
                 "confidence": d[6],
             }
-            for d in dets
+            for k, d in enumerate(dets)
         ]
         boxes = td["candidate_boxes"].numpy()[td["candidate_mask"].numpy()]
         out = nxt["outcome"]
