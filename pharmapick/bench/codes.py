@@ -3,10 +3,21 @@
 ``run(args)`` builds train.py's cell for ``env=SCENE catalogue=generated`` (``--split``; ``--randomization``) and,
 for ``--episodes`` fresh scenes of ``--seed``, reads the code of every pack the exact oracle boxes (the instance
 segmentation) show with at least ``MIN_VISIBLE_PX`` pixels, as perception reads it
-(:class:`~pharmapick.perception.codes.CodeIdentifier`: a located spot in a binned window, then full resolution),
-and scans every pack's bottom face as the interlock's scanner does (the pack alone in view). Figures: ``read_rate``
-(reads that give the printed code), ``misreads`` (reads that give another code: must be 0), ``read_ms`` (per pack),
-and the same for the scanner; reads of packs with >= 95% of their top face seen are also given apart.
+(:meth:`~pharmapick.perception.codes.CodeIdentifier.read_view`: every code of the view in one pass, spots located
+on the picture and decoded from small full-resolution windows), and scans every pack's bottom face as the
+interlock's scan tunnel does (the pack alone in view). Figures: ``read_rate`` (reads that give the printed code),
+``misreads`` (reads that give another code: must be 0), ``read_ms`` (per pack, the view's pass shared out),
+``view_ms`` and ``windows_per_view`` (the pass), ``cached_windows`` (a second request on the same view: must be 0),
+and the same for the scanner (``scanner_cameras``: cameras read per scan); reads of packs with >= 95% of their top
+face seen are also given apart. ``--per-detection`` also reads each pack alone, as the reader did before one pass
+(:meth:`~pharmapick.perception.codes.CodeIdentifier.read`), for comparison (``per_detection``).
+
+FEFO from perception: in each scene, every SKU with packs the cup can take (pickable) of two or more unexpired
+expiries is requested of the reader (:class:`~pharmapick.perception.codes.CodeIdentifier`, on the view already
+read) and its choice judged as evaluations judge a dispense (:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`):
+``fefo_rate`` = kept / requests where FEFO applies, ``fefo_code_hidden`` (broken only by packs whose code no camera
+above could see: not counted as misses), ``fefo_chose_unpickable`` (the earliest unexpired pack in view was chosen,
+but it is too covered for the cup: kept for FEFO, a pick that would fail) and ``fefo_misses`` by cause.
 """
 
 from __future__ import annotations
@@ -32,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=checked(int, Allowed(ge=1)), default=20, help="scenes read")
     parser.add_argument("--seed", **option(TrainConfig, "seed"))
     parser.add_argument("--randomization", choices=RANDOMIZATION_PRESETS, default="standard")
+    parser.add_argument("--per-detection", action="store_true", help="also read each pack alone (the former reader)")
 
 
 def check(args: argparse.Namespace) -> str | None:
@@ -58,53 +70,139 @@ def run(args: argparse.Namespace) -> dict:
     env = make_perception_env(seed=args.seed, perception=cfg.perception, base_env=make_base_env(cfg, args.seed))
     task, ident = env.base_env.task, env.transform[0].identify
     oracle = OracleDetector(error=ORACLE_EXACT)
-    reads = right = wrong = whole = whole_right = scans = scans_right = scans_wrong = 0
-    read_s = scan_s = 0.0
+    per_det = bool(getattr(args, "per_detection", False))
+    n = dict.fromkeys(("reads", "right", "wrong", "whole", "whole_right", "scans", "scans_right", "scans_wrong"), 0)
+    n.update(dict.fromkeys(("old_right", "old_wrong", "windows", "cached", "cameras", "views"), 0))
+    n.update(fefo_requests=0, fefo_kept=0, fefo_hidden=0, fefo_unpickable=0)
+    misses: dict[str, int] = {}
+    view_s = old_s = scan_s = 0.0
     try:
         for _ in range(args.episodes):
             td = env.reset()
             frame = Frame.from_mapping({k: v.numpy() for k, v in td.items() if k != "outcome"})
             shape = frame.depth.shape[:2]
             seg = frame.segmentation
-            ident(frame, [], 0)  # sets the code's size on the sensor from this frame's depth
-            for det in oracle(frame):
+            dets = oracle(frame)
+            ident.last_view, ident.last_windows = None, 0  # read the view afresh, as a new picture is
+            t0 = time.perf_counter()
+            reads = ident.read_view(frame, dets)
+            view_s += time.perf_counter() - t0
+            n["views"] += 1
+            n["windows"] += ident.last_windows
+            ident.last_windows = 0
+            ident.read_view(frame, dets)  # the same view again: nothing new to read
+            n["cached"] += ident.last_windows
+            for det, read in zip(dets, reads, strict=True):
                 seen = int((seg == det.slot + 1).sum())
                 if seen < MIN_VISIBLE_PX:
                     continue
-                truth = task.stock.pack_code(det.slot)
-                t0 = time.perf_counter()
-                code = ident.read(det, shape, seg == det.slot + 1)
-                read_s += time.perf_counter() - t0
-                reads += 1
-                right += code == truth
-                wrong += code is not None and code != truth
+                truth, code = task.stock.pack_code(det.slot), read.code
+                n["reads"] += 1
+                n["right"] += code == truth
+                n["wrong"] += code is not None and code != truth
                 full = seen >= 0.95 * _face_px(task, det.slot, frame)
-                whole += full
-                whole_right += full and code == truth
+                n["whole"] += full
+                n["whole_right"] += full and code == truth
+                if per_det:
+                    t0 = time.perf_counter()
+                    old = ident.read(det, shape, seg == det.slot + 1)
+                    old_s += time.perf_counter() - t0
+                    n["old_right"] += old == truth
+                    n["old_wrong"] += old is not None and old != truth
                 t0 = time.perf_counter()
                 scanned = task.stock.scan_held(det.slot)
                 scan_s += time.perf_counter() - t0
-                scans += 1
-                scans_right += scanned == truth
-                scans_wrong += scanned is not None and scanned != truth
+                n["cameras"] += task.stock.last_scan_cameras
+                n["scans"] += 1
+                n["scans_right"] += scanned == truth
+                n["scans_wrong"] += scanned is not None and scanned != truth
+            _fefo(task, ident, frame, dets, reads, n, misses)
     finally:
         env.close()
-    return {
+    reads = max(n["reads"], 1)
+    out = {
         "scene": args.scene,
         "split": args.split,
         "randomization": args.randomization,
         "episodes": args.episodes,
-        "packs_read": reads,
-        "read_rate": right / max(reads, 1),
-        "misreads": wrong,
-        "read_rate_whole_face": whole_right / max(whole, 1),
-        "whole_face_packs": whole,
-        "read_ms": 1e3 * read_s / max(reads, 1),
+        "packs_read": n["reads"],
+        "read_rate": n["right"] / reads,
+        "misreads": n["wrong"],
+        "read_rate_whole_face": n["whole_right"] / max(n["whole"], 1),
+        "whole_face_packs": n["whole"],
+        "read_ms": 1e3 * view_s / reads,
+        "view_ms": 1e3 * view_s / max(n["views"], 1),
+        "windows_per_view": n["windows"] / max(n["views"], 1),
+        "cached_windows": n["cached"],
         "code_scale": task.stock.code_scale,
-        "scanner_rate": scans_right / max(scans, 1),
-        "scanner_misreads": scans_wrong,
-        "scan_ms": 1e3 * scan_s / max(scans, 1),
+        "scanner_rate": n["scans_right"] / max(n["scans"], 1),
+        "scanner_misreads": n["scans_wrong"],
+        "scan_ms": 1e3 * scan_s / max(n["scans"], 1),
+        "scanner_cameras": n["cameras"] / max(n["scans"], 1),
+        "fefo_requests": n["fefo_requests"],
+        "fefo_rate": n["fefo_kept"] / max(n["fefo_requests"], 1),
+        "fefo_code_hidden": n["fefo_hidden"],
+        "fefo_chose_unpickable": n["fefo_unpickable"],
+        "fefo_misses": misses,
     }
+    if per_det:
+        out["per_detection"] = {
+            "read_rate": n["old_right"] / reads,
+            "misreads": n["old_wrong"],
+            "read_ms": 1e3 * old_s / reads,
+        }
+    return out
+
+
+def _fefo(task, ident, frame, dets, reads, n: dict, misses: dict[str, int]) -> None:
+    """Request every SKU of the scene whose pickable packs hold two or more unexpired expiries; judge the reader's
+    choice as an evaluation judges a dispense (``Stock.fefo_verdict``), and count misses by cause."""
+    from pharmapick.perception.transforms import PerceptionStatus
+
+    pick, stock, sensing = task.pick, task.stock, task.sensing
+    target = pick.target_slot
+    slot_of = [d.slot for d in dets]
+    try:
+        for drug in sorted(set(int(k) for k in pick.slot_drugs)):
+            pick.target_slot = [int(k) for k in pick.slot_drugs].index(drug)  # a request for this SKU
+            pickable = sensing.pickable_slots()
+            shows = {s: sensing.code_shows(s) for s in pickable}
+            expiry = {s: stock.pack_code(s).expiry for s in pickable}
+            if len({e for e in expiry.values() if e >= pick.today}) < 2:
+                continue
+            n["fefo_requests"] += 1
+            chosen, status = ident(frame, dets, drug)
+            if chosen is None:
+                cause = f"nothing chosen ({PerceptionStatus(status).name.lower()})"
+            else:
+                slot = slot_of[next(i for i, d in enumerate(dets) if d is chosen)]
+                verdict = stock.fefo_verdict(slot, shows)
+                if verdict == 1:
+                    n["fefo_kept"] += 1
+                    continue
+                if verdict == 2:
+                    n["fefo_hidden"] += 1
+                    n["fefo_kept"] += 1  # no camera above could have seen the earlier pack's code
+                    continue
+                if slot not in pickable:
+                    code = stock.pack_code(slot)
+                    first = min((e for s, e in expiry.items() if e >= pick.today and shows[s]), default=None)
+                    if not code.expired(pick.today) and (first is None or code.expiry <= first):
+                        n["fefo_kept"] += 1  # the earliest in view, but partly covered: the cup cannot take it
+                        n["fefo_unpickable"] += 1
+                        continue
+                    cause = "chose a later pack the cup cannot take"
+                else:
+                    earlier = [
+                        s for s in pickable if pick.today <= stock.pack_code(s).expiry < stock.pack_code(slot).expiry
+                    ]
+                    seen = [s for s in earlier if shows[s]]
+                    unread = [s for s in seen if s in slot_of and ident.last_reads[slot_of.index(s)].code is None]
+                    cause = "an earlier pack's showing code did not read" if unread else "an earlier pack not read"
+            misses[cause] = misses.get(cause, 0) + 1
+    finally:
+        pick.target_slot = target
+        sensing.pickable_slots()
 
 
 def _face_px(task, slot: int, frame) -> float:

@@ -58,7 +58,9 @@ def make_perception_env(
     identify = None
     if base.task.codes:  # identity from each pack's printed code, read from windows of the full sensor
         stock = base.task.stock
-        identify = CodeIdentifier(stock.code_view, stock.code_scale, base.catalogue, base.task.pick.today)
+        identify = CodeIdentifier(
+            stock.code_view, stock.code_scale, base.catalogue, base.task.pick.today, scene_token=lambda: stock.prints
+        )
     regions.identify = identify
     mapping = GraspActionMapping(cfg.action_mapping())
     return TransformedEnv(base, Compose(regions, mapping))

@@ -16,7 +16,7 @@ packs at intake; smaller allows for a partly covered face) are not read, which s
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -26,19 +26,71 @@ from pharmapick.perception.detectors import Detection, Frame
 from pharmapick.perception.transforms import PerceptionStatus, visible_face
 from pharmapick.sim.catalogue import Catalogue
 
-__all__ = ["CodeIdentifier", "CodeRead"]
+__all__ = ["CodeIdentifier", "CodeRead", "CodeSpot", "ViewReads", "code_texture"]
 
 View = Callable[[int, int, int, int, int], np.ndarray]
 """``view(u0, v0, width, height, binning) -> uint8 RGB``: a window of the full sensor read at 1/binning of its
 resolution (top-left pixel and size in binned pixels)."""
 
 
+def code_texture(rgb: np.ndarray) -> np.ndarray:
+    """Where the picture shows code-like texture (float32 [H, W], higher: more code-like), from the picture alone.
+
+    At the picture's resolution a printed code is a few pixels of mottled, colourless grey in a white quiet zone:
+    what a 3 x 3 median filter does not keep (it keeps flat panels and straight edges), averaged over 5 x 5, where
+    no pixel near is coloured (label panels and stripes are) and several are mid-grey and colourless."""
+    gray = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    g = gray.astype(np.float32)
+    chroma = rgb.max(2).astype(np.float32) - rgb.min(2)
+    residual = cv2.blur(np.abs(g - cv2.medianBlur(gray, 3).astype(np.float32)), (5, 5))
+    mid = ((g > 70) & (g < 225) & (chroma < 25)).astype(np.float32)
+    gate = (cv2.dilate(chroma, np.ones((3, 3), np.uint8)) < 45) & (cv2.blur(mid, (5, 5)) * 25 >= 7)
+    return residual * gate
+
+
 @dataclass(frozen=True)
 class CodeRead:
-    """One detection's read: its index in the detections and the code (None: nothing decoded)."""
+    """What identity says of one detection of a view: its index in the detections, the code read on its visible face
+    (None: nothing decoded there, or not looked at), and the SKU that code names (``drug``: catalogue index, ``sku``:
+    name; None without a code or for a GTIN the catalogue does not hold). ``source`` is ``"code"`` where a code was
+    read, None otherwise (identity never comes from the picture's look or the detector's class)."""
 
     index: int
     code: PackCode | None
+    drug: int | None = None
+    sku: str | None = None
+    source: str | None = None
+
+
+@dataclass
+class CodeSpot:
+    """A located spot of code-like texture in a view (picture pixels) and, once its full-resolution window was
+    decoded, the codes found there (each with its centre in picture pixels)."""
+
+    u: float
+    v: float
+    score: float
+    decoded: bool = False
+    codes: list[tuple[PackCode, tuple[float, float]]] = field(default_factory=list)
+
+
+@dataclass
+class ViewReads:
+    """The reads of one view (a picture of a scene): the spots located once on the picture and what each decoded.
+
+    Kept by :class:`CodeIdentifier` for the view it last read: a request on the same picture decodes nothing new; a
+    picture that differs only where something moved (a pack picked from a tote that stays) keeps the spots and codes
+    of the regions that did not change and locates and decodes anew only in the changed ones."""
+
+    key: bytes
+    """The camera (K, extrinsics), picture size and scene token the view was read with: another one reads anew."""
+    gray: np.ndarray
+    """The picture in grey (float32), to find what changed in the next one."""
+    depth: np.ndarray
+    spots: list[CodeSpot]
+    rgb_bytes: bytes = b""
+    windows: int = 0
+    """Full-resolution windows decoded for this view so far (a cache hit adds none)."""
 
 
 class CodeIdentifier:
@@ -54,6 +106,7 @@ class CodeIdentifier:
         size_slack: float = 0.3,
         max_reads: int = 24,
         code_side_m: float = 0.016,
+        scene_token: Callable[[], object] | None = None,
     ):
         self.view, self.scale, self.catalogue, self.today = view, int(scale), catalogue, str(today)
         self.margin_px, self.size_slack, self.max_reads = float(margin_px), float(size_slack), int(max_reads)
@@ -65,7 +118,24 @@ class CodeIdentifier:
         """A code's side on the full sensor (pixels; set per frame from its depth): the locating pass's square."""
         self.spots = 2
         """Located spots tried per pack, best first."""
+        self.scene_token = scene_token
+        """Says which scene the camera looks at (a new tote: a new token); the view's reads are kept while it and the
+        camera stay the same. None: only the picture says."""
+        self.spot_threshold = 10.0
+        """The least :func:`code_texture` of a located spot."""
+        self.change_levels = 24.0
+        """A picture pixel changed when its grey level (3 x 3 mean) moved by more than this, or its depth by more
+        than :attr:`change_m`, since the view was read."""
+        self.change_m = 0.005
+        self.window_codes, self.window_spread = 1.6, 4.0
+        """A spot's full-resolution window: this many codes' sides, and this many picture pixels more (a located
+        spot lies within ~2 picture pixels of the code's centre)."""
         self.last_reads: list[CodeRead] = []
+        """What identity said of each detection of the last request (index order: every detection, read or not)."""
+        self.last_view: ViewReads | None = None
+        """The reads of the last view (kept: see :class:`ViewReads`)."""
+        self.last_windows = 0
+        """Full-resolution windows the last request decoded (0: all its reads came from the kept view)."""
 
     @staticmethod
     def _corners(det: Detection) -> np.ndarray:
@@ -134,6 +204,132 @@ class CodeIdentifier:
             energy[max(0, v - k) : v + k + 1, max(0, u - k) : u + k + 1] = 0.0
         return spots
 
+    # -- one pass over the view ------------------------------------------------------------------------------------
+
+    def view_reads(self, frame: Frame) -> ViewReads:
+        """The reads of ``frame``'s view: the kept ones when it is the view last read (the same picture: nothing to
+        locate or decode), those of its unchanged regions when only parts of the picture changed, else new ones. The
+        spots are located once, on the picture (:func:`code_texture`, local maxima above :attr:`spot_threshold`)."""
+        key = b"".join(np.ascontiguousarray(x).tobytes() for x in (frame.K, frame.T_world_cam) if x is not None)
+        key += bytes(str(frame.depth.shape), "ascii")
+        if self.scene_token is not None:
+            key += bytes(repr(self.scene_token()), "utf-8")
+        rgb_bytes = np.ascontiguousarray(frame.rgb).tobytes()
+        old = self.last_view
+        if old is not None and old.key == key and old.rgb_bytes == rgb_bytes:
+            return old
+        gray = cv2.blur(cv2.cvtColor(np.ascontiguousarray(frame.rgb), cv2.COLOR_RGB2GRAY).astype(np.float32), (3, 3))
+        depth = np.nan_to_num(np.asarray(frame.depth, np.float32))
+        spots = self._locate(frame.rgb)
+        if old is not None and old.key == key:
+            changed = np.abs(gray - old.gray) > self.change_levels
+            changed |= np.abs(cv2.medianBlur(depth, 3) - cv2.medianBlur(old.depth, 3)) > self.change_m
+            r = max(2, int(np.ceil(self.code_px / self.scale / 2)) + 2)  # a code's reach (picture pixels)
+            changed = cv2.dilate(changed.astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)).astype(bool)
+            H, W = changed.shape
+
+            def still(u: float, v: float) -> bool:
+                return not changed[int(np.clip(round(v), 0, H - 1)), int(np.clip(round(u), 0, W - 1))]
+
+            kept = [s for s in old.spots if still(s.u, s.v)]
+            spots = kept + [s for s in spots if not still(s.u, s.v)]
+        view = ViewReads(key, gray, depth, spots, rgb_bytes)
+        self.last_view = view
+        return view
+
+    def _locate(self, rgb: np.ndarray) -> list[CodeSpot]:
+        """The spots of code-like texture in the picture, best first."""
+        texture = code_texture(rgb)
+        peaks = (texture == cv2.dilate(texture, np.ones((5, 5), np.uint8))) & (texture > self.spot_threshold)
+        vs, us = np.nonzero(peaks)
+        order = np.argsort(-texture[vs, us], kind="stable")
+        return [CodeSpot(float(us[i]), float(vs[i]), float(texture[vs[i], us[i]])) for i in order]
+
+    def decode(self, view: ViewReads, spot: CodeSpot) -> None:
+        """Read ``spot``'s small full-resolution window (a code's side and the spot's uncertainty) and keep what it
+        decodes in the spot (once: a decoded spot is not read again)."""
+        if spot.decoded:
+            return
+        s = self.scale
+        side = int(round(self.window_codes * self.code_px + self.window_spread * s))
+        cu, cv = (spot.u + 0.5) * s - 0.5, (spot.v + 0.5) * s - 0.5
+        fu, fv = int(round(cu - side / 2)), int(round(cv - side / 2))
+        rgb = self.view(fu, fv, side, side, 1)
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        spot.codes = [
+            (code, ((fu + x + 0.5) / s - 0.5, (fv + y + 0.5) / s - 0.5)) for code, (x, y) in read_codes_at(gray)
+        ]
+        spot.decoded = True
+        view.windows += 1
+        self.last_windows += 1
+
+    @staticmethod
+    def _search_mask(det: Detection, face: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+        """Where a detection's code may be located: its visible face (or box) less a one-pixel rim (its edges)."""
+        if face is None:
+            face = np.zeros(shape, np.uint8)
+            cv2.fillConvexPoly(face, np.round(CodeIdentifier._corners(det)).astype(np.int32), 1)
+        return cv2.erode(np.asarray(face, np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+
+    @staticmethod
+    def _holds(det: Detection, face: np.ndarray | None, u: float, v: float) -> bool:
+        """Whether a code centred at picture pixel (u, v) lies on the detection's visible face (or in its box)."""
+        if face is None:
+            return cv2.pointPolygonTest(CodeIdentifier._corners(det), (float(u), float(v)), False) >= 0
+        H, W = face.shape
+        iu, iv = int(round(u)), int(round(v))
+        return 0 <= iv < H and 0 <= iu < W and bool(face[max(0, iv - 1) : iv + 2, max(0, iu - 1) : iu + 2].any())
+
+    def read_view(self, frame: Frame, dets: list[Detection], indices: list[int] | None = None) -> list[CodeRead]:
+        """What identity says of each detection (:class:`CodeRead`, index order), reading codes in one pass over the
+        view: the spots located on the picture are decoded best first, each at most once, until each detection of
+        ``indices`` (all when None) holds a code on its visible face or has had :attr:`spots` of its own spots read;
+        every code decoded counts for the detection whose visible face holds its centre (a neighbour's code read in a
+        window is that neighbour's). What was decoded is kept with the view (:meth:`view_reads`)."""
+        self._set_code_px(frame)
+        shape = frame.depth.shape[:2]
+        view = self.view_reads(frame)
+        faces = [visible_face(frame, d) for d in dets]
+        todo = range(len(dets)) if indices is None else indices
+        codes: dict[int, PackCode] = {}
+
+        def assign(spot: CodeSpot) -> None:
+            for code, (u, v) in spot.codes:
+                owners = [i for i, d in enumerate(dets) if i not in codes and self._holds(d, faces[i], u, v)]
+                if owners:
+                    best = min(owners, key=lambda i: (dets[i].cx - u) ** 2 + (dets[i].cy - v) ** 2)
+                    codes[best] = code
+
+        for spot in view.spots:
+            if spot.decoded:
+                assign(spot)
+        for i in todo:
+            if i in codes:
+                continue
+            mask = self._search_mask(dets[i], faces[i], shape)
+            H, W = shape
+            own = [s for s in view.spots if mask[min(H - 1, int(s.v)), min(W - 1, int(s.u))]]
+            for spot in own[: self.spots]:
+                if not spot.decoded:
+                    self.decode(view, spot)
+                    assign(spot)
+                if i in codes:
+                    break
+        reads = []
+        for i in range(len(dets)):
+            code = codes.get(i)
+            drug = None if code is None else self.catalogue.by_gtin(code.gtin)
+            sku = None if drug is None else self.catalogue[drug].name
+            reads.append(CodeRead(i, code, drug, sku, None if code is None else "code"))
+        return reads
+
+    def _set_code_px(self, frame: Frame) -> None:
+        """The code's size on the full sensor, at the scene's median depth."""
+        if frame.K is not None:
+            z = frame.depth[np.isfinite(frame.depth) & (frame.depth > 0)]
+            if z.size:
+                self.code_px = int(np.ceil(self.code_side_m * float(frame.K[0, 0]) * self.scale / float(np.median(z))))
+
     def _plausible(self, det: Detection, frame: Frame, drug: int) -> bool:
         """The detection's footprint (at the depth under its centre) is neither far bigger nor far smaller than the
         requested SKU's (smaller within twice the slack: a partly covered face shows less)."""
@@ -153,18 +349,16 @@ class CodeIdentifier:
         return not (too_big or too_small)
 
     def __call__(self, frame: Frame, dets: list[Detection], drug: int) -> tuple[Detection | None, int]:
-        """(the detection to pick, status): FEFO among the packs whose code reads as ``drug``'s GTIN."""
+        """(the detection to pick, status): FEFO among the packs whose code reads as ``drug``'s GTIN. The codes come
+        from one pass over the view (:meth:`read_view`, for the detections whose footprint fits the SKU, largest
+        first, at most :attr:`max_reads`); :attr:`last_reads` says what identity made of every detection."""
         gtin = self.catalogue[drug].gtin.zfill(14)
-        shape = frame.depth.shape[:2]
-        if frame.K is not None:  # the code's size on the full sensor, at the scene's median depth
-            z = frame.depth[np.isfinite(frame.depth) & (frame.depth > 0)]
-            if z.size:
-                self.code_px = int(np.ceil(self.code_side_m * float(frame.K[0, 0]) * self.scale / float(np.median(z))))
+        self.last_windows = 0
         order = sorted(
             (i for i, d in enumerate(dets) if self._plausible(d, frame, drug)), key=lambda i: -dets[i].w * dets[i].h
-        )
-        reads = [CodeRead(i, self.read(dets[i], shape, visible_face(frame, dets[i]))) for i in order[: self.max_reads]]
-        self.last_reads = reads
+        )[: self.max_reads]
+        self.last_reads = self.read_view(frame, dets, order)
+        reads = [self.last_reads[i] for i in order]
         mine = [r for r in reads if r.code is not None and r.code.gtin == gtin]
         fresh = [r for r in mine if not r.code.expired(self.today)]
         if fresh:

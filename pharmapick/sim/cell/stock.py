@@ -25,7 +25,11 @@ SCANNER_PITCH_M = 0.00022
 SCANNER_PX_MAX = 896
 """The largest side of the scanner's picture (pixels)."""
 SCANNER_GAP_M = 0.09
-"""How far below the held pack's bottom face the interlock's scanner looks up from (m)."""
+"""How far from the held pack's bottom face each of the interlock's scanner cameras looks from (m)."""
+SCANNER_TILTS_DEG = (0.0, 30.0, 60.0, 90.0)
+"""The scan tunnel's cameras: one looking straight up, and rings of eight (every 45 degrees around) tilted this far
+from the vertical, up to side cameras looking across: a held pack whose bottom face leans still faces one of them
+within ~20 degrees."""
 _SERIAL_DIGITS = np.array(list("0123456789"))
 """Serials are 12 random digits (as many manufacturers issue them): with them every generated pack's code is a 22 x 22
 symbol, the square format GS1 Healthcare recommends."""
@@ -41,6 +45,10 @@ class Stock:
         self.codes = model.codes
         """Each pack carries its GS1 DataMatrix on its top and bottom faces."""
         self._code_reads = 0
+        self.prints = 0
+        """How many times codes were printed (a new scene's stock: a new tote for the reader's kept view)."""
+        self.last_scan_cameras = 0
+        """The scanner cameras the last :meth:`scan_held` read before a code decoded (or all it tried)."""
 
     def draw(self) -> None:
         """Each slot's stock lot (one of its drug's lots, uniformly) and serial, from the episode's stock stream."""
@@ -71,6 +79,7 @@ class Stock:
         a rectangular one; :data:`CODE_MODULE_M` per module, smaller where the face is small), near the face's +x
         end. The textures go to the cameras made so far."""
         m, (w, h) = self.model.m, CODE_TEXTURE_PX
+        self.prints += 1
         for slot, tex in enumerate(self.model.code_textures):
             symbol = np.pad(datamatrix(self.pack_code(slot)), 3, constant_values=255)  # quiet zone: 4 modules
             image = cv2.resize(symbol, (w, h), interpolation=cv2.INTER_NEAREST)  # it maps whole onto the patch
@@ -124,16 +133,35 @@ class Stock:
             rgb = rz.sense_rgb(rgb, draw, rng, window=True)
         return rgb
 
+    @staticmethod
+    def scanner_directions() -> np.ndarray:
+        """[N, 3]: from the held pack toward each scanner camera (unit vectors, world frame; z down: below the pack)."""
+        out = [(0.0, 0.0, -1.0)]
+        for tilt in SCANNER_TILTS_DEG[1:]:
+            t = np.deg2rad(tilt)
+            for k in range(8):
+                a = k * np.pi / 4
+                out.append((np.sin(t) * np.cos(a), np.sin(t) * np.sin(a), -np.cos(t)))
+        return np.array(out)
+
     def scan_held(self, slot: int) -> PackCode | None:
-        """The interlock's scanner: a picture of box ``slot``'s bottom face from :data:`SCANNER_GAP_M` below it,
-        looking up, the pack alone in view (it is carried over the scanner), decoded; None when no code reads."""
+        """The interlock's scan tunnel: pictures of box ``slot``'s bottom face, the pack alone in view (it is carried
+        through the tunnel), decoded; None when no camera reads a code.
+
+        The tunnel's cameras (:meth:`scanner_directions`) look at the face's centre from :data:`SCANNER_GAP_M`; they
+        are read in order of how squarely each faces the bottom face (the camera straight below first for a level
+        pack), those more than 80 degrees off its normal never (they see its edge), until one decodes: a real
+        tunnel reads all its cameras at once and keeps the code one of them decodes."""
         m, d = self.model.m, self.model.d
         cam = self.model.code_cams["scanner"]
         body = self.pick.box_body[slot]
         R = d.xmat[body].reshape(3, 3)
         hx, hy, hz = self.pick.slot_size[slot] / 2
-        m.cam_pos[cam] = d.xpos[body] - np.array([0.0, 0.0, abs(R[2, 2]) * hz + SCANNER_GAP_M])
-        m.cam_quat[cam] = (0.0, 1.0, 0.0, 0.0)  # looking up (+z), image x along world x
+        normal = -R[:, 2]  # the bottom face's outward normal (its code faces this way)
+        centre = d.xpos[body] + normal * hz
+        dirs = self.scanner_directions()
+        cos = dirs @ normal
+        order = [int(i) for i in np.argsort(-cos, kind="stable") if cos[i] > np.cos(np.deg2rad(80.0))]
         reach = float(np.hypot(hx, hy)) + 0.01
         px = int(min(SCANNER_PX_MAX, np.ceil(2 * reach / SCANNER_PITCH_M)))
         pitch = 1e-5
@@ -141,10 +169,23 @@ class Stock:
         m.cam_resolution[cam] = (px, px)
         m.cam_sensorsize[cam] = (px * pitch, px * pitch)
         m.cam_intrinsic[cam] = (focal, focal, 0.0, 0.0)
-        mujoco.mj_camlight(m, d)
-        rgb = self.sensing.renderer().render_view(d, cam, px, px, only_body=int(body))
-        codes = read_codes(rgb.mean(axis=2).astype(np.uint8))
-        return codes[0] if codes else None
+        self.last_scan_cameras = 0
+        for i in order:
+            back = dirs[i]  # the camera's +z axis points from the pack to the camera (it looks along -z)
+            side = np.cross((0.0, 1.0, 0.0), back) if abs(back[1]) < 0.9 else np.cross((1.0, 0.0, 0.0), back)
+            x = side / np.linalg.norm(side)
+            y = np.cross(back, x)
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, np.stack([x, y, back], axis=1).reshape(-1))
+            m.cam_pos[cam] = centre + back * SCANNER_GAP_M
+            m.cam_quat[cam] = quat
+            mujoco.mj_camlight(m, d)
+            rgb = self.sensing.renderer().render_view(d, cam, px, px, only_body=int(body))
+            self.last_scan_cameras += 1
+            codes = read_codes(rgb.mean(axis=2).astype(np.uint8))
+            if codes:
+                return codes[0]
+        return None
 
     def fefo_verdict(self, lifted_slot: int, shows: dict[int, bool]) -> int:
         """Whether picking ``lifted_slot`` kept first-expiry-first-out among the pickable packs of the requested drug
