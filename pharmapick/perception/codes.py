@@ -116,8 +116,10 @@ class CodeIdentifier:
         """The largest printed code expected (m, quiet zone included: GS1 modules of at most ~0.55 mm)."""
         self.code_px = 64
         """A code's side on the full sensor (pixels; set per frame from its depth): the locating pass's square."""
-        self.spots = 2
-        """Located spots tried per pack, best first."""
+        self.spots = 3
+        """Located spots tried per pack, best first (:meth:`read_view`)."""
+        self.spots_alone = 2
+        """The same for :meth:`read` (a pack read alone, from its own binned window)."""
         self.scene_token = scene_token
         """Says which scene the camera looks at (a new tote: a new token); the view's reads are kept while it and the
         camera stay the same. None: only the picture says."""
@@ -127,9 +129,12 @@ class CodeIdentifier:
         """A picture pixel changed when its grey level (3 x 3 mean) moved by more than this, or its depth by more
         than :attr:`change_m`, since the view was read."""
         self.change_m = 0.005
-        self.window_codes, self.window_spread = 1.6, 4.0
+        self.window_codes, self.window_spread = 1.3, 4.0
+        self.group_px = 6.0
+        """A detection's spots this close (picture pixels, each way) are read in one window."""
         """A spot's full-resolution window: this many codes' sides, and this many picture pixels more (a located
-        spot lies within ~2 picture pixels of the code's centre)."""
+        spot's centre lies within ~1.5 picture pixels of the code's)."""
+        self._focal: float | None = None
         self.last_reads: list[CodeRead] = []
         """What identity said of each detection of the last request (index order: every detection, read or not)."""
         self.last_view: ViewReads | None = None
@@ -159,7 +164,7 @@ class CodeIdentifier:
 
         Two passes, as code readers locate before they decode: the window at 1/:attr:`locate_factor` of the full
         resolution shows where code-like texture is (dense edges in both directions over a code-sized square); each
-        of the best :attr:`spots` spots is then read from a small full-resolution window around it. When none
+        of the best :attr:`spots_alone` spots is then read from a small full-resolution window around it. When none
         decodes, the whole window is read at full resolution."""
         u0, v0, w, h = self.window(det, shape)
         f = self.locate_factor
@@ -189,14 +194,14 @@ class CodeIdentifier:
         return None
 
     def _code_spots(self, gray: np.ndarray) -> list[tuple[int, int]]:
-        """Up to :attr:`spots` centres (coarse pixels) of code-sized squares of dense edges, best first."""
+        """Up to :attr:`spots_alone` centres (coarse pixels) of code-sized squares of dense edges, best first."""
         g = gray.astype(np.float32)
         gx, gy = np.abs(cv2.Sobel(g, cv2.CV_32F, 1, 0)), np.abs(cv2.Sobel(g, cv2.CV_32F, 0, 1))
         k = max(3, int(self.code_px // self.locate_factor))
         # both directions: a straight label edge is strong in one only
         energy = cv2.boxFilter(np.minimum(gx, gy), -1, (k, k), normalize=True)
         spots = []
-        for _ in range(self.spots):
+        for _ in range(self.spots_alone):
             v, u = np.unravel_index(int(np.argmax(energy)), energy.shape)
             if energy[v, u] <= 1.0:
                 break
@@ -243,25 +248,59 @@ class CodeIdentifier:
         peaks = (texture == cv2.dilate(texture, np.ones((5, 5), np.uint8))) & (texture > self.spot_threshold)
         vs, us = np.nonzero(peaks)
         order = np.argsort(-texture[vs, us], kind="stable")
-        return [CodeSpot(float(us[i]), float(vs[i]), float(texture[vs[i], us[i]])) for i in order]
+        # the spot's centre: the texture's centroid within 3 pixels of its peak (~0.5 px from the code's)
+        H, W = texture.shape
+        mass = cv2.boxFilter(texture, -1, (7, 7), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        xs, ys = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
+        mu = cv2.boxFilter(texture * xs, -1, (7, 7), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        mv = cv2.boxFilter(texture * ys, -1, (7, 7), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        vs, us = vs[order], us[order]
+        m = mass[vs, us]
+        spots = [
+            CodeSpot(float(u), float(v), float(t))
+            for u, v, t in zip(mu[vs, us] / m, mv[vs, us] / m, texture[vs, us], strict=True)
+        ]
+        return spots
 
-    def decode(self, view: ViewReads, spot: CodeSpot) -> None:
-        """Read ``spot``'s small full-resolution window (a code's side and the spot's uncertainty) and keep what it
-        decodes in the spot (once: a decoded spot is not read again)."""
-        if spot.decoded:
+    def decode(self, view: ViewReads, spots: list[CodeSpot]) -> None:
+        """Read one small full-resolution window around ``spots`` (near one another: a code's side and the spots'
+        uncertainty around them) and keep what it decodes in each of them (once: a decoded spot is not read again)."""
+        spots = [p for p in spots if not p.decoded]
+        if not spots:
             return
         s = self.scale
-        side = int(round(self.window_codes * self.code_px + self.window_spread * s))
-        cu, cv = (spot.u + 0.5) * s - 0.5, (spot.v + 0.5) * s - 0.5
-        fu, fv = int(round(cu - side / 2)), int(round(cv - side / 2))
-        rgb = self.view(fu, fv, side, side, 1)
-        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        spot.codes = [
-            (code, ((fu + x + 0.5) / s - 0.5, (fv + y + 0.5) / s - 0.5)) for code, (x, y) in read_codes_at(gray)
-        ]
-        spot.decoded = True
+        reach = self.window_codes * max(self._code_px_at(view, p) for p in spots) + self.window_spread * s
+        us = [(p.u + 0.5) * s - 0.5 for p in spots]
+        vs = [(p.v + 0.5) * s - 0.5 for p in spots]
+        fu, fv = int(round(min(us) - reach / 2)), int(round(min(vs) - reach / 2))
+        w, h = int(round(max(us) - min(us) + reach)), int(round(max(vs) - min(vs) + reach))
+        gray = cv2.cvtColor(self.view(fu, fv, w, h, 1), cv2.COLOR_RGB2GRAY)
+        # a light blur as a second try: it joins the jagged module edges of a code seen at a slant
+        found = read_codes_at(gray) or read_codes_at(cv2.GaussianBlur(gray, (3, 3), 0))
+        codes = [(code, ((fu + x + 0.5) / s - 0.5, (fv + y + 0.5) / s - 0.5)) for code, (x, y) in found]
+        for p in spots:
+            p.codes, p.decoded = list(codes), True
         view.windows += 1
         self.last_windows += 1
+
+    def _groups(self, spots: list[CodeSpot]) -> list[list[CodeSpot]]:
+        """A detection's spots (best first) as the windows that read them: each spot with the later ones within
+        :attr:`group_px` picture pixels of it (one window a little larger costs less than two)."""
+        left, out = list(spots), []
+        while left:
+            first = left.pop(0)
+            near = [p for p in left if max(abs(p.u - first.u), abs(p.v - first.v)) <= self.group_px]
+            left = [p for p in left if p not in near]
+            out.append([first, *near])
+        return out
+
+    def _code_px_at(self, view: ViewReads, spot: CodeSpot) -> float:
+        """A code's side on the full sensor at the spot's depth (the scene's median without one)."""
+        H, W = view.depth.shape
+        z = float(view.depth[int(np.clip(round(spot.v), 0, H - 1)), int(np.clip(round(spot.u), 0, W - 1))])
+        if self._focal is None or not np.isfinite(z) or z <= 0:
+            return float(self.code_px)
+        return self.code_side_m * self._focal * self.scale / z
 
     @staticmethod
     def _search_mask(det: Detection, face: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
@@ -309,10 +348,10 @@ class CodeIdentifier:
             mask = self._search_mask(dets[i], faces[i], shape)
             H, W = shape
             own = [s for s in view.spots if mask[min(H - 1, int(s.v)), min(W - 1, int(s.u))]]
-            for spot in own[: self.spots]:
-                if not spot.decoded:
-                    self.decode(view, spot)
-                    assign(spot)
+            for group in self._groups(own[: self.spots]):
+                if not all(p.decoded for p in group):
+                    self.decode(view, group)
+                    assign(group[0])
                 if i in codes:
                     break
         reads = []
@@ -325,6 +364,7 @@ class CodeIdentifier:
 
     def _set_code_px(self, frame: Frame) -> None:
         """The code's size on the full sensor, at the scene's median depth."""
+        self._focal = None if frame.K is None else float(frame.K[0, 0])
         if frame.K is not None:
             z = frame.depth[np.isfinite(frame.depth) & (frame.depth > 0)]
             if z.size:
