@@ -12,12 +12,15 @@ and the same for the scanner (``scanner_cameras``: cameras read per scan); reads
 face seen are also given apart. ``--per-detection`` also reads each pack alone, as the reader did before one pass
 (:meth:`~pharmapick.perception.codes.CodeIdentifier.read`), for comparison (``per_detection``).
 
-FEFO from perception: in each scene, every SKU with packs the cup can take (pickable) of two or more unexpired
-expiries is requested of the reader (:class:`~pharmapick.perception.codes.CodeIdentifier`, on the view already
-read) and its choice judged as evaluations judge a dispense (:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`):
-``fefo_rate`` = kept / requests where FEFO applies, ``fefo_code_hidden`` (broken only by packs whose code no camera
-above could see: not counted as misses), ``fefo_chose_unpickable`` (the earliest unexpired pack in view was chosen,
-but it is too covered for the cup: kept for FEFO, a pick that would fail) and ``fefo_misses`` by cause.
+FEFO from perception: in each scene, every SKU whose packs the cup can take (pickable) show two or more unexpired
+expiries in their codes (codes no pack lies on) is requested of the reader
+(:class:`~pharmapick.perception.codes.CodeIdentifier`, on the view already read) and its choice judged as evaluations
+judge a dispense (:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`): ``fefo_rate`` = kept / requests where
+FEFO applies, ``fefo_code_hidden`` (broken only by packs whose code no camera above could see: not counted as
+misses), ``fefo_codes_covered`` (SKUs left out: two or more unexpired expiries among its pickable packs, fewer than
+two with the code showing), ``fefo_chose_unpickable`` (the earliest unexpired pack in view was chosen, but it is too
+covered for the cup: kept for FEFO, a pick that would fail), ``fefo_misses`` by cause and ``fefo_miss_list``
+(scene, SKU, cause).
 """
 
 from __future__ import annotations
@@ -73,7 +76,7 @@ def run(args: argparse.Namespace) -> dict:
     per_det = bool(getattr(args, "per_detection", False))
     n = dict.fromkeys(("reads", "right", "wrong", "whole", "whole_right", "scans", "scans_right", "scans_wrong"), 0)
     n.update(dict.fromkeys(("old_right", "old_wrong", "windows", "cached", "cameras", "views"), 0))
-    n.update(fefo_requests=0, fefo_kept=0, fefo_hidden=0, fefo_unpickable=0)
+    n.update(fefo_requests=0, fefo_kept=0, fefo_hidden=0, fefo_unpickable=0, fefo_covered=0, fefo_miss_list=[])
     misses: dict[str, int] = {}
     view_s = old_s = scan_s = 0.0
     try:
@@ -143,7 +146,9 @@ def run(args: argparse.Namespace) -> dict:
         "fefo_rate": n["fefo_kept"] / max(n["fefo_requests"], 1),
         "fefo_code_hidden": n["fefo_hidden"],
         "fefo_chose_unpickable": n["fefo_unpickable"],
+        "fefo_codes_covered": n["fefo_covered"],
         "fefo_misses": misses,
+        "fefo_miss_list": n["fefo_miss_list"],
     }
     if per_det:
         out["per_detection"] = {
@@ -169,6 +174,9 @@ def _fefo(task, ident, frame, dets, reads, n: dict, misses: dict[str, int]) -> N
             shows = {s: sensing.code_shows(s) for s in pickable}
             expiry = {s: stock.pack_code(s).expiry for s in pickable}
             if len({e for e in expiry.values() if e >= pick.today}) < 2:
+                continue
+            if len({e for s, e in expiry.items() if e >= pick.today and shows[s]}) < 2:
+                n["fefo_covered"] += 1  # no camera above sees two of its expiries: perception has nothing to order
                 continue
             n["fefo_requests"] += 1
             chosen, status = ident(frame, dets, drug)
@@ -200,6 +208,7 @@ def _fefo(task, ident, frame, dets, reads, n: dict, misses: dict[str, int]) -> N
                     unread = [s for s in seen if s in slot_of and ident.last_reads[slot_of.index(s)].code is None]
                     cause = "an earlier pack's showing code did not read" if unread else "an earlier pack not read"
             misses[cause] = misses.get(cause, 0) + 1
+            n["fefo_miss_list"].append({"episode": n["views"] - 1, "sku": pick.catalogue[drug].name, "cause": cause})
     finally:
         pick.target_slot = target
         sensing.pickable_slots()

@@ -38,14 +38,16 @@ def code_texture(rgb: np.ndarray) -> np.ndarray:
 
     At the picture's resolution a printed code is a few pixels of mottled, colourless grey in a white quiet zone:
     what a 3 x 3 median filter does not keep (it keeps flat panels and straight edges), averaged over 5 x 5, where
-    no pixel near is coloured (label panels and stripes are) and several are mid-grey and colourless."""
+    no pixel near is coloured (label panels and stripes are) and several are mid-grey and colourless, weighted by
+    their share."""
     gray = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
     g = gray.astype(np.float32)
     chroma = rgb.max(2).astype(np.float32) - rgb.min(2)
     residual = cv2.blur(np.abs(g - cv2.medianBlur(gray, 3).astype(np.float32)), (5, 5))
     mid = ((g > 70) & (g < 225) & (chroma < 25)).astype(np.float32)
-    gate = (cv2.dilate(chroma, np.ones((3, 3), np.uint8)) < 45) & (cv2.blur(mid, (5, 5)) * 25 >= 7)
-    return residual * gate
+    greys = cv2.blur(mid, (5, 5)) * 25  # mid-grey colourless pixels of the 25 around
+    gate = (cv2.dilate(chroma, np.ones((3, 3), np.uint8)) < 45) & (greys >= 7)
+    return residual * gate * (greys / 25.0)  # the greyer, the likelier (a jagged dark edge on white has few)
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,8 @@ class ViewReads:
     depth: np.ndarray
     spots: list[CodeSpot]
     rgb_bytes: bytes = b""
+    alone: set = field(default_factory=set)
+    """The detections (boxes) read alone in this view (:attr:`CodeIdentifier.alone_share`)."""
     windows: int = 0
     """Full-resolution windows decoded for this view so far (a cache hit adds none)."""
 
@@ -131,6 +135,9 @@ class CodeIdentifier:
         self.change_m = 0.005
         self.window_codes, self.window_spread = 1.3, 4.0
         self.group_px = 6.0
+        self.alone_share = 0.9
+        """A detection whose visible face covers this share of its box, and none of whose spots decoded, is read
+        alone (its binned window located anew and up to :attr:`spots_alone` windows there; 0: never)."""
         """A detection's spots this close (picture pixels, each way) are read in one window."""
         """A spot's full-resolution window: this many codes' sides, and this many picture pixels more (a located
         spot's centre lies within ~1.5 picture pixels of the code's)."""
@@ -160,37 +167,51 @@ class CodeIdentifier:
     def read(self, det: Detection, shape: tuple[int, int], face: np.ndarray | None = None) -> PackCode | None:
         """The code printed on the detected pack (the first valid GS1 pack code whose centre lies on the pack's
         visible face ``face`` [H, W] bool, or inside the detection's box without one: a neighbour's code in the same
-        window is not this pack's), or None.
+        window is not this pack's), or None: the pack read alone, as the reader did before :meth:`read_view`.
 
         Two passes, as code readers locate before they decode: the window at 1/:attr:`locate_factor` of the full
         resolution shows where code-like texture is (dense edges in both directions over a code-sized square); each
         of the best :attr:`spots_alone` spots is then read from a small full-resolution window around it. When none
         decodes, the whole window is read at full resolution."""
+        found = self._read_alone(det, shape, face, whole=True)
+        return None if found is None else found[0]
+
+    def _read_alone(
+        self, det: Detection, shape: tuple[int, int], face: np.ndarray | None, whole: bool
+    ) -> tuple[PackCode, tuple[float, float]] | None:
+        """:meth:`read` with the code's centre (picture pixels); ``whole``: the whole window last."""
         u0, v0, w, h = self.window(det, shape)
         f = self.locate_factor
         box = self._corners(det)
         coarse = self.view(u0 // f, v0 // f, max(1, -(-w // f)), max(1, -(-h // f)), f)
+        self.last_windows += 1
         for cu, cv in self._code_spots(cv2.cvtColor(coarse, cv2.COLOR_RGB2GRAY)):
             side = int(round(1.8 * self.code_px))
             fu, fv = u0 - u0 % f + cu * f - side // 2, v0 - v0 % f + cv * f - side // 2
-            code = self._own(self.view(fu, fv, side, side, 1), fu, fv, box, face)
-            if code is not None:
-                return code
+            found = self._own(self.view(fu, fv, side, side, 1), fu, fv, box, face)
+            self.last_windows += 1
+            if found is not None:
+                return found
+        if not whole:
+            return None
         # Nothing located decoded: read the whole window at full resolution once (slower, rarely needed).
+        self.last_windows += 1
         return self._own(self.view(u0, v0, w, h, 1), u0, v0, box, face)
 
-    def _own(self, rgb: np.ndarray, u0: int, v0: int, box: np.ndarray, face: np.ndarray | None) -> PackCode | None:
+    def _own(
+        self, rgb: np.ndarray, u0: int, v0: int, box: np.ndarray, face: np.ndarray | None
+    ) -> tuple[PackCode, tuple[float, float]] | None:
         """The first code decoded in a full-resolution window (top-left (u0, v0) on the sensor) whose centre lies on
-        ``face`` (or inside ``box`` without one; picture pixels), or None."""
+        ``face`` (or inside ``box`` without one; picture pixels), with that centre, or None."""
         for code, (x, y) in read_codes_at(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)):
             u, v = (u0 + x + 0.5) / self.scale - 0.5, (v0 + y + 0.5) / self.scale - 0.5  # sensor -> picture pixels
             if face is not None:
                 H, W = face.shape
                 iu, iv = int(round(u)), int(round(v))
                 if 0 <= iv < H and 0 <= iu < W and face[max(0, iv - 1) : iv + 2, max(0, iu - 1) : iu + 2].any():
-                    return code
+                    return code, (u, v)
             elif cv2.pointPolygonTest(box, (float(u), float(v)), False) >= 0:
-                return code
+                return code, (u, v)
         return None
 
     def _code_spots(self, gray: np.ndarray) -> list[tuple[int, int]]:
@@ -354,6 +375,18 @@ class CodeIdentifier:
                     assign(group[0])
                 if i in codes:
                     break
+            if i not in codes and faces[i] is not None and self.alone_share > 0:
+                # A face seen whole shows its code: where no spot of it decoded, read the pack alone (once a view).
+                key = tuple(np.round(dets[i].box, 1).tolist())
+                if key not in view.alone and faces[i].sum() >= self.alone_share * dets[i].w * dets[i].h:
+                    view.alone.add(key)
+                    before = self.last_windows
+                    found = self._read_alone(dets[i], shape, faces[i], whole=True)
+                    view.windows += self.last_windows - before
+                    if found is not None:
+                        spot = CodeSpot(*found[1], 0.0, True, [found])
+                        view.spots.append(spot)
+                        assign(spot)
         reads = []
         for i in range(len(dets)):
             code = codes.get(i)
