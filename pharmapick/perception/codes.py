@@ -259,7 +259,10 @@ class CodeIdentifier:
 
             kept = [s for s in old.spots if still(s.u, s.v)]
             spots = kept + [s for s in spots if not still(s.u, s.v)]
-        view = ViewReads(key, gray, depth, spots, rgb_bytes)
+            alone = {box for box in old.alone if still(box[0], box[1])}  # (cx, cy, ...): packs read alone, unmoved
+        else:
+            alone = set()
+        view = ViewReads(key, gray, depth, spots, rgb_bytes, alone=alone)
         self.last_view = view
         return view
 
