@@ -1,16 +1,24 @@
-"""Identity from the pack's own code: read each detected pack's GS1 DataMatrix and choose the requested pack by FEFO.
+"""Identity from the pack's own code: read the GS1 DataMatrix codes of a view and choose the requested pack by FEFO.
 
-The detector says where packs are; what they are comes from their printed code, read from a window of the overhead
-camera's full-resolution sensor around each detection (the camera hands out windows, as industrial cameras read out
-a region of interest: :meth:`pharmapick.sim.cell.stock.Stock.code_view`). So a SKU the detector never saw is found
-like any other, and the detector's class, where it has one, is not used.
+The detector says where packs are; what they are comes from their printed code, read from windows of the overhead
+camera's full-resolution sensor (the camera hands out windows, as industrial cameras read out a region of interest:
+:meth:`pharmapick.sim.cell.stock.Stock.code_view`). So a SKU the detector never saw is found like any other, and the
+detector's class, where it has one, is not used.
+
+One pass over the view (:meth:`CodeIdentifier.read_view`): the spots of code-like texture are located once, on the
+picture itself (the sensor binned: :func:`code_texture`, nothing rendered), small full-resolution windows are decoded
+at the spots on each detection's visible face, and every code decoded counts for the detection whose visible face
+holds its centre. What a view decoded is kept (:class:`ViewReads`): a second request on the same picture reads
+nothing, and a picture changed only in places (a pack picked from a tote that stays) is read again only there.
 
 :class:`CodeIdentifier` is what :class:`~pharmapick.perception.transforms.CandidateRegions` calls to choose the target
 detection: among the packs whose code reads as the requested GTIN, the one of the earliest expiry that is not expired
 on ``today`` (first expiry, first out); the status says why none was chosen (no code read as the requested drug, or
 only expired packs of it). A code that does not decode identifies nothing: it is never guessed from the picture.
 Packs whose measured footprint is far larger or smaller than the requested SKU's (master data, as pharmacies measure
-packs at intake; smaller allows for a partly covered face) are not read, which saves windows in dense scenes.
+packs at intake; smaller allows for a partly covered face) are not read for the request, which saves windows in
+dense scenes. :attr:`CodeIdentifier.last_reads` says what identity made of every detection of the last request
+(:class:`CodeRead`: index, code, SKU, source), e.g. to label frames.
 """
 
 from __future__ import annotations
@@ -91,6 +99,7 @@ class ViewReads:
     depth: np.ndarray
     spots: list[CodeSpot]
     rgb_bytes: bytes = b""
+    """The picture itself: the same one again is the same view."""
     alone: set = field(default_factory=set)
     """The detections (boxes) read alone in this view (:attr:`CodeIdentifier.alone_share`)."""
     windows: int = 0
@@ -134,13 +143,13 @@ class CodeIdentifier:
         than :attr:`change_m`, since the view was read."""
         self.change_m = 0.005
         self.window_codes, self.window_spread = 1.3, 4.0
-        self.group_px = 6.0
-        self.alone_share = 0.9
-        """A detection whose visible face covers this share of its box, and none of whose spots decoded, is read
-        alone (its binned window located anew and up to :attr:`spots_alone` windows there; 0: never)."""
-        """A detection's spots this close (picture pixels, each way) are read in one window."""
         """A spot's full-resolution window: this many codes' sides, and this many picture pixels more (a located
         spot's centre lies within ~1.5 picture pixels of the code's)."""
+        self.group_px = 6.0
+        """A detection's spots this close (picture pixels, each way) are read in one window."""
+        self.alone_share = 0.9
+        """A detection whose visible face covers this share of its box, and none of whose spots decoded, is read
+        alone (:meth:`read`: its binned window, :attr:`spots_alone` spots, the whole window; once a view; 0: never)."""
         self._focal: float | None = None
         self.last_reads: list[CodeRead] = []
         """What identity said of each detection of the last request (index order: every detection, read or not)."""
