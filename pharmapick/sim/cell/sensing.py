@@ -211,7 +211,7 @@ class Sensing:
     def code_shows(self, slot: int, share: float = 0.95) -> bool:
         """Whether at least ``share`` of slot's top code patch lies on its visible top face in the last picture (from
         the patch's true pose now: call it before the attempt moves anything; :meth:`pickable_slots` found the
-        face)."""
+        face), facing the camera within 60 degrees (a pack standing on its side shows its code edge-on)."""
         face = self._faces.get(int(slot))
         cap = self.last_capture
         if face is None or cap is None:
@@ -220,6 +220,9 @@ class Sensing:
         g = self.model.box_geoms[slot]["code_top"]
         hx, hy, _ = m.geom_size[g]
         R = d.geom_xmat[g].reshape(3, 3)
+        to_camera = cap["extrinsics"][:3, 3] - d.geom_xpos[g]
+        if R[:, 2] @ to_camera < 0.5 * np.linalg.norm(to_camera):
+            return False  # the patch faces away or is seen edge-on (more than 60 degrees off): no camera above reads it
         corners = (
             d.geom_xpos[g]
             + np.array([[sx * hx, sy * hy, 0.0] for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]) @ R.T
