@@ -127,3 +127,20 @@ def test_the_scan_tunnel_reads_a_tilted_pack(monkeypatch):
         assert task.stock.scan_held(slot) is None
     finally:
         env.close()
+
+
+def test_a_code_seen_edge_on_does_not_show():
+    """FEFO's judge: a pack standing on its side shows its code edge-on to the camera above (nothing reads it)."""
+    from pharmapick.envs.stack import make_perception_env
+    from pharmapick.sim.stock import CatalogueConfig, make_catalogue
+
+    env = make_perception_env({"preset": "single_drug"}, catalogue=make_catalogue(CatalogueConfig(source="generated")))
+    try:
+        env.reset()
+        task = env.base_env.task
+        slot = task.target_slot
+        assert slot in task.sensing.pickable_slots() and task.sensing.code_shows(slot)
+        _tilt(task, slot, 88.0)
+        assert not task.sensing.code_shows(slot)
+    finally:
+        env.close()
