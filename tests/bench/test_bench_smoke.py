@@ -164,6 +164,7 @@ def test_codes_bench_reads_the_printed_codes(capsys):
     assert out["packs_read"] == 8
     assert out["misreads"] == 0 and out["scanner_misreads"] == 0  # a no-read may happen; a wrong code may not
     assert out["read_rate"] >= 0.75 and out["scanner_rate"] >= 0.75
+    assert out["cached_windows"] == 0  # the same view read again decodes nothing
 
 
 @pytest.mark.slow
