@@ -45,6 +45,7 @@ from pharmapick.perception.action_mapping import action_to_grasp
 from pharmapick.perception.codes import CodeIdentifier
 from pharmapick.perception.config import DetectorConfig, PerceptionConfig, make_detector
 from pharmapick.perception.detector.model import ort_session, sha256_of
+from pharmapick.perception.identity import PackIdentifier
 from pharmapick.perception.regions import crop_channels
 from pharmapick.perception.transforms import PerceptionStatus
 from pharmapick.sim.catalogue import Catalogue
@@ -320,6 +321,11 @@ class GraspPlanner:
             today = check_today(listed_today if today is None else today)
             window, s = check_sensor(hires, scale, view, rgb.shape[:2])
             identify = CodeIdentifier(window, s, stock, today)
+            known = set(self.catalogue.names)
+            if manifest is not None and self.perception.identify_by_appearance and set(stock.names) <= known:
+                # every SKU of the tote has its master data (colours, size): appearance where no code of it reads
+                skus = list(range(len(stock)))
+                identify = PackIdentifier(identify, lambda: skus)
         elif hires is not None or view is not None or manifest is not None or today is not None:
             raise ValueError(
                 "hires, view, manifest and today are for coded stock (a policy trained on catalogue=generated); this "
@@ -386,7 +392,12 @@ class GraspPlanner:
 
     @staticmethod
     def _code_reads(
-        identify: CodeIdentifier, out: dict, n_det: int, stock: Catalogue, today: str, detection: dict | None
+        identify: CodeIdentifier | PackIdentifier,
+        out: dict,
+        n_det: int,
+        stock: Catalogue,
+        today: str,
+        detection: dict | None,
     ) -> dict[str, Any]:
         """The coded fields of a :class:`Plan`: every read of ``identify``'s last call and the chosen pack's code."""
         dets = out["detections"][:n_det]
@@ -397,13 +408,14 @@ class GraspPlanner:
         reads, code = [], None
         for r in identify.last_reads:
             c = None if r.code is None else asdict(r.code)
-            sku = None if r.code is None else stock.by_gtin(r.code.gtin)
+            sku = r.drug if r.code is None else stock.by_gtin(r.code.gtin)  # by appearance: no code
             reads.append(
                 {
                     "detection": int(r.index),
                     "box": [float(v) for v in dets[r.index, :5]] if r.index < n_det else None,
                     "code": c,
                     "sku": None if sku is None else stock.names[sku],
+                    "identity": r.source,
                     "expired": None if r.code is None else bool(r.code.expired(today)),
                 }
             )

@@ -17,6 +17,7 @@ from torchrl.envs import Compose, TransformedEnv
 from pharmapick.envs.pick_env import PharmacyPickEnv, make_env
 from pharmapick.perception.codes import CodeIdentifier
 from pharmapick.perception.config import PerceptionConfig, make_detector
+from pharmapick.perception.identity import PackIdentifier
 from pharmapick.perception.transforms import GraspActionMapping
 from pharmapick.seeding import stack_seeds
 
@@ -57,10 +58,13 @@ def make_perception_env(
     regions = cfg.candidate_regions(detector, seed=sel_seed, with_candidates=with_candidates, with_image=with_image)
     identify = None
     if base.task.codes:  # identity from each pack's printed code, read from windows of the full sensor
-        stock = base.task.stock
-        identify = CodeIdentifier(
-            stock.code_view, stock.code_scale, base.catalogue, base.task.pick.today, scene_token=lambda: stock.prints
+        stock, pick = base.task.stock, base.task.pick
+        codes = CodeIdentifier(
+            stock.code_view, stock.code_scale, base.catalogue, pick.today, scene_token=lambda: stock.prints
         )
+        # where no code of the SKU reads: its appearance against the tote's manifest (the SKUs put into it)
+        manifest = (lambda: sorted(set(pick.slot_drugs))) if cfg.identify_by_appearance else None
+        identify = PackIdentifier(codes, manifest)
     regions.identify = identify
     mapping = GraspActionMapping(cfg.action_mapping())
     return TransformedEnv(base, Compose(regions, mapping))

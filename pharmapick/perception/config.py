@@ -79,6 +79,10 @@ class PerceptionConfig(ActionMappingConfig):
     """Candidates per image are padded/truncated to this many."""
     selection: str = setting("random", choices=SELECTIONS)
     """Training-time choice of the candidate the policy acts in: 'random' or 'first'."""
+    identify_by_appearance: bool = True
+    """With printed codes: where no code of the requested SKU reads, choose its pack by appearance against the
+    tote's manifest (perception/identity.py); the scanner's code still decides what is dispensed. False: by code
+    only (such requests end code_unread)."""
 
     def constraints(self) -> Iterator[Violation]:
         """The crop pool divides the crop."""

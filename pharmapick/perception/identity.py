@@ -39,9 +39,11 @@ class PackIdentifier:
         self.last_reads: list[CodeRead] = []
         self._matchers: dict[tuple[int, ...], AppearanceMatcher] = {}
 
-    @property
-    def catalogue(self):
-        return self.codes.catalogue
+    def __getattr__(self, name: str):
+        """Everything else is the code reader's (its view reads, windows, today, catalogue, ...)."""
+        if name == "codes":  # not set yet (unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.codes, name)
 
     def matcher(self, manifest: Sequence[int]) -> AppearanceMatcher:
         """The appearance matcher of a manifest (kept per manifest: a tote's references are built once)."""

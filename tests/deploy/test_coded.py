@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -60,8 +61,18 @@ def test_coded_reasons_code_unread_and_expired_only(coded_planner, coded_frames)
     later = coded_planner.plan(*args, hires=f["hires"], manifest=f["manifest"], today="2099-01-01")
     assert later.reason == "expired_only" and later.grasps == [] and later.code is None and later.detection is None
     assert all(r["expired"] for r in later.codes if r["code"])
-    black = coded_planner.plan(*args, hires=np.zeros_like(f["hires"]), manifest=f["manifest"])
+    by_code = coded_planner.perception
+    coded_planner.perception = replace(by_code, identify_by_appearance=False)
+    try:
+        black = coded_planner.plan(*args, hires=np.zeros_like(f["hires"]), manifest=f["manifest"])
+    finally:
+        coded_planner.perception = by_code
     assert black.reason == "code_unread" and black.grasps == [] and all(r["code"] is None for r in black.codes)
+    # by appearance (the default): where no code reads, the SKU's look against the manifest chooses the pack
+    look = coded_planner.plan(*args, hires=np.zeros_like(f["hires"]), manifest=f["manifest"])
+    guesses = [r for r in look.codes if r["identity"] == "appearance"]
+    assert look.reason in ("ok", "code_unread") and len(guesses) == (look.reason == "ok")
+    assert all(r["sku"] == f["name"] and r["code"] is None for r in guesses)
     absent = next(d for d in coded_planner.catalogue.drugs if d.name not in {s["name"] for s in f["manifest"]["skus"]})
     tote = {**f["manifest"], "skus": [*f["manifest"]["skus"], absent.name]}  # listed, but not in view
     plan = coded_planner.plan(*args[:4], absent.name, hires=f["hires"], manifest=tote)

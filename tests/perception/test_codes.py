@@ -109,11 +109,39 @@ def test_an_unreadable_code_is_a_failed_episode_not_a_guess():
     env = _env(catalogue=make_catalogue(CatalogueConfig(source="generated", split="train")))
     try:
         ident = env.transform[0].identify
-        ident.view = lambda u0, v0, w, h, binning=1: np.full((h, w, 3), 200, np.uint8)  # a code that shows nothing
+        ident.codes.view = lambda u0, v0, w, h, binning=1: np.full((h, w, 3), 200, np.uint8)  # codes show nothing
+        ident.manifest = None  # identity by code only (perception.identify_by_appearance=false)
         td = env.reset()
         assert not bool(td["perception_ok"])
         assert int(td["perception_reason"]) == PerceptionStatus.CODE_UNREAD
         assert int(td["perception_outcome"]) == 15  # REASON_CODE["code_unread"]
+    finally:
+        env.close()
+
+
+def test_where_no_code_reads_appearance_chooses_and_the_scanner_decides():
+    """Every code unreadable from above: the requested SKU's pack is chosen by its look against the manifest (the
+    scene's SKUs), labelled so, and the interlock's scan of the lifted pack decides what is dispensed."""
+    env = _env(catalogue=make_catalogue(CatalogueConfig(source="generated", split="train")))
+    try:
+        task, ident = env.base_env.task, env.transform[0].identify
+        ident.codes.view = lambda u0, v0, w, h, binning=1: np.full((h, w, 3), 200, np.uint8)
+        chosen = 0
+        for _ in range(4):
+            td = env.reset()
+            guesses = [r for r in ident.last_reads if r.source == "appearance"]
+            if not bool(td["perception_ok"]):
+                assert int(td["perception_reason"]) == PerceptionStatus.CODE_UNREAD and not guesses
+                continue
+            chosen += 1
+            (guess,) = guesses
+            assert guess.drug == task.pick.target_drug and guess.code is None
+            identity = td["detection_identity"][guess.index].tolist()
+            assert identity == [task.pick.target_drug, 3]  # IDENTITY_SOURCES.index("appearance")
+            td["action"] = torch.zeros(env.action_spec.shape)
+            out = env.step(td)["next", "outcome"]
+            assert not out["mispick"].item()  # a wrong pack lifted is caught by the scan, never dispensed
+        assert chosen >= 3
     finally:
         env.close()
 
