@@ -36,6 +36,10 @@ from pharmapick.sim.catalogue import Catalogue
 
 __all__ = ["CodeIdentifier", "CodeRead", "CodeSpot", "ViewReads", "code_texture"]
 
+SAME_SURFACE_M = 0.004
+SAME_SURFACE_SHARE = 0.2
+"""A code counts for a detection only where this share of its visible face lies within this depth of the code (m):
+a code on a pack under a small pack whose mask bleeds onto it is not the small pack's (it would be lifted instead)."""
 View = Callable[[int, int, int, int, int], np.ndarray]
 """``view(u0, v0, width, height, binning) -> uint8 RGB``: a window of the full sensor read at 1/binning of its
 resolution (top-left pixel and size in binned pixels)."""
@@ -352,6 +356,24 @@ class CodeIdentifier:
         iu, iv = int(round(u)), int(round(v))
         return 0 <= iv < H and 0 <= iu < W and bool(face[max(0, iv - 1) : iv + 2, max(0, iu - 1) : iu + 2].any())
 
+    @staticmethod
+    def _on_surface(frame: Frame, face: np.ndarray | None, u: float, v: float) -> bool:
+        """Whether a code centred at (u, v) is printed on the face's own surface, not on a pack below or above it
+        that the face's mask bleeds onto: at least :data:`SAME_SURFACE_SHARE` of the face's pixels lie within
+        :data:`SAME_SURFACE_M` of the code's depth (a tilted face still has that share near any of its points)."""
+        if face is None or not face.any():
+            return True
+        H, W = face.shape
+        iu, iv = int(np.clip(round(u), 0, W - 1)), int(np.clip(round(v), 0, H - 1))
+        around = frame.depth[max(0, iv - 1) : iv + 2, max(0, iu - 1) : iu + 2]
+        around = around[np.isfinite(around) & (around > 0)]
+        z = frame.depth[face]
+        z = z[np.isfinite(z) & (z > 0)]
+        if not around.size or not z.size:
+            return True
+        near = np.abs(z - float(np.median(around))) <= SAME_SURFACE_M
+        return float(near.mean()) >= SAME_SURFACE_SHARE
+
     def read_view(self, frame: Frame, dets: list[Detection], indices: list[int] | None = None) -> list[CodeRead]:
         """What identity says of each detection (:class:`CodeRead`, index order), reading codes in one pass over the
         view: the spots located on the picture are decoded best first, each at most once, until each detection of
@@ -367,7 +389,11 @@ class CodeIdentifier:
 
         def assign(spot: CodeSpot) -> None:
             for code, (u, v) in spot.codes:
-                owners = [i for i, d in enumerate(dets) if i not in codes and self._holds(d, faces[i], u, v)]
+                owners = [
+                    i
+                    for i, d in enumerate(dets)
+                    if i not in codes and self._holds(d, faces[i], u, v) and self._on_surface(frame, faces[i], u, v)
+                ]
                 if owners:
                     best = min(owners, key=lambda i: (dets[i].cx - u) ** 2 + (dets[i].cy - v) ** 2)
                     codes[best] = code
