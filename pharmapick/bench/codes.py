@@ -14,13 +14,13 @@ face seen are also given apart. ``--per-detection`` also reads each pack alone, 
 
 FEFO from perception: in each scene, every SKU whose packs the cup can take (pickable) show two or more unexpired
 expiries in their codes (codes no pack lies on) is requested of the reader
-(:class:`~pharmapick.perception.codes.CodeIdentifier`, on the view already read) and its choice judged as evaluations
-judge a dispense (:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`): ``fefo_rate`` = kept / requests where
-FEFO applies, ``fefo_code_hidden`` (broken only by packs whose code no camera above could see: not counted as
-misses), ``fefo_codes_covered`` (SKUs left out: two or more unexpired expiries among its pickable packs, fewer than
-two with the code showing), ``fefo_chose_unpickable`` (the earliest unexpired pack in view was chosen, but it is too
-covered for the cup: kept for FEFO, a pick that would fail), ``fefo_misses`` by cause and ``fefo_miss_list``
-(scene, SKU, cause).
+(:class:`~pharmapick.perception.codes.CodeIdentifier`, reading the view afresh as a request on a new tote does) and
+its choice judged as evaluations judge a dispense (:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`):
+``fefo_rate`` = kept / requests where FEFO applies, ``fefo_code_hidden`` (broken only by packs whose code no camera
+above could see: not counted as misses), ``fefo_codes_covered`` (SKUs left out: two or more unexpired expiries among
+its pickable packs, fewer than two with the code showing), ``fefo_chose_unpickable`` (the earliest unexpired pack in
+view was chosen, but it is too covered for the cup: kept for FEFO, a pick that would fail), ``fefo_misses`` by cause
+and ``fefo_miss_list`` (scene, SKU, cause).
 """
 
 from __future__ import annotations
@@ -179,6 +179,7 @@ def _fefo(task, ident, frame, dets, reads, n: dict, misses: dict[str, int]) -> N
                 n["fefo_covered"] += 1  # no camera above sees two of its expiries: perception has nothing to order
                 continue
             n["fefo_requests"] += 1
+            ident.last_view = None  # as the env's request on a fresh tote: only what it reads itself
             chosen, status = ident(frame, dets, drug)
             if chosen is None:
                 cause = f"nothing chosen ({PerceptionStatus(status).name.lower()})"

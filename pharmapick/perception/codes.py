@@ -352,12 +352,15 @@ class CodeIdentifier:
         iu, iv = int(round(u)), int(round(v))
         return 0 <= iv < H and 0 <= iu < W and bool(face[max(0, iv - 1) : iv + 2, max(0, iu - 1) : iu + 2].any())
 
-    def read_view(self, frame: Frame, dets: list[Detection], indices: list[int] | None = None) -> list[CodeRead]:
+    def read_view(
+        self, frame: Frame, dets: list[Detection], indices: list[int] | None = None, alone: set[int] | None = None
+    ) -> list[CodeRead]:
         """What identity says of each detection (:class:`CodeRead`, index order), reading codes in one pass over the
         view: the spots located on the picture are decoded best first, each at most once, until each detection of
         ``indices`` (all when None) holds a code on its visible face or has had :attr:`spots` of its own spots read;
         every code decoded counts for the detection whose visible face holds its centre (a neighbour's code read in a
-        window is that neighbour's). What was decoded is kept with the view (:meth:`view_reads`)."""
+        window is that neighbour's). What was decoded is kept with the view (:meth:`view_reads`). Only the detections of
+        ``alone`` (all when None) may be read alone (:attr:`alone_share`)."""
         self._set_code_px(frame)
         shape = frame.depth.shape[:2]
         view = self.view_reads(frame)
@@ -387,7 +390,7 @@ class CodeIdentifier:
                     assign(group[0])
                 if i in codes:
                     break
-            if i not in codes and faces[i] is not None and self.alone_share > 0:
+            if i not in codes and faces[i] is not None and self.alone_share > 0 and (alone is None or i in alone):
                 # A face seen whole shows its code: where no spot of it decoded, read the pack alone (once a view).
                 key = tuple(np.round(dets[i].box, 1).tolist())
                 if key not in view.alone and faces[i].sum() >= self.alone_share * dets[i].w * dets[i].h:
@@ -433,6 +436,24 @@ class CodeIdentifier:
         too_small = long_m < length * small - 0.01 or short_m < width * small - 0.01
         return not (too_big or too_small)
 
+    def _side_face(self, det: Detection, frame: Frame, drug: int) -> bool:
+        """The detection's footprint fits a side face of the requested SKU (length or width by height) better than
+        its top: a pack standing on its side, whose codes (top and bottom) no camera above sees."""
+        if frame.K is None:
+            return False
+        H, W = frame.depth.shape[:2]
+        z = float(frame.depth[int(np.clip(round(det.cy), 0, H - 1)), int(np.clip(round(det.cx), 0, W - 1))])
+        if not np.isfinite(z) or z <= 0:
+            return False
+        f = float(frame.K[0, 0])
+        a, b = max(det.w, det.h) * z / f, min(det.w, det.h) * z / f
+        length, width, height = self.catalogue[drug].size_m
+
+        def miss(p: float, q: float) -> float:
+            return abs(a - max(p, q)) + abs(b - min(p, q))
+
+        return min(miss(length, height), miss(width, height)) < miss(length, width)
+
     def __call__(self, frame: Frame, dets: list[Detection], drug: int) -> tuple[Detection | None, int]:
         """(the detection to pick, status): FEFO among the packs whose code reads as ``drug``'s GTIN. The codes come
         from one pass over the view (:meth:`read_view`, for the detections whose footprint fits the SKU, largest
@@ -442,7 +463,8 @@ class CodeIdentifier:
         order = sorted(
             (i for i, d in enumerate(dets) if self._plausible(d, frame, drug)), key=lambda i: -dets[i].w * dets[i].h
         )[: self.max_reads]
-        self.last_reads = self.read_view(frame, dets, order)
+        alone = {i for i in order if not self._side_face(dets[i], frame, drug)}  # a side face shows no code
+        self.last_reads = self.read_view(frame, dets, order, alone)
         reads = [self.last_reads[i] for i in order]
         mine = [r for r in reads if r.code is not None and r.code.gtin == gtin]
         fresh = [r for r in mine if not r.code.expired(self.today)]
