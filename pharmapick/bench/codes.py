@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> dict:
         ]
     )
     env = make_perception_env(seed=args.seed, perception=cfg.perception, base_env=make_base_env(cfg, args.seed))
-    task, ident = env.base_env.task, env.transform[0].identify
+    task, ident = env.base_env.task, env.transform[0].identify.codes
     oracle = OracleDetector(error=ORACLE_EXACT)
     per_det = bool(getattr(args, "per_detection", False))
     n = dict.fromkeys(("reads", "right", "wrong", "whole", "whole_right", "scans", "scans_right", "scans_wrong"), 0)

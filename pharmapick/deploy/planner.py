@@ -210,7 +210,8 @@ class GraspPlanner:
         self.detector_name = detector_cfg.name
         layout = (env.get("scene") or {}).get("layout")
         detector = make_detector(detector_cfg, self.catalogue, layout=layout)
-        self.regions = self.perception.candidate_regions(detector, selection="first")  # every candidate is scored
+        packs = (env.get("scene") or {}).get("n_boxes")
+        self.regions = self.perception.candidate_regions(detector, selection="first", packs=packs)  # all scored
         self.mapping = self.perception.action_mapping()
         p = self.perception
         side = p.crop_size // p.crop_pool

@@ -55,7 +55,10 @@ def make_perception_env(
             ", ".join(DEPTH_DETECTOR_LAYOUTS),
             layout,
         )
-    regions = cfg.candidate_regions(detector, seed=sel_seed, with_candidates=with_candidates, with_image=with_image)
+    packs = base.task.scene.n_boxes
+    regions = cfg.candidate_regions(
+        detector, seed=sel_seed, with_candidates=with_candidates, with_image=with_image, packs=packs
+    )
     identify = None
     if base.task.codes:  # identity from each pack's printed code, read from windows of the full sensor
         stock, pick = base.task.stock, base.task.pick

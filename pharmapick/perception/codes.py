@@ -36,8 +36,8 @@ from pharmapick.sim.catalogue import Catalogue
 
 __all__ = ["CodeIdentifier", "CodeRead", "CodeSpot", "ViewReads", "code_texture"]
 
-SAME_SURFACE_M = 0.004
-SAME_SURFACE_SHARE = 0.2
+SAME_SURFACE_M = 0.006
+SAME_SURFACE_SHARE = 0.15
 """A code counts for a detection only where this share of its visible face lies within this depth of the code (m):
 a code on a pack under a small pack whose mask bleeds onto it is not the small pack's (it would be lifted instead)."""
 View = Callable[[int, int, int, int, int], np.ndarray]

@@ -102,9 +102,11 @@ class PerceptionConfig(ActionMappingConfig):
         seed: int = 0,
         with_candidates: bool = True,
         with_image: bool = False,
+        packs: int | None = None,
     ) -> CandidateRegions:
         """The candidate-region transform these settings describe, around ``detector`` (``selection``: this
-        config's by default); the env's perception stack and the grasp planner both build it here."""
+        config's by default) for scenes of up to ``packs`` packs (None: not known); the env's perception stack and
+        the grasp planner both build it here."""
         return CandidateRegions(
             detector,
             spacing_px=self.spacing_px,
@@ -116,7 +118,14 @@ class PerceptionConfig(ActionMappingConfig):
             seed=seed,
             with_candidates=with_candidates,
             with_image=with_image,
+            max_detections=max_detections_for(packs),
         )
+
+
+def max_detections_for(packs: int | None) -> int:
+    """Detections perception keeps per frame for scenes of ``packs`` packs: all of them and some to spare (a pack
+    split in two, false detections), at least 16 (a tote's 24 packs were cut to the 16 largest before)."""
+    return max(16, int(packs or 0) + 8)
 
 
 def _as(cls, cfg):

@@ -27,7 +27,7 @@ def tote():
 
 def test_one_pass_reads_the_tote_as_reading_each_pack_alone(tote):
     env, frame, dets = tote
-    task, ident = env.base_env.task, env.transform[0].identify
+    task, ident = env.base_env.task, env.transform[0].identify.codes
     ident.last_view = None
     reads = ident.read_view(frame, dets)
     windows = ident.last_view.windows
@@ -53,7 +53,7 @@ def test_one_pass_reads_the_tote_as_reading_each_pack_alone(tote):
 
 def test_a_second_request_on_the_same_view_reads_nothing_new(tote):
     env, frame, dets = tote
-    ident = env.transform[0].identify
+    ident = env.transform[0].identify.codes
     ident.last_view = None
     drug = env.base_env.task.pick.target_drug
     first = ident(frame, dets, drug)
@@ -68,7 +68,7 @@ def test_a_second_request_on_the_same_view_reads_nothing_new(tote):
 
 def test_a_changed_region_alone_is_read_again(tote):
     env, frame, dets = tote
-    ident = env.transform[0].identify
+    ident = env.transform[0].identify.codes
     ident.last_view = None
     ident.read_view(frame, dets)
     view = ident.last_view
