@@ -88,12 +88,12 @@ def _export_detector(planner, out: Path) -> list[str]:
     """Copy the learned detector's weights and export their graph beside them (none for other detectors)."""
     from pharmapick.deploy.planner import DETECTOR_WEIGHTS
     from pharmapick.perception.detector.export import export_onnx
-    from pharmapick.perception.detector.model import agnostic_weights_path, default_weights_path
+    from pharmapick.perception.detector.model import default_weights_for
 
     cfg = planner._detector_config("torch")
     if cfg.name != "learned":
         return []
-    shipped = agnostic_weights_path() if planner.coded else default_weights_path()  # as make_detector chooses
+    shipped = default_weights_for(planner.coded, planner.layout)  # as make_detector chooses
     src = Path(cfg.weights) if cfg.weights else shipped
     dst = out / DETECTOR_WEIGHTS
     for a, b in ((src, dst), (src.with_suffix(".json"), dst.with_suffix(".json"))):

@@ -13,7 +13,9 @@ IoU, the simulator's poses through the true camera). Figures:
   :meth:`~pharmapick.sim.cell.sensing.Sensing.pickable_slots`) that end ``code_unread``;
 * ``fefo_kept`` of ``fefo_applies`` (several unexpired lots of the SKU pickable; a miss is counted by cause:
   ``fefo_broken`` an earlier lot's code showed, ``fefo_covered`` only behind covered codes);
-* ``reasons``: each request's perception status; ``perception_ms``: the perception step per request.
+* ``reasons``: each request's perception status; ``chosen_by`` / ``right_sku_by``: how identity knew the chosen
+  pack (its code, or its appearance where no code of the SKU read) and the share of right SKUs each way;
+  ``perception_ms``: the perception step per request.
 """
 
 from __future__ import annotations
@@ -58,6 +60,16 @@ def _chosen_slot(box: np.ndarray, task, K: np.ndarray, T: np.ndarray) -> int:
     return int(iou.argmax()) if iou.size and iou.max() > 0.1 else -1
 
 
+def _chosen_source(td, identify) -> str:
+    """How identity knew the chosen detection: ``code`` or ``appearance`` (its read in the identifier's last reads)."""
+    box = td["target_box"].numpy().reshape(5)
+    dets = td["detections"].numpy()[td["detection_mask"].numpy()]
+    for read in getattr(identify, "last_reads", []):
+        if read.index < len(dets) and np.allclose(dets[read.index, :5], box) and read.source:
+            return read.source
+    return "code"
+
+
 def run(args: argparse.Namespace) -> dict:
     """Perceive fresh requests and score the choice; the figures as a dict."""
     from tqdm import tqdm
@@ -77,8 +89,9 @@ def run(args: argparse.Namespace) -> dict:
         ]
     )
     env = make_perception_env(seed=args.seed, perception=cfg.perception, base_env=make_base_env(cfg, args.seed))
-    task = env.base_env.task
+    task, identify = env.base_env.task, env.transform[0].identify
     reasons: Counter = Counter()
+    by_source: Counter = Counter()
     tally = Counter()
     seconds = 0.0
     misses = []
@@ -101,10 +114,13 @@ def run(args: argparse.Namespace) -> dict:
             tally["chosen"] += 1
             right = slot >= 0 and task.pick.slot_drugs[slot] == task.pick.target_drug
             tally["right"] += right
+            source = _chosen_source(td, identify)
+            by_source[f"{source}_chosen"] += 1
+            by_source[f"{source}_right"] += right
             code = task.stock.pack_code(slot) if slot >= 0 else None
             tally["expired"] += bool(code is not None and code.expired(task.pick.today))
             if not right:
-                misses.append({"request": r, "chosen_slot": slot, "status": status.name.lower()})
+                misses.append({"request": r, "chosen_slot": slot, "identity": source})
             verdict = task.stock.fefo_verdict(slot, shows) if right else -1
             if verdict >= 0:
                 tally["fefo_applies"] += 1
@@ -131,6 +147,12 @@ def run(args: argparse.Namespace) -> dict:
         "fefo_broken": tally["fefo_broken"],
         "fefo_covered": tally["fefo_covered"],
         "reasons": dict(reasons),
+        "chosen_by": {k: by_source[f"{k}_chosen"] for k in ("code", "appearance") if by_source[f"{k}_chosen"]},
+        "right_sku_by": {
+            k: by_source[f"{k}_right"] / by_source[f"{k}_chosen"]
+            for k in ("code", "appearance")
+            if by_source[f"{k}_chosen"]
+        },
         "wrong_sku_chosen": misses[:20],
         "perception_ms": 1e3 * seconds / args.requests,
     }

@@ -208,8 +208,9 @@ class GraspPlanner:
         self.image_size = (int(env.get("camera_height", 256)), int(env.get("camera_width", 256)))
         detector_cfg = self._detector_config(detector_runtime)
         self.detector_name = detector_cfg.name
-        layout = (env.get("scene") or {}).get("layout")
-        detector = make_detector(detector_cfg, self.catalogue, layout=layout)
+        self.layout = (env.get("scene") or {}).get("layout")
+        """The scene layout the policy was trained on (the shipped detector weights depend on it: the tote's)."""
+        detector = make_detector(detector_cfg, self.catalogue, layout=self.layout)
         packs = (env.get("scene") or {}).get("n_boxes")
         self.regions = self.perception.candidate_regions(detector, selection="first", packs=packs)  # all scored
         self.mapping = self.perception.action_mapping()
