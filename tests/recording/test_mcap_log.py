@@ -218,3 +218,27 @@ def test_box_corners_match_opencv_box_points() -> None:
         cx, cy, w, h, theta = box
         expected = cv2.boxPoints(((cx, cy), (w, h), np.degrees(theta)))
         np.testing.assert_allclose(corners, expected, atol=1e-3)  # pixels
+
+
+def test_a_frame_labels_each_detection_with_what_identity_says() -> None:
+    """A class-agnostic detection reads as the SKU its code or appearance named, or as ``pack`` where nothing is
+    known (not the catalogue's first SKU), and the label says how the cell knew."""
+    import numpy as np
+
+    from pharmapick.recording.annotations import build_annotations
+    from pharmapick.training.episode_records import _identity
+
+    names = ["sachet_00000", "tube_00001", "blister_00002"]
+    det = np.array([50, 60, 30, 15, 0.1, 0, 0.97, -1], np.float32)  # drug 0: the agnostic detector's one class
+    assert _identity(det, np.array([2, 2]), names) == {"drug": "blister_00002", "identity": "code"}
+    assert _identity(det, np.array([1, 3]), names) == {"drug": "tube_00001", "identity": "appearance"}
+    assert _identity(det, np.array([-1, 0]), names) == {"drug": "pack", "identity": "none"}
+    assert _identity(det, None, names) == {"drug": "sachet_00000", "identity": "detector"}  # an older record
+    dets = [
+        {"cx": 50.0, "cy": 60.0, "w": 30.0, "h": 15.0, "theta": 0.1, "confidence": 0.97, **_identity(det, i, names)}
+        for i in (np.array([2, 2]), np.array([-1, 0]))
+    ]
+    from google.protobuf.timestamp_pb2 import Timestamp
+
+    msg = build_annotations(Timestamp(), dets, None, chosen=-1, episode=3)
+    assert [t.text for t in msg.texts] == ["blister_00002 (code) 0.97", "pack 0.97"]
