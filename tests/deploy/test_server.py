@@ -13,6 +13,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
+from conftest import coded_pack  # at import: inside a fixture 'conftest' may be another folder's
 
 
 def _free_port() -> int:
@@ -59,8 +60,6 @@ def server():
 @pytest.fixture(scope="module")
 def coded_server(planner, tmp_path_factory):
     """A policy pack of coded stock (the default body limit: a tote's sensor PNG is ~15 MB)."""
-    from conftest import coded_pack
-
     yield from _serve("--pack", str(coded_pack(planner, tmp_path_factory.mktemp("coded") / "pack")))
 
 
