@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import coded_pack, plan_args
+from deploy_helpers import coded_pack, plan_args
 
 
 def _table(f) -> float:

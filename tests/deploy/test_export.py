@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import plan_args, render_frames
+from deploy_helpers import plan_args, render_frames
 
 POS_TOL_M, YAW_TOL_RAD = 1e-4, 0.01
 

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import finite, plan_args
+from deploy_helpers import finite, plan_args
 
 
 def test_best_grasp_is_what_the_evaluation_policy_executes(planner, frames):

@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from conftest import coded_pack  # at import: inside a fixture 'conftest' may be another folder's
+from deploy_helpers import coded_pack
 
 
 def _free_port() -> int:
