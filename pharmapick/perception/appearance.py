@@ -348,7 +348,7 @@ class AppearanceMatcher:
             self._faces = {}
         out = []
         for d, m in zip(dets, masks, strict=True):
-            key = (fk, d, id(m))
+            key = (fk, d, _mask_key(m))
             if key not in self._faces:
                 self._faces[key] = self._face(frame, d, m)
             out.append(self._faces[key])
@@ -423,7 +423,7 @@ class AppearanceMatcher:
     def explain(self, frame: Frame, detection: Detection, face_mask: np.ndarray | None = None) -> Match | None:
         """The whole comparison of one detection with the manifest (None: too few pixels of its face)."""
         gain = self._gain_for(frame)
-        key = (_frame_key(frame), detection, id(face_mask))
+        key = (_frame_key(frame), detection, _mask_key(face_mask))
         face = self._faces.get(key) if gain is not None else None
         if face is None:
             face = self._face(frame, detection, face_mask)
@@ -476,6 +476,15 @@ class AppearanceMatcher:
         """Whether a :meth:`rank` entry (detection ``index``, ``score``) is an accepted guess of ``drug``."""
         s = int(np.flatnonzero(self.manifest == int(drug))[0])
         return score >= self.accept_margin and float(self.last_costs[index][s]) <= self.max_cost
+
+
+def _mask_key(mask: np.ndarray | None) -> tuple | None:
+    """A face mask's key by its content: an ``id`` would be reused by a later mask at a freed one's address (which
+    made a covered face take the whole face's cached summary)."""
+    if mask is None:
+        return None
+    m = np.asarray(mask, bool)
+    return m.shape, np.packbits(m).tobytes()
 
 
 def _frame_key(frame: Frame) -> tuple:
