@@ -24,10 +24,9 @@ import time
 import cv2
 import numpy as np
 
+from pharmapick.bench.codes import add_coded_scene_arguments, coded_perception_env
 from pharmapick.perception.detector.metrics import MIN_VISIBLE_PX
-from pharmapick.sim.stock import SPLITS
-from pharmapick.training.config import RANDOMIZATION_PRESETS, TrainConfig
-from pharmapick.validation import Allowed, checked, option
+from pharmapick.validation import Allowed, checked
 
 __all__ = ["add_arguments", "check", "run"]
 
@@ -37,11 +36,8 @@ VISIBLE_BINS = ((0.0, 0.5), (0.5, 0.95), (0.95, float("inf")))
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the appearance benchmark's options."""
-    parser.add_argument("--scene", choices=("multi_drug", "clutter", "tote"), default="tote", help="env group option")
-    parser.add_argument("--split", choices=SPLITS, default="heldout", help="catalogue.split (default %(default)s)")
+    add_coded_scene_arguments(parser)
     parser.add_argument("--episodes", type=checked(int, Allowed(ge=1)), default=20, help="scenes matched")
-    parser.add_argument("--seed", **option(TrainConfig, "seed"))
-    parser.add_argument("--randomization", choices=RANDOMIZATION_PRESETS, default="standard")
     parser.add_argument(
         "--detector", choices=("oracle", "learned"), default="oracle", help="whose boxes (default %(default)s)"
     )
@@ -69,22 +65,10 @@ def _rates(t: dict) -> dict:
 
 def run(args: argparse.Namespace) -> dict:
     """Match every visible pack of fresh scenes against their manifest; the figures as a dict."""
-    from pharmapick.envs.stack import make_perception_env
     from pharmapick.perception.appearance import AppearanceMatcher
     from pharmapick.perception.detectors import ORACLE_EXACT, Frame, OracleDetector
-    from pharmapick.training.config import compose_config
-    from pharmapick.training.factories import make_base_env
 
-    cfg = compose_config(
-        [
-            f"env={args.scene}",
-            "catalogue=generated",
-            f"catalogue.split={args.split}",
-            f"randomization={args.randomization}",
-            "detector=oracle",
-        ]
-    )
-    env = make_perception_env(seed=args.seed, perception=cfg.perception, base_env=make_base_env(cfg, args.seed))
+    env = coded_perception_env(args)
     task = env.base_env.task
     catalogue = task.catalogue
     if args.detector == "learned":

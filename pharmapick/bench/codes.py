@@ -36,16 +36,41 @@ from pharmapick.sim.stock import SPLITS
 from pharmapick.training.config import RANDOMIZATION_PRESETS, TrainConfig
 from pharmapick.validation import Allowed, checked, option
 
-__all__ = ["add_arguments", "check", "run"]
+__all__ = ["add_arguments", "add_coded_scene_arguments", "check", "coded_perception_env", "run"]
+
+
+def add_coded_scene_arguments(parser: argparse.ArgumentParser, randomization: str = "standard") -> None:
+    """The options of a benchmark on a coded cell (``--scene``, ``--split``, ``--seed``, ``--randomization``):
+    the code, appearance and identity benchmarks'."""
+    parser.add_argument("--scene", choices=("multi_drug", "clutter", "tote"), default="tote", help="env group option")
+    parser.add_argument("--split", choices=SPLITS, default="heldout", help="catalogue.split (default %(default)s)")
+    parser.add_argument("--seed", **option(TrainConfig, "seed"))
+    parser.add_argument("--randomization", choices=RANDOMIZATION_PRESETS, default=randomization)
+
+
+def coded_perception_env(args: argparse.Namespace, detector: str = "oracle"):
+    """train.py's perception env for ``env=SCENE catalogue=generated catalogue.split=SPLIT randomization=R
+    detector=DETECTOR`` under ``--seed`` (:func:`add_coded_scene_arguments`)."""
+    from pharmapick.envs.stack import make_perception_env
+    from pharmapick.training.config import compose_config
+    from pharmapick.training.factories import make_base_env
+
+    cfg = compose_config(
+        [
+            f"env={args.scene}",
+            "catalogue=generated",
+            f"catalogue.split={args.split}",
+            f"randomization={args.randomization}",
+            f"detector={detector}",
+        ]
+    )
+    return make_perception_env(seed=args.seed, perception=cfg.perception, base_env=make_base_env(cfg, args.seed))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the code benchmark's options."""
-    parser.add_argument("--scene", choices=("multi_drug", "clutter", "tote"), default="tote", help="env group option")
-    parser.add_argument("--split", choices=SPLITS, default="heldout", help="catalogue.split (default %(default)s)")
+    add_coded_scene_arguments(parser)
     parser.add_argument("--episodes", type=checked(int, Allowed(ge=1)), default=20, help="scenes read")
-    parser.add_argument("--seed", **option(TrainConfig, "seed"))
-    parser.add_argument("--randomization", choices=RANDOMIZATION_PRESETS, default="standard")
     parser.add_argument("--per-detection", action="store_true", help="also read each pack alone (the former reader)")
 
 
@@ -56,21 +81,9 @@ def check(args: argparse.Namespace) -> str | None:
 
 def run(args: argparse.Namespace) -> dict:
     """Read every visible pack's code in fresh scenes; the figures as a dict."""
-    from pharmapick.envs.stack import make_perception_env
     from pharmapick.perception.detectors import ORACLE_EXACT, Frame, OracleDetector
-    from pharmapick.training.config import compose_config
-    from pharmapick.training.factories import make_base_env
 
-    cfg = compose_config(
-        [
-            f"env={args.scene}",
-            "catalogue=generated",
-            f"catalogue.split={args.split}",
-            f"randomization={args.randomization}",
-            "detector=oracle",
-        ]
-    )
-    env = make_perception_env(seed=args.seed, perception=cfg.perception, base_env=make_base_env(cfg, args.seed))
+    env = coded_perception_env(args)
     task, ident = env.base_env.task, env.transform[0].identify.codes
     oracle = OracleDetector(error=ORACLE_EXACT)
     per_det = bool(getattr(args, "per_detection", False))

@@ -64,16 +64,10 @@ def check(args: argparse.Namespace) -> str | None:
 def _score_covers(tally: dict, match, covers, boxes: np.ndarray, visible: np.ndarray) -> None:
     """Add one frame's "pack j lies on pack i" pairs between found packs to ``tally``: true pairs (the labels'
     visible faces inside the whole faces), those perception said (:func:`lying_on`) and the right ones."""
-    from pharmapick.perception.stacking import true_lying_on
+    from pharmapick.perception.stacking import face_mask, true_lying_on
 
     slot_of = {int(d): int(s) for s, d in zip(match.slots, match.assigned, strict=True) if d >= 0}
-    faces = []
-    for b in boxes:
-        face = np.zeros(visible.shape, np.uint8)
-        if b[2] > 0 and b[3] > 0:
-            corners = cv2.boxPoints(((b[0], b[1]), (b[2], b[3]), float(np.degrees(b[4]))))
-            cv2.fillPoly(face, [np.rint(corners * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
-        faces.append(face.astype(bool))
+    faces = [face_mask(b, visible.shape) for b in boxes]
     found = set(slot_of.values())
     truth = {(j, i) for j, i in true_lying_on(visible, faces) if i in found and j in found}
     said = {(slot_of[j], slot_of[i]) for i, c in enumerate(covers) if i in slot_of for j in c.on if j in slot_of}

@@ -26,20 +26,16 @@ from collections import Counter
 
 import numpy as np
 
-from pharmapick.sim.stock import SPLITS
-from pharmapick.training.config import RANDOMIZATION_PRESETS, TrainConfig
-from pharmapick.validation import Allowed, checked, option
+from pharmapick.bench.codes import add_coded_scene_arguments, coded_perception_env
+from pharmapick.validation import Allowed, checked
 
 __all__ = ["add_arguments", "check", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the identity benchmark's options."""
-    parser.add_argument("--scene", choices=("multi_drug", "clutter", "tote"), default="tote", help="env group option")
-    parser.add_argument("--split", choices=SPLITS, default="heldout", help="catalogue.split (default %(default)s)")
+    add_coded_scene_arguments(parser, randomization="shifted")
     parser.add_argument("--requests", type=checked(int, Allowed(ge=1)), default=400, help="fresh requests")
-    parser.add_argument("--seed", **option(TrainConfig, "seed"))
-    parser.add_argument("--randomization", choices=RANDOMIZATION_PRESETS, default="shifted")
     parser.add_argument("--detector", choices=("learned", "oracle"), default="learned", help="detector group option")
     parser.add_argument("--progress", action="store_true", help="a progress bar on stderr")
 
@@ -74,21 +70,9 @@ def run(args: argparse.Namespace) -> dict:
     """Perceive fresh requests and score the choice; the figures as a dict."""
     from tqdm import tqdm
 
-    from pharmapick.envs.stack import make_perception_env
     from pharmapick.perception.transforms import PerceptionStatus
-    from pharmapick.training.config import compose_config
-    from pharmapick.training.factories import make_base_env
 
-    cfg = compose_config(
-        [
-            f"env={args.scene}",
-            "catalogue=generated",
-            f"catalogue.split={args.split}",
-            f"randomization={args.randomization}",
-            f"detector={args.detector}",
-        ]
-    )
-    env = make_perception_env(seed=args.seed, perception=cfg.perception, base_env=make_base_env(cfg, args.seed))
+    env = coded_perception_env(args, args.detector)
     task, identify = env.base_env.task, env.transform[0].identify
     reasons: Counter = Counter()
     by_source: Counter = Counter()

@@ -73,9 +73,7 @@ class PackIdentifier:
                 continue
             if not matcher.accepted(drug, i, score):
                 break  # best first: the rest are less clear
-            name = self.codes.catalogue[drug].name
-            reads = {r.index: r for r in self.last_reads}
-            reads[i] = CodeRead(i, None, int(drug), name, "appearance")
-            self.last_reads = [reads[k] for k in sorted(reads)]
+            # the code reader's reads are one per detection, in detection order
+            self.last_reads[i] = CodeRead(i, None, int(drug), self.codes.catalogue[drug].name, "appearance")
             return dets[i], PerceptionStatus.OK
         return target, status

@@ -22,7 +22,7 @@ import numpy as np
 
 from pharmapick.perception.detectors import Detection
 
-__all__ = ["MIN_COVER_PX", "Cover", "lying_on", "true_lying_on"]
+__all__ = ["MIN_COVER_PX", "Cover", "face_mask", "lying_on", "true_lying_on"]
 
 MIN_COVER_PX = 12
 """Fewest camera pixels of another pack seen inside a pack's hidden face for it to count as lying on it (a few
@@ -41,11 +41,14 @@ class Cover:
     hidden_share: float
 
 
-def _face_mask(det: Detection, shape: tuple[int, int]) -> np.ndarray:
-    """The detection's whole top face (its rotated box) as a bool mask [H, W]."""
-    corners = cv2.boxPoints(((det.cx, det.cy), (det.w, det.h), float(np.degrees(det.theta))))
+def face_mask(box: Sequence[float], shape: tuple[int, int]) -> np.ndarray:
+    """A whole top face (a rotated box ``cx, cy, w, h, theta``, picture pixels) as a bool mask [H, W]; an empty box
+    (a label's padding) covers nothing."""
     mask = np.zeros(shape, np.uint8)
-    cv2.fillPoly(mask, [np.rint(corners * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+    cx, cy, w, h, theta = (float(v) for v in box[:5])
+    if w > 0 and h > 0:
+        corners = cv2.boxPoints(((cx, cy), (w, h), float(np.degrees(theta))))
+        cv2.fillPoly(mask, [np.rint(corners * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
     return mask.astype(bool)
 
 
@@ -74,7 +77,7 @@ def lying_on(dets: Sequence[Detection], height: np.ndarray | None, shape: tuple[
         if seen[i] is None:
             out.append(Cover((), 0.0))
             continue
-        face = _face_mask(det, shape)
+        face = face_mask(det.box, shape)
         hidden = face & ~seen[i]
         counts = np.bincount(owner[hidden], minlength=len(dets) + 1)[1:]
         level = float(np.median(height[seen[i]])) if height is not None and seen[i].any() else None
