@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import fields
 
+import numpy as np
 import robosuite
 import torch
 from tensordict import TensorDict
@@ -98,6 +99,8 @@ class PharmacyPickEnv(EnvBase):
             box_pose=Unbounded((n, 7), dtype=f32),
             box_size=Unbounded((n, 3), dtype=f32),
             episode=Unbounded((1,), dtype=torch.int64),
+            request=Unbounded((1,), dtype=torch.int64),
+            order_state=Unbounded((len(t.scene_snapshot()),), dtype=torch.float64),
             randomization=Unbounded((len(DRAW_FIELDS),), dtype=f32),
             outcome=Composite(
                 success=Binary(1, shape=(1,), dtype=torch.bool),
@@ -147,10 +150,12 @@ class PharmacyPickEnv(EnvBase):
             table_height=torch.tensor([t.table_z], dtype=f32),
             target_slot=torch.tensor([t.target_slot]),
             target_drug=torch.tensor([t.target_drug]),
-            box_drug=torch.as_tensor(st["drug"], dtype=torch.int64),
+            box_drug=torch.as_tensor(np.where(t.pick.present, st["drug"], -1), dtype=torch.int64),
             box_pose=torch.as_tensor(st["pose"], dtype=f32),
             box_size=torch.as_tensor(st["size"], dtype=f32),
             episode=torch.tensor([t.seeds.current_episode]),
+            request=torch.tensor([t.placement.order.request]),
+            order_state=torch.from_numpy(t.scene_snapshot()),
             randomization=torch.tensor([summary[k] for k in DRAW_FIELDS], dtype=f32),
             batch_size=[],
         )
@@ -212,6 +217,8 @@ class PharmacyPickEnv(EnvBase):
             out["serial"] = int(code.serial) if code is not None else -1
             out["expired"] = bool(code is not None and out.get("success") and code.expired(task.pick.today))
         nxt = self._observation() if self.render_terminal else self._last_obs.clone()
+        task.finish_request(out)  # a scene that persists: the dispensed pack leaves, the rest settles
+        nxt["order_state"] = torch.from_numpy(task.scene_snapshot())
         nxt["outcome"] = self._outcome_td(out)
         nxt["reward"] = torch.tensor([1.0 if out["success"] else -1.0], dtype=torch.float32)
         true = torch.ones(1, dtype=torch.bool)

@@ -58,6 +58,11 @@ class SceneConfig:
     """tote: the packs are drawn from this many SKUs (several packs of each, from their lots)."""
     target: str = setting("random", choices=TARGET_MODES)
     """Which box is requested: 'random' or 'first' (slot 0)."""
+    order_size: int = setting(1, ge=1)
+    """Requests served from one set-up of the scene (a work order against one tote): the packs persist across this
+    many episodes, a dispensed pack leaves, the rest stays where it fell and settles, and the next request goes to
+    a pack still there (:meth:`~pharmapick.sim.cell.placement.ScenePlacement.next_request`). The scene is set up
+    again when the order ends or no pack is left. 1: a fresh scene every episode."""
     rest_speed: float = setting(0.0005, ge=0)
     """The settle after placing the boxes stops at the first 10-step check at which every box is at rest: moving
     slower than this (m/s), its rim too (angular speed x 5 cm). The settle is at most 10 physics steps in the scatter
@@ -99,7 +104,9 @@ SCENES: dict[str, SceneConfig] = {
         x_range=(-0.13, 0.13),
         y_range=(-0.13, 0.13),
     ),
-    "tote": SceneConfig(name="tote", n_boxes=24, layout="tote", distinct=False, x_range=(0.0, 0.0), y_range=(0.0, 0.0)),
+    "tote": SceneConfig(
+        name="tote", n_boxes=24, layout="tote", distinct=False, x_range=(0.0, 0.0), y_range=(0.0, 0.0), order_size=12
+    ),
 }
 
 
@@ -383,9 +390,26 @@ def uncovered_target(target: int, pos: np.ndarray, sizes: np.ndarray, yaws: np.n
     return int(rng.choice(free)) if free else target
 
 
-def uncovered_slots(pos: np.ndarray, sizes: np.ndarray, yaws: np.ndarray) -> list[int]:
-    """The slots no box lies over (no higher box overlaps their footprint)."""
-    return [i for i in range(len(pos)) if not _covered(i, pos, sizes, yaws)]
+def uncovered_slots(
+    pos: np.ndarray, sizes: np.ndarray, yaws: np.ndarray, present: np.ndarray | None = None
+) -> list[int]:
+    """The slots no box lies over (no higher box overlaps their footprint); with ``present`` [N] bool, only the
+    slots whose pack is still in the scene, and only those lie over others."""
+    keep = np.ones(len(pos), bool) if present is None else np.asarray(present, bool)
+    idx = np.flatnonzero(keep)
+    return [int(idx[k]) for k in range(len(idx)) if not _covered(k, pos[idx], sizes[idx], yaws[idx])]
+
+
+def next_request(cfg: SceneConfig, present: np.ndarray, pos, sizes, yaws, rng: np.random.Generator) -> int:
+    """The slot requested next from a scene picked down so far (``present`` [N] bool: the packs still there): the
+    first present one (``target=first``) or a random present one, in the stacked layouts one nothing lies on."""
+    left = np.flatnonzero(present)
+    if cfg.target == "first":
+        return int(left[0])
+    if cfg.layout in STACKED_LAYOUTS:
+        free = uncovered_slots(pos, sizes, yaws, present)
+        left = np.asarray(free) if free else left
+    return int(rng.choice(left))
 
 
 def _covered(i, pos, sizes, yaws) -> bool:

@@ -57,6 +57,9 @@ class PickState:
     """Catalogue index of the drug in each slot, [N]."""
     target_slot: int = 0
     """The slot of the requested pack (any pack of its drug counts as the requested one)."""
+    present: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    """Whether each slot's pack is in the scene, [N] (a scene picked down across requests loses its dispensed
+    packs: :attr:`SceneConfig.order_size <pharmapick.sim.scenes.SceneConfig.order_size>`)."""
     slot_size: np.ndarray = field(default_factory=lambda: _no_boxes(3))
     """Full size (m) of the box in each slot as this episode dressed it, [N, 3]."""
     rest_pos: np.ndarray = field(default_factory=lambda: _no_boxes(3))

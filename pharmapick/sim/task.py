@@ -165,11 +165,45 @@ class PharmacyPick(ManipulationEnv):
         robosuite's controllers, which keep internal state); others take the full ``reset``. robosuite's
         observation dict is not refreshed here: read the scene through ``sensing.capture`` and ``box_state``.
         """
+        if self.placement.continues():  # the next request of a work order, from the scene as the last one left it
+            self.placement.next_request()
+            self.stock.new_request()
+            return
         if not self.robot_spec.fast_reset or not self.placement.dressed:
             self.reset()
             return
         mujoco.mj_resetData(self.mj_model, self.mj_data)
         self._place_scene()
+
+    def finish_request(self, outcome: dict) -> None:
+        """After an attempt of a scene that persists across requests (``scene.order_size`` > 1): the pack it
+        dispensed (the requested one, or a wrong one the interlock let through) leaves, the cup lets go, the robot
+        parks and the rest settles; the next :meth:`fast_reset` serves the order's next request. Without a call the
+        next reset sets up a new scene."""
+        dispensed = bool(outcome.get("success")) or outcome.get("reason") == "wrong_drug"
+        slot = int(outcome.get("lifted_slot", -1)) if dispensed else -1
+        ex = self.executor
+        self.placement.finish_request(slot, ex.release, ex.park)
+        if self.physics_warnings() > 0:  # the tidy-up blew up: this scene cannot be trusted
+            self.recover_physics()
+
+    def scene_snapshot(self) -> np.ndarray:
+        """The work order's state between two requests (:meth:`ScenePlacement.snapshot`): a resumed run hands it to
+        :meth:`restore_scene` and goes on exactly as this one would."""
+        return self.placement.snapshot()
+
+    def restore_scene(self, snapshot) -> None:
+        """Go on from a :meth:`scene_snapshot` (of this seed's cell): the next reset serves what this cell's next
+        reset served when the snapshot was taken."""
+
+        def set_up() -> None:
+            mujoco.mj_resetData(self.mj_model, self.mj_data)
+            self._place_scene()
+
+        if not self.placement.dressed:
+            self.reset()  # the first set-up of a compiled model is robosuite's own
+        self.placement.restore(snapshot, set_up)
+        self.stock.new_request()
 
     def randomization_summary(self) -> dict[str, float]:
         """This episode's draws in :data:`~pharmapick.sim.randomization.DRAW_FIELDS` (the clean cell's values for
@@ -211,6 +245,7 @@ class PharmacyPick(ManipulationEnv):
         mujoco.mj_resetData(m, d)
         mujoco.mj_forward(m, d)
         self.cell_model.mark_warnings()
+        self.placement.end_order()
 
     def workspace_bounds(self) -> tuple[list[float], list[float]]:
         """(low, high) of a grasp pose (x, y, z, yaw) over the table; outside is a failed attempt."""

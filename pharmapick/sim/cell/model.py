@@ -22,6 +22,10 @@ from pharmapick.sim.scenes import TOTE_WALL_M, SceneConfig
 from pharmapick.sim.state import PickState
 
 CODE_CAMERAS = ("overhead", "overhead_hires", "scanner")
+PARKED_PACKS_M = (6.0, -3.0, 0.5)
+"""Where a dispensed pack of a scene that persists waits (world x, y, z; m): far outside every camera's view."""
+PARKED_PITCH_M = 0.3
+"""Parked packs lie this far apart along y (m)."""
 """With printed codes: the overhead camera, its full-resolution sensor read by windows, and the interlock's scanner."""
 
 
@@ -47,6 +51,7 @@ class CellModel:
         """The live data of the compiled model."""
         self.boxes: list[DrugBox] = []
         self._warnings0 = 0
+        self._col_flags: dict[int, tuple[int, int]] | None = None
 
     # ----------------------------------------------------------------------------------------- MJCF
     def build(self, robots: list) -> ManipulationTask:
@@ -126,6 +131,7 @@ class CellModel:
         if self.m is m:
             return False  # robosuite calls this on every reset; the compiled model has not changed
         self.m, self.d = m, sim.data._data
+        self._col_flags = None
         if self.cfg.physics_timestep is not None:
             m.opt.timestep = self.cfg.physics_timestep
         # Only the table top shows in the overhead view: plain table material (textures are expensive in
@@ -184,6 +190,36 @@ class CellModel:
         self.n_main_lights = m.nlight - self.cfg.randomization.extra_lights[1]
         """The arena's own lights (the cell's extra lamps come after them)."""
         return True
+
+    # ----------------------------------------------------------------------------------------- packs leaving
+    def remove_slot(self, slot: int) -> None:
+        """Take slot ``slot``'s pack out of the scene (dispensed): its body parked far from the cell, weightless
+        (gravity compensated) and touching nothing, at rest; :meth:`return_slots` puts every slot back in play."""
+        m, d, pick = self.m, self.d, self.pick
+        if self._col_flags is None:
+            self._col_flags = {g: (int(m.geom_contype[g]), int(m.geom_conaffinity[g])) for g in self._slot_geoms()}
+        for g in self._slot_geoms(slot):
+            m.geom_contype[g] = m.geom_conaffinity[g] = 0
+        m.body_gravcomp[pick.box_body[slot]] = 1.0
+        a, v = self.box_qpos[slot], self.box_qvel[slot]
+        d.qpos[a : a + 7] = (*PARKED_PACKS_M, 1.0, 0.0, 0.0, 0.0)
+        d.qpos[a + 1] += PARKED_PITCH_M * slot
+        d.qvel[v : v + 6] = 0.0
+        pick.present[slot] = False
+
+    def return_slots(self) -> None:
+        """Every slot's pack in play again (a new scene): collisions and weight restored."""
+        m, pick = self.m, self.pick
+        if self._col_flags is not None:
+            for g, (contype, conaffinity) in self._col_flags.items():
+                m.geom_contype[g], m.geom_conaffinity[g] = contype, conaffinity
+            m.body_gravcomp[pick.box_body] = 0.0
+        pick.present = np.ones(self.scene.n_boxes, bool)
+
+    def _slot_geoms(self, slot: int | None = None) -> list[int]:
+        """The geoms of slot ``slot``'s body (every slot's: None)."""
+        bodies = self.pick.box_body if slot is None else [self.pick.box_body[slot]]
+        return [int(g) for b in bodies for g in np.flatnonzero(self.m.geom_bodyid == b)]
 
     def geom_id(self, name: str) -> int:
         """The compiled model's id of geom ``name`` (-1: none)."""

@@ -9,6 +9,7 @@ them, parks the robot out of the camera's view and lets the stack settle (:meth:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -17,13 +18,38 @@ from pharmapick.sim.catalogue import DrugSpec
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.seeds import EpisodeSeeds
 from pharmapick.sim.randomization import CellDraw, LabelArt, PickDraw, Randomizer, label_art, neutral_summary
-from pharmapick.sim.scenes import STACKED_LAYOUTS, SceneConfig, sample_placement, uncovered_target
+from pharmapick.sim.scenes import STACKED_LAYOUTS, SceneConfig, next_request, sample_placement, uncovered_target
 from pharmapick.sim.state import PickState
 
+TIDY_RELEASE_STEPS = 60
+"""After a request of a scene that persists: physics steps with the suction off before the robot parks (a held pack
+drops back; 0.12 s at the default 2 ms step)."""
+TIDY_SETTLE_STEPS = 150
+"""After a request of a scene that persists: the settle's most physics steps (it stops once every box is at rest)."""
+SNAPSHOT_HEAD = 4
+"""A scene snapshot's leading values: the order's first episode, its requests, whether it continues, the next
+episode (:meth:`ScenePlacement.snapshot`)."""
 SETTLE_CHECK_STEPS = 10
 """The settle checks whether the boxes are at rest every this many physics steps."""
 REST_RIM_M = 0.05
 """A box's angular speed counts as this rim's speed at rest checks (m: about a pack's half diagonal)."""
+
+
+@dataclass
+class WorkOrder:
+    """Where a scene that persists across requests stands (:attr:`SceneConfig.order_size`)."""
+
+    start_episode: int = -1
+    """The episode that set the scene up (its draws: the packs, their poses, lots and dressing)."""
+    requests: int = 0
+    """Requests set up from it so far (the current one included)."""
+    finished: bool = False
+    """The current request was tidied up after (:meth:`ScenePlacement.finish_request`): the next may follow."""
+
+    @property
+    def request(self) -> int:
+        """The current request's index in the order (0: the scene was set up for it)."""
+        return self.requests - 1
 
 
 class ScenePlacement:
@@ -47,6 +73,8 @@ class ScenePlacement:
         """How many settles ran: a picture taken before the last one shows another scene."""
         self._cell_seed: int | None = None
         self._base_friction: np.ndarray | None = None
+        self.order = WorkOrder()
+        """The requests served from the scene set up last (:attr:`SceneConfig.order_size`)."""
 
     def bound(self) -> None:
         """A newly compiled model: remember its nominal values and write the cell into it again; its slots are not
@@ -96,6 +124,8 @@ class ScenePlacement:
         ``dressed`` runs once the slots hold this episode's drugs (the stock's codes are printed then)."""
         m, d, pick, catalogue = self.model.m, self.model.d, self.pick, self.pick.catalogue
         rng = self.seeds.next_scene()
+        self.order = WorkOrder(start_episode=self.seeds.current_episode, requests=1)
+        self.model.return_slots()
         draw = self._draw_randomization()
         size_delta = None if draw is None else draw.size_delta
         placement = sample_placement(self.scene, catalogue, rng, pick.table.top_z, size_delta=size_delta)
@@ -127,6 +157,96 @@ class ScenePlacement:
             # A request for a pack that a neighbour slid onto while settling goes to one nothing lies on.
             yaws = self.model.box_yaws()
             pick.target_slot = uncovered_target(pick.target_slot, pick.rest_pos, pick.slot_size, yaws, rng)
+
+    # ----------------------------------------------------------------------------------------- work orders
+    def continues(self) -> bool:
+        """Whether the next reset serves the next request of the current order from the scene as it is: the order
+        has requests left, its last request was tidied up after and a pack is left."""
+        o = self.order
+        return self.scene.order_size > 1 and o.finished and o.requests < self.scene.order_size and self.pick.present.any()
+
+    def next_request(self) -> None:
+        """Set up the next request of the order on the scene as the last one left it (settled by
+        :meth:`finish_request`): this episode's picture draws (lights, camera, sensors, seal; each pack keeps its
+        own) and the requested pack, one still there (:func:`~pharmapick.sim.scenes.next_request`)."""
+        rng = self.seeds.next_scene()
+        packs = self.pick_draw
+        draw = self._draw_randomization()
+        if draw is not None and packs is not None:
+            self.pick_draw = replace(
+                draw,
+                size_delta=packs.size_delta,
+                mass_scale=packs.mass_scale,
+                friction_scale=packs.friction_scale,
+                label_variant=packs.label_variant,
+            )
+        pick = self.pick
+        pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, self.model.box_yaws(), rng)
+        self.order.requests += 1
+        self.order.finished = False
+        mujoco.mj_forward(self.model.m, self.model.d)  # the camera as this request's draws mounted it
+        self.settles += 1  # the next picture shows this request's scene
+
+    def finish_request(self, dispensed_slot: int, release: Callable[[int], None], park: Callable[[], None]) -> None:
+        """After a request of a scene that persists: the dispensed pack (``dispensed_slot``, -1: none) leaves, the
+        cup lets go of anything it holds (``release(steps)``), the robot parks (``park``) and the rest settles where
+        it fell. A scene set up per episode (``order_size`` 1) is left as the attempt left it."""
+        if self.scene.order_size <= 1:
+            return
+        if dispensed_slot >= 0:
+            self.model.remove_slot(dispensed_slot)
+        release(TIDY_RELEASE_STEPS)
+        park()
+        self.settle(TIDY_SETTLE_STEPS)
+        d = self.model.d
+        d.qacc_warmstart[:] = 0.0  # what a restored scene starts from too (:meth:`restore`)
+        d.time = 0.0
+        self.order.finished = self.pick.present.any()
+
+    def snapshot(self) -> np.ndarray:
+        """The order's state between two requests, as one float64 vector: what :meth:`restore` needs to go on exactly
+        as this scene would (the order's first episode, its requests, the next episode, which packs are left and the
+        physics' positions, controls and activations; the velocities are 0 after :meth:`finish_request`'s settle).
+        All zeros but the next episode when no order continues."""
+        m, d, o, n = self.model.m, self.model.d, self.order, self.scene.n_boxes
+        out = np.zeros(SNAPSHOT_HEAD + n + m.nq + m.nu + m.na)
+        out[3] = self.seeds.episode_index
+        if self.continues():
+            out[:3] = (o.start_episode, o.requests, 1.0)
+            out[SNAPSHOT_HEAD : SNAPSHOT_HEAD + n] = self.pick.present
+            out[SNAPSHOT_HEAD + n :] = np.concatenate([d.qpos, d.ctrl, d.act])
+        return out
+
+    def restore(self, snapshot: np.ndarray, set_up: Callable[[], None]) -> None:
+        """Go on from a :meth:`snapshot`: ``set_up()`` sets up the order's first episode (its packs, lots and
+        dressing, drawn again from the seed), then the positions, the packs left and the counts are the snapshot's;
+        the next reset serves the order's next request. A snapshot of no order only sets the next episode."""
+        snap = np.asarray(snapshot, dtype=np.float64)
+        m, d, n = self.model.m, self.model.d, self.scene.n_boxes
+        if len(snap) != SNAPSHOT_HEAD + n + m.nq + m.nu + m.na:
+            raise ValueError(f"a scene snapshot of {len(snap)} values does not fit this cell's model")
+        next_episode = int(snap[3])
+        if snap[2] > 0:
+            self.seeds.episode_index = int(snap[0])
+            set_up()
+            present = snap[SNAPSHOT_HEAD : SNAPSHOT_HEAD + n] > 0.5
+            for slot in np.flatnonzero(~present):
+                self.model.remove_slot(int(slot))
+            state = snap[SNAPSHOT_HEAD + n :]
+            d.qpos[:], d.ctrl[:], d.act[:] = state[: m.nq], state[m.nq : m.nq + m.nu], state[m.nq + m.nu :]
+            d.qvel[:] = 0.0
+            d.qacc_warmstart[:] = 0.0
+            d.time = 0.0
+            mujoco.mj_forward(m, d)
+            self.pick.rest_pos = d.xpos[self.pick.box_body].copy()
+            self.pick.rest_up = d.xmat[self.pick.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
+            self.model.mark_warnings()
+            self.order = WorkOrder(start_episode=int(snap[0]), requests=int(snap[1]), finished=True)
+        self.seeds.episode_index = next_episode
+
+    def end_order(self) -> None:
+        """The scene cannot serve another request (e.g. its physics was reset): the next reset sets up a new one."""
+        self.order.finished = False
 
     def draw_cell(self) -> None:
         """Write this seed's cell (and its current episode's draws) into the model without placing a scene: what a

@@ -59,6 +59,11 @@ class Stock:
         pick.slot_lots, pick.slot_serials = lots, serials
         self._code_reads = 0
 
+    def new_request(self) -> None:
+        """A new request of a work order on the same stock: the code sensor's noise draws start again (from the
+        request's episode)."""
+        self._code_reads = 0
+
     def stock_slots(self) -> None:
         """With codes: draw the episode's stock and print its codes (the placement's step once slots are dressed)."""
         if self.codes:

@@ -1,0 +1,116 @@
+"""A scene that persists across requests (``scene.order_size``): dispensed packs leave and stay gone, the rest stays
+where it fell, the next request goes to a pack still there, the scene is set up again when the order ends, and a
+snapshot between two requests resumes the order exactly (the same pictures, poses and outcomes)."""
+
+import numpy as np
+import pytest
+import torch
+
+from pharmapick.envs.pick_env import make_env
+from pharmapick.sim.cell.model import PARKED_PACKS_M
+from pharmapick.sim.oracle import top_face_grasp
+from pharmapick.training.config import randomization_preset
+
+ORDER = 6
+
+
+def _env(seed=5, **overrides):
+    return make_env("tote", seed=seed, order_size=ORDER, randomization=randomization_preset("standard"), **overrides)
+
+
+def _run(env, requests, td=None):
+    """``requests`` oracle attempts (the requested pack's top-face centre): per request its episode, its index in the
+    order, the requested slot, the outcome's reason, the packs left after it, a checksum of its picture."""
+    rows = []
+    for _ in range(requests):
+        td = env.reset()
+        task = env.task
+        slot = int(td["target_slot"])
+        td["action"] = torch.as_tensor(top_face_grasp(task, slot)[0], dtype=torch.float32)
+        nxt = env.step(td)["next"]
+        rows.append(
+            (
+                int(td["episode"]),
+                int(td["request"]),
+                slot,
+                env.last_outcome["reason"],
+                int(task.pick.present.sum()),
+                int(td["rgb"].to(torch.int64).sum()),
+                float(td["box_pose"][:, :3].double().sum()),
+                nxt["order_state"].clone(),
+            )
+        )
+    return rows
+
+
+@pytest.fixture(scope="module")
+def order_run():
+    env = _env()
+    try:
+        yield _run(env, ORDER + 2), env
+    finally:
+        env.close()
+
+
+def test_an_order_picks_the_tote_down_and_a_new_one_starts(order_run):
+    rows, env = order_run
+    episodes = [r[0] for r in rows]
+    requests = [r[1] for r in rows]
+    assert episodes == list(range(ORDER + 2))
+    assert requests == [*range(ORDER), 0, 1]
+    left = [r[4] for r in rows]
+    served = [r[3] == "success" for r in rows]
+    n = env.task.scene.n_boxes
+    # every dispensed pack leaves: the count of packs falls by one per success, and a new order starts full
+    expected, now = [], n
+    for k, ok in enumerate(served):
+        now = (n if k == ORDER else now) - ok
+        expected.append(now)
+    assert left == expected
+    assert sum(served[:ORDER]) >= ORDER - 2  # the oracle's top-face grasp serves most requests of a tote
+
+
+def test_dispensed_packs_are_gone_from_the_picture_and_the_truth(order_run):
+    rows, env = order_run
+    task = env.task
+    gone = np.flatnonzero(~task.pick.present)
+    td = env.reset()
+    seg = td["segmentation"].numpy()
+    for slot in gone:
+        assert not (seg == slot + 1).any()  # never in view
+        assert int(td["box_drug"][slot]) == -1  # the truth says the slot is empty
+        pos = task.mj_data.xpos[task.box_body[slot]]
+        assert pos[0] == pytest.approx(PARKED_PACKS_M[0], abs=1e-6)  # parked, weightless: it has not moved
+        assert pos[2] == pytest.approx(PARKED_PACKS_M[2], abs=1e-6)
+    assert task.pick.present[task.target_slot]  # the request goes to a pack still there
+
+
+def test_an_order_resumed_from_a_snapshot_goes_on_exactly(order_run):
+    rows, _ = order_run
+    cut = 3
+    first = _env()
+    try:
+        head = _run(first, cut)
+        snapshot = head[-1][-1]
+    finally:
+        first.close()
+    resumed = _env()
+    try:
+        resumed.task.restore_scene(snapshot.numpy())
+        tail = _run(resumed, len(rows) - cut)
+    finally:
+        resumed.close()
+    for a, b in zip(rows, head + tail, strict=True):
+        assert a[:7] == b[:7]
+        assert torch.equal(a[7], b[7])
+
+
+def test_one_request_per_scene_is_the_default_and_unchanged():
+    env = make_env("multi_drug", seed=2)
+    try:
+        rows = _run(env, 3)
+    finally:
+        env.close()
+    assert [r[1] for r in rows] == [0, 0, 0]
+    assert [r[4] for r in rows] == [4, 4, 4]  # a fresh scene every episode: nothing leaves
+    assert all(float(r[7][:3].abs().sum()) == 0.0 for r in rows)  # no order continues
