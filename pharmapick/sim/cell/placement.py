@@ -162,8 +162,8 @@ class ScenePlacement:
     def continues(self) -> bool:
         """Whether the next reset serves the next request of the current order from the scene as it is: the order
         has requests left, its last request was tidied up after and a pack is left."""
-        o = self.order
-        return self.scene.order_size > 1 and o.finished and o.requests < self.scene.order_size and self.pick.present.any()
+        o, size = self.order, self.scene.order_size
+        return size > 1 and o.finished and o.requests < size and bool(self.pick.present.any())
 
     def next_request(self) -> None:
         """Set up the next request of the order on the scene as the last one left it (settled by
@@ -181,7 +181,8 @@ class ScenePlacement:
                 label_variant=packs.label_variant,
             )
         pick = self.pick
-        pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, self.model.box_yaws(), rng)
+        yaws = self.model.box_yaws()
+        pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, yaws, rng)
         self.order.requests += 1
         self.order.finished = False
         mujoco.mj_forward(self.model.m, self.model.d)  # the camera as this request's draws mounted it
