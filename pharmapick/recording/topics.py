@@ -84,6 +84,11 @@ OUTCOME_SCHEMA: dict[str, Any] = {
         },
         "drug": {"type": "string", "description": "requested drug"},
         "scene": {"type": "string"},
+        "request": {
+            "type": "integer",
+            "description": "the request's index in its work order (0: the scene was set up for it; env.order_size)",
+        },
+        "packs_left": {"type": "integer", "description": "packs in the scene when the request's picture was taken"},
     },
     "required": ["episode", "step", "phase", "success"],
 }

@@ -148,10 +148,12 @@ class PharmacyPick(ManipulationEnv):
         Episode e's scene (drugs, poses, target) is drawn from ``default_rng([seed, e])``: it depends only on
         the seed and the episode index, so setting ``seeds.episode_index`` reproduces any episode (exact resume). A
         seed is a cell with its own stock: the serials it dispensed (:attr:`PickState.dispensed`) start empty (an
-        evaluation seed's packs are the same packs each time it is evaluated, not copies of dispensed ones).
+        evaluation seed's packs are the same packs each time it is evaluated, not copies of dispensed ones), and a
+        work order in progress ends (the next reset sets the seed's first scene up).
         """
         self.seeds.reseed(seed)
         self.pick.dispensed.clear()
+        self.placement.end_order()  # a new seed's first reset sets its scene up
 
     def reset(self):
         """robosuite reset; its controller loader warns about absent body parts on every reset: silence it."""

@@ -39,6 +39,7 @@ __all__ = [
     "WORKER_ONLY_KEYS",
     "behaviour_policy",
     "copy_weights",
+    "last_order_states",
     "make_batches",
     "make_collector",
     "trainer_view",
@@ -135,13 +136,34 @@ def trainer_view(batch: TensorDictBase) -> TensorDictBase:
     return batch.exclude(*WORKER_ONLY_KEYS)
 
 
-def _env_factory(cfg: TrainConfig, seed: int, start_episode: int = 0, worker: int | None = None) -> EnvBase:
-    """One worker's env; a worker process (``worker`` given) first enters its own random streams."""
+def last_order_states(flat: TensorDictBase, workers: int) -> list[list[float]]:
+    """Each worker's scene after its last attempt of a collected batch (flat [N], worker-major as every backend
+    stacks it): what a resumed run's workers go on from (:meth:`~pharmapick.sim.task.PharmacyPick.scene_snapshot`)."""
+    key = ("next", "order_state")
+    if key not in flat.keys(include_nested=True) or flat.shape[0] % workers:
+        return []
+    per_worker = flat.shape[0] // workers
+    return [flat[key][(w + 1) * per_worker - 1].tolist() for w in range(workers)]
+
+
+def _env_factory(
+    cfg: TrainConfig, seed: int, start_episode: int = 0, worker: int | None = None, order_state=None
+) -> EnvBase:
+    """One worker's env; a worker process (``worker`` given) first enters its own random streams; ``order_state``:
+    the worker's scene where a resumed run's checkpoint left it (its work order goes on)."""
     torch.set_num_threads(1)
     if worker is not None:
         enter_worker(cfg.seed, worker, start_episode)
     env = make_pick_env(cfg, seed)
-    env.base_env.task.seeds.episode_index = start_episode  # a resumed run continues the episode sequence
+    task = env.base_env.task
+    task.seeds.episode_index = start_episode  # a resumed run continues the episode sequence
+    if order_state is not None:
+        task.restore_scene(order_state)
+        if task.seeds.episode_index != start_episode:
+            raise RuntimeError(
+                f"the checkpoint's scene of worker {worker or 0} is at episode {task.seeds.episode_index}, its "
+                f"attempts at {start_episode}: the checkpoint does not fit this run's workers"
+            )
     return env
 
 
@@ -149,18 +171,30 @@ class BackendUnavailable(RuntimeError):
     """The collection backend cannot host the workers (e.g. no Ray cluster at ``collector.ray_address``)."""
 
 
-def worker_env_factories(cfg: TrainConfig, resume_attempts: int = 0, env_seeds: list[int] | None = None) -> list:
+def worker_env_factories(
+    cfg: TrainConfig, resume_attempts: int = 0, env_seeds: list[int] | None = None, order_states=None
+) -> list:
     """One env factory per collection worker: worker i gets env seed ``env_seeds[i]`` (default: the run's ``env``
     stream i, :func:`pharmapick.seeding.run_streams`), its own noise/torch/numpy streams
-    (:func:`pharmapick.seeding.enter_worker`), and continues the episode sequence of a resumed run."""
+    (:func:`pharmapick.seeding.enter_worker`), and continues the episode sequence of a resumed run (and its work
+    order: ``order_states[i]``, :func:`last_order_states`)."""
     n = worker_count(cfg)
     env_seeds = [run_streams(cfg.seed).env(i) for i in range(n)] if env_seeds is None else env_seeds
-    return [partial(_env_factory, cfg, s, resume_attempts // n, i) for i, s in enumerate(env_seeds)]
+    states = _order_states(order_states, n)
+    return [partial(_env_factory, cfg, s, resume_attempts // n, i, states[i]) for i, s in enumerate(env_seeds)]
 
 
-def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds: list[int] | None = None):
+def _order_states(order_states, workers: int) -> list:
+    """One scene state (or None) per worker; a checkpoint with another count of them gives none."""
+    return list(order_states) if order_states and len(order_states) == workers else [None] * workers
+
+
+def make_collector(
+    cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds: list[int] | None = None, order_states=None
+):
     """The ``collector.backend``'s collector: TorchRL ``Collector`` (one in-process mp worker),
-    ``MultiSyncCollector`` (``collector.workers`` processes) or ``RayCollector`` (one Ray actor per worker)."""
+    ``MultiSyncCollector`` (``collector.workers`` processes) or ``RayCollector`` (one Ray actor per worker);
+    ``order_states``: each worker's scene where a resumed run's checkpoint left it."""
     t = cfg.trainer
     remaining = max(t.total_attempts - resume_attempts, 0)
     warmup = max(t.warmup_attempts - resume_attempts, 0)
@@ -178,7 +212,7 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
         from pharmapick.training.ray_collection import RayUnavailable, make_ray_collector
 
         kwargs["init_random_frames"] = warmup
-        fns = worker_env_factories(cfg, resume_attempts, env_seeds)
+        fns = worker_env_factories(cfg, resume_attempts, env_seeds, order_states)
         ray_options = dict(address=c.ray_address, timeout_s=c.ray_timeout_s, cpus_per_worker=c.ray_cpus_per_worker)
         ray_options["worker_postproc"] = trainer_view  # each actor drops what the trainer never reads
         try:
@@ -187,15 +221,19 @@ def make_collector(cfg: TrainConfig, policy, resume_attempts: int = 0, env_seeds
             raise BackendUnavailable(str(err)) from None
     if worker_count(cfg) == 1 and env_seeds is None:
         # In-process: the training process's own streams, exactly as a run without workers draws them.
-        env_fn = partial(_env_factory, cfg, run_streams(cfg.seed).env(0), resume_attempts)
+        state = _order_states(order_states, 1)[0]
+        env_fn = partial(_env_factory, cfg, run_streams(cfg.seed).env(0), resume_attempts, None, state)
         return Collector(env_fn, policy, **kwargs, **postproc)
     # Workers receive the policy's parameters through shared memory; the default file-descriptor strategy
     # fails for them here ("unable to resize file ... (22)"), the file_system strategy works.
     torch.multiprocessing.set_sharing_strategy("file_system")
-    return MultiSyncCollector(worker_env_factories(cfg, resume_attempts, env_seeds), policy, **kwargs, **postproc)
+    fns = worker_env_factories(cfg, resume_attempts, env_seeds, order_states)
+    return MultiSyncCollector(fns, policy, **kwargs, **postproc)
 
 
-def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0, cpu_policy=None) -> CollectedBatches:
+def make_batches(
+    cfg: TrainConfig, policy, resume_attempts: int = 0, cpu_policy=None, order_states=None
+) -> CollectedBatches:
     """The collector of :func:`make_collector` and the batches the training loop learns from: overlapped with
     learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring). A learner off
     the CPU (``trainer.device=cuda``) passes ``cpu_policy``, the same policy built on the CPU: the workers act with
@@ -205,5 +243,5 @@ def make_batches(cfg: TrainConfig, policy, resume_attempts: int = 0, cpu_policy=
     behaviour = cpu_policy if cpu_policy is not None else behaviour_policy(policy) if overlapped else None
     if cpu_policy is not None:
         copy_weights(cpu_policy, policy)
-    collector = make_collector(cfg, behaviour if behaviour is not None else policy, resume_attempts)
+    collector = make_collector(cfg, behaviour if behaviour is not None else policy, resume_attempts, None, order_states)
     return CollectedBatches(collector, policy, behaviour, overlapped)

@@ -1,9 +1,10 @@
 """Evaluation episodes run in worker processes, with the results the in-process evaluation gives.
 
-An evaluation episode is fixed by its seed (``env.set_seed(first_seed + i)``: the scene, the detector's errors and
-the deterministic policy's choice), not by the episodes before it, so episode ``i`` may run anywhere. Each of ``n``
-workers holds its own evaluation env and inference policy, built from the run's config; for an evaluation it loads
-the trained weights (the loss's state: online and target networks) and runs episodes ``w, w + n, w + 2n, ...``. The
+An evaluation order is fixed by its seed (``env.set_seed(first_seed + i)`` for its first episode ``i``: the scene,
+the detector's errors and the deterministic policy's choices), not by the orders before it, so an order may run
+anywhere; with one request per scene (``scene.order_size`` 1) every episode is an order. Each of ``n`` workers holds
+its own evaluation env and inference policy, built from the run's config; for an evaluation it loads the trained
+weights (the loss's state: online and target networks) and runs orders ``w, w + n, w + 2n, ...``. The
 caller receives every episode in episode order (:meth:`EvalWorkers.episodes`), so the metrics, the per-drug table
 and the MCAP recording are those of :func:`~pharmapick.training.evaluation.evaluate` in one process.
 
@@ -24,7 +25,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-__all__ = ["NOT_SENT", "EvalWorkers", "run_episode"]
+__all__ = ["NOT_SENT", "EvalWorkers", "order_size", "run_episode", "worker_of"]
 
 NOT_SENT = (
     "segmentation",
@@ -42,10 +43,24 @@ candidate crops, the segmentation and the next-state images: 3.8 of an episode's
 much as the episode)."""
 
 
-def run_episode(policy, env, seed: int) -> TensorDictBase:
-    """One deterministic evaluation attempt on ``seed`` (call under ``torch.no_grad`` and DETERMINISTIC exploration)."""
-    env.set_seed(seed)
+def order_size(env) -> int:
+    """Requests per scene of ``env`` (:attr:`SceneConfig.order_size <pharmapick.sim.scenes.SceneConfig.order_size>`):
+    evaluation episode ``i`` is request ``i % k`` of the order that episode ``i - i % k`` set up on its seed."""
+    return int(env.base_env.task.scene.order_size)
+
+
+def run_episode(policy, env, seed: int, fresh: bool = True) -> TensorDictBase:
+    """One deterministic evaluation attempt (call under ``torch.no_grad`` and DETERMINISTIC exploration): on a
+    scene set up from ``seed`` (``fresh``), or the next request of the order the env is serving (its scene as the
+    requests before left it)."""
+    if fresh:
+        env.set_seed(seed)
     return env.rollout(1, policy, break_when_any_done=True)[0]
+
+
+def worker_of(i: int, k: int, workers: int) -> int:
+    """The worker that runs evaluation episode ``i``: whole orders of ``k`` requests go round the workers."""
+    return (i // k) % workers
 
 
 def _send(conn, obj) -> None:
@@ -78,9 +93,12 @@ def _serve(cfg, env_seed: int, index: int, workers: int, threads: int, conn) -> 
                 break
             state, episodes, first_seed = job
             agent.loss.load_state_dict(state)
+            k = order_size(env)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-                for i in range(index, episodes, workers):
-                    _send(conn, ("episode", run_episode(policy, env, first_seed + i).exclude(*NOT_SENT)))
+                for i in range(episodes):
+                    if worker_of(i, k, workers) == index:
+                        td = run_episode(policy, env, first_seed + i, fresh=i % k == 0)
+                        _send(conn, ("episode", td.exclude(*NOT_SENT)))
     except KeyboardInterrupt:
         pass
     except BaseException as err:  # noqa: BLE001 - reported to the trainer, which raises it as one line
@@ -105,6 +123,8 @@ class EvalWorkers:
             raise ValueError(f"EvalWorkers needs workers >= 1, got {workers}")
         ctx = mp.get_context("spawn")  # like TorchRL's collector workers: no forked MuJoCo/EGL or torch state
         self.agent, self.workers = agent, workers
+        self.order_size = int(cfg.env.scene.order_size)
+        """Requests per scene: whole orders go to one worker (:func:`worker_of`)."""
         self._conns, self._procs = [], []
         try:
             for w in range(workers):
@@ -157,8 +177,9 @@ class EvalWorkers:
                     _send(conn, (state, episodes, first_seed))
                 except OSError as err:  # a worker that died while idle
                     raise self._died(w) from err
+            k = self.order_size
             for i in range(episodes):
-                yield self._receive(i % self.workers, "episode")
+                yield self._receive(worker_of(i, k, self.workers), "episode")
                 done += 1
         finally:
             if done < episodes:

@@ -27,7 +27,7 @@ from pharmapick.perception.grasp_metrics import cornell_success, suction_point_s
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.sim.randomization import DRAW_FIELDS
 from pharmapick.stats import wilson_interval
-from pharmapick.training.eval_workers import EvalWorkers, run_episode
+from pharmapick.training.eval_workers import EvalWorkers, order_size, run_episode
 
 
 def image_top_face_rect(td: TensorDictBase) -> np.ndarray:
@@ -142,7 +142,9 @@ def evaluate(
     on_episode: Callable[[int, TensorDictBase], None] | None = None,
     workers: EvalWorkers | None = None,
 ) -> EvalResult:
-    """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i; ``on_episode(i, td)``
+    """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i (a scene that persists
+    across ``k = scene.order_size`` requests: episode i is request ``i % k`` of the order set up on seed
+    ``first_seed + i - i % k``); ``on_episode(i, td)``
     sees each attempt as it ends (e.g. to record it), so nothing of an attempt is kept past it. With ``workers``
     the attempts run in those processes (on the weights of the agent they serve; ``policy`` is not used) and arrive
     here in episode order: the same result."""
@@ -160,7 +162,8 @@ def evaluate(
         if workers is not None:
             steps = workers.episodes(episodes, first_seed)
         else:
-            steps = (run_episode(policy, env, first_seed + i) for i in range(episodes))
+            k = order_size(env)
+            steps = (run_episode(policy, env, first_seed + i, fresh=i % k == 0) for i in range(episodes))
         for i, td in enumerate(steps):
             out = td["next", "outcome"]
             successes += bool(out["success"])

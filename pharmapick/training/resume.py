@@ -5,7 +5,7 @@ format: :mod:`pharmapick.training.checkpoint`)."""
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from pharmapick.training import checkpoint as ckpt
@@ -25,6 +25,10 @@ class Counters:
     best_success: float = -1.0
     last_eval: int = 0
     last_checkpoint: int = 0
+    order_states: list[list[float]] = field(default_factory=list)
+    """Each collection worker's scene between two requests after its last collected attempt
+    (:meth:`~pharmapick.sim.task.PharmacyPick.scene_snapshot`): a resumed run's workers go on with their orders from
+    there (``scene.order_size`` > 1; empty for a checkpoint older than work orders: each worker sets up a scene)."""
 
 
 def run_identity(cfg: TrainConfig) -> dict:

@@ -18,7 +18,8 @@ from typing import TypeVar
 from tqdm import tqdm
 
 from pharmapick.agents.base import Metrics, mean_metrics
-from pharmapick.training.config import TrainConfig
+from pharmapick.training.collection import last_order_states
+from pharmapick.training.config import TrainConfig, worker_count
 from pharmapick.training.episode_records import AuditLog, batch_stats, dispense_records, eval_recorder, record_steps
 from pharmapick.training.progress import RunMonitor
 from pharmapick.training.resume import Counters, restore, save
@@ -136,6 +137,7 @@ class Run:
         """Count a collected batch (flat [N]), keep its statistics for :meth:`log` and audit its dispensed packs;
         returns the index of its first episode."""
         first_episode = self.monitor.collected(flat.shape[0])
+        self.counters.order_states = last_order_states(flat, worker_count(self.cfg))
         self._stats = batch_stats(flat)
         if self.audit is not None:
             step = self.counters.attempts

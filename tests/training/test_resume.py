@@ -95,3 +95,30 @@ def test_resuming_an_older_checkpoint_logs_each_step_once(tmp_path, tiny, tiny_r
     log = read_log(redone)
     assert sorted(e.episode for e in log.episodes if e.phase == "train") == list(range(32))
     assert sorted(m["step"] for m in log.metrics) == [16, 32]
+
+
+def test_a_tote_picked_down_across_a_resume_goes_on_exactly(tmp_path, tiny):
+    """A work order crosses the checkpoint (7 requests per tote, checkpoint at 16 attempts): the resumed run's
+    collection goes on from the tote its checkpoint left (the packs gone, the rest where they lay), so its series,
+    weights and dispensed serials are the uninterrupted run's."""
+    tote = [*tiny, "catalogue=generated", "env=tote", "detector=oracle", "env.scene.n_boxes=12"]
+    tote += ["env.scene.order_size=7", "trainer.eval_episodes=8"]
+    full, part = tmp_path / "full", tmp_path / "part"
+    train_in_process(full, tote)
+    train_in_process(part, with_override(tote, "trainer.total_attempts=16"))
+    train_in_process(part, tote)
+    params_a, counters_a = _flat_state(full / "checkpoints" / "last")
+    params_b, counters_b = _flat_state(part / "checkpoints" / "last")
+    assert counters_a == counters_b and counters_a["attempts"] == 32
+    assert counters_a["order_states"][0][2] == 1.0  # the order goes on past the run's end
+    for k in params_a:
+        assert torch.equal(params_a[k], params_b[k]), k
+    for metric in ("train/success_rate", "eval/success_rate", "train/sigma"):
+        assert _rows(full, metric) == _rows(part, metric), metric
+    episodes = [read_log(run) for run in (full, part)]
+    train = [
+        [(e.episode, e.outcome["request"], e.outcome["reason"]) for e in log.episodes if e.phase == "train"]
+        for log in episodes
+    ]
+    assert train[0] == train[1]
+    assert max(r for _, r, _ in train[0]) == 6  # requests 0..6 of one tote: the tote persisted
