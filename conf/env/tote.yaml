@@ -16,4 +16,5 @@ scene:
   max_layers: 3
   skus_per_tote: 8
   target: random
+  order_size: 12  # requests per tote: the tote persists across them (a work order), dispensed packs leave
 camera_above_table: 1.05

@@ -27,6 +27,10 @@ PARTS: dict[str, tuple[str, ...]] = {
     "calibration": ("pharmapick.sim.calibration:CalibrationRig.calibrate",),
     "sensor_model": ("pharmapick.sim.randomization:Randomizer.sense",),
     "scene_reset": ("pharmapick.sim.cell.placement:ScenePlacement.place",),
+    "request_reset": (
+        "pharmapick.sim.cell.placement:ScenePlacement.next_request",
+        "pharmapick.sim.cell.placement:ScenePlacement.finish_request",
+    ),
     "segmentation": ("pharmapick.sim.cell.sensing:geometric_segmentation",),
     "occlusion_check": ("pharmapick.sim.cell.sensing:Sensing.target_occluded",),
     "control_loop": ("pharmapick.sim.executor:GraspExecutor.execute",),

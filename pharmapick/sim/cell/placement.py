@@ -26,6 +26,22 @@ TIDY_RELEASE_STEPS = 60
 drops back; 0.12 s at the default 2 ms step)."""
 TIDY_SETTLE_STEPS = 150
 """After a request of a scene that persists: the settle's most physics steps (it stops once every box is at rest)."""
+ORDER_KEEPS = (
+    "size_delta",
+    "mass_scale",
+    "friction_scale",
+    "label_variant",
+    "light_scale",
+    "ambient_scale",
+    "color_temp_k",
+    "exposure",
+    "white_balance",
+)
+"""What the requests of a work order share of their randomization draws (:class:`PickDraw` fields): each pack stays
+itself (size, mass, friction, label art) and the tote is seen in one lighting session (lamps, colour temperature,
+exposure, white balance: a real cell's pictures seconds apart do not change light); per picture only the camera's
+vibration, the sensor's noise and the cup's seal are drawn again."""
+_KEPT_SUMMARY = ("light_scale", "ambient_scale", "color_temp_k", "exposure", "white_balance_red", "white_balance_blue")
 SNAPSHOT_HEAD = 4
 """A scene snapshot's leading values: the order's first episode, its requests, whether it continues, the next
 episode (:meth:`ScenePlacement.snapshot`)."""
@@ -167,19 +183,15 @@ class ScenePlacement:
 
     def next_request(self) -> None:
         """Set up the next request of the order on the scene as the last one left it (settled by
-        :meth:`finish_request`): this episode's picture draws (lights, camera, sensors, seal; each pack keeps its
-        own) and the requested pack, one still there (:func:`~pharmapick.sim.scenes.next_request`)."""
+        :meth:`finish_request`): this episode's picture draws (camera vibration, sensor noise, seal; the order keeps
+        :data:`ORDER_KEEPS`) and the requested pack, one still there (:func:`~pharmapick.sim.scenes.next_request`)."""
         rng = self.seeds.next_scene()
-        packs = self.pick_draw
+        kept = self.pick_draw
         draw = self._draw_randomization()
-        if draw is not None and packs is not None:
-            self.pick_draw = replace(
-                draw,
-                size_delta=packs.size_delta,
-                mass_scale=packs.mass_scale,
-                friction_scale=packs.friction_scale,
-                label_variant=packs.label_variant,
-            )
+        if draw is not None and kept is not None:
+            summary = {**draw.summary, **{k: kept.summary[k] for k in _KEPT_SUMMARY if k in kept.summary}}
+            self.pick_draw = replace(draw, **{k: getattr(kept, k) for k in ORDER_KEEPS}, summary=summary)
+            self.randomizer.apply_pick(self.model.m, self.cell, self.pick_draw, self.model.n_main_lights)
         pick = self.pick
         yaws = self.model.box_yaws()
         pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, yaws, rng)
