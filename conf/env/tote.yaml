@@ -17,4 +17,5 @@ scene:
   skus_per_tote: 8
   target: random
   order_size: 12  # requests per tote: the tote persists across them (a work order), dispensed packs leave
+  contact_radius: 0.06  # physics near the cup only (bench physics --contact-radius: outcomes unchanged)
 camera_above_table: 1.05

@@ -2,8 +2,9 @@
 
 ``python -m pharmapick.bench physics --scene clutter --scenes 1000 --json`` runs the scripted grasp on the same
 fixed scenes twice in one process: once with the reference physics schedule (the whole settle after placing the boxes,
-always) and once with today's (the settle stops when the boxes are at rest,
-:attr:`~pharmapick.sim.scenes.SceneConfig.rest_speed`). Scene ``i`` is episode ``i`` of the seed. Even scenes are
+always, every pack in the physics) and once with today's (the settle stops when the boxes are at rest,
+:attr:`~pharmapick.sim.scenes.SceneConfig.rest_speed`; ``--contact-radius R``: only the packs near the grasp take part,
+:attr:`~pharmapick.sim.scenes.SceneConfig.contact_radius`). Scene ``i`` is episode ``i`` of the seed. Even scenes are
 grasped at the centre of the requested pack's top face; odd ones off it (x, y ~ N(0, 12 mm), z +-4 mm, yaw
 +-0.5 rad, from the scene's own stream), so that failures (tilts, lost seals, interlock verdicts) are exercised too.
 It reports the outcome agreement, every disagreement (scene, reason before, reason now), physics steps (``mj_step``
@@ -48,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rest-speed", **option(SceneConfig, "rest_speed", help="today's schedule with this rest speed (m/s)")
     )
+    parser.add_argument(
+        "--contact-radius",
+        **option(SceneConfig, "contact_radius", help="today's schedule with this contact radius (m; 0: every pack)"),
+    )
     parser.add_argument("--show", type=checked(int, Allowed(ge=0)), default=20, help="disagreements listed")
 
 
@@ -67,7 +72,7 @@ def grasp_pose(env, scene: int) -> np.ndarray:
     return pose
 
 
-def _schedule(args: argparse.Namespace, rest_speed: float) -> dict:
+def _schedule(args: argparse.Namespace, rest_speed: float, contact_radius: float = 0.0) -> dict:
     import robosuite
 
     import pharmapick.sim.task  # noqa: F401
@@ -76,7 +81,7 @@ def _schedule(args: argparse.Namespace, rest_speed: float) -> dict:
     env = robosuite.make(
         "PharmacyPick",
         robots=ROBOTS[args.robot],
-        scene=replace(SCENES[args.scene], rest_speed=rest_speed),
+        scene=replace(SCENES[args.scene], rest_speed=rest_speed, contact_radius=contact_radius),
         seed=args.seed,
         cell=CellConfig(randomization=randomization_preset(args.randomization)),
     )
@@ -104,13 +109,14 @@ def _schedule(args: argparse.Namespace, rest_speed: float) -> dict:
 def run(args: argparse.Namespace) -> dict:
     """Run both schedules and return the agreement and their costs."""
     before = _schedule(args, REFERENCE_REST_SPEED)
-    now = _schedule(args, args.rest_speed)
+    now = _schedule(args, args.rest_speed, args.contact_radius)
     differ = [(i, a, b) for i, (a, b) in enumerate(zip(before["reasons"], now["reasons"], strict=True)) if a != b]
     return {
         "scene": args.scene,
         "robot": args.robot,
         "randomization": args.randomization,
         "scenes": args.scenes,
+        "contact_radius": args.contact_radius,
         "agreement": round(1 - len(differ) / args.scenes, 4),
         "disagreements": len(differ),
         "listed": [{"scene": i, "reference": a, "now": b} for i, a, b in differ[: args.show]],

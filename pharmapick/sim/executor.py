@@ -24,6 +24,7 @@ from pharmapick.sim.cell.stock import Stock
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.interlock import verify
 from pharmapick.sim.outcomes import GraspOutcome, judge
+from pharmapick.sim.scenes import SceneConfig
 from pharmapick.sim.state import PickState, TableGeometry, read_box_poses
 from pharmapick.sim.suction import SuctionCup
 from pharmapick.sim.workspace import Workspace
@@ -43,6 +44,7 @@ class PickTask(Protocol):
     seeds: EpisodeSeeds
     placement: ScenePlacement
     stock: Stock
+    scene: SceneConfig
 
     @property
     def mj_model(self) -> mujoco.MjModel: ...
@@ -167,20 +169,30 @@ class GraspExecutor:
             return GraspOutcome(False, "out_of_workspace", pose=pose.tolist())
         t0 = self.d.time
         self.cup.start_attempt()
+        radius = self.env.scene.contact_radius
+        held = self.env.cell_model.hold_far(pose[:2], radius) if radius > 0 else []
+        try:
+            out = self._execute(pose)
+        finally:
+            if held:
+                self.env.cell_model.release_held(held)
+        out.pose = pose.tolist()
+        out.sim_time = float(self.d.time - t0)
+        return out
+
+    def _execute(self, pose: np.ndarray) -> GraspOutcome:
         try:
             contact, force = self._attempt(pose)
         except PhysicsUnstable:
             self.env.recover_physics()
-            return GraspOutcome(False, "unstable_physics", pose=pose.tolist())
+            return GraspOutcome(False, "unstable_physics")
         out = self._judge(contact, force)
         if self.env.criteria.interlock and out.reason in ("success", "wrong_drug"):
             try:
                 self._interlock(out)
             except PhysicsUnstable:
                 self.env.recover_physics()
-                return GraspOutcome(False, "unstable_physics", pose=pose.tolist())
-        out.pose = pose.tolist()
-        out.sim_time = float(self.d.time - t0)
+                return GraspOutcome(False, "unstable_physics")
         return out
 
     def _judge(self, contact: bool, force: float) -> GraspOutcome:

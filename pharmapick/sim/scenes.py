@@ -58,6 +58,11 @@ class SceneConfig:
     """tote: the packs are drawn from this many SKUs (several packs of each, from their lots)."""
     target: str = setting("random", choices=TARGET_MODES)
     """Which box is requested: 'random' or 'first' (slot 0)."""
+    contact_radius: float = setting(0.0, ge=0)
+    """Physics near the cup only: during an attempt, the packs at rest farther than this (m) from the grasp point,
+    and not lying on or under one within it, are held still and touch nothing (each costs contacts every step and
+    cannot move unless something reaches it); 0: every pack takes part. ``bench physics --contact-radius`` measures
+    what it changes."""
     order_size: int = setting(1, ge=1)
     """Requests served from one set-up of the scene (a work order against one tote): the packs persist across this
     many episodes, a dispensed pack leaves, the rest stays where it fell and settles, and the next request goes to
@@ -105,7 +110,14 @@ SCENES: dict[str, SceneConfig] = {
         y_range=(-0.13, 0.13),
     ),
     "tote": SceneConfig(
-        name="tote", n_boxes=24, layout="tote", distinct=False, x_range=(0.0, 0.0), y_range=(0.0, 0.0), order_size=12
+        name="tote",
+        n_boxes=24,
+        layout="tote",
+        distinct=False,
+        x_range=(0.0, 0.0),
+        y_range=(0.0, 0.0),
+        order_size=12,
+        contact_radius=0.06,
     ),
 }
 
@@ -378,6 +390,25 @@ def _tote_layout(cfg, sizes, rng, table_z, tries: int = 200):
     centre = np.array([np.mean(cfg.x_range), np.mean(cfg.y_range)])
     pos[:, :2] += centre
     return pos, yaws, stacked
+
+
+def footprints(pos: np.ndarray, sizes: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+    """Each box's footprint on the table: its 4 corners in order, [N, 4, 2] (m)."""
+    return np.array([_corners(p[0], p[1], s[0] / 2, s[1] / 2, y) for p, s, y in zip(pos, sizes, yaws, strict=True)])
+
+
+def stack_closure(seeds: np.ndarray, polys: np.ndarray) -> np.ndarray:
+    """The boxes reached from ``seeds`` [N] bool through overlapping footprints (``polys`` [N, 4, 2]), [N] bool: what
+    lies on or under a seed box, what lies on or under those, and so on."""
+    reached = np.asarray(seeds, bool).copy()
+    frontier = list(np.flatnonzero(reached))
+    while frontier:
+        i = frontier.pop()
+        others = np.flatnonzero(~reached)
+        hit = others[_overlapping(polys[i], polys[others])]
+        reached[hit] = True
+        frontier.extend(hit.tolist())
+    return reached
 
 
 def uncovered_target(target: int, pos: np.ndarray, sizes: np.ndarray, yaws: np.ndarray, rng) -> int:

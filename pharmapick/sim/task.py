@@ -185,7 +185,9 @@ class PharmacyPick(ManipulationEnv):
         dispensed = bool(outcome.get("success")) or outcome.get("reason") == "wrong_drug"
         slot = int(outcome.get("lifted_slot", -1)) if dispensed else -1
         ex = self.executor
-        self.placement.finish_request(slot, ex.release, ex.park)
+        pose = outcome.get("pose")
+        xy = np.asarray(pose[:2], float) if pose is not None and len(pose) == 4 and np.isfinite(pose).all() else None
+        self.placement.finish_request(slot, ex.release, ex.park, xy)
         if self.physics_warnings() > 0:  # the tidy-up blew up: this scene cannot be trusted
             self.recover_physics()
 

@@ -2,6 +2,7 @@
 where it fell, the next request goes to a pack still there, the scene is set up again when the order ends, and a
 snapshot between two requests resumes the order exactly (the same pictures, poses and outcomes)."""
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -9,6 +10,7 @@ import torch
 from pharmapick.envs.pick_env import make_env
 from pharmapick.sim.cell.model import PARKED_PACKS_M
 from pharmapick.sim.oracle import top_face_grasp
+from pharmapick.sim.scenes import _overlapping, footprints
 from pharmapick.training.config import randomization_preset
 
 ORDER = 6
@@ -114,3 +116,29 @@ def test_one_request_per_scene_is_the_default_and_unchanged():
     assert [r[1] for r in rows] == [0, 0, 0]
     assert [r[4] for r in rows] == [4, 4, 4]  # a fresh scene every episode: nothing leaves
     assert all(float(r[7][:3].abs().sum()) == 0.0 for r in rows)  # no order continues
+
+
+def test_packs_far_from_the_grasp_are_held_still_and_then_released_as_they_were():
+    env = make_env("tote", seed=8, contact_radius=0.06)
+    try:
+        env.reset()
+        task = env.task
+        cm, m = task.cell_model, task.mj_model
+        flags = (m.geom_contype.copy(), m.geom_conaffinity.copy(), m.body_gravcomp.copy())
+        pose = top_face_grasp(task, task.target_slot)[0]
+        before = task.mj_data.xpos[task.box_body].copy()
+        held = cm.hold_far(pose[:2], 0.06)
+        assert 0 < len(held) < task.scene.n_boxes
+        assert task.target_slot not in held
+        polys = footprints(before, task.pick.slot_size, cm.box_yaws())
+        live = np.setdiff1d(np.arange(task.scene.n_boxes), held)
+        for slot in held:  # nothing held lies on or under a pack that takes part
+            assert not _overlapping(polys[slot], polys[live]).any()
+        mujoco.mj_step(m, task.mj_data, nstep=50)
+        after = task.mj_data.xpos[task.box_body]
+        np.testing.assert_allclose(after[held], before[held], atol=1e-9)  # held: weightless, touching nothing
+        cm.release_held(held)
+        for now, was in zip((m.geom_contype, m.geom_conaffinity, m.body_gravcomp), flags, strict=True):
+            np.testing.assert_array_equal(now, was)
+    finally:
+        env.close()

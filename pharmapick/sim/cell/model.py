@@ -18,7 +18,7 @@ from robosuite.utils.mjcf_utils import new_element
 
 from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.models import DrugBox  # also registers the suction gripper
-from pharmapick.sim.scenes import TOTE_WALL_M, SceneConfig
+from pharmapick.sim.scenes import TOTE_WALL_M, SceneConfig, footprints, stack_closure
 from pharmapick.sim.state import PickState
 
 CODE_CAMERAS = ("overhead", "overhead_hires", "scanner")
@@ -215,6 +215,41 @@ class CellModel:
                 m.geom_contype[g], m.geom_conaffinity[g] = contype, conaffinity
             m.body_gravcomp[pick.box_body] = 0.0
         pick.present = np.ones(self.scene.n_boxes, bool)
+
+    def hold_far(self, xy: np.ndarray, radius: float) -> list[int]:
+        """Hold still the packs in play farther than ``radius`` (m) from ``xy`` (their footprint's bounding circle)
+        and not lying on or under one within it (:func:`~pharmapick.sim.scenes.stack_closure`): weightless and
+        touching nothing, at rest; returns their slots for :meth:`release_held`."""
+        pick = self.pick
+        d = self.d
+        pos = d.xpos[pick.box_body]
+        half_diag = np.linalg.norm(pick.slot_size[:, :2], axis=1) / 2
+        near = np.linalg.norm(pos[:, :2] - np.asarray(xy)[None, :2], axis=1) < radius + half_diag
+        polys = footprints(pos, pick.slot_size, self.box_yaws())
+        live = stack_closure(near & pick.present, polys) | ~pick.present
+        held = [int(i) for i in np.flatnonzero(~live)]
+        if self._col_flags is None:
+            self._col_flags = {
+                g: (int(self.m.geom_contype[g]), int(self.m.geom_conaffinity[g])) for g in self._slot_geoms()
+            }
+        m = self.m
+        for slot in held:
+            for g in self._slot_geoms(slot):
+                m.geom_contype[g] = m.geom_conaffinity[g] = 0
+            m.body_gravcomp[pick.box_body[slot]] = 1.0
+            v = self.box_qvel[slot]
+            d.qvel[v : v + 6] = 0.0
+        return held
+
+    def release_held(self, held: list[int]) -> None:
+        """The packs :meth:`hold_far` held take part in the physics again, at rest where they were."""
+        m, d, pick = self.m, self.d, self.pick
+        for slot in held:
+            for g in self._slot_geoms(slot):
+                m.geom_contype[g], m.geom_conaffinity[g] = self._col_flags[g]
+            m.body_gravcomp[pick.box_body[slot]] = 0.0
+            v = self.box_qvel[slot]
+            d.qvel[v : v + 6] = 0.0
 
     def _slot_geoms(self, slot: int | None = None) -> list[int]:
         """The geoms of slot ``slot``'s body (every slot's: None)."""

@@ -200,16 +200,24 @@ class ScenePlacement:
         mujoco.mj_forward(self.model.m, self.model.d)  # the camera as this request's draws mounted it
         self.settles += 1  # the next picture shows this request's scene
 
-    def finish_request(self, dispensed_slot: int, release: Callable[[int], None], park: Callable[[], None]) -> None:
+    def finish_request(
+        self, dispensed_slot: int, release: Callable[[int], None], park: Callable[[], None], xy=None
+    ) -> None:
         """After a request of a scene that persists: the dispensed pack (``dispensed_slot``, -1: none) leaves, the
-        cup lets go of anything it holds (``release(steps)``), the robot parks (``park``) and the rest settles where
-        it fell. A scene set up per episode (``order_size`` 1) is left as the attempt left it."""
+        cup lets go of anything it holds (``release(steps)``; with a contact radius only the packs near ``xy``, where
+        it grasped, take part), the robot parks (``park``) and the rest settles where it fell. A scene set up per
+        episode (``order_size`` 1) is left as the attempt left it."""
         if self.scene.order_size <= 1:
             return
         if dispensed_slot >= 0:
             self.model.remove_slot(dispensed_slot)
+        radius = self.scene.contact_radius
+        held = self.model.hold_far(xy, radius) if radius > 0 and xy is not None else []
         release(TIDY_RELEASE_STEPS)
         park()
+        if held:  # what fell comes to rest among the packs near it, then every pack settles together
+            self.settle(TIDY_SETTLE_STEPS)
+            self.model.release_held(held)
         self.settle(TIDY_SETTLE_STEPS)
         d = self.model.d
         d.qacc_warmstart[:] = 0.0  # what a restored scene starts from too (:meth:`restore`)
