@@ -262,9 +262,12 @@ class CodeIdentifier:
         spots = self._locate(frame.rgb)
         if old is not None and old.key == key:
             changed = np.abs(gray - old.gray) > self.change_levels
-            changed |= np.abs(cv2.medianBlur(depth, 3) - cv2.medianBlur(old.depth, 3)) > self.change_m
+            now_m, was_m = cv2.medianBlur(depth, 3), cv2.medianBlur(old.depth, 3)
+            changed |= (np.abs(now_m - was_m) > self.change_m) & (now_m > 0) & (was_m > 0)  # a dropout is no change
+            # a change is an area: lines one or two pixels wide are the camera's sub-pixel shake along edges
+            changed = cv2.morphologyEx(changed.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
             r = max(2, int(np.ceil(self.code_px / self.scale / 2)) + 2)  # a code's reach (picture pixels)
-            changed = cv2.dilate(changed.astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)).astype(bool)
+            changed = cv2.dilate(changed, np.ones((2 * r + 1, 2 * r + 1), np.uint8)).astype(bool)
             H, W = changed.shape
 
             def still(u: float, v: float) -> bool:
