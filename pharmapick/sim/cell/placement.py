@@ -21,10 +21,10 @@ from pharmapick.sim.randomization import CellDraw, LabelArt, PickDraw, Randomize
 from pharmapick.sim.scenes import STACKED_LAYOUTS, SceneConfig, next_request, sample_placement, uncovered_target
 from pharmapick.sim.state import PickState
 
-TIDY_RELEASE_STEPS = 60
+TIDY_RELEASE_STEPS = 30
 """After a request of a scene that persists: physics steps with the suction off before the robot parks (a held pack
-drops back; 0.12 s at the default 2 ms step)."""
-TIDY_SETTLE_STEPS = 150
+drops back: 0.12 s at the 4 ms step, as long as a pack takes to fall 7 cm)."""
+TIDY_SETTLE_STEPS = 100
 """After a request of a scene that persists: the settle's most physics steps (it stops once every box is at rest)."""
 ORDER_KEEPS = (
     "size_delta",
