@@ -34,7 +34,7 @@ import numpy as np
 from pharmapick.gs1 import PackCode
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.criteria import GraspCriteria
-from pharmapick.sim.state import BoxPoses, PickState
+from pharmapick.sim.state import BoxPoses, PickState, held_tilt_deg
 
 VERDICTS = ("passed", "weight_mismatch", "code_mismatch", "no_read", "expired", "serial_reused")
 """What the interlock can conclude; only ``passed`` lets the pack be dispensed."""
@@ -75,9 +75,8 @@ def ambiguous_drugs(catalogue: Catalogue, criteria: GraspCriteria, drug: int, ma
 
 
 def _tilt_deg(pick: PickState, poses: BoxPoses, slot: int) -> float:
-    """How far slot's box is tilted from its resting attitude (degrees)."""
-    up = poses.rot[slot][:, 2]
-    return float(np.degrees(np.arccos(np.clip(up @ pick.rest_up[slot], -1.0, 1.0))))
+    """How far slot's box hangs from a good hold (degrees: :func:`~pharmapick.sim.state.held_tilt_deg`)."""
+    return float(held_tilt_deg(poses.rot[slot : slot + 1], pick.rest_up[slot : slot + 1])[0])
 
 
 def read_code(pick: PickState, poses: BoxPoses, sealed_body: int) -> int:

@@ -1,6 +1,7 @@
 """What a grasp attempt did: the outcome vocabulary (:data:`REASONS`), :class:`GraspOutcome` and :func:`judge`.
 
-Success needs the requested drug lifted >= ``criteria.min_lift``, hanging within ``max_tilt_deg`` and the cup's
+Success needs the requested drug lifted >= ``criteria.min_lift``, hanging within ``max_tilt_deg`` (of the attitude it
+rested in, or square under the cup: :func:`~pharmapick.sim.state.held_tilt_deg`) and the cup's
 normal-force sensor above ``min_force`` (force alone misleads: a box hanging by one edge can read a large
 force), and, with ``criteria.interlock`` on, the mis-pick interlock's confirmation (:mod:`pharmapick.sim.interlock`).
 Lifting a pack of any other drug is a mis-pick: ``wrong_drug`` when it is dispensed (no interlock, or the interlock
@@ -19,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pharmapick.sim.criteria import LIFT_MARGIN_M, GraspCriteria
-from pharmapick.sim.state import BoxPoses, PickState
+from pharmapick.sim.state import BoxPoses, PickState, held_tilt_deg
 
 __all__ = [
     "LIFT_MARGIN_M",
@@ -95,9 +96,9 @@ def judge(pick: PickState, poses: BoxPoses, contact: bool, force: float, cup_on_
     ``contact``: the cup touched something during the descent; ``force``: the load cell's reading after the lift (N);
     ``cup_on_box``: the cup sealed on or touches a box (tells ``not_lifted`` from ``missed_box``, with any box moved).
     """
-    pos, up = poses.pos, poses.up
+    pos = poses.pos
     rise = pos[:, 2] - pick.rest_pos[:, 2]
-    tilt = np.degrees(np.arccos(np.clip(np.sum(up * pick.rest_up, axis=1), -1.0, 1.0)))
+    tilt = held_tilt_deg(poses.rot, pick.rest_up)
     crit = pick.criteria
     lifted = np.flatnonzero(rise >= crit.min_lift)
     target_drug = pick.slot_drugs[pick.target_slot]

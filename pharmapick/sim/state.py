@@ -103,3 +103,14 @@ class BoxPoses:
 def read_box_poses(data: mujoco.MjData, box_body: np.ndarray) -> BoxPoses:
     """The boxes' current poses from MuJoCo data (copies: later physics steps leave them as they were)."""
     return BoxPoses(data.xpos[box_body], data.xmat[box_body].reshape(-1, 3, 3))
+
+
+def held_tilt_deg(rot: np.ndarray, rest_up: np.ndarray) -> np.ndarray:
+    """How far each box hangs from a good hold (degrees), [N] from rotations [N, 3, 3] and resting z axes [N, 3]: the
+    lesser of its tilt from the attitude it rested in and how far its nearest axis is from the vertical (the cup's
+    axis). A pack that lay askew (leaning on another in a tote) and hangs square under the cup is held well; one
+    that swung away from both is not."""
+    up = rot[:, :, 2]
+    from_rest = np.degrees(np.arccos(np.clip(np.sum(up * rest_up, axis=1), -1.0, 1.0)))
+    squareness = np.degrees(np.arccos(np.clip(np.abs(rot[:, 2, :]).max(axis=1), -1.0, 1.0)))
+    return np.minimum(from_rest, squareness)

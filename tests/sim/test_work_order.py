@@ -11,6 +11,7 @@ from pharmapick.envs.pick_env import make_env
 from pharmapick.sim.cell.model import PARKED_PACKS_M
 from pharmapick.sim.oracle import top_face_grasp
 from pharmapick.sim.scenes import _overlapping, footprints
+from pharmapick.sim.state import held_tilt_deg
 from pharmapick.training.config import randomization_preset
 
 ORDER = 6
@@ -142,3 +143,15 @@ def test_packs_far_from_the_grasp_are_held_still_and_then_released_as_they_were(
             np.testing.assert_array_equal(now, was)
     finally:
         env.close()
+
+
+def test_a_pack_that_lay_askew_and_hangs_square_under_the_cup_is_held_well():
+    level = np.eye(3)[None]
+    lean = np.array([[[1, 0, 0], [0, np.cos(0.5), -np.sin(0.5)], [0, np.sin(0.5), np.cos(0.5)]]])  # 28.6 deg about x
+    rest_up_lean = lean[:, :, 2]
+    # lay leaning, hangs square: held well (the old measure said 28.6 degrees of tilt)
+    assert held_tilt_deg(level, rest_up_lean)[0] == pytest.approx(0.0, abs=1e-9)
+    # lay flat, swung 28.6 degrees: tilted as before
+    assert held_tilt_deg(lean, np.array([[0.0, 0.0, 1.0]]))[0] == pytest.approx(np.degrees(0.5))
+    # lay leaning, still leaning as it lay: held as it lay
+    assert held_tilt_deg(lean, rest_up_lean)[0] == pytest.approx(0.0, abs=1e-6)
