@@ -1,5 +1,13 @@
 """The TorchRL environment over PharmacyPick: one grasp attempt per episode (the paper's T = 1).
 
+A scene may persist across episodes (``scene.order_size`` > 1, e.g. ``env=tote``: a work order of requests against
+one tote): after each step the pack it dispensed leaves, the cup lets go, the robot parks and the rest settles
+where it fell (:meth:`~pharmapick.sim.task.PharmacyPick.finish_request`); the next reset serves the order's next
+request on that scene, and sets a new one up when the order ends, no pack is left, or the env is reseeded.
+``request`` [1] is the request's index in its order (0: the scene was set up for it) and ``box_drug`` is -1 for a
+slot whose pack has left; ``order_state`` (float64) is the scene between two requests, from which
+:meth:`~pharmapick.sim.task.PharmacyPick.restore_scene` goes on exactly (a resumed training's workers do).
+
 Observation (unbatched): ``rgb`` uint8 [H, W, 3] (top-left origin), ``depth`` float32 [H, W, 1] (metres),
 ``segmentation`` int64 [H, W, 1] (slot + 1, 0 = table), ``intrinsics`` [3, 3], ``extrinsics`` [4, 4]
 (T_world_cam, OpenCV camera frame), ``table_height`` [1], ``target_slot`` / ``target_drug`` [1], and the ground

@@ -200,7 +200,9 @@ class GraspExecutor:
         pick, cup = self.env.pick, self.cup
         boxes = set(pick.box_body.tolist())
         cup_on_box = cup.touched_body in boxes or cup.touches_any(boxes)
-        return judge(pick, read_box_poses(self.d, pick.box_body), contact, force, cup_on_box)
+        _, sealed = cup.seal()
+        carried = ~self.env.cell_model.grounded(sealed)
+        return judge(pick, read_box_poses(self.d, pick.box_body), contact, force, cup_on_box, carried)
 
     def _interlock(self, out: GraspOutcome) -> None:
         """Weigh (and where needed scan) the lifted pack; a mismatch puts it back and fails the attempt."""

@@ -90,17 +90,28 @@ class GraspOutcome:
         return 1.0 if self.success else -1.0
 
 
-def judge(pick: PickState, poses: BoxPoses, contact: bool, force: float, cup_on_box: bool) -> GraspOutcome:
+def judge(
+    pick: PickState,
+    poses: BoxPoses,
+    contact: bool,
+    force: float,
+    cup_on_box: bool,
+    carried: np.ndarray | None = None,
+) -> GraspOutcome:
     """Classify the attempt from the boxes' rise and attitude and what the cup sensed.
 
     ``contact``: the cup touched something during the descent; ``force``: the load cell's reading after the lift (N);
-    ``cup_on_box``: the cup sealed on or touches a box (tells ``not_lifted`` from ``missed_box``, with any box moved).
+    ``cup_on_box``: the cup sealed on or touches a box (tells ``not_lifted`` from ``missed_box``, with any box moved);
+    ``carried`` [N] bool: which packs rest on nothing that stands (:meth:`CellModel.grounded
+    <pharmapick.sim.cell.model.CellModel.grounded>`): a pack raised >= ``min_lift`` but still resting in the tote
+    (tipped up by the one the cup holds) is not lifted; None: every raised pack is.
     """
     pos = poses.pos
     rise = pos[:, 2] - pick.rest_pos[:, 2]
     tilt = held_tilt_deg(poses.rot, pick.rest_up)
     crit = pick.criteria
-    lifted = np.flatnonzero(rise >= crit.min_lift)
+    raised = rise >= crit.min_lift
+    lifted = np.flatnonzero(raised if carried is None else raised & np.asarray(carried, bool))
     target_drug = pick.slot_drugs[pick.target_slot]
     ok_slots = [i for i in range(len(pick.slot_drugs)) if pick.slot_drugs[i] == target_drug]
     wrong = [i for i in lifted if i not in ok_slots]

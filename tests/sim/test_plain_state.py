@@ -67,6 +67,21 @@ def test_a_tilted_pack_fails_as_tilted_with_its_angle():
     assert judge(pick, _poses(pick, rise=(0.10, 0, 0), tilt_deg=(19.0, 0, 0)), True, 5.0, True).success
 
 
+def test_a_neighbour_tipped_up_but_still_resting_in_the_tote_is_not_lifted():
+    pick = _pick()  # slot 0 requested; slot 1 (another drug) raised too, by its end leaning on slot 0
+    poses = _poses(pick, rise=(0.10, 0.06, 0), tilt_deg=(0.0, 35.0, 0))
+    every_raised = judge(pick, poses, True, 5.0, True)
+    assert (every_raised.reason, every_raised.mispick, every_raised.lifted_slot) == ("wrong_drug", True, 1)
+    grounded_neighbour = judge(pick, poses, True, 5.0, True, carried=np.array([True, False, False]))
+    assert (grounded_neighbour.success, grounded_neighbour.reason, grounded_neighbour.lifted_slot) == (
+        True,
+        "success",
+        0,
+    )
+    riding = judge(pick, poses, True, 5.0, True, carried=np.array([True, True, False]))  # airborne: a double pick
+    assert (riding.reason, riding.mispick) == ("wrong_drug", True)
+
+
 def test_a_weak_seal_force_fails_as_weak_force():
     pick = _pick()  # min_force = 1 N
     out = judge(pick, _poses(pick, rise=(0.10, 0, 0)), True, 0.5, True)

@@ -155,3 +155,17 @@ def test_a_pack_that_lay_askew_and_hangs_square_under_the_cup_is_held_well():
     assert held_tilt_deg(lean, np.array([[0.0, 0.0, 1.0]]))[0] == pytest.approx(np.degrees(0.5))
     # lay leaning, still leaning as it lay: held as it lay
     assert held_tilt_deg(lean, rest_up_lean)[0] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_packs_resting_in_the_tote_are_grounded_and_a_parked_one_is_not():
+    env = make_env("tote", seed=4, order_size=3)
+    try:
+        env.reset()
+        task = env.task
+        assert task.cell_model.grounded().all()  # every pack rests on the tote's floor or on packs that do
+        task.cell_model.remove_slot(0)
+        mujoco.mj_forward(task.mj_model, task.mj_data)
+        ground = task.cell_model.grounded()
+        assert not ground[0] and ground[1:].sum() >= task.scene.n_boxes - 3  # a pack that lay on slot 0 may not
+    finally:
+        env.close()

@@ -216,6 +216,40 @@ class CellModel:
             m.body_gravcomp[pick.box_body] = 0.0
         pick.present = np.ones(self.scene.n_boxes, bool)
 
+    def grounded(self, held_body: int = -1) -> np.ndarray:
+        """Which slots' packs rest on something that stands (the table, the tote, the world), [N] bool, from the
+        contacts now: touching it, or touching a pack that does, and so on. The cup's sealed pack (``held_body``)
+        passes nothing on: a pack riding on it is carried with it, one leaning on it with an end in the tote is not."""
+        m, d, pick = self.m, self.d, self.pick
+        slot_of = {int(b): i for i, b in enumerate(pick.box_body)}
+        n = len(pick.box_body)
+        ground = np.zeros(n, bool)
+        touching: list[set[int]] = [set() for _ in range(n)]
+        pairs = []
+        if d.ncon:
+            bodies = (m.geom_bodyid[d.contact.geom1].tolist(), m.geom_bodyid[d.contact.geom2].tolist())
+            pairs = list(zip(*bodies, strict=True))
+        for b1, b2 in pairs:
+            s1, s2 = slot_of.get(b1), slot_of.get(b2)
+            if s1 is not None and s2 is not None:
+                touching[s1].add(s2)
+                touching[s2].add(s1)
+            elif s1 is not None and m.body_weldid[b2] == 0:
+                ground[s1] = True
+            elif s2 is not None and m.body_weldid[b1] == 0:
+                ground[s2] = True
+        held = slot_of.get(int(held_body), -1)
+        if held >= 0:
+            ground[held] = False
+        frontier = [i for i in np.flatnonzero(ground)]
+        while frontier:
+            i = frontier.pop()
+            for j in touching[i]:
+                if not ground[j] and j != held:
+                    ground[j] = True
+                    frontier.append(j)
+        return ground
+
     def hold_far(self, xy: np.ndarray, radius: float) -> list[int]:
         """Hold still the packs in play farther than ``radius`` (m) from ``xy`` (their footprint's bounding circle)
         and not lying on or under one within it (:func:`~pharmapick.sim.scenes.stack_closure`): weightless and
