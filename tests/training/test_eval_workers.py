@@ -72,3 +72,27 @@ def test_a_worker_error_is_one_line_and_closes_the_workers():
         assert not workers._procs
     finally:
         env.close()
+
+
+def test_worker_evaluation_of_work_orders_equals_in_process_evaluation():
+    """Whole orders go to one worker (requests 0-2 of a tote on worker 0, 3-5 on worker 1, ...): each request's
+    tote is the one the order's requests before it left, in the workers as in the training process."""
+    torch.manual_seed(0)
+    overrides = [*OVERRIDES, "catalogue=generated", "env=tote", "detector=oracle", "env.scene.n_boxes=8"]
+    cfg = compose_config([*overrides, "env.scene.order_size=3"])
+    env = make_pick_env(cfg, seed=SEED, selection="first", evaluation=True)
+    try:
+        agent = make_training_agent(cfg, env)
+        requests = []
+        with EvalWorkers(cfg, agent, workers=2, env_seed=SEED) as workers:
+            local, local_eps = _episodes(agent, env, 7)
+            remote, remote_eps = _episodes(agent, env, 7, workers)
+            policy = make_eval_policy(agent)
+            evaluate(policy, env, 7, SEED, lambda i, td: requests.append(int(td["request"])), workers)
+        assert requests == [0, 1, 2, 0, 1, 2, 0]
+        for (_, a, o), (_, b, p) in zip(local_eps, remote_eps, strict=True):
+            torch.testing.assert_close(a, b, rtol=0, atol=0)
+            assert (o == p).all()
+        assert (remote.successes, remote.reasons) == (local.successes, local.reasons)
+    finally:
+        env.close()
