@@ -53,6 +53,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--contact-radius",
         **option(SceneConfig, "contact_radius", help="today's schedule with this contact radius (m; 0: every pack)"),
     )
+    parser.add_argument(
+        "--catalogue",
+        choices=("paper", "generated", "heldout"),
+        default="paper",
+        help="the drugs: the paper's, the generated catalogue's training SKUs or its held-out ones (%(default)s); "
+        "the report gives each pack archetype's outcomes (the name's prefix)",
+    )
     parser.add_argument("--show", type=checked(int, Allowed(ge=0)), default=20, help="disagreements listed")
 
 
@@ -81,6 +88,7 @@ def _schedule(args: argparse.Namespace, rest_speed: float, contact_radius: float
     env = robosuite.make(
         "PharmacyPick",
         robots=ROBOTS[args.robot],
+        catalogue=_catalogue(args.catalogue),
         scene=replace(SCENES[args.scene], rest_speed=rest_speed, contact_radius=contact_radius),
         seed=args.seed,
         cell=CellConfig(randomization=randomization_preset(args.randomization)),
@@ -88,6 +96,7 @@ def _schedule(args: argparse.Namespace, rest_speed: float, contact_radius: float
     raw = mujoco.mj_step
     steps = Timed(raw, count=lambda m, d, nstep=1: nstep)
     reasons: list[str] = []
+    archetypes: list[str] = []
     try:
         mujoco.mj_step = steps
         t0 = time.perf_counter()
@@ -95,15 +104,42 @@ def _schedule(args: argparse.Namespace, rest_speed: float, contact_radius: float
             env.seeds.episode_index = i
             env.fast_reset()
             reasons.append(env.execute_grasp(grasp_pose(env, i))["reason"])
+            archetypes.append(env.catalogue[env.target_drug].name.split("_")[0])
         seconds = time.perf_counter() - t0
     finally:
         mujoco.mj_step = raw
         env.close()
     return {
         "reasons": reasons,
+        "archetypes": archetypes,
         "steps_per_attempt": round(steps.count / args.scenes, 1),
         "ms_per_attempt": round(1000 * seconds / args.scenes, 2),
     }
+
+
+def _catalogue(name: str):
+    """The bench's catalogue: the paper's, or the generated catalogue's ``train`` or ``heldout`` split."""
+    if name == "paper":
+        return None
+    from pharmapick.training.config import compose_config, run_catalogue
+
+    split = "heldout" if name == "heldout" else "train"
+    return run_catalogue(compose_config(["catalogue=generated", f"catalogue.split={split}"]))
+
+
+def _summary(schedule: dict) -> dict:
+    """A schedule's costs, its outcomes, and each archetype's (the requested drug name's prefix) outcomes of the
+    grasps at the top face's centre (the even scenes: what the physics allows a well-placed cup)."""
+    out = {k: v for k, v in schedule.items() if k not in ("reasons", "archetypes")}
+    out["reasons"] = dict(Counter(schedule["reasons"]))
+    per: dict[str, Counter] = {}
+    for kind, reason in list(zip(schedule["archetypes"], schedule["reasons"], strict=True))[::2]:
+        per.setdefault(kind, Counter())[reason] += 1
+    out["centre_grasps"] = {
+        kind: {"attempts": (n := sum(c.values())), "success_rate": round(c["success"] / n, 3), "reasons": dict(c)}
+        for kind, c in sorted(per.items())
+    }
+    return out
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -120,9 +156,9 @@ def run(args: argparse.Namespace) -> dict:
         "agreement": round(1 - len(differ) / args.scenes, 4),
         "disagreements": len(differ),
         "listed": [{"scene": i, "reference": a, "now": b} for i, a, b in differ[: args.show]],
-        "reference": {k: v for k, v in before.items() if k != "reasons"}
-        | {"reasons": dict(Counter(before["reasons"]))},
-        "now": {k: v for k, v in now.items() if k != "reasons"} | {"reasons": dict(Counter(now["reasons"]))},
+        "reference": _summary(before),
+        "now": _summary(now),
+        "catalogue": args.catalogue,
         "steps_ratio": round(now["steps_per_attempt"] / before["steps_per_attempt"], 3),
         "machine": f"{platform.machine()} {os.cpu_count()} cores",
     }

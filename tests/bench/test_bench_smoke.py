@@ -144,6 +144,16 @@ def test_physics_bench_compares_the_schedules_on_the_same_scenes(capsys):
     assert out["steps_ratio"] < 1.0
 
 
+def test_physics_bench_reports_each_archetype_of_the_generated_stock(capsys):
+    out = _bench(capsys, ["physics", "--json", "--scenes", "8", "--catalogue", "generated", "--contact-radius", "0.06"])
+    centre = out["now"]["centre_grasps"]
+    assert sum(row["attempts"] for row in centre.values()) == 4  # the even scenes: grasps at the face's centre
+    assert set(centre) <= {"blister", "bottle", "multipack", "sachet", "small", "tube"}
+    for row in centre.values():
+        assert row["success_rate"] == pytest.approx(row["reasons"].get("success", 0) / row["attempts"], abs=5e-4)
+    assert out["contact_radius"] == 0.06 and out["catalogue"] == "generated"
+
+
 def test_collect_bench_times_each_part_of_an_attempt(capsys):
     tiny = ["trainer.attempts_per_batch=4", "perception.crop_size=32", "env.randomization.calibration=truth"]
     out = _bench(
