@@ -295,6 +295,11 @@ def main(argv: list[str] | None = None) -> int:
         "suction_point_accuracy": m["eval/suction_point_accuracy"],
         "attempts_per_s": m["time/eval_attempts_per_s"],
         "reasons": result.reasons,
+        "requests": result.requests.requests,  # a request gets up to env.scene.motions_per_request attempts
+        "fulfilled_rate": m["eval/fulfilled_rate"],
+        "fulfilled_ci95": [m["eval/fulfilled_ci95_low"], m["eval/fulfilled_ci95_high"]],
+        "motions_per_fulfilled": round(m["eval/motions_per_fulfilled"], 3),
+        "requests_open_at_end": int(result.requests.open > 0),
         **(
             {  # printed codes: first expiry first out, and expired packs (never dispensed)
                 "catalogue": f"{cfg.catalogue.source}/{cfg.catalogue.split}",

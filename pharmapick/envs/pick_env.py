@@ -4,8 +4,9 @@ A scene may persist across episodes (``scene.order_size`` > 1, e.g. ``env=tote``
 one tote): after each step the pack it dispensed leaves, the cup lets go, the robot parks and the rest settles
 where it fell (:meth:`~pharmapick.sim.task.PharmacyPick.finish_request`); the next reset serves the order's next
 request on that scene, and sets a new one up when the order ends, no pack is left, or the env is reseeded.
-``request`` [1] is the request's index in its order (0: the scene was set up for it) and ``box_drug`` is -1 for a
-slot whose pack has left; ``order_state`` (float64) is the scene between two requests, from which
+``request`` [1] is the request's index in its order (0: the scene was set up for it), ``motion`` [1] the attempt's
+index among its request's (a request not served is tried again, ``scene.motions_per_request``) and ``box_drug`` is
+-1 for a slot whose pack has left; ``order_state`` (float64) is the scene between two requests, from which
 :meth:`~pharmapick.sim.task.PharmacyPick.restore_scene` goes on exactly (a resumed training's workers do).
 
 Observation (unbatched): ``rgb`` uint8 [H, W, 3] (top-left origin), ``depth`` float32 [H, W, 1] (metres),
@@ -108,6 +109,7 @@ class PharmacyPickEnv(EnvBase):
             box_size=Unbounded((n, 3), dtype=f32),
             episode=Unbounded((1,), dtype=torch.int64),
             request=Unbounded((1,), dtype=torch.int64),
+            motion=Unbounded((1,), dtype=torch.int64),
             order_state=Unbounded((len(t.scene_snapshot()),), dtype=torch.float64),
             randomization=Unbounded((len(DRAW_FIELDS),), dtype=f32),
             outcome=Composite(
@@ -163,6 +165,7 @@ class PharmacyPickEnv(EnvBase):
             box_size=torch.as_tensor(st["size"], dtype=f32),
             episode=torch.tensor([t.seeds.current_episode]),
             request=torch.tensor([t.placement.order.request]),
+            motion=torch.tensor([t.placement.order.motion]),
             order_state=torch.from_numpy(t.scene_snapshot()),
             randomization=torch.tensor([summary[k] for k in DRAW_FIELDS], dtype=f32),
             batch_size=[],

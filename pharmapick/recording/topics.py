@@ -89,6 +89,10 @@ OUTCOME_SCHEMA: dict[str, Any] = {
             "description": "the request's index in its work order (0: the scene was set up for it; env.order_size)",
         },
         "packs_left": {"type": "integer", "description": "packs in the scene when the request's picture was taken"},
+        "motion": {
+            "type": "integer",
+            "description": "the attempt's index among its request's (a request not served is tried again)",
+        },
     },
     "required": ["episode", "step", "phase", "success"],
 }

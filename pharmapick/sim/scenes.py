@@ -63,6 +63,10 @@ class SceneConfig:
     and not lying on or under one within it, are held still and touch nothing (each costs contacts every step and
     cannot move unless something reaches it); 0: every pack takes part. ``bench physics --contact-radius`` measures
     what it changes."""
+    motions_per_request: int = setting(1, ge=1)
+    """A request not served by an attempt is tried again on the scene the attempt left, up to this many attempts
+    (motions) in all: the same SKU, the same pack while it is there and uncovered. An attempt that dispensed a wrong
+    pack ends its request. 1: one attempt per request."""
     order_size: int = setting(1, ge=1)
     """Requests served from one set-up of the scene (a work order against one tote): the packs persist across this
     many episodes, a dispensed pack leaves, the rest stays where it fell and settles, and the next request goes to
@@ -117,6 +121,7 @@ SCENES: dict[str, SceneConfig] = {
         x_range=(0.0, 0.0),
         y_range=(0.0, 0.0),
         order_size=12,
+        motions_per_request=3,
         contact_radius=0.06,
     ),
 }
@@ -429,6 +434,16 @@ def uncovered_slots(
     keep = np.ones(len(pos), bool) if present is None else np.asarray(present, bool)
     idx = np.flatnonzero(keep)
     return [int(idx[k]) for k in range(len(idx)) if not _covered(k, pos[idx], sizes[idx], yaws[idx])]
+
+
+def retry_slot(cfg: SceneConfig, slot: int, drugs, present: np.ndarray, pos, sizes, yaws) -> int:
+    """The pack a request tries again: ``slot`` while it is there and, in the stacked layouts, nothing lies on it,
+    else the first present pack of its drug (``drugs`` [N]) nothing lies on, else ``slot``."""
+    free = uncovered_slots(pos, sizes, yaws, present) if cfg.layout in STACKED_LAYOUTS else np.flatnonzero(present)
+    if slot in free:
+        return int(slot)
+    same = [int(i) for i in free if drugs[i] == drugs[slot]]
+    return same[0] if same else int(slot)
 
 
 def next_request(cfg: SceneConfig, present: np.ndarray, pos, sizes, yaws, rng: np.random.Generator) -> int:

@@ -187,7 +187,8 @@ class PharmacyPick(ManipulationEnv):
         ex = self.executor
         pose = outcome.get("pose")
         xy = np.asarray(pose[:2], float) if pose is not None and len(pose) == 4 and np.isfinite(pose).all() else None
-        self.placement.finish_request(slot, ex.release, ex.park, xy)
+        served = bool(outcome.get("success")) or outcome.get("reason") == "wrong_drug"  # a wrong pack left: done
+        self.placement.finish_request(slot, ex.release, ex.park, xy, served)
         if self.physics_warnings() > 0:  # the tidy-up blew up: this scene cannot be trusted
             self.recover_physics()
 

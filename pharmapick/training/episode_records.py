@@ -127,6 +127,7 @@ def record_steps(
         }
         if "request" in td.keys():  # a scene that persists: the request's place in its order, the packs it saw
             outcome["request"] = int(td["request"].reshape(-1)[0])
+            outcome["motion"] = int(td["motion"].reshape(-1)[0]) if "motion" in td.keys() else 0
             outcome["packs_left"] = int((td["box_drug"] >= 0).sum())
         pack = lifted_pack(td, catalogue)
         if pack is not None:  # printed codes: the lifted pack's identity as printed

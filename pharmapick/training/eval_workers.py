@@ -44,9 +44,16 @@ much as the episode)."""
 
 
 def order_size(env) -> int:
-    """Requests per scene of ``env`` (:attr:`SceneConfig.order_size <pharmapick.sim.scenes.SceneConfig.order_size>`):
-    evaluation episode ``i`` is request ``i % k`` of the order that episode ``i - i % k`` set up on its seed."""
-    return int(env.base_env.task.scene.order_size)
+    """Evaluation episodes per seed of ``env``: its work order's requests times the attempts each may take
+    (:attr:`SceneConfig.order_size <pharmapick.sim.scenes.SceneConfig.order_size>`, ``motions_per_request``), so an
+    order ends within its block. Episode ``i`` runs on the scene that episode ``i - i % k`` set up on its seed as the
+    episodes between left it (the env sets a scene up again by itself when an order ends earlier)."""
+    return block_size(env.base_env.task.scene)
+
+
+def block_size(scene) -> int:
+    """``order_size * motions_per_request`` of a :class:`~pharmapick.sim.scenes.SceneConfig`."""
+    return int(scene.order_size) * int(scene.motions_per_request)
 
 
 def run_episode(policy, env, seed: int, fresh: bool = True) -> TensorDictBase:
@@ -123,7 +130,7 @@ class EvalWorkers:
             raise ValueError(f"EvalWorkers needs workers >= 1, got {workers}")
         ctx = mp.get_context("spawn")  # like TorchRL's collector workers: no forked MuJoCo/EGL or torch state
         self.agent, self.workers = agent, workers
-        self.order_size = int(cfg.env.scene.order_size)
+        self.order_size = block_size(cfg.env.scene)
         """Requests per scene: whole orders go to one worker (:func:`worker_of`)."""
         self._conns, self._procs = [], []
         try:

@@ -63,6 +63,51 @@ def grasp_metrics(step: TensorDictBase) -> dict[str, bool]:
 
 
 @dataclass
+class RequestTally:
+    """Requests as their attempts arrive (a request not served is tried again, up to ``max_motions`` attempts:
+    :attr:`SceneConfig.motions_per_request <pharmapick.sim.scenes.SceneConfig.motions_per_request>`). A request ends
+    fulfilled at its first success; unfulfilled when an attempt dispenses a wrong pack, when its attempts run out, or
+    when the next attempt starts another request (its scene was set up again); one still open when the evaluation
+    ends is counted apart (``open``)."""
+
+    max_motions: int = 1
+    requests: int = 0
+    """Requests ended."""
+    fulfilled: int = 0
+    motions_fulfilled: int = 0
+    """Attempts the fulfilled requests took, in all."""
+    open: int = 0
+    """Attempts of the request still open (0: none)."""
+
+    def add(self, motion: int, success: bool, reason: str) -> None:
+        """One attempt: its index among its request's, whether it served the request and its reason."""
+        if motion == 0 and self.open:
+            self._end(False)
+        self.open += 1
+        if success:
+            self._end(True)
+        elif reason == "wrong_drug" or self.open >= self.max_motions:
+            self._end(False)
+
+    def _end(self, fulfilled: bool) -> None:
+        self.requests += 1
+        self.fulfilled += fulfilled
+        self.motions_fulfilled += self.open if fulfilled else 0
+        self.open = 0
+
+    def metrics(self) -> dict[str, float]:
+        """``eval/requests``, ``eval/fulfilled_rate`` with its Wilson interval, ``eval/motions_per_fulfilled``."""
+        lo, hi = wilson_interval(self.fulfilled, self.requests)
+        return {
+            "eval/requests": float(self.requests),
+            "eval/fulfilled_rate": self.fulfilled / max(self.requests, 1),
+            "eval/fulfilled_ci95_low": lo,
+            "eval/fulfilled_ci95_high": hi,
+            "eval/motions_per_fulfilled": self.motions_fulfilled / max(self.fulfilled, 1),
+        }
+
+
+@dataclass
 class EvalResult:
     """Aggregated evaluation figures (keys become eval/... metrics)."""
 
@@ -83,6 +128,8 @@ class EvalResult:
     requested drug were pickable, their codes showing, and how many took the earliest), ``fefo_code_hidden``
     (dispenses that missed an earlier expiry only because that pack's code was covered), ``expired_dispensed``
     (must be 0)."""
+    requests: RequestTally = field(default_factory=RequestTally)
+    """The requests the attempts served (each attempt one when a request gets one attempt)."""
 
     @property
     def dispensed_mispicks(self) -> int:
@@ -128,6 +175,7 @@ class EvalResult:
             if self.stock.get("fefo_applicable", 0):  # no rate where FEFO never applied (one pack per drug)
                 out["eval/fefo_rate"] = self.stock.get("fefo_kept", 0) / self.stock["fefo_applicable"]
             out["eval/fefo_code_hidden"] = float(self.stock.get("fefo_code_hidden", 0))
+        out.update(self.requests.metrics())
         return out
 
 
@@ -158,6 +206,7 @@ def evaluate(
     if workers is not None:
         workers.wait_ready()  # their start-up is not evaluation time
     t0 = time.perf_counter()
+    tally = RequestTally(int(env.base_env.task.scene.motions_per_request))
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         if workers is not None:
             steps = workers.episodes(episodes, first_seed)
@@ -170,6 +219,7 @@ def evaluate(
             mispicks += bool(out["mispick"])
             reason = REASONS[int(out["reason"])] if int(out["reason"]) >= 0 else "none"
             reasons[reason] = reasons.get(reason, 0) + 1
+            tally.add(int(td["motion"].reshape(-1)[0]) if "motion" in td.keys() else 0, bool(out["success"]), reason)
             row = per_drug.setdefault(names[int(td["target_drug"].reshape(-1)[0])], dict.fromkeys(_DRUG_KEYS, 0))
             row["episodes"] += 1
             row["successes"] += bool(out["success"])
@@ -193,4 +243,4 @@ def evaluate(
     seconds = time.perf_counter() - t0
     per_drug = dict(sorted(per_drug.items()))
     told = (told_mm / max(episodes, 1), told_deg / max(episodes, 1))
-    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug, told, stock)
+    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug, told, stock, tally)

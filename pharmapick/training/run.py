@@ -207,6 +207,11 @@ class Run:
             f"[{ev['eval/success_ci95_low']:.3f}, {ev['eval/success_ci95_high']:.3f}] "
             f"mispicks {int(ev['eval/mispicks'])} (dispensed {int(ev['eval/dispensed_mispicks'])}, caught "
             f"{int(ev['eval/caught_mispicks'])}) cornell {ev['eval/cornell_accuracy']:.3f}"
+            + (  # requests that may take several attempts: how many were served
+                f"; requests fulfilled {ev['eval/fulfilled_rate']:.3f} of {int(ev['eval/requests'])}"
+                if ev.get("eval/requests", ev["eval/episodes"]) != ev["eval/episodes"]
+                else ""
+            )
         )
         self.checkpoint(names)
 

@@ -18,6 +18,7 @@ ORDER = 6
 
 
 def _env(seed=5, **overrides):
+    overrides = {"motions_per_request": 1, **overrides}
     return make_env("tote", seed=seed, order_size=ORDER, randomization=randomization_preset("standard"), **overrides)
 
 
@@ -41,6 +42,7 @@ def _run(env, requests, td=None):
                 int(td["rgb"].to(torch.int64).sum()),
                 float(td["box_pose"][:, :3].double().sum()),
                 nxt["order_state"].clone(),
+                int(td["motion"]),
             )
         )
     return rows
@@ -94,7 +96,7 @@ def test_an_order_resumed_from_a_snapshot_goes_on_exactly(order_run):
     first = _env()
     try:
         head = _run(first, cut)
-        snapshot = head[-1][-1]
+        snapshot = head[-1][7]
     finally:
         first.close()
     resumed = _env()
@@ -104,7 +106,7 @@ def test_an_order_resumed_from_a_snapshot_goes_on_exactly(order_run):
     finally:
         resumed.close()
     for a, b in zip(rows, head + tail, strict=True):
-        assert a[:7] == b[:7]
+        assert a[:7] == b[:7] and a[8] == b[8]
         assert torch.equal(a[7], b[7])
 
 
@@ -169,3 +171,49 @@ def test_packs_resting_in_the_tote_are_grounded_and_a_parked_one_is_not():
         assert not ground[0] and ground[1:].sum() >= task.scene.n_boxes - 3  # a pack that lay on slot 0 may not
     finally:
         env.close()
+
+
+def _run_offset(env, attempts, miss):
+    """``attempts`` attempts, the ones in ``miss`` aimed 6 cm beside the requested pack (a sure failure): per attempt
+    its request, its motion, the requested slot and the reason."""
+    rows = []
+    for k in range(attempts):
+        td = env.reset()
+        task = env.task
+        slot = int(td["target_slot"])
+        pose = top_face_grasp(task, slot)[0] + (np.array([0.06, 0.0, 0.0, 0.0]) if k in miss else 0.0)
+        td["action"] = torch.as_tensor(pose, dtype=torch.float32)
+        nxt = env.step(td)["next"]
+        rows.append((int(td["request"]), int(td["motion"]), slot, env.last_outcome["reason"], nxt["order_state"]))
+    return rows
+
+
+def test_a_request_not_served_is_tried_again_up_to_its_motions_and_resumes_exactly():
+    miss = {1, 2, 3, 5}
+    env = _env(motions_per_request=3)
+    try:
+        rows = _run_offset(env, 8, miss)
+    finally:
+        env.close()
+    served = [r[3] in ("success", "wrong_drug") for r in rows]
+    assert not any(served[k] for k in miss)
+    expected, request, motion = [], 0, 0  # the rule: a request not served is tried again, 3 attempts at most
+    for ok in served:
+        expected.append((request, motion))
+        request, motion = (request + 1, 0) if ok or motion == 2 else (request, motion + 1)
+    assert [(r[0], r[1]) for r in rows] == expected
+    assert (rows[1][0], rows[2][0], rows[3][0]) == (1, 1, 1)  # attempts 1-3 miss: one request, three motions
+    assert rows[4][:2] == (2, 0)  # its attempts spent, the next request comes
+    # a snapshot taken with a retry pending goes on exactly
+    first = _env(motions_per_request=3)
+    try:
+        head = _run_offset(first, 3, miss)
+    finally:
+        first.close()
+    resumed = _env(motions_per_request=3)
+    try:
+        resumed.task.restore_scene(head[-1][-1].numpy())
+        tail = _run_offset(resumed, 5, {k - 3 for k in miss if k >= 3})
+    finally:
+        resumed.close()
+    assert [r[:4] for r in head + tail] == [r[:4] for r in rows]

@@ -79,17 +79,23 @@ def test_worker_evaluation_of_work_orders_equals_in_process_evaluation():
     tote is the one the order's requests before it left, in the workers as in the training process."""
     torch.manual_seed(0)
     overrides = [*OVERRIDES, "catalogue=generated", "env=tote", "detector=oracle", "env.scene.n_boxes=8"]
-    cfg = compose_config([*overrides, "env.scene.order_size=3"])
+    cfg = compose_config([*overrides, "env.scene.order_size=3", "env.scene.motions_per_request=1"])
     env = make_pick_env(cfg, seed=SEED, selection="first", evaluation=True)
     try:
         agent = make_training_agent(cfg, env)
-        requests = []
+        seen = {"local": [], "remote": []}
+
+        def order_of(where):
+            return lambda i, td: seen[where].append((int(td["request"]), int(td["motion"])))
+
+        policy = make_eval_policy(agent)
         with EvalWorkers(cfg, agent, workers=2, env_seed=SEED) as workers:
             local, local_eps = _episodes(agent, env, 7)
             remote, remote_eps = _episodes(agent, env, 7, workers)
-            policy = make_eval_policy(agent)
-            evaluate(policy, env, 7, SEED, lambda i, td: requests.append(int(td["request"])), workers)
-        assert requests == [0, 1, 2, 0, 1, 2, 0]
+            evaluate(policy, env, 7, SEED, order_of("remote"), workers)
+        evaluate(policy, env, 7, SEED, order_of("local"))
+        assert seen["local"] == seen["remote"] and seen["local"][0] == (0, 0)
+        assert [r for r, _ in seen["local"][:3]] == [0, 1, 2]  # a block of 3 requests x 1 attempt per seed
         for (_, a, o), (_, b, p) in zip(local_eps, remote_eps, strict=True):
             torch.testing.assert_close(a, b, rtol=0, atol=0)
             assert (o == p).all()

@@ -18,7 +18,14 @@ from pharmapick.sim.catalogue import DrugSpec
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.seeds import EpisodeSeeds
 from pharmapick.sim.randomization import CellDraw, LabelArt, PickDraw, Randomizer, label_art, neutral_summary
-from pharmapick.sim.scenes import STACKED_LAYOUTS, SceneConfig, next_request, sample_placement, uncovered_target
+from pharmapick.sim.scenes import (
+    STACKED_LAYOUTS,
+    SceneConfig,
+    next_request,
+    retry_slot,
+    sample_placement,
+    uncovered_target,
+)
 from pharmapick.sim.state import PickState
 
 TIDY_RELEASE_STEPS = 30
@@ -42,9 +49,9 @@ itself (size, mass, friction, label art) and the tote is seen in one lighting se
 exposure, white balance: a real cell's pictures seconds apart do not change light); per picture only the camera's
 vibration, the sensor's noise and the cup's seal are drawn again."""
 _KEPT_SUMMARY = ("light_scale", "ambient_scale", "color_temp_k", "exposure", "white_balance_red", "white_balance_blue")
-SNAPSHOT_HEAD = 4
+SNAPSHOT_HEAD = 7
 """A scene snapshot's leading values: the order's first episode, its requests, whether it continues, the next
-episode (:meth:`ScenePlacement.snapshot`)."""
+episode, the current request's motions, whether it is tried again and its slot (:meth:`ScenePlacement.snapshot`)."""
 SETTLE_CHECK_STEPS = 10
 """The settle checks whether the boxes are at rest every this many physics steps."""
 REST_RIM_M = 0.05
@@ -61,6 +68,10 @@ class WorkOrder:
     """Requests set up from it so far (the current one included)."""
     finished: bool = False
     """The current request was tidied up after (:meth:`ScenePlacement.finish_request`): the next may follow."""
+    motion: int = 0
+    """The current attempt's index among its request's (0: the request's first)."""
+    retry: bool = False
+    """The next reset tries the current request again (:attr:`SceneConfig.motions_per_request`)."""
 
     @property
     def request(self) -> int:
@@ -179,7 +190,13 @@ class ScenePlacement:
         """Whether the next reset serves the next request of the current order from the scene as it is: the order
         has requests left, its last request was tidied up after and a pack is left."""
         o, size = self.order, self.scene.order_size
-        return size > 1 and o.finished and o.requests < size and bool(self.pick.present.any())
+        more = o.requests < size or o.retry
+        return self.persists and o.finished and more and bool(self.pick.present.any())
+
+    @property
+    def persists(self) -> bool:
+        """Whether the scene outlives an attempt: several requests per set-up, or several attempts per request."""
+        return self.scene.order_size > 1 or self.scene.motions_per_request > 1
 
     def next_request(self) -> None:
         """Set up the next request of the order on the scene as the last one left it (settled by
@@ -192,23 +209,38 @@ class ScenePlacement:
             summary = {**draw.summary, **{k: kept.summary[k] for k in _KEPT_SUMMARY if k in kept.summary}}
             self.pick_draw = replace(draw, **{k: getattr(kept, k) for k in ORDER_KEEPS}, summary=summary)
             self.randomizer.apply_pick(self.model.m, self.cell, self.pick_draw, self.model.n_main_lights)
-        pick = self.pick
+        pick, o = self.pick, self.order
         yaws = self.model.box_yaws()
-        pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, yaws, rng)
-        self.order.requests += 1
-        self.order.finished = False
+        if o.retry:  # the request again, on the scene its last attempt left
+            pick.target_slot = retry_slot(
+                self.scene, pick.target_slot, pick.slot_drugs, pick.present, pick.rest_pos, pick.slot_size, yaws
+            )
+            o.motion += 1
+        else:
+            pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, yaws, rng)
+            o.requests += 1
+            o.motion = 0
+        o.retry = o.finished = False
         mujoco.mj_forward(self.model.m, self.model.d)  # the camera as this request's draws mounted it
         self.settles += 1  # the next picture shows this request's scene
 
     def finish_request(
-        self, dispensed_slot: int, release: Callable[[int], None], park: Callable[[], None], xy=None
+        self,
+        dispensed_slot: int,
+        release: Callable[[int], None],
+        park: Callable[[], None],
+        xy=None,
+        served: bool = True,
     ) -> None:
-        """After a request of a scene that persists: the dispensed pack (``dispensed_slot``, -1: none) leaves, the
+        """After an attempt on a scene that persists: the dispensed pack (``dispensed_slot``, -1: none) leaves, the
         cup lets go of anything it holds (``release(steps)``; with a contact radius only the packs near ``xy``, where
-        it grasped, take part), the robot parks (``park``) and the rest settles where it fell. A scene set up per
-        episode (``order_size`` 1) is left as the attempt left it."""
-        if self.scene.order_size <= 1:
+        it grasped, take part), the robot parks (``park``) and the rest settles where it fell; a request not
+        ``served`` is tried again while it has attempts left. A scene set up per episode is left as the attempt left
+        it."""
+        if not self.persists:
             return
+        o = self.order
+        o.retry = not served and o.motion + 1 < self.scene.motions_per_request
         if dispensed_slot >= 0:
             self.model.remove_slot(dispensed_slot)
         radius = self.scene.contact_radius
@@ -234,6 +266,7 @@ class ScenePlacement:
         out[3] = self.seeds.episode_index
         if self.continues():
             out[:3] = (o.start_episode, o.requests, 1.0)
+            out[4:7] = (o.motion, float(o.retry), self.pick.target_slot)
             out[SNAPSHOT_HEAD : SNAPSHOT_HEAD + n] = self.pick.present
             out[SNAPSHOT_HEAD + n :] = np.concatenate([d.qpos, d.ctrl, d.act])
         return out
@@ -262,7 +295,10 @@ class ScenePlacement:
             self.pick.rest_pos = d.xpos[self.pick.box_body].copy()
             self.pick.rest_up = d.xmat[self.pick.box_body].reshape(-1, 3, 3)[:, :, 2].copy()
             self.model.mark_warnings()
-            self.order = WorkOrder(start_episode=int(snap[0]), requests=int(snap[1]), finished=True)
+            self.order = WorkOrder(
+                start_episode=int(snap[0]), requests=int(snap[1]), finished=True, motion=int(snap[4]), retry=snap[5] > 0
+            )
+            self.pick.target_slot = int(snap[6])
         self.seeds.episode_index = next_episode
 
     def end_order(self) -> None:
