@@ -63,6 +63,11 @@ requested drug, so nothing was attempted (a code is never guessed)."""
 MISPICK_REASONS = ("wrong_drug", "mispick_caught")
 """The reasons of an attempt that lifted a wrong pack (``GraspOutcome.mispick``): dispensed, caught."""
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}
+FINAL_REASONS = ("success", "wrong_drug", "target_occluded", "code_unread", "perception_failed", "expired_rejected")
+"""Outcomes after which a request is not tried again (:attr:`SceneConfig.motions_per_request
+<pharmapick.sim.scenes.SceneConfig.motions_per_request>`): served, a wrong pack dispensed, or nothing the robot could
+attempt (nothing of the drug to grasp, no code of it read, only expired packs of it): another look at the same
+scene would see the same."""
 
 
 @dataclass

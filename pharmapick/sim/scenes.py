@@ -66,7 +66,8 @@ class SceneConfig:
     motions_per_request: int = setting(1, ge=1)
     """A request not served by an attempt is tried again on the scene the attempt left, up to this many attempts
     (motions) in all: the same SKU, the same pack while it is there and uncovered. An attempt that dispensed a wrong
-    pack ends its request. 1: one attempt per request."""
+    pack, or found nothing to attempt, ends its request (:data:`~pharmapick.sim.outcomes.FINAL_REASONS`). 1: one
+    attempt per request."""
     order_size: int = setting(1, ge=1)
     """Requests served from one set-up of the scene (a work order against one tote): the packs persist across this
     many episodes, a dispensed pack leaves, the rest stays where it fell and settles, and the next request goes to

@@ -30,6 +30,7 @@ from pharmapick.sim.cell.sensing import Sensing
 from pharmapick.sim.cell.stock import Stock
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.executor import GraspExecutor
+from pharmapick.sim.outcomes import FINAL_REASONS
 from pharmapick.sim.randomization import Randomizer
 from pharmapick.sim.robots import RobotSpec, make_robot  # registers the gantry with robosuite
 from pharmapick.sim.scenes import SceneConfig, make_scene
@@ -187,8 +188,8 @@ class PharmacyPick(ManipulationEnv):
         ex = self.executor
         pose = outcome.get("pose")
         xy = np.asarray(pose[:2], float) if pose is not None and len(pose) == 4 and np.isfinite(pose).all() else None
-        served = bool(outcome.get("success")) or outcome.get("reason") == "wrong_drug"  # a wrong pack left: done
-        self.placement.finish_request(slot, ex.release, ex.park, xy, served)
+        final = bool(outcome.get("success")) or outcome.get("reason") in FINAL_REASONS
+        self.placement.finish_request(slot, ex.release, ex.park, xy, served=final)
         if self.physics_warnings() > 0:  # the tidy-up blew up: this scene cannot be trusted
             self.recover_physics()
 

@@ -24,7 +24,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.grasp_metrics import cornell_success, suction_point_success, world_top_face_rect
-from pharmapick.sim.outcomes import REASONS
+from pharmapick.sim.outcomes import FINAL_REASONS, REASONS
 from pharmapick.sim.randomization import DRAW_FIELDS
 from pharmapick.stats import wilson_interval
 from pharmapick.training.eval_workers import EvalWorkers, order_size, run_episode
@@ -66,9 +66,10 @@ def grasp_metrics(step: TensorDictBase) -> dict[str, bool]:
 class RequestTally:
     """Requests as their attempts arrive (a request not served is tried again, up to ``max_motions`` attempts:
     :attr:`SceneConfig.motions_per_request <pharmapick.sim.scenes.SceneConfig.motions_per_request>`). A request ends
-    fulfilled at its first success; unfulfilled when an attempt dispenses a wrong pack, when its attempts run out, or
-    when the next attempt starts another request (its scene was set up again); one still open when the evaluation
-    ends is counted apart (``open``)."""
+    fulfilled at its first success; unfulfilled after an attempt that ends it (a wrong pack dispensed, nothing the
+    robot could attempt: :data:`~pharmapick.sim.outcomes.FINAL_REASONS`), when its attempts run out, or when the next
+    attempt starts another request (its scene was set up again); one still open when the evaluation ends is counted
+    apart (``open``)."""
 
     max_motions: int = 1
     requests: int = 0
@@ -86,7 +87,7 @@ class RequestTally:
         self.open += 1
         if success:
             self._end(True)
-        elif reason == "wrong_drug" or self.open >= self.max_motions:
+        elif reason in FINAL_REASONS or self.open >= self.max_motions:
             self._end(False)
 
     def _end(self, fulfilled: bool) -> None:

@@ -10,6 +10,7 @@ import torch
 from pharmapick.envs.pick_env import make_env
 from pharmapick.sim.cell.model import PARKED_PACKS_M
 from pharmapick.sim.oracle import top_face_grasp
+from pharmapick.sim.outcomes import FINAL_REASONS
 from pharmapick.sim.scenes import _overlapping, footprints
 from pharmapick.sim.state import held_tilt_deg
 from pharmapick.training.config import randomization_preset
@@ -195,7 +196,7 @@ def test_a_request_not_served_is_tried_again_up_to_its_motions_and_resumes_exact
         rows = _run_offset(env, 8, miss)
     finally:
         env.close()
-    served = [r[3] in ("success", "wrong_drug") for r in rows]
+    served = [r[3] in FINAL_REASONS for r in rows]  # served, or nothing to try again
     assert not any(served[k] for k in miss)
     expected, request, motion = [], 0, 0  # the rule: a request not served is tried again, 3 attempts at most
     for ok in served:

@@ -25,10 +25,11 @@ def test_a_request_is_fulfilled_at_its_first_success_and_counts_its_attempts():
 def test_a_request_ends_unfulfilled_after_its_last_attempt_a_wrong_pack_or_a_new_scene():
     spent = [(0, False, "tilted"), (1, False, "tilted"), (2, False, "weak_force")]
     wrong = [(0, False, "wrong_drug")]  # dispensed: the request is over, never tried again
+    nothing = [(0, False, "target_occluded")]  # nothing to attempt: another look sees the same
     cut = [(0, False, "not_lifted"), (0, True, "success")]  # the next attempt is another request's first
-    t = _tally(spent + wrong + cut)
-    assert (t.requests, t.fulfilled, t.open) == (4, 1, 0)
-    assert t.metrics()["eval/fulfilled_rate"] == 0.25
+    t = _tally(spent + wrong + nothing + cut)
+    assert (t.requests, t.fulfilled, t.open) == (5, 1, 0)
+    assert t.metrics()["eval/fulfilled_rate"] == 0.2
 
 
 def test_one_attempt_per_request_is_one_request_per_attempt():

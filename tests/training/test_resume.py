@@ -122,3 +122,22 @@ def test_a_tote_picked_down_across_a_resume_goes_on_exactly(tmp_path, tiny):
     ]
     assert train[0] == train[1]
     assert max(r for _, r, _ in train[0]) == 6  # requests 0..6 of one tote: the tote persisted
+
+
+@pytest.mark.slow
+def test_two_workers_pick_their_totes_down_across_a_resume_exactly(tmp_path, tiny):
+    """Each of two collection worker processes goes on with its own tote after a resume (its scene is the last
+    attempt of its rows of the worker-major batch): the same series and weights as the run without a stop."""
+    tote = [*tiny, "catalogue=generated", "env=tote", "detector=oracle", "env.scene.n_boxes=10"]
+    tote += ["env.scene.order_size=5", "collector.workers=2", "trainer.eval_episodes=2"]
+    full, part = tmp_path / "full", tmp_path / "part"
+    train_in_process(full, tote)
+    train_in_process(part, with_override(tote, "trainer.total_attempts=16"))
+    train_in_process(part, tote)
+    params_a, counters_a = _flat_state(full / "checkpoints" / "last")
+    params_b, counters_b = _flat_state(part / "checkpoints" / "last")
+    assert counters_a == counters_b and len(counters_a["order_states"]) == 2
+    for k in params_a:
+        assert torch.equal(params_a[k], params_b[k]), k
+    for metric in ("train/success_rate", "train/sigma"):
+        assert _rows(full, metric) == _rows(part, metric), metric

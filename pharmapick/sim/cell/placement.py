@@ -235,8 +235,8 @@ class ScenePlacement:
         """After an attempt on a scene that persists: the dispensed pack (``dispensed_slot``, -1: none) leaves, the
         cup lets go of anything it holds (``release(steps)``; with a contact radius only the packs near ``xy``, where
         it grasped, take part), the robot parks (``park``) and the rest settles where it fell; a request not
-        ``served`` is tried again while it has attempts left. A scene set up per episode is left as the attempt left
-        it."""
+        ``served`` (nor ended: :data:`~pharmapick.sim.outcomes.FINAL_REASONS`) is tried again while it has attempts
+        left. A scene set up per episode is left as the attempt left it."""
         if not self.persists:
             return
         o = self.order
