@@ -74,6 +74,7 @@ def test_a_worker_error_is_one_line_and_closes_the_workers():
         env.close()
 
 
+@pytest.mark.slow
 def test_worker_evaluation_of_work_orders_equals_in_process_evaluation():
     """Whole orders go to one worker (requests 0-2 of a tote on worker 0, 3-5 on worker 1, ...): each request's
     tote is the one the order's requests before it left, in the workers as in the training process."""

@@ -97,6 +97,7 @@ def test_resuming_an_older_checkpoint_logs_each_step_once(tmp_path, tiny, tiny_r
     assert sorted(m["step"] for m in log.metrics) == [16, 32]
 
 
+@pytest.mark.slow
 def test_a_tote_picked_down_across_a_resume_goes_on_exactly(tmp_path, tiny):
     """A work order crosses the checkpoint (7 requests per tote, checkpoint at 16 attempts): the resumed run's
     collection goes on from the tote its checkpoint left (the packs gone, the rest where they lay), so its series,
