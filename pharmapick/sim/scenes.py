@@ -447,15 +447,26 @@ def retry_slot(cfg: SceneConfig, slot: int, drugs, present: np.ndarray, pos, siz
     return same[0] if same else int(slot)
 
 
-def next_request(cfg: SceneConfig, present: np.ndarray, pos, sizes, yaws, rng: np.random.Generator) -> int:
+def next_request(
+    cfg: SceneConfig,
+    present: np.ndarray,
+    pos,
+    sizes,
+    yaws,
+    rng: np.random.Generator,
+    servable: np.ndarray | None = None,
+) -> int:
     """The slot requested next from a scene picked down so far (``present`` [N] bool: the packs still there): the
-    first present one (``target=first``) or a random present one, in the stacked layouts one nothing lies on."""
+    first present one (``target=first``) or a random present one, in the stacked layouts one nothing lies on; with
+    ``servable`` [N] bool (packs that may be dispensed: not expired), one of those where there is one."""
     left = np.flatnonzero(present)
     if cfg.target == "first":
         return int(left[0])
     if cfg.layout in STACKED_LAYOUTS:
         free = uncovered_slots(pos, sizes, yaws, present)
         left = np.asarray(free) if free else left
+    if servable is not None and np.asarray(servable)[left].any():
+        left = left[np.asarray(servable)[left]]
     return int(rng.choice(left))
 
 

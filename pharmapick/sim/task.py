@@ -141,6 +141,7 @@ class PharmacyPick(ManipulationEnv):
     def _place_scene(self) -> None:
         """Set up the next episode: draws, slots dressed and stocked, boxes placed, the robot parked, settled."""
         self.placement.place(lambda: self.executor.park(), self.stock.stock_slots)
+        self.placement.serve_what_can_be_served(self.stock.servable())  # a work order asks for what can be served
 
     # ----------------------------------------------------------------------------------------- episodes
     def reseed(self, seed: int | None) -> None:
@@ -169,7 +170,7 @@ class PharmacyPick(ManipulationEnv):
         observation dict is not refreshed here: read the scene through ``sensing.capture`` and ``box_state``.
         """
         if self.placement.continues():  # the next request of a work order, from the scene as the last one left it
-            self.placement.next_request()
+            self.placement.next_request(self.stock.servable())
             self.stock.new_request()
             return
         if not self.robot_spec.fast_reset or not self.placement.dressed:

@@ -218,3 +218,26 @@ def test_a_request_not_served_is_tried_again_up_to_its_motions_and_resumes_exact
     finally:
         resumed.close()
     assert [r[:4] for r in head + tail] == [r[:4] for r in rows]
+
+
+def test_a_work_order_asks_the_tote_for_packs_that_may_be_dispensed():
+    """Coded stock: every request of an order goes to an unexpired pack while the tote holds one (a warehouse system
+    knows each lot's expiry and does not ask a tote for what it cannot serve)."""
+    from pharmapick.training.config import compose_config, run_catalogue
+
+    catalogue = run_catalogue(compose_config(["catalogue=generated"]))
+    env = make_env("tote", seed=11, catalogue=catalogue, order_size=6, motions_per_request=1)
+    try:
+        expired_requests, any_expired = 0, False
+        for _ in range(30):
+            td = env.reset()
+            task = env.task
+            servable = task.stock.servable()
+            any_expired |= not servable[task.pick.present].all()
+            expired_requests += not servable[task.target_slot]
+            td["action"] = torch.as_tensor(top_face_grasp(task, task.target_slot)[0], dtype=torch.float32)
+            env.step(td)
+        assert any_expired  # the totes hold expired packs ...
+        assert expired_requests == 0  # ... and no request asked for one
+    finally:
+        env.close()

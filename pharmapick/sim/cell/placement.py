@@ -198,10 +198,22 @@ class ScenePlacement:
         """Whether the scene outlives an attempt: several requests per set-up, or several attempts per request."""
         return self.scene.order_size > 1 or self.scene.motions_per_request > 1
 
-    def next_request(self) -> None:
+    def serve_what_can_be_served(self, servable: np.ndarray) -> None:
+        """A work order asks the tote for what it can serve (as a warehouse system that knows each lot's expiry
+        does): an order's first request for a pack that may not be dispensed (``servable`` [N] bool: not expired) goes
+        to one that may, nothing lying on it, where there is one (drawn from the episode's ``request`` stream)."""
+        pick = self.pick
+        if not self.persists or self.scene.target != "random" or servable[pick.target_slot] or not servable.any():
+            return
+        rng = self.seeds.episode_generator("request")
+        yaws = self.model.box_yaws()
+        pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, yaws, rng, servable)
+
+    def next_request(self, servable: np.ndarray | None = None) -> None:
         """Set up the next request of the order on the scene as the last one left it (settled by
         :meth:`finish_request`): this episode's picture draws (camera vibration, sensor noise, seal; the order keeps
-        :data:`ORDER_KEEPS`) and the requested pack, one still there (:func:`~pharmapick.sim.scenes.next_request`)."""
+        :data:`ORDER_KEEPS`) and the requested pack, one still there (:func:`~pharmapick.sim.scenes.next_request`;
+        one of ``servable`` [N] bool, the packs that may be dispensed, where there is one)."""
         rng = self.seeds.next_scene()
         kept = self.pick_draw
         draw = self._draw_randomization()
@@ -217,7 +229,9 @@ class ScenePlacement:
             )
             o.motion += 1
         else:
-            pick.target_slot = next_request(self.scene, pick.present, pick.rest_pos, pick.slot_size, yaws, rng)
+            pick.target_slot = next_request(
+                self.scene, pick.present, pick.rest_pos, pick.slot_size, yaws, rng, servable
+            )
             o.requests += 1
             o.motion = 0
         o.retry = o.finished = False

@@ -59,6 +59,13 @@ class Stock:
         pick.slot_lots, pick.slot_serials = lots, serials
         self._code_reads = 0
 
+    def servable(self) -> np.ndarray:
+        """Which slots' packs may be dispensed today, [N] bool: not expired (every pack without printed codes)."""
+        n = len(self.pick.slot_drugs)
+        if not self.codes:
+            return np.ones(n, bool)
+        return np.array([not self.pack_code(s).expired(self.pick.today) for s in range(n)], bool)
+
     def new_request(self) -> None:
         """A new request of a work order on the same stock: the code sensor's noise draws start again (from the
         request's episode)."""
