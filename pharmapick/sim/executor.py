@@ -213,6 +213,16 @@ class GraspExecutor:
         scan = self.env.stock.scan_held if self.env.codes else None
         reading = verify(pick, weight, sealed_body, poses, self.env.seeds.episode_generator("interlock"), scan)
         out.held_mass_g, out.interlock = reading.mass_g, reading.verdict
+        if reading.accepted and self.carried_besides(sealed_body):
+            out.interlock = "double_pick"  # two packs would leave for one: both go back
+            if reading.scanned and self.env.codes:
+                pick.dispensed.discard(
+                    self.env.stock.pack_code(int(np.flatnonzero(pick.box_body == sealed_body)[0])).serial
+                )
+            self.put_back()
+            out.success = False
+            out.reason = "mispick_caught" if out.mispick else "interlock_rejected"
+            return
         if not reading.accepted:
             self.put_back()
             out.success = False
@@ -220,6 +230,14 @@ class GraspExecutor:
                 out.reason = "mispick_caught"
             else:
                 out.reason = "expired_rejected" if reading.verdict == "expired" else "interlock_rejected"
+
+    def carried_besides(self, sealed_body: int) -> bool:
+        """Whether a pack other than the sealed one came up with it: raised >= ``min_lift`` and resting on nothing that
+        stands (riding on the held pack: :meth:`CellModel.grounded <pharmapick.sim.cell.model.CellModel.grounded>`)."""
+        pick = self.env.pick
+        rise = self.d.xpos[pick.box_body][:, 2] - pick.rest_pos[:, 2]
+        up = (rise >= pick.criteria.min_lift) & ~self.env.cell_model.grounded(sealed_body) & pick.present
+        return bool((up & (pick.box_body != sealed_body)).any())
 
     def _tops_under(self, xy: np.ndarray) -> float:
         """Highest box top within the cup's reach of `xy` (the table if none)."""

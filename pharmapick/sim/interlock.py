@@ -36,8 +36,10 @@ from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.state import BoxPoses, PickState, held_tilt_deg
 
-VERDICTS = ("passed", "weight_mismatch", "code_mismatch", "no_read", "expired", "serial_reused")
-"""What the interlock can conclude; only ``passed`` lets the pack be dispensed."""
+VERDICTS = ("passed", "weight_mismatch", "code_mismatch", "no_read", "expired", "serial_reused", "double_pick")
+"""What the interlock can conclude; only ``passed`` lets the pack be dispensed. ``double_pick``: another pack came up
+with the sealed one (riding on it: a light one passes the weight check), as the scan tunnel's side cameras would see
+it (modelled from the sim's contacts, not rendered: :meth:`~pharmapick.sim.executor.GraspExecutor.carried_besides`)."""
 NOISE_SIGMAS = 4.0
 """A wrong drug counts as indistinguishable by weight when its mass is within the tolerance plus this many noise
 standard deviations of the requested one: it would pass the weight check with probability above ~3e-5."""

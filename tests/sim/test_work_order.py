@@ -241,3 +241,31 @@ def test_a_work_order_asks_the_tote_for_packs_that_may_be_dispensed():
         assert expired_requests == 0  # ... and no request asked for one
     finally:
         env.close()
+
+
+def test_a_light_pack_riding_on_the_held_one_is_a_double_pick_and_goes_back():
+    """A pack lying on the requested one comes up with it; lighter than the weight check's tolerance it would leave
+    with it. The interlock sees two packs under the cup and puts them back (``double_pick``): nothing is dispensed."""
+    env = make_env("multi_drug", seed=3, n_boxes=2, drugs=["insulin_pen_kit", "eye_drops_5ml"], mass_tolerance_g=40.0)
+    try:
+        outcomes = []
+        for ride in (False, True):
+            env.reset()
+            task = env.task
+            big = task.slot_drugs.index(task.catalogue.index("insulin_pen_kit"))
+            small = 1 - big
+            task.pick.target_slot = big
+            d, cm = task.mj_data, task.cell_model
+            a, b = cm.box_qpos[big], cm.box_qpos[small]
+            top = d.qpos[a + 2] + task.pick.slot_size[big, 2] / 2
+            if ride:  # on the big pack's top face, towards its end, clear of the cup
+                d.qpos[b : b + 7] = (d.qpos[a] + 0.042, d.qpos[a + 1], top + 0.008, 1.0, 0.0, 0.0, 0.0)
+                d.qpos[a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
+            task.placement.settle(60)
+            out = task.execute_grasp(top_face_grasp(task, big)[0])
+            outcomes.append((out["success"], out["reason"], out["interlock"]))
+    finally:
+        env.close()
+    assert outcomes[0] == (True, "success", "passed")
+    assert outcomes[1][0] is False and outcomes[1][2] == "double_pick"
+    assert outcomes[1][1] in ("mispick_caught", "interlock_rejected")
