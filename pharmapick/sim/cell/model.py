@@ -195,26 +195,18 @@ class CellModel:
     def remove_slot(self, slot: int) -> None:
         """Take slot ``slot``'s pack out of the scene (dispensed): its body parked far from the cell, weightless
         (gravity compensated) and touching nothing, at rest; :meth:`return_slots` puts every slot back in play."""
-        m, d, pick = self.m, self.d, self.pick
-        if self._col_flags is None:
-            self._col_flags = {g: (int(m.geom_contype[g]), int(m.geom_conaffinity[g])) for g in self._slot_geoms()}
-        for g in self._slot_geoms(slot):
-            m.geom_contype[g] = m.geom_conaffinity[g] = 0
-        m.body_gravcomp[pick.box_body[slot]] = 1.0
-        a, v = self.box_qpos[slot], self.box_qvel[slot]
-        d.qpos[a : a + 7] = (*PARKED_PACKS_M, 1.0, 0.0, 0.0, 0.0)
-        d.qpos[a + 1] += PARKED_PITCH_M * slot
-        d.qvel[v : v + 6] = 0.0
-        pick.present[slot] = False
+        self._freeze(slot)
+        a = self.box_qpos[slot]
+        self.d.qpos[a : a + 7] = (*PARKED_PACKS_M, 1.0, 0.0, 0.0, 0.0)
+        self.d.qpos[a + 1] += PARKED_PITCH_M * slot
+        self.pick.present[slot] = False
 
     def return_slots(self) -> None:
         """Every slot's pack in play again (a new scene): collisions and weight restored."""
-        m, pick = self.m, self.pick
         if self._col_flags is not None:
-            for g, (contype, conaffinity) in self._col_flags.items():
-                m.geom_contype[g], m.geom_conaffinity[g] = contype, conaffinity
-            m.body_gravcomp[pick.box_body] = 0.0
-        pick.present = np.ones(self.scene.n_boxes, bool)
+            for slot in range(self.scene.n_boxes):
+                self._thaw(slot)
+        self.pick.present = np.ones(self.scene.n_boxes, bool)
 
     def grounded(self, held_body: int = -1) -> np.ndarray:
         """Which slots' packs rest on something that stands (the table, the tote, the world), [N] bool, from the
@@ -241,7 +233,7 @@ class CellModel:
         held = slot_of.get(int(held_body), -1)
         if held >= 0:
             ground[held] = False
-        frontier = [i for i in np.flatnonzero(ground)]
+        frontier = list(np.flatnonzero(ground))
         while frontier:
             i = frontier.pop()
             for j in touching[i]:
@@ -255,35 +247,39 @@ class CellModel:
         and not lying on or under one within it (:func:`~pharmapick.sim.scenes.stack_closure`): weightless and
         touching nothing, at rest; returns their slots for :meth:`release_held`."""
         pick = self.pick
-        d = self.d
-        pos = d.xpos[pick.box_body]
+        pos = self.d.xpos[pick.box_body]
         half_diag = np.linalg.norm(pick.slot_size[:, :2], axis=1) / 2
         near = np.linalg.norm(pos[:, :2] - np.asarray(xy)[None, :2], axis=1) < radius + half_diag
         polys = footprints(pos, pick.slot_size, self.box_yaws())
         live = stack_closure(near & pick.present, polys) | ~pick.present
         held = [int(i) for i in np.flatnonzero(~live)]
-        if self._col_flags is None:
-            self._col_flags = {
-                g: (int(self.m.geom_contype[g]), int(self.m.geom_conaffinity[g])) for g in self._slot_geoms()
-            }
-        m = self.m
         for slot in held:
-            for g in self._slot_geoms(slot):
-                m.geom_contype[g] = m.geom_conaffinity[g] = 0
-            m.body_gravcomp[pick.box_body[slot]] = 1.0
-            v = self.box_qvel[slot]
-            d.qvel[v : v + 6] = 0.0
+            self._freeze(slot)
         return held
 
     def release_held(self, held: list[int]) -> None:
         """The packs :meth:`hold_far` held take part in the physics again, at rest where they were."""
-        m, d, pick = self.m, self.d, self.pick
         for slot in held:
-            for g in self._slot_geoms(slot):
-                m.geom_contype[g], m.geom_conaffinity[g] = self._col_flags[g]
-            m.body_gravcomp[pick.box_body[slot]] = 0.0
+            self._thaw(slot)
             v = self.box_qvel[slot]
-            d.qvel[v : v + 6] = 0.0
+            self.d.qvel[v : v + 6] = 0.0
+
+    def _freeze(self, slot: int) -> None:
+        """Slot ``slot``'s pack weightless (gravity compensated), touching nothing and at rest."""
+        m = self.m
+        if self._col_flags is None:  # the compiled collision flags, once: every thaw restores them
+            self._col_flags = {g: (int(m.geom_contype[g]), int(m.geom_conaffinity[g])) for g in self._slot_geoms()}
+        for g in self._slot_geoms(slot):
+            m.geom_contype[g] = m.geom_conaffinity[g] = 0
+        m.body_gravcomp[self.pick.box_body[slot]] = 1.0
+        v = self.box_qvel[slot]
+        self.d.qvel[v : v + 6] = 0.0
+
+    def _thaw(self, slot: int) -> None:
+        """Slot ``slot``'s pack weighs and collides again (:meth:`_freeze` undone)."""
+        for g in self._slot_geoms(slot):
+            self.m.geom_contype[g], self.m.geom_conaffinity[g] = self._col_flags[g]
+        self.m.body_gravcomp[self.pick.box_body[slot]] = 0.0
 
     def _slot_geoms(self, slot: int | None = None) -> list[int]:
         """The geoms of slot ``slot``'s body (every slot's: None)."""
