@@ -215,12 +215,7 @@ class ScenePlacement:
         :data:`ORDER_KEEPS`) and the requested pack, one still there (:func:`~pharmapick.sim.scenes.next_request`;
         one of ``servable`` [N] bool, the packs that may be dispensed, where there is one)."""
         rng = self.seeds.next_scene()
-        kept = self.pick_draw
-        draw = self._draw_randomization()
-        if draw is not None and kept is not None:
-            summary = {**draw.summary, **{k: kept.summary[k] for k in _KEPT_SUMMARY if k in kept.summary}}
-            self.pick_draw = replace(draw, **{k: getattr(kept, k) for k in ORDER_KEEPS}, summary=summary)
-            self.randomizer.apply_pick(self.model.m, self.cell, self.pick_draw, self.model.n_main_lights)
+        self._draw_randomization(keep=self.pick_draw)
         pick, o = self.pick, self.order
         yaws = self.model.box_yaws()
         if o.retry:  # the request again, on the scene its last attempt left
@@ -324,8 +319,9 @@ class ScenePlacement:
         calibration of the cell alone needs (``python -m pharmapick.bench calibration``)."""
         self._draw_randomization()
 
-    def _draw_randomization(self) -> PickDraw | None:
-        """This episode's draws (the cell's first when the seed changed), written into the model; None: clean cell."""
+    def _draw_randomization(self, keep: PickDraw | None = None) -> PickDraw | None:
+        """This episode's draws (the cell's first when the seed changed), written into the model; None: clean cell.
+        ``keep``: the work order's draws so far, whose :data:`ORDER_KEEPS` this episode keeps."""
         rz = self.randomizer
         if rz is None:
             self.pick_draw = None
@@ -336,6 +332,9 @@ class ScenePlacement:
             rz.apply_cell(m, self.cell, self.model.n_main_lights)
             self._cell_seed = seeds.base_seed
         draw = rz.draw_pick(seeds.episode_generator("randomization"), self.scene.n_boxes, self.cell)
+        if keep is not None:
+            summary = {**draw.summary, **{k: keep.summary[k] for k in _KEPT_SUMMARY if k in keep.summary}}
+            draw = replace(draw, **{k: getattr(keep, k) for k in ORDER_KEEPS}, summary=summary)
         rz.apply_pick(m, self.cell, draw, self.model.n_main_lights)
         self.pick.mass_spread = rz.cfg.pack_mass
         self.pick_draw = draw
