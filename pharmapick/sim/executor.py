@@ -213,14 +213,15 @@ class GraspExecutor:
         scan = self.env.stock.scan_held if self.env.codes else None
         reading = verify(pick, weight, sealed_body, poses, self.env.seeds.episode_generator("interlock"), scan)
         out.held_mass_g, out.interlock = reading.mass_g, reading.verdict
-        if reading.accepted and out.mispick and not self.carried_besides(sealed_body):
+        double = reading.accepted and self.carried_besides(sealed_body)
+        if reading.accepted and out.mispick and not double:
             # the wrong pack that came up with the held one fell back while it was weighed: the held pack, of the
             # requested drug as the scan read it, leaves alone; judged again on what the cup holds now
             again = self._judge(out.contact, out.force)
             if not again.mispick:
                 out.success, out.reason, out.mispick = again.success, again.reason, False
                 out.lifted_slot, out.lift_height, out.tilt_deg = again.lifted_slot, again.lift_height, again.tilt_deg
-        if reading.accepted and self.carried_besides(sealed_body):
+        if double:
             out.interlock = "double_pick"  # two packs would leave for one: both go back
             if reading.scanned and self.env.codes:
                 pick.dispensed.discard(
