@@ -2,9 +2,9 @@
 
 An evaluation order is fixed by its seed (``env.set_seed(first_seed + i)`` for its first episode ``i``: the scene,
 the detector's errors and the deterministic policy's choices), not by the orders before it, so an order may run
-anywhere; with one request per scene (``scene.order_size`` 1) every episode is an order. Each of ``n`` workers holds
-its own evaluation env and inference policy, built from the run's config; for an evaluation it loads the trained
-weights (the loss's state: online and target networks) and runs orders ``w, w + n, w + 2n, ...``. The
+anywhere (a block of :func:`episodes_per_seed` episodes; with one attempt per scene every episode is one). Each of
+``n`` workers holds its own evaluation env and inference policy, built from the run's config; for an evaluation it
+loads the trained weights (the loss's state: online and target networks) and runs orders ``w, w + n, w + 2n, ...``. The
 caller receives every episode in episode order (:meth:`EvalWorkers.episodes`), so the metrics, the per-drug table
 and the MCAP recording are those of :func:`~pharmapick.training.evaluation.evaluate` in one process.
 
@@ -25,7 +25,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-__all__ = ["NOT_SENT", "EvalWorkers", "order_size", "run_episode", "worker_of"]
+__all__ = ["NOT_SENT", "EvalWorkers", "episodes_per_seed", "run_episode", "worker_of"]
 
 NOT_SENT = (
     "segmentation",
@@ -43,16 +43,11 @@ candidate crops, the segmentation and the next-state images: 3.8 of an episode's
 much as the episode)."""
 
 
-def order_size(env) -> int:
-    """Evaluation episodes per seed of ``env``: its work order's requests times the attempts each may take
-    (:attr:`SceneConfig.order_size <pharmapick.sim.scenes.SceneConfig.order_size>`, ``motions_per_request``), so an
-    order ends within its block. Episode ``i`` runs on the scene that episode ``i - i % k`` set up on its seed as the
-    episodes between left it (the env sets a scene up again by itself when an order ends earlier)."""
-    return block_size(env.base_env.task.scene)
-
-
-def block_size(scene) -> int:
-    """``order_size * motions_per_request`` of a :class:`~pharmapick.sim.scenes.SceneConfig`."""
+def episodes_per_seed(scene) -> int:
+    """Evaluation episodes per seed of a :class:`~pharmapick.sim.scenes.SceneConfig`: its work order's requests times
+    the attempts each may take (``order_size * motions_per_request``), so an order ends within its block. Episode
+    ``i`` runs on the scene that episode ``i - i % k`` set up on its seed as the episodes between left it (the env sets
+    a scene up again by itself when an order ends earlier)."""
     return int(scene.order_size) * int(scene.motions_per_request)
 
 
@@ -100,7 +95,7 @@ def _serve(cfg, env_seed: int, index: int, workers: int, threads: int, conn) -> 
                 break
             state, episodes, first_seed = job
             agent.loss.load_state_dict(state)
-            k = order_size(env)
+            k = episodes_per_seed(env.base_env.task.scene)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
                 for i in range(episodes):
                     if worker_of(i, k, workers) == index:
@@ -130,8 +125,8 @@ class EvalWorkers:
             raise ValueError(f"EvalWorkers needs workers >= 1, got {workers}")
         ctx = mp.get_context("spawn")  # like TorchRL's collector workers: no forked MuJoCo/EGL or torch state
         self.agent, self.workers = agent, workers
-        self.order_size = block_size(cfg.env.scene)
-        """Requests per scene: whole orders go to one worker (:func:`worker_of`)."""
+        self.episodes_per_seed = episodes_per_seed(cfg.env.scene)
+        """Episodes per seed: whole blocks of them go to one worker (:func:`worker_of`)."""
         self._conns, self._procs = [], []
         try:
             for w in range(workers):
@@ -184,7 +179,7 @@ class EvalWorkers:
                     _send(conn, (state, episodes, first_seed))
                 except OSError as err:  # a worker that died while idle
                     raise self._died(w) from err
-            k = self.order_size
+            k = self.episodes_per_seed
             for i in range(episodes):
                 yield self._receive(worker_of(i, k, self.workers), "episode")
                 done += 1

@@ -27,7 +27,7 @@ from pharmapick.perception.grasp_metrics import cornell_success, suction_point_s
 from pharmapick.sim.outcomes import FINAL_REASONS, REASONS
 from pharmapick.sim.randomization import DRAW_FIELDS
 from pharmapick.stats import wilson_interval
-from pharmapick.training.eval_workers import EvalWorkers, order_size, run_episode
+from pharmapick.training.eval_workers import EvalWorkers, episodes_per_seed, run_episode
 
 
 def image_top_face_rect(td: TensorDictBase) -> np.ndarray:
@@ -192,8 +192,8 @@ def evaluate(
     workers: EvalWorkers | None = None,
 ) -> EvalResult:
     """Run `episodes` deterministic attempts, episode i on evaluation seed first_seed + i (a scene that persists
-    across ``k = scene.order_size`` requests: episode i is request ``i % k`` of the order set up on seed
-    ``first_seed + i - i % k``); ``on_episode(i, td)``
+    across attempts: episode i runs on the scene set up on seed ``first_seed + i - i % k`` as the episodes between
+    left it, ``k`` = :func:`~pharmapick.training.eval_workers.episodes_per_seed`); ``on_episode(i, td)``
     sees each attempt as it ends (e.g. to record it), so nothing of an attempt is kept past it. With ``workers``
     the attempts run in those processes (on the weights of the agent they serve; ``policy`` is not used) and arrive
     here in episode order: the same result."""
@@ -212,7 +212,7 @@ def evaluate(
         if workers is not None:
             steps = workers.episodes(episodes, first_seed)
         else:
-            k = order_size(env)
+            k = episodes_per_seed(env.base_env.task.scene)
             steps = (run_episode(policy, env, first_seed + i, fresh=i % k == 0) for i in range(episodes))
         for i, td in enumerate(steps):
             out = td["next", "outcome"]
