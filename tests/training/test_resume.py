@@ -24,6 +24,25 @@ def _flat_state(path: Path) -> dict:
     return {k: v for k, v in state["agent"]["loss"].items() if torch.is_tensor(v)}, state["counters"]
 
 
+def _straight_and_resumed(tmp_path: Path, overrides: list[str]) -> tuple[Path, Path]:
+    """The run trained straight (``full``) and the same run stopped after 16 attempts and resumed (``part``)."""
+    full, part = tmp_path / "full", tmp_path / "part"
+    train_in_process(full, overrides)
+    train_in_process(part, with_override(overrides, "trainer.total_attempts=16"))
+    train_in_process(part, overrides)
+    return full, part
+
+
+def _same_weights(full: Path, part: Path) -> tuple[dict, dict]:
+    """Assert both runs' last checkpoints hold the same weights; their counters."""
+    params_a, counters_a = _flat_state(full / "checkpoints" / "last")
+    params_b, counters_b = _flat_state(part / "checkpoints" / "last")
+    assert params_a.keys() == params_b.keys()
+    for k in params_a:
+        assert torch.equal(params_a[k], params_b[k]), k
+    return counters_a, counters_b
+
+
 def test_resume_is_equivalent_to_an_uninterrupted_run(tmp_path, tiny, tiny_run):
     full, part = tiny_run, tmp_path / "part"  # the session's 32 attempts straight
     train_in_process(part, with_override(tiny, "trainer.total_attempts=16"))  # 16 attempts, then stop
@@ -104,16 +123,10 @@ def test_a_tote_picked_down_across_a_resume_goes_on_exactly(tmp_path, tiny):
     weights and dispensed serials are the uninterrupted run's."""
     tote = [*tiny, "catalogue=generated", "env=tote", "detector=oracle", "env.scene.n_boxes=12"]
     tote += ["env.scene.order_size=7", "trainer.eval_episodes=8"]
-    full, part = tmp_path / "full", tmp_path / "part"
-    train_in_process(full, tote)
-    train_in_process(part, with_override(tote, "trainer.total_attempts=16"))
-    train_in_process(part, tote)
-    params_a, counters_a = _flat_state(full / "checkpoints" / "last")
-    params_b, counters_b = _flat_state(part / "checkpoints" / "last")
+    full, part = _straight_and_resumed(tmp_path, tote)
+    counters_a, counters_b = _same_weights(full, part)
     assert counters_a == counters_b and counters_a["attempts"] == 32
     assert counters_a["order_states"][0][2] == 1.0  # the order goes on past the run's end
-    for k in params_a:
-        assert torch.equal(params_a[k], params_b[k]), k
     for metric in ("train/success_rate", "eval/success_rate", "train/sigma"):
         assert _rows(full, metric) == _rows(part, metric), metric
     episodes = [read_log(run) for run in (full, part)]
@@ -135,14 +148,8 @@ def test_two_workers_pick_their_totes_down_across_a_resume_exactly(tmp_path, tin
     attempt of its rows of the worker-major batch): the same series and weights as the run without a stop."""
     tote = [*tiny, "catalogue=generated", "env=tote", "detector=oracle", "env.scene.n_boxes=10"]
     tote += ["env.scene.order_size=5", "collector.workers=2", "trainer.eval_episodes=2"]
-    full, part = tmp_path / "full", tmp_path / "part"
-    train_in_process(full, tote)
-    train_in_process(part, with_override(tote, "trainer.total_attempts=16"))
-    train_in_process(part, tote)
-    params_a, counters_a = _flat_state(full / "checkpoints" / "last")
-    params_b, counters_b = _flat_state(part / "checkpoints" / "last")
+    full, part = _straight_and_resumed(tmp_path, tote)
+    counters_a, counters_b = _same_weights(full, part)
     assert counters_a == counters_b and len(counters_a["order_states"]) == 2
-    for k in params_a:
-        assert torch.equal(params_a[k], params_b[k]), k
     for metric in ("train/success_rate", "train/sigma"):
         assert _rows(full, metric) == _rows(part, metric), metric
