@@ -12,6 +12,7 @@ defaults:
   - noise: default
   - detector: learned
   - randomization: standard
+  - faults: none
   - logger: csv
   - experiment: null
   - _self_

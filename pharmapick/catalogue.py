@@ -5,7 +5,8 @@ prints a summary of the catalogue a run with these overrides uses (SKUs per pack
 figures, expired lots) and with ``png=`` writes size and mass histograms. ``python -m pharmapick.catalogue check
 FILE.yaml`` reads a catalogue YAML (a list of entries as in ``env.catalogue``: name, size_mm [x, y, z],
 mass_g, color and label_color [r, g, b] in 0..1, optionally stripe_color, gtin and lots) and says "ok: N drugs"
-or, in one line naming the entry, what is wrong with it (exit 1).
+or, in one line naming the entry, what is wrong with it (exit 1). Each field, its units and ranges: docs/stock.md, "A
+catalogue file"; an example: docs/examples/catalogue.yaml.
 """
 
 from __future__ import annotations

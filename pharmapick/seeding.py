@@ -20,6 +20,7 @@ __all__ = [
     "STREAMS",
     "RunStreams",
     "WorkerStream",
+    "begin_worker_episode",
     "child_seeds",
     "enter_worker",
     "named_seed",
@@ -104,15 +105,17 @@ def stream_seed(*keys: int) -> int:
 
 @dataclass(frozen=True)
 class WorkerStream:
-    """A collection worker's identity: the run seed, its index, and the first episode it collects (a resumed run
-    continues its episodes, so its streams continue too instead of replaying the first run's)."""
+    """A collection worker's identity and the episode it collects: the run seed, its index, and the episode
+    (:func:`begin_worker_episode` moves it on at each episode, so a worker's draws are a function of the episode
+    alone: a resumed worker draws what the uninterrupted one drew)."""
 
     run_seed: int
     index: int
     start_episode: int = 0
+    """The episode these streams are of (the first one a worker collects, until its first episode begins)."""
 
     def seed_for(self, base_seed: int) -> int:
-        """A stream of ``base_seed`` (e.g. a noise module's seed) private to this worker and start."""
+        """A stream of ``base_seed`` (e.g. a noise module's seed) private to this worker and episode."""
         return stream_seed(base_seed, self.index, self.start_episode)
 
 
@@ -123,11 +126,24 @@ def enter_worker(run_seed: int, index: int, start_episode: int = 0) -> WorkerStr
     """Make this process collection worker ``index``: seed torch's and numpy's global generators from (run seed,
     index, start episode) and record the stream for :func:`worker_stream`. Call it in the worker process only."""
     global _CURRENT
-    stream = WorkerStream(int(run_seed), int(index), int(start_episode))
+    _CURRENT = _seeded(WorkerStream(int(run_seed), int(index), int(start_episode)))
+    return _CURRENT
+
+
+def begin_worker_episode(episode: int) -> None:
+    """In a collection worker (nothing elsewhere), the episode about to be acted in: torch's and numpy's global
+    generators, and the streams :meth:`WorkerStream.seed_for` derives (the exploration noise's), restart from (run
+    seed, index, episode). What a worker draws for an episode then depends on that episode alone, not on how many
+    it collected before, so a run resumed from a checkpoint draws exactly what the uninterrupted run drew."""
+    global _CURRENT
+    if _CURRENT is not None:
+        _CURRENT = _seeded(WorkerStream(_CURRENT.run_seed, _CURRENT.index, int(episode)))
+
+
+def _seeded(stream: WorkerStream) -> WorkerStream:
     torch_seed, numpy_seed = worker_global_seeds(stream)
     torch.manual_seed(torch_seed)
     np.random.seed(numpy_seed)
-    _CURRENT = stream
     return stream
 
 

@@ -29,6 +29,7 @@ __all__ = [
     "OneLineParser",
     "Violation",
     "checked",
+    "config_from_any",
     "first_violation",
     "option",
     "path_type",
@@ -301,6 +302,24 @@ def option(cls: type, name: str, **kwargs: Any) -> dict:
     out["help"] = f"{out['help']} " if "help" in out else ""
     out["help"] += f"(default %(default)s{limits}; the config's {cls.__name__}.{name})"
     return out
+
+
+def config_from_any(cls: type, value: Any, what: str) -> Any:
+    """A dataclass config ``cls`` from an instance (as it is), a dict of its fields (lists as tuples; unknown keys: a
+    one-line ValueError naming ``what``'s options) or None (the defaults)."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    d = dict(value)
+    valid = {f.name for f in dataclasses.fields(cls)}
+    bad = sorted(set(d) - valid)
+    if bad:
+        raise ValueError(f"unknown {what} option(s) {bad}; valid options: {', '.join(sorted(valid))}")
+    for k in valid:
+        if isinstance(d.get(k), list | tuple):
+            d[k] = tuple(d[k])
+    return cls(**d)
 
 
 def typed_config(schema: type, node: Any) -> Any:

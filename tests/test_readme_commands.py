@@ -16,9 +16,10 @@ NEEDS_A_GPU = {"trainer.device=cuda"}
 """README lines for a machine with a GPU (answered with a one-line error here)."""
 
 
-def readme_commands() -> list[list[str]]:
+def readme_commands(with_scripts: bool = False) -> list[list[str]]:
     """Each ``.venv/bin/python ...`` command of the README's code blocks as words (continuations joined, comments
-    and ``&&`` chains split off)."""
+    and ``&&`` chains split off), but the test command itself (``-m pytest``); ``with_scripts``: also the package's
+    console scripts (``.venv/bin/pharmapick-serve ...`` as ``["pharmapick-serve", ...]``)."""
     out, blocks, inside = [], [], False
     for line in (ROOT / "README.md").read_text().splitlines():
         if line.startswith("```"):
@@ -31,8 +32,13 @@ def readme_commands() -> list[list[str]]:
         for line in re.sub(r"\\\n\s*", " ", "\n".join(block)).splitlines():
             line = re.split(r"\s#", line)[0]
             for part in line.split("&&"):
-                if part.strip().startswith(".venv/bin/python "):
-                    out.append(shlex.split(part.strip())[1:])
+                if not part.strip().startswith(".venv/bin/"):
+                    continue
+                words = shlex.split(part.strip())
+                if words[0] == ".venv/bin/python" and words[1:3] != ["-m", "pytest"]:
+                    out.append(words[1:])
+                elif with_scripts and words[0].startswith(".venv/bin/pharmapick"):
+                    out.append([words[0].removeprefix(".venv/bin/"), *words[1:]])
     return out
 
 

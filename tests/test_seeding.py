@@ -96,3 +96,34 @@ def test_entering_a_worker_seeds_its_generators_from_its_own_stream():
         np.random.set_state(state)
         torch.set_rng_state(torch_state)
         seeding._CURRENT = None
+
+
+def test_a_worker_draws_per_episode_what_a_resumed_worker_draws():
+    """begin_worker_episode: a worker's draws of episode e depend on (run seed, index, e) alone, whether it collected
+    episodes 0..e-1 before (an uninterrupted run) or starts at e (a resumed one); outside a worker it does nothing."""
+    from pharmapick.seeding import begin_worker_episode
+
+    state, torch_state = np.random.get_state(), torch.get_rng_state()
+    try:
+
+        def draws(first: int, last: int) -> list[tuple]:
+            enter_worker(7, 1, first)
+            out = []
+            for e in range(first, last):
+                begin_worker_episode(e)
+                out.append((e, np.random.randint(2**31), int(torch.randint(2**31, ())), seeding.worker_stream()))
+                np.random.rand(e + 1), torch.rand(3 * e + 1)  # an episode's own draws, unequal in number
+            return out
+
+        straight, resumed = draws(0, 6), draws(3, 6)
+        assert straight[3:] == resumed
+        assert resumed[0][3].seed_for(11) == WorkerStream(7, 1, 3).seed_for(11) != WorkerStream(7, 1, 4).seed_for(11)
+        assert len({d[1] for d in straight}) == 6  # each episode its own stream
+        seeding._CURRENT = None
+        before = torch.get_rng_state()
+        begin_worker_episode(5)  # the training process: untouched
+        assert torch.equal(before, torch.get_rng_state()) and seeding.worker_stream() is None
+    finally:
+        np.random.set_state(state)
+        torch.set_rng_state(torch_state)
+        seeding._CURRENT = None

@@ -30,7 +30,7 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 # String fields that are labels, not choices (algo.name is checked against the registry by AlgoConfig.constraints).
 FREE_TEXT = {"algo.name", "algo.variant", "env.scene.name", "logger.project", "algo.network.observation_key"}
 FREE_TEXT |= {"collector.ray_address"}  # host:port or auto: cli.preflight probes the cluster
-FREE_TEXT |= {"env.randomization.name"}  # a label: the preset it came from
+FREE_TEXT |= {"env.randomization.name", "env.faults.name"}  # labels: the presets they came from
 FREE_TEXT |= {"env.randomization.calibration"}  # truth | estimate | a .json path: RandomizationConfig.constraints
 FREE_TEXT |= {"catalogue.today"}  # an ISO date: CatalogueConfig.constraints
 

@@ -3,9 +3,10 @@
 The checkpoint's own training config is the base (same algorithm and networks); the remaining arguments are
 the same overrides train.py takes (groups such as ``env=clutter`` or ``detector=depth``, dotted keys such as
 ``env.scene.x_range=[-0.16,0.16]``), which is how drugs and poses unseen in training are evaluated
-(``env=multi_drug_heldout``: a held-out catalogue on wider pose ranges). Prints one JSON line with
-``success_rate``, ``ci95``, ``mispicks`` (wrong packs lifted) with ``dispensed_mispicks`` (of them, dispensed) and
-``caught_mispicks`` (caught by the interlock and put back), ``target_occluded`` (requested drug too covered to
+(``env=multi_drug_heldout``: a held-out catalogue on wider pose ranges). Prints one JSON line with ``success_rate``,
+``ci95``, ``mispicks`` (wrong packs lifted) with ``dispensed_mispicks`` (of them, dispensed) and ``caught_mispicks``
+(caught by the interlock and put back), the faults per kind (``faults_seen``: with ``faults=standard``) and the success
+of the attempts no fault touched (``unfaulted_success_rate``), ``target_occluded`` (requested drug too covered to
 attempt), ``cornell_accuracy``, ``suction_point_accuracy``, ``attempts_per_s`` (``workers=N``: the episodes run in N
 processes, with the same results)
 and writes the episodes to ``<out>/episodes.mcap`` (default: a new ``<checkpoint>/../../eval/<time>``; every attempt,
@@ -28,7 +29,7 @@ from omegaconf import OmegaConf
 from pharmapick.resources import config_dir
 from pharmapick.validation import asks_for_help, require_valid, setting
 
-GROUPS = ("algo", "env", "catalogue", "robot", "noise", "detector", "randomization", "logger")
+GROUPS = ("algo", "env", "catalogue", "robot", "noise", "detector", "randomization", "faults", "logger")
 
 
 @dataclass
@@ -108,6 +109,11 @@ def build_config(meta: dict, overrides: list[str]):
                 from pharmapick.sim.randomization import RandomizationConfig
 
                 cfg.env.randomization = OmegaConf.merge(OmegaConf.structured(RandomizationConfig), node)
+                continue
+            if key == "faults":  # likewise the fault rates
+                from pharmapick.sim.faults import FaultsConfig
+
+                cfg.env.faults = OmegaConf.merge(OmegaConf.structured(FaultsConfig), node)
                 continue
             if key == "env":  # a scene file replaces the scene and catalogue (no stale fields from training)
                 from pharmapick.sim.scenes import SceneConfig
@@ -289,6 +295,11 @@ def main(argv: list[str] | None = None) -> int:
         "target_occluded": result.target_occluded,
         "interlock": cfg.env.criteria.interlock,
         "randomization": cfg.env.randomization.name,
+        "faults": cfg.env.faults.name,
+        "faults_seen": result.faults,  # per fault: attempts it bit, the cell noticed, it ended, still succeeded
+        "unfaulted_attempts": result.unfaulted[0],
+        "unfaulted_success_rate": round(m["eval/unfaulted_success_rate"], 4),
+        "unfaulted_ci95": [m["eval/unfaulted_success_ci95_low"], m["eval/unfaulted_success_ci95_high"]],
         "told_camera_error_mm": round(m["eval/told_camera_error_mm"], 3),
         "told_camera_error_deg": round(m["eval/told_camera_error_deg"], 4),
         "cornell_accuracy": m["eval/cornell_accuracy"],
@@ -299,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         "fulfilled_rate": m["eval/fulfilled_rate"],
         "fulfilled_ci95": [m["eval/fulfilled_ci95_low"], m["eval/fulfilled_ci95_high"]],
         "motions_per_fulfilled": round(m["eval/motions_per_fulfilled"], 3),
+        "robot_s_per_fulfilled": round(m["eval/robot_s_per_fulfilled"], 3),  # simulated motion, travel not simulated
         "requests_open_at_end": int(result.requests.open > 0),
         **(
             {  # printed codes: first expiry first out, and expired packs (never dispensed)

@@ -1,6 +1,6 @@
 """``python -m pharmapick.bench env|physics|perception|detector|learner|collect|disk|codes|identity|appearance|deploy|
-calibration [--json] ...``: speed, accuracy, disk, printed-code reads, the pack identity chooses, identity by
-appearance, the planner's latency, the camera calibration's error.
+calibration|serve [--json] ...``: speed, accuracy, disk, printed-code reads, the pack identity chooses, identity by
+appearance, the planner's latency, the camera calibration's error, the server under load.
 
 Each benchmark module has ``add_arguments`` (options whose defaults and ranges are the config fields'), ``check``
 (rules between options, the same as train.py's; one line and exit status 2 before any work) and ``run``.
@@ -23,6 +23,7 @@ from pharmapick.bench import identity as identity_bench
 from pharmapick.bench import learner as learner_bench
 from pharmapick.bench import perception as perception_bench
 from pharmapick.bench import physics as physics_bench
+from pharmapick.bench import serve as serve_bench
 from pharmapick.validation import OneLineParser
 
 BENCHES = {
@@ -38,6 +39,7 @@ BENCHES = {
     "appearance": appearance_bench,
     "deploy": deploy_bench,
     "calibration": calibration_bench,
+    "serve": serve_bench,
 }
 
 
@@ -56,6 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)
         return 2
+    import torchrl  # noqa: F401  (its console handler exists from its import on)
+
+    from pharmapick.training.run_outputs import plain_library_logs
+
+    plain_library_logs()  # TorchRL's INFO lines without colour codes where stdout is not a terminal, as in train
     result = BENCHES[args.bench].run(args)
     if args.json:
         print(json.dumps(result))

@@ -20,13 +20,18 @@ Coded stock (a policy trained on ``catalogue=generated``, :mod:`pharmapick.deplo
 
 :func:`save_frame` writes the format (``python -m pharmapick.deploy frames`` renders sample frames from the
 simulated cell with it), :func:`load_frame` reads it, :func:`resize_frame` rescales a frame and its K.
+:func:`image_info` reads an image's size from its PNG, JPEG or ``.npy`` header without decoding it, so
+:func:`decode_rgb` and :func:`decode_depth` refuse an image over ``max_pixels`` before they spend its memory.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import struct
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -34,7 +39,11 @@ import numpy as np
 __all__ = [
     "CameraFrame",
     "decode_depth",
+    "ImageInfo",
+    "ImageTooLarge",
     "decode_rgb",
+    "image_info",
+    "image_size",
     "load_frame",
     "parse_camera",
     "render_frames",
@@ -132,37 +141,155 @@ def tile_sensor(view, height: int, width: int, tile: int = 1024) -> np.ndarray:
     return out
 
 
-def decode_rgb(data: bytes, name: str = "rgb") -> np.ndarray:
-    """RGB uint8 [H, W, 3] from PNG/JPEG bytes or ``.npy`` bytes; unreadable: a one-line ValueError."""
+class ImageInfo(NamedTuple):
+    """What an image's header says: ``kind`` (png, jpeg or npy), its size, bits per sample and channels."""
+
+    kind: str
+    width: int
+    height: int
+    bits: int
+    channels: int
+
+    @property
+    def pixels(self) -> int:
+        return self.width * self.height
+
+
+_PNG = b"\x89PNG\r\n\x1a\n"
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}  # colour type -> channels (a palette decodes to RGB)
+_JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
+_JPEG_STANDALONE = {0x01, *range(0xD0, 0xD8)}  # TEM, RSTn: no length
+
+
+def image_info(data: bytes) -> ImageInfo:
+    """The header of PNG (IHDR), JPEG (its first SOFn segment) or ``.npy`` bytes, read without decoding the
+    pixels; anything else, or a header that does not parse: a one-line ValueError (without the part's name)."""
+    if data[:8] == _PNG:
+        if len(data) < 33 or data[12:16] != b"IHDR":
+            raise ValueError("a PNG without its IHDR header")
+        width, height, bits, colour = struct.unpack(">IIBB", data[16:26])
+        if not (0 < width < 2**31 and 0 < height < 2**31) or colour not in _PNG_CHANNELS:
+            raise ValueError(f"a PNG with a malformed IHDR ({width} x {height}, colour type {colour})")
+        return ImageInfo("png", width, height, bits, _PNG_CHANNELS[colour])
+    if data[:2] == b"\xff\xd8":
+        return _jpeg_info(data)
+    if data[:6] == b"\x93NUMPY":
+        return _npy_info(data)
+    raise ValueError("no PNG, JPEG or .npy signature")
+
+
+def image_size(data: bytes) -> tuple[int, int]:
+    """(width, height) of PNG, JPEG or ``.npy`` bytes from the header alone (:func:`image_info`)."""
+    info = image_info(data)
+    return info.width, info.height
+
+
+def _jpeg_info(data: bytes) -> ImageInfo:
+    i = 2
+    while i + 4 <= len(data):
+        if data[i] != 0xFF:
+            raise ValueError(f"a JPEG with a malformed segment at byte {i}")
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in _JPEG_STANDALONE:
+            i += 2
+            continue
+        (length,) = struct.unpack(">H", data[i + 2 : i + 4])
+        if length < 2:
+            raise ValueError(f"a JPEG with a malformed segment at byte {i}")
+        if marker in _JPEG_SOF:
+            if length < 8 or i + 10 > len(data):
+                raise ValueError("a JPEG with a truncated frame header")
+            bits, height, width, channels = struct.unpack(">BHHB", data[i + 4 : i + 10])
+            if width == 0 or height == 0:
+                raise ValueError(f"a JPEG of {width} x {height} pixels")
+            return ImageInfo("jpeg", width, height, bits, channels)
+        if marker in (0xD9, 0xDA):  # end of image, start of scan: no frame header before
+            break
+        i += 2 + length
+    raise ValueError("a JPEG without a frame header (SOFn)")
+
+
+def _npy_info(data: bytes) -> ImageInfo:
+    f = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise ValueError(f"format version {version[0]}.{version[1]} (1.0 and 2.0 are read)")
+    except ValueError as err:
+        raise ValueError(f"a .npy with an unreadable header ({' '.join(str(err).split())[:120]})") from None
+    if dtype.hasobject:
+        raise ValueError("a .npy of Python objects (not read)")
+    if len(shape) < 2:
+        raise ValueError(f"a .npy image must be [H, W] or [H, W, C], got shape {list(shape)}")
+    size = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    if size > len(data) - f.tell():
+        raise ValueError(f"a .npy whose header says {size} bytes of data, {len(data) - f.tell()} follow")
+    channels = int(shape[2]) if len(shape) > 2 else 1
+    return ImageInfo("npy", int(shape[1]), int(shape[0]), 8 * dtype.itemsize, channels)
+
+
+class ImageTooLarge(ValueError):
+    """An image whose header says more pixels than allowed (the server answers 413)."""
+
+
+def _checked(data: bytes, name: str, max_pixels: int | None, what: str) -> ImageInfo:
+    """The image's header, refused (one-line ValueError) where it is empty, unreadable or over ``max_pixels``."""
     if not data:
         raise ValueError(f"{name} is empty")
-    if data[:6] == b"\x93NUMPY":
+    try:
+        info = image_info(data)
+    except ValueError as err:
+        raise ValueError(f"{name}: {what} ({err})") from None
+    if max_pixels is not None and info.pixels > max_pixels:
+        raise ImageTooLarge(
+            f"{name} is {info.width} x {info.height} = {info.pixels} pixels, over the limit of {max_pixels}"
+        )
+    return info
+
+
+def decode_rgb(data: bytes, name: str = "rgb", max_pixels: int | None = None) -> np.ndarray:
+    """RGB uint8 [H, W, 3] from PNG/JPEG bytes or ``.npy`` bytes; unreadable, or a header of more than
+    ``max_pixels`` (width x height; :class:`ImageTooLarge`, before anything is decoded): a one-line ValueError."""
+    info = _checked(data, name, max_pixels, "not a PNG/JPEG image nor a .npy array")
+    if info.kind == "npy":
         arr = _npy(data, name)
         if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
             raise ValueError(f"{name}: a .npy rgb must be uint8 [H, W, 3], got {arr.dtype} {list(arr.shape)}")
         return arr
+    if info.bits != 8:
+        raise ValueError(f"{name}: a {info.bits}-bit {info.kind.upper()}; rgb must be 8-bit colour")
     bgr = _imdecode(data, cv2.IMREAD_COLOR)
     if bgr is None:
-        raise ValueError(f"{name}: not a PNG/JPEG image nor a .npy array")
+        raise ValueError(f"{name}: not a PNG/JPEG image nor a .npy array (its pixels do not decode)")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def decode_depth(data: bytes, depth_scale: float = DEFAULT_DEPTH_SCALE, name: str = "depth") -> np.ndarray:
-    """Depth float32 [H, W] in metres (NaN where there is no reading) from a 16-bit PNG or ``.npy`` bytes."""
-    if not data:
-        raise ValueError(f"{name} is empty")
-    if data[:6] == b"\x93NUMPY":
+def decode_depth(
+    data: bytes, depth_scale: float = DEFAULT_DEPTH_SCALE, name: str = "depth", max_pixels: int | None = None
+) -> np.ndarray:
+    """Depth float32 [H, W] in metres (NaN where there is no reading) from a 16-bit PNG or ``.npy`` bytes; over
+    ``max_pixels`` by its header: :class:`ImageTooLarge` before anything is decoded."""
+    info = _checked(data, name, max_pixels, "not a PNG image nor a .npy array")
+    if info.kind == "npy":
         arr = _npy(data, name)
         if not np.issubdtype(arr.dtype, np.floating):
             raise ValueError(f"{name}: a .npy depth must be float metres, got {arr.dtype}")
         return arr.astype(np.float32, copy=False)
-    img = _imdecode(data, cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise ValueError(f"{name}: not a PNG image nor a .npy array")
-    if img.dtype != np.uint16 or img.ndim != 2:
+    if info.kind != "png" or info.bits != 16 or info.channels != 1:
         raise ValueError(
-            f"{name}: a depth PNG must be 16-bit single-channel, got {img.dtype} with shape {list(img.shape)}"
+            f"{name}: a depth PNG must be 16-bit single-channel, got a {info.bits}-bit {info.kind.upper()} of "
+            f"{info.channels} channel(s)"
         )
+    img = _imdecode(data, cv2.IMREAD_UNCHANGED)
+    if img is None or img.dtype != np.uint16 or img.ndim != 2:
+        raise ValueError(f"{name}: not a PNG image nor a .npy array (its pixels do not decode)")
     depth = img.astype(np.float32) * np.float32(depth_scale)
     depth[img == 0] = np.nan
     return depth
@@ -177,8 +304,6 @@ def _imdecode(data: bytes, flags: int) -> np.ndarray | None:
 
 
 def _npy(data: bytes, name: str) -> np.ndarray:
-    import io
-
     try:
         return np.load(io.BytesIO(data), allow_pickle=False)
     except ValueError as err:
@@ -202,12 +327,14 @@ def parse_camera(obj: dict) -> tuple[np.ndarray, np.ndarray, float, float | None
         scale = float(obj.get("depth_scale", DEFAULT_DEPTH_SCALE))
         table = obj.get("table_height")
         table = None if table is None else float(table)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"camera: {' '.join(str(err).split())[:160]}") from None
     if K.shape != (3, 3) or T.shape != (4, 4):
         raise ValueError(f"camera: K must be 3x3 and T_world_cam 4x4, got {list(K.shape)} and {list(T.shape)}")
-    if not scale > 0:
-        raise ValueError(f"camera: depth_scale must be > 0 metres per unit, got {scale}")
+    if not 0 < scale < np.inf:
+        raise ValueError(f"camera: depth_scale must be finite and > 0 metres per unit, got {scale}")
+    if table is not None and not np.isfinite(table):
+        raise ValueError(f"camera: table_height must be finite metres, got {table}")
     return K, T, scale, table
 
 

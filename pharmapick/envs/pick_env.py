@@ -22,7 +22,10 @@ The action is the world grasp pose (x, y, z, yaw). A step runs the attempt and
 writes the reward (+1 / -1) and an ``outcome`` sub-tensordict (success, mispick, reason code, lift height,
 force, tilt, contact, the interlock's weighed mass and verdict code; with printed codes the lifted pack's ``lot``
 and ``serial``, whether it had ``expired`` and the ``fefo`` verdict
-(:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`); -1 otherwise). A requested drug with no graspable visible top
+(:meth:`~pharmapick.sim.cell.stock.Stock.fefo_verdict`); -1 otherwise), and the cell's faults as bit masks of
+:data:`~pharmapick.sim.faults.FAULT_REASONS`: ``faults`` (what the cell noticed) and ``faults_injected`` (what bit:
+ground truth, for metrics). A picture the cell rejects (a frame fault past its retakes) ends the step with the
+fault's reason before any motion. A requested drug with no graspable visible top
 face (:meth:`~pharmapick.sim.cell.sensing.Sensing.target_occluded`) ends the step as ``target_occluded`` before any
 motion, and one perception found no candidate for as ``perception_failed``. The episode then terminates; the
 terminal observation repeats the pre-grasp picture (nothing reads it when T = 1) unless ``render_terminal=True``.
@@ -40,8 +43,10 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 import pharmapick.sim.task  # noqa: F401  (registers PharmacyPick with robosuite)
+from pharmapick.seeding import begin_worker_episode
 from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.cell.config import CellConfig
+from pharmapick.sim.faults import FaultsConfig, fault_mask
 from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASON_CODE, REASONS, GraspCriteria
 from pharmapick.sim.randomization import DRAW_FIELDS, RandomizationConfig
@@ -122,11 +127,14 @@ class PharmacyPickEnv(EnvBase):
                 force=Unbounded((1,), dtype=f32),
                 tilt_deg=Unbounded((1,), dtype=f32),
                 held_mass_g=Unbounded((1,), dtype=f32),
+                motion_s=Unbounded((1,), dtype=f32),
                 interlock=Bounded(-1, len(VERDICTS) - 1, (1,), dtype=torch.int64),
                 fefo=Bounded(-1, 2, (1,), dtype=torch.int64),
                 lot=Unbounded((1,), dtype=torch.int64),
                 serial=Unbounded((1,), dtype=torch.int64),
                 expired=Binary(1, shape=(1,), dtype=torch.bool),
+                faults=Unbounded((1,), dtype=torch.int64),
+                faults_injected=Unbounded((1,), dtype=torch.int64),
             ),
         )
         lo, hi = self.workspace_bounds()
@@ -186,16 +194,20 @@ class PharmacyPickEnv(EnvBase):
             force=torch.tensor([float(out.get("force", 0.0))], dtype=f32),
             tilt_deg=torch.tensor([float(out.get("tilt_deg", 0.0))], dtype=f32),
             held_mass_g=torch.tensor([float(out.get("held_mass_g", 0.0))], dtype=f32),
+            motion_s=torch.tensor([float(out.get("sim_time", 0.0))], dtype=f32),
             interlock=torch.tensor([VERDICTS.index(out["interlock"]) if out.get("interlock") else -1]),
             fefo=torch.tensor([int(out.get("fefo", -1))]),
             lot=torch.tensor([int(out.get("lot", -1))]),
             serial=torch.tensor([int(out.get("serial", -1))]),
             expired=torch.tensor([bool(out.get("expired", False))]),
+            faults=torch.tensor([int(out.get("faults", 0))]),
+            faults_injected=torch.tensor([int(out.get("faults_injected", 0))]),
             batch_size=[],
         )
 
     def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:
         self.task.fast_reset()
+        begin_worker_episode(self.task.seeds.current_episode)  # a collection worker's draws: this episode's own
         obs = self._observation()
         self._last_obs = obs.clone()
         obs["outcome"] = self._outcome_td(None)
@@ -209,7 +221,12 @@ class PharmacyPickEnv(EnvBase):
         task = self.task
         pickable = task.sensing.pickable_slots(first=not task.codes)
         shows = {slot: task.sensing.code_shows(slot) for slot in pickable} if task.codes else {}  # before moving
-        if not pickable:
+        if task.sensing.frame_verdict:
+            # The cell does not trust its picture (a frame fault outlasted the retakes, or its camera moved and
+            # could not be recalibrated): no pick on it.
+            out = {"success": False, "reason": task.sensing.frame_verdict, "mispick": False, "pose": pose.tolist()}
+            task.faults.failed = out["reason"]
+        elif not pickable:
             # Nothing of the requested drug the cup can seal on is in view: no motion, not a grasp failure.
             out = {"success": False, "reason": "target_occluded", "mispick": False, "pose": pose.tolist()}
         elif perceived is not None and not bool(perceived.all()):
@@ -227,6 +244,8 @@ class PharmacyPickEnv(EnvBase):
             out["lot"] = task.pick.slot_lots[lifted] if code is not None else -1
             out["serial"] = int(code.serial) if code is not None else -1
             out["expired"] = bool(code is not None and out.get("success") and code.expired(task.pick.today))
+        out["faults"] = fault_mask(task.faults.detected)  # what the cell noticed (pharmapick.sim.faults)
+        out["faults_injected"] = fault_mask(task.faults.injected)  # what bit (ground truth, for metrics)
         nxt = self._observation() if self.render_terminal else self._last_obs.clone()
         task.finish_request(out)  # a scene that persists: the dispensed pack leaves, the rest settles
         nxt["order_state"] = torch.from_numpy(task.scene_snapshot())
@@ -272,6 +291,8 @@ def make_env(
     cell = parts["cell"]
     if "randomization" in cell:
         cell["randomization"] = RandomizationConfig.from_any(cell["randomization"])
+    if "faults" in cell:
+        cell["faults"] = FaultsConfig.from_any(cell["faults"])
     return PharmacyPickEnv(
         scene=make_scene(scene, **parts["scene"]),
         robot=robot,

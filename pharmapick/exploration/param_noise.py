@@ -17,9 +17,9 @@ Multi-process collectors: the perturbed actor is a registered submodule whose we
 (``requires_grad=False``) and ``sigma`` is a buffer, so ``TensorDict.from_module(policy)`` -- what TorchRL's
 weight sync sends on ``collector.update_policy_weights_()`` -- carries the clean weights, the perturbed
 weights and sigma. Workers also resample locally at episode starts from their synced clean weights and synced
-sigma. In a collection worker (one that entered a :class:`~pharmapick.seeding.WorkerStream`), the first forward
-gives the copy its own generator stream, derived from (this module's seed, worker index, first episode), and a
-private acting copy of the perturbed actor: the registered one lives in shared memory under a multi-process
+sigma. In a collection worker (one that entered a :class:`~pharmapick.seeding.WorkerStream`), the copy draws from
+its own generator stream of each episode, derived from (this module's seed, worker index, episode), and acts with a
+private copy of the perturbed actor: the registered one lives in shared memory under a multi-process
 collector, and every worker writing its own perturbation into it would race.
 """
 
@@ -132,13 +132,15 @@ class AdaptiveParameterNoise(TensorDictModuleBase):
         return self.__dict__.get("_acting", self.perturbed_actor)
 
     def _follow_worker_stream(self) -> None:
-        """In a collection worker, switch once to the worker's generator stream and a private acting copy."""
+        """In a collection worker: a private acting copy once, and the worker's generator stream of the episode
+        whenever it moves on (:func:`~pharmapick.seeding.begin_worker_episode`), drawing a fresh perturbation."""
         stream = worker_stream()
         if stream is None or stream == self._stream:
             return
+        if "_acting" not in self.__dict__:
+            self.__dict__["_acting"] = copy.deepcopy(self.perturbed_actor)  # a deep copy owns fresh, unshared storage
         self._stream = stream
         self._generator.manual_seed(stream.seed_for(self._seed))
-        self.__dict__["_acting"] = copy.deepcopy(self.perturbed_actor)  # a deep copy owns fresh, unshared storage
         self._has_sample = False
 
     def _plan(self, target: nn.Module) -> tuple[list, list, int]:

@@ -72,6 +72,11 @@ OUTCOME_SCHEMA: dict[str, Any] = {
         "mispick": {"type": "boolean", "description": "a drug other than the requested one was lifted"},
         "force": {"type": ["number", "null"], "description": "suction normal force after the lift, N"},
         "held_mass_g": {"type": ["number", "null"], "description": "mass the interlock weighed, g (0: not run)"},
+        "motion_s": {
+            "type": ["number", "null"],
+            "description": "the simulated robot's motion for the attempt, s (descent, seal, lift, hold, weighing, put "
+            "back; the carriage's travel to and from the pose is not simulated; 0: no motion)",
+        },
         "interlock": {
             "type": "string",
             "description": "the interlock's verdict: passed, weight_mismatch, code_mismatch, no_read ('': not run)",
@@ -92,6 +97,16 @@ OUTCOME_SCHEMA: dict[str, Any] = {
         "motion": {
             "type": "integer",
             "description": "the attempt's index among its request's (a request not served is tried again)",
+        },
+        "faults": {
+            "type": "array",
+            "items": {"type": "string"},
+            "description": "faults the cell noticed in this attempt (pharmapick.sim.faults; absent: none)",
+        },
+        "faults_injected": {
+            "type": "array",
+            "items": {"type": "string"},
+            "description": "faults that bit in this attempt, the simulator's ground truth (absent: none)",
         },
     },
     "required": ["episode", "step", "phase", "success"],

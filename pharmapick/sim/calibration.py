@@ -266,16 +266,26 @@ class CalibrationRig:
         cell: CellDraw | None = None,
         fixture: np.ndarray | None = None,
         sensor=None,
+        knock: np.ndarray | None = None,
+        mount_quat: np.ndarray | None = None,
     ) -> Calibration:
         """Calibrate the overhead camera of cell model ``m`` as it is mounted now (``rz``, ``cell``: the cell's
         mounting error and field of view; no pick's vibration). ``fixture``: the board's true offset (m) from where
-        its fixture says; ``sensor``: a function (rgb) -> rgb applied to each render (the camera's noise)."""
+        its fixture says; ``sensor``: a function (rgb) -> rgb applied to each render (the camera's noise);
+        ``mount_quat``: the camera's orientation as installed (None: the model's, or the cell's mounting);
+        ``knock``: a turn of the camera since (a quaternion in its frame, :mod:`pharmapick.sim.faults`)."""
         cm, cd = self.model, self.data
         cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
         if rz is not None and rz.remembered:
             cam_pos, cam_quat = rz.mounted_camera(cell)
         else:
             cam_pos, cam_quat = m.cam_pos[cam].copy(), m.cam_quat[cam].copy()
+        if mount_quat is not None:
+            cam_quat = np.array(mount_quat, dtype=float)
+        if knock is not None:
+            turned = np.zeros(4)
+            mujoco.mju_mulQuat(turned, cam_quat, knock)
+            cam_quat = turned
         cm.cam_pos[0], cm.cam_quat[0], cm.cam_fovy[0] = cam_pos, cam_quat, m.cam_fovy[cam]
         # The cell's fixtures at their nominal levels (an installer's lighting, not one pick's): a calibration
         # depends on the cell alone, so a resumed run is told what an uninterrupted one was.

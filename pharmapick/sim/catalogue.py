@@ -18,6 +18,9 @@ from pharmapick.gs1 import gtin_problem
 MIN_SIDE_MM = 10.0
 MAX_SIDE_MM = 250.0
 MAX_MASS_G = 5000.0
+DRUG_FIELDS = ("name", "size_mm", "mass_g", "color", "label_color", "stripe_color", "gtin", "lots")
+"""The keys of a catalogue entry (a scene's ``catalogue:`` list, a file for ``catalogue check``); docs/stock.md's
+"A catalogue file" describes each, docs/examples/catalogue.yaml is one."""
 
 
 @dataclass(frozen=True)
@@ -182,7 +185,7 @@ class Catalogue:
         drugs = []
         for e in entries:
             e = dict(e)
-            unknown = set(e) - {"name", "size_mm", "mass_g", "color", "label_color", "stripe_color", "gtin", "lots"}
+            unknown = set(e) - set(DRUG_FIELDS)
             if unknown:
                 raise ValueError(f"drug entry {e.get('name')!r}: unknown fields {sorted(unknown)}")
             try:

@@ -11,17 +11,27 @@ lives in its own module under :mod:`pharmapick.sim.robots`.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator
 from typing import Any, Protocol
 
 import mujoco
 import numpy as np
 
+from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
 from pharmapick.sim.cell.seeds import EpisodeSeeds
 from pharmapick.sim.cell.stock import Stock
 from pharmapick.sim.criteria import GraspCriteria
+from pharmapick.sim.faults import (
+    FOLLOWING_CHUNKS,
+    FOLLOWING_ERROR,
+    STOPPED_EFFORT,
+    TARE_DEADBAND_G,
+    VACUUM_FLOOR,
+    FaultLog,
+)
 from pharmapick.sim.interlock import verify
 from pharmapick.sim.outcomes import GraspOutcome, judge
 from pharmapick.sim.scenes import SceneConfig
@@ -40,7 +50,11 @@ class PickTask(Protocol):
     control_timestep: float
     codes: bool
     """Packs carry printed GS1 codes: the interlock scans each lifted one (:meth:`Stock.scan_held`)."""
+    cell_config: CellConfig
+    """The cell's options (its ``faults``: whether faults are modelled, and so whether the cell's monitors run)."""
     cell_model: CellModel
+    faults: FaultLog
+    """This attempt's faults (:mod:`pharmapick.sim.faults`): what is drawn, what bit, what the cell noticed."""
     seeds: EpisodeSeeds
     placement: ScenePlacement
     stock: Stock
@@ -97,6 +111,14 @@ class PhysicsUnstable(Exception):
     """The simulation blew up during an attempt (non-finite accelerations, MuJoCo warnings, runaway speeds)."""
 
 
+class CellFault(Exception):
+    """The cell's own sensors saw a fault mid-attempt (its reason: ``vacuum_lost``, ``robot_stopped``)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
 class GraspExecutor:
     """One suction-pick attempt of a robot; subclasses implement :meth:`park`, :meth:`_attempt` and the reach."""
 
@@ -108,12 +130,24 @@ class GraspExecutor:
     # measured on every catalogue drug); it is then read over a short window.
     weigh_settle_s = 0.16
     weigh_window_s = 0.08
+    # The tare before each attempt reads the parked, empty cup once it has held still this long (the park's servo
+    # settles within ~0.1 s: the reading is then within 0.01 g of zero, measured on the gantry).
+    tare_settle_s = 0.2
 
     def __init__(self, env: PickTask, workspace: Workspace):
         self.env = env
         self.m, self.d = env.mj_model, env.mj_data
         self.cup = SuctionCup(self.m, self.d, env.robots[0].gripper["right"])
         self.workspace = workspace
+        self._servos = np.zeros(0, dtype=int)
+        """The robot's position servos (actuators): the following-error watchdog reads their joints' encoders."""
+        self._servo_qpos = np.zeros(0, dtype=int)
+        self._t0 = 0.0
+        self._suction_on_at: float | None = None
+        self._stopped_at: np.ndarray | None = None  # the servos' held targets once the drives stopped
+        self._last_intent: np.ndarray | None = None  # the servos' commands at the last chunk
+        self._lagging = 0
+        self._armed = False  # an attempt runs: its faults apply and the cell's watchdogs watch
 
     def park(self) -> None:
         """Put the robot where the overhead camera does not see it, suction off."""
@@ -128,9 +162,70 @@ class GraspExecutor:
         raise NotImplementedError
 
     def _step(self, n: int) -> None:
-        """``n`` physics steps at the commanded controls, then the physics watchdog."""
-        mujoco.mj_step(self.m, self.d, nstep=n)
+        """``n`` physics steps at the commanded controls, then the physics watchdog and the cell's own: the vacuum
+        sensor and the drives' following error (a :class:`CellFault`)."""
+        faults = self.env.faults.draw
+        if self._armed and (faults.vacuum_after_s is not None or faults.stop_after_s is not None):
+            self._fault_step(n)
+        else:
+            mujoco.mj_step(self.m, self.d, nstep=n)
         self.check_stable()
+        if self._armed:
+            self._watch()
+
+    def _fault_step(self, n: int) -> None:
+        """``n`` physics steps with this attempt's vacuum and drive faults applied where their time has come."""
+        d, cup, log = self.d, self.cup, self.env.faults
+        draw = log.draw
+        if cup.commanded > 0 and self._suction_on_at is None:
+            self._suction_on_at = float(d.time)
+        if draw.vacuum_after_s is not None and self._suction_on_at is not None:
+            t = d.time - self._suction_on_at - draw.vacuum_after_s
+            if t >= 0:
+                cup.supply = max(0.0, 1.0 - t / draw.vacuum_decay_s) if draw.vacuum_decay_s > 0 else 0.0
+                cup.command(cup.commanded)
+                log.injected.add("vacuum_lost")
+        intent = d.ctrl[self._servos].copy()
+        moving = self._last_intent is not None and not np.array_equal(intent, self._last_intent)
+        self._last_intent = intent
+        if draw.stop_after_s is not None and self._stopped_at is None and moving and self._servos.size:
+            if d.time - self._t0 >= draw.stop_after_s:
+                self._stopped_at = d.qpos[self._servo_qpos].copy()  # the drives stop and hold where they are
+                log.injected.add("robot_stopped")
+        if self._stopped_at is None:
+            mujoco.mj_step(self.m, self.d, nstep=n)
+            return
+        d.ctrl[self._servos] = self._stopped_at
+        mujoco.mj_step(self.m, self.d, nstep=n)
+        d.ctrl[self._servos] = intent  # what the cell commands (its watchdog compares the encoders with it)
+
+    def _watch(self) -> None:
+        """The cell's watchdogs, on its own sensors: a line vacuum below :data:`VACUUM_FLOOR` with the valve open
+        (``vacuum_lost``); joints :data:`FOLLOWING_ERROR` from their commands for :data:`FOLLOWING_CHUNKS` chunks
+        running (``robot_stopped``)."""
+        cup = self.cup
+        if cup.commanded > 0 and cup.line_vacuum() < VACUUM_FLOOR:
+            raise CellFault("vacuum_lost")
+        if self._servos.size:
+            self._lagging = self._lagging + 1 if self._drive_idle_behind() else 0
+            if self._lagging >= FOLLOWING_CHUNKS:
+                raise CellFault("robot_stopped")
+
+    def _drive_idle_behind(self) -> bool:
+        """A joint :data:`FOLLOWING_ERROR` behind its command while its drive's effort (the actuator force, a drive's
+        motor current) is under :data:`STOPPED_EFFORT` of what a running servo exerts at that error: the drive
+        stopped. A blocked robot (the cup sealed on the tote's floor, pressed on a rim) lags as far but pushes: not a
+        stop."""
+        m, d, servos = self.m, self.d, self._servos
+        err = d.ctrl[servos] - d.qpos[self._servo_qpos]
+        k = int(np.argmax(np.abs(err)))
+        if abs(err[k]) <= FOLLOWING_ERROR:
+            return False
+        a = servos[k]
+        expected = abs(m.actuator_gainprm[a, 0] * err[k])
+        if m.actuator_forcelimited[a]:
+            expected = min(expected, float(np.abs(m.actuator_forcerange[a]).max()))
+        return abs(float(d.actuator_force[a])) < STOPPED_EFFORT * expected
 
     def _hold_step(self) -> float:
         """Hold the commanded pose, suction on, for one control chunk; returns its length (s)."""
@@ -169,16 +264,57 @@ class GraspExecutor:
             return GraspOutcome(False, "out_of_workspace", pose=pose.tolist())
         t0 = self.d.time
         self.cup.start_attempt()
+        monitored = self.env.cell_config.faults.active  # faults modelled: the cell's monitors run (none: as before)
+        if monitored:
+            self._start_faults()
         radius = self.env.scene.contact_radius
         held = self.env.cell_model.hold_far(pose[:2], radius) if radius > 0 else []
+        self._armed = monitored
         try:
             out = self._execute(pose)
         finally:
+            self._armed, self._stopped_at, self.cup.supply = False, None, 1.0
             if held:
                 self.env.cell_model.release_held(held)
         out.pose = pose.tolist()
         out.sim_time = float(self.d.time - t0)
         return out
+
+    def _start_faults(self) -> None:
+        """Arm this attempt's faults, and tare the load cell (the cup empty and still: the robot parked)."""
+        cup, log = self.cup, self.env.faults
+        cup.supply, self._suction_on_at, self._stopped_at, self._lagging = 1.0, None, None, 0
+        self._last_intent = None
+        self._t0 = float(self.d.time)
+        self._find_servos()
+        cup.drift_n = log.draw.drift_g / 1000.0 * self.env.pick.gravity
+        if log.draw.drift_g:
+            log.injected.add("load_cell_drift")
+        cup.zero_n = 0.0
+        empty = cup.held_weight(self.env.placement.suction_gain(), self._still_parked())
+        if abs(empty) / self.env.pick.gravity * 1000.0 > TARE_DEADBAND_G:
+            cup.zero_n = empty
+            log.detected.add("load_cell_drift")
+
+    def _find_servos(self) -> None:
+        """The robot's position servos now (a robot may set its gains after the executor is made)."""
+        m = self.m
+        servos = [
+            a
+            for a in range(m.nu)
+            if a != self.cup.actuator
+            and m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+            and m.actuator_biasprm[a, 1] < 0
+        ]
+        self._servos = np.array(servos, dtype=int)
+        self._servo_qpos = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in servos], dtype=int)
+
+    def _still_parked(self) -> mujoco.MjData:
+        """The cell as it is once the parked robot has held still for :attr:`tare_settle_s` (a tare waits for a
+        steady reading), stepped on a copy: the live episode goes on from where it is, as without a tare."""
+        scratch = copy.copy(self.d)
+        mujoco.mj_step(self.m, scratch, nstep=max(1, int(round(self.tare_settle_s / self.m.opt.timestep))))
+        return scratch
 
     def _execute(self, pose: np.ndarray) -> GraspOutcome:
         try:
@@ -186,13 +322,37 @@ class GraspExecutor:
         except PhysicsUnstable:
             self.env.recover_physics()
             return GraspOutcome(False, "unstable_physics")
+        except CellFault as fault:
+            return self._faulted(fault.reason)
         out = self._judge(contact, force)
         if self.env.criteria.interlock and out.reason in ("success", "wrong_drug"):
+            dispensed = set(self.env.pick.dispensed)
             try:
                 self._interlock(out)
             except PhysicsUnstable:
                 self.env.recover_physics()
                 return GraspOutcome(False, "unstable_physics")
+            except CellFault as fault:
+                self.env.pick.dispensed.intersection_update(dispensed)  # nothing left the cell
+                return self._faulted(fault.reason, out)
+        return out
+
+    def _faulted(self, reason: str, judged: GraspOutcome | None = None) -> GraspOutcome:
+        """The attempt a fault ended: nothing dispensed, the suction off (a held pack falls back); the drives'
+        stop, if any, is cleared (the cell's recovery) so the run goes on."""
+        log = self.env.faults
+        log.detected.add(reason)
+        log.failed = reason
+        self._stopped_at = None
+        self.cup.supply = 1.0
+        try:
+            self.release()
+            self.check_stable()
+        except PhysicsUnstable:
+            self.env.recover_physics()
+        out = GraspOutcome(False, reason)
+        if judged is not None:
+            out.lifted_slot, out.contact, out.force = judged.lifted_slot, judged.contact, judged.force
         return out
 
     def _judge(self, contact: bool, force: float) -> GraspOutcome:

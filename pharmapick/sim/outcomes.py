@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pharmapick.sim.criteria import LIFT_MARGIN_M, GraspCriteria
+from pharmapick.sim.faults import FAULT_REASONS
 from pharmapick.sim.state import BoxPoses, PickState, held_tilt_deg
 
 __all__ = [
@@ -49,6 +50,7 @@ REASONS = (
     "target_occluded",
     "expired_rejected",
     "code_unread",
+    *FAULT_REASONS,
 )
 """Outcome reasons, in code order (new ones are appended: a code keeps its meaning in older logs).
 
@@ -59,7 +61,8 @@ not confirm it (a neighbour dragged along that rose less than ``min_lift``, or a
 attempted; ``perception_failed``: perception found no candidate for it. With printed codes (``catalogue=generated``):
 ``expired_rejected``: the only packs of the requested drug read, or the lifted one as the interlock's scanner read
 it, are expired (put back: an expired pack is never dispensed); ``code_unread``: no pack's code read as the
-requested drug, so nothing was attempted (a code is never guessed)."""
+requested drug, so nothing was attempted (a code is never guessed). The faults' reasons
+(:data:`~pharmapick.sim.faults.FAULT_REASONS`) close the tuple: a fault ended the attempt (nothing dispensed)."""
 MISPICK_REASONS = ("wrong_drug", "mispick_caught")
 """The reasons of an attempt that lifted a wrong pack (``GraspOutcome.mispick``): dispensed, caught."""
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}

@@ -36,7 +36,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from pharmapick.validation import Violation, setting
+from pharmapick.validation import Violation, config_from_any, setting
 
 __all__ = [
     "DRAW_FIELDS",
@@ -161,19 +161,7 @@ class RandomizationConfig:
     @classmethod
     def from_any(cls, value: RandomizationConfig | dict | None) -> RandomizationConfig:
         """A config from a config, a dict of its fields (unknown keys: a one-line ValueError) or None (none)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
-        d = dict(value)
-        valid = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - valid)
-        if bad:
-            raise ValueError(f"unknown randomization option(s) {bad}; valid options: {', '.join(sorted(valid))}")
-        for k in valid:
-            if isinstance(d.get(k), list | tuple):
-                d[k] = tuple(d[k])
-        return cls(**d)
+        return config_from_any(cls, value, "randomization")
 
 
 DRAW_FIELDS: tuple[str, ...] = (

@@ -43,6 +43,14 @@ class SuctionCup:
         # How far the outer pads sit from the cup's axis: all five seal only where the face reaches this far.
         self.pad_span = float(max(np.linalg.norm(m.geom_pos[g][:2]) for g in self.pad_geoms))
         self.touched_body = -1  # first body the cup sealed on during the current attempt
+        self.supply = 1.0
+        """The share of the commanded vacuum the supply delivers (1: healthy; a vacuum fault lowers it)."""
+        self.commanded = 0.0
+        """The suction level the cell last commanded (its valve: > 0 open)."""
+        self.drift_n = 0.0
+        """The wrist load cell's zero offset (N; a drift fault's), in every weight reading."""
+        self.zero_n = 0.0
+        """The offset the cell's last tare found and takes off every weight reading (N)."""
         if -1 in self.pad_geoms:
             raise RuntimeError(f"suction pad geoms not found: {gripper.important_geoms['pads']}")
 
@@ -59,7 +67,7 @@ class SuctionCup:
         fz = float(self.d.sensordata[self.force_adr + 2])
         return abs(fz) - self.tare
 
-    def held_weight(self, gain: float) -> float:
+    def held_weight(self, gain: float, data: mujoco.MjData | None = None) -> float:
         """Weight of what the cup holds (N), as a tared wrist load cell reads it (0 when it holds nothing).
 
         MuJoCo applies an adhesion actuator's pull outside the body forces its force sensor sums (``cfrc_int``), so
@@ -69,13 +77,13 @@ class SuctionCup:
         along the cup axis is added back, giving what a load cell at the wrist would read. (Without the normals a
         pack hanging with one pad on its rim reads ~15 g heavy: that pad's normal leans ~20 degrees.)
         """
-        fz = float(self.d.sensordata[self.force_adr + 2])
-        return self._axial_pull(gain) - fz - self.tare
+        d = self.d if data is None else data
+        fz = float(d.sensordata[self.force_adr + 2])
+        return self._axial_pull(gain, d) - fz - self.tare + self.drift_n - self.zero_n
 
-    def _axial_pull(self, gain: float) -> float:
+    def _axial_pull(self, gain: float, d: mujoco.MjData) -> float:
         """The adhesion's pull along the cup axis (N): ``gain`` x level split over the pads' contacts, each along
         its normal (0 without a contact: adhesion acts through contacts only)."""
-        d = self.d
         if d.ncon == 0:
             return 0.0
         con = d.contact
@@ -143,5 +151,10 @@ class SuctionCup:
         return 1.0 if n == len(self.pad_geoms) else self.leak_level
 
     def command(self, level: float) -> None:
-        """Write the suction actuator's control directly (0 = off, 1 = full vacuum)."""
-        self.d.ctrl[self.actuator] = level
+        """Command the suction (0 = off, 1 = full vacuum): the actuator gets what the supply delivers of it."""
+        self.commanded = level
+        self.d.ctrl[self.actuator] = level * self.supply if self.supply != 1.0 else level
+
+    def line_vacuum(self) -> float:
+        """The vacuum sensor's reading: the vacuum in the cup's line (fraction of full), what the actuator pulls."""
+        return float(self.d.ctrl[self.actuator])

@@ -30,6 +30,7 @@ from pharmapick.sim.cell.sensing import Sensing
 from pharmapick.sim.cell.stock import Stock
 from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.executor import GraspExecutor
+from pharmapick.sim.faults import FaultDraw, FaultLog, draw_faults
 from pharmapick.sim.outcomes import FINAL_REASONS
 from pharmapick.sim.randomization import Randomizer
 from pharmapick.sim.robots import RobotSpec, make_robot  # registers the gantry with robosuite
@@ -99,6 +100,9 @@ class PharmacyPick(ManipulationEnv):
         """The overhead camera: pictures, the told calibration, which packs show."""
         self.stock = Stock(self.cell_model, self.seeds, self.placement, self.sensing)
         """Each slot's lot, serial and printed code, and the cell's code readers."""
+        self.faults = FaultLog()
+        """This attempt's faults (:mod:`pharmapick.sim.faults`): drawn at each reset from the episode's ``faults``
+        stream (nothing under ``faults: none``), what bit and what the cell noticed."""
         kwargs.setdefault("has_renderer", False)
         kwargs.setdefault("has_offscreen_renderer", False)
         kwargs.setdefault("use_camera_obs", False)
@@ -142,6 +146,14 @@ class PharmacyPick(ManipulationEnv):
         """Set up the next episode: draws, slots dressed and stocked, boxes placed, the robot parked, settled."""
         self.placement.place(lambda: self.executor.park(), self.stock.stock_slots)
         self.placement.serve_what_can_be_served(self.stock.servable())  # a work order asks for what can be served
+        self._draw_faults()
+
+    def _draw_faults(self) -> None:
+        """This attempt's faults, from (seed, episode) alone; the camera takes its knock, if one is drawn."""
+        cfg = self.cell_config.faults
+        draw = draw_faults(cfg, self.seeds.episode_generator("faults")) if cfg.active else FaultDraw()
+        self.faults = FaultLog(draw)
+        self.sensing.new_attempt(self.faults)
 
     # ----------------------------------------------------------------------------------------- episodes
     def reseed(self, seed: int | None) -> None:
@@ -154,6 +166,7 @@ class PharmacyPick(ManipulationEnv):
         work order in progress ends (the next reset sets the seed's first scene up).
         """
         self.seeds.reseed(seed)
+        self.sensing.new_cell()
         self.pick.dispensed.clear()
         self.placement.end_order()  # a new seed's first reset sets its scene up
 
@@ -172,6 +185,7 @@ class PharmacyPick(ManipulationEnv):
         if self.placement.continues():  # the next request of a work order, from the scene as the last one left it
             self.placement.next_request(self.stock.servable())
             self.stock.new_request()
+            self._draw_faults()
             return
         if not self.robot_spec.fast_reset or not self.placement.dressed:
             self.reset()
@@ -211,6 +225,7 @@ class PharmacyPick(ManipulationEnv):
             self.reset()  # the first set-up of a compiled model is robosuite's own
         self.placement.restore(snapshot, set_up)
         self.stock.new_request()
+        self._draw_faults()
 
     def randomization_summary(self) -> dict[str, float]:
         """This episode's draws in :data:`~pharmapick.sim.randomization.DRAW_FIELDS` (the clean cell's values for

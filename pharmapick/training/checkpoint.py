@@ -49,6 +49,8 @@ FORMAT = 2
 STEP_PREFIX, REPLAY_PREFIX = "step", "replay"
 BEST_KEY = "best_eval_success"
 """Manifest metadata of a checkpoint that set a new best eval success rate (absent on the others)."""
+BEHAVIOUR_KEY = "has_behaviour"
+"""Manifest metadata of a checkpoint that holds an overlapped run's acting weights (``behaviour``)."""
 
 
 class CheckpointError(TorchRLCheckpointError):
@@ -119,10 +121,12 @@ def save_checkpoint(
     replay: dict | None = None,
     keep: int = 3,
     best_score: float | None = None,
+    behaviour_state: dict | None = None,
 ) -> Path:
     """Write ``replay-S`` (if given) and ``step-S``, point ``last`` at it, then :func:`prune` to ``keep``.
 
-    ``best_score`` is the eval success rate when this checkpoint is a new best (``best`` then points at it)."""
+    ``best_score`` is the eval success rate when this checkpoint is a new best (``best`` then points at it);
+    ``behaviour_state``: the weights an overlapped run's workers act with (:func:`load_behaviour`)."""
     root.mkdir(parents=True, exist_ok=True)
     if not os.access(root, os.W_OK):
         raise CheckpointError(f"checkpoint directory {root} is not writable")
@@ -136,6 +140,9 @@ def save_checkpoint(
         _remove(replay_path)
     final = _entry(root, STEP_PREFIX, step)
     components = {"agent": StateDict(agent_state), "progress": dict(progress), "rng": GlobalRNGState()}
+    if behaviour_state is not None:
+        components["behaviour"] = StateDict(behaviour_state)
+        meta[BEHAVIOUR_KEY] = True
     Checkpoint(format="archive", **components).save(final, metadata=meta)
     _point(root / "last", final)  # the commit
     prune(root, keep)
@@ -224,6 +231,16 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict, Path]:
     agent = StateDict()
     progress = _load(d, agent=agent, progress={})["progress"]
     return {"agent": agent.state, **progress}, meta, d
+
+
+def load_behaviour(directory: Path) -> dict | None:
+    """The weights the collection workers of an overlapped run were acting with at the save (one batch staler than
+    the agent's: a resumed run's first collection acts with them, as the uninterrupted run's did), or None."""
+    if not read_meta(directory).get(BEHAVIOUR_KEY):
+        return None
+    holder = StateDict()
+    _load(directory, behaviour=holder)
+    return holder.state
 
 
 def load_replay(directory: Path) -> dict | None:

@@ -232,16 +232,20 @@ def make_collector(
 
 
 def make_batches(
-    cfg: TrainConfig, policy, resume_attempts: int = 0, cpu_policy=None, order_states=None
+    cfg: TrainConfig, policy, resume_attempts: int = 0, cpu_policy=None, order_states=None, behaviour_state=None
 ) -> CollectedBatches:
     """The collector of :func:`make_collector` and the batches the training loop learns from: overlapped with
     learning for worker processes and Ray actors when ``collector.overlap`` (the module docstring). A learner off
     the CPU (``trainer.device=cuda``) passes ``cpu_policy``, the same policy built on the CPU: the workers act with
-    it, and it receives the learner's weights now and after each batch."""
+    it, and it receives the learner's weights now and after each batch. ``behaviour_state``: the weights a resumed
+    overlapped run's workers were acting with at its checkpoint (one batch staler than ``policy``'s), which its
+    first collection acts with, as the uninterrupted run's did."""
     c = cfg.collector
     overlapped = c.overlap and (c.backend == "ray" or worker_count(cfg) > 1)
     behaviour = cpu_policy if cpu_policy is not None else behaviour_policy(policy) if overlapped else None
     if cpu_policy is not None:
         copy_weights(cpu_policy, policy)
+    if behaviour is not None and overlapped and behaviour_state is not None:
+        behaviour.load_state_dict(behaviour_state)
     collector = make_collector(cfg, behaviour if behaviour is not None else policy, resume_attempts, None, order_states)
     return CollectedBatches(collector, policy, behaviour, overlapped)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from pharmapick.validation import ConfigError, first_violation, path_problem
 
-GROUPS = ("algo", "env", "robot", "noise", "detector", "randomization", "logger", "experiment")
+GROUPS = ("algo", "env", "robot", "noise", "detector", "randomization", "faults", "logger", "experiment")
 _VALUE_FLAGS = ("--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--package", "-p")
 """Hydra flags whose value is the next argument (and which change what is composed: then only main checks)."""
 _RUN_DIRS = ("hydra.run.dir", "hydra.sweep.dir")

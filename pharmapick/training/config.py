@@ -1,14 +1,13 @@
 """Typed training configuration: the schema Hydra composes ``conf/`` onto (stored in Hydra's ConfigStore).
 
-Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg | self_ddpg_paper; each
-algorithm's own config dataclass is stored as the ConfigStore node ``schema/algo/<name>``, see
-:mod:`pharmapick.agents.algos`), ``env`` (the scene),
-``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param; package ``algo.noise``),
-``detector`` (oracle | depth | learned; package ``perception.detector``), ``randomization`` (none | standard |
-shifted; package ``env.randomization``), ``logger`` (csv | tensorboard | wandb) and
-``experiment`` (e.g. paper). Every field is documented where it is declared; the agent, scene,
-grasp-criteria and perception fields reuse the library dataclasses, so a config value means exactly what the
-code does with it. Each field also declares what it allows, once, where it is declared
+Groups (``conf/<group>/<option>.yaml``): ``algo`` (ddpg | td3 | sac | self_ddpg | self_ddpg_paper; each algorithm's own
+config dataclass is stored as the ConfigStore node ``schema/algo/<name>``, see :mod:`pharmapick.agents.algos`), ``env``
+(the scene), ``robot`` (gantry | panda), ``noise`` (default | none | gaussian | ou | adaptive_param; package
+``algo.noise``), ``detector`` (oracle | depth | learned; package ``perception.detector``), ``randomization`` (none |
+standard | shifted; package ``env.randomization``), ``faults`` (none | standard; package ``env.faults``), ``logger``
+(csv | tensorboard | wandb) and ``experiment`` (e.g. paper). Every field is documented where it is declared; the
+agent, scene, grasp-criteria and perception fields reuse the library dataclasses, so a config value means exactly
+what the code does with it. Each field also declares what it allows, once, where it is declared
 (:func:`pharmapick.validation.setting`); :meth:`TrainConfig.constraints` holds the rules between groups. train.py
 checks the composed config against both before a run directory exists (:mod:`pharmapick.training.command_line`).
 """

@@ -11,6 +11,7 @@ import numpy as np
 from tensordict import TensorDictBase
 
 from pharmapick.perception.transforms import IDENTITY_SOURCES
+from pharmapick.sim.faults import FAULT_REASONS
 from pharmapick.sim.interlock import VERDICTS
 from pharmapick.sim.outcomes import REASONS
 from pharmapick.sim.randomization import DRAW_FIELDS
@@ -120,6 +121,7 @@ def record_steps(
             "lift_height": float(out["lift_height"]),
             "tilt_deg": float(out["tilt_deg"]),
             "held_mass_g": float(out["held_mass_g"]),
+            "motion_s": float(out["motion_s"]) if "motion_s" in out.keys() else 0.0,
             "interlock": verdict_name(int(out["interlock"])),
             "reason": reason_name(int(out["reason"])),
             "drug": names[drug] if 0 <= drug < len(names) else "unknown",
@@ -129,6 +131,10 @@ def record_steps(
             outcome["request"] = int(td["request"].reshape(-1)[0])
             outcome["motion"] = int(td["motion"].reshape(-1)[0]) if "motion" in td.keys() else 0
             outcome["packs_left"] = int((td["box_drug"] >= 0).sum())
+        for key in ("faults", "faults_injected"):  # the cell's faults (pharmapick.sim.faults), only where there were
+            mask = int(out[key]) if key in out.keys() else 0
+            if mask:
+                outcome[key] = [name for k, name in enumerate(FAULT_REASONS) if mask >> k & 1]
         pack = lifted_pack(td, catalogue)
         if pack is not None:  # printed codes: the lifted pack's identity as printed
             outcome["pack"] = pack

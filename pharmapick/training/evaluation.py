@@ -24,6 +24,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pharmapick.perception.camera import world_to_pixel
 from pharmapick.perception.detectors import canonical_box
 from pharmapick.perception.grasp_metrics import cornell_success, suction_point_success, world_top_face_rect
+from pharmapick.sim.faults import FAULT_REASONS
 from pharmapick.sim.outcomes import FINAL_REASONS, REASONS
 from pharmapick.sim.randomization import DRAW_FIELDS
 from pharmapick.stats import wilson_interval
@@ -79,12 +80,16 @@ class RequestTally:
     """Attempts the fulfilled requests took, in all."""
     open: int = 0
     """Attempts of the request still open (0: none)."""
+    robot_s: float = 0.0
+    """Simulated robot motion of every attempt (s): what the requests cost, the unfulfilled ones' included."""
 
-    def add(self, motion: int, success: bool, reason: str) -> None:
-        """One attempt: its index among its request's, whether it served the request and its reason."""
+    def add(self, motion: int, success: bool, reason: str, seconds: float = 0.0) -> None:
+        """One attempt: its index among its request's, whether it served the request, its reason and its
+        simulated motion (s)."""
         if motion == 0 and self.open:
             self._end(False)
         self.open += 1
+        self.robot_s += seconds
         if success:
             self._end(True)
         elif reason in FINAL_REASONS or self.open >= self.max_motions:
@@ -97,7 +102,8 @@ class RequestTally:
         self.open = 0
 
     def metrics(self) -> dict[str, float]:
-        """``eval/requests``, ``eval/fulfilled_rate`` with its Wilson interval, ``eval/motions_per_fulfilled``."""
+        """``eval/requests``, ``eval/fulfilled_rate`` with its Wilson interval, ``eval/motions_per_fulfilled`` and
+        ``eval/robot_s_per_fulfilled`` (the simulated motion of all attempts over the fulfilled requests)."""
         lo, hi = wilson_interval(self.fulfilled, self.requests)
         return {
             "eval/requests": float(self.requests),
@@ -105,6 +111,7 @@ class RequestTally:
             "eval/fulfilled_ci95_low": lo,
             "eval/fulfilled_ci95_high": hi,
             "eval/motions_per_fulfilled": self.motions_fulfilled / max(self.fulfilled, 1),
+            "eval/robot_s_per_fulfilled": self.robot_s / max(self.fulfilled, 1),
         }
 
 
@@ -131,6 +138,12 @@ class EvalResult:
     (must be 0)."""
     requests: RequestTally = field(default_factory=RequestTally)
     """The requests the attempts served (each attempt one when a request gets one attempt)."""
+    faults: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Per fault (:data:`~pharmapick.sim.faults.FAULT_REASONS`): ``injected`` (attempts it bit), ``detected`` (of
+    them, the cell noticed it), ``failed`` (attempts it ended: their reason) and ``succeeded`` (faulted attempts
+    that still succeeded); empty without faults."""
+    unfaulted: tuple[int, int] = (0, 0)
+    """(attempts no fault bit, of them successes)."""
 
     @property
     def dispensed_mispicks(self) -> int:
@@ -177,10 +190,24 @@ class EvalResult:
                 out["eval/fefo_rate"] = self.stock.get("fefo_kept", 0) / self.stock["fefo_applicable"]
             out["eval/fefo_code_hidden"] = float(self.stock.get("fefo_code_hidden", 0))
         out.update(self.requests.metrics())
+        n0, s0 = self.unfaulted
+        lo, hi = wilson_interval(s0, n0)
+        out["eval/unfaulted_success_rate"] = s0 / max(n0, 1)
+        out["eval/unfaulted_success_ci95_low"], out["eval/unfaulted_success_ci95_high"] = lo, hi
+        for name, row in self.faults.items():
+            for k, v in row.items():
+                out[f"eval/fault_{name}_{k}"] = float(v)
         return out
 
 
 _DRUG_KEYS = ("episodes", "successes", "mispicks", "dispensed_mispicks")
+_FAULT_KEYS = ("injected", "detected", "failed", "succeeded")
+
+
+def _local_steps(policy, env, episodes: int, first_seed: int, k: int):
+    """The evaluation's attempts in this process: a scene set up on each seed block's first episode (``k`` per seed)."""
+    for i in range(episodes):
+        yield run_episode(policy, env, first_seed + i, fresh=i % k == 0)
 
 
 def evaluate(
@@ -203,6 +230,8 @@ def evaluate(
     reasons: dict[str, int] = {}
     per_drug: dict[str, dict[str, int]] = {}
     stock: dict[str, int] = {}
+    faults: dict[str, dict[str, int]] = {}
+    unfaulted = [0, 0]
     names = [d.name for d in env.base_env.catalogue.drugs]
     if workers is not None:
         workers.wait_ready()  # their start-up is not evaluation time
@@ -212,15 +241,16 @@ def evaluate(
         if workers is not None:
             steps = workers.episodes(episodes, first_seed)
         else:
-            k = episodes_per_seed(env.base_env.task.scene)
-            steps = (run_episode(policy, env, first_seed + i, fresh=i % k == 0) for i in range(episodes))
+            steps = _local_steps(policy, env, episodes, first_seed, episodes_per_seed(env.base_env.task.scene))
         for i, td in enumerate(steps):
             out = td["next", "outcome"]
             successes += bool(out["success"])
             mispicks += bool(out["mispick"])
             reason = REASONS[int(out["reason"])] if int(out["reason"]) >= 0 else "none"
             reasons[reason] = reasons.get(reason, 0) + 1
-            tally.add(int(td["motion"].reshape(-1)[0]) if "motion" in td.keys() else 0, bool(out["success"]), reason)
+            motion = int(td["motion"].reshape(-1)[0]) if "motion" in td.keys() else 0
+            seconds = float(out["motion_s"].reshape(-1)[0]) if "motion_s" in out.keys() else 0.0
+            tally.add(motion, bool(out["success"]), reason, seconds)
             row = per_drug.setdefault(names[int(td["target_drug"].reshape(-1)[0])], dict.fromkeys(_DRUG_KEYS, 0))
             row["episodes"] += 1
             row["successes"] += bool(out["success"])
@@ -232,6 +262,18 @@ def evaluate(
                 stock["fefo_kept"] = stock.get("fefo_kept", 0) + (fefo == 1)
                 stock["fefo_code_hidden"] = stock.get("fefo_code_hidden", 0) + (fefo == 2)
                 stock["expired_dispensed"] = stock.get("expired_dispensed", 0) + bool(out["expired"])
+            bit = int(out["faults_injected"]) if "faults_injected" in out.keys() else 0
+            seen = int(out["faults"]) if "faults" in out.keys() else 0
+            if not bit:
+                unfaulted[0] += 1
+                unfaulted[1] += bool(out["success"])
+            for b, name in enumerate(FAULT_REASONS):
+                if (bit | seen) >> b & 1:
+                    row = faults.setdefault(name, dict.fromkeys(_FAULT_KEYS, 0))
+                    row["injected"] += bit >> b & 1
+                    row["detected"] += seen >> b & 1
+                    row["failed"] += reason == name
+                    row["succeeded"] += bool(out["success"]) and bool(bit >> b & 1)
             if "randomization" in td.keys():
                 draws = td["randomization"].reshape(-1)
                 told_mm += float(draws[told_at[0]])
@@ -244,4 +286,18 @@ def evaluate(
     seconds = time.perf_counter() - t0
     per_drug = dict(sorted(per_drug.items()))
     told = (told_mm / max(episodes, 1), told_deg / max(episodes, 1))
-    return EvalResult(episodes, successes, mispicks, cornell, suction, seconds, reasons, per_drug, told, stock, tally)
+    return EvalResult(
+        episodes,
+        successes,
+        mispicks,
+        cornell,
+        suction,
+        seconds,
+        reasons,
+        per_drug,
+        told,
+        stock,
+        tally,
+        dict(sorted(faults.items())),
+        (unfaulted[0], unfaulted[1]),
+    )

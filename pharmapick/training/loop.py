@@ -95,9 +95,10 @@ def _train(cfg: TrainConfig, run_dir: Path, resume_from: Path | None, overrides:
             eval_workers = run.closes("eval_workers", EvalWorkers(cfg, agent, t.eval_workers, t.eval_seed, t.threads))
         # a learner off the CPU: the workers act with the same policy built on the CPU (its weights copied in)
         cpu_policy = make_training_agent(cfg, eval_env).policy if device.type != "cpu" else None
+        # a resumed run's workers go on from the scenes its checkpoint left them, acting with the weights they had
         batches = make_batches(
-            cfg, agent.policy, counters.attempts, cpu_policy, order_states=counters.order_states
-        )  # a resumed run's workers go on from the scenes its checkpoint left them
+            cfg, agent.policy, counters.attempts, cpu_policy, counters.order_states, run.behaviour_state
+        )
         run.closes("collection", batches)
         if eval_workers is not None:
             eval_workers.wait_ready()  # a worker that cannot start fails the run now, not at its first evaluation

@@ -65,9 +65,12 @@ def _checkpoint_workers(checkpoint: Path) -> int | None:
     return workers if isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1 else None
 
 
-def save(run_dir: Path, counters: Counters, agent, buffer, cfg: TrainConfig, logger_step: int, names) -> Path:
+def save(
+    run_dir: Path, counters: Counters, agent, buffer, cfg: TrainConfig, logger_step: int, names, behaviour=None
+) -> Path:
     """Write a checkpoint (see :mod:`pharmapick.training.checkpoint`); every save becomes ``last``, and
-    ``"best" in names`` marks a new best eval success rate (``counters.best_success``)."""
+    ``"best" in names`` marks a new best eval success rate (``counters.best_success``); ``behaviour``: the policy
+    an overlapped run's workers act with (one batch staler than the agent's), saved beside it."""
     progress = {"counters": asdict(counters), "logger_step": logger_step, "buffer_len": len(buffer)}
     meta = {"run": run_identity(cfg), "config": json.loads(json.dumps(asdict(cfg), default=str))}
     return ckpt.save_checkpoint(
@@ -79,6 +82,7 @@ def save(run_dir: Path, counters: Counters, agent, buffer, cfg: TrainConfig, log
         replay=buffer_state(buffer) if cfg.buffer.save_with_checkpoint else None,
         keep=cfg.checkpoint.keep,
         best_score=counters.best_success if "best" in names else None,
+        behaviour_state=None if behaviour is None else behaviour.state_dict(),
     )
 
 

@@ -18,6 +18,7 @@ from typing import TypeVar
 from tqdm import tqdm
 
 from pharmapick.agents.base import Metrics, mean_metrics
+from pharmapick.training.checkpoint import load_behaviour
 from pharmapick.training.collection import last_order_states
 from pharmapick.training.config import TrainConfig, worker_count
 from pharmapick.training.episode_records import AuditLog, batch_stats, dispense_records, eval_recorder, record_steps
@@ -71,6 +72,8 @@ class Run:
         self.last_eval: dict[str, float] = {}
         self._closers: dict[str, Callable[[], None]] = {}
         self._logger_step = 0
+        self.batches = None  # the collection's CollectedBatches (held by closes("collection", ...))
+        self.behaviour_state: dict | None = None  # a resumed overlapped run's acting weights (load_behaviour)
         self._stats: dict[str, float] = {}
         self._metrics: dict[str, float] = {}
 
@@ -85,6 +88,7 @@ class Run:
         :class:`~pharmapick.training.collection.CollectedBatches`, whose collector is shut down after it) until
         :meth:`close`; returns it."""
         if name == "collection":
+            self.batches = part  # a checkpoint saves the weights its workers act with
             self._hold("collection", part.close)
             self._hold("collector", part.collector.shutdown)
         else:
@@ -118,6 +122,7 @@ class Run:
         self.logger = self.closes("logger", make_logger(self.cfg, self.dir))
         if resume_from is not None:
             self.counters, self._logger_step = restore(resume_from, agent, buffer, self.cfg)
+            self.behaviour_state = load_behaviour(resume_from)
             print(f"[pharmapick] resumed from {resume_from} at {self.counters.attempts} attempts")
         drop_metrics_after(self.logger, self._logger_step)  # what a killed run logged past its checkpoint goes
         metadata = {"config": self.config_yaml, "seed": self.cfg.seed, "git_sha": self.info["git_sha"]}
@@ -219,7 +224,8 @@ class Run:
         """Save agent, replay buffer and counters as ``names`` (every save is ``last``)."""
         if self.recorder is not None:
             self.recorder.flush()  # a checkpoint implies every episode before it is on disk (resume never loses one)
-        save(self.dir, self.counters, self.agent, self.buffer, self.cfg, self._logger_step, list(names))
+        behaviour = self.batches.behaviour if self.batches is not None and self.batches.overlapped else None
+        save(self.dir, self.counters, self.agent, self.buffer, self.cfg, self._logger_step, list(names), behaviour)
 
     def finish(self) -> TrainResult:
         """Log the throughput of the whole loop (evaluations and checkpoints included, start-up excluded) and

@@ -8,6 +8,7 @@ import pytest
 from pharmapick.analysis.compare import _fresh_summary
 from pharmapick.analysis.summary import _counts
 from pharmapick.recording.reader import EpisodeRecord
+from pharmapick.sim.faults import FAULT_REASONS
 from pharmapick.sim.outcomes import MISPICK_REASONS, REASON_CODE, REASONS
 from pharmapick.stats import wilson_interval
 from pharmapick.training.episode_records import TRAIN_REASONS
@@ -18,13 +19,14 @@ REASON_COUNTS = {"success": 90, "wrong_drug": 1, "mispick_caught": 4, "target_oc
 
 def test_new_reasons_are_appended_so_old_codes_keep_their_meaning():
     assert REASONS[:11][-1] == "perception_failed" and REASON_CODE["wrong_drug"] == 6
-    assert REASONS[11:] == (
+    assert REASONS[11:16] == (
         "mispick_caught",
         "interlock_rejected",
         "target_occluded",
         "expired_rejected",
         "code_unread",
     )
+    assert REASONS[16:] == FAULT_REASONS and REASON_CODE["vacuum_lost"] == 16
     assert set(MISPICK_REASONS) == {"wrong_drug", "mispick_caught"}
     assert set(REASONS[11:]) <= set(TRAIN_REASONS)  # logged as train/reason_...
 

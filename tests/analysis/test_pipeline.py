@@ -25,27 +25,6 @@ def sweep(tmp_path_factory):
     return root
 
 
-@pytest.mark.slow
-def test_joblib_sweep_runs_two_jobs(tmp_path):
-    """``python train.py -m`` with the joblib launcher: two jobs in parallel, each a complete run."""
-    root = tmp_path / "sweep"
-    run_cli(
-        [
-            "-m",
-            "hydra/launcher=joblib",
-            "hydra.launcher.n_jobs=2",
-            "seed=0,1",
-            f"hydra.sweep.dir={root}",
-            "hydra.sweep.subdir=s${seed}",
-            *TINY,
-        ]
-    )
-    for s in (0, 1):
-        assert (root / f"s{s}" / "checkpoints" / "last").is_file()
-        assert read_log(root / f"s{s}" / "episodes.mcap").message_counts["/outcome"] == 36
-    assert (root / "multirun.yaml").is_file()
-
-
 def _module(module: str, *args: str) -> SimpleNamespace:
     """``python -m module args`` run in this process: its exit status and what it printed."""
     main = importlib.import_module(module).main

@@ -93,11 +93,12 @@ def test_disk_bench_measures_and_projects_with_its_arithmetic(capsys):
 def test_collect_bench_reports_both_backends_and_the_learner(capsys):
     pytest.importorskip("ray")
     small = ["trainer.attempts_per_batch=4", "perception.crop_size=32", "recording.mode=off"]
-    args = ["collect", "--json", "--workers", "1,2", "--backend", "mp,ray", "--attempts", "8", "--updates", "3"]
+    # one worker on each backend (two workers on both: tests/training/test_train_smoke.py; mp's in the README run)
+    args = ["collect", "--json", "--workers", "1", "--backend", "mp,ray", "--attempts", "8", "--updates", "3"]
     out = _bench(capsys, [*args, *small])
     ray = pytest.importorskip("ray")
     assert not ray.is_initialized()  # the local Ray each collector started is stopped with it
-    assert set(out["collect"]) == {"mp", "ray"} and all(set(r) == {"1", "2"} for r in out["collect"].values())
+    assert set(out["collect"]) == {"mp", "ray"} and all(set(r) == {"1"} for r in out["collect"].values())
     assert all(r > 0 for per in out["collect"].values() for r in per.values())
     assert out["speedup"]["mp"]["1"] == out["speedup"]["ray"]["1"] == 1.0
     assert out["attempts_per_batch"] == 4 and out["updates_per_batch"] == 4
@@ -206,3 +207,24 @@ def test_identity_bench_scores_the_pack_perception_chooses(capsys):
     assert out["chosen"] >= 3 and out["chosen_right_sku"] == 1.0 and out["chosen_expired"] == 0
     assert out["uncovered_requests"] == 4 and out["code_unread_uncovered"] <= 0.25
     assert out["wrong_sku_chosen"] == [] and out["perception_ms"] > 0
+
+
+@pytest.mark.slow
+def test_serve_bench_answers_every_kind_of_request_without_5xx(capsys):
+    """A real server subprocess under 4 clients for 2 s (~20 s with its start and 2 rendered frames)."""
+    out = _bench(capsys, ["serve", "--json", "--clients", "4", "--seconds", "2", "--frames", "2"])
+    assert out["requests"] == sum(out["by_status"].values()) > 0
+    assert out["server_errors"] == 0 and out["broken_connections"] == 0
+    assert set(out["by_kind"]["good"]) <= {"200", "503"} and out["good_200"] > 0
+    assert set(out["by_kind"].get("bad", {})) <= {"422", "503"}
+    assert set(out["by_kind"].get("bomb", {})) <= {"413", "503"}
+    done, total = map(int, out["good_same_choice"].split("/"))
+    assert done == total == out["good_200"]
+    assert out["good_p99_ms"] >= out["good_p50_ms"] > 0
+    assert 0 < out["server_rss_start_mb"] <= out["server_peak_rss_mb"] < 1536
+
+
+def test_serve_bench_rejects_shares_without_good_requests(capsys):
+    assert main(["serve", "--bad", "0.5", "--bombs", "0.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "leave under 0.1 of good requests" in err[0]

@@ -22,6 +22,12 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+class Served(str):
+    """A server's URL, with the process id of the server (its memory is read from /proc)."""
+
+    pid: int
+
+
 def _serve(*args: str):
     """``pharmapick-serve`` (the console script's main) with ``args``, until the generator is closed."""
     port = _free_port()
@@ -46,7 +52,9 @@ def _serve(*args: str):
     else:
         proc.kill()
         raise RuntimeError("server did not start in 180 s")
-    yield url
+    served = Served(url)
+    served.pid = proc.pid
+    yield served
     proc.terminate()
     proc.wait(30)
 
@@ -104,15 +112,26 @@ def test_plan_answers_what_the_planner_plans(server, planner, frames):
     np.testing.assert_allclose(got["grasps"][0]["pose"], f["grasp_pose"], atol=2e-3)
 
 
-def test_16_concurrent_requests_all_answered(server, planner, frames):
+def test_16_concurrent_requests_are_answered_or_told_to_retry(server, planner, frames):
+    """Beyond 2 in work and 4 waiting a request is answered 503 with Retry-After at once; retried, all plan right."""
     reqs = [(f, planner.catalogue.names[f["drug"]]) for f in frames[:8]] * 2
+    first = []
 
     def call(item):
         f, name = item
-        return httpx.post(f"{server}/plan", timeout=120, **_request(f, name))
+        for attempt in range(60):
+            r = httpx.post(f"{server}/plan", timeout=120, **_request(f, name))
+            if attempt == 0:
+                first.append(r.status_code)
+            if r.status_code != 503:
+                return r
+            assert r.headers["retry-after"] == "1" and "busy" in r.json()["detail"]
+            time.sleep(0.2)
+        raise AssertionError("no slot in 60 tries")
 
     with ThreadPoolExecutor(16) as pool:
         answers = list(pool.map(call, reqs))
+    assert set(first) <= {200, 503}
     assert [a.status_code for a in answers] == [200] * 16
     assert [a.json()["grasps"][0]["candidate"] for a in answers] == [f["candidate_index"] for f, _ in reqs]
 
@@ -227,3 +246,165 @@ def test_an_uncoded_server_refuses_coded_fields(server, planner, frames):
     req = _request(f, planner.catalogue.names[f["drug"]], today="2026-12-18")
     r = httpx.post(f"{server}/plan", timeout=60, **req)
     assert r.status_code == 422 and "for coded stock" in r.json()["detail"]
+
+
+def _rss_mb(pid: int) -> float:
+    status = Path(f"/proc/{pid}/status").read_text()
+    return int(next(line for line in status.splitlines() if line.startswith("VmRSS:")).split()[1]) / 1024
+
+
+@pytest.fixture(scope="module")
+def bombs() -> dict[str, bytes]:
+    from pharmapick.bench.serve import zero_png
+
+    return {"rgb": zero_png(20_000, 20_000), "depth": zero_png(20_000, 20_000, 16)}
+
+
+def test_a_png_bomb_is_refused_from_its_header_without_the_memory(server, planner, frames, bombs):
+    """The user's request: 20,000 x 20,000 zero PNGs (8-bit rgb, 16-bit depth; 1.2 MB) grew the server by 4.7 GB."""
+    f = frames[7]
+    name = planner.catalogue.names[f["drug"]]
+    before = _rss_mb(server.pid)
+    for part in ("rgb", "depth"):
+        bomb = _request(f, name, **{part: (f"{part}.png", bombs[part])})
+        with ThreadPoolExecutor(5) as pool:  # five at once
+            answers = list(pool.map(lambda b: httpx.post(f"{server}/plan", timeout=60, **b), [bomb] * 5))
+        assert {r.status_code for r in answers} <= {413, 503}
+        detail = next(r for r in answers if r.status_code == 413).json()["detail"]
+        assert detail == f"{part} is 20000 x 20000 = 400000000 pixels, over the limit of {16 * 256 * 256}"
+    both = _request(f, name, rgb=("rgb.png", bombs["rgb"]), depth=("depth.png", bombs["depth"]))
+    assert httpx.post(f"{server}/plan", timeout=60, **both).status_code == 413
+    assert _rss_mb(server.pid) - before < 200
+    assert httpx.post(f"{server}/plan", timeout=60, **_request(f, name)).status_code == 200
+
+
+def _mutations(f: dict, name: str, rng: np.random.Generator, bombs: dict[str, bytes]):
+    """Ways to spoil a good request, each alone enough for a 4xx: (label, function of (files, data))."""
+    import cv2
+
+    from pharmapick.bench.serve import zero_png
+    from pharmapick.deploy.frames import _png, encode_depth_png
+
+    rgb_png, depth_png = _png(f["rgb"]), encode_depth_png(f["depth"])
+    oversized = [zero_png(1025, 1024), zero_png(3000, 2000, 16), bombs["rgb"], bombs["depth"]]
+
+    def noise(n: int) -> bytes:
+        return rng.integers(0, 256, int(n), dtype=np.uint8).tobytes()
+
+    def cut(b: bytes) -> bytes:
+        return b[: int(rng.integers(0, len(b) - 1))]
+
+    def enc(ext: str, img: np.ndarray) -> bytes:
+        return cv2.imencode(ext, img)[1].tobytes()
+
+    cam = {"K": f["intrinsics"].tolist(), "T_world_cam": f["extrinsics"].tolist()}
+
+    def camera(**change):
+        return json.dumps({**cam, **change}, allow_nan=True)
+
+    part = lambda k: k if rng.random() < 0.5 else ("rgb" if k == "depth" else "depth")  # noqa: E731
+    lying = _npy(np.zeros((4, 4), np.float32))
+    lying = lying.replace(b"(4, 4)", b"(9999999, 9)")
+    out = [
+        ("random bytes", lambda fs, d: fs.__setitem__(part("rgb"), ("x.png", noise(rng.integers(0, 4000))))),
+        (
+            "png signature + noise",
+            lambda fs, d: fs.__setitem__(part("rgb"), ("x.png", b"\x89PNG\r\n\x1a\n" + noise(64))),
+        ),
+        ("jpeg soi + noise", lambda fs, d: fs.__setitem__(part("rgb"), ("x.jpg", b"\xff\xd8" + noise(200)))),
+        ("npy magic + noise", lambda fs, d: fs.__setitem__(part("rgb"), ("x.npy", b"\x93NUMPY\x01\x00" + noise(80)))),
+        ("truncated rgb png", lambda fs, d: fs.__setitem__("rgb", ("rgb.png", cut(rgb_png)))),
+        ("truncated depth png", lambda fs, d: fs.__setitem__("depth", ("d.png", cut(depth_png)))),
+        ("truncated rgb npy", lambda fs, d: fs.__setitem__("rgb", ("rgb.npy", cut(_npy(f["rgb"]))))),
+        ("lying npy header", lambda fs, d: fs.__setitem__(part("depth"), ("d.npy", lying))),
+        ("oversized", lambda fs, d: fs.__setitem__(part("rgb"), ("big.png", oversized[rng.integers(4)]))),
+        ("16-bit rgb", lambda fs, d: fs.__setitem__("rgb", ("rgb.png", enc(".png", f["rgb"].astype(np.uint16) * 257)))),
+        (
+            "4-channel rgb npy",
+            lambda fs, d: fs.__setitem__("rgb", ("rgb.npy", _npy(np.zeros((256, 256, 4), np.uint8)))),
+        ),
+        ("float rgb npy", lambda fs, d: fs.__setitem__("rgb", ("rgb.npy", _npy(f["rgb"].astype(np.float32))))),
+        ("8-bit depth", lambda fs, d: fs.__setitem__("depth", ("d.png", rgb_png))),
+        ("jpeg depth", lambda fs, d: fs.__setitem__("depth", ("d.jpg", enc(".jpg", f["rgb"])))),
+        ("small rgb", lambda fs, d: fs.__setitem__("rgb", ("rgb.png", _png(f["rgb"][::2, ::2])))),
+        ("small depth", lambda fs, d: fs.__setitem__("depth", ("d.npy", _npy(f["depth"][::2, ::2])))),
+        ("inf depth", lambda fs, d: fs.__setitem__("depth", ("d.npy", _npy(np.full_like(f["depth"], np.inf))))),
+        ("negative depth", lambda fs, d: fs.__setitem__("depth", ("d.npy", _npy(-f["depth"])))),
+        ("int depth npy", lambda fs, d: fs.__setitem__("depth", ("d.npy", _npy(f["depth"].astype(np.int32))))),
+        ("nan K", lambda fs, d: d.__setitem__("camera", camera(K=[[float("nan")] * 3] * 3))),
+        ("huge K", lambda fs, d: d.__setitem__("camera", camera(K=[[1e999, 0, 1], [0, 1, 1], [0, 0, 1]]))),
+        ("bigint K", lambda fs, d: d.__setitem__("camera", '{"K": [[1' + "0" * 5000 + "]]}")),
+        ("bigint float K", lambda fs, d: d.__setitem__("camera", camera(K=[[10**400, 0, 1], [0, 1, 1], [0, 0, 1]]))),
+        ("deep camera", lambda fs, d: d.__setitem__("camera", "[" * 100_000 + "]" * 100_000)),
+        ("camera not an object", lambda fs, d: d.__setitem__("camera", json.dumps([1, 2, 3]))),
+        ("camera garbage", lambda fs, d: d.__setitem__("camera", noise(50).decode("latin-1"))),
+        ("nan table", lambda fs, d: d.__setitem__("camera", camera(table_height=float("nan")))),
+        (
+            "bad depth_scale",
+            lambda fs, d: d.__setitem__("camera", camera(depth_scale=[0, -1, 1e999, "x"][rng.integers(4)])),
+        ),
+        ("T not rigid", lambda fs, d: d.__setitem__("camera", camera(T_world_cam=(np.eye(4) * 2).tolist()))),
+        ("unknown field", lambda fs, d: d.__setitem__(["topk", "x", "rgb_png"][rng.integers(3)], "3")),
+        ("unknown drug", lambda fs, d: d.__setitem__("drug", ["aspirin_9000", "", noise(8).hex()][rng.integers(3)])),
+        (
+            "bad top_k",
+            lambda fs, d: d.__setitem__("top_k", ["0", "-1", "100000", "x", "1.5", "9" * 40][rng.integers(6)]),
+        ),
+        ("coded field", lambda fs, d: d.__setitem__(["today", "manifest"][rng.integers(2)], "2")),
+        ("hires to uncoded", lambda fs, d: fs.__setitem__("hires", ("h.png", rgb_png))),
+    ]
+    for k in ("rgb", "depth"):
+        out.append((f"no {k}", lambda fs, d, k=k: fs.pop(k)))
+    for k in ("camera", "drug"):
+        out.append((f"no {k}", lambda fs, d, k=k: d.pop(k)))
+    return out
+
+
+def test_fuzz_600_malformed_requests_are_4xx_one_line_then_a_good_one_plans_right(server, planner, frames, bombs):
+    from pharmapick.deploy.frames import decode_depth, encode_depth_png
+
+    rng = np.random.default_rng(37)
+    f = frames[3]
+    name = planner.catalogue.names[f["drug"]]
+    mutations = _mutations(f, name, rng, bombs)
+    seen: dict[int, int] = {}
+    with httpx.Client(base_url=server, timeout=60) as client:
+        for i in range(600):
+            req = _request(f, name)
+            picked = [mutations[j] for j in rng.choice(len(mutations), size=int(rng.integers(1, 4)), replace=False)]
+            for _, spoil in picked:
+                spoil(req["files"], req["data"])
+            if i % 50 == 49:  # now and then the body is not even a form
+                r = client.post("/plan", content=noise_body(rng), headers={"content-type": _form_type(rng)})
+            else:
+                r = client.post("/plan", **req)
+            labels = [label for label, _ in picked]
+            assert 400 <= r.status_code < 500, (labels, r.status_code, r.text)
+            detail = r.json()["detail"]
+            assert isinstance(detail, str) and detail and "\n" not in detail, (labels, detail)
+            seen[r.status_code] = seen.get(r.status_code, 0) + 1
+        good = client.post("/plan", **_request(f, name))
+    assert set(seen) <= {400, 413, 422} and seen[422] > 400 and seen[413] > 5
+    assert good.status_code == 200, good.text
+    want = planner.plan(
+        f["rgb"],
+        decode_depth(encode_depth_png(f["depth"])),
+        f["intrinsics"],
+        f["extrinsics"],
+        name,
+        top_k=3,
+        table_height=float(f["table_height"][0]),
+    )
+    got = good.json()
+    assert [g["candidate"] for g in got["grasps"]] == [g.candidate for g in want.grasps]
+    np.testing.assert_allclose(got["grasps"][0]["pose"], want.grasps[0].pose, atol=1e-6)
+
+
+def noise_body(rng: np.random.Generator) -> bytes:
+    return rng.integers(0, 256, int(rng.integers(0, 3000)), dtype=np.uint8).tobytes()
+
+
+def _form_type(rng: np.random.Generator) -> str:
+    return ["multipart/form-data; boundary=xyz", "multipart/form-data", "application/json", "text/plain"][
+        rng.integers(4)
+    ]

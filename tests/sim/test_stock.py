@@ -119,3 +119,27 @@ def test_the_catalogue_command_shows_and_checks(capsys, tmp_path):
     assert err.endswith("drug 'a': GTIN '4000000000014' has check digit 4, expected 3") and "\n" not in err
     assert main(["check", str(tmp_path / "missing.yaml")]) == 1
     assert main(["show", "catalogue.split=nope"]) == 2
+
+
+def test_the_shipped_catalogue_file_checks_and_its_page_names_every_key(capsys):
+    """docs/examples/catalogue.yaml is a valid catalogue that uses every key, and docs/stock.md's table of keys is
+    exactly the keys an entry may have (:data:`DRUG_FIELDS`)."""
+    import re
+    from pathlib import Path
+
+    import yaml
+
+    from pharmapick.catalogue import main
+    from pharmapick.sim.catalogue import DRUG_FIELDS
+
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    example = docs / "examples" / "catalogue.yaml"
+    assert main(["check", str(example)]) == 0
+    assert capsys.readouterr().out.strip() == "ok: 2 drugs, 1 with a GTIN"
+    entries = yaml.safe_load(example.read_text())["catalogue"]
+    assert set().union(*entries) == set(DRUG_FIELDS)
+    catalogue = Catalogue.from_config(entries)
+    assert catalogue.drugs[1].lots[0].expiry == "2027-06-30" and catalogue.drugs[1].gtin == "4000000000013"
+    page = (docs / "stock.md").read_text()
+    section = page.split("### A catalogue file", 1)[1].split("\n#", 1)[0]
+    assert re.findall(r"^\| `(\w+)` \|", section, re.M) == list(DRUG_FIELDS)

@@ -1,10 +1,12 @@
-"""kill -9 at any moment is survivable: a run killed ten times (during checkpoint writes, right after MCAP chunk
-flushes, during evaluations and once at a fixed time) and re-run in the same directory each time ends complete and
-consistent."""
+"""kill -9 at any moment is survivable: a run on coded stock killed six times (during a checkpoint write, right after
+an MCAP chunk flush, during an evaluation, during the update that follows an audit append, during collection, and
+at a fixed time) and re-run in the same directory each time ends as the run that was never stopped: the same
+weights, series and audit, every attempt and record once, nothing torn."""
 
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -13,7 +15,8 @@ import time
 from pathlib import Path
 
 import pytest
-from train_helpers import ROOT, TINY
+import torch
+from train_helpers import ROOT, TINY, train_in_process
 
 from pharmapick.recording import read_log
 from pharmapick.training.checkpoint import load_checkpoint
@@ -23,6 +26,8 @@ ARGS = [
     *[a for a in TINY if not a.startswith(("trainer.total_attempts", "trainer.checkpoint_every"))],
     f"trainer.total_attempts={TOTAL}",
     "trainer.checkpoint_every=8",
+    # coded stock: every dispensed pack's serial goes into audit.jsonl (two packs of one SKU, the oracle detector)
+    *["catalogue=generated", "env=identical_pair", "detector=oracle"],
 ]
 
 
@@ -36,14 +41,21 @@ def _mcap_sizes(run_dir: Path) -> tuple[int, ...]:
     return tuple(p.stat().st_size for p in sorted(run_dir.glob("episodes*.mcap")))
 
 
+def _logged(run_dir: Path) -> set[int]:
+    """The steps of the batches logged so far (time/attempts_per_s is logged once per batch)."""
+    paths = list(run_dir.glob("logs/**/scalars/time/attempts_per_s.csv"))
+    return {int(r.split(",")[0]) for r in paths[0].read_text().split()} if paths else set()
+
+
+def _audit_size(run_dir: Path) -> int:
+    path = run_dir / "audit.jsonl"
+    return path.stat().st_size if path.exists() else 0
+
+
 def _evaluating(run_dir: Path, done: set[int]) -> bool:
     """An evaluation is under way: the batch that triggers one (every 16 attempts) has just been logged."""
-    paths = list(run_dir.glob("logs/**/scalars/time/attempts_per_s.csv"))
-    if not paths:
-        return False
-    rows = paths[0].read_text().split()
-    step = int(rows[-1].split(",")[0]) if rows else 0
-    return step % 16 == 0 and step not in done
+    step = max(_logged(run_dir), default=0)
+    return step > 0 and step % 16 == 0 and step not in done
 
 
 def _run_and_kill(run_dir: Path, moment: str, delay: float) -> bool:
@@ -51,9 +63,8 @@ def _run_and_kill(run_dir: Path, moment: str, delay: float) -> bool:
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     cmd = [sys.executable, str(ROOT / "train.py"), *ARGS, f"hydra.run.dir={run_dir}"]
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    start, sizes = time.monotonic(), _mcap_sizes(run_dir)
-    logged = list(run_dir.glob("logs/**/scalars/time/attempts_per_s.csv"))
-    evaluated = {int(r.split(",")[0]) for r in logged[0].read_text().split()} if logged else set()
+    start, sizes, audited = time.monotonic(), _mcap_sizes(run_dir), _audit_size(run_dir)
+    evaluated = _logged(run_dir)
     try:
         while proc.poll() is None:
             now = time.monotonic() - start
@@ -63,6 +74,12 @@ def _run_and_kill(run_dir: Path, moment: str, delay: float) -> bool:
                 time.sleep(0.02)  # inside the evaluation of 2 episodes that follows the batch's log
                 break
             if moment == "mcap_flush" and _mcap_sizes(run_dir) != sizes and now > 1.0:
+                break
+            if moment == "update" and _audit_size(run_dir) != audited:
+                time.sleep(0.01)  # a batch's audit is appended as it is counted, then the updates on it run
+                break
+            if moment == "collection" and _logged(run_dir) - evaluated:
+                time.sleep(0.05)  # a batch past the last run's was logged: the next one is being collected
                 break
             if moment == "time" and now >= delay:
                 break
@@ -78,13 +95,18 @@ def _run_and_kill(run_dir: Path, moment: str, delay: float) -> bool:
             proc.wait()
 
 
+def _csv(run_dir: Path, name: str) -> list[list[str]]:
+    (path,) = run_dir.glob(f"logs/**/scalars/{name}.csv")
+    with open(path) as f:
+        return list(csv.reader(f))
+
+
 @pytest.mark.slow
-def test_ten_kills_and_resumes_end_in_a_complete_consistent_run(tmp_path):
-    run_dir = tmp_path / "run"
-    moments = [("checkpoint", 0), ("mcap_flush", 0), ("evaluation", 0)] * 3 + [("time", 6.0)]
-    killed = [m for m, d in moments if _run_and_kill(run_dir, m, d)]
-    assert len(killed) >= 8, killed  # the run must not outpace the killer
-    assert {"checkpoint", "mcap_flush", "evaluation"} <= set(killed)
+def test_six_kills_and_resumes_end_as_the_run_never_stopped(tmp_path):
+    run_dir, straight = tmp_path / "run", tmp_path / "straight"
+    moments = ["checkpoint", "mcap_flush", "evaluation", "update", "collection", "time"]
+    killed = [m for m in moments if _run_and_kill(run_dir, m, 9.0)]
+    assert killed == moments, killed  # the run must not outpace the killer
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     cmd = [sys.executable, str(ROOT / "train.py"), *ARGS, f"hydra.run.dir={run_dir}"]
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
@@ -104,7 +126,20 @@ def test_ten_kills_and_resumes_end_in_a_complete_consistent_run(tmp_path):
     evals = sorted((e.step, e.episode) for e in run.episodes if e.phase == "eval")
     assert evals == [(s, i) for s in range(16, TOTAL + 1, 16) for i in range(2)]
     assert sorted(m["step"] for m in run.metrics) == list(range(16, TOTAL + 1, 16))
-    for name, every in (("train/success_rate", 8), ("eval/success_rate", 16)):  # the CSV series, each step once
-        (path,) = run_dir.glob(f"logs/**/scalars/{name}.csv")
-        with open(path) as f:
-            assert [int(float(r[0])) for r in csv.reader(f)] == list(range(every, TOTAL + 1, every)), name
+    # ... and it is the run that was never stopped: the same weights, series, attempts and audit
+    train_in_process(straight, ARGS)
+    ref, _, _ = load_checkpoint(straight)
+    for k, v in ref["agent"]["loss"].items():
+        if torch.is_tensor(v):
+            assert torch.equal(v, state["agent"]["loss"][k]), k
+    for name in ("train/success_rate", "train/sigma", "eval/success_rate"):
+        assert _csv(run_dir, name) == _csv(straight, name), name
+    outcomes = [
+        sorted((e.episode, e.outcome["reason"]) for e in read_log(d).episodes if e.phase == "train")
+        for d in (run_dir, straight)
+    ]
+    assert outcomes[0] == outcomes[1]
+    audit = (run_dir / "audit.jsonl").read_text()
+    assert audit.endswith("\n") and audit == (straight / "audit.jsonl").read_text()  # no torn or repeated record
+    records = [json.loads(line) for line in audit.splitlines()]
+    assert records and len({r["serial"] for r in records}) == len(records)  # no serial dispensed twice

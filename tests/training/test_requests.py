@@ -35,3 +35,17 @@ def test_a_request_ends_unfulfilled_after_its_last_attempt_a_wrong_pack_or_a_new
 def test_one_attempt_per_request_is_one_request_per_attempt():
     t = _tally([(0, True, "success"), (0, False, "tilted"), (0, True, "success")], max_motions=1)
     assert (t.requests, t.fulfilled, t.open) == (3, 2, 0)
+
+
+def test_robot_seconds_are_every_attempt_s_motion_over_the_fulfilled_requests():
+    """A failed attempt's motion is part of what its request cost; a request with no motion costs none."""
+    tally = RequestTally(3)
+    for motion, success, reason, seconds in [
+        (0, False, "tilted", 0.8),
+        (1, True, "success", 1.2),
+        (0, False, "target_occluded", 0.0),
+        (0, True, "success", 1.0),
+    ]:
+        tally.add(motion, success, reason, seconds)
+    assert tally.robot_s == pytest.approx(3.0)
+    assert tally.metrics()["eval/robot_s_per_fulfilled"] == pytest.approx(1.5)

@@ -139,10 +139,6 @@ def test_a_tote_picked_down_across_a_resume_goes_on_exactly(tmp_path, tiny):
 
 
 @pytest.mark.slow
-@pytest.mark.skip(
-    reason="known miss (issue 36 note, 2026-12-24): with two collection worker processes the resumed run's totes "
-    "diverge (final order states differ in the request's motion); one worker resumes exactly"
-)
 def test_two_workers_pick_their_totes_down_across_a_resume_exactly(tmp_path, tiny):
     """Each of two collection worker processes goes on with its own tote after a resume (its scene is the last
     attempt of its rows of the worker-major batch): the same series and weights as the run without a stop."""

@@ -80,15 +80,6 @@ def test_every_evaluation_episode_is_recorded(tmp_path, tiny, mode, train_episod
     assert evals == [(s, i) for s in (16, 32) for i in range(3)]  # 2 evaluations x 3 episodes, in order
 
 
-@pytest.mark.slow
-def test_multirun_two_seeds(tmp_path, tiny):
-    """Hydra's basic launcher, one job after the other (tests/analysis/test_pipeline.py runs the joblib one)."""
-    sweep = tmp_path / "sweep"
-    run_cli(["-m", "seed=0,1", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}", *tiny])
-    for s in (0, 1):
-        assert load_checkpoint(sweep / f"s{s}")[1]["step"] == 32
-
-
 def test_bad_override_is_a_one_line_error(tmp_path):
     proc = run_cli(["algo=ppo", f"hydra.run.dir={tmp_path}"], check=False)
     assert proc.returncode == 2

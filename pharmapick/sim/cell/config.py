@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from pharmapick.sim.faults import FaultsConfig
 from pharmapick.sim.randomization import RandomizationConfig
 from pharmapick.validation import setting
 
@@ -48,6 +49,8 @@ class CellConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     """Domain randomization of the cell and what perception is told of the camera (group ``randomization``: none |
     standard | shifted)."""
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
+    """Faults in the cell, drawn per attempt (group ``faults``: none | standard; :mod:`pharmapick.sim.faults`)."""
     codes: Any = setting("auto", choices=CODES_MODES)
     """Each pack carries its GS1 DataMatrix (GTIN, expiry, batch, serial) on its top and bottom faces: auto (on when
     every drug of the catalogue has a GTIN and lots, ``catalogue=generated``), true or false."""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-STREAMS = {"interlock": 1, "randomization": 2, "stock": 3, "code_sensor": 4, "request": 5}
+STREAMS = {"interlock": 1, "randomization": 2, "stock": 3, "code_sensor": 4, "request": 5, "faults": 6}
 """Per-episode random streams besides the scene's (see :meth:`EpisodeSeeds.episode_generator`)."""
 CELL_KEY = 0xCE11
 """The per-seed cell streams are ``[seed, CELL_KEY, k]``: a scene's is ``[seed, episode]`` and an episode's streams

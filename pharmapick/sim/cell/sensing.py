@@ -13,13 +13,16 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import cv2
+import mujoco
 import numpy as np
 
 from pharmapick.sim.calibration import Calibration, CalibrationRig, Method, rotation_error_deg
-from pharmapick.sim.camera import OverheadCamera, geometric_segmentation, surface_height
+from pharmapick.sim.camera import _MJ_TO_CV, OverheadCamera, geometric_segmentation, surface_height
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
 from pharmapick.sim.cell.seeds import EpisodeSeeds
+from pharmapick.sim.faults import FRAME_RETAKES, KNOCK_DETECT_DEG, FaultLog, frame_problem, table_tilt_deg
+from pharmapick.sim.randomization import rotvec_quat
 
 TOP_FACE_TOL_M = 0.004
 """A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
@@ -70,6 +73,22 @@ class Sensing:
         self._capture: dict | None = None
         self._capture_settle = -1
         self._faces: dict[int, np.ndarray] = {}
+        self.faults = FaultLog()
+        """This attempt's faults (the task's): the frames' faults are drawn there, what the camera checks noticed
+        is written there."""
+        self.frame_verdict = ""
+        """What was wrong with the last picture after every retake (a frame fault's or ``camera_knocked``'s reason:
+        the attempt is not made), empty when the picture is good."""
+        self._frame_id = 0  # the camera's frame counter
+        self._last_frame: dict | None = None  # the last frame the camera handed over
+        self._last_id = 0  # the frame number of the last frame the cell accepted
+        self.knock: np.ndarray | None = None
+        """The camera's knock as it stands (a quaternion in the camera's frame; None: never knocked): the simulator's
+        state of the physical camera (what renders), never read by the cell's checks."""
+        self._unknocked: np.ndarray | None = None  # the camera's orientation without the knock
+        self._written: np.ndarray | None = None  # the knocked orientation written into the model
+        self.recalibration: Calibration | None = None
+        """The calibration the cell made after it noticed its camera moved (this seed's cell; None: none)."""
 
     def renderer(self) -> OverheadCamera:
         """The overhead camera's renderer (made now if not yet)."""
@@ -109,12 +128,103 @@ class Sensing:
         if rz is not None and draw is not None:
             out["rgb"], out["depth"] = rz.sense(rgb, depth, draw)
         out["intrinsics"], out["extrinsics"] = self.told_camera(K, T)
+        out = self._checked(out)
         told = out["extrinsics"]
         self.told_error = (
             float(np.linalg.norm(told[:3, 3] - T[:3, 3]) * 1000.0),
             rotation_error_deg(told[:3, :3], T[:3, :3]),
         )
         return out
+
+    # ----------------------------------------------------------------------------------------- faults
+    def new_attempt(self, faults: FaultLog) -> None:
+        """Take the next attempt's faults; a knock drawn for it turns the camera now (and it stays turned)."""
+        self.faults, self.frame_verdict = faults, ""
+        m, cam = self.model.m, self._cam_id()
+        if self._written is not None and np.array_equal(m.cam_quat[cam], self._written):
+            m.cam_quat[cam] = self._unknocked  # nobody re-mounted it since: take the knock off to re-apply it
+        self._unknocked, self._written = m.cam_quat[cam].copy(), None
+        if faults.draw.knock is not None:
+            q = rotvec_quat(faults.draw.knock)
+            if self.knock is not None:
+                mujoco.mju_mulQuat(q, self.knock, q.copy())
+            self.knock = q
+            faults.injected.add("camera_knocked")
+        if self.knock is not None:
+            q = np.zeros(4)
+            mujoco.mju_mulQuat(q, self._unknocked, self.knock)
+            m.cam_quat[cam] = q
+            self._written = q.copy()
+            mujoco.mj_forward(m, self.model.d)
+
+    def new_cell(self) -> None:
+        """A new seed is another cell: its camera was never knocked, nor recalibrated."""
+        m, cam = self.model.m, self._cam_id()
+        if self._written is not None and np.array_equal(m.cam_quat[cam], self._written):
+            m.cam_quat[cam] = self._unknocked
+        self.knock = self._written = self.recalibration = None
+
+    def _cam_id(self) -> int:
+        return mujoco.mj_name2id(self.model.m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
+
+    def _deliver(self, good: dict) -> dict | None:
+        """The frame the camera hands over: ``good``, or what this attempt's next frame fault makes of it."""
+        kind = self.faults.draw.frames.pop(0) if self.faults.draw.frames else ""
+        if kind:
+            self.faults.injected.add(kind)
+        if kind == "frame_dropped":
+            return None
+        if kind == "frame_frozen":
+            return self._last_frame
+        self._frame_id += 1
+        frame = dict(good, frame_id=self._frame_id)
+        if kind == "depth_dropout":
+            depth = frame["depth"].copy()
+            lo, hi = self.faults.draw.depth_rows
+            depth[int(lo * depth.shape[0]) : int(np.ceil(hi * depth.shape[0]))] = 0.0
+            frame["depth"] = depth
+        self._last_frame = frame
+        return frame
+
+    def _checked(self, good: dict) -> dict:
+        """The picture the cell accepts: each frame checked (:func:`~pharmapick.sim.faults.frame_problem`), retaken
+        up to :data:`~pharmapick.sim.faults.FRAME_RETAKES` times (the scene is still: a retake renders what the first
+        take did), and its table plane checked against the calibration (:meth:`_check_camera`). A picture still bad
+        sets :attr:`frame_verdict` (the attempt is not made) and is handed on as it came (a dropped one all zeros)."""
+        if not self.cfg.faults.active:  # no faults modelled: the cell of before, no checks
+            frame = self._deliver(good)
+            self._last_id = int(frame["frame_id"])
+            return frame
+        problem = ""
+        for _ in range(1 + FRAME_RETAKES):
+            frame = self._deliver(good)
+            problem = frame_problem(frame, self._last_id)
+            if problem:
+                self.faults.detected.add(problem)
+                continue
+            self._last_id = int(frame["frame_id"])
+            return self._check_camera(frame)
+        self.frame_verdict = problem
+        if frame is None:
+            frame = dict(good, rgb=np.zeros_like(good["rgb"]), depth=np.zeros_like(good["depth"]), frame_id=-1)
+        return dict(frame)
+
+    def _check_camera(self, frame: dict) -> dict:
+        """The table plane fitted through the told camera; tilted by more than
+        :data:`~pharmapick.sim.faults.KNOCK_DETECT_DEG`, the camera moved: recalibrate (the ChArUco rig, the camera as
+        it is now) and tell perception the new calibration. A failed recalibration sets :attr:`frame_verdict`."""
+        tilt = table_tilt_deg(frame["depth"], frame["intrinsics"], frame["extrinsics"], self.pick.table.top_z)
+        if tilt <= KNOCK_DETECT_DEG:
+            return frame
+        self.faults.detected.add("camera_knocked")
+        try:
+            self.recalibration = self.estimate_calibration(self.calibration_method, recalibrate=True)
+        except RuntimeError:
+            self.frame_verdict = "camera_knocked"
+            return frame
+        K, T = frame["true_intrinsics"], frame["true_extrinsics"]
+        frame["intrinsics"], frame["extrinsics"] = self.told_camera(K, T)
+        return frame
 
     def told_camera(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The camera (K, T_world_cam) perception is told: the true one (``calibration: truth``), this cell's
@@ -127,8 +237,16 @@ class Sensing:
         return K, T
 
     def _calibrated(self, K: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.recalibration is not None:  # the cell's calibration since its camera moved
+            self.calibration = self.recalibration
+            return self.recalibration.intrinsics_for(self.width, self.height), self.recalibration.T_world_cam.copy()
         mode = self.cfg.randomization.calibration
         if mode == "truth":
+            if self.knock is not None:  # the camera as it was: what the cell still believes
+                Rk = np.zeros(9)
+                mujoco.mju_quat2Mat(Rk, self.knock)
+                T = T.copy()
+                T[:3, :3] = T[:3, :3] @ _MJ_TO_CV.T @ Rk.reshape(3, 3).T @ _MJ_TO_CV
             return K, T
         seed = self.seeds.base_seed
         key = seed if mode == "estimate" else mode
@@ -159,11 +277,12 @@ class Sensing:
         """This cell's ChArUco calibration, the board in the cell's fixture, through the camera's noise."""
         return self.estimate_calibration(self.calibration_method)
 
-    def estimate_calibration(self, method: Method | None = None) -> Calibration:
+    def estimate_calibration(self, method: Method | None = None, recalibrate: bool = False) -> Calibration:
         """This cell's ChArUco calibration estimated now, uncached (what ``calibration: estimate`` runs once at the
         cell's first picture): the board in the cell's fixture, through the camera's noise, the rig's views scaled
         to the camera's design height (``camera_above_table``). ``method``: other levers
-        (:class:`~pharmapick.sim.calibration.Method`; ``python -m pharmapick.bench calibration`` compares them)."""
+        (:class:`~pharmapick.sim.calibration.Method`; ``python -m pharmapick.bench calibration`` compares them);
+        ``recalibrate``: the camera as it is now, knocked (else as it was installed)."""
         method = method if method is not None else Method()
         rig = self._rigs.get(method)
         if rig is None:
@@ -177,7 +296,9 @@ class Sensing:
             rng = self.seeds.cell_generator("calibration_sensor")
             draw = replace(draw, exposure=1.0, white_balance=np.ones(3))
             sensor = lambda rgb: rz.sense_rgb(rgb, draw, rng)  # noqa: E731
-        return rig.calibrate(self.model.m, rz, cell, fixture, sensor)
+        knock = self.knock if recalibrate else None
+        mount = None if rz is not None and rz.remembered else self._unknocked if self._written is not None else None
+        return rig.calibrate(self.model.m, rz, cell, fixture, sensor, knock=knock, mount_quat=mount)
 
     def target_occluded(self) -> bool:
         """True when, in the last picture, no box of the requested drug shows a spot of its top face where the
