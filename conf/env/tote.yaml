@@ -18,5 +18,6 @@ scene:
   target: random
   order_size: 12  # requests per tote: the tote persists across them (a work order), dispensed packs leave
   motions_per_request: 3  # a request not served is tried again on what its attempt left, up to 3 attempts
+  move_aside: true  # a request whose packs are all covered: the cell first moves a covering pack to a free spot
   contact_radius: 0.06  # physics near the cup only (bench physics --contact-radius: outcomes unchanged)
 camera_above_table: 1.05

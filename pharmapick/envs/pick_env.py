@@ -27,8 +27,10 @@ and ``serial``, whether it had ``expired`` and the ``fefo`` verdict
 ground truth, for metrics). A picture the cell rejects (a frame fault past its retakes) ends the step with the
 fault's reason before any motion. A requested drug with no graspable visible top
 face (:meth:`~pharmapick.sim.cell.sensing.Sensing.target_occluded`) ends the step as ``target_occluded`` before any
-motion, and one perception found no candidate for as ``perception_failed``. The episode then terminates; the
-terminal observation repeats the pre-grasp picture (nothing reads it when T = 1) unless ``render_terminal=True``.
+motion (with ``scene.move_aside`` and a motion left, the cell moves a covering pack aside instead: ``moved_aside``,
+the policy's action unused), and one perception found no candidate for as ``perception_failed``. The episode then
+terminates; the terminal observation repeats the pre-grasp picture (nothing reads it when T = 1) unless
+``render_terminal=True``.
 """
 
 from __future__ import annotations
@@ -227,8 +229,10 @@ class PharmacyPickEnv(EnvBase):
             out = {"success": False, "reason": task.sensing.frame_verdict, "mispick": False, "pose": pose.tolist()}
             task.faults.failed = out["reason"]
         elif not pickable:
-            # Nothing of the requested drug the cup can seal on is in view: no motion, not a grasp failure.
-            out = {"success": False, "reason": "target_occluded", "mispick": False, "pose": pose.tolist()}
+            # Nothing of the requested drug the cup can seal on is in view: the cell moves a covering pack aside
+            # where it may (the request's next motion picks), else no motion, not a grasp failure.
+            out = task.move_aside() or {"success": False, "reason": "target_occluded", "pose": pose.tolist()}
+            out["mispick"] = False
         elif perceived is not None and not bool(perceived.all()):
             # Perception found no candidate for the requested drug (or, reading codes, none unexpired): nothing
             # sensible to grasp, a failed episode with perception's reason.

@@ -212,6 +212,15 @@ def surface_height(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) ->
     return depth * up + np.float32(T_world_cam[2, 3])
 
 
+def world_points(
+    depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, vs: np.ndarray, us: np.ndarray
+) -> np.ndarray:
+    """World points (m) the pixels (``vs``, ``us``) see, [len(vs), 3]."""
+    H, W = depth.shape
+    cam = _pixel_rays(K, H, W)[vs, us] * depth[vs, us, None]
+    return cam @ T_world_cam[:3, :3].T.astype(np.float32) + T_world_cam[:3, 3].astype(np.float32)
+
+
 def geometric_segmentation(
     depth: np.ndarray,
     K: np.ndarray,

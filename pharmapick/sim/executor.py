@@ -246,6 +246,41 @@ class GraspExecutor:
         """Lower what the cup holds back to where it was picked, release it and move clear."""
         raise NotImplementedError
 
+    can_carry = False
+    """The robot can carry a held pack across the tote (:meth:`_carry`): the cell may move packs aside."""
+
+    def _carry(self, place: np.ndarray, slot: int) -> None:
+        """Carry the held pack ``slot`` clear of every other pack to ``place`` (x, y, yaw of the pack on the floor)
+        and set it down there, the suction still on."""
+        raise NotImplementedError
+
+    def relocate(self, grasp: np.ndarray, place: np.ndarray) -> GraspOutcome:
+        """The cell's own move of a pack aside (:mod:`~pharmapick.sim.cell.clearing`): lift the pack under ``grasp``
+        (x, y, z, yaw), carry it to ``place`` (x, y, yaw on the tote's floor), let go. Nothing is dispensed or
+        judged; the outcome's reason is ``moved_aside`` and its ``lifted_slot`` the pack carried (-1: the cup came
+        away with nothing). The attempt's faults do not apply to it (they are drawn for the pick)."""
+        t0 = self.d.time
+        self.cup.start_attempt()
+        radius = self.env.scene.contact_radius
+        held = self.env.cell_model.hold_far(grasp[:2], radius) if radius > 0 else []
+        slot, reason = -1, "moved_aside"
+        try:
+            self._attempt(grasp)
+            _, sealed = self.cup.seal()
+            hit = np.flatnonzero(self.env.pick.box_body == sealed)
+            if hit.size:
+                slot = int(hit[0])
+                self._carry(place, slot)
+            self.release()
+            self.check_stable()
+        except PhysicsUnstable:
+            self.env.recover_physics()
+            slot, reason = -1, "unstable_physics"
+        finally:
+            if held:
+                self.env.cell_model.release_held(held)
+        return GraspOutcome(False, reason, lifted_slot=slot, pose=grasp.tolist(), sim_time=float(self.d.time - t0))
+
     def weigh(self) -> float:
         """Hold still until the load cell settles, then the held weight (N) averaged over the reading window."""
         held, readings = 0.0, []

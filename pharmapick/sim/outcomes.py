@@ -51,6 +51,7 @@ REASONS = (
     "expired_rejected",
     "code_unread",
     *FAULT_REASONS,
+    "moved_aside",
 )
 """Outcome reasons, in code order (new ones are appended: a code keeps its meaning in older logs).
 
@@ -62,7 +63,10 @@ attempted; ``perception_failed``: perception found no candidate for it. With pri
 ``expired_rejected``: the only packs of the requested drug read, or the lifted one as the interlock's scanner read
 it, are expired (put back: an expired pack is never dispensed); ``code_unread``: no pack's code read as the
 requested drug, so nothing was attempted (a code is never guessed). The faults' reasons
-(:data:`~pharmapick.sim.faults.FAULT_REASONS`) close the tuple: a fault ended the attempt (nothing dispensed)."""
+(:data:`~pharmapick.sim.faults.FAULT_REASONS`) follow: a fault ended the attempt (nothing dispensed).
+``moved_aside``: every pack of the requested drug was covered or leaned past the seal, and the cell moved a pack
+lying on one (or holding it up) to a free spot of the tote (:mod:`~pharmapick.sim.cell.clearing`); the request's
+next motion picks from what that left (``scene.move_aside``)."""
 MISPICK_REASONS = ("wrong_drug", "mispick_caught")
 """The reasons of an attempt that lifted a wrong pack (``GraspOutcome.mispick``): dispensed, caught."""
 REASON_CODE = {r: i for i, r in enumerate(REASONS)}

@@ -68,6 +68,11 @@ class SceneConfig:
     (motions) in all: the same SKU, the same pack while it is there and uncovered. An attempt that dispensed a wrong
     pack, or found nothing to attempt, ends its request (:data:`~pharmapick.sim.outcomes.FINAL_REASONS`). 1: one
     attempt per request."""
+    move_aside: bool = False
+    """When every pack of the requested drug is covered (or leans past what the cup seals on) and the request has a
+    motion left, the cell moves a pack lying on one (or holding it up) to a free spot of the tote first
+    (:mod:`~pharmapick.sim.cell.clearing`, outcome ``moved_aside``), and the next motion picks; False: the request
+    ends ``target_occluded``."""
     order_size: int = setting(1, ge=1)
     """Requests served from one set-up of the scene (a work order against one tote): the packs persist across this
     many episodes, a dispensed pack leaves, the rest stays where it fell and settles, and the next request goes to
@@ -123,6 +128,7 @@ SCENES: dict[str, SceneConfig] = {
         y_range=(0.0, 0.0),
         order_size=12,
         motions_per_request=3,
+        move_aside=True,
         contact_radius=0.06,
     ),
 }

@@ -22,6 +22,7 @@ import numpy as np
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 
 from pharmapick.sim.catalogue import Catalogue
+from pharmapick.sim.cell.clearing import plan_clearing
 from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
@@ -327,6 +328,19 @@ class PharmacyPick(ManipulationEnv):
     def execute_grasp(self, pose) -> dict:
         """Run one grasp attempt at world pose (x, y, z, yaw); returns the outcome (see GraspOutcome)."""
         return asdict(self.executor.execute(np.asarray(pose, dtype=float)))
+
+    def move_aside(self) -> dict | None:
+        """Where every pack of the requested drug is covered and the request has a motion left
+        (``scene.move_aside``): the cell moves a pack off (or from under) one to a free spot of the tote
+        (:func:`~pharmapick.sim.cell.clearing.plan_clearing`) and returns that motion's outcome; None when it may
+        not or nothing can be moved (the request ends ``target_occluded``)."""
+        o = self.placement.order
+        if not (self.scene.move_aside and self.executor.can_carry and o.motion + 1 < self.scene.motions_per_request):
+            return None
+        plan = plan_clearing(self, self.sensing.grasp_on_face)
+        if plan is None:
+            return None
+        return asdict(self.executor.relocate(plan.grasp, plan.place))
 
     def reward(self, action=None):
         """Sparse task reward for robosuite's low-level `step`: 1 while the requested box is held up."""

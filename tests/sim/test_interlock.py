@@ -1,6 +1,7 @@
 """The mis-pick interlock: a wrong pack lifted is weighed (and, where weight cannot tell, its code read) and put back;
 with the interlock off it is dispensed. A requested pack that is covered ends the episode before any motion."""
 
+import mujoco
 import numpy as np
 import pytest
 import robosuite
@@ -168,6 +169,36 @@ def test_a_partly_covered_target_with_room_for_the_cup_is_attempted():
         _cover(env, target, 1 - target)  # the small eye drops on the big kit: most of the kit's top still shows
         env.sensing.capture()
         assert not env.sensing.target_occluded()
+    finally:
+        env.close()
+
+
+def _lean(task, slot: int, degrees: float) -> None:
+    """Tilt slot's pack ``degrees`` about its short axis, its lower edge on the table (held there, not settled)."""
+    d, pick = task.mj_data, task.pick
+    a = task.cell_model.box_qpos[slot]
+    hx, _, hz = pick.slot_size[slot] / 2
+    t = np.radians(degrees)
+    d.qpos[a + 2] = task.table_z + hx * np.sin(t) + hz * np.cos(t) + 0.001
+    d.qpos[a + 3 : a + 7] = (np.cos(t / 2), 0.0, np.sin(t / 2), 0.0)
+    mujoco.mj_forward(task.mj_model, d)
+    task.sensing.capture()
+
+
+def test_an_inclined_top_face_the_cup_seals_on_is_pickable_and_a_pack_on_its_edge_is_not():
+    # A pack resting on a neighbour's edge shows its whole top face, inclined: judged on the face's plane (not on a
+    # band below its highest corner, which left a 12 mm sliver of a 20-degree kit and called it covered).
+    scene = {"name": "lean", "n_boxes": 1, "drugs": ["insulin_pen_kit"], "target": "first"}
+    env = robosuite.make("PharmacyPick", robots="Gantry", scene=scene, seed=0)
+    try:
+        env.reset()
+        slot = env.target_slot
+        for degrees, pickable in ((0.0, True), (20.0, True), (40.0, False)):
+            _lean(env, slot, degrees)
+            assert env.sensing.pickable_slots() == ([slot] if pickable else []), degrees
+            face = env.sensing._faces.get(slot)
+            seen = 0 if face is None else int(face.sum())
+            assert (seen > 200) == pickable, (degrees, seen)  # the whole face, or none
     finally:
         env.close()
 

@@ -17,15 +17,17 @@ import mujoco
 import numpy as np
 
 from pharmapick.sim.calibration import Calibration, CalibrationRig, Method, rotation_error_deg
-from pharmapick.sim.camera import _MJ_TO_CV, OverheadCamera, geometric_segmentation, surface_height
+from pharmapick.sim.camera import _MJ_TO_CV, OverheadCamera, geometric_segmentation, world_points
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
 from pharmapick.sim.cell.seeds import EpisodeSeeds
 from pharmapick.sim.faults import FRAME_RETAKES, KNOCK_DETECT_DEG, FaultLog, frame_problem, table_tilt_deg
 from pharmapick.sim.randomization import rotvec_quat
+from pharmapick.sim.suction import SuctionCup
 
 TOP_FACE_TOL_M = 0.004
-"""A pixel shows a box's top face when it lies within this of the box's highest point (m)."""
+"""A pixel shows a box's top face when the point it sees lies within this of the face's plane (m): the box face
+that looks most upward, level or inclined (a pack resting on a neighbour's edge)."""
 CODE_WINDOW_MAX = 1024
 """The largest code-camera window one read renders (pixels per side)."""
 _LOG = logging.getLogger("pharmapick.calibration")
@@ -304,8 +306,9 @@ class Sensing:
         """True when, in the last picture, no box of the requested drug shows a spot of its top face where the
         cup's five pads all land (the requested pack is covered, or only a sliver or a side of it shows).
 
-        Judged from the rendered (or geometric) segmentation and the true box tops, so every detector gets the same
-        verdict; a spot fits when the top-face pixels around it reach the cup's pad circle in every direction.
+        Judged from the rendered (or geometric) segmentation and the true box poses (each top face on its plane,
+        :meth:`_top_face`), so every detector gets the same verdict; a spot fits when the top-face pixels around it
+        reach the cup's pad circle in every direction.
         """
         return not self.pickable_slots(first=True)
 
@@ -314,33 +317,77 @@ class Sensing:
         all land (``first``: stop at the first one). See :meth:`target_occluded`."""
         cap = self.last_capture
         cap = cap if cap is not None else self.capture()
-        depth, K, T = cap["depth"], cap["intrinsics"], cap["extrinsics"]
-        seg = cap["segmentation"]
         targets = np.flatnonzero(np.array(self.pick.slot_drugs) == self.pick.target_drug)
-        height = surface_height(depth, K, T)
-        tops = self.model.box_tops()
-        pads = self._pad_span()
         found = []
         self._faces = {}  # the requested drug's visible top faces in this picture (FEFO's code visibility)
         for slot in targets:
-            if self.segmentation == "none":
-                face = self._segmented_face(slot, depth, K, T)
-            else:
-                face = seg == slot + 1
-            face &= height > tops[slot] - TOP_FACE_TOL_M
-            if not face.any():
+            face, fits, _ = self._face_spot(int(slot), cap)
+            if face is None:
                 continue
             self._faces[int(slot)] = face
-            vs, us = np.nonzero(face)
-            v0, v1, u0, u1 = vs.min(), vs.max() + 1, us.min(), us.max() + 1
-            patch = np.pad(face[v0:v1, u0:u1].astype(np.uint8), 1)  # a border so the image edge counts as an edge
-            inside = float(cv2.distanceTransform(patch, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).max())
-            z = float(np.median(depth[face]))
-            if inside >= pads * K[0, 0] / z:
+            if fits:
                 found.append(int(slot))
                 if first:
                     break
         return found
+
+    def grasp_on_face(self, slot: int) -> np.ndarray | None:
+        """The cup's pose (x, y, z, yaw) on pack ``slot``'s visible top face in the last picture, where its pads all
+        land nearest the face's centroid; None where the face does not take the cup (covered, too small, leaning
+        past the seal). Judged as :meth:`pickable_slots` judges (the clean depth and the true poses): the cell's own
+        move of a covering pack (:mod:`~pharmapick.sim.cell.clearing`), not a policy's grasp."""
+        cap = self.last_capture if self.last_capture is not None else self.capture()
+        face, fits, spot = self._face_spot(int(slot), cap)
+        if not fits:
+            return None
+        v, u = spot
+        point = world_points(cap["depth"], cap["intrinsics"], cap["extrinsics"], np.array([v]), np.array([u]))[0]
+        yaw = float(self.model.box_yaws()[slot])
+        return np.array([point[0], point[1], point[2], yaw])
+
+    def _face_spot(self, slot: int, cap: dict) -> tuple[np.ndarray | None, bool, tuple[int, int]]:
+        """Slot's visible top face in picture ``cap`` ([H, W] bool, None: none shows), whether the cup's pads all
+        land on it somewhere, and the pixel (v, u) where they land nearest the face's centroid."""
+        depth, K, T = cap["depth"], cap["intrinsics"], cap["extrinsics"]
+        if self.segmentation == "none":
+            face = self._segmented_face(slot, depth, K, T)
+        else:
+            face = cap["segmentation"] == slot + 1
+        face = self._top_face(slot, face, depth, K, T)
+        if not face.any():
+            return None, False, (-1, -1)
+        vs, us = np.nonzero(face)
+        v0, v1, u0, u1 = vs.min(), vs.max() + 1, us.min(), us.max() + 1
+        patch = np.pad(face[v0:v1, u0:u1].astype(np.uint8), 1)  # a border so the image edge counts as an edge
+        inside = cv2.distanceTransform(patch, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        need = self._pad_span() * K[0, 0] / float(np.median(depth[face]))
+        fits = float(inside.max()) >= need
+        # Where the pads land, the spot nearest the face's centroid (a pack's mass lies under it); else the deepest.
+        cv, cu = np.nonzero(inside >= need) if fits else np.unravel_index([int(np.argmax(inside))], inside.shape)
+        k = int(np.argmin((cv - vs.mean() + v0 - 1) ** 2 + (cu - us.mean() + u0 - 1) ** 2))
+        pv, pu = cv[k], cu[k]
+        return face, fits, (int(pv) - 1 + int(v0), int(pu) - 1 + int(u0))
+
+    def _top_face(self, slot: int, seen: np.ndarray, depth: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """The pixels of ``seen`` ([H, W] bool: where slot's pack is what the camera sees) on its top face: the box
+        face that looks most upward, judged on its plane, so a pack lying inclined on a neighbour's edge shows its
+        whole face and not the sliver near its highest corner. None when that face leans more than the cup can
+        seal on (:attr:`SuctionCup.seal_normal <pharmapick.sim.suction.SuctionCup.seal_normal>`: a pack on its
+        edge)."""
+        d, m = self.model.d, self.model.m
+        body = self.pick.box_body[slot]
+        R = d.xmat[body].reshape(3, 3)
+        axis = int(np.argmax(np.abs(R[2])))
+        normal = np.sign(R[2, axis]) * R[:, axis]
+        if normal[2] <= SuctionCup.seal_normal or not seen.any():
+            return np.zeros_like(seen)
+        half = m.geom_size[self.model.box_geoms[slot]["col"]]
+        vs, us = np.nonzero(seen)
+        above = (world_points(depth, K, T, vs, us) - d.xpos[body]) @ normal - half[axis]
+        on = np.abs(above) < TOP_FACE_TOL_M
+        face = np.zeros_like(seen)
+        face[vs[on], us[on]] = True
+        return face
 
     def code_shows(self, slot: int, share: float = 0.95) -> bool:
         """Whether at least ``share`` of slot's top code patch lies on its visible top face in the last picture (from

@@ -170,6 +170,63 @@ class GantryExecutor(GraspExecutor):
         d.ctrl[self.act[2]] = z_goal + 0.05
         self._step(5 * self.chunk)
 
+    can_carry = True
+    carry_speed = 0.5  # m/s across the tote, a held pack (as the lift)
+    carry_accel = 2.0  # m/s^2 (gentler than the lift's: a sideways jerk peels an off-centre seal)
+    carry_clearance = 0.015  # the held pack passes this far above the highest other pack (m)
+
+    def _carry(self, place: np.ndarray, slot: int) -> None:
+        """Up clear of every other pack, across to ``place`` turning the pack to its yaw, down to just above the
+        floor, suction off, and up clear (trapezoidal moves; the seal renewed every other chunk)."""
+        m, d, env = self.m, self.d, self.env
+        dt = m.opt.timestep * self.chunk
+        body = env.pick.box_body[slot]
+        tops = env.cell_model.box_tops()
+        bottom = 2.0 * float(d.xpos[body][2]) - float(tops[slot])  # the held pack's lowest point (a box: symmetric)
+        q = np.array([d.ctrl[a] for a in self.act], dtype=float)
+        pad_z = q[2] + self.base_pos[2] - self.tip
+        hang = pad_z - bottom
+        others = env.pick.present & (np.arange(len(tops)) != slot)
+        floor = env.table_z
+        travel = max(float(tops[others].max()) if others.any() else floor, floor) + hang + self.carry_clearance
+        self._servo_path(q, np.array([q[0], q[1], max(q[2], travel - self.base_pos[2] + self.tip), q[3]]), dt)
+        # The pack's centre and yaw relative to the cup's axis: the cup turns by what the pack must turn.
+        q = np.array([d.ctrl[a] for a in self.act], dtype=float)
+        offset = d.xpos[body][:2] - (q[:2] + self.base_pos[:2])
+        turn = (place[2] - float(env.cell_model.box_yaws()[slot]) + np.pi / 2) % np.pi - np.pi / 2
+        c, s = np.cos(turn), np.sin(turn)
+        cup_xy = place[:2] - np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]])
+        yaw = q[3] + turn
+        lo, hi = self.joint_range[3] if self.joint_range[3, 1] > self.joint_range[3, 0] else (-np.inf, np.inf)
+        yaw = yaw - np.pi if yaw > hi else yaw + np.pi if yaw < lo else yaw  # a box is the same turned 180 degrees
+        across = np.array([cup_xy[0] - self.base_pos[0], cup_xy[1] - self.base_pos[1], q[2], yaw])
+        self._servo_path(q, across, dt)
+        down = across.copy()
+        down[2] = floor + hang + 0.003 - self.base_pos[2] + self.tip
+        self._servo_path(across, down, dt, speed=self.descend_speed)
+        self._step(2 * self.chunk)
+        self.cup.command(0.0)
+        self._step(5 * self.chunk)
+        d.ctrl[self.act[2]] = down[2] + 0.05
+        self._step(5 * self.chunk)
+
+    def _servo_path(self, q0: np.ndarray, q1: np.ndarray, dt: float, speed: float | None = None) -> None:
+        """Drive the joints from ``q0`` to ``q1`` along a straight line at a trapezoidal speed (the cup's x, y, z
+        path length; yaw in proportion), renewing the seal every other chunk."""
+        length = float(np.linalg.norm(q1[:3] - q0[:3]))
+        if length <= 0.0 and q1[3] == q0[3]:
+            return
+        speed = self.carry_speed if speed is None else speed
+        path = lift_profile(0.0, max(length, 1e-6), speed, self.carry_accel, dt)
+        for k, s in enumerate(path):
+            q = q0 + (q1 - q0) * (s / max(length, 1e-6))
+            for j, a in enumerate(self.act):
+                self.d.ctrl[a] = q[j]
+            if k % 2 == 0:
+                self.cup.command(self.cup.vacuum_level())
+            self._step(self.chunk)
+        self._step(self.chunk)
+
 
 def _half_height(m, g: int) -> float:
     return float(m.geom_size[g][0] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE else m.geom_size[g][2])

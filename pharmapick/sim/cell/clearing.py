@@ -1,0 +1,138 @@
+"""Moving a pack aside: when every pack of the requested SKU is covered, or leans on a neighbour more steeply than
+the cup seals on, the cell first moves one pack that lies on it (or that it leans on) to a free spot of the tote's
+floor, and the request's next motion picks the target from the tote that move left (a piece-picker's move).
+
+The choice is a rule, judged as the occlusion verdict is (the simulator's poses and contacts, the clean depth):
+among the requested SKU's packs, the one with the fewest packs lying on it; of what lies on it (else of what it
+touches, the neighbour it leans on) and what lies on those, the highest pack of another SKU whose own top face
+takes the cup and on which nothing but the target lies (a pack the target leans on is pulled from under it); its
+grasp point where the cup's pads fit deepest inside that face; the free spot, where that pack lies square to the
+tote on its floor, clear of every other pack and wall by :data:`SPOT_GAP_M`, farthest from the target
+(:func:`free_spot`: the floor rasterized at :data:`FLOOR_CELL_M`, one erosion per orientation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pharmapick.sim.scenes import TOTE_WALL_M, footprints, rects_overlap
+
+FLOOR_CELL_M = 0.005
+"""The floor raster's cell (m)."""
+SPOT_GAP_M = 0.01
+"""A free spot keeps this much floor between the moved pack and every other pack and wall (m)."""
+
+
+@dataclass(frozen=True)
+class Clearing:
+    """One move aside: the pack ``slot`` lifted at ``grasp`` (x, y, z, yaw) and set down at ``place`` (x, y, yaw),
+    freeing the requested SKU's pack ``target``."""
+
+    slot: int
+    target: int
+    grasp: np.ndarray
+    place: np.ndarray
+
+
+def lying_on(i: int, pos: np.ndarray, polys: np.ndarray, present: np.ndarray) -> list[int]:
+    """The present packs whose centre is higher than pack ``i``'s and whose footprint overlaps its (``polys``
+    [N, 4, 2]: :func:`~pharmapick.sim.scenes.footprints`)."""
+    return [
+        int(j)
+        for j in np.flatnonzero(present)
+        if j != i and pos[j, 2] > pos[i, 2] and rects_overlap(polys[i], polys[j])
+    ]
+
+
+def free_spot(
+    size: np.ndarray,
+    polys: np.ndarray,
+    others: np.ndarray,
+    centre: np.ndarray,
+    tote_size: tuple[float, float],
+    away_from: np.ndarray,
+) -> np.ndarray | None:
+    """Where a pack of full ``size`` fits on the tote's floor (interior ``tote_size`` minus the walls, centred on
+    ``centre``) clear of the footprints ``polys[others]`` by :data:`SPOT_GAP_M`: (x, y, yaw), the spot farthest from
+    ``away_from`` (x, y), the pack square to the tote (yaw 0 or 90 degrees); None when none fits."""
+    cell = FLOOR_CELL_M
+    wall = TOTE_WALL_M[0]
+    ix, iy = tote_size[0] / 2 - wall, tote_size[1] / 2 - wall
+    nx, ny = int(2 * ix / cell), int(2 * iy / cell)
+    occupied = np.zeros((ny, nx), np.uint8)
+    for poly in polys[others]:
+        px = np.round((poly - centre[:2] + (ix, iy)) / cell * 16).astype(np.int32)
+        cv2.fillConvexPoly(occupied, px, 1, cv2.LINE_8, shift=4)
+    free = np.pad(1 - occupied, 1)  # the walls: the border is occupied
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = 0
+    best, best_d = None, -1.0
+    for a, (hx, hy) in ((0.0, size[:2] / 2), (np.pi / 2, size[1::-1] / 2)):
+        ex, ey = hx + SPOT_GAP_M, hy + SPOT_GAP_M
+        kernel = np.ones((2 * int(np.ceil(ey / cell)) + 1, 2 * int(np.ceil(ex / cell)) + 1), np.uint8)
+        fits = cv2.erode(free, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)[1:-1, 1:-1]
+        vs, us = np.nonzero(fits)
+        if not len(vs):
+            continue
+        xy = np.stack([(us + 0.5) * cell - ix, (vs + 0.5) * cell - iy], axis=1) + centre[:2]
+        dist = np.linalg.norm(xy - np.asarray(away_from)[:2], axis=1)
+        k = int(np.argmax(dist))
+        if dist[k] > best_d:
+            best, best_d = np.array([xy[k, 0], xy[k, 1], a]), float(dist[k])
+    return best
+
+
+def touching(m, d, bodies: np.ndarray, i: int) -> list[int]:
+    """The slots whose packs touch pack ``i`` now (MuJoCo's contacts; ``bodies`` [N] the packs' body ids)."""
+    slot_of = {int(b): k for k, b in enumerate(bodies)}
+    out = set()
+    for c in range(d.ncon):
+        b1, b2 = int(m.geom_bodyid[d.contact.geom1[c]]), int(m.geom_bodyid[d.contact.geom2[c]])
+        s1, s2 = slot_of.get(b1), slot_of.get(b2)
+        if s1 == i and s2 is not None:
+            out.add(s2)
+        elif s2 == i and s1 is not None:
+            out.add(s1)
+    return sorted(out)
+
+
+def plan_clearing(task, grasp_of) -> Clearing | None:
+    """The move aside that frees a pack of the requested SKU (see the module's rule), or None when none can:
+    ``task`` the :class:`~pharmapick.sim.task.PharmacyPick` (the picture taken), ``grasp_of(slot)`` the cup's pose
+    on a pack's top face, or None where its face does not take the cup
+    (:meth:`~pharmapick.sim.cell.sensing.Sensing.grasp_on_face`)."""
+    pick, d, m = task.pick, task.mj_data, task.mj_model
+    bodies = pick.box_body
+    pos = d.xpos[bodies]
+    yaws = task.cell_model.box_yaws()
+    polys = footprints(pos, pick.slot_size, yaws)
+    present = pick.present
+    targets = [int(i) for i in np.flatnonzero((np.array(pick.slot_drugs) == pick.target_drug) & present)]
+    ranked = sorted(targets, key=lambda i: (len(lying_on(i, pos, polys, present)), i))
+    tops = task.cell_model.box_tops()
+    scene = task.scene
+    centre = task.table.offset[:2] + np.array([np.mean(scene.x_range), np.mean(scene.y_range)])
+    for target in ranked:
+        over = lying_on(target, pos, polys, present)
+        near = over or [j for j in touching(m, d, bodies, target) if present[j]]
+        # What lies on a candidate (but the target, which may lean on it) comes first: the top of the pile moves.
+        seen, frontier = set(near), list(near)
+        while frontier:
+            j = frontier.pop()
+            for k in lying_on(j, pos, polys, present):
+                if k != target and k not in seen:
+                    seen.add(k)
+                    frontier.append(k)
+        for j in sorted(seen, key=lambda j: -tops[j]):
+            if pick.slot_drugs[j] == pick.target_drug or set(lying_on(j, pos, polys, present)) - {target}:
+                continue
+            grasp = grasp_of(j)
+            if grasp is None:
+                continue
+            others = np.flatnonzero(present & (np.arange(len(present)) != j))
+            place = free_spot(pick.slot_size[j], polys, others, centre, scene.tote_size, pos[target])
+            if place is not None:
+                return Clearing(slot=j, target=target, grasp=grasp, place=place)
+    return None
