@@ -28,9 +28,10 @@ ground truth, for metrics). A picture the cell rejects (a frame fault past its r
 fault's reason before any motion. A requested drug with no graspable visible top
 face (:meth:`~pharmapick.sim.cell.sensing.Sensing.target_occluded`) ends the step as ``target_occluded`` before any
 motion (with ``scene.move_aside`` and a motion left, the cell moves a covering pack aside instead: ``moved_aside``,
-the policy's action unused), and one perception found no candidate for as ``perception_failed``. The episode then
-terminates; the terminal observation repeats the pre-grasp picture (nothing reads it when T = 1) unless
-``render_terminal=True``.
+the policy's action unused; so too where the pack perception chose, ``target_box``, has a pack on it or leans on
+one, :func:`~pharmapick.sim.cell.clearing.burdened`), and one perception found no candidate for as
+``perception_failed``. The episode then terminates; the terminal observation repeats the pre-grasp picture (nothing
+reads it when T = 1) unless ``render_terminal=True``.
 """
 
 from __future__ import annotations
@@ -221,7 +222,7 @@ class PharmacyPickEnv(EnvBase):
         pose = tensordict["action"].detach().cpu().double().numpy().reshape(-1)
         perceived = tensordict.get("perception_ok", None)
         task = self.task
-        pickable = task.sensing.pickable_slots(first=not task.codes)
+        pickable = task.sensing.pickable_slots(first=not (task.codes or task.scene.move_aside))
         shows = {slot: task.sensing.code_shows(slot) for slot in pickable} if task.codes else {}  # before moving
         if task.sensing.frame_verdict:
             # The cell does not trust its picture (a frame fault outlasted the retakes, or its camera moved and
@@ -240,7 +241,10 @@ class PharmacyPickEnv(EnvBase):
             reason = REASONS[int(code.reshape(-1)[0])] if code is not None else "perception_failed"
             out = {"success": False, "reason": reason, "mispick": False, "pose": pose.tolist()}
         else:
-            out = task.execute_grasp(pose)
+            # The pack perception chose has a pack on it, or leans on one: the cell frees it first where it may.
+            box = tensordict.get("target_box", None)
+            chosen = task.sensing.requested_slot_at(*box.reshape(-1)[:2].tolist()) if box is not None else None
+            out = (task.move_aside(chosen) if chosen is not None else None) or task.execute_grasp(pose)
         if task.codes:
             lifted = int(out.get("lifted_slot", -1))
             out["fefo"] = task.stock.fefo_verdict(lifted, shows) if out.get("success") else -1

@@ -22,7 +22,7 @@ import numpy as np
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 
 from pharmapick.sim.catalogue import Catalogue
-from pharmapick.sim.cell.clearing import plan_clearing
+from pharmapick.sim.cell.clearing import burdened, plan_clearing
 from pharmapick.sim.cell.config import CellConfig
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
@@ -329,15 +329,18 @@ class PharmacyPick(ManipulationEnv):
         """Run one grasp attempt at world pose (x, y, z, yaw); returns the outcome (see GraspOutcome)."""
         return asdict(self.executor.execute(np.asarray(pose, dtype=float)))
 
-    def move_aside(self) -> dict | None:
-        """Where every pack of the requested drug is covered and the request has a motion left
-        (``scene.move_aside``): the cell moves a pack off (or from under) one to a free spot of the tote
-        (:func:`~pharmapick.sim.cell.clearing.plan_clearing`) and returns that motion's outcome; None when it may
-        not or nothing can be moved (the request ends ``target_occluded``)."""
+    def move_aside(self, chosen: int | None = None) -> dict | None:
+        """Where the request has a motion left (``scene.move_aside``) and every pack of the requested drug is covered
+        (``chosen`` None), or the pack perception chose (``chosen``, a slot) has a pack on it or leans on one
+        (:func:`~pharmapick.sim.cell.clearing.burdened`): the cell moves a pack off (or from under) it to a free
+        spot of the tote (:func:`~pharmapick.sim.cell.clearing.plan_clearing`) and returns that motion's outcome;
+        None when it may not, need not or nothing can be moved."""
         o = self.placement.order
         if not (self.scene.move_aside and self.executor.can_carry and o.motion + 1 < self.scene.motions_per_request):
             return None
-        plan = plan_clearing(self, self.sensing.grasp_on_face)
+        if chosen is not None and not burdened(self, chosen):
+            return None
+        plan = plan_clearing(self, self.sensing.grasp_on_face, None if chosen is None else [chosen])
         if plan is None:
             return None
         return asdict(self.executor.relocate(plan.grasp, plan.place))

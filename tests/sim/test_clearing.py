@@ -82,3 +82,39 @@ def test_without_a_motion_left_a_covered_target_ends_target_occluded():
         assert env.last_outcome["reason"] == "target_occluded"
     finally:
         env.close()
+
+
+def test_a_chosen_pack_with_a_pack_on_it_is_freed_first_and_one_with_nothing_on_it_is_picked_at_once():
+    scene = {
+        "name": "half",
+        "n_boxes": 2,
+        "drugs": ["insulin_pen_kit", "eye_drops_5ml"],
+        "target": "first",
+        "motions_per_request": 2,
+        "move_aside": True,
+    }
+    env = make_env(scene, "gantry", seed=0)
+    try:
+        td = env.reset()
+        task = env.task
+        kit, drops = task.target_slot, 1 - task.target_slot
+        _cover(task, kit, drops)  # the eye drops on the kit: most of the kit's face still shows
+        task.sensing.capture()
+        assert task.sensing.pickable_slots() == [kit]
+        vs, us = np.nonzero(task.sensing._faces[kit])  # a pixel of the kit's visible face (the drops sit mid-face)
+        box = torch.tensor([float(us[0]), float(vs[0]), 10.0, 10.0, 0.0])
+        assert task.sensing.requested_slot_at(*box[:2].tolist()) == kit
+        td["action"] = torch.as_tensor(top_face_grasp(task)[0], dtype=torch.float32)
+        td["target_box"] = box  # what perception chose: the kit, with a pack on it
+        env.step(td)
+        assert env.last_outcome["reason"] == "moved_aside" and env.last_outcome["lifted_slot"] == drops
+        td = env.reset()
+        assert int(td["motion"]) == 1
+        task.sensing.pickable_slots()
+        vs, us = np.nonzero(task.sensing._faces[kit])
+        td["action"] = torch.as_tensor(top_face_grasp(task)[0], dtype=torch.float32)
+        td["target_box"] = torch.tensor([float(us[0]), float(vs[0]), 10.0, 10.0, 0.0])
+        env.step(td)  # nothing on it now: picked at once
+        assert env.last_outcome["reason"] == "success"
+    finally:
+        env.close()

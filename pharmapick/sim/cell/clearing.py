@@ -24,6 +24,10 @@ FLOOR_CELL_M = 0.005
 """The floor raster's cell (m)."""
 SPOT_GAP_M = 0.01
 """A free spot keeps this much floor between the moved pack and every other pack and wall (m)."""
+LEAN_MOVE_DEG = 15.0
+"""A chosen pack leaning more than this on another is freed first (:func:`burdened`): the scripted grasp on the
+pack's visible face lifts 0.81 of tote packs leaning 8-15 degrees but 0.30 of those leaning 15-26 (47 held-out
+requests, 2026-12-24; 0.91 lying flat with nothing on them, 0.31 with a pack on them)."""
 
 
 @dataclass(frozen=True)
@@ -98,25 +102,50 @@ def touching(m, d, bodies: np.ndarray, i: int) -> list[int]:
     return sorted(out)
 
 
-def plan_clearing(task, grasp_of) -> Clearing | None:
+def lean_deg(rot: np.ndarray) -> float:
+    """How far a box (rotation [3, 3]) leans: the angle (degrees) of its most upward axis from the vertical."""
+    return float(np.degrees(np.arccos(np.clip(np.abs(rot[2]).max(), 0.0, 1.0))))
+
+
+def burdened(task, slot: int) -> bool:
+    """Whether the pack in ``slot`` is one a pick would pull from under another or catch leaning: a pack lies on it,
+    or it leans more than :data:`LEAN_MOVE_DEG` with its weight on another pack."""
+    pick, d = task.pick, task.mj_data
+    pos = d.xpos[pick.box_body]
+    polys = footprints(pos, pick.slot_size, task.cell_model.box_yaws())
+    if lying_on(slot, pos, polys, pick.present):
+        return True
+    rot = d.xmat[pick.box_body[slot]].reshape(3, 3)
+    return lean_deg(rot) > LEAN_MOVE_DEG and bool(resting_on(slot, pos, polys, pick.present))
+
+
+def resting_on(i: int, pos: np.ndarray, polys: np.ndarray, present: np.ndarray) -> list[int]:
+    """The present packs pack ``i`` lies on (``i`` is in their :func:`lying_on`)."""
+    return [int(k) for k in np.flatnonzero(present) if k != i and i in lying_on(int(k), pos, polys, present)]
+
+
+def plan_clearing(task, grasp_of, targets: list[int] | None = None) -> Clearing | None:
     """The move aside that frees a pack of the requested SKU (see the module's rule), or None when none can:
     ``task`` the :class:`~pharmapick.sim.task.PharmacyPick` (the picture taken), ``grasp_of(slot)`` the cup's pose
     on a pack's top face, or None where its face does not take the cup
-    (:meth:`~pharmapick.sim.cell.sensing.Sensing.grasp_on_face`)."""
+    (:meth:`~pharmapick.sim.cell.sensing.Sensing.grasp_on_face`); ``targets``: free one of these packs (None: any
+    of the requested SKU's)."""
     pick, d, m = task.pick, task.mj_data, task.mj_model
     bodies = pick.box_body
     pos = d.xpos[bodies]
     yaws = task.cell_model.box_yaws()
     polys = footprints(pos, pick.slot_size, yaws)
     present = pick.present
-    targets = [int(i) for i in np.flatnonzero((np.array(pick.slot_drugs) == pick.target_drug) & present)]
+    if targets is None:
+        targets = [int(i) for i in np.flatnonzero((np.array(pick.slot_drugs) == pick.target_drug) & present)]
     ranked = sorted(targets, key=lambda i: (len(lying_on(i, pos, polys, present)), i))
     tops = task.cell_model.box_tops()
     scene = task.scene
     centre = task.table.offset[:2] + np.array([np.mean(scene.x_range), np.mean(scene.y_range)])
     for target in ranked:
         over = lying_on(target, pos, polys, present)
-        near = over or [j for j in touching(m, d, bodies, target) if present[j]]
+        near = over or resting_on(target, pos, polys, present)
+        near = near or [j for j in touching(m, d, bodies, target) if present[j]]
         # What lies on a candidate (but the target, which may lean on it) comes first: the top of the pile moves.
         seen, frontier = set(near), list(near)
         while frontier:

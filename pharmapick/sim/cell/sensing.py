@@ -331,6 +331,16 @@ class Sensing:
                     break
         return found
 
+    def requested_slot_at(self, u: float, v: float) -> int | None:
+        """The requested drug's pack whose visible top face (as :meth:`pickable_slots` last judged it, every pack of
+        the drug) holds pixel (``u``, ``v``); None: none does (perception chose a pack of another drug, or a pixel
+        off the faces)."""
+        for slot, face in self._faces.items():
+            h, w = face.shape
+            if 0 <= int(v) < h and 0 <= int(u) < w and face[int(v), int(u)]:
+                return int(slot)
+        return None
+
     def grasp_on_face(self, slot: int) -> np.ndarray | None:
         """The cup's pose (x, y, z, yaw) on pack ``slot``'s visible top face in the last picture, where its pads all
         land nearest the face's centroid; None where the face does not take the cup (covered, too small, leaning
