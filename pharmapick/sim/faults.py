@@ -65,9 +65,15 @@ PRESETS = ("none", "standard")
 FRAME_RETAKES = 2
 """How many times the cell retakes a picture it rejects before it gives the attempt up (a GigE/USB3 driver's
 typical frame-timeout retry)."""
-DEPTH_INVALID_MAX = 0.15
-"""A frame with more than this share of zero-depth pixels is rejected (``depth_dropout``); the randomized sensors'
-edge, dark-surface and hole dropouts stay below ~0.05 (measured: docs/sensing.md)."""
+DEPTH_INVALID_MAX = 0.5
+"""A frame with more than this share of zero-depth pixels is rejected (``depth_dropout``) whatever its pattern."""
+DEPTH_ROW_DEAD = 0.9
+"""A row of the depth image with more than this share of zero pixels is dead (a burst drops whole rows)."""
+DEPTH_DEAD_ROWS_MAX = 0.05
+"""A frame with more than this share of dead rows is rejected (``depth_dropout``). The randomized sensors' edge,
+dark-surface and hole dropouts are scattered: they leave no dead row, though they zero 0.02-0.03 of a separated cell's
+depth and 0.08 (``standard``) to 0.21 (``shifted``) of a dense tote's (25 pictures each, 2026-12-24); the share of
+zero depth over the whole frame (0.15 before) rejected 1343 of 2,000 unfaulted tote pictures."""
 KNOCK_DETECT_DEG = 0.4
 """The table plane fitted through the told camera tilted more than this (degrees) means the camera moved."""
 VACUUM_FLOOR = 0.05
@@ -203,12 +209,14 @@ def fault_mask(names) -> int:
 def frame_problem(frame: dict | None, last_id: int) -> str:
     """What is wrong with a frame the camera handed over, from the frame alone: ``frame_dropped`` (none came),
     ``frame_frozen`` (its frame number is not newer than the last one's), ``depth_dropout`` (more than
-    :data:`DEPTH_INVALID_MAX` of its depth is zero), or empty."""
+    :data:`DEPTH_DEAD_ROWS_MAX` of its rows dead, or :data:`DEPTH_INVALID_MAX` of its depth zero), or empty."""
     if frame is None:
         return "frame_dropped"
     if int(frame["frame_id"]) <= last_id:
         return "frame_frozen"
-    if float(np.mean(frame["depth"] <= 0)) > DEPTH_INVALID_MAX:
+    invalid = frame["depth"] <= 0
+    dead_rows = float(np.mean(invalid.mean(axis=1) > DEPTH_ROW_DEAD))
+    if dead_rows > DEPTH_DEAD_ROWS_MAX or invalid.mean() > DEPTH_INVALID_MAX:
         return "depth_dropout"
     return ""
 

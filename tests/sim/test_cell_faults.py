@@ -16,6 +16,7 @@ from pharmapick.sim.faults import (
     FaultsConfig,
     draw_faults,
     fault_mask,
+    frame_problem,
     table_tilt_deg,
 )
 from pharmapick.sim.oracle import top_face_grasp
@@ -113,7 +114,7 @@ def test_vacuum_lost_drops_the_pack_back_and_dispenses_nothing():
             rise = task.mj_data.xpos[task.box_body][:, 2] - task.rest_pos[:, 2]
             assert rise.max() < task.criteria.min_lift  # it fell back onto what was below it
         assert noticed >= 9
-        assert REASON_CODE["vacuum_lost"] == 16 and REASONS[-len(FAULT_REASONS) :] == FAULT_REASONS
+        assert REASON_CODE["vacuum_lost"] == 16 and REASONS[16 : 16 + len(FAULT_REASONS)] == FAULT_REASONS
     finally:
         task.close()
 
@@ -257,3 +258,18 @@ def test_a_blocked_robot_lags_as_far_as_a_stopped_one_but_pushes_so_it_is_no_sto
         assert ex._drive_idle_behind()
     finally:
         task.close()
+
+
+def test_scattered_depth_holes_pass_and_a_burst_of_dead_rows_is_a_dropout():
+    # A dense tote under shifted sensing zeroes up to ~0.21 of its depth at pack edges and dark art, scattered; the
+    # injected burst zeroes whole rows. Only the burst is a dropout (the whole-frame share rejected 1343 of 2,000
+    # unfaulted tote pictures).
+    rng = np.random.default_rng(0)
+    depth = np.full((256, 256), 1.0, np.float32)
+    holes = depth.copy()
+    holes[rng.random(depth.shape) < 0.25] = 0.0
+    assert frame_problem({"frame_id": 2, "depth": holes}, 1) == ""
+    burst = depth.copy()
+    burst[100:140] = 0.0  # 16% of the rows dead, 16% of the depth
+    assert frame_problem({"frame_id": 2, "depth": burst}, 1) == "depth_dropout"
+    assert frame_problem({"frame_id": 2, "depth": np.zeros_like(depth)}, 1) == "depth_dropout"
