@@ -74,6 +74,14 @@ DEPTH_DEAD_ROWS_MAX = 0.05
 dark-surface and hole dropouts are scattered: they leave no dead row, though they zero 0.02-0.03 of a separated cell's
 depth and 0.08 (``standard``) to 0.21 (``shifted``) of a dense tote's (25 pictures each, 2026-12-24); the share of
 zero depth over the whole frame (0.15 before) rejected 1343 of 2,000 unfaulted tote pictures."""
+REFERENCE_MAX_DEG = 5.0
+"""The table plane's fit considers planes within this of level (degrees): a knock turns it by at most ~2."""
+REFERENCE_AT_M = 0.01
+"""... and passing within this of the table top under the camera (m): a pack's top lies 14 mm or more higher."""
+PLANE_INLIER_M = 0.006
+"""A point lies on the fitted plane within this (m): wide enough to take in the whole floor through the sensor's
+correlated depth error (the ``shifted`` sensor's smooth few-millimetre field), so the fit averages that error over
+all of it instead of following one patch of floor between a tote's packs."""
 KNOCK_DETECT_DEG = 0.4
 """The table plane fitted through the told camera tilted more than this (degrees) means the camera moved."""
 VACUUM_FLOOR = 0.05
@@ -244,8 +252,17 @@ def table_tilt_deg(depth: np.ndarray, K: np.ndarray, T: np.ndarray, table_z: flo
     norm = np.linalg.norm(normal, axis=1)
     good = norm > 1e-9
     normal, tri = normal[good] / norm[good, None], tri[good]
+    # A reference plane is near level and passes near the table top under the camera (a knock turns it by 0.5-2
+    # degrees about the camera): a pack's face, lying higher or leaning, is not one.
+    normal *= np.sign(normal[:, 2:3] + 1e-12)
+    below = T[:2, 3]
+    at_centre = tri[:, 0, 2] - (normal[:, :2] * (below - tri[:, 0, :2])).sum(1) / np.maximum(normal[:, 2], 1e-9)
+    ref = (normal[:, 2] > np.cos(np.radians(REFERENCE_MAX_DEG))) & (np.abs(at_centre - table_z) < REFERENCE_AT_M)
+    if not ref.any():
+        return 0.0
+    normal, tri = normal[ref], tri[ref]
     dist = np.abs((pts[None] - tri[:, None, 0]) @ normal[..., None])[..., 0]  # [planes, points]
-    inliers = dist < 0.002
+    inliers = dist < PLANE_INLIER_M
     keep = inliers[int(np.argmax(inliers.sum(1)))]
     if keep.sum() < 50:
         return 0.0

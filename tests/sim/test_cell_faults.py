@@ -222,6 +222,31 @@ def test_a_stale_calibration_after_a_knock_is_what_the_cell_would_have_picked_on
         task.close()
 
 
+def test_a_sound_tote_picture_under_shifted_sensing_tilts_less_than_a_knock_and_a_turned_one_more():
+    # The floor between a tote's packs shows in patches; the shifted sensor's smooth depth error tilted the largest
+    # patch by up to 0.46 degrees (243 false knocks in 2,000 tote attempts). The fit now takes in the whole floor.
+    from scipy.spatial.transform import Rotation
+
+    from pharmapick.training.factories import make_base_env
+
+    over = ["env=tote", "catalogue=generated", "catalogue.split=heldout", "randomization=shifted"]
+    env = make_base_env(compose_config(over), seed=5000)
+    try:
+        task, sound, turned = env.task, [], []
+        for _ in range(8):
+            env.reset()
+            cap = task.sensing.capture()
+            sound.append(table_tilt_deg(cap["depth"], cap["intrinsics"], cap["extrinsics"], task.table_z))
+            T = cap["extrinsics"].copy()
+            T[:3, :3] = Rotation.from_euler("x", 1.0, degrees=True).as_matrix() @ T[:3, :3]
+            turned.append(table_tilt_deg(cap["depth"], cap["intrinsics"], T, task.table_z))
+            task.finish_request({"success": False, "reason": "target_occluded", "pose": None})
+        assert max(sound) < KNOCK_DETECT_DEG < min(turned)
+        assert all(abs(t - 1.0) < 0.4 for t in turned)
+    finally:
+        env.close()
+
+
 def test_faults_options_are_checked_in_one_line():
     with pytest.raises(ValueError, match=r"unknown faults option\(s\) \['vacum_lost'\]"):
         FaultsConfig.from_any({"vacum_lost": 0.1})
