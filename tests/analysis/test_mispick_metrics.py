@@ -26,7 +26,8 @@ def test_new_reasons_are_appended_so_old_codes_keep_their_meaning():
         "expired_rejected",
         "code_unread",
     )
-    assert REASONS[16:] == FAULT_REASONS and REASON_CODE["vacuum_lost"] == 16
+    assert REASONS[16:23] == FAULT_REASONS and REASON_CODE["vacuum_lost"] == 16
+    assert REASONS[23:] == ("moved_aside",)
     assert set(MISPICK_REASONS) == {"wrong_drug", "mispick_caught"}
     assert set(REASONS[11:]) <= set(TRAIN_REASONS)  # logged as train/reason_...
 
