@@ -9,14 +9,10 @@ from pharmapick.sim.oracle import top_face_grasp
 from pharmapick.sim.scenes import footprints, rects_overlap
 
 
-def _cover(task, small: int, big: int) -> None:
-    """Lay the box in slot ``big`` flat over the one in slot ``small`` and let them settle."""
-    d = task.mj_data
-    a, b = task.cell_model.box_qpos[small], task.cell_model.box_qpos[big]
-    d.qpos[b : b + 2] = d.qpos[a : a + 2]
-    d.qpos[b + 2] = d.qpos[a + 2] + (task.pick.slot_size[small, 2] + task.pick.slot_size[big, 2]) / 2 + 0.001
-    d.qpos[b + 3 : b + 7] = d.qpos[a + 3 : a + 7]
-    task.placement.settle(100)
+def _pair(target: str, other: str):
+    """Two packs, ``target`` requested, two motions per request and the cell's moves on."""
+    scene = {"name": "pair", "n_boxes": 2, "drugs": [target, other], "target": "first", "motions_per_request": 2}
+    return make_env(scene, "gantry", seed=0, move_aside=True)
 
 
 def test_a_free_spot_lies_clear_of_every_pack_and_the_walls_and_none_is_found_on_a_full_floor():
@@ -34,21 +30,13 @@ def test_a_free_spot_lies_clear_of_every_pack_and_the_walls_and_none_is_found_on
     assert free_spot(size, full, np.arange(1), np.zeros(2), (0.6, 0.4), away_from=np.zeros(2)) is None
 
 
-def test_a_covered_target_is_freed_by_moving_the_covering_pack_aside_and_picked_on_the_next_motion():
-    scene = {
-        "name": "covered",
-        "n_boxes": 2,
-        "drugs": ["eye_drops_5ml", "insulin_pen_kit"],
-        "target": "first",
-        "motions_per_request": 2,
-        "move_aside": True,
-    }
-    env = make_env(scene, "gantry", seed=0)
+def test_a_covered_target_is_freed_by_moving_the_covering_pack_aside_and_picked_on_the_next_motion(lay_on):
+    env = _pair("eye_drops_5ml", "insulin_pen_kit")
     try:
         td = env.reset()
         task = env.task
         target = task.target_slot
-        _cover(task, target, 1 - target)  # the 130 x 70 mm kit on the 50 x 30 mm eye drops
+        lay_on(task, target, 1 - target)  # the 130 x 70 mm kit on the 50 x 30 mm eye drops
         assert task.sensing.target_occluded()
         before = task.mj_data.xpos[task.box_body[1 - target]].copy()
         td["action"] = torch.zeros(4)  # unused: the cell's own move
@@ -70,13 +58,13 @@ def test_a_covered_target_is_freed_by_moving_the_covering_pack_aside_and_picked_
         env.close()
 
 
-def test_without_a_motion_left_a_covered_target_ends_target_occluded():
+def test_without_a_motion_left_a_covered_target_ends_target_occluded(lay_on):
     scene = {"name": "covered", "n_boxes": 2, "drugs": ["eye_drops_5ml", "insulin_pen_kit"], "target": "first"}
     env = make_env(scene, "gantry", seed=0, move_aside=True)  # one motion per request: nothing after a move
     try:
         td = env.reset()
         task = env.task
-        _cover(task, task.target_slot, 1 - task.target_slot)
+        lay_on(task, task.target_slot, 1 - task.target_slot)
         td["action"] = torch.zeros(4)
         env.step(td)
         assert env.last_outcome["reason"] == "target_occluded"
@@ -84,21 +72,13 @@ def test_without_a_motion_left_a_covered_target_ends_target_occluded():
         env.close()
 
 
-def test_a_chosen_pack_with_a_pack_on_it_is_freed_first_and_one_with_nothing_on_it_is_picked_at_once():
-    scene = {
-        "name": "half",
-        "n_boxes": 2,
-        "drugs": ["insulin_pen_kit", "eye_drops_5ml"],
-        "target": "first",
-        "motions_per_request": 2,
-        "move_aside": True,
-    }
-    env = make_env(scene, "gantry", seed=0)
+def test_a_chosen_pack_with_a_pack_on_it_is_freed_first_and_one_with_nothing_on_it_is_picked_at_once(lay_on):
+    env = _pair("insulin_pen_kit", "eye_drops_5ml")
     try:
         td = env.reset()
         task = env.task
         kit, drops = task.target_slot, 1 - task.target_slot
-        _cover(task, kit, drops)  # the eye drops on the kit: most of the kit's face still shows
+        lay_on(task, kit, drops)  # the eye drops on the kit: most of the kit's face still shows
         task.sensing.capture()
         assert task.sensing.pickable_slots() == [kit]
         vs, us = np.nonzero(task.sensing._faces[kit])  # a pixel of the kit's visible face (the drops sit mid-face)

@@ -127,17 +127,7 @@ def test_the_reading_noise_depends_on_seed_and_episode_only(distinct_on):
 
 
 # ------------------------------------------------------------------------------------------- occluded target
-def _cover(task, small: int, big: int) -> None:
-    """Lay the box in slot ``big`` flat over the one in slot ``small`` and let them settle."""
-    d = task.mj_data
-    a, b = task.cell_model.box_qpos[small], task.cell_model.box_qpos[big]
-    d.qpos[b : b + 2] = d.qpos[a : a + 2]
-    d.qpos[b + 2] = d.qpos[a + 2] + (task.pick.slot_size[small, 2] + task.pick.slot_size[big, 2]) / 2 + 0.001
-    d.qpos[b + 3 : b + 7] = d.qpos[a + 3 : a + 7]
-    task.placement.settle(100)
-
-
-def test_a_covered_target_ends_as_target_occluded_before_any_motion():
+def test_a_covered_target_ends_as_target_occluded_before_any_motion(lay_on):
     scene = {"name": "covered", "n_boxes": 2, "drugs": ["eye_drops_5ml", "insulin_pen_kit"], "target": "first"}
     env = make_env(scene, "gantry", seed=0)
     try:
@@ -145,7 +135,7 @@ def test_a_covered_target_ends_as_target_occluded_before_any_motion():
         task = env.task
         assert not task.sensing.target_occluded()
         target = task.target_slot
-        _cover(task, target, 1 - target)  # the 130 x 70 mm kit on the 50 x 30 mm eye drops
+        lay_on(task, target, 1 - target)  # the 130 x 70 mm kit on the 50 x 30 mm eye drops
         assert task.sensing.target_occluded()
         hand = task.executor.joint_qpos
         before = task.mj_data.qpos[hand].copy(), task.mj_data.time
@@ -160,13 +150,13 @@ def test_a_covered_target_ends_as_target_occluded_before_any_motion():
         env.close()
 
 
-def test_a_partly_covered_target_with_room_for_the_cup_is_attempted():
+def test_a_partly_covered_target_with_room_for_the_cup_is_attempted(lay_on):
     scene = {"name": "half", "n_boxes": 2, "drugs": ["insulin_pen_kit", "eye_drops_5ml"], "target": "first"}
     env = robosuite.make("PharmacyPick", robots="Gantry", scene=scene, seed=0)
     try:
         env.reset()
         target = env.target_slot
-        _cover(env, target, 1 - target)  # the small eye drops on the big kit: most of the kit's top still shows
+        lay_on(env, target, 1 - target)  # the small eye drops on the big kit: most of the kit's top still shows
         env.sensing.capture()
         assert not env.sensing.target_occluded()
     finally:

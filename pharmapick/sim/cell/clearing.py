@@ -88,20 +88,6 @@ def free_spot(
     return best
 
 
-def touching(m, d, bodies: np.ndarray, i: int) -> list[int]:
-    """The slots whose packs touch pack ``i`` now (MuJoCo's contacts; ``bodies`` [N] the packs' body ids)."""
-    slot_of = {int(b): k for k, b in enumerate(bodies)}
-    out = set()
-    for c in range(d.ncon):
-        b1, b2 = int(m.geom_bodyid[d.contact.geom1[c]]), int(m.geom_bodyid[d.contact.geom2[c]])
-        s1, s2 = slot_of.get(b1), slot_of.get(b2)
-        if s1 == i and s2 is not None:
-            out.add(s2)
-        elif s2 == i and s1 is not None:
-            out.add(s1)
-    return sorted(out)
-
-
 def lean_deg(rot: np.ndarray) -> float:
     """How far a box (rotation [3, 3]) leans: the angle (degrees) of its most upward axis from the vertical."""
     return float(np.degrees(np.arccos(np.clip(np.abs(rot[2]).max(), 0.0, 1.0))))
@@ -130,9 +116,8 @@ def plan_clearing(task, grasp_of, targets: list[int] | None = None) -> Clearing 
     on a pack's top face, or None where its face does not take the cup
     (:meth:`~pharmapick.sim.cell.sensing.Sensing.grasp_on_face`); ``targets``: free one of these packs (None: any
     of the requested SKU's)."""
-    pick, d, m = task.pick, task.mj_data, task.mj_model
-    bodies = pick.box_body
-    pos = d.xpos[bodies]
+    pick, d = task.pick, task.mj_data
+    pos = d.xpos[pick.box_body]
     yaws = task.cell_model.box_yaws()
     polys = footprints(pos, pick.slot_size, yaws)
     present = pick.present
@@ -145,7 +130,7 @@ def plan_clearing(task, grasp_of, targets: list[int] | None = None) -> Clearing 
     for target in ranked:
         over = lying_on(target, pos, polys, present)
         near = over or resting_on(target, pos, polys, present)
-        near = near or [j for j in touching(m, d, bodies, target) if present[j]]
+        near = near or [j for j in task.cell_model.touching(target) if present[j]]
         # What lies on a candidate (but the target, which may lean on it) comes first: the top of the pile moves.
         seen, frontier = set(near), list(near)
         while frontier:

@@ -212,9 +212,29 @@ class CellModel:
         """Which slots' packs rest on something that stands (the table, the tote, the world), [N] bool, from the
         contacts now: touching it, or touching a pack that does, and so on. The cup's sealed pack (``held_body``)
         passes nothing on: a pack riding on it is carried with it, one leaning on it with an end in the tote is not."""
-        m, d, pick = self.m, self.d, self.pick
-        slot_of = {int(b): i for i, b in enumerate(pick.box_body)}
-        n = len(pick.box_body)
+        slot_of = {int(b): i for i, b in enumerate(self.pick.box_body)}
+        ground, touching = self._contacts(slot_of)
+        held = slot_of.get(int(held_body), -1)
+        if held >= 0:
+            ground[held] = False
+        frontier = list(np.flatnonzero(ground))
+        while frontier:
+            i = frontier.pop()
+            for j in touching[i]:
+                if not ground[j] and j != held:
+                    ground[j] = True
+                    frontier.append(j)
+        return ground
+
+    def touching(self, slot: int) -> list[int]:
+        """The slots whose packs touch slot ``slot``'s pack now (MuJoCo's contacts), in slot order."""
+        return sorted(self._contacts({int(b): i for i, b in enumerate(self.pick.box_body)})[1][slot])
+
+    def _contacts(self, slot_of: dict[int, int]) -> tuple[np.ndarray, list[set[int]]]:
+        """From the contacts now: which slots' packs touch something that stands (the table, the tote, the world;
+        [N] bool) and, per slot, the slots whose packs touch it."""
+        m, d = self.m, self.d
+        n = len(self.pick.box_body)
         ground = np.zeros(n, bool)
         touching: list[set[int]] = [set() for _ in range(n)]
         pairs = []
@@ -230,17 +250,7 @@ class CellModel:
                 ground[s1] = True
             elif s2 is not None and m.body_weldid[b1] == 0:
                 ground[s2] = True
-        held = slot_of.get(int(held_body), -1)
-        if held >= 0:
-            ground[held] = False
-        frontier = list(np.flatnonzero(ground))
-        while frontier:
-            i = frontier.pop()
-            for j in touching[i]:
-                if not ground[j] and j != held:
-                    ground[j] = True
-                    frontier.append(j)
-        return ground
+        return ground, touching
 
     def hold_far(self, xy: np.ndarray, radius: float) -> list[int]:
         """Hold still the packs in play farther than ``radius`` (m) from ``xy`` (their footprint's bounding circle)
