@@ -105,7 +105,8 @@ class ViewReads:
     rgb_bytes: bytes = b""
     """The picture itself: the same one again is the same view."""
     alone: set = field(default_factory=set)
-    """The detections (boxes) read alone in this view (:attr:`CodeIdentifier.alone_share`)."""
+    """The detections (boxes) read alone in this view, and in the earlier views of the scene where the picture did not
+    change around them (:attr:`CodeIdentifier.alone_share`)."""
     windows: int = 0
     """Full-resolution windows decoded for this view so far (a cache hit adds none)."""
 
@@ -154,6 +155,9 @@ class CodeIdentifier:
         self.alone_share = 0.9
         """A detection whose visible face covers this share of its box, and none of whose spots decoded, is read
         alone (:meth:`read`: its binned window, :attr:`spots_alone` spots, the whole window; once a view; 0: never)."""
+        self.same_box_px = 2.0
+        """A pack read alone in a view is not read alone again in the next view of the same scene while its box moved
+        less than this (picture pixels; its size, 1.5 times this) and the picture did not change around it."""
         self._focal: float | None = None
         self.last_reads: list[CodeRead] = []
         """What identity said of each detection of the last request (index order: every detection, read or not)."""
@@ -420,9 +424,11 @@ class CodeIdentifier:
                 if i in codes:
                     break
             if i not in codes and faces[i] is not None and self.alone_share > 0 and (alone is None or i in alone):
-                # A face seen whole shows its code: where no spot of it decoded, read the pack alone (once a view).
+                # A face seen whole shows its code: where no spot of it decoded, read the pack alone (once a view, and
+                # not again in the next views of the scene while the picture around it stays the same).
                 key = tuple(np.round(dets[i].box, 1).tolist())
-                if key not in view.alone and faces[i].sum() >= self.alone_share * dets[i].w * dets[i].h:
+                whole = faces[i].sum() >= self.alone_share * dets[i].w * dets[i].h
+                if whole and not self._read_alone_before(view, key):
                     view.alone.add(key)
                     before = self.last_windows
                     found = self._read_alone(dets[i], shape, faces[i], whole=True)
@@ -438,6 +444,18 @@ class CodeIdentifier:
             sku = None if drug is None else self.catalogue[drug].name
             reads.append(CodeRead(i, code, drug, sku, None if code is None else "code"))
         return reads
+
+    def _read_alone_before(self, view: ViewReads, box: tuple[float, ...]) -> bool:
+        """Whether a pack at ``box`` (cx, cy, w, h, theta) was read alone in this view, or in an earlier one of the
+        same scene where the picture did not change around it: the same pack is detected a little differently in
+        each picture (the sensor's noise), so a box counts as the same within :attr:`same_box_px`."""
+        tol = self.same_box_px
+        size = sorted(box[2:4])
+        for old in view.alone:
+            if abs(old[0] - box[0]) <= tol and abs(old[1] - box[1]) <= tol:
+                if all(abs(a - b) <= 1.5 * tol for a, b in zip(sorted(old[2:4]), size, strict=True)):
+                    return True
+        return False
 
     def _set_code_px(self, frame: Frame) -> None:
         """The code's size on the full sensor, at the scene's median depth."""
