@@ -13,8 +13,10 @@ nothing, and a picture changed only in places (a pack picked from a tote that st
 
 :class:`CodeIdentifier` is what :class:`~pharmapick.perception.transforms.CandidateRegions` calls to choose the target
 detection: among the packs whose code reads as the requested GTIN, the one of the earliest expiry that is not expired
-on ``today`` (first expiry, first out); the status says why none was chosen (no code read as the requested drug, or
-only expired packs of it). A code that does not decode identifies nothing: it is never guessed from the picture.
+on ``today`` (first expiry, first out) among those whose visible face the cup can take, and of that expiry the free,
+level face first (:mod:`~pharmapick.perception.graspability`); the status says why none was chosen (no code read as
+the requested drug, or only expired packs of it). A code that does not decode identifies nothing: it is never
+guessed from the picture.
 Packs whose measured footprint is far larger or smaller than the requested SKU's (master data, as pharmacies measure
 packs at intake; smaller allows for a partly covered face) are not read for the request, which saves windows in
 dense scenes. :attr:`CodeIdentifier.last_reads` says what identity made of every detection of the last request
@@ -30,7 +32,10 @@ import cv2
 import numpy as np
 
 from pharmapick.gs1 import PackCode, read_codes_at
+from pharmapick.perception.depth import height_above_table
 from pharmapick.perception.detectors import Detection, Frame
+from pharmapick.perception.graspability import FaceGrade, grade_face
+from pharmapick.perception.stacking import lying_on
 from pharmapick.perception.transforms import PerceptionStatus, visible_face
 from pharmapick.sim.catalogue import Catalogue
 
@@ -155,6 +160,10 @@ class CodeIdentifier:
         self.alone_share = 0.9
         """A detection whose visible face covers this share of its box, and none of whose spots decoded, is read
         alone (:meth:`read`: its binned window, :attr:`spots_alone` spots, the whole window; once a view; 0: never)."""
+        self.graspable_first = True
+        """Among the packs of the requested SKU whose code reads, FEFO among those whose visible face the cup takes
+        (:mod:`~pharmapick.perception.graspability`; all of them where it takes none), and within one expiry the
+        free, level face first; False: FEFO alone, ties by detection order."""
         self.same_box_px = 2.0
         """A pack read alone in a view is not read alone again in the next view of the same scene while its box moved
         less than this (picture pixels; its size, 1.5 times this) and the picture did not change around it."""
@@ -457,6 +466,17 @@ class CodeIdentifier:
                     return True
         return False
 
+    def grades(self, frame: Frame, dets: list[Detection], indices: list[int]) -> dict[int, FaceGrade]:
+        """What the cup can make of the visible faces of detections ``indices`` (:func:`grade_face`), what lies on
+        each from the detections' masks and the depth (:func:`~pharmapick.perception.stacking.lying_on`)."""
+        table = frame.table_depth()
+        height = height_above_table(frame.depth, table) if table is not None else None
+        covers = lying_on(dets, height, frame.depth.shape[:2])
+        return {
+            i: grade_face(visible_face(frame, dets[i]), frame.depth, frame.K, frame.T_world_cam, bool(covers[i].on))
+            for i in indices
+        }
+
     def _set_code_px(self, frame: Frame) -> None:
         """The code's size on the full sensor, at the scene's median depth."""
         self._focal = None if frame.K is None else float(frame.K[0, 0])
@@ -517,6 +537,11 @@ class CodeIdentifier:
         fresh = [r for r in mine if not r.code.expired(self.today)]
         if fresh:
             best = min(fresh, key=lambda r: (r.code.expiry, r.index))
+            if self.graspable_first and len(fresh) > 1:
+                grades = self.grades(frame, dets, [r.index for r in fresh])
+                # FEFO among the packs the cup can take (all, where it can take none); within a lot, the best face
+                fit = [r for r in fresh if grades[r.index].takes_cup] or fresh
+                best = min(fit, key=lambda r: (r.code.expiry, grades[r.index].order, r.index))
             return dets[best.index], PerceptionStatus.OK
         if mine:
             return None, PerceptionStatus.EXPIRED_ONLY
