@@ -13,8 +13,8 @@ nothing, and a picture changed only in places (a pack picked from a tote that st
 
 :class:`CodeIdentifier` is what :class:`~pharmapick.perception.transforms.CandidateRegions` calls to choose the target
 detection: among the packs whose code reads as the requested GTIN, the one of the earliest expiry that is not expired
-on ``today`` (first expiry, first out) among those whose visible face the cup can take, and of that expiry the free,
-level face first (:mod:`~pharmapick.perception.graspability`); the status says why none was chosen (no code read as
+on ``today`` (first expiry, first out; :attr:`CodeIdentifier.graspable_first` chooses within that expiry by the
+face, :mod:`~pharmapick.perception.graspability`); the status says why none was chosen (no code read as
 the requested drug, or only expired packs of it). A code that does not decode identifies nothing: it is never
 guessed from the picture.
 Packs whose measured footprint is far larger or smaller than the requested SKU's (master data, as pharmacies measure
@@ -110,8 +110,7 @@ class ViewReads:
     rgb_bytes: bytes = b""
     """The picture itself: the same one again is the same view."""
     alone: set = field(default_factory=set)
-    """The detections (boxes) read alone in this view, and in the earlier views of the scene where the picture did not
-    change around them (:attr:`CodeIdentifier.alone_share`)."""
+    """The detections (boxes) read alone in this view (:attr:`CodeIdentifier.alone_share`)."""
     windows: int = 0
     """Full-resolution windows decoded for this view so far (a cache hit adds none)."""
 
@@ -160,13 +159,14 @@ class CodeIdentifier:
         self.alone_share = 0.9
         """A detection whose visible face covers this share of its box, and none of whose spots decoded, is read
         alone (:meth:`read`: its binned window, :attr:`spots_alone` spots, the whole window; once a view; 0: never)."""
-        self.graspable_first = True
-        """Among the packs of the requested SKU whose code reads, FEFO among those whose visible face the cup takes
-        (:mod:`~pharmapick.perception.graspability`; all of them where it takes none), and within one expiry the
-        free, level face first; False: FEFO alone, ties by detection order."""
-        self.same_box_px = 2.0
-        """A pack read alone in a view is not read alone again in the next view of the same scene while its box moved
-        less than this (picture pixels; its size, 1.5 times this) and the picture did not change around it."""
+        self.graspable_first = False
+        """Among the packs of the requested SKU's earliest unexpired lot whose code reads, choose the one whose visible
+        face the cup takes best (:mod:`~pharmapick.perception.graspability`: a face it takes, free, level) instead of
+        the first detected; FEFO decides between lots either way. Off: measured on 2,000 held-out shifted tote
+        episodes of one checkpoint (docs/stock.md section 2), it fulfilled 0.728 of the requests against 0.764 (and
+        0.736 where a later lot's level face could also win over an earlier one judged not to take the cup, with FEFO
+        0.922 against 0.967): picking the easy packs of a lot first leaves the hard ones to the order's later
+        requests (code_unread 78 -> 96, not_lifted 285 -> 322)."""
         self._focal: float | None = None
         self.last_reads: list[CodeRead] = []
         """What identity said of each detection of the last request (index order: every detection, read or not)."""
@@ -433,11 +433,9 @@ class CodeIdentifier:
                 if i in codes:
                     break
             if i not in codes and faces[i] is not None and self.alone_share > 0 and (alone is None or i in alone):
-                # A face seen whole shows its code: where no spot of it decoded, read the pack alone (once a view, and
-                # not again in the next views of the scene while the picture around it stays the same).
+                # A face seen whole shows its code: where no spot of it decoded, read the pack alone (once a view).
                 key = tuple(np.round(dets[i].box, 1).tolist())
-                whole = faces[i].sum() >= self.alone_share * dets[i].w * dets[i].h
-                if whole and not self._read_alone_before(view, key):
+                if key not in view.alone and faces[i].sum() >= self.alone_share * dets[i].w * dets[i].h:
                     view.alone.add(key)
                     before = self.last_windows
                     found = self._read_alone(dets[i], shape, faces[i], whole=True)
@@ -453,18 +451,6 @@ class CodeIdentifier:
             sku = None if drug is None else self.catalogue[drug].name
             reads.append(CodeRead(i, code, drug, sku, None if code is None else "code"))
         return reads
-
-    def _read_alone_before(self, view: ViewReads, box: tuple[float, ...]) -> bool:
-        """Whether a pack at ``box`` (cx, cy, w, h, theta) was read alone in this view, or in an earlier one of the
-        same scene where the picture did not change around it: the same pack is detected a little differently in
-        each picture (the sensor's noise), so a box counts as the same within :attr:`same_box_px`."""
-        tol = self.same_box_px
-        size = sorted(box[2:4])
-        for old in view.alone:
-            if abs(old[0] - box[0]) <= tol and abs(old[1] - box[1]) <= tol:
-                if all(abs(a - b) <= 1.5 * tol for a, b in zip(sorted(old[2:4]), size, strict=True)):
-                    return True
-        return False
 
     def grades(self, frame: Frame, dets: list[Detection], indices: list[int]) -> dict[int, FaceGrade]:
         """What the cup can make of the visible faces of detections ``indices`` (:func:`grade_face`), what lies on
@@ -537,11 +523,10 @@ class CodeIdentifier:
         fresh = [r for r in mine if not r.code.expired(self.today)]
         if fresh:
             best = min(fresh, key=lambda r: (r.code.expiry, r.index))
-            if self.graspable_first and len(fresh) > 1:
-                grades = self.grades(frame, dets, [r.index for r in fresh])
-                # FEFO among the packs the cup can take (all, where it can take none); within a lot, the best face
-                fit = [r for r in fresh if grades[r.index].takes_cup] or fresh
-                best = min(fit, key=lambda r: (r.code.expiry, grades[r.index].order, r.index))
+            lot = [r for r in fresh if r.code.expiry == best.code.expiry]
+            if self.graspable_first and len(lot) > 1:  # packs of one expiry: the face the cup takes best
+                grades = self.grades(frame, dets, [r.index for r in lot])
+                best = min(lot, key=lambda r: (grades[r.index].order, r.index))
             return dets[best.index], PerceptionStatus.OK
         if mine:
             return None, PerceptionStatus.EXPIRED_ONLY

@@ -1,16 +1,21 @@
 """Whether the cup can take a detected pack's visible face, from perception alone: the face's mask and the depth.
 
-A piece-picker that may pick any of several packs of the same lot picks the one it can grasp best; one it cannot
-grasp at all it leaves for another of the SKU. :func:`grade_face` says, for one detection, what the cell's own rule
-(:meth:`Sensing.pickable_slots <pharmapick.sim.cell.sensing.Sensing.pickable_slots>`) says from the simulator's truth,
-but from the picture: whether the cup's outer pads all land somewhere on the visible face (its largest inscribed
-circle at the face's depth), and how far the face's plane leans from level (a plane fitted to the face's core by
-RANSAC). :class:`FaceGrade.order` ranks faces the cup takes: nothing lying on it first
-(:func:`~pharmapick.perception.stacking.lying_on`), then level before leaning.
+A piece-picker that may pick any of several packs of the same lot picks the one it can grasp best.
+:func:`grade_face` says, for one detection, what the cell's own rule (:meth:`Sensing.pickable_slots
+<pharmapick.sim.cell.sensing.Sensing.pickable_slots>`) says from the simulator's truth, but from the picture: whether
+the cup's outer pads all land somewhere on the visible face (its largest inscribed circle at the face's depth), and
+how far the face's plane leans from level (a plane fitted by RANSAC to the face's core, its depth median-filtered:
+without the filter the sensor's speckle tilted level faces by 40-55 degrees). :attr:`FaceGrade.order` ranks faces:
+one the cup takes first, then nothing lying on it (:func:`~pharmapick.perception.stacking.lying_on`), then level
+before leaning. Against the simulator's truth the lean came within a few degrees on the tote's packs (a scratch
+check over 120 held-out shifted requests, docs/stock.md section 2).
 
-Measured on the tote (docs/stock.md, section 7): the packs a trained policy failed on most are those leaning
-15-26 degrees on a neighbour (0.28 of attempts succeed) or with a pack on them (0.43), against 0.87 on a level,
-free one; a third of the failed attempts on such packs had a level, free pack of the same lot in view.
+Why (the same section): a trained policy's attempts succeed on 0.84 of level, free packs, 0.64 of packs leaning
+8-15 degrees, 0.27 of those leaning 15-26 degrees and 0.41 of packs with a pack on them, and 34 of 507 attempts on
+such packs had a level, free pack of the same lot in view. Choosing that pack instead
+(:attr:`CodeIdentifier.graspable_first <pharmapick.perception.codes.CodeIdentifier.graspable_first>`) fulfilled
+fewer requests of a work order, so it is off; the grade is here for what should read it next (a perception-only
+trigger of the cell's move aside, the policy's view of its target).
 """
 
 from __future__ import annotations

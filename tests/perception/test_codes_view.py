@@ -90,39 +90,6 @@ def test_a_changed_region_alone_is_read_again(tote):
     assert ident.last_windows <= 4 < view.windows
 
 
-def test_a_pack_read_alone_is_not_read_alone_again_where_nothing_changed(tote, monkeypatch):
-    """The next picture of the same tote detects an unmoved pack a little differently (the sensor's noise): it is
-    not read alone again (each such read is a whole-face window), unless the picture changed around it."""
-    from dataclasses import replace
-
-    env, frame, dets = tote
-    ident = env.transform[0].identify.codes
-    ident.last_view = None
-    calls = []
-    real = CodeIdentifier._read_alone
-
-    def counted(self, det, *args, **kwargs):
-        calls.append(det)
-        return real(self, det, *args, **kwargs)
-
-    monkeypatch.setattr(CodeIdentifier, "_read_alone", counted)
-    ident.read_view(frame, dets)
-    first = list(calls)
-    assert first  # some packs of the tote are seen whole and no located spot of theirs decodes
-    moved = first[0]
-    jittered = [replace(d, cx=d.cx + 0.6, cy=d.cy - 0.5, w=d.w + 0.8) for d in dets]
-    rgb, depth = frame.rgb.copy(), frame.depth.copy()
-    u, v = int(moved.cx), int(moved.cy)
-    rgb[v - 3 : v + 4, u - 3 : u + 4] = 90  # the picture changes at one of them only
-    depth[v - 3 : v + 4, u - 3 : u + 4] += 0.02
-    later = Frame(rgb, depth, frame.K, frame.T_world_cam, frame.table_height, frame.segmentation, frame.box_drug)
-    calls.clear()
-    ident.read_view(later, jittered)
-    again = [(round(d.cx - 0.6, 3), round(d.cy + 0.5, 3)) for d in calls]
-    assert (round(moved.cx, 3), round(moved.cy, 3)) in again  # where the picture changed: read again
-    assert len(calls) == 1  # the others: their reads are the kept view's
-
-
 def test_spots_are_located_on_the_picture_without_rendering(tote):
     env, frame, dets = tote
     calls = []

@@ -72,7 +72,7 @@ def _chooser(monkeypatch, expiries: list[str]):
     return ident
 
 
-def test_within_a_lot_the_level_face_is_chosen_and_a_face_the_cup_cannot_take_gives_way(monkeypatch):
+def test_within_a_lot_the_level_face_is_chosen_and_fefo_decides_between_lots(monkeypatch):
     left, right = _face(10, 40, 50, 80), _face(70, 40, 110, 80)
     dets = [_Seen(30, 60, 40, 40, 0.0, mask=left), _Seen(90, 60, 40, 40, 0.0, mask=right)]
 
@@ -82,10 +82,12 @@ def test_within_a_lot_the_level_face_is_chosen_and_a_face_the_cup_cannot_take_gi
         return Frame(rgb, depth, K, T, 0.0)
 
     same = _chooser(monkeypatch, ["2027-06-30", "2027-06-30"])
+    same.graspable_first = True
     assert same(frame(0.0), dets, 0)[0] is dets[0]  # two level faces: the first detected
     assert same(frame(18.0), dets, 0)[0] is dets[1]  # the same lot: the level one
+    assert same(frame(40.0), dets, 0)[0] is dets[1]  # ... and not one past the seal
     same.graspable_first = False
-    assert same(frame(18.0), dets, 0)[0] is dets[0]  # FEFO alone: detection order
+    assert same(frame(18.0), dets, 0)[0] is dets[0]  # off: detection order
     earlier = _chooser(monkeypatch, ["2027-03-31", "2027-06-30"])
-    assert earlier(frame(18.0), dets, 0)[0] is dets[0]  # FEFO: the earlier lot, which the cup can take
-    assert earlier(frame(40.0), dets, 0)[0] is dets[1]  # ... but not a face past the seal: the next lot
+    earlier.graspable_first = True
+    assert earlier(frame(40.0), dets, 0)[0] is dets[0]  # FEFO between lots, whatever the face
