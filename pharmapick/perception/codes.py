@@ -111,6 +111,9 @@ class ViewReads:
     """The picture itself: the same one again is the same view."""
     alone: set = field(default_factory=set)
     """The detections (boxes) read alone in this view (:attr:`CodeIdentifier.alone_share`)."""
+    whole: set = field(default_factory=set)
+    """The boxes whose whole window was read alone, in this view or an earlier one of the scene where the picture did
+    not change around them (:meth:`CodeIdentifier.read_view` reads it once a scene)."""
     windows: int = 0
     """Full-resolution windows decoded for this view so far (a cache hit adds none)."""
 
@@ -167,6 +170,9 @@ class CodeIdentifier:
         0.736 where a later lot's level face could also win over an earlier one judged not to take the cup, with FEFO
         0.922 against 0.967): picking the easy packs of a lot first leaves the hard ones to the order's later
         requests (code_unread 78 -> 96, not_lifted 285 -> 322)."""
+        self.same_box_px = 2.0
+        """An unmoved pack's box in the next picture of the scene lies within this of its last one (picture pixels;
+        its sides within 1.5 times this)."""
         self._focal: float | None = None
         self.last_reads: list[CodeRead] = []
         """What identity said of each detection of the last request (index order: every detection, read or not)."""
@@ -289,9 +295,10 @@ class CodeIdentifier:
             kept = [s for s in old.spots if still(s.u, s.v)]
             spots = kept + [s for s in spots if not still(s.u, s.v)]
             alone = {box for box in old.alone if still(box[0], box[1])}  # (cx, cy, ...): packs read alone, unmoved
+            whole = {box for box in old.whole if still(box[0], box[1])}
         else:
-            alone = set()
-        view = ViewReads(key, gray, depth, spots, rgb_bytes, alone=alone)
+            alone, whole = set(), set()
+        view = ViewReads(key, gray, depth, spots, rgb_bytes, alone=alone, whole=whole)
         self.last_view = view
         return view
 
@@ -438,7 +445,12 @@ class CodeIdentifier:
                 if key not in view.alone and faces[i].sum() >= self.alone_share * dets[i].w * dets[i].h:
                     view.alone.add(key)
                     before = self.last_windows
-                    found = self._read_alone(dets[i], shape, faces[i], whole=True)
+                    # its whole window at most once a scene (where the picture did not change around it): retried
+                    # under the next picture's noise its located spots decode now and then, the whole window barely
+                    whole = not self._read_whole_before(view, key)
+                    if whole:
+                        view.whole.add(key)
+                    found = self._read_alone(dets[i], shape, faces[i], whole=whole)
                     view.windows += self.last_windows - before
                     if found is not None:
                         spot = CodeSpot(*found[1], 0.0, True, [found])
@@ -451,6 +463,18 @@ class CodeIdentifier:
             sku = None if drug is None else self.catalogue[drug].name
             reads.append(CodeRead(i, code, drug, sku, None if code is None else "code"))
         return reads
+
+    def _read_whole_before(self, view: ViewReads, box: tuple[float, ...]) -> bool:
+        """Whether the whole window of a pack at ``box`` (cx, cy, w, h, theta) was read in this view or an earlier one
+        of the scene where the picture did not change around it: the same pack is detected a little differently in
+        each picture (the sensor's noise), so a box counts as the same within :attr:`same_box_px`."""
+        tol, size = self.same_box_px, sorted(box[2:4])
+        return any(
+            abs(old[0] - box[0]) <= tol
+            and abs(old[1] - box[1]) <= tol
+            and all(abs(a - b) <= 1.5 * tol for a, b in zip(sorted(old[2:4]), size, strict=True))
+            for old in view.whole
+        )
 
     def grades(self, frame: Frame, dets: list[Detection], indices: list[int]) -> dict[int, FaceGrade]:
         """What the cup can make of the visible faces of detections ``indices`` (:func:`grade_face`), what lies on

@@ -90,6 +90,42 @@ def test_a_changed_region_alone_is_read_again(tote):
     assert ident.last_windows <= 4 < view.windows
 
 
+def test_a_pack_read_alone_has_its_whole_window_read_once_a_scene(tote, monkeypatch):
+    """The next picture of the same tote detects an unmoved pack a little differently (the sensor's noise): it is
+    read alone again (its located spots may decode under the new noise), but its whole window, the costly part, only
+    where the picture changed around it."""
+    from dataclasses import replace
+
+    env, frame, dets = tote
+    ident = env.transform[0].identify.codes
+    ident.last_view = None
+    calls = []
+    real = CodeIdentifier._read_alone
+
+    def counted(self, det, shape, face, whole):
+        calls.append((det, whole))
+        return real(self, det, shape, face, whole)
+
+    monkeypatch.setattr(CodeIdentifier, "_read_alone", counted)
+    ident.read_view(frame, dets)
+    first = [det for det, whole in calls if whole]
+    assert first and len(first) == len(calls)  # the first picture: every pack read alone reads its whole window
+    moved = first[0]
+    jittered = [replace(d, cx=d.cx + 0.6, cy=d.cy - 0.5, w=d.w + 0.8) for d in dets]
+    rgb, depth = frame.rgb.copy(), frame.depth.copy()
+    u, v = int(moved.cx), int(moved.cy)
+    rgb[v - 3 : v + 4, u - 3 : u + 4] = 90  # the picture changes at one of them only
+    depth[v - 3 : v + 4, u - 3 : u + 4] += 0.02
+    later = Frame(rgb, depth, frame.K, frame.T_world_cam, frame.table_height, frame.segmentation, frame.box_drug)
+    calls.clear()
+    ident.read_view(later, jittered)
+    at = (round(moved.cx, 3), round(moved.cy, 3))
+    again = {(round(det.cx - 0.6, 3), round(det.cy + 0.5, 3)): w for det, w in calls}
+    others = {k: w for k, w in again.items() if k != at}
+    assert others and not any(others.values())  # those whose code did not read: read alone again, no whole window
+    assert again.get(at, True)  # where the picture changed: all of it
+
+
 def test_spots_are_located_on_the_picture_without_rendering(tote):
     env, frame, dets = tote
     calls = []
