@@ -161,7 +161,8 @@ class CodeIdentifier:
         """A detection's spots this close (picture pixels, each way) are read in one window."""
         self.alone_share = 0.9
         """A detection whose visible face covers this share of its box, and none of whose spots decoded, is read
-        alone (:meth:`read`: its binned window, :attr:`spots_alone` spots, the whole window; once a view; 0: never)."""
+        alone (:meth:`read`: its binned window, :attr:`spots_alone` spots, the whole window; once a view, the whole
+        window once a scene where the picture did not change around it; 0: never)."""
         self.graspable_first = False
         """Among the packs of the requested SKU's earliest unexpired lot whose code reads, choose the one whose visible
         face the cup takes best (:mod:`~pharmapick.perception.graspability`: a face it takes, free, level) instead of
