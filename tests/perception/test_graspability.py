@@ -10,7 +10,7 @@ import pytest
 from pharmapick.gs1 import PackCode
 from pharmapick.perception.codes import CodeIdentifier, CodeRead
 from pharmapick.perception.detectors import Detection, Frame
-from pharmapick.perception.graspability import CUP_REACH_M, grade_face
+from pharmapick.perception.graspability import CUP_REACH_M, SEAL_LEAN_DEG, grade_face
 from pharmapick.sim.stock import CatalogueConfig, make_catalogue
 
 F, C, SHAPE = 400.0, 64.0, (128, 128)
@@ -46,7 +46,7 @@ def test_the_face_plane_lean_is_measured_and_past_the_seal_takes_no_cup(lean):
     face = _face(40, 40, 90, 80)  # 50 x 40 px at ~0.97 m: ~120 x 100 mm
     grade = grade_face(face, _plane_depth(0.03, lean), K, T)
     assert grade.lean_deg == pytest.approx(lean, abs=0.5)
-    assert grade.takes_cup == (lean <= 25.0)
+    assert grade.takes_cup == (lean <= SEAL_LEAN_DEG)
     assert grade.reach_m == pytest.approx(20 * 0.97 / F, rel=0.1)
 
 
