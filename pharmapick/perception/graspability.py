@@ -26,16 +26,17 @@ import cv2
 import numpy as np
 
 from pharmapick.perception.camera import pixel_to_world
-from pharmapick.sim.suction import SuctionCup
+from pharmapick.sim.cup import SEAL_NORMAL
 
 __all__ = ["CUP_REACH_M", "LEVEL_DEG", "SEAL_LEAN_DEG", "FaceGrade", "grade_face"]
 
 CUP_REACH_M = 0.007
 """How far the cup's outer pads sit from its axis (m; the gantry's five-pad cup, ``SuctionCup.pad_span``): all
 five seal only where the face reaches this far around the grasp point."""
-SEAL_LEAN_DEG = float(np.degrees(np.arccos(SuctionCup.seal_normal)))
-"""A face leaning more than this (~25.8 degrees) takes no cup: the cup's own seal rule (``SuctionCup.seal_normal``,
-the bellows' compliance), as the cell's :meth:`Sensing.pickable_slots` judges it."""
+SEAL_LEAN_DEG = float(np.degrees(np.arccos(SEAL_NORMAL)))
+"""A face leaning more than this (~25.8 degrees) takes no cup: the cup's own seal rule
+(:data:`pharmapick.sim.cup.SEAL_NORMAL`, the bellows' compliance), as the cell's :meth:`Sensing.pickable_slots` judges
+it."""
 LEVEL_DEG = 8.0
 """A face leaning less than this counts as level (the policy's success falls from 0.84 on level, free packs to 0.64
 at 8-15 degrees and 0.27 beyond, docs/stock.md section 2)."""

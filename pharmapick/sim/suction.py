@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from pharmapick.sim.cup import SEAL_GAP_M, SEAL_NORMAL
+
 if TYPE_CHECKING:
     from robosuite.models.grippers import GripperModel
 
@@ -21,8 +23,8 @@ class SuctionCup:
 
     contact_force = 0.5  # touch reading that counts as contact during the descent (N)
     leak_level = 0.1  # vacuum left when the lip does not seal (fraction of full suction)
-    seal_gap = 0.002  # a pad seals when it is this close to a face ...
-    seal_normal = 0.9  # ... whose normal is within ~25 degrees of the cup axis
+    seal_gap = SEAL_GAP_M  # a pad seals when it is this close to a face ...
+    seal_normal = SEAL_NORMAL  # ... whose normal is within ~25.8 degrees of the cup axis
 
     def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, gripper: GripperModel):
         """``gripper``: the robosuite model of the suction gripper (its actuator, sensor, pad geom and body names)."""
