@@ -21,3 +21,5 @@ scene:
   move_aside: true  # a request whose packs are all covered: the cell first moves a covering pack to a free spot
   contact_radius: 0.06  # physics near the cup only (bench physics --contact-radius: outcomes unchanged)
 camera_above_table: 1.05
+criteria:
+  bellows_deg: 25.0  # the tote picker's bellows cup tilts up to 25 degrees to meet a leaning face (docs/stock.md section 2)

@@ -31,6 +31,8 @@ class GraspCriteria:
     """How far the executor lifts after suction (m); at least 10 cm and min_lift + :data:`LIFT_MARGIN_M`."""
     suction_gain: float = setting(10.0, gt=0)
     """Holding force of the suction cup at full vacuum (N); a box heavier than ~gain/g cannot be lifted."""
+    bellows_deg: float = setting(0.0, ge=0, le=45)
+    """How far the cup head may tilt to meet a face (degrees; a bellows cup's angle compensation; 0: rigid)."""
     interlock: bool = True
     """The mis-pick interlock: weigh the lifted pack (and read its code where weight cannot tell) before it counts
     as dispensed; a mismatch puts it back (``python train.py env.criteria.interlock=false`` turns it off)."""

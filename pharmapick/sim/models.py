@@ -21,6 +21,11 @@ from pharmapick.sim.catalogue import DrugSpec
 
 ASSETS = os.path.join(os.path.dirname(__file__), "assets")
 
+BELLOWS_STIFFNESS = 0.05
+"""The bellows' spring back to the cup's axis (N m / rad)."""
+BELLOWS_DAMPING = 0.002
+"""... and its damping (N m s / rad)."""
+
 # Distance from the gripper mount (the robot's hand frame) to the contact face of the suction pads, metres.
 SUCTION_TIP_OFFSET = 0.062 + 0.002
 
@@ -36,6 +41,28 @@ class SuctionGripper(GripperModel):
         """Set the holding force of the cup (newtons at full suction)."""
         act = self.actuator.find("./adhesion")
         act.set("gain", f"{float(gain_n):.6g}")
+
+    def set_bellows(self, range_deg: float, stiffness: float = BELLOWS_STIFFNESS, damping: float = BELLOWS_DAMPING):
+        """Let the cup head tilt up to ``range_deg`` about two horizontal axes through the pads' plane, sprung back to
+        the cup's axis (a bellows cup's angle compensation); 0 keeps it rigid."""
+        if range_deg <= 0:
+            return
+        cup = self.worldbody.find(f".//body[@name='{self.naming_prefix}cup']")
+        limit = np.radians(range_deg)
+        for k, axis in enumerate(("1 0 0", "0 1 0")):
+            joint = ET.Element(
+                "joint",
+                name=f"{self.naming_prefix}bellows_{'xy'[k]}",
+                type="hinge",
+                pos="0 0 -0.001",
+                axis=axis,
+                limited="true",
+                range=f"{-limit:.6g} {limit:.6g}",
+                stiffness=f"{stiffness:.6g}",
+                damping=f"{damping:.6g}",
+                armature="1e-6",
+            )
+            cup.insert(k, joint)
 
     def format_action(self, action):
         """Identity: robosuite's GRIP controller already rescales into the actuator's ctrlrange [0, 1]."""

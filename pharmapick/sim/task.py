@@ -128,6 +128,7 @@ class PharmacyPick(ManipulationEnv):
         for gripper in robot_model.grippers.values():
             if hasattr(gripper, "set_suction_gain"):
                 gripper.set_suction_gain(self.criteria.suction_gain)
+                gripper.set_bellows(self.criteria.bellows_deg)
         self.model = self.cell_model.build(self.robots)
 
     def _setup_references(self):

@@ -19,7 +19,8 @@ ORDER = 6
 
 
 def _env(seed=5, **overrides):
-    overrides = {"motions_per_request": 1, **overrides}
+    # The tote's bellows cup, as conf/env/tote.yaml gives it: its two hinges are in the snapshot's positions.
+    overrides = {"motions_per_request": 1, "bellows_deg": 25.0, **overrides}
     return make_env("tote", seed=seed, order_size=ORDER, randomization=randomization_preset("standard"), **overrides)
 
 

@@ -27,7 +27,9 @@ SPOT_GAP_M = 0.01
 LEAN_MOVE_DEG = 15.0
 """A chosen pack leaning more than this on another is freed first (:func:`burdened`): the scripted grasp on the
 pack's visible face lifts 0.81 of tote packs leaning 8-15 degrees but 0.30 of those leaning 15-26 (47 held-out
-requests, 2026-12-24; 0.91 lying flat with nothing on them, 0.31 with a pack on them)."""
+requests, 2026-12-24; 0.91 lying flat with nothing on them, 0.31 with a pack on them). A bellows cup
+(``criteria.bellows_deg``) meets a leaning face, so the limit rises by its tilt: with 25 degrees the same grasp lifts
+0.97 of packs leaning 15-26 degrees and 0.74 of those leaning 26-35 (docs/stock.md section 2)."""
 
 
 @dataclass(frozen=True)
@@ -95,14 +97,15 @@ def lean_deg(rot: np.ndarray) -> float:
 
 def burdened(task, slot: int) -> bool:
     """Whether the pack in ``slot`` is one a pick would pull from under another or catch leaning: a pack lies on it,
-    or it leans more than :data:`LEAN_MOVE_DEG` with its weight on another pack."""
+    or it leans more than :data:`LEAN_MOVE_DEG` (plus what the cup's bellows meets) with its weight on another pack."""
     pick, d = task.pick, task.mj_data
     pos = d.xpos[pick.box_body]
     polys = footprints(pos, pick.slot_size, task.cell_model.box_yaws())
     if lying_on(slot, pos, polys, pick.present):
         return True
     rot = d.xmat[pick.box_body[slot]].reshape(3, 3)
-    return lean_deg(rot) > LEAN_MOVE_DEG and bool(resting_on(slot, pos, polys, pick.present))
+    limit = LEAN_MOVE_DEG + pick.criteria.bellows_deg
+    return lean_deg(rot) > limit and bool(resting_on(slot, pos, polys, pick.present))
 
 
 def resting_on(i: int, pos: np.ndarray, polys: np.ndarray, present: np.ndarray) -> list[int]:

@@ -21,9 +21,9 @@ from pharmapick.sim.camera import _MJ_TO_CV, OverheadCamera, geometric_segmentat
 from pharmapick.sim.cell.model import CellModel
 from pharmapick.sim.cell.placement import ScenePlacement
 from pharmapick.sim.cell.seeds import EpisodeSeeds
+from pharmapick.sim.cup import max_lean_deg
 from pharmapick.sim.faults import FRAME_RETAKES, KNOCK_DETECT_DEG, FaultLog, frame_problem, table_tilt_deg
 from pharmapick.sim.randomization import rotvec_quat
-from pharmapick.sim.suction import SuctionCup
 
 TOP_FACE_TOL_M = 0.004
 """A pixel shows a box's top face when the point it sees lies within this of the face's plane (m): the box face
@@ -382,14 +382,14 @@ class Sensing:
         """The pixels of ``seen`` ([H, W] bool: where slot's pack is what the camera sees) on its top face: the box
         face that looks most upward, judged on its plane, so a pack lying inclined on a neighbour's edge shows its
         whole face and not the sliver near its highest corner. None when that face leans more than the cup can
-        seal on (:attr:`SuctionCup.seal_normal <pharmapick.sim.suction.SuctionCup.seal_normal>`: a pack on its
-        edge)."""
+        seal on (:func:`~pharmapick.sim.cup.max_lean_deg`: the seal's tolerance and the bellows' tilt; a pack on
+        its edge)."""
         d, m = self.model.d, self.model.m
         body = self.pick.box_body[slot]
         R = d.xmat[body].reshape(3, 3)
         axis = int(np.argmax(np.abs(R[2])))
         normal = np.sign(R[2, axis]) * R[:, axis]
-        if normal[2] <= SuctionCup.seal_normal or not seen.any():
+        if normal[2] <= np.cos(np.radians(max_lean_deg(self.pick.criteria.bellows_deg))) or not seen.any():
             return np.zeros_like(seen)
         half = m.geom_size[self.model.box_geoms[slot]["col"]]
         vs, us = np.nonzero(seen)
