@@ -8,7 +8,8 @@ always, every pack in the physics) and once with today's (the settle stops when 
 grasped at the centre of the requested pack's top face; odd ones off it (x, y ~ N(0, 12 mm), z +-4 mm, yaw
 +-0.5 rad, from the scene's own stream), so that failures (tilts, lost seals, interlock verdicts) are exercised too.
 It reports the outcome agreement, every disagreement (scene, reason before, reason now), physics steps (``mj_step``
-counts, the settle included) and ms per attempt of each schedule.
+counts, the settle included) and ms per attempt of each schedule. ``--bellows-deg 25`` gives both the tote picker's
+bellows cup (``env=tote``'s ``env.criteria.bellows_deg``); each archetype's centre grasps then say what it lifts.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 
 from pharmapick.bench.parts import Timed
 from pharmapick.sim.cell.config import CellConfig
+from pharmapick.sim.criteria import GraspCriteria
 from pharmapick.sim.scenes import SCENES, SceneConfig
 from pharmapick.training.config import RANDOMIZATION_PRESETS, RobotConfig, TrainConfig, randomization_preset
 from pharmapick.validation import Allowed, checked, option
@@ -60,6 +62,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the drugs: the paper's, the generated catalogue's training SKUs or its held-out ones (%(default)s); "
         "the report gives each pack archetype's outcomes (the name's prefix)",
     )
+    parser.add_argument(
+        "--bellows-deg",
+        **option(GraspCriteria, "bellows_deg", help="the cup head's tilt to meet a leaning face (degrees; 0: rigid)"),
+    )
     parser.add_argument("--show", type=checked(int, Allowed(ge=0)), default=20, help="disagreements listed")
 
 
@@ -91,6 +97,7 @@ def _schedule(args: argparse.Namespace, rest_speed: float, contact_radius: float
         catalogue=_catalogue(args.catalogue),
         scene=replace(SCENES[args.scene], rest_speed=rest_speed, contact_radius=contact_radius),
         seed=args.seed,
+        criteria=GraspCriteria(bellows_deg=args.bellows_deg),
         cell=CellConfig(randomization=randomization_preset(args.randomization)),
     )
     raw = mujoco.mj_step
@@ -153,6 +160,7 @@ def run(args: argparse.Namespace) -> dict:
         "randomization": args.randomization,
         "scenes": args.scenes,
         "contact_radius": args.contact_radius,
+        "bellows_deg": args.bellows_deg,
         "agreement": round(1 - len(differ) / args.scenes, 4),
         "disagreements": len(differ),
         "listed": [{"scene": i, "reference": a, "now": b} for i, a, b in differ[: args.show]],

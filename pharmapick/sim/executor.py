@@ -370,6 +370,10 @@ class GraspExecutor:
             except CellFault as fault:
                 self.env.pick.dispensed.intersection_update(dispensed)  # nothing left the cell
                 return self._faulted(fault.reason, out)
+            if not out.success and out.reason != "wrong_drug":
+                # the scan passed the pack but the attempt failed after it (judged again once weighed: a tilt, a
+                # drop): it stays in the cell, and its serial with it (else the next pick of it reads as reused)
+                self.env.pick.dispensed.intersection_update(dispensed)
         return out
 
     def _faulted(self, reason: str, judged: GraspOutcome | None = None) -> GraspOutcome:

@@ -146,13 +146,14 @@ def test_physics_bench_compares_the_schedules_on_the_same_scenes(capsys):
 
 
 def test_physics_bench_reports_each_archetype_of_the_generated_stock(capsys):
-    out = _bench(capsys, ["physics", "--json", "--scenes", "8", "--catalogue", "generated", "--contact-radius", "0.06"])
+    tote_cup = ["--contact-radius", "0.06", "--bellows-deg", "25"]
+    out = _bench(capsys, ["physics", "--json", "--scenes", "8", "--catalogue", "generated", *tote_cup])
     centre = out["now"]["centre_grasps"]
     assert sum(row["attempts"] for row in centre.values()) == 4  # the even scenes: grasps at the face's centre
     assert set(centre) <= {"blister", "bottle", "multipack", "sachet", "small", "tube"}
     for row in centre.values():
         assert row["success_rate"] == pytest.approx(row["reasons"].get("success", 0) / row["attempts"], abs=5e-4)
-    assert out["contact_radius"] == 0.06 and out["catalogue"] == "generated"
+    assert out["contact_radius"] == 0.06 and out["catalogue"] == "generated" and out["bellows_deg"] == 25.0
 
 
 def test_collect_bench_times_each_part_of_an_attempt(capsys):

@@ -12,6 +12,7 @@ from pharmapick.sim.catalogue import Catalogue
 from pharmapick.sim.interlock import ambiguous_drugs
 from pharmapick.sim.oracle import top_face_grasp
 from pharmapick.sim.outcomes import GraspCriteria, GraspOutcome
+from pharmapick.sim.stock import CatalogueConfig, make_catalogue
 
 # amoxicillin_250 (60 g) and metformin_850 (110 g) are 50 g apart; paracetamol_500 and vitamin_d3 both weigh 30 g.
 DISTINCT = ["amoxicillin_250", "metformin_850"]
@@ -227,5 +228,32 @@ def test_an_off_centre_hold_weighs_what_it_holds():
             pose[:2] += R[:2, 1] * frac * size[1] / 2  # 0.7: 14 mm off the long axis, the outer pad on the rim
             out = env.execute_grasp(pose)
             assert out["reason"] == "success" and abs(out["held_mass_g"] - 25.0) < 0.5, (frac, out)
+    finally:
+        env.close()
+
+
+def test_a_pack_the_scan_passed_that_then_failed_its_attempt_keeps_its_serial_undispensed(monkeypatch):
+    """Judged again after the weighing (a wrong pack that rode up fell back) an attempt may end failed although the
+    scan passed its pack: the pack stays, and the next pick of it must not read as a reused serial (one pack of a
+    2,000-episode tote evaluation was refused 11 times so)."""
+    stock = make_catalogue(CatalogueConfig(source="generated"))
+    env = robosuite.make("PharmacyPick", robots="Gantry", scene="multi_drug", catalogue=stock, seed=0)
+    try:
+        env.reset()
+        ex = env.executor
+        real = ex._interlock
+
+        def passed_then_failed(out):
+            real(out)
+            assert out.interlock == "passed" and env.pick.dispensed  # the scan recorded the serial ...
+            out.success, out.reason = False, "tilted"
+
+        monkeypatch.setattr(ex, "_interlock", passed_then_failed)
+        failed = env.execute_grasp(top_face_grasp(env)[0])
+        assert failed["reason"] == "tilted" and not env.pick.dispensed  # ... and it is taken back
+        monkeypatch.setattr(ex, "_interlock", real)
+        env.reset()
+        again = env.execute_grasp(top_face_grasp(env)[0])
+        assert again["interlock"] == "passed" and again["reason"] == "success" and len(env.pick.dispensed) == 1
     finally:
         env.close()
