@@ -199,9 +199,14 @@ class PharmacyPick(ManipulationEnv):
         """After an attempt of a scene that persists across requests (``scene.order_size`` > 1): the pack it
         dispensed (the requested one, or a wrong one the interlock let through) leaves, the cup lets go, the robot
         parks and the rest settles; the next :meth:`fast_reset` serves the order's next request. Without a call the
-        next reset sets up a new scene."""
+        next reset sets up a new scene.
+
+        A pack the scan tunnel could not read (interlock verdict ``no_read``) leaves too, for the cell's exception
+        tray (a person reads it), not dispensed: put back, it was picked and not read again and again (34 such packs
+        made the 134 no-reads of a 2,000-episode held-out tote evaluation, up to 14 attempts each)."""
         dispensed = bool(outcome.get("success")) or outcome.get("reason") == "wrong_drug"
-        slot = int(outcome.get("lifted_slot", -1)) if dispensed else -1
+        unread = outcome.get("interlock") == "no_read"
+        slot = int(outcome.get("lifted_slot", -1)) if dispensed or unread else -1
         ex = self.executor
         pose = outcome.get("pose")
         xy = np.asarray(pose[:2], float) if pose is not None and len(pose) == 4 and np.isfinite(pose).all() else None

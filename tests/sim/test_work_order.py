@@ -13,6 +13,7 @@ from pharmapick.sim.oracle import top_face_grasp
 from pharmapick.sim.outcomes import FINAL_REASONS
 from pharmapick.sim.scenes import _overlapping, footprints
 from pharmapick.sim.state import held_tilt_deg
+from pharmapick.sim.stock import CatalogueConfig, make_catalogue
 from pharmapick.training.config import randomization_preset
 
 ORDER = 6
@@ -270,3 +271,23 @@ def test_a_light_pack_riding_on_the_held_one_is_a_double_pick_and_goes_back():
     assert outcomes[0] == (True, "success", "passed")
     assert outcomes[1][0] is False and outcomes[1][2] == "double_pick"
     assert outcomes[1][1] in ("mispick_caught", "interlock_rejected")
+
+
+def test_a_pack_the_scan_tunnel_cannot_read_leaves_for_the_exception_tray_not_dispensed(monkeypatch):
+    env = _env(seed=7, motions_per_request=3, catalogue=make_catalogue(CatalogueConfig(source="generated")))
+    try:
+        td = env.reset()
+        task = env.task
+        slot = int(td["target_slot"])
+        monkeypatch.setattr(task.stock, "scan_held", lambda _slot: None)  # a code no camera of the tunnel decodes
+        td["action"] = torch.as_tensor(top_face_grasp(task, slot)[0], dtype=torch.float32)
+        env.step(td)
+        out = env.last_outcome
+        assert (out["reason"], out["interlock"]) == ("interlock_rejected", "no_read")
+        assert not task.pick.present[slot] and task.pick.present.sum() == task.scene.n_boxes - 1
+        assert not task.pick.dispensed  # set aside, not dispensed
+        monkeypatch.undo()
+        td = env.reset()  # the request's next motion, on another pack of its drug
+        assert int(td["motion"]) == 1 and int(td["target_slot"]) != slot
+    finally:
+        env.close()
