@@ -40,6 +40,7 @@ def _tiers(_args) -> int:
             p = protocol.protocol(protocol.compose_tier(name))
             keys = ("scene", "catalogue", "detector", "randomization", "box_channels", "total_attempts")
             fresh = f", fresh {p['fresh_episodes']} from {p['fresh_seed']}"
+            fresh += "".join(f" {k} {p[f'fresh_{k}']}" for k in ("split", "randomization") if p.get(f"fresh_{k}"))
             print("  " + ", ".join(f"{k} {p[k]}" for k in keys) + fresh)
             trained, evaluations = schedule(protocol.compose_tier(name).trainer)
             at = ", ".join(str(n) for n in evaluations)

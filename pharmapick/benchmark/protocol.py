@@ -120,16 +120,21 @@ def fresh_evaluation(cfg, run_dir: str | Path, entry: str, train_wall_s: float) 
     out = run_dir / "eval_fresh"
     result_path = out / "result.json"
     key = {"checkpoint": checkpoint, "episodes": b.fresh_episodes, "first_seed": b.fresh_seed, "split": b.fresh_split}
+    if b.fresh_randomization:
+        key["randomization"] = b.fresh_randomization
     if not result_path.is_file() or record.get("fresh_key") != key:
         if result_path.is_file():  # another protocol's or checkpoint's result: kept beside, never written over
             result_path.replace(out / f"result.{time.strftime('%Y%m%d-%H%M%S')}.json")
         argv = [f"checkpoint={run_dir}", f"episodes={b.fresh_episodes}", f"seed={b.fresh_seed}", f"out={out}"]
         argv += ["recording.mode=off", *([f"catalogue.split={b.fresh_split}"] if b.fresh_split else [])]
+        argv += [f"randomization={b.fresh_randomization}"] if b.fresh_randomization else []
         start = time.perf_counter()
         if evaluate_main(argv) != 0:
             raise RuntimeError(f"the fresh evaluation of {run_dir} failed (its message is above)")
         record.update({"fresh_key": key, "fresh_wall_s": round(time.perf_counter() - start, 1)})
     done = json.loads(result_path.read_text())
     record["fresh_success_rate"] = done["success_rate"]
+    if done.get("requests"):
+        record["fresh_fulfilled_rate"] = done["fulfilled_rate"]
     _write_json(path, record)
     return done

@@ -203,7 +203,14 @@ def summarise_entry(runs: list[dict], threshold: float) -> dict:
     curve = {s: np.array([r["curve"][s] for r in runs]) for s in steps}
     to_threshold = [next((s for s in sorted(r["curve"]) if r["curve"][s] >= threshold), None) for r in runs]
     reached = [s for s in to_threshold if s is not None]
+    ordered = [r for r in runs if r["fresh"].get("requests")]  # work orders: the fresh results count requests
+    requests = sum(r["fresh"]["requests"] for r in ordered)
+    fulfilled = sum(round(r["fresh"]["fulfilled_rate"] * r["fresh"]["requests"]) for r in ordered)
     return {
+        "requests": requests,
+        "fulfilled": fulfilled,
+        "fulfilled_wilson": wilson_interval(fulfilled, requests) if requests else None,
+        "fulfilled_per_seed": [r["fresh"]["fulfilled_rate"] for r in ordered],
         "acts_with": "/".join(sorted({r["acts_with"] for r in runs})),
         "seeds": [r["seed"] for r in runs],
         "finals": finals,
@@ -341,6 +348,8 @@ def _verdict(summary: dict) -> str:
 def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) -> list[str]:
     p, rows, order = summary["protocol"], summary["rows"], summary["order"]
     split = f", fresh split {p['fresh_split']}" if p.get("fresh_split") else ""
+    if p.get("fresh_randomization"):
+        split += f", sensing {p['fresh_randomization']}"
     lines = [
         f"## Tier `{name}`",
         "",
@@ -373,6 +382,21 @@ def tier_markdown(name: str, summary: dict, png: tuple[Path, Path], root: Path) 
             f"| {r['mean']:.4f} | {per_seed} | "
             f"{_ci(r['pooled_wilson'])} | {poi_s} | {med} ({reach}) | {r['dispensed']} / {r['caught']} |"
         )
+    if any(rows[e]["requests"] for e in order):
+        lines += [
+            "",
+            "Requests fulfilled within their motions (work orders: an attempt is one motion of a request; the "
+            "Wilson interval treats requests as independent, while a work order's requests share a tote):",
+            "",
+            "| entry | requests | fulfilled | Wilson of the pooled requests | per seed |",
+            "|---|---|---|---|---|",
+        ]
+        for e in order:
+            r = rows[e]
+            if r["requests"]:
+                per = ", ".join(f"{v:.4g}" for v in r["fulfilled_per_seed"])
+                rate = r["fulfilled"] / r["requests"]
+                lines.append(f"| {e} | {r['requests']} | {rate:.4f} | {_ci(r['fulfilled_wilson'])} | {per} |")
     for who in FOCUS:
         focus = focus_rows(summary, who)
         if not focus:

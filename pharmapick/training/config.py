@@ -262,6 +262,8 @@ class BenchmarkConfig:
     """First fresh evaluation seed (each tier its own range; training, periodic and fresh scenes never overlap)."""
     fresh_split: str | None = setting(None, choices=("train", "heldout", "all"))
     """The catalogue split the fresh evaluation draws from (null: the training run's; heldout: SKUs never seen)."""
+    fresh_randomization: str | None = setting(None, choices=PRESETS)
+    """The fresh evaluation's randomization preset (null: the run's; shifted: sensing never trained on)."""
     threshold: float = setting(0.9, gt=0, le=1)
     """The success a run's periodic evaluations must reach for the report's "attempts to threshold"."""
 

@@ -30,7 +30,9 @@ def test_every_tier_composes_valid_and_each_has_its_own_fresh_seeds():
     assert len(set(seeds.values())) == len(seeds)
     paper = protocol.compose_tier("paper")
     assert paper.perception.box_channels is False and paper.perception.detector.name == "oracle"
-    assert protocol.compose_tier("tote_heldout").benchmark.fresh_split == "heldout"
+    tote = protocol.compose_tier("tote_heldout")
+    assert tote.benchmark.fresh_split == "heldout" and tote.benchmark.fresh_randomization == "shifted"
+    assert tote.trainer.total_attempts == 4000 and tote.env.criteria.bellows_deg == 25.0
     assert protocol.tier_problem("paper") is None
 
 
@@ -120,7 +122,7 @@ def test_a_tier_run_ends_with_its_fresh_evaluation_and_publishes_without_checkpo
     assert sorted(loaded["curve"]) == [16, 32] and loaded["fresh"]["episodes"] == 2
 
 
-def _fake_published(root, tier, entry, seed, rate, protocol_changes=None, curve=None, attempts=None):
+def _fake_published(root, tier, entry, seed, rate, protocol_changes=None, curve=None, attempts=None, requests=None):
     """A published run whose numbers are chosen (the report's statistics are checked against them)."""
     run = root / tier / f"{entry}_s{seed}"
     (run / "eval_fresh").mkdir(parents=True)
@@ -136,6 +138,8 @@ def _fake_published(root, tier, entry, seed, rate, protocol_changes=None, curve=
     fresh["checkpoint"] = f"step-{attempts or proto['total_attempts']:012d}.torchrl"
     fresh["reasons"] = {"success": k, "tilted": 400 - k}
     fresh["per_drug"] = {"eye_drops_5ml": {"episodes": 400, "successes": k}}
+    if requests:  # a work-order tier: (requests, fulfilled)
+        fresh["requests"], fresh["fulfilled_rate"] = requests[0], requests[1] / requests[0]
     (run / "eval_fresh" / "result.json").write_text(json.dumps(fresh))
     rows = curve or {500: rate - 0.1, 1000: rate}
     (run / "scalars" / "eval" / "success_rate.csv").write_text("".join(f"{s},{v}\n" for s, v in rows.items()))
@@ -195,6 +199,20 @@ def test_a_published_run_with_an_override_that_changes_it_is_left_out(tmp_path):
     summary = report.summarise_tier(report.load_runs(tmp_path)["paper"])
     assert [(r["dir"].name, why) for r, why in summary["left_out"]] == [("td3_s4", "overrides algo.tau=0.5")]
     assert summary["rows"]["td3"]["seeds"] == [0, 1, 2, 3]
+
+
+def test_a_work_order_tier_reports_the_requests_fulfilled_pooled_over_seeds(tmp_path):
+    fulfilled = [300, 310, 320, 330, 340]
+    for seed, f in enumerate(fulfilled):
+        changes = {"scene": "tote", "fresh_randomization": "shifted"}
+        _fake_published(tmp_path, "tote_heldout", "self_ddpg", seed, 0.7, changes, requests=(400, f))
+    row = report.summarise_tier(report.load_runs(tmp_path)["tote_heldout"])["rows"]["self_ddpg"]
+    assert (row["requests"], row["fulfilled"]) == (2000, sum(fulfilled))
+    assert row["fulfilled_per_seed"] == [f / 400 for f in fulfilled]
+    lo, hi = row["fulfilled_wilson"]
+    assert lo < 0.8 < hi and hi - lo == pytest.approx(0.035, abs=0.003)  # 1,600 of 2,000
+    text = report.write_report(tmp_path, tmp_path / "docs").read_text()
+    assert "| self_ddpg | 2000 | 0.8000 |" in text and "sensing shifted" in text
 
 
 @pytest.mark.slow
