@@ -8,7 +8,8 @@ import numpy as np
 SEAL_GAP_M = 0.002
 """A pad seals when it is this close to a face (m) ..."""
 SEAL_NORMAL = 0.9
-"""... whose normal is within ~25.8 degrees of the cup axis (the cosine: the bellows' compliance)."""
+"""... whose normal is within ~25.8 degrees of the cup's axis (its cosine: the lip's own give; a bellows head,
+``criteria.bellows_deg``, tilts the axis itself)."""
 
 
 def max_lean_deg(bellows_deg: float = 0.0) -> float:
