@@ -118,11 +118,12 @@ def test_resuming_an_older_checkpoint_logs_each_step_once(tmp_path, tiny, tiny_r
 
 @pytest.mark.slow
 def test_a_tote_picked_down_across_a_resume_goes_on_exactly(tmp_path, tiny):
-    """A work order crosses the checkpoint (7 requests per tote, checkpoint at 16 attempts): the resumed run's
+    """A work order crosses the checkpoint (5 requests per tote, checkpoint at 16 attempts): the resumed run's
     collection goes on from the tote its checkpoint left (the packs gone, the rest where they lay), so its series,
     weights and dispensed serials are the uninterrupted run's."""
     tote = [*tiny, "catalogue=generated", "env=tote", "detector=oracle", "env.scene.n_boxes=12"]
-    tote += ["env.scene.order_size=7", "trainer.eval_episodes=8"]
+    # 5: an order is open at the checkpoint and at the run's end (7 ended at 32 with the tote's bellows cup)
+    tote += ["env.scene.order_size=5", "trainer.eval_episodes=8"]
     full, part = _straight_and_resumed(tmp_path, tote)
     counters_a, counters_b = _same_weights(full, part)
     assert counters_a == counters_b and counters_a["attempts"] == 32
@@ -135,7 +136,7 @@ def test_a_tote_picked_down_across_a_resume_goes_on_exactly(tmp_path, tiny):
         for log in episodes
     ]
     assert train[0] == train[1]
-    assert max(r for _, r, _ in train[0]) == 6  # requests 0..6 of one tote: the tote persisted
+    assert max(r for _, r, _ in train[0]) == 4  # requests 0..4 of one tote: the tote persisted
 
 
 @pytest.mark.slow
