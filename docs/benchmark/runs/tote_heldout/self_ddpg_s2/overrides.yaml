@@ -1,0 +1,4 @@
+- experiment=benchmark/tote_heldout
+- algo=self_ddpg
+- seed=2
+- trainer.progress=False

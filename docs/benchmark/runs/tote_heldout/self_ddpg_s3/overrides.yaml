@@ -1,0 +1,4 @@
+- experiment=benchmark/tote_heldout
+- algo=self_ddpg
+- seed=3
+- trainer.progress=False
