@@ -26,16 +26,16 @@ import cv2
 import numpy as np
 
 from pharmapick.perception.camera import pixel_to_world
-from pharmapick.sim.cup import SEAL_NORMAL
+from pharmapick.sim.cup import max_lean_deg
 
 __all__ = ["CUP_REACH_M", "LEVEL_DEG", "SEAL_LEAN_DEG", "FaceGrade", "grade_face"]
 
 CUP_REACH_M = 0.007
 """How far the cup's outer pads sit from its axis (m; the gantry's five-pad cup, ``SuctionCup.pad_span``): all
 five seal only where the face reaches this far around the grasp point."""
-SEAL_LEAN_DEG = float(np.degrees(np.arccos(SEAL_NORMAL)))
-"""A face leaning more than this (~25.8 degrees) takes no cup: the cup's own seal rule
-(:data:`pharmapick.sim.cup.SEAL_NORMAL`, the bellows' compliance), as the cell's :meth:`Sensing.pickable_slots` judges
+SEAL_LEAN_DEG = max_lean_deg()
+"""A face leaning more than this (~25.8 degrees) takes no rigid cup: the cup's own seal rule
+(:func:`pharmapick.sim.cup.max_lean_deg` without a bellows), as the cell's :meth:`Sensing.pickable_slots` judges
 it."""
 LEVEL_DEG = 8.0
 """A face leaning less than this counts as level (the policy's success falls from 0.84 on level, free packs to 0.64
